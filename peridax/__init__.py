@@ -1,0 +1,18 @@
+"""peridax: differentiable nonlinear peridynamics for dynamic brittle fracture in antiplane shear."""
+
+from ._grid import Grid as Grid
+from ._influence import AbstractInfluence as AbstractInfluence
+from ._influence import Constant as Constant
+from ._influence import Linear as Linear
+from ._influence import Polynomial as Polynomial
+from ._integrate import RunError as RunError
+from ._integrate import Solution as Solution
+from ._integrate import simulate as simulate
+from ._material import Material as Material
+from ._model import Model as Model
+from ._potentials import AbstractPotential as AbstractPotential
+from ._potentials import Arctan as Arctan
+from ._potentials import Exponential as Exponential
+from ._potentials import Rational as Rational
+
+__version__ = "0.1.0"

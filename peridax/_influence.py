@@ -1,0 +1,97 @@
+r"""Influence functions ``J(q)`` on ``q = r / eps`` (PHYSICS.md §1).
+
+``J`` is bounded, non-negative on ``[0, 1]`` and zero outside. Its moments
+``M_p = int_0^1 q^p J(q) dq`` set the continuum constants (``G = 2 pi fp0 M_2``,
+``G_c = 4 finf M_2``); higher moments show only in dispersion.
+
+Every family here is a polynomial on ``[0, 1]``, so moments are exact sums.
+``extension(q)`` is the polynomial evaluated past ``q = 1`` and clipped at zero:
+the partial-area quadrature uses it for cells that straddle the horizon, whose
+centre may sit just outside it (it is never negative there).
+"""
+
+from __future__ import annotations
+
+import equinox as eqx
+import jax.numpy as jnp
+import numpy as np
+from jaxtyping import Array, ArrayLike, Float
+
+from . import _checks
+
+
+class AbstractInfluence(eqx.Module):
+    """``J(q) = sum_k coeffs[k] q^k`` on ``[0, 1]``, zero outside."""
+
+    @property
+    def coeffs(self) -> Float[Array, " n"]:
+        raise NotImplementedError
+
+    def extension(self, q: ArrayLike) -> Array:
+        """The polynomial at any ``q >= 0``, clipped at zero (used by the quadrature)."""
+        q = jnp.asarray(q)
+        c = self.coeffs
+        value = jnp.zeros_like(q * c[0])
+        for k in range(c.shape[0] - 1, -1, -1):  # Horner
+            value = value * q + c[k]
+        return jnp.maximum(value, 0.0)
+
+    def __call__(self, q: ArrayLike) -> Array:
+        """``J(q)``: the polynomial on ``[0, 1]``, zero outside."""
+        q = jnp.asarray(q)
+        return jnp.where((q >= 0) & (q <= 1), self.extension(q), 0.0)
+
+    def moment(self, p: float) -> Array:
+        """``M_p = int_0^1 q^p J(q) dq = sum_k coeffs[k] / (p + k + 1)`` (exact)."""
+        c = self.coeffs
+        return jnp.sum(c / (p + 1.0 + jnp.arange(c.shape[0], dtype=c.dtype)))
+
+
+class Constant(AbstractInfluence):
+    """``J(q) = 1`` on ``[0, 1]``."""
+
+    @property
+    def coeffs(self):
+        return jnp.array([1.0])
+
+
+class Linear(AbstractInfluence):
+    """``J(q) = 1 - q`` on ``[0, 1]``."""
+
+    @property
+    def coeffs(self):
+        return jnp.array([1.0, -1.0])
+
+
+class Polynomial(AbstractInfluence):
+    """``J(q) = sum_k coeffs[k] q^k`` on ``[0, 1]``; must be >= 0 there and not identically 0."""
+
+    _coeffs: Float[Array, " n"] = eqx.field(converter=jnp.asarray)
+
+    def __init__(self, coeffs: ArrayLike):
+        self._coeffs = coeffs
+
+    @property
+    def coeffs(self):
+        return self._coeffs
+
+    def __check_init__(self):
+        c = self._coeffs
+        if c.ndim != 1 or c.shape[0] < 1:
+            raise ValueError(f"coeffs must be a non-empty 1-D array, got shape {c.shape}")
+        if not _checks.is_concrete(c):
+            return
+        a = np.asarray(c, dtype=np.float64)
+        if not np.all(np.isfinite(a)):
+            raise ValueError(f"coeffs must be finite, got {a}")
+        q = np.linspace(0.0, 1.0, 1025)
+        values = np.polynomial.polynomial.polyval(q, a)
+        if np.any(values < -1e-12 * np.max(np.abs(a))):
+            raise ValueError(
+                f"coeffs must give J(q) >= 0 on [0, 1]; J({q[np.argmin(values)]:.3f}) = {values.min():.3g}"
+            )
+        if np.max(values) <= 0:
+            raise ValueError("coeffs must give a J that is positive somewhere on [0, 1]")
+
+
+INFLUENCES = {"constant": Constant, "linear": Linear}

@@ -1,0 +1,239 @@
+r"""The discrete model: energy and force on a uniform grid (PHYSICS.md §5).
+
+With ``w_o = A_o J(|o| h / eps) / eps^3`` (units 1/m) and ``eta_io = u_{i+o} - u_i``,
+
+    PD_h(u) = h^2 sum_{i in D ∪ C} sum_o c_io w_o f(eta_io^2 / (|o| h)),
+
+where ``c_io = 1`` for pairs with both ends in ``D``, ``c_io = 2`` from the
+``D`` end of a pair with its other end in the collar ``C`` (and 0 from the
+collar end), and ``c_io = 0`` for pairs with a void end. This is the
+collar-energy convention of PHYSICS.md §1: ``x`` ranges over ``D ∪ C``,
+pairs with both ends in the collar are left out. The force per unit area is
+
+    F_i = -(1/h^2) dPD_h/du_i = 4 sum_o w_o f'(eta_io^2 / (|o| h)) eta_io / (|o| h)
+
+for ``i`` in ``D`` (the sum over existing neighbours), so ``F = -grad PD_h / h^2``
+holds to round-off. Both are sums over the static stencil of shifted slices
+of one padded field, which XLA fuses into a single pass over the grid.
+"""
+
+from __future__ import annotations
+
+import math
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jaxtyping import Array, ArrayLike, Float
+
+from . import _checks
+from ._grid import FrozenArray, Grid
+from ._material import Material
+from ._stencil import QUADRATURES, build_stencil
+
+
+class Model(eqx.Module):
+    """Material + grid + quadrature: the discrete peridynamic model.
+
+    Args:
+        material: the continuum :class:`Material` (its horizon must be concrete).
+        grid: the :class:`Grid` of ``D`` and its boundary kind.
+        quadrature: ``"partial_area"`` (default) or ``"full"`` (see :mod:`peridax._stencil`).
+        stencil_radius: optional larger stencil reach (nodes), so that models of
+            several horizons share one set of offsets and can be stacked for ``vmap``.
+    """
+
+    material: Material
+    grid: Grid = eqx.field(static=True)
+    quadrature: str = eqx.field(static=True)
+    _offsets: FrozenArray = eqx.field(static=True)
+    _body: FrozenArray | None = eqx.field(static=True)  # D in padded coordinates (masked grids)
+    _exists: FrozenArray | None = eqx.field(static=True)  # D ∪ C in padded coordinates (where not all)
+    _collar: FrozenArray | None = eqx.field(static=True)  # C in padded coordinates (dirichlet)
+    area: Float[Array, " K"]  # A_o / h^2, differentiable so that horizon sweeps can stack models
+
+    def __init__(self, material: Material, grid: Grid, quadrature: str = "partial_area", *, stencil_radius: int | None = None):
+        if not isinstance(material, Material):
+            raise TypeError(f"material must be a peridax.Material, got {type(material).__name__}")
+        if not isinstance(grid, Grid):
+            raise TypeError(f"grid must be a peridax.Grid, got {type(grid).__name__}")
+        _checks.choice("quadrature", quadrature, QUADRATURES)
+        if not _checks.is_concrete(material.horizon):
+            raise ValueError("material.horizon must be concrete when a Model is built (build models outside jit)")
+        eps, h = float(material.horizon), grid.spacing
+        if eps < h:
+            raise ValueError(f"horizon must be >= spacing (m = horizon / spacing >= 1); got horizon={eps:g}, spacing={h:g}")
+        if eps >= min(grid.extent):
+            raise ValueError(f"horizon must be smaller than the body's extent {min(grid.extent):g}; got {eps:g}")
+        stencil = build_stencil(eps / h, quadrature, radius=stencil_radius)
+        self.material, self.grid, self.quadrature = material, grid, quadrature
+        self._offsets = FrozenArray(stencil.offsets)
+        self.area = jnp.asarray(stencil.area, dtype=jnp.result_type(float))
+        self._body, self._exists, self._collar = _padded_masks(grid, stencil.radius)
+        if _checks.is_concrete(material) and not float(jnp.sum(self.weights)) > 0:
+            raise ValueError(
+                f"the stencil at m = horizon / spacing = {eps / h:g} sees no bond with J > 0 "
+                f"(every bond sits at or past the horizon); use a larger horizon / spacing"
+            )
+
+    # -- geometry -------------------------------------------------------------
+
+    @property
+    def offsets(self) -> np.ndarray:
+        """Integer offsets ``(K, 2)`` of the stencil."""
+        return self._offsets.array
+
+    @property
+    def pad(self) -> int:
+        """Width in nodes of the padding (and of the dirichlet collar)."""
+        return int(np.abs(self.offsets).max())
+
+    @property
+    def padded_shape(self) -> tuple[int, int]:
+        """Shape of the grid with its padding: the shape of a collar displacement."""
+        nx, ny = self.grid.shape
+        return (nx + 2 * self.pad, ny + 2 * self.pad)
+
+    @property
+    def bond_length(self) -> np.ndarray:
+        """Bond lengths ``|o| h`` in m, ``(K,)``."""
+        return np.hypot(self.offsets[:, 0], self.offsets[:, 1]) * self.grid.spacing
+
+    @property
+    def weights(self) -> Float[Array, " K"]:
+        """``w_o = A_o J(|o| h / eps) / eps^3`` in 1/m (``J`` clipped at zero past the horizon)."""
+        eps = self.material.horizon
+        q = jnp.asarray(self.bond_length) / eps
+        return self.area * self.grid.cell_area * self.material.influence.extension(q) / eps**3
+
+    def collar_coordinates(self) -> Float[Array, "px py 2"]:
+        """Positions of the padded grid's nodes, where a collar displacement ``g(t, x)`` is evaluated."""
+        return self.grid.coordinates(pad=self.pad)
+
+    # -- the two kernels ------------------------------------------------------
+
+    def _padded(self, u: Array, collar: Array | None) -> Array:
+        p, boundary = self.pad, self.grid.boundary
+        if boundary == "periodic":
+            return jnp.pad(u, p, mode="wrap")
+        if boundary == "free":
+            return jnp.pad(u, p)
+        g = jnp.zeros(self.padded_shape, u.dtype) if collar is None else jnp.asarray(collar, u.dtype)
+        if self._body is None:
+            return g.at[p:-p, p:-p].set(u)
+        return jnp.where(self._body.array, jnp.pad(u, p), g)
+
+    def _shifted(self, field: Array | np.ndarray, o) -> Array:
+        p, (nx, ny) = self.pad, self.grid.shape
+        return field[p + o[0] : p + o[0] + nx, p + o[1] : p + o[1] + ny]
+
+    def _mask(self, frozen: FrozenArray, o, dtype) -> Array:
+        return jnp.asarray(self._shifted(frozen.array, o), dtype)
+
+    def energy(self, u: Float[ArrayLike, "nx ny"], collar: Float[ArrayLike, "px py"] | None = None) -> Float[Array, ""]:
+        """Strain energy ``PD_h(u)`` in J (per unit thickness); ``collar`` is the collar's displacement (dirichlet)."""
+        u = _as_field(u)
+        potential, w = _cast((self.material.potential, self.weights), u.dtype)
+        U = self._padded(u, collar)
+        centre = self._shifted(U, (0, 0))
+        total = jnp.zeros(u.shape, u.dtype)
+        for k, (o, r) in enumerate(zip(self.offsets, self.bond_length)):
+            eta = self._shifted(U, o) - centre
+            term = potential(eta * eta / float(r))
+            if self._collar is not None:
+                term = term * (1.0 + self._mask(self._collar, o, u.dtype))
+            if self._exists is not None:
+                term = term * self._mask(self._exists, o, u.dtype)
+            total = total + w[k] * term
+        if self._body is not None:
+            total = jnp.where(self._shifted(self._body.array, (0, 0)), total, 0.0)
+        return self.grid.cell_area * jnp.sum(total)
+
+    def force(self, u: Float[ArrayLike, "nx ny"], collar: Float[ArrayLike, "px py"] | None = None) -> Float[Array, "nx ny"]:
+        """Force per unit area ``F(u) = -grad PD_h(u) / h^2`` in Pa/m; zero off ``D``."""
+        u = _as_field(u)
+        potential, w = _cast((self.material.potential, self.weights), u.dtype)
+        coef = 4.0 * w / jnp.asarray(self.bond_length, u.dtype)
+        U = self._padded(u, collar)
+        centre = self._shifted(U, (0, 0))
+        total = jnp.zeros(u.shape, u.dtype)
+        for k, (o, r) in enumerate(zip(self.offsets, self.bond_length)):
+            eta = self._shifted(U, o) - centre
+            term = potential.d1(eta * eta / float(r)) * eta
+            if self._exists is not None:
+                term = term * self._mask(self._exists, o, u.dtype)
+            total = total + coef[k] * term
+        if self._body is not None:
+            total = jnp.where(self._shifted(self._body.array, (0, 0)), total, 0.0)
+        return total
+
+    # -- discrete constants ---------------------------------------------------
+
+    @property
+    def shear_modulus(self) -> Float[Array, ""]:
+        """Discrete ``G_h = f'(0) sum_o w_o |o| h`` in Pa: the modulus a linear field ``u = g . x`` sees."""
+        return self.material.potential.fp0 * jnp.sum(self.weights * jnp.asarray(self.bond_length))
+
+    @property
+    def energy_release_rate(self) -> Float[Array, ""]:
+        """Discrete ``G_c,h = f_inf sum_o w_o |o_y| h`` in J/m^2: energy per length of a fully opened crack along x."""
+        oy = np.abs(self.offsets[:, 1]) * self.grid.spacing
+        return self.material.potential.finf * jnp.sum(self.weights * jnp.asarray(oy))
+
+    def dispersion(self, k: Float[ArrayLike, "... 2"]) -> Float[Array, "..."]:
+        """Angular frequency of the discrete linearized model for wave vectors ``k`` (rad/m), shape ``(..., 2)``.
+
+        ``rho w_h(k)^2 = 4 f'(0) sum_o (w_o / (|o| h)) (1 - cos(k . o h))``.
+        """
+        return jnp.sqrt(self.material.potential.fp0 * _symbol(self, jnp.asarray(k)) / self.material.density)
+
+    def stable_time_step(self) -> Float[Array, ""]:
+        """Largest stable ``dt = 2 / w_max`` of velocity Verlet for the linearized model, in s.
+
+        ``w_max`` is the maximum of :meth:`dispersion` over the Brillouin zone
+        ``[-pi/h, pi/h]^2`` (grid search refined three times). The softening branch
+        (``f'' < 0``) only lowers the stiffness, so the bound holds for the
+        nonlinear model; Dirichlet and free boundaries only lower the spectrum.
+        """
+        h = self.grid.spacing
+        centre, half = jnp.array([0.5, 0.5]) * math.pi / h, 0.5 * math.pi / h
+        best = jnp.asarray(0.0)
+        for n in (33, 9, 9, 9):
+            ticks = jnp.linspace(-1.0, 1.0, n) * half
+            kx, ky = jnp.meshgrid(centre[0] + ticks, centre[1] + ticks, indexing="ij")
+            k = jnp.clip(jnp.stack([kx.ravel(), ky.ravel()], axis=-1), 0.0, math.pi / h)
+            s = _symbol(self, k)
+            centre, best = k[jnp.argmax(s)], jnp.maximum(best, jnp.max(s))
+            half = 2.0 * half / (n - 1)
+        omega_max = jnp.sqrt(self.material.potential.fp0 * best / self.material.density)
+        return 2.0 / omega_max
+
+
+def _as_field(u: ArrayLike) -> Array:
+    u = jnp.asarray(u)
+    return u if jnp.issubdtype(u.dtype, jnp.floating) else u.astype(jnp.result_type(float))
+
+
+def _cast(tree, dtype):
+    """Floating leaves of ``tree`` cast to ``dtype``: a float32 field runs in float32 under x64 too."""
+    return jax.tree.map(lambda x: x.astype(dtype) if eqx.is_inexact_array(x) else x, tree)
+
+
+def _symbol(model: Model, k: Array) -> Array:
+    """``4 sum_o (w_o / (|o| h)) (1 - cos(k . o h))`` for ``k`` of shape ``(..., 2)``."""
+    oh = jnp.asarray(model.offsets * model.grid.spacing, dtype=k.dtype)
+    phase = k @ oh.T
+    coef = 4.0 * model.weights / jnp.asarray(model.bond_length)
+    return jnp.sum(coef * 2.0 * jnp.sin(0.5 * phase) ** 2, axis=-1)
+
+
+def _padded_masks(grid: Grid, pad: int):
+    """Masks in padded coordinates: body ``D``, existing nodes ``D ∪ C`` and collar ``C``."""
+    wrap = "wrap" if grid.boundary == "periodic" else "constant"
+    body = np.pad(grid.mask, pad, mode=wrap)
+    if grid.boundary == "dirichlet":
+        return (FrozenArray(body) if grid.is_masked else None), None, FrozenArray(~body)
+    exists = body
+    need = grid.boundary == "free" or grid.is_masked
+    return (FrozenArray(body) if grid.is_masked else None), (FrozenArray(exists) if need else None), None

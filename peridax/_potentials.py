@@ -1,0 +1,130 @@
+r"""Concave bond potentials ``f(s)``, ``s = eta^2 / r`` (PHYSICS.md §1, §3).
+
+Every family has ``f(0) = 0``, slope ``f'(0) = fp0 > 0`` at zero and limit
+``f(s) -> finf`` as ``s -> inf``. Units: ``fp0`` and ``finf`` carry the energy
+scale of the bond potential ``W = J(r/eps) f(eta^2/r) / eps^3``; with lengths in
+m and ``u`` in m, ``s`` is in m and ``fp0`` in J/m^3 so that the shear modulus
+``G = 2 pi fp0 M_2`` is in Pa, and ``finf`` is in J/m^2 so that
+``G_c = 4 finf M_2`` is in J/m^2.
+
+All three are written in the scaled variable ``z = fp0 s / finf`` so that no
+intermediate overflows: ``f``, ``f'`` and ``f''`` are finite (and tend to
+``finf``, ``0``, ``0``) for every finite ``s >= 0`` up to the largest float.
+"""
+
+from __future__ import annotations
+
+import abc
+import math
+
+import equinox as eqx
+import jax.numpy as jnp
+from jaxtyping import Array, ArrayLike, Float
+
+from . import _checks
+
+
+class AbstractPotential(eqx.Module):
+    """A concave potential ``f(s)`` with ``f(0) = 0``, ``f'(0) = fp0``, ``f(inf) = finf``."""
+
+    fp0: Float[Array, ""] = eqx.field(converter=jnp.asarray)
+    finf: Float[Array, ""] = eqx.field(converter=jnp.asarray)
+
+    def __check_init__(self):
+        _checks.positive("fp0", self.fp0)
+        _checks.positive("finf", self.finf)
+
+    def _z(self, s: ArrayLike) -> Array:
+        return (self.fp0 / self.finf) * jnp.asarray(s)
+
+    @abc.abstractmethod
+    def __call__(self, s: ArrayLike) -> Array:
+        """``f(s)``."""
+
+    @abc.abstractmethod
+    def d1(self, s: ArrayLike) -> Array:
+        """``f'(s)``."""
+
+    @abc.abstractmethod
+    def d2(self, s: ArrayLike) -> Array:
+        """``f''(s)``."""
+
+    @property
+    @abc.abstractmethod
+    def rbar(self) -> Array:
+        """Inflection point of ``q -> f(q^2)``: ``f'(rbar^2) + 2 rbar^2 f''(rbar^2) = 0``."""
+
+
+def _safe_ratio(z: Array) -> Array:
+    """``z / (1 + z)`` for ``z >= 0``, finite for ``z = inf``."""
+    big = z > 1
+    zs = jnp.where(big, z, 1.0)
+    return jnp.where(big, 1.0 / (1.0 + 1.0 / zs), z / (1.0 + z))
+
+
+class Exponential(AbstractPotential):
+    r"""``f(s) = finf (1 - exp(-fp0 s / finf))``; ``rbar^2 = finf / (2 fp0)``."""
+
+    def __call__(self, s):
+        return -self.finf * jnp.expm1(-self._z(s))
+
+    def d1(self, s):
+        return self.fp0 * jnp.exp(-self._z(s))
+
+    def d2(self, s):
+        return -(self.fp0 * self.fp0 / self.finf) * jnp.exp(-self._z(s))
+
+    @property
+    def rbar(self):
+        return jnp.sqrt(self.finf / (2.0 * self.fp0))
+
+
+class Arctan(AbstractPotential):
+    r"""De Giorgi's ``f(s) = (2 finf / pi) atan(pi fp0 s / (2 finf))``; ``rbar^2 = 2 finf / (sqrt(3) pi fp0)``."""
+
+    def _x(self, s):
+        return (0.5 * math.pi) * self._z(s)
+
+    def __call__(self, s):
+        return (2.0 / math.pi) * self.finf * jnp.arctan(self._x(s))
+
+    def d1(self, s):
+        x = self._x(s)
+        big = x > 1
+        xs = jnp.where(big, x, 1.0)
+        # 1 / (1 + x^2) written so that x^2 never overflows
+        return self.fp0 * jnp.where(big, (1.0 / xs) / (xs + 1.0 / xs), 1.0 / (1.0 + x * x))
+
+    def d2(self, s):
+        x = self._x(s)
+        big = x > 1
+        xs = jnp.where(big, x, 1.0)
+        inv = jnp.where(big, (1.0 / xs) / (xs + 1.0 / xs), 1.0 / (1.0 + x * x))
+        ratio = jnp.where(big, 1.0 / (xs + 1.0 / xs), x / (1.0 + x * x))
+        return -(math.pi * self.fp0 * self.fp0 / self.finf) * ratio * inv
+
+    @property
+    def rbar(self):
+        return jnp.sqrt(2.0 * self.finf / (math.sqrt(3.0) * math.pi * self.fp0))
+
+
+class Rational(AbstractPotential):
+    r"""``f(s) = fp0 s / (1 + fp0 s / finf)``; ``rbar^2 = finf / (3 fp0)``."""
+
+    def __call__(self, s):
+        return self.finf * _safe_ratio(self._z(s))
+
+    def d1(self, s):
+        w = 1.0 - _safe_ratio(self._z(s))  # 1 / (1 + z)
+        return self.fp0 * w * w
+
+    def d2(self, s):
+        w = 1.0 - _safe_ratio(self._z(s))
+        return -2.0 * (self.fp0 * self.fp0 / self.finf) * w * w * w
+
+    @property
+    def rbar(self):
+        return jnp.sqrt(self.finf / (3.0 * self.fp0))
+
+
+POTENTIALS = {"exponential": Exponential, "arctan": Arctan, "rational": Rational}
