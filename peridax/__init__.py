@@ -1,5 +1,6 @@
 """peridax: differentiable nonlinear peridynamics for dynamic brittle fracture in antiplane shear."""
 
+from ._cracks import crack_opening as crack_opening
 from ._grid import Grid as Grid
 from ._influence import AbstractInfluence as AbstractInfluence
 from ._influence import Constant as Constant
