@@ -32,6 +32,11 @@ from ._grid import FrozenArray, Grid
 from ._material import Material
 from ._stencil import QUADRATURES, build_stencil
 
+# Kernel layout, measured (docs/speed.md): stencils up to _FUSED_MAX offsets are one
+# unrolled fused pass; larger ones loop over groups of _GROUP offsets.
+_FUSED_MAX = 160
+_GROUP = 16
+
 
 class Model(eqx.Module):
     """Material + grid + quadrature: the discrete peridynamic model.
@@ -128,24 +133,59 @@ class Model(eqx.Module):
         p, (nx, ny) = self.pad, self.grid.shape
         return field[p + o[0] : p + o[0] + nx, p + o[1] : p + o[1] + ny]
 
-    def _mask(self, frozen: FrozenArray, o, dtype) -> Array:
-        return jnp.asarray(self._shifted(frozen.array, o), dtype)
+    def _bond_sum(self, U: Array, bond, per_offset: tuple, masks: tuple) -> Array:
+        """``sum_o bond(eta_o, *per_offset[o], *masks(x + o))`` on ``D``'s grid, ``eta_o = U(x + o) - U(x)``.
+
+        ``U`` is the padded field, ``per_offset`` arrays ``(K,)`` of per-bond scalars,
+        ``masks`` padded arrays. Up to ``_FUSED_MAX`` offsets the sum is unrolled into
+        one fused pass; past that it loops over groups of ``_GROUP`` offsets (one fused
+        pass each): the compile time stays bounded, and LLVM still vectorizes the
+        loop body (one pass over a few hundred offsets falls back to scalar code,
+        8x slower). Offsets that pad the last group have all scalars zero, so
+        ``bond`` must vanish there (every caller's bond carries a weight factor).
+        """
+        offsets, shape, p = self.offsets, self.grid.shape, self.pad
+        centre = self._shifted(U, (0, 0))
+        if len(offsets) <= _FUSED_MAX:
+            total = jnp.zeros(shape, U.dtype)
+            for k, o in enumerate(offsets):
+                eta = self._shifted(U, o) - centre
+                total = total + bond(eta, *(a[k] for a in per_offset), *(self._shifted(m, o) for m in masks))
+            return total
+        groups = -(-len(offsets) // _GROUP)
+        extra = groups * _GROUP - len(offsets)
+        starts = np.concatenate([offsets, np.zeros((extra, 2), offsets.dtype)]) + p
+        starts = jnp.asarray(starts.reshape(groups, _GROUP, 2), jnp.int32)
+        scalars = [jnp.pad(jnp.asarray(a), (0, extra)).reshape(groups, _GROUP) for a in per_offset]
+
+        def group(g, total):
+            for j in range(_GROUP):
+                corner = (starts[g, j, 0], starts[g, j, 1])
+                eta = jax.lax.dynamic_slice(U, corner, shape) - centre
+                shifted = (jax.lax.dynamic_slice(m, corner, shape) for m in masks)
+                total = total + bond(eta, *(a[g, j] for a in scalars), *shifted)
+            return total
+
+        return jax.lax.fori_loop(0, groups, group, jnp.zeros(shape, U.dtype))
 
     def energy(self, u: Float[ArrayLike, "nx ny"], collar: Float[ArrayLike, "px py"] | None = None) -> Float[Array, ""]:
         """Strain energy ``PD_h(u)`` in J (per unit thickness); ``collar`` is the collar's displacement (dirichlet)."""
         u = _as_field(u)
         potential, w = _cast((self.material.potential, self.weights), u.dtype)
-        U = self._padded(u, collar)
-        centre = self._shifted(U, (0, 0))
-        total = jnp.zeros(u.shape, u.dtype)
-        for k, (o, r) in enumerate(zip(self.offsets, self.bond_length)):
-            eta = self._shifted(U, o) - centre
-            term = potential(eta * eta / float(r))
-            if self._collar is not None:
-                term = term * (1.0 + self._mask(self._collar, o, u.dtype))
-            if self._exists is not None:
-                term = term * self._mask(self._exists, o, u.dtype)
-            total = total + w[k] * term
+        inv_length = jnp.asarray(1.0 / self.bond_length, u.dtype)
+        masks = []
+        if self._collar is not None:
+            masks.append(1.0 + jnp.asarray(self._collar.array, u.dtype))  # 2 from D's end of a D-C pair, 1 for a D-D pair
+        if self._exists is not None:
+            masks.append(jnp.asarray(self._exists.array, u.dtype))
+
+        def bond(eta, w_o, inv_r, *factors):
+            term = w_o * potential(eta * eta * inv_r)
+            for factor in factors:
+                term = term * factor
+            return term
+
+        total = self._bond_sum(self._padded(u, collar), bond, (w, inv_length), tuple(masks))
         if self._body is not None:
             total = jnp.where(self._shifted(self._body.array, (0, 0)), total, 0.0)
         return self.grid.cell_area * jnp.sum(total)
@@ -154,16 +194,14 @@ class Model(eqx.Module):
         """Force per unit area ``F(u) = -grad PD_h(u) / h^2`` in Pa/m; zero off ``D``."""
         u = _as_field(u)
         potential, w = _cast((self.material.potential, self.weights), u.dtype)
-        coef = 4.0 * w / jnp.asarray(self.bond_length, u.dtype)
-        U = self._padded(u, collar)
-        centre = self._shifted(U, (0, 0))
-        total = jnp.zeros(u.shape, u.dtype)
-        for k, (o, r) in enumerate(zip(self.offsets, self.bond_length)):
-            eta = self._shifted(U, o) - centre
-            term = potential.d1(eta * eta / float(r)) * eta
-            if self._exists is not None:
-                term = term * self._mask(self._exists, o, u.dtype)
-            total = total + coef[k] * term
+        inv_length = jnp.asarray(1.0 / self.bond_length, u.dtype)
+        masks = () if self._exists is None else (jnp.asarray(self._exists.array, u.dtype),)
+
+        def bond(eta, w_o, inv_r, *exists):
+            term = (4.0 * w_o * inv_r) * potential.d1(eta * eta * inv_r) * eta
+            return term * exists[0] if exists else term
+
+        total = self._bond_sum(self._padded(u, collar), bond, (w, inv_length), masks)
         if self._body is not None:
             total = jnp.where(self._shifted(self._body.array, (0, 0)), total, 0.0)
         return total
