@@ -58,8 +58,8 @@ class AbstractPotential(eqx.Module):
 def _safe_ratio(z: Array) -> Array:
     """``z / (1 + z)`` for ``z >= 0``, finite for ``z = inf``."""
     big = z > 1
-    zs = jnp.where(big, z, 1.0)
-    return jnp.where(big, 1.0 / (1.0 + 1.0 / zs), z / (1.0 + z))
+    zb, zs = jnp.where(big, z, 1.0), jnp.where(big, 0.0, z)  # each branch sees safe values only
+    return jnp.where(big, 1.0 / (1.0 + 1.0 / zb), zs / (1.0 + zs))
 
 
 class Exponential(AbstractPotential):
@@ -88,19 +88,20 @@ class Arctan(AbstractPotential):
     def __call__(self, s):
         return (2.0 / math.pi) * self.finf * jnp.arctan(self._x(s))
 
-    def d1(self, s):
+    def _branches(self, s):
+        """``1 / (1 + x^2)`` and ``x / (1 + x^2)``, written so that ``x^2`` never overflows."""
         x = self._x(s)
         big = x > 1
-        xs = jnp.where(big, x, 1.0)
-        # 1 / (1 + x^2) written so that x^2 never overflows
-        return self.fp0 * jnp.where(big, (1.0 / xs) / (xs + 1.0 / xs), 1.0 / (1.0 + x * x))
+        xb, xs = jnp.where(big, x, 1.0), jnp.where(big, 0.0, x)  # each branch sees safe values only
+        inv = jnp.where(big, (1.0 / xb) / (xb + 1.0 / xb), 1.0 / (1.0 + xs * xs))
+        ratio = jnp.where(big, 1.0 / (xb + 1.0 / xb), xs / (1.0 + xs * xs))
+        return inv, ratio
+
+    def d1(self, s):
+        return self.fp0 * self._branches(s)[0]
 
     def d2(self, s):
-        x = self._x(s)
-        big = x > 1
-        xs = jnp.where(big, x, 1.0)
-        inv = jnp.where(big, (1.0 / xs) / (xs + 1.0 / xs), 1.0 / (1.0 + x * x))
-        ratio = jnp.where(big, 1.0 / (xs + 1.0 / xs), x / (1.0 + x * x))
+        inv, ratio = self._branches(s)
         return -(math.pi * self.fp0 * self.fp0 / self.finf) * ratio * inv
 
     @property

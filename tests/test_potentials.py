@@ -1,0 +1,61 @@
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import peridax as pdx
+
+FAMILIES = [pdx.Exponential, pdx.Arctan, pdx.Rational]
+
+
+@pytest.mark.parametrize("family", FAMILIES)
+def test_shape_of_f(family):
+    pot = family(fp0=2.0, finf=0.3)
+    assert float(pot(0.0)) == 0.0
+    assert float(pot.d1(0.0)) == pytest.approx(2.0, rel=1e-15)
+    s = jnp.logspace(-6, 6, 200)
+    assert jnp.all(jnp.diff(pot(s)) >= 0) and jnp.all(jnp.diff(pot(s))[:100] > 0) and jnp.all(pot(s) <= 0.3)
+    assert jnp.all(pot.d2(s) <= 0) and jnp.all(pot.d2(s)[:100] < 0)  # concave
+    assert float(pot(1e12)) == pytest.approx(0.3, rel=1e-5)
+
+
+@pytest.mark.parametrize("family", FAMILIES)
+def test_derivatives_match_autodiff(family):
+    pot = family(fp0=1.7, finf=0.05)
+    s = jnp.logspace(-5, 2, 64)
+    d1 = jax.vmap(jax.grad(pot))(s)
+    d2 = jax.vmap(jax.grad(jax.grad(pot)))(s)
+    # absolute floor: autodiff of expm1 forms exp(-z) as expm1(-z) + 1, which loses digits once exp(-z) << 1
+    np.testing.assert_allclose(pot.d1(s), d1, rtol=1e-12, atol=1e-15 * 1.7)
+    np.testing.assert_allclose(pot.d2(s), d2, rtol=1e-11, atol=1e-15 * 1.7**2 / 0.05)
+
+
+@pytest.mark.parametrize("family", FAMILIES)
+def test_rbar_is_the_inflection_of_f_of_q_squared(family):
+    for fp0, finf in [(1.0, 0.05), (3e9, 2.0), (1e-3, 1e4)]:
+        pot = family(fp0=fp0, finf=finf)
+        s = pot.rbar**2
+        # f'(rbar^2) + 2 rbar^2 f''(rbar^2) = 0, relative to f'(rbar^2)
+        assert abs(float((pot.d1(s) + 2 * s * pot.d2(s)) / pot.d1(s))) < 1e-13
+        q2 = jax.grad(jax.grad(lambda q: pot(q * q)))
+        assert float(q2(0.99 * pot.rbar)) > 0 > float(q2(1.01 * pot.rbar))
+
+
+@pytest.mark.parametrize("dtype", [jnp.float32, jnp.float64])
+@pytest.mark.parametrize("family", FAMILIES)
+def test_no_overflow_for_huge_arguments(family, dtype):
+    pot = family(fp0=jnp.asarray(5.0, dtype), finf=jnp.asarray(1e-3, dtype))
+    s = jnp.asarray([0.0, 1e-30, 1.0, 1e10, 1e20, 1e30, jnp.finfo(dtype).max], dtype)
+    for g in (pot, pot.d1, pot.d2, jax.vmap(jax.grad(pot)), jax.vmap(jax.grad(pot.d1))):
+        assert jnp.all(jnp.isfinite(g(s)))
+    assert float(pot(s[-1])) == pytest.approx(1e-3, rel=1e-6)
+    assert float(pot.d1(s[-1])) == 0.0 or float(pot.d1(s[-1])) < 1e-30
+
+
+@pytest.mark.parametrize("family", FAMILIES)
+@pytest.mark.parametrize("bad", [0.0, -1.0, float("nan"), float("inf")])
+def test_bad_parameters(family, bad):
+    with pytest.raises(ValueError, match="fp0"):
+        family(fp0=bad, finf=1.0)
+    with pytest.raises(ValueError, match="finf"):
+        family(fp0=1.0, finf=bad)
