@@ -1,0 +1,193 @@
+import math
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import peridax as pdx
+
+N = 24
+
+
+def model_of(boundary="periodic", influence=pdx.Linear(), fp0=1.0, finf=0.05, n=N, dtype=None):
+    mat = pdx.Material(potential=pdx.Exponential(fp0=fp0, finf=finf), influence=influence, horizon=3.0 / n, density=1.0)
+    return pdx.Model(mat, pdx.Grid((n, n), 1.0 / n, boundary=boundary))
+
+
+def smooth_field(model, amplitude, seed=0):
+    """A few wavelengths across the body, random phases and amplitudes."""
+    x = model.grid.coordinates()
+    key = jax.random.key(seed)
+    u = jnp.zeros(model.grid.shape)
+    for k, sub in enumerate(jax.random.split(key, 4)):
+        a, p = jax.random.normal(sub, (2,))
+        u = u + a * jnp.sin(2 * math.pi * ((k % 2 + 1) * x[..., 0] + (k // 2 + 1) * x[..., 1]) + p)
+    return amplitude * u
+
+
+def body_force(t, x):
+    return 0.05 * jnp.cos(2.0 * t) * jnp.sin(2 * math.pi * x[..., 1])
+
+
+def moving_collar(t, x):
+    return 0.01 * jnp.sin(3.0 * t) * x[..., 0]
+
+
+def residual_order(boundary, collar):
+    model = model_of(boundary)
+    u0 = smooth_field(model, 0.01)
+    dt0 = float(model.stable_time_step())
+    fractions = [0.4, 0.2, 0.1, 0.05]
+    sizes = []
+    for f in fractions:
+        sol = pdx.simulate(model, u0, jnp.zeros_like(u0), dt=f * dt0, steps=2000, save_every=50,
+                           body_force=body_force, boundary_displacement=collar)
+        sizes.append(float(jnp.max(jnp.abs(sol.energy_residual))))
+    order = np.polyfit(np.log(fractions), np.log(sizes), 1)[0]
+    print(f"\n{boundary}: max |energy residual| over 2000 steps at dt/dt_stable = {fractions}: {sizes}; order {order:.3f}")
+    return order
+
+
+def test_energy_balance_is_second_order_with_a_time_dependent_body_force():
+    assert residual_order("periodic", None) == pytest.approx(2.0, abs=0.2)
+
+
+def test_energy_balance_closes_with_a_moving_collar():
+    assert residual_order("dirichlet", moving_collar) == pytest.approx(2.0, abs=0.2)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("boundary,collar", [("periodic", None), ("dirichlet", moving_collar)])
+def test_no_energy_drift_over_long_runs(boundary, collar):
+    model = model_of(boundary, n=16)
+    u0 = smooth_field(model, 0.01)
+    sol = pdx.simulate(model, u0, jnp.zeros_like(u0), dt=0.5 * model.stable_time_step(), steps=20000, save_every=20,
+                       body_force=body_force, boundary_displacement=collar)
+    r = np.abs(np.asarray(sol.energy_residual))
+    half = len(r) // 2
+    print(f"\n{boundary}: max residual first half {r[:half].max():.3e}, second half {r[half:].max():.3e}")
+    assert r[half:].max() <= 1.5 * r[:half].max()
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("influence", [pdx.Constant(), pdx.Linear()])
+def test_stability_limit(influence):
+    model = model_of(influence=influence, n=16)
+    # linear regime: amplitude 1e-6 of the critical stretch, white noise so every mode is present
+    u0 = 1e-6 * float(model.material.critical_stretch(model.grid.spacing)) * jax.random.normal(jax.random.key(3), (16, 16))
+    dt = float(model.stable_time_step())
+    stable = pdx.simulate(model, u0, jnp.zeros_like(u0), dt=0.98 * dt, steps=20000, save_every=1000)
+    growth = float(jnp.max(jnp.abs(stable.u[-1])) / jnp.max(jnp.abs(u0)))
+    assert growth < 10, growth
+    with pytest.raises(ValueError, match="stable_time_step"):
+        pdx.simulate(model, u0, jnp.zeros_like(u0), dt=1.05 * dt, steps=10)
+    unstable = pdx.simulate(model, u0, jnp.zeros_like(u0), dt=1.05 * dt, steps=200, save_every=200, allow_unstable=True)
+    assert float(jnp.max(jnp.abs(unstable.u[-1])) / jnp.max(jnp.abs(u0))) > 1e3
+
+
+def final_scalar(fp0, finf, u0, steps=100):
+    model = model_of(fp0=fp0, finf=finf, n=16)
+    sol = pdx.simulate(model, u0, jnp.zeros_like(u0), dt=0.01, steps=steps, save_every=steps)
+    return jnp.sum(sol.u[-1] ** 3) + sol.potential[-1]
+
+
+def test_gradients_match_finite_differences():
+    model = model_of(n=16)
+    # amplitude of the critical stretch: the softening branch (and so finf) matters
+    u0 = smooth_field(model, 2 * float(model.material.critical_stretch(model.grid.spacing)) / (2 * math.pi / 16))
+    g_fp0, g_finf, g_u0 = jax.grad(final_scalar, argnums=(0, 1, 2))(1.0, 0.05, u0)
+    fd = lambda f, h: (f(h) - f(-h)) / (2 * h)  # noqa: E731
+    assert float(g_fp0) == pytest.approx(float(fd(lambda d: final_scalar(1.0 + d, 0.05, u0), 1e-5)), rel=1e-6)
+    assert float(g_finf) == pytest.approx(float(fd(lambda d: final_scalar(1.0, 0.05 + d, u0), 1e-7)), rel=1e-6)
+    direction = jax.random.normal(jax.random.key(1), u0.shape)
+    assert float(jnp.vdot(g_u0, direction)) == pytest.approx(
+        float(fd(lambda d: final_scalar(1.0, 0.05, u0 + d * direction), 1e-6)), rel=1e-6)
+
+
+def test_vmap_over_fp0_equals_a_loop_and_no_retrace():
+    model = model_of(n=16)
+    u0 = smooth_field(model, 0.01)
+    fp0s = jnp.array([0.8, 1.0, 1.2])
+    batched = jax.vmap(lambda a: final_scalar(a, 0.05, u0))(fp0s)
+    looped = jnp.stack([final_scalar(a, 0.05, u0) for a in fp0s])
+    np.testing.assert_allclose(batched, looped, rtol=1e-13)
+
+    traces = []
+
+    def counting_force(t, x):
+        traces.append(1)
+        return jnp.zeros(x.shape[:-1])
+
+    def run(fp0):
+        m = model_of(fp0=fp0, n=16)
+        return pdx.simulate(m, u0, jnp.zeros_like(u0), dt=0.01, steps=10, body_force=counting_force).u[-1]
+
+    run(1.0)
+    after_first = len(traces)
+    run(1.3)
+    run(0.7)
+    assert len(traces) == after_first  # new parameter values reuse the compiled run
+
+
+def test_float32_agrees_with_float64():
+    """Below critical stretch the dynamics is smooth, and float32 tracks float64 (past critical, bond
+    softening amplifies round-off like any unstable motion, so no precision would agree there)."""
+    model = model_of(n=16)
+    u0 = smooth_field(model, 0.05 * float(model.material.critical_stretch(model.grid.spacing)) * 16 / (2 * math.pi))
+    dt = 0.5 * float(model.stable_time_step())
+    runs = [pdx.simulate(model, u0.astype(d), jnp.zeros_like(u0, d), dt=dt, steps=1000, save_every=1000) for d in (jnp.float32, jnp.float64)]
+    assert runs[0].u.dtype == jnp.float32 and runs[1].u.dtype == jnp.float64
+    err = float(jnp.max(jnp.abs(runs[0].u[-1] - runs[1].u[-1])) / jnp.max(jnp.abs(runs[1].u[-1])))
+    print(f"\nfloat32 vs float64 after 1000 steps: max relative difference {err:.2e}")
+    assert err < 1e-4
+
+
+def test_body_force_array_and_saves():
+    model = model_of(n=16)
+    u0 = jnp.zeros(model.grid.shape)
+    b = 0.1 * jnp.ones(model.grid.shape)
+    sol = pdx.simulate(model, u0, u0, dt=0.01, steps=20, save_every=5, body_force=b)
+    assert sol.u.shape == (5, 16, 16) and sol.t.shape == (5,)
+    np.testing.assert_allclose(sol.t, 0.01 * np.arange(0, 21, 5), rtol=1e-14)
+    # a uniform force on a periodic body accelerates it rigidly: u = b t^2 / (2 rho), exactly for Verlet
+    np.testing.assert_allclose(sol.u[-1], 0.1 * 0.2**2 / 2, rtol=1e-12)
+
+
+def test_blow_up_is_reported_with_its_step():
+    """A load that turns non-finite at t = 0.5 (step 50 at dt = 0.01) is caught at that step."""
+    model = model_of(n=16)
+    u0 = jnp.zeros((16, 16))
+
+    def poisoned(t, x):
+        return jnp.where(t > 0.495, jnp.nan, 0.0) * jnp.ones(x.shape[:-1])
+
+    with pytest.raises(pdx.RunError, match="step 50 "):
+        pdx.simulate(model, u0, u0, dt=0.01, steps=100, save_every=100, body_force=poisoned)
+    sol = pdx.simulate(model, u0, u0, dt=0.01, steps=100, save_every=100, body_force=poisoned, throw=False)
+    assert int(sol.first_bad_step) == 50 and not bool(sol.healthy)
+
+
+BAD = [
+    (dict(u0=jnp.zeros((15, 16))), ValueError, "u0"),
+    (dict(v0=jnp.zeros((16, 17))), ValueError, "v0"),
+    (dict(u0=jnp.full((16, 16), jnp.nan)), ValueError, "u0"),
+    (dict(v0=jnp.full((16, 16), jnp.inf)), ValueError, "v0"),
+    (dict(dt=0.0), ValueError, "dt"),
+    (dict(dt=-0.01), ValueError, "dt"),
+    (dict(dt=float("nan")), ValueError, "dt"),
+    (dict(steps=0), ValueError, "steps"),
+    (dict(steps=2.5), TypeError, "steps"),
+    (dict(steps=10, save_every=3), ValueError, "save_every"),
+    (dict(save_every=0), ValueError, "save_every"),
+    (dict(body_force=jnp.zeros((3, 3))), ValueError, "body_force"),
+    (dict(boundary_displacement=moving_collar), ValueError, "dirichlet"),
+]
+
+
+@pytest.mark.parametrize("bad,exc,match", BAD)
+def test_bad_simulate_input(bad, exc, match):
+    model = model_of(n=16)
+    kwargs = dict(u0=jnp.zeros((16, 16)), v0=jnp.zeros((16, 16)), dt=0.01, steps=10, save_every=1) | bad
+    with pytest.raises(exc, match=match):
+        pdx.simulate(model, kwargs.pop("u0"), kwargs.pop("v0"), **kwargs)
