@@ -6,6 +6,7 @@ from ._influence import AbstractInfluence as AbstractInfluence
 from ._influence import Constant as Constant
 from ._influence import Linear as Linear
 from ._influence import Polynomial as Polynomial
+from ._integrate import CHECKS as CHECKS
 from ._integrate import RunError as RunError
 from ._integrate import Solution as Solution
 from ._integrate import simulate as simulate

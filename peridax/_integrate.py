@@ -14,6 +14,18 @@ are accumulated each step by second-order rules,
 collar reaction ``R = dPD_h/dg``, so the residual
 ``E(t) - E(0) + int int b_t u - W_collar`` is the integrator's own error,
 ``O(dt^2)`` and bounded (velocity Verlet is symplectic).
+
+Run health travels in the scan carry as a :class:`_Health` (first bad step,
+which check, the quantity) and surfaces once, at the end. Checked each step:
+a non-finite state and ``max |u| > max_displacement``, from one reduction of
+the new state; each save: ``|energy residual| > max_energy_residual``, from
+the energies computed there anyway. Unused bounds are static switches.
+
+Round-off: on periodic and free grids the energy depends on differences of
+``u`` only, so the scan carries ``u - c(t)`` and ``v - c'``, with ``c(t)`` the
+rigid motion of the initial mean displacement and velocity over ``D``
+(``c'' = 0``, so the deviation obeys the same equation exactly). A large
+rigid offset then costs no precision in ``eta = u(y) - u(x)``.
 """
 
 from __future__ import annotations
@@ -33,7 +45,11 @@ BodyForce = Union[None, ArrayLike, Callable[[Array, Array], Array]]
 
 
 class RunError(RuntimeError):
-    """A run went bad (non-finite state); the message names the first bad step and its time."""
+    """A run went bad; the message names the first bad step, its time and the quantity that failed."""
+
+
+# what Solution.bad_check means: index into this tuple
+CHECKS = ("healthy", "non-finite state", "max_displacement", "max_energy_residual")
 
 
 class Solution(eqx.Module):
@@ -51,7 +67,9 @@ class Solution(eqx.Module):
     load_work: Float[Array, " n"]  # int_0^t int b_t u dx dt
     collar_work: Float[Array, " n"]  # int_0^t dPD_h/dg . g_t dt
     dt: Float[Array, ""]
-    first_bad_step: Int[Array, ""]  # first step whose state is not finite; -1 when healthy
+    first_bad_step: Int[Array, ""]  # first step that failed a check; -1 when healthy
+    bad_check: Int[Array, ""] = eqx.field(default=0, converter=jnp.asarray)  # index into CHECKS
+    bad_value: Float[Array, ""] = eqx.field(default=0.0, converter=jnp.asarray)  # the quantity that failed
 
     @property
     def total_energy(self) -> Float[Array, " n"]:
@@ -61,8 +79,7 @@ class Solution(eqx.Module):
     @property
     def energy_scale(self) -> Float[Array, ""]:
         """Largest of kinetic, strain and load energies over the run: what the residual is relative to."""
-        parts = jnp.stack([self.kinetic, jnp.abs(self.potential), jnp.abs(self.work), jnp.abs(self.load_work), jnp.abs(self.collar_work)])
-        return jnp.maximum(jnp.max(parts), jnp.finfo(self.kinetic.dtype).tiny)
+        return _energy_scale(self.kinetic, self.potential, self.work, self.load_work, self.collar_work)
 
     @property
     def energy_residual(self) -> Float[Array, " n"]:
@@ -72,7 +89,35 @@ class Solution(eqx.Module):
 
     @property
     def healthy(self) -> Array:
+        """True where no check failed (one entry per member of a batched run)."""
         return self.first_bad_step < 0
+
+    def raise_if_bad(self) -> Solution:
+        """Raise :class:`RunError` naming each bad member's first bad step, time and quantity; else return self."""
+        steps = np.atleast_1d(np.asarray(self.first_bad_step))
+        if np.all(steps < 0):
+            return self
+        checks, values = (np.broadcast_to(np.asarray(a), np.shape(self.first_bad_step)).ravel() for a in (self.bad_check, self.bad_value))
+        dts = np.broadcast_to(np.asarray(self.dt), np.shape(self.first_bad_step)).ravel()
+        batched = np.ndim(self.first_bad_step) > 0
+        lines = [
+            (f"member {tuple(int(j) for j in np.unravel_index(i, np.shape(self.first_bad_step)))}: " if batched else "")
+            + _describe(int(steps[i]), float(steps[i] * dts[i]), int(checks[i]), float(values[i]))
+            for i in np.flatnonzero(steps >= 0)
+        ]
+        raise RunError(
+            "peridax.simulate: " + "; ".join(lines) + ". Reduce dt (see model.stable_time_step()) or the loading, "
+            "or pass throw=False to inspect the Solution"
+        )
+
+
+def _describe(step: int, time: float, check: int, value: float) -> str:
+    what = {
+        1: f"the state is not finite (max |u| or sum v = {value})",
+        2: f"max |u| = {value:.6g} m passed max_displacement",
+        3: f"the energy residual {value:.6g} passed max_energy_residual",
+    }[check]
+    return f"the run went bad at step {step} (t = {time:.6g} s): {what}"
 
 
 def simulate(
@@ -87,6 +132,8 @@ def simulate(
     boundary_displacement: Callable[[Array, Array], Array] | None = None,
     allow_unstable: bool = False,
     throw: bool = True,
+    max_displacement: float | None = None,
+    max_energy_residual: float | None = None,
 ) -> Solution:
     """Integrate ``rho u_tt = F(u) + b(t, x)`` with velocity Verlet for ``steps`` steps of ``dt``.
 
@@ -101,17 +148,27 @@ def simulate(
         boundary_displacement: for ``"dirichlet"`` grids, a callable ``g(t, x)`` giving the
             collar's displacement at positions ``model.collar_coordinates()``; zero when ``None``.
         allow_unstable: permit ``dt`` above the stable step (for stability studies).
-        throw: raise :class:`RunError` when the state becomes non-finite, naming the step;
-            with ``throw=False`` the step is in ``Solution.first_bad_step``.
+        throw: raise :class:`RunError` at the end when a check failed, naming the first bad
+            step, its time and the quantity; with ``throw=False`` they are in
+            ``Solution.first_bad_step``, ``bad_check`` (index into ``CHECKS``) and ``bad_value``,
+            per member under ``vmap`` (``Solution.raise_if_bad()`` raises later). Under an
+            outer ``jit``/``vmap`` a failure raises through ``eqx.error_if``.
+        max_displacement: optional bound on ``max |u|`` (m), checked every step.
+        max_energy_residual: optional bound on ``|energy_residual|`` (relative to the energy
+            scale up to that save), checked at every save: the step named is the first save past it.
 
     Returns:
         A :class:`Solution` with saves at steps ``0, save_every, ..., steps``.
     """
     _validate(model, u0, v0, dt, steps, save_every, body_force, boundary_displacement, allow_unstable)
+    for name, flag in (("allow_unstable", allow_unstable), ("throw", throw)):
+        if not isinstance(flag, (bool, np.bool_)):
+            raise TypeError(f"{name} must be True or False, got {flag!r}")
     dtype = jnp.result_type(u0, v0, float)
     u0, v0 = jnp.asarray(u0, dtype), jnp.asarray(v0, dtype)
     body = body_force if (body_force is None or callable(body_force)) else jnp.asarray(body_force, dtype)
-    sol = _run(model, u0, v0, jnp.asarray(dt, dtype), body, boundary_displacement, steps // save_every, save_every)
+    limits = _Limits.make(max_displacement, max_energy_residual, dtype)
+    sol = _run(model, u0, v0, jnp.asarray(dt, dtype), body, boundary_displacement, steps // save_every, save_every, limits)
     return _report(sol, throw)
 
 
@@ -142,6 +199,63 @@ def _validate(model, u0, v0, dt, steps, save_every, body_force, boundary_displac
             )
 
 
+class _Limits(eqx.Module):
+    """What run health checks: ``enabled`` (non-finite state) and the optional bounds (static switches)."""
+
+    displacement: Array | None
+    energy: Array | None
+    enabled: bool = eqx.field(static=True, default=True)
+
+    @staticmethod
+    def make(max_displacement, max_energy_residual, dtype) -> _Limits:
+        for name, bound in (("max_displacement", max_displacement), ("max_energy_residual", max_energy_residual)):
+            if bound is not None:
+                _checks.positive(name, bound)
+        return _Limits(*(None if b is None else jnp.asarray(b, dtype) for b in (max_displacement, max_energy_residual)))
+
+
+class _Health(eqx.Module):
+    """The first failed check: step (-1 while healthy), which one (index into ``CHECKS``), the quantity."""
+
+    step: Array
+    check: Array
+    value: Array
+
+    def flag(self, bad: Array, step: Array, check: int, value: Array) -> _Health:
+        new = bad & (self.step < 0)
+        return _Health(jnp.where(new, step, self.step), jnp.where(new, check, self.check), jnp.where(new, value, self.value))
+
+    def after_step(self, limits: _Limits, u: Array, v: Array, step: Array) -> _Health:
+        if not limits.enabled:
+            return self
+        peak, total = jnp.max(jnp.abs(u)), jnp.sum(v)
+        health = self.flag(~(jnp.isfinite(peak) & jnp.isfinite(total)), step, 1, jnp.where(jnp.isfinite(peak), total, peak))
+        return health if limits.displacement is None else health.flag(peak > limits.displacement, step, 2, peak)
+
+    def after_save(self, limits: _Limits, residual: Array, step: Array) -> _Health:
+        if limits.energy is None:
+            return self
+        return self.flag(jnp.abs(residual) > limits.energy, step, 3, residual)
+
+
+class _Rigid(eqx.Module):
+    """Rigid motion ``c(n) = mean u0 + n dt mean v0`` over ``D``, carried apart from the deviation."""
+
+    displacement: Array
+    velocity: Array
+
+    @staticmethod
+    def of(model: Model, u0: Array, v0: Array) -> _Rigid | None:
+        if model.grid.boundary == "dirichlet":  # the collar pins u: no invariance under u -> u + c
+            return None
+        mask = jnp.asarray(model.grid.mask)
+        mean = lambda a: jnp.sum(jnp.where(mask, a, 0.0)) / jnp.sum(mask)
+        return _Rigid(mean(u0), mean(v0))
+
+    def at(self, n: Array, dt: Array) -> Array:
+        return self.displacement + n.astype(dt.dtype) * dt * self.velocity
+
+
 class _State(eqx.Module):
     u: Array
     v: Array
@@ -151,16 +265,21 @@ class _State(eqx.Module):
     reaction: Array | None  # dPD_h/dg at the current state (moving collars only)
     load_work: Array
     collar_work: Array
-    first_bad: Array
+    health: _Health
 
 
-def _run(model, u0, v0, dt, body, collar_fn, n_chunks, save_every) -> Solution:
-    return _run_jit(model, u0, v0, dt, body, collar_fn, n_chunks, save_every)
+def _run(model, u0, v0, dt, body, collar_fn, n_chunks, save_every, limits) -> Solution:
+    return _run_jit(model, u0, v0, dt, body, collar_fn, n_chunks, save_every, limits)
 
 
 @eqx.filter_jit
-def _run_jit(model, u0, v0, dt, body, collar_fn, n_chunks, save_every) -> Solution:
+def _run_jit(model, u0, v0, dt, body, collar_fn, n_chunks, save_every, limits) -> Solution:
     dtype, h2 = u0.dtype, model.grid.cell_area
+    rigid = _Rigid.of(model, u0, v0)
+
+    def full(u, n):  # the displacement from the carried deviation
+        return u if rigid is None else u + rigid.at(n, dt)
+
     rho = model.material.density.astype(dtype)
     in_body = None if not model.grid.is_masked else jnp.asarray(model.grid.mask)
     x = model.grid.coordinates().astype(dtype)
@@ -195,38 +314,53 @@ def _run_jit(model, u0, v0, dt, body, collar_fn, n_chunks, save_every) -> Soluti
         v1 = v_half + 0.5 * dt * a1
         load_work, collar_work = state.load_work, state.collar_work
         if b1 is not None:
-            load_work = load_work + 0.5 * h2 * jnp.sum(_on_body(b1 - state.b, in_body) * (state.u + u1))
+            load_work = load_work + 0.5 * h2 * jnp.sum(_on_body(b1 - state.b, in_body) * (full(state.u, n) + full(u1, n + 1)))
         if g1 is not None:
             collar_work = collar_work + 0.5 * jnp.sum((state.reaction + reaction) * (g1 - state.g))
-        finite = jnp.all(jnp.isfinite(u1)) & jnp.all(jnp.isfinite(a1))
-        first_bad = jnp.where((state.first_bad < 0) & ~finite, n + 1, state.first_bad)
-        return _State(u1, v1, a1, b1, g1, reaction, load_work, collar_work, first_bad), None
+        health = state.health.after_step(limits, full(u1, n + 1), v1, n + 1)
+        return _State(u1, v1, a1, b1, g1, reaction, load_work, collar_work, health), None
 
     def observe(state: _State, n):
         t = n.astype(dtype) * dt
-        b = load(t)
+        b, u = load(t), full(state.u, n)
+        v = state.v if rigid is None else state.v + rigid.velocity
         g = state.g if collar_fn is not None else None
-        kinetic = 0.5 * rho * h2 * jnp.sum(_on_body(state.v, in_body) ** 2)
-        work = jnp.zeros((), dtype) if b is None else h2 * jnp.sum(_on_body(b * state.u, in_body))
-        return (t, state.u, state.v, kinetic, model.energy(state.u, g), work, state.load_work, state.collar_work)
+        kinetic = 0.5 * rho * h2 * jnp.sum(_on_body(v, in_body) ** 2)
+        work = jnp.zeros((), dtype) if b is None else h2 * jnp.sum(_on_body(b * u, in_body))
+        return (t, u, v, kinetic, model.energy(state.u, g), work, state.load_work, state.collar_work)
 
     @jax.checkpoint
-    def chunk(state: _State, c):
+    def chunk(carry, c):
+        state, (energy0, scale) = carry  # E(0) and the energy scale so far
         steps = c * save_every + jnp.arange(save_every)
         state, _ = jax.lax.scan(step, state, steps)
-        return state, observe(state, (c + 1) * save_every)
+        saved = observe(state, (c + 1) * save_every)
+        if limits.energy is not None:
+            scale = jnp.maximum(scale, _energy_scale(*saved[3:]))
+            residual = (saved[3] + saved[4] - saved[5] - energy0 + saved[6] - saved[7]) / scale
+            state = eqx.tree_at(lambda s: s.health, state, state.health.after_save(limits, residual, (c + 1) * save_every))
+        return (state, (energy0, scale)), saved
 
     g0 = collar(jnp.zeros((), dtype))
     b0 = load(jnp.zeros((), dtype))
+    if rigid is not None:
+        u0, v0 = u0 - rigid.displacement, v0 - rigid.velocity
     f0, r0 = force_and_reaction(u0, g0)
     zero = jnp.zeros((), dtype)
-    state = _State(u0, v0, acceleration(f0, b0), b0 if callable(body) else None, g0, r0, zero, zero, jnp.asarray(-1))
+    healthy = _Health(jnp.asarray(-1), jnp.asarray(0), zero)
+    state = _State(u0, v0, acceleration(f0, b0), b0 if callable(body) else None, g0, r0, zero, zero, healthy)
     first = observe(state, jnp.asarray(0))
-    state, rest = jax.lax.scan(chunk, state, jnp.arange(n_chunks))
+    energy0 = (first[3] + first[4] - first[5], _energy_scale(*first[3:]))
+    (state, _), rest = jax.lax.scan(chunk, (state, energy0), jnp.arange(n_chunks))
     t, u, v, kinetic, potential, work, load_work, collar_work = jax.tree.map(
         lambda a, b: jnp.concatenate([a[None], b]), first, rest
     )
-    return Solution(t, u, v, kinetic, potential, work, load_work, collar_work, dt, state.first_bad)
+    h = state.health
+    return Solution(t, u, v, kinetic, potential, work, load_work, collar_work, dt, h.step, h.check, h.value)
+
+
+def _energy_scale(kinetic, potential, work, load_work, collar_work):
+    return jnp.maximum(jnp.max(jnp.abs(jnp.stack([kinetic, potential, work, load_work, collar_work]))), jnp.finfo(kinetic.dtype).tiny)
 
 
 def _on_body(a: Array, in_body: Array | None) -> Array:
@@ -237,11 +371,6 @@ def _report(sol: Solution, throw: bool) -> Solution:
     if not throw:
         return sol
     if not _checks.is_concrete(sol.first_bad_step):
-        return eqx.error_if(sol, sol.first_bad_step >= 0, "peridax.simulate: the run went non-finite (see Solution.first_bad_step)")
-    step = int(sol.first_bad_step)
-    if step >= 0:
-        raise RunError(
-            f"the run went non-finite at step {step} (t = {step * float(sol.dt):.6g} s); reduce dt "
-            "(see model.stable_time_step()) or the loading, or pass throw=False to inspect the Solution"
-        )
-    return sol
+        messages = [f"peridax.simulate: the run went bad ({c}); pass throw=False to see the step" for c in CHECKS[1:]]
+        return eqx.branched_error_if(sol, sol.first_bad_step >= 0, jnp.clip(sol.bad_check - 1, 0, 2), messages)
+    return sol.raise_if_bad()

@@ -1,0 +1,106 @@
+"""Run health in simulate: the first bad step, its time and quantity, per member under vmap."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import peridax as pdx
+from peridax import _integrate
+
+N, STEPS = 16, 40
+OFF = 1e300  # a bound that never trips: every run below shares one compiled scan with both checks on
+
+
+@pytest.fixture(scope="module")
+def setup():
+    material = pdx.Material(potential=pdx.Exponential(fp0=1.0, finf=0.05), influence=pdx.Linear(), horizon=3.0 / N)
+    model = pdx.Model(material, pdx.Grid((N, N), 1.0 / N))
+    x = model.grid.coordinates()
+    noise = 1e-9 * jax.random.normal(jax.random.PRNGKey(0), (N, N))
+    u0 = 1e-3 * jnp.sin(2 * jnp.pi * x[..., 0]) + noise
+    return model, u0, float(model.stable_time_step())
+
+
+def run(setup, factor, *, max_displacement=OFF, max_energy_residual=OFF, **kw):
+    model, u0, dt = setup
+    return pdx.simulate(
+        model, u0, jnp.zeros_like(u0), dt=factor * dt, steps=STEPS, allow_unstable=True,
+        max_displacement=max_displacement, max_energy_residual=max_energy_residual, **kw,
+    )
+
+
+def test_checks_do_not_change_a_healthy_run(setup):
+    model, u0, dt = setup
+    limits = _integrate._Limits(None, None, enabled=False)
+    plain = _integrate._run(model, u0, jnp.zeros_like(u0), jnp.asarray(0.9 * dt), None, None, STEPS, 1, limits)
+    checked = run(setup, 0.9, max_displacement=1.0, max_energy_residual=0.5)
+    assert int(checked.first_bad_step) == -1 and int(checked.bad_check) == 0 and bool(checked.healthy)
+    assert int(plain.first_bad_step) == -1
+    np.testing.assert_array_equal(plain.u, checked.u)
+    np.testing.assert_array_equal(plain.potential, checked.potential)
+
+
+def test_unstable_step_caught_by_displacement_bound_at_the_first_step_past_it(setup):
+    with pytest.raises(pdx.RunError, match=r"step \d+ \(t = .* s\): max \|u\| = .* passed max_displacement"):
+        run(setup, 2.0, max_displacement=0.05)
+    sol = run(setup, 2.0, max_displacement=0.05, throw=False)
+    peak = np.max(np.abs(sol.u), axis=(1, 2))
+    expected = int(np.argmax(peak > 0.05))
+    assert expected > 0 and int(sol.first_bad_step) == expected
+    assert pdx.CHECKS[int(sol.bad_check)] == "max_displacement" and float(sol.bad_value) == peak[expected]
+
+
+def test_unstable_step_caught_by_energy_residual_at_the_first_save_past_it(setup):
+    sol = run(setup, 2.0, max_energy_residual=0.5, throw=False)
+    energies = np.stack([sol.kinetic, sol.potential, sol.work, sol.load_work, sol.collar_work])
+    scale_so_far = np.maximum.accumulate(np.max(np.abs(energies), axis=0))
+    residual = (sol.total_energy - sol.total_energy[0] + sol.load_work - sol.collar_work) / scale_so_far
+    expected = int(np.argmax(np.abs(residual) > 0.5))
+    assert expected > 0 and int(sol.first_bad_step) == expected
+    assert pdx.CHECKS[int(sol.bad_check)] == "max_energy_residual"
+    np.testing.assert_allclose(float(sol.bad_value), residual[expected], rtol=1e-12)
+
+
+def test_non_finite_state_named_at_the_exact_step(setup):
+    model, u0, dt = setup
+    # a load growing like exp(300 n): u overflows a few steps in
+    kw = dict(dt=dt, steps=STEPS, body_force=lambda t, x: jnp.exp(300.0 * t / dt) * jnp.ones(x.shape[:-1]))
+    sol = pdx.simulate(model, u0, jnp.zeros_like(u0), throw=False, **kw)
+    finite = np.isfinite(np.asarray(sol.u)).all(axis=(1, 2)) & np.isfinite(np.asarray(sol.v)).all(axis=(1, 2))
+    expected = int(np.argmin(finite))
+    assert 0 < expected < STEPS and int(sol.first_bad_step) == expected and pdx.CHECKS[int(sol.bad_check)] == "non-finite state"
+    with pytest.raises(pdx.RunError, match=rf"step {expected} \(t = {expected * dt:.6g} s\): the state is not finite"):
+        pdx.simulate(model, u0, jnp.zeros_like(u0), **kw)
+
+
+def test_vmap_flags_only_the_bad_member(setup):
+    model, u0, dt = setup
+    batched = jax.vmap(lambda d: run((model, u0, 1.0), d, max_displacement=0.05, throw=False))(jnp.array([0.5, 2.0, 0.9]) * dt)
+    alone = run(setup, 2.0, max_displacement=0.05, throw=False)
+    np.testing.assert_array_equal(batched.first_bad_step, [-1, int(alone.first_bad_step), -1])
+    np.testing.assert_array_equal(batched.healthy, [True, False, True])
+    with pytest.raises(pdx.RunError, match=rf"member \(1,\): the run went bad at step {int(alone.first_bad_step)} "):
+        batched.raise_if_bad()
+
+
+def test_under_jit_with_throw_the_error_surfaces(setup):
+    model, u0, dt = setup
+    f = jax.jit(lambda d: run((model, u0, 1.0), d, max_displacement=0.05).u)
+    f(0.5 * dt).block_until_ready()
+    with pytest.raises(Exception, match="the run went bad \\(max_displacement\\)"):
+        f(2.0 * dt).block_until_ready()
+
+
+def test_large_rigid_offset_keeps_float32_precision(setup):
+    """u0 = c + w with c = 1024: the scan carries u - c, so eta loses nothing to c's exponent."""
+    model, u0, dt = setup
+    c, w = 1024.0, 1e-3 * jnp.sin(2 * jnp.pi * model.grid.coordinates()[..., 0])
+    u32 = (w + c).astype(jnp.float32)
+    v0 = jnp.full((N, N), 3.0, jnp.float32)  # a rigid velocity too: c(t) = 1024 + 3 t
+    sol = pdx.simulate(model, u32, v0, dt=0.9 * dt, steps=STEPS)
+    ref = run((model, np.asarray(u32, np.float64) - c, dt), 0.9)
+    # without the rigid split the float32 potential energy is off by > 100% here (u's rounding, 6e-5, is 6% of w)
+    assert np.max(np.abs(sol.potential - ref.potential)) < 1e-5 * np.max(ref.potential)
+    shift = c + 3.0 * np.asarray(ref.t)[:, None, None]
+    assert np.max(np.abs(np.asarray(sol.u, np.float64) - shift - ref.u)) <= 2 * np.spacing(np.float32(c + 3 * ref.t[-1]))
