@@ -8,9 +8,10 @@ values instead, see :mod:`peridax._integrate`).
 from __future__ import annotations
 
 import math
-from typing import Any
+from typing import Any, Callable
 
 import jax
+import jax.numpy as jnp
 import numpy as np
 
 
@@ -19,15 +20,54 @@ def is_concrete(x: Any) -> bool:
     return not any(isinstance(leaf, jax.core.Tracer) for leaf in jax.tree.leaves(x))
 
 
+def as_array(name: str) -> Callable[[Any], jax.Array]:
+    """A field converter: ``jnp.asarray``, raising a ``TypeError`` that names ``name`` on non-numbers."""
+
+    def convert(value: Any) -> jax.Array:
+        if isinstance(value, (str, bytes)) or value is None:
+            raise TypeError(f"{name} must be a real number or array, got {value!r}")
+        try:
+            return jnp.asarray(value)
+        except (TypeError, ValueError) as error:
+            raise TypeError(f"{name} must be a real number or array, got {value!r}") from error
+
+    return convert
+
+
+def _real(name: str, value: Any) -> np.ndarray:
+    try:
+        a = np.asarray(value)
+    except (TypeError, ValueError) as error:
+        raise TypeError(f"{name} must be a real number or array, got {value!r}") from error
+    if a.dtype == np.bool_ or not np.issubdtype(a.dtype, np.number) or np.iscomplexobj(a):
+        raise TypeError(f"{name} must be a real number or array, got {value!r}")
+    return a
+
+
 def positive(name: str, value: Any) -> None:
     """Raise ``ValueError`` unless every entry of a concrete ``value`` is finite and > 0."""
     if not is_concrete(value):
         return
-    a = np.asarray(value)
-    if not np.issubdtype(a.dtype, np.number) or np.iscomplexobj(a):
-        raise TypeError(f"{name} must be a real number, got {value!r}")
+    a = _real(name, value)
     if not np.all(np.isfinite(a)) or np.any(a <= 0):
         raise ValueError(f"{name} must be finite and > 0, got {_show(a)}")
+
+
+def finite(name: str, value: Any, *, minimum: float | None = None) -> None:
+    """Raise unless a concrete ``value`` is real with finite entries (each ``>= minimum`` when given)."""
+    if not is_concrete(value):
+        return
+    a = _real(name, value)
+    if not np.all(np.isfinite(a)):
+        raise ValueError(f"{name} must be finite, got {_show(a)}")
+    if minimum is not None and np.any(a < minimum):
+        raise ValueError(f"{name} must be >= {minimum:g}, got {_show(a)}")
+
+
+def scalar(name: str, value: Any) -> None:
+    """Raise ``TypeError`` unless ``value`` is a scalar (a 0-d array or a number)."""
+    if np.ndim(value) != 0:
+        raise TypeError(f"{name} must be a scalar, got an array of shape {np.shape(value)}")
 
 
 def integer(name: str, value: Any, *, minimum: int) -> int:

@@ -18,6 +18,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, ArrayLike, Float
 
+from . import _checks
 from ._grid import Grid
 
 
@@ -51,6 +52,9 @@ def crack_opening(grid: Grid, points: ArrayLike, jump: float | Array) -> Float[A
 
     At least one vertex must lie inside the grid's bounding box.
     """
+    if not isinstance(grid, Grid):
+        raise TypeError(f"grid must be a peridax.Grid, got {type(grid).__name__}")
+    _checks.finite("jump", jump)
     p = _polyline(points)
     lx, ly = grid.extent
     inside = (p[:, 0] >= 0) & (p[:, 0] <= lx) & (p[:, 1] >= 0) & (p[:, 1] <= ly)

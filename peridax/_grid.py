@@ -65,6 +65,7 @@ class Grid(eqx.Module):
             raise ValueError(f"shape must be a pair (nx, ny) of integers >= 2, got {shape!r}")
         self.shape = tuple(_checks.integer(f"shape[{i}]", n, minimum=2) for i, n in enumerate(shape))
         _checks.positive("spacing", spacing)
+        _checks.scalar("spacing", spacing)
         self.spacing = float(spacing)
         self.boundary = _checks.choice("boundary", boundary, BOUNDARIES)
         if mask is None:
@@ -104,6 +105,7 @@ class Grid(eqx.Module):
 
         ``pad > 0`` extends the grid by ``pad`` nodes on every side (the collar's nodes).
         """
+        pad = _checks.integer("pad", pad, minimum=0)
         axes = [(np.arange(-pad, n + pad) + 0.5) * self.spacing for n in self.shape]
         x, y = np.meshgrid(*axes, indexing="ij")
         return jnp.asarray(np.stack([x, y], axis=-1))

@@ -42,7 +42,10 @@ class AbstractInfluence(eqx.Module):
         return jnp.where((q >= 0) & (q <= 1), self.extension(q), 0.0)
 
     def moment(self, p: float) -> Array:
-        """``M_p = int_0^1 q^p J(q) dq = sum_k coeffs[k] / (p + k + 1)`` (exact)."""
+        """``M_p = int_0^1 q^p J(q) dq = sum_k coeffs[k] / (p + k + 1)`` (exact), for ``p > -1``."""
+        _checks.finite("p", p)
+        if _checks.is_concrete(p) and np.any(np.asarray(p) <= -1):
+            raise ValueError(f"p must be > -1 (M_p diverges at q = 0 otherwise), got {p}")
         c = self.coeffs
         return jnp.sum(c / (p + 1.0 + jnp.arange(c.shape[0], dtype=c.dtype)))
 
@@ -66,7 +69,7 @@ class Linear(AbstractInfluence):
 class Polynomial(AbstractInfluence):
     """``J(q) = sum_k coeffs[k] q^k`` on ``[0, 1]``; must be >= 0 there and not identically 0."""
 
-    _coeffs: Float[Array, " n"] = eqx.field(converter=jnp.asarray)
+    _coeffs: Float[Array, " n"] = eqx.field(converter=_checks.as_array("coeffs"))
 
     def __init__(self, coeffs: ArrayLike):
         self._coeffs = coeffs
@@ -81,9 +84,8 @@ class Polynomial(AbstractInfluence):
             raise ValueError(f"coeffs must be a non-empty 1-D array, got shape {c.shape}")
         if not _checks.is_concrete(c):
             return
+        _checks.finite("coeffs", c)
         a = np.asarray(c, dtype=np.float64)
-        if not np.all(np.isfinite(a)):
-            raise ValueError(f"coeffs must be finite, got {a}")
         q = np.linspace(0.0, 1.0, 1025)
         values = np.polynomial.polynomial.polyval(q, a)
         if np.any(values < -1e-12 * np.max(np.abs(a))):

@@ -179,6 +179,7 @@ def _validate(model, u0, v0, dt, steps, save_every, body_force, boundary_displac
     _checks.field("u0", u0, shape)
     _checks.field("v0", v0, shape)
     _checks.positive("dt", dt)
+    _checks.scalar("dt", dt)
     steps = _checks.integer("steps", steps, minimum=1)
     save_every = _checks.integer("save_every", save_every, minimum=1)
     if steps % save_every:

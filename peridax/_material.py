@@ -53,8 +53,8 @@ class Material(eqx.Module):
 
     potential: AbstractPotential
     influence: AbstractInfluence
-    horizon: Float[Array, ""] = eqx.field(converter=jnp.asarray)
-    density: Float[Array, ""] = eqx.field(converter=jnp.asarray, default=1.0)
+    horizon: Float[Array, ""] = eqx.field(converter=_checks.as_array("horizon"))
+    density: Float[Array, ""] = eqx.field(converter=_checks.as_array("density"), default=1.0)
 
     def __check_init__(self):
         if not isinstance(self.potential, AbstractPotential):
@@ -86,6 +86,7 @@ class Material(eqx.Module):
         tends to ``G |k|^2`` as ``eps |k| -> 0``. ``k`` in rad/m, any shape;
         relative accuracy about 1e-12 for ``eps |k| <= 100`` in float64.
         """
+        _checks.finite("k", k)
         k = jnp.abs(jnp.asarray(k))
         x = (k * self.horizon)[..., None, None] * jnp.asarray(_GL_Q)[:, None] * jnp.sin(jnp.asarray(_THETA))
         one_minus_j0 = (2.0 / 128) * jnp.sum(jnp.sin(0.5 * x) ** 2, axis=-1)
@@ -94,5 +95,6 @@ class Material(eqx.Module):
         return jnp.sqrt(omega2)
 
     def critical_stretch(self, r: ArrayLike) -> Array:
-        """``sqrt(r) * rbar`` in m: a bond of length ``r`` is past critical when ``|eta|`` exceeds it."""
+        """``sqrt(r) * rbar`` in m: a bond of length ``r`` (m, >= 0) is past critical when ``|eta|`` exceeds it."""
+        _checks.finite("r", r, minimum=0.0)
         return jnp.sqrt(jnp.asarray(r)) * self.potential.rbar

@@ -59,6 +59,7 @@ class Model(eqx.Module):
         if not isinstance(grid, Grid):
             raise TypeError(f"grid must be a peridax.Grid, got {type(grid).__name__}")
         _checks.choice("quadrature", quadrature, QUADRATURES)
+        _checks.scalar("material.horizon", material.horizon)
         if not _checks.is_concrete(material.horizon):
             raise ValueError("material.horizon must be concrete when a Model is built (build models outside jit)")
         eps, h = float(material.horizon), grid.spacing

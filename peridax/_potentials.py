@@ -27,8 +27,8 @@ from . import _checks
 class AbstractPotential(eqx.Module):
     """A concave potential ``f(s)`` with ``f(0) = 0``, ``f'(0) = fp0``, ``f(inf) = finf``."""
 
-    fp0: Float[Array, ""] = eqx.field(converter=jnp.asarray)
-    finf: Float[Array, ""] = eqx.field(converter=jnp.asarray)
+    fp0: Float[Array, ""] = eqx.field(converter=_checks.as_array("fp0"))
+    finf: Float[Array, ""] = eqx.field(converter=_checks.as_array("finf"))
 
     def __check_init__(self):
         _checks.positive("fp0", self.fp0)
@@ -115,11 +115,11 @@ class Rational(AbstractPotential):
         return self.finf * _safe_ratio(self._z(s))
 
     def d1(self, s):
-        w = 1.0 - _safe_ratio(self._z(s))  # 1 / (1 + z)
+        w = 1.0 / (1.0 + self._z(s))  # not 1 - z / (1 + z): that cancels to 0 for z > 1 / machine epsilon
         return self.fp0 * w * w
 
     def d2(self, s):
-        w = 1.0 - _safe_ratio(self._z(s))
+        w = 1.0 / (1.0 + self._z(s))
         return -2.0 * (self.fp0 * self.fp0 / self.finf) * w * w * w
 
     @property

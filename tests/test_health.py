@@ -14,7 +14,7 @@ OFF = 1e300  # a bound that never trips: every run below shares one compiled sca
 
 @pytest.fixture(scope="module")
 def setup():
-    material = pdx.Material(potential=pdx.Exponential(fp0=1.0, finf=0.05), influence=pdx.Linear(), horizon=3.0 / N)
+    material = pdx.Material(potential=pdx.Exponential(fp0=1.0, finf=0.05), influence=pdx.Linear(), horizon=1.5 / N)  # m = 1.5: a small stencil compiles fast
     model = pdx.Model(material, pdx.Grid((N, N), 1.0 / N))
     x = model.grid.coordinates()
     noise = 1e-9 * jax.random.normal(jax.random.PRNGKey(0), (N, N))

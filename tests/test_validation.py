@@ -1,0 +1,177 @@
+"""Input-validation audit: every public constructor and function rejects bad arguments, naming them.
+
+Each row of ``BAD`` is one call with one bad argument, the exception type it must raise and a
+regex the message must match (the argument's name, and where useful the allowed range).
+A new public function gets its rows here, one line each.
+"""
+
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import peridax as pdx
+
+POT = pdx.Exponential(fp0=1.0, finf=0.05)
+MAT = pdx.Material(potential=POT, influence=pdx.Linear(), horizon=1.5 / 16)
+GRID = pdx.Grid((16, 16), 1.0 / 16)
+MODEL = pdx.Model(MAT, GRID)
+DIRICHLET = pdx.Model(MAT, pdx.Grid((16, 16), 1.0 / 16, boundary="dirichlet"))
+U = jnp.zeros((16, 16))
+CRACK = [[0.25, 0.5], [0.75, 0.5]]
+NOT_A_NUMBER = ["1.0", None, True, 1j]
+
+
+def sim(**kw):
+    args = dict(model=MODEL, u0=U, v0=U, dt=1e-3, steps=4)
+    args.update(kw)
+    return pdx.simulate(args.pop("model"), args.pop("u0"), args.pop("v0"), **args)
+
+
+def _potential_rows():
+    rows = []
+    for cls in (pdx.Exponential, pdx.Arctan, pdx.Rational):
+        for name, other in (("fp0", "finf"), ("finf", "fp0")):
+            for bad in (0.0, -1.0, np.nan, np.inf, [1.0, -1.0]):
+                rows.append((f"{cls.__name__}({name}={bad})", lambda c=cls, n=name, o=other, b=bad: c(**{n: b, o: 1.0}), ValueError, name))
+            for bad in NOT_A_NUMBER:
+                rows.append((f"{cls.__name__}({name}={bad!r})", lambda c=cls, n=name, o=other, b=bad: c(**{n: b, o: 1.0}), TypeError, name))
+    return rows
+
+
+BAD = _potential_rows() + [
+    # -- influence functions
+    ("Polynomial([])", lambda: pdx.Polynomial([]), ValueError, "coeffs"),
+    ("Polynomial(2-D)", lambda: pdx.Polynomial([[1.0]]), ValueError, "coeffs"),
+    ("Polynomial(nan)", lambda: pdx.Polynomial([np.nan]), ValueError, "coeffs"),
+    ("Polynomial(inf)", lambda: pdx.Polynomial([1.0, np.inf]), ValueError, "coeffs"),
+    ("Polynomial(negative J)", lambda: pdx.Polynomial([1.0, -3.0]), ValueError, "coeffs.*>= 0"),
+    ("Polynomial(zero)", lambda: pdx.Polynomial([0.0, 0.0]), ValueError, "coeffs.*positive"),
+    ("Polynomial(str)", lambda: pdx.Polynomial("abc"), TypeError, "coeffs"),
+    ("Polynomial(None)", lambda: pdx.Polynomial(None), TypeError, "coeffs"),
+    ("Polynomial(complex)", lambda: pdx.Polynomial([1j]), TypeError, "coeffs"),
+    ("J.moment(p=-1)", lambda: pdx.Linear().moment(-1.0), ValueError, "p.*> -1"),
+    ("J.moment(p=nan)", lambda: pdx.Constant().moment(np.nan), ValueError, "p"),
+    ("J.moment(p=str)", lambda: pdx.Constant().moment("2"), TypeError, "p"),
+    # -- material
+    ("Material(potential=None)", lambda: pdx.Material(potential=None, influence=pdx.Linear(), horizon=0.1), TypeError, "potential"),
+    ("Material(potential=J)", lambda: pdx.Material(potential=pdx.Linear(), influence=pdx.Linear(), horizon=0.1), TypeError, "potential"),
+    ("Material(influence=f)", lambda: pdx.Material(potential=POT, influence=POT, horizon=0.1), TypeError, "influence"),
+    ("Material(horizon=0)", lambda: pdx.Material(potential=POT, influence=pdx.Linear(), horizon=0.0), ValueError, "horizon.*> 0"),
+    ("Material(horizon=-1)", lambda: pdx.Material(potential=POT, influence=pdx.Linear(), horizon=-1.0), ValueError, "horizon"),
+    ("Material(horizon=nan)", lambda: pdx.Material(potential=POT, influence=pdx.Linear(), horizon=np.nan), ValueError, "horizon"),
+    ("Material(horizon=inf)", lambda: pdx.Material(potential=POT, influence=pdx.Linear(), horizon=np.inf), ValueError, "horizon"),
+    ("Material(horizon=str)", lambda: pdx.Material(potential=POT, influence=pdx.Linear(), horizon="0.1"), TypeError, "horizon"),
+    ("Material(horizon=None)", lambda: pdx.Material(potential=POT, influence=pdx.Linear(), horizon=None), TypeError, "horizon"),
+    ("Material(density=0)", lambda: pdx.Material(potential=POT, influence=pdx.Linear(), horizon=0.1, density=0.0), ValueError, "density"),
+    ("Material(density=nan)", lambda: pdx.Material(potential=POT, influence=pdx.Linear(), horizon=0.1, density=np.nan), ValueError, "density"),
+    ("Material(density=bool)", lambda: pdx.Material(potential=POT, influence=pdx.Linear(), horizon=0.1, density=True), TypeError, "density"),
+    ("mat.dispersion(nan)", lambda: MAT.dispersion(np.nan), ValueError, "k"),
+    ("mat.dispersion(inf)", lambda: MAT.dispersion([1.0, np.inf]), ValueError, "k"),
+    ("mat.dispersion(complex)", lambda: MAT.dispersion(1j), TypeError, "k"),
+    ("mat.critical_stretch(-1)", lambda: MAT.critical_stretch(-1.0), ValueError, "r.*>= 0"),
+    ("mat.critical_stretch(nan)", lambda: MAT.critical_stretch(np.nan), ValueError, "r"),
+    # -- grid
+    ("Grid(shape=(1, 4))", lambda: pdx.Grid((1, 4), 0.1), ValueError, r"shape\[0\].*>= 2"),
+    ("Grid(shape=(4,))", lambda: pdx.Grid((4,), 0.1), ValueError, "shape"),
+    ("Grid(shape=(4, 4, 4))", lambda: pdx.Grid((4, 4, 4), 0.1), ValueError, "shape"),
+    ("Grid(shape=16)", lambda: pdx.Grid(16, 0.1), ValueError, "shape"),
+    ("Grid(shape=(2.5, 4))", lambda: pdx.Grid((2.5, 4), 0.1), TypeError, r"shape\[0\]"),
+    ("Grid(shape=(True, 4))", lambda: pdx.Grid((True, 4), 0.1), TypeError, r"shape\[0\]"),
+    ("Grid(shape=(4, -3))", lambda: pdx.Grid((4, -3), 0.1), ValueError, r"shape\[1\]"),
+    ("Grid(spacing=0)", lambda: pdx.Grid((4, 4), 0.0), ValueError, "spacing"),
+    ("Grid(spacing=nan)", lambda: pdx.Grid((4, 4), np.nan), ValueError, "spacing"),
+    ("Grid(spacing=inf)", lambda: pdx.Grid((4, 4), np.inf), ValueError, "spacing"),
+    ("Grid(spacing=str)", lambda: pdx.Grid((4, 4), "0.1"), TypeError, "spacing"),
+    ("Grid(spacing=array)", lambda: pdx.Grid((4, 4), [0.1, 0.2]), TypeError, "spacing.*scalar"),
+    ("Grid(boundary='torus')", lambda: pdx.Grid((4, 4), 0.1, boundary="torus"), ValueError, "boundary"),
+    ("Grid(boundary=None)", lambda: pdx.Grid((4, 4), 0.1, boundary=None), ValueError, "boundary"),
+    ("Grid(mask=int)", lambda: pdx.Grid((4, 4), 0.1, mask=np.ones((4, 4), int)), TypeError, "mask"),
+    ("Grid(mask=shape)", lambda: pdx.Grid((4, 4), 0.1, mask=np.ones((4, 5), bool)), ValueError, "mask"),
+    ("Grid(mask=empty)", lambda: pdx.Grid((4, 4), 0.1, mask=np.zeros((4, 4), bool)), ValueError, "mask"),
+    ("grid.coordinates(pad=-1)", lambda: GRID.coordinates(pad=-1), ValueError, "pad"),
+    ("grid.coordinates(pad=1.5)", lambda: GRID.coordinates(pad=1.5), TypeError, "pad"),
+    # -- model
+    ("Model(material=None)", lambda: pdx.Model(None, GRID), TypeError, "material"),
+    ("Model(material=pot)", lambda: pdx.Model(POT, GRID), TypeError, "material"),
+    ("Model(grid=None)", lambda: pdx.Model(MAT, None), TypeError, "grid"),
+    ("Model(grid=tuple)", lambda: pdx.Model(MAT, (16, 16)), TypeError, "grid"),
+    ("Model(quadrature='gauss')", lambda: pdx.Model(MAT, GRID, quadrature="gauss"), ValueError, "quadrature"),
+    ("Model(horizon < spacing)", lambda: pdx.Model(MAT, pdx.Grid((16, 16), 0.2)), ValueError, "horizon.*spacing"),
+    ("Model(horizon >= extent)", lambda: pdx.Model(MAT, pdx.Grid((2, 2), 0.04)), ValueError, "horizon.*extent"),
+    ("Model(horizon array)", lambda: pdx.Model(pdx.Material(potential=POT, influence=pdx.Linear(), horizon=[0.1, 0.2]), GRID), TypeError, "horizon.*scalar"),
+    ("Model(stencil_radius=0)", lambda: pdx.Model(MAT, GRID, stencil_radius=0), ValueError, "stencil_radius"),
+    ("Model(stencil_radius=1.5)", lambda: pdx.Model(MAT, GRID, stencil_radius=1.5), TypeError, "stencil_radius"),
+    # -- simulate
+    ("simulate(model=None)", lambda: sim(model=None), TypeError, "model"),
+    ("simulate(model=material)", lambda: sim(model=MAT), TypeError, "model"),
+    ("simulate(u0 shape)", lambda: sim(u0=jnp.zeros((16, 15))), ValueError, r"u0.*shape \(16, 16\)"),
+    ("simulate(u0 1-D)", lambda: sim(u0=jnp.zeros(256)), ValueError, "u0.*shape"),
+    ("simulate(u0 nan)", lambda: sim(u0=U.at[3, 4].set(jnp.nan)), ValueError, "u0.*finite"),
+    ("simulate(u0 inf)", lambda: sim(u0=U.at[3, 4].set(jnp.inf)), ValueError, "u0.*finite"),
+    ("simulate(u0 complex)", lambda: sim(u0=U + 0j), TypeError, "u0.*real"),
+    ("simulate(u0 bool)", lambda: sim(u0=U > 0), TypeError, "u0.*real"),
+    ("simulate(v0 shape)", lambda: sim(v0=jnp.zeros((15, 16))), ValueError, "v0.*shape"),
+    ("simulate(v0 nan)", lambda: sim(v0=U.at[0, 0].set(jnp.nan)), ValueError, "v0.*finite"),
+    ("simulate(dt=0)", lambda: sim(dt=0.0), ValueError, "dt.*> 0"),
+    ("simulate(dt=-1)", lambda: sim(dt=-1.0), ValueError, "dt"),
+    ("simulate(dt=nan)", lambda: sim(dt=np.nan), ValueError, "dt"),
+    ("simulate(dt=inf)", lambda: sim(dt=np.inf), ValueError, "dt"),
+    ("simulate(dt=str)", lambda: sim(dt="0.1"), TypeError, "dt"),
+    ("simulate(dt=None)", lambda: sim(dt=None), TypeError, "dt"),
+    ("simulate(dt=array)", lambda: sim(dt=jnp.array([1e-3, 2e-3])), TypeError, "dt.*scalar"),
+    ("simulate(dt > stable)", lambda: sim(dt=10 * float(MODEL.stable_time_step())), ValueError, "dt.*stable_time_step"),
+    ("simulate(steps=0)", lambda: sim(steps=0), ValueError, "steps.*>= 1"),
+    ("simulate(steps=1.5)", lambda: sim(steps=1.5), TypeError, "steps"),
+    ("simulate(steps=True)", lambda: sim(steps=True), TypeError, "steps"),
+    ("simulate(steps=str)", lambda: sim(steps="4"), TypeError, "steps"),
+    ("simulate(save_every=0)", lambda: sim(save_every=0), ValueError, "save_every"),
+    ("simulate(save_every=3)", lambda: sim(save_every=3), ValueError, "save_every must divide steps"),
+    ("simulate(body_force shape)", lambda: sim(body_force=jnp.zeros((4, 4))), ValueError, "body_force.*shape"),
+    ("simulate(body_force nan)", lambda: sim(body_force=U.at[1, 1].set(jnp.nan)), ValueError, "body_force.*finite"),
+    ("simulate(body_force str)", lambda: sim(body_force="gravity"), ValueError, "body_force"),
+    ("simulate(collar on periodic)", lambda: sim(boundary_displacement=lambda t, x: 0 * x[..., 0]), ValueError, "boundary_displacement.*dirichlet"),
+    ("simulate(collar not callable)", lambda: sim(model=DIRICHLET, boundary_displacement=jnp.zeros(3)), TypeError, "boundary_displacement"),
+    ("simulate(allow_unstable=str)", lambda: sim(allow_unstable="yes"), TypeError, "allow_unstable"),
+    ("simulate(throw=None)", lambda: sim(throw=None), TypeError, "throw"),
+    ("simulate(max_displacement=0)", lambda: sim(max_displacement=0.0), ValueError, "max_displacement"),
+    ("simulate(max_displacement=nan)", lambda: sim(max_displacement=np.nan), ValueError, "max_displacement"),
+    ("simulate(max_displacement=str)", lambda: sim(max_displacement="1"), TypeError, "max_displacement"),
+    ("simulate(max_energy_residual=-1)", lambda: sim(max_energy_residual=-1.0), ValueError, "max_energy_residual"),
+    ("simulate(max_energy_residual=inf)", lambda: sim(max_energy_residual=np.inf), ValueError, "max_energy_residual"),
+    # -- pre-cracks
+    ("crack_opening(grid=None)", lambda: pdx.crack_opening(None, CRACK, 1.0), TypeError, "grid"),
+    ("crack_opening(grid=model)", lambda: pdx.crack_opening(MODEL, CRACK, 1.0), TypeError, "grid"),
+    ("crack_opening(one point)", lambda: pdx.crack_opening(GRID, [[0.5, 0.5]], 1.0), ValueError, "points"),
+    ("crack_opening(points (2, 3))", lambda: pdx.crack_opening(GRID, np.zeros((2, 3)), 1.0), ValueError, "points"),
+    ("crack_opening(points nan)", lambda: pdx.crack_opening(GRID, [[0.2, np.nan], [0.7, 0.5]], 1.0), ValueError, "points.*finite"),
+    ("crack_opening(repeated point)", lambda: pdx.crack_opening(GRID, [[0.2, 0.5], [0.2, 0.5]], 1.0), ValueError, "points"),
+    ("crack_opening(outside)", lambda: pdx.crack_opening(GRID, [[2.0, 2.0], [3.0, 3.0]], 1.0), ValueError, "points.*inside"),
+    ("crack_opening(jump=nan)", lambda: pdx.crack_opening(GRID, CRACK, np.nan), ValueError, "jump.*finite"),
+    ("crack_opening(jump=inf)", lambda: pdx.crack_opening(GRID, CRACK, np.inf), ValueError, "jump"),
+    ("crack_opening(jump=str)", lambda: pdx.crack_opening(GRID, CRACK, "1"), TypeError, "jump"),
+    ("crack_opening(jump=None)", lambda: pdx.crack_opening(GRID, CRACK, None), TypeError, "jump"),
+]
+
+# Known gaps in code this branch does not own (reported to the lead): they must fail today.
+GAPS = [
+    ("model.energy(u shape)", lambda: MODEL.energy(jnp.zeros((16, 17))), ValueError, "u.*shape"),
+    ("model.force(u shape)", lambda: MODEL.force(jnp.zeros((17, 16))), ValueError, "u.*shape"),
+]
+
+
+def test_the_audit_is_large_enough():
+    assert len(BAD) >= 60
+    assert len({row[0] for row in BAD}) == len(BAD), "row ids must be unique"
+
+
+@pytest.mark.parametrize("call, error, message", [row[1:] for row in BAD], ids=[row[0] for row in BAD])
+def test_bad_input_is_refused_naming_the_argument(call, error, message):
+    with pytest.raises(error, match=message):
+        call()
+
+
+@pytest.mark.xfail(strict=True, reason="Model.energy/force (perf engineer's kernels) do not check u's shape")
+@pytest.mark.parametrize("call, error, message", [row[1:] for row in GAPS], ids=[row[0] for row in GAPS])
+def test_known_gaps(call, error, message):
+    with pytest.raises(error, match=message):
+        call()
