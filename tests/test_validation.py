@@ -175,3 +175,72 @@ def test_bad_input_is_refused_naming_the_argument(call, error, message):
 def test_known_gaps(call, error, message):
     with pytest.raises(error, match=message):
         call()
+
+
+# -- no NaN for finite valid input -----------------------------------------------------------------
+
+F32_MAX, F64_MAX = float(np.finfo(np.float32).max), float(np.finfo(np.float64).max)
+S32 = jnp.asarray([0.0, 1e-45, 1e-30, 1e-8, 1.0, 1e8, 1e30, F32_MAX], jnp.float32)
+S64 = jnp.asarray([0.0, 5e-324, 1e-300, 1e-8, 1.0, 1e8, 1e300, F64_MAX])
+SCALES = [(1.0, 0.05), (1.6e5, 1e-3), (1.6e11, 1e6), (1.6e11, 1e-3), (1.6e5, 1e6)]  # (fp0, finf): MPa..TPa, mJ/m^2..MJ/m^2
+CRIT = float(MAT.critical_stretch(1.0 / 16))
+RNG = np.random.default_rng(0)
+
+
+def _potential_values(cls, fp0, finf, dtype, s):
+    pot = cls(fp0=np.asarray(fp0, dtype), finf=np.asarray(finf, dtype))
+    return pot(s), pot.d1(s), pot.d2(s), pot.rbar
+
+
+def _field(scale, dtype):
+    return jnp.asarray(scale * RNG.standard_normal((16, 16)), dtype)
+
+
+def _models():
+    mask = np.ones((16, 16), bool)
+    mask[5:9, 5:9] = False
+    return [MODEL, DIRICHLET, pdx.Model(MAT, pdx.Grid((16, 16), 1 / 16, boundary="free", mask=mask))]
+
+
+VALID = (
+    [
+        (f"{cls.__name__}(fp0={a:g}, finf={b:g}) {np.dtype(dt).name}", lambda c=cls, a=a, b=b, dt=dt, s=s: _potential_values(c, a, b, dt, s))
+        for cls in (pdx.Exponential, pdx.Arctan, pdx.Rational)
+        for a, b in SCALES
+        for dt, s in ((np.float32, S32), (np.float64, S64))
+    ]
+    + [
+        (f"{J!r}(q), moments", lambda J=J: (J(jnp.asarray([-1e30, -1.0, 0.0, 0.5, 1.0, 2.0, 1e30])), [J.moment(p) for p in (-0.5, 0, 2, 50)]))
+        for J in (pdx.Constant(), pdx.Linear(), pdx.Polynomial([1.0, 0.0, -1.0]))
+    ]
+    + [
+        ("material constants", lambda: (MAT.shear_modulus, MAT.wave_speed, MAT.energy_release_rate)),
+        ("mat.dispersion(0 .. 1e30)", lambda: MAT.dispersion(jnp.asarray([0.0, 1e-30, 1.0, 1e3, 1e30]))),
+        ("mat.critical_stretch(0 .. 1e30)", lambda: MAT.critical_stretch(jnp.asarray([0.0, 1e-30, 1.0, 1e30]))),
+        ("grid.coordinates", lambda: GRID.coordinates(pad=3)),
+        ("crack_opening(1e-8 .. 1e8 crit)", lambda: [pdx.crack_opening(GRID, CRACK, j * CRIT) for j in (1e-8, 1.0, 1e8)]),
+    ]
+    + [
+        (f"model[{i}] constants", lambda m=m: (m.stable_time_step(), m.shear_modulus, m.energy_release_rate, m.dispersion(jnp.ones((3, 2)) * 40.0)))
+        for i, m in enumerate(_models())
+    ]
+    + [
+        (f"model[{i}] energy, force at {scale:g} crit {np.dtype(dt).name}", lambda m=m, a=scale * CRIT, dt=dt: (m.energy(_field(a, dt)), m.force(_field(a, dt))))
+        for i, m in enumerate(_models())
+        for scale in (0.0, 1e-8, 1.0, 1e6, 1e15)
+        for dt in (np.float32, np.float64)
+    ]
+    + [
+        ("model energy, force across a 1e8 crit pre-crack", lambda: (MODEL.energy(pdx.crack_opening(GRID, CRACK, 1e8 * CRIT)), MODEL.force(pdx.crack_opening(GRID, CRACK, 1e8 * CRIT)))),
+        (
+            "simulate with 1e6 crit velocities, float32",
+            lambda: pdx.simulate(MODEL, _field(CRIT, np.float32), _field(1e6 * CRIT, np.float32), dt=0.5 * float(MODEL.stable_time_step()), steps=4),
+        ),
+    ]
+)
+
+
+@pytest.mark.parametrize("call", [row[1] for row in VALID], ids=[row[0] for row in VALID])
+def test_no_nan_for_finite_valid_input(call):
+    leaves = [np.asarray(leaf) for leaf in __import__("jax").tree.leaves(call())]
+    assert leaves and all(np.all(np.isfinite(leaf)) for leaf in leaves)
