@@ -1,6 +1,8 @@
 """peridax: differentiable nonlinear peridynamics for dynamic brittle fracture in antiplane shear."""
 
 from ._cracks import crack_opening as crack_opening
+from ._cracks import opened_crack_energy as opened_crack_energy
+from ._cracks import periodic_step as periodic_step
 from ._grid import Grid as Grid
 from ._influence import AbstractInfluence as AbstractInfluence
 from ._influence import Constant as Constant
