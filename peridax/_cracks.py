@@ -99,3 +99,42 @@ def periodic_step(grid: Grid, direction: tuple[int, int], jump: float | Array) -
     i, j = np.meshgrid(np.arange(nx), np.arange(ny), indexing="ij")
     band = np.mod(-q * i + p * j, nx) < nx // 2
     return jnp.asarray(jump) * jnp.asarray(band, dtype=jnp.result_type(float)), 2.0 * nx * float(np.hypot(p, q)) * grid.spacing
+
+
+def _side(d: np.ndarray, w: np.ndarray) -> np.ndarray:
+    """Sign of the cross product ``d x w``, with ``|d x w| < 1e-9`` (collinear up to round-off) as 0."""
+    c = d[..., 0] * w[..., 1] - d[..., 1] * w[..., 0]
+    return np.where(np.abs(c) < 1e-9, 0.0, np.sign(c))
+
+
+def cut_bonds(grid: Grid, offsets: np.ndarray, points: ArrayLike) -> np.ndarray:
+    r"""Boolean ``(K, nx, ny)``: which bonds ``(x_i, x_i + o h)`` cross the polyline ``points`` (host numpy).
+
+    A bond is cut when its segment and a notch segment ``A -> B`` straddle each other
+    (``P`` and ``Q`` on opposite sides of ``AB`` and ``A``, ``B`` on opposite sides of ``PQ``).
+    The test runs in node-index units with collinear-to-round-off counted as "on the line"
+    and a point on a line counted on its negative side, with ``PQ`` oriented the same way
+    for ``o`` and ``-o``: bond ``(i, o)`` is cut exactly when its reverse ``(i + o, -o)`` is,
+    so the force stays the gradient of the energy. On a periodic grid the notch's periodic
+    images cut too. At least one vertex must lie in the grid's box.
+    """
+    p = _polyline(points)
+    lx, ly = grid.extent
+    inside = (p[:, 0] >= 0) & (p[:, 0] <= lx) & (p[:, 1] >= 0) & (p[:, 1] <= ly)
+    if not inside.any():
+        raise ValueError(f"notch must put part of the crack inside the body [0, {lx:g}] x [0, {ly:g}], got points {p.tolist()}")
+    nx, ny = grid.shape
+    x = np.stack(np.meshgrid(np.arange(nx), np.arange(ny), indexing="ij"), axis=-1).astype(np.float64)
+    p = p / grid.spacing - 0.5  # node (i, j) sits at index coordinates (i, j)
+    shifts = [(0.0, 0.0)]
+    if grid.boundary == "periodic":
+        shifts = [(a * nx, b * ny) for a in (-1, 0, 1) for b in (-1, 0, 1)]
+    cut = np.zeros((len(offsets),) + grid.shape, dtype=bool)
+    for k, o in enumerate(np.asarray(offsets, dtype=np.float64)):
+        sign = 1.0 if (o[0] > 0 or (o[0] == 0 and o[1] > 0)) else -1.0
+        for shift in shifts:
+            for a, b in zip(p[:-1] + shift, p[1:] + shift):
+                straddle_ab = (_side(b - a, x - a) > 0) != (_side(b - a, x + o - a) > 0)
+                straddle_pq = (sign * _side(o, a - x) > 0) != (sign * _side(o, b - x) > 0)
+                cut[k] |= straddle_ab & straddle_pq
+    return cut

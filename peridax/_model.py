@@ -28,6 +28,7 @@ import numpy as np
 from jaxtyping import Array, ArrayLike, Float
 
 from . import _checks
+from ._cracks import cut_bonds
 from ._grid import FrozenArray, Grid
 from ._material import Material
 from ._stencil import QUADRATURES, build_stencil
@@ -42,6 +43,8 @@ class Model(eqx.Module):
         quadrature: ``"partial_area"`` (default) or ``"full"`` (see :mod:`peridax._stencil`).
         stencil_radius: optional larger stencil reach (nodes), so that models of
             several horizons share one set of offsets and can be stacked for ``vmap``.
+        notch: optional polyline ``(n, 2)`` (m): a geometric pre-crack; the bonds crossing it
+            are removed (:func:`peridax._cracks.cut_bonds`). Costs nothing when ``None``.
     """
 
     material: Material
@@ -51,9 +54,18 @@ class Model(eqx.Module):
     _body: FrozenArray | None = eqx.field(static=True)  # D in padded coordinates (masked grids)
     _exists: FrozenArray | None = eqx.field(static=True)  # D ∪ C in padded coordinates (where not all)
     _collar: FrozenArray | None = eqx.field(static=True)  # C in padded coordinates (dirichlet)
+    _intact: FrozenArray | None = eqx.field(static=True)  # (K, nx, ny) bonds not cut by the notch
     area: Float[Array, " K"]  # A_o / h^2, differentiable so that horizon sweeps can stack models
 
-    def __init__(self, material: Material, grid: Grid, quadrature: str = "partial_area", *, stencil_radius: int | None = None):
+    def __init__(
+        self,
+        material: Material,
+        grid: Grid,
+        quadrature: str = "partial_area",
+        *,
+        stencil_radius: int | None = None,
+        notch: ArrayLike | None = None,
+    ):
         if not isinstance(material, Material):
             raise TypeError(f"material must be a peridax.Material, got {type(material).__name__}")
         if not isinstance(grid, Grid):
@@ -71,6 +83,7 @@ class Model(eqx.Module):
         self._offsets = FrozenArray(stencil.offsets)
         self.area = jnp.asarray(stencil.area, dtype=jnp.result_type(float))
         self._body, self._exists, self._collar = _padded_masks(grid, stencil.radius)
+        self._intact = None if notch is None else FrozenArray(~cut_bonds(grid, stencil.offsets, notch))
         if _checks.is_concrete(material) and not float(jnp.sum(self.weights)) > 0:
             raise ValueError(
                 f"the stencil at m = horizon / spacing = {eps / h:g} sees no bond with J > 0 "
@@ -145,6 +158,8 @@ class Model(eqx.Module):
                 term = term * (1.0 + self._mask(self._collar, o, u.dtype))
             if self._exists is not None:
                 term = term * self._mask(self._exists, o, u.dtype)
+            if self._intact is not None:
+                term = term * jnp.asarray(self._intact.array[k], u.dtype)
             total = total + w[k] * term
         if self._body is not None:
             total = jnp.where(self._shifted(self._body.array, (0, 0)), total, 0.0)
@@ -163,6 +178,8 @@ class Model(eqx.Module):
             term = potential.d1(eta * eta / float(r)) * eta
             if self._exists is not None:
                 term = term * self._mask(self._exists, o, u.dtype)
+            if self._intact is not None:
+                term = term * jnp.asarray(self._intact.array[k], u.dtype)
             total = total + coef[k] * term
         if self._body is not None:
             total = jnp.where(self._shifted(self._body.array, (0, 0)), total, 0.0)
