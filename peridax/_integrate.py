@@ -27,6 +27,7 @@ import numpy as np
 from jaxtyping import Array, ArrayLike, Float, Int
 
 from . import _checks
+from . import _irreversible
 from ._model import Model
 
 BodyForce = Union[None, ArrayLike, Callable[[Array, Array], Array]]
@@ -52,16 +53,20 @@ class Solution(eqx.Module):
     collar_work: Float[Array, " n"]  # int_0^t dPD_h/dg . g_t dt
     dt: Float[Array, ""]
     first_bad_step: Int[Array, ""]  # first step whose state is not finite; -1 when healthy
+    dissipated: Float[Array, " n"] | None = None  # energy dissipated by broken bonds (irreversible runs)
+    history: Array | None = None  # final per-bond history (K, nx, ny) (irreversible runs)
 
     @property
     def total_energy(self) -> Float[Array, " n"]:
-        """``E(t) = kinetic + potential - work``."""
-        return self.kinetic + self.potential - self.work
+        """``E(t) = kinetic + potential - work`` (``+ dissipated`` for irreversible runs)."""
+        total = self.kinetic + self.potential - self.work
+        return total if self.dissipated is None else total + self.dissipated
 
     @property
     def energy_scale(self) -> Float[Array, ""]:
         """Largest of kinetic, strain and load energies over the run: what the residual is relative to."""
-        parts = jnp.stack([self.kinetic, jnp.abs(self.potential), jnp.abs(self.work), jnp.abs(self.load_work), jnp.abs(self.collar_work)])
+        parts = [self.kinetic, jnp.abs(self.potential), jnp.abs(self.work), jnp.abs(self.load_work), jnp.abs(self.collar_work)]
+        parts = jnp.stack(parts if self.dissipated is None else parts + [self.dissipated])
         return jnp.maximum(jnp.max(parts), jnp.finfo(self.kinetic.dtype).tiny)
 
     @property
@@ -87,6 +92,7 @@ def simulate(
     boundary_displacement: Callable[[Array, Array], Array] | None = None,
     allow_unstable: bool = False,
     throw: bool = True,
+    irreversible: bool = False,
 ) -> Solution:
     """Integrate ``rho u_tt = F(u) + b(t, x)`` with velocity Verlet for ``steps`` steps of ``dt``.
 
@@ -103,6 +109,8 @@ def simulate(
         allow_unstable: permit ``dt`` above the stable step (for stability studies).
         throw: raise :class:`RunError` when the state becomes non-finite, naming the step;
             with ``throw=False`` the step is in ``Solution.first_bad_step``.
+        irreversible: carry a per-bond history so that bonds past critical stay softened
+            (:mod:`peridax._irreversible`); ``Solution.dissipated`` and ``Solution.history`` are set.
 
     Returns:
         A :class:`Solution` with saves at steps ``0, save_every, ..., steps``.
@@ -111,7 +119,7 @@ def simulate(
     dtype = jnp.result_type(u0, v0, float)
     u0, v0 = jnp.asarray(u0, dtype), jnp.asarray(v0, dtype)
     body = body_force if (body_force is None or callable(body_force)) else jnp.asarray(body_force, dtype)
-    sol = _run(model, u0, v0, jnp.asarray(dt, dtype), body, boundary_displacement, steps // save_every, save_every)
+    sol = _run(model, u0, v0, jnp.asarray(dt, dtype), body, boundary_displacement, steps // save_every, save_every, bool(irreversible))
     return _report(sol, throw)
 
 
@@ -152,14 +160,15 @@ class _State(eqx.Module):
     load_work: Array
     collar_work: Array
     first_bad: Array
+    history: Array | None = None  # per-bond history (irreversible runs only)
 
 
-def _run(model, u0, v0, dt, body, collar_fn, n_chunks, save_every) -> Solution:
-    return _run_jit(model, u0, v0, dt, body, collar_fn, n_chunks, save_every)
+def _run(model, u0, v0, dt, body, collar_fn, n_chunks, save_every, irreversible=False) -> Solution:
+    return _run_jit(model, u0, v0, dt, body, collar_fn, n_chunks, save_every, irreversible)
 
 
 @eqx.filter_jit
-def _run_jit(model, u0, v0, dt, body, collar_fn, n_chunks, save_every) -> Solution:
+def _run_jit(model, u0, v0, dt, body, collar_fn, n_chunks, save_every, irreversible) -> Solution:
     dtype, h2 = u0.dtype, model.grid.cell_area
     rho = model.material.density.astype(dtype)
     in_body = None if not model.grid.is_masked else jnp.asarray(model.grid.mask)
@@ -174,7 +183,12 @@ def _run_jit(model, u0, v0, dt, body, collar_fn, n_chunks, save_every) -> Soluti
     def collar(t):
         return None if collar_fn is None else jnp.asarray(collar_fn(t, xc), dtype)
 
-    def force_and_reaction(u, g):
+    def force_and_reaction(u, g, hist=None):
+        if hist is not None:
+            if collar_fn is None:
+                return _irreversible.force(model, u, None, hist), None
+            du, dg = jax.grad(_irreversible.energy, argnums=(1, 2))(model, u, g, hist)
+            return -du / h2, dg
         if collar_fn is None:
             return model.force(u), None
         du, dg = jax.grad(model.energy, argnums=(0, 1))(u, g)
@@ -190,7 +204,8 @@ def _run_jit(model, u0, v0, dt, body, collar_fn, n_chunks, save_every) -> Soluti
         v_half = state.v + 0.5 * dt * state.a
         u1 = state.u + dt * v_half
         b1, g1 = (load(t1) if callable(body) else None), collar(t1)
-        force, reaction = force_and_reaction(u1, g1)
+        hist1 = None if state.history is None else _irreversible.update_history(model, u1, g1, state.history)
+        force, reaction = force_and_reaction(u1, g1, hist1)
         a1 = acceleration(force, b1 if callable(body) else body)
         v1 = v_half + 0.5 * dt * a1
         load_work, collar_work = state.load_work, state.collar_work
@@ -200,7 +215,7 @@ def _run_jit(model, u0, v0, dt, body, collar_fn, n_chunks, save_every) -> Soluti
             collar_work = collar_work + 0.5 * jnp.sum((state.reaction + reaction) * (g1 - state.g))
         finite = jnp.all(jnp.isfinite(u1)) & jnp.all(jnp.isfinite(a1))
         first_bad = jnp.where((state.first_bad < 0) & ~finite, n + 1, state.first_bad)
-        return _State(u1, v1, a1, b1, g1, reaction, load_work, collar_work, first_bad), None
+        return _State(u1, v1, a1, b1, g1, reaction, load_work, collar_work, first_bad, hist1), None
 
     def observe(state: _State, n):
         t = n.astype(dtype) * dt
@@ -208,7 +223,11 @@ def _run_jit(model, u0, v0, dt, body, collar_fn, n_chunks, save_every) -> Soluti
         g = state.g if collar_fn is not None else None
         kinetic = 0.5 * rho * h2 * jnp.sum(_on_body(state.v, in_body) ** 2)
         work = jnp.zeros((), dtype) if b is None else h2 * jnp.sum(_on_body(b * state.u, in_body))
-        return (t, state.u, state.v, kinetic, model.energy(state.u, g), work, state.load_work, state.collar_work)
+        if state.history is None:
+            return (t, state.u, state.v, kinetic, model.energy(state.u, g), work, state.load_work, state.collar_work, None)
+        potential = _irreversible.energy(model, state.u, g, state.history)
+        dissipated = _irreversible.dissipated(model, state.history)
+        return (t, state.u, state.v, kinetic, potential, work, state.load_work, state.collar_work, dissipated)
 
     @jax.checkpoint
     def chunk(state: _State, c):
@@ -218,15 +237,18 @@ def _run_jit(model, u0, v0, dt, body, collar_fn, n_chunks, save_every) -> Soluti
 
     g0 = collar(jnp.zeros((), dtype))
     b0 = load(jnp.zeros((), dtype))
-    f0, r0 = force_and_reaction(u0, g0)
+    hist0 = None
+    if irreversible:
+        hist0 = _irreversible.update_history(model, u0, g0, jnp.zeros((len(model.offsets),) + u0.shape, dtype))
+    f0, r0 = force_and_reaction(u0, g0, hist0)
     zero = jnp.zeros((), dtype)
-    state = _State(u0, v0, acceleration(f0, b0), b0 if callable(body) else None, g0, r0, zero, zero, jnp.asarray(-1))
+    state = _State(u0, v0, acceleration(f0, b0), b0 if callable(body) else None, g0, r0, zero, zero, jnp.asarray(-1), hist0)
     first = observe(state, jnp.asarray(0))
     state, rest = jax.lax.scan(chunk, state, jnp.arange(n_chunks))
-    t, u, v, kinetic, potential, work, load_work, collar_work = jax.tree.map(
+    t, u, v, kinetic, potential, work, load_work, collar_work, dissipated = jax.tree.map(
         lambda a, b: jnp.concatenate([a[None], b]), first, rest
     )
-    return Solution(t, u, v, kinetic, potential, work, load_work, collar_work, dt, state.first_bad)
+    return Solution(t, u, v, kinetic, potential, work, load_work, collar_work, dt, state.first_bad, dissipated, state.history)
 
 
 def _on_body(a: Array, in_body: Array | None) -> Array:

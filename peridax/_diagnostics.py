@@ -1,0 +1,250 @@
+r"""Fracture diagnostics of a field ``u`` on a :class:`Model` (PHYSICS.md §3-4).
+
+Every function is a pure ``jnp`` function of the model and the field (traceable under
+``jit``/``vmap``; ``grad`` where the result is differentiable). Per-bond arrays have shape
+``(K, nx, ny)``: entry ``(k, i)`` is the bond from node ``i`` with stencil offset ``o_k``,
+so each bond appears twice, once from each end.
+
+* A bond is **broken** (critically stretched) when ``|eta| > sqrt(r) rbar``, when it was
+  cut by the model's notch, or, for an irreversible run, when its history says it passed
+  critical (``history > 0``, see :func:`peridax.bond_history`).
+* ``damage`` is the paper's weighted fraction ``P(x)`` with the discrete normalization
+  ``P = sum_o w_o r_o chi_o / sum_o w_o r_o`` (``w_o = A_o J / eps^3``), so ``P = 1``
+  exactly when every bond of ``x`` is broken. A node beside a fully opened straight crack
+  has ``P`` equal to the weighted share of its disk beyond the crack (``<= 1/2``).
+* ``crack_length`` is a Cauchy-Crofton count over the stencil's directions (see its doc).
+"""
+
+from __future__ import annotations
+
+import math
+
+import equinox as eqx
+import jax.numpy as jnp
+import numpy as np
+from jaxtyping import Array, ArrayLike, Bool, Float, Int
+
+from . import _checks
+from ._model import Model
+
+
+def _check(model: Model, u: ArrayLike, history: ArrayLike | None = None) -> Array:
+    if not isinstance(model, Model):
+        raise TypeError(f"model must be a peridax.Model, got {type(model).__name__}")
+    _checks.field("u", u, model.grid.shape)
+    if history is not None:
+        _checks.field("history", history, (len(model.offsets),) + model.grid.shape)
+    u = jnp.asarray(u)
+    return u if jnp.issubdtype(u.dtype, jnp.floating) else u.astype(jnp.result_type(float))
+
+
+def _present(model: Model) -> np.ndarray:
+    """Host ``(K, nx, ny)`` bool: bond ``(i, o)`` exists geometrically (``i`` in ``D``, ``i + o`` in ``D ∪ C``)."""
+    centre = model.grid.mask
+    out = np.empty((len(model.offsets),) + model.grid.shape, dtype=bool)
+    for k, o in enumerate(model.offsets):
+        out[k] = centre if model._exists is None else centre & model._shifted(model._exists.array, o)
+    return out
+
+
+def bond_elongation(model: Model, u: Float[ArrayLike, "nx ny"], *, collar: ArrayLike | None = None) -> Float[Array, "K nx ny"]:
+    """Relative displacement ``eta_io = u_{i+o} - u_i`` (m) of every bond, ``(K, nx, ny)``."""
+    u = _check(model, u)
+    U = model._padded(u, collar)
+    centre = model._shifted(U, (0, 0))
+    return jnp.stack([model._shifted(U, o) - centre for o in model.offsets])
+
+
+def critical_stretch(model: Model) -> Float[Array, " K"]:
+    """Critical relative displacement ``sqrt(r_o) rbar`` (m) of each stencil offset, ``(K,)``."""
+    return model.material.critical_stretch(jnp.asarray(model.bond_length))
+
+
+def critical_bonds(
+    model: Model, u: Float[ArrayLike, "nx ny"], *, collar: ArrayLike | None = None, history: ArrayLike | None = None
+) -> Bool[Array, "K nx ny"]:
+    """Broken bonds ``(K, nx, ny)``: ``|eta| > sqrt(r) rbar``, cut by the notch, or (``history``) once past critical."""
+    u = _check(model, u, history)
+    eta = bond_elongation(model, u, collar=collar)
+    broken = jnp.abs(eta) > critical_stretch(model).astype(eta.dtype)[:, None, None]
+    if history is not None:
+        broken = broken | (jnp.asarray(history) > 0)
+    if model._intact is not None:
+        broken = broken | ~model._intact.array
+    return broken & _present(model)
+
+
+def critical_count(
+    model: Model, u: Float[ArrayLike, "nx ny"], *, collar: ArrayLike | None = None, history: ArrayLike | None = None
+) -> Int[Array, "nx ny"]:
+    """Number of broken bonds at each node (each bond counted at both of its ends)."""
+    return jnp.sum(critical_bonds(model, u, collar=collar, history=history), axis=0, dtype=jnp.int32)
+
+
+def damage(
+    model: Model, u: Float[ArrayLike, "nx ny"], *, collar: ArrayLike | None = None, history: ArrayLike | None = None
+) -> Float[Array, "nx ny"]:
+    r"""Weighted fraction of broken bonds ``P(x) = sum_o w_o r_o chi_o(x) / sum_o w_o r_o`` in ``[0, 1]``.
+
+    The discrete form of ``(1/(m eps^2)) int chi (r/eps) J(r/eps) dy``, ``m = 2 pi M_2``,
+    normalized by its own sum so that a node with every bond broken has ``P = 1``.
+    Dimensionless; 0 off ``D``.
+    """
+    broken = critical_bonds(model, u, collar=collar, history=history)
+    c = model.weights * jnp.asarray(model.bond_length)
+    c = c.astype(jnp.result_type(c, float))
+    return jnp.tensordot(c, broken.astype(c.dtype), axes=1) / jnp.sum(c)
+
+
+def unstable_neighborhoods(
+    model: Model,
+    u: Float[ArrayLike, "nx ny"],
+    *,
+    reference_length: float | Array,
+    collar: ArrayLike | None = None,
+    history: ArrayLike | None = None,
+) -> Bool[Array, "nx ny"]:
+    """Centroids of unstable neighbourhoods: ``P(x) > sqrt(eps / L)``, ``L = reference_length`` (m) > 0."""
+    _checks.positive("reference_length", reference_length)
+    P = damage(model, u, collar=collar, history=history)
+    return P > jnp.sqrt(model.material.horizon / jnp.asarray(reference_length)).astype(P.dtype)
+
+
+def unstable_area(
+    model: Model,
+    u: Float[ArrayLike, "nx ny"],
+    *,
+    reference_length: float | Array,
+    collar: ArrayLike | None = None,
+    history: ArrayLike | None = None,
+) -> Float[Array, ""]:
+    """Area (m^2) of the set of unstable centroids: ``h^2`` times their number."""
+    unstable = unstable_neighborhoods(model, u, reference_length=reference_length, collar=collar, history=history)
+    return model.grid.cell_area * jnp.sum(unstable, dtype=jnp.result_type(float))
+
+
+class Nucleation(eqx.Module):
+    """Nucleation condition ``A_nu(x)`` over a set of directions, and its maximum at every node.
+
+    ``a`` is ``(n, nx, ny)`` for the ``n`` directions ``angles`` (rad; ``nu = (cos, sin)``);
+    ``a_max`` the maximum over directions (units of density / s^2: ``rho delta_tt = A_nu delta``),
+    ``direction`` the maximizing unit vector ``(nx, ny, 2)``, ``can_nucleate`` where ``a_max > 0``.
+    """
+
+    angles: Float[Array, " n"]
+    a: Float[Array, "n nx ny"]
+    a_max: Float[Array, "nx ny"]
+    direction: Float[Array, "nx ny 2"]
+    can_nucleate: Bool[Array, "nx ny"]
+
+
+def _angles(directions) -> np.ndarray:
+    if isinstance(directions, (int, np.integer)) and not isinstance(directions, bool):
+        n = _checks.integer("directions", directions, minimum=1)
+        return 2.0 * math.pi * np.arange(n) / n
+    a = np.asarray(directions, dtype=np.float64)
+    if a.ndim != 1 or a.size < 1 or not np.all(np.isfinite(a)):
+        raise ValueError(f"directions must be an integer >= 1 or a 1-D array of >= 1 finite angles (rad), got {directions!r}")
+    return a
+
+
+def nucleation(
+    model: Model, u: Float[ArrayLike, "nx ny"], *, directions: int | ArrayLike = 36, collar: ArrayLike | None = None
+) -> Nucleation:
+    r"""The paper's nucleation condition ``A_nu(x)`` (PHYSICS.md §3) for ``directions`` (count over a full turn, or angles).
+
+    ``A_nu = -(1/2)[int_{xi.nu_perp > 0} eps^2 W''(u(x + eps xi) - u(x)) dxi
+    + int_{xi.nu_perp <= 0} eps^2 W''(u(x) - u(x - eps xi)) dxi]`` with
+    ``eps^2 W'' = (2 / (eps r)) J (f'(s) + 2 s f''(s))``, ``s = eta^2 / r``. ``W''`` is even in
+    ``eta``, so both integrals run over the bonds from ``x`` into the half disk on the
+    ``nu_perp = (-sin, cos)`` side (weight 1, and 1/2 on the line): ``nu`` and ``-nu`` differ,
+    hence a full turn of directions. Quadrature ``dxi = A_o h^2 / eps^2``; missing bonds drop out.
+    """
+    u = _check(model, u)
+    theta = _angles(directions)
+    eps, pot = model.material.horizon, model.material.potential
+    eta = bond_elongation(model, u, collar=collar)
+    r = jnp.asarray(model.bond_length, eta.dtype)
+    s = eta * eta / r[:, None, None]
+    coef = model.area * model.grid.cell_area / eps**2 * 2.0 * model.material.influence.extension(r / eps) / (eps * r)
+    intact = _present(model) if model._intact is None else _present(model) & model._intact.array
+    stiffness = coef.astype(eta.dtype)[:, None, None] * (pot.d1(s) + 2.0 * s * pot.d2(s)) * intact
+    normal = np.stack([-np.sin(theta), np.cos(theta)], axis=1)
+    side = model.offsets @ normal.T  # (K, n)
+    tie = 1e-9 * model.bond_length[:, None]
+    half = np.where(side > tie, 1.0, np.where(side >= -tie, 0.5, 0.0)).T  # (n, K)
+    a = -jnp.tensordot(jnp.asarray(half, eta.dtype), stiffness, axes=1)
+    best = jnp.argmax(a, axis=0)
+    nu = jnp.asarray(np.stack([np.cos(theta), np.sin(theta)], axis=1), eta.dtype)[best]
+    a_max = jnp.max(a, axis=0)
+    return Nucleation(jnp.asarray(theta, eta.dtype), a, a_max, nu, a_max > 0)
+
+
+def _crofton_weights(offsets: np.ndarray, h: float) -> np.ndarray:
+    r"""Per-offset weights ``c_o`` (m) with ``length ~ sum_o c_o N_o`` for broken-bond counts ``N_o``.
+
+    Offset ``o = j e`` (``e`` primitive, ``j = gcd``) probes the lattice lines along ``e``;
+    a curve crosses ``|e| / h`` of them per unit of its projection, so Cauchy-Crofton
+    ``L = (1/2) int_0^pi int n(theta, p) dp dtheta`` becomes
+    ``c_o = h dtheta_e / (2 |e| j n_e)``: ``dtheta_e`` the Voronoi width of ``e``'s direction
+    among the stencil's directions mod pi, ``n_e`` the number of offsets along ``e`` (both
+    signs: each bond is seen from both ends), ``1/j`` because a bond ``j`` times longer is
+    crossed ``j`` times as often.
+    """
+    o = np.asarray(offsets)
+    j = np.gcd(np.abs(o[:, 0]), np.abs(o[:, 1]))
+    e = o // j[:, None]
+    theta = np.mod(np.arctan2(e[:, 1], e[:, 0]), math.pi)
+    theta = np.where(np.isclose(theta, math.pi), 0.0, theta)
+    unique = np.unique(np.round(theta, 12))
+    key = np.searchsorted(unique, np.round(theta, 12))
+    ext = np.concatenate([unique[-1:] - math.pi, unique, unique[:1] + math.pi])
+    width = 0.5 * (ext[2:] - ext[:-2])
+    count = np.bincount(key, minlength=len(unique))
+    return h * width[key] / (2.0 * np.hypot(e[:, 0], e[:, 1]) * j * count[key])
+
+
+def crack_length(
+    model: Model, u: Float[ArrayLike, "nx ny"], *, collar: ArrayLike | None = None, history: ArrayLike | None = None
+) -> Float[Array, ""]:
+    r"""Length (m) of the jump set, by a Cauchy-Crofton count of broken bonds over the stencil's directions.
+
+    ``L = sum_o c_o N_o`` with ``N_o`` the number of broken bonds of offset ``o`` and
+    ``c_o = h dtheta_e / (2 |e| j n_e)`` (see :func:`_crofton_weights`): each direction of
+    the stencil is a family of lattice lines, and ``(1/2) sum_e dtheta_e (crossings of e)``
+    is the Crofton integral with the angular rule of the stencil's directions. For a straight
+    crack the angular rule's error is below 1.5% at m = 3 and shrinks as m grows (more
+    directions); a bond counts only when broken, so a crack whose opening is below critical
+    near its tip is counted up to where it is open.
+    """
+    broken = critical_bonds(model, u, collar=collar, history=history)
+    c = jnp.asarray(_crofton_weights(model.offsets, model.grid.spacing), jnp.result_type(float))
+    return jnp.tensordot(c, jnp.sum(broken, axis=(1, 2), dtype=c.dtype), axes=1)
+
+
+def _unit_index(model: Model, o) -> int:
+    return int(np.flatnonzero((model.offsets == np.asarray(o)).all(axis=1))[0])
+
+
+def lefm_energy(
+    model: Model, u: Float[ArrayLike, "nx ny"], *, collar: ArrayLike | None = None, history: ArrayLike | None = None
+) -> Float[Array, ""]:
+    r"""Griffith energy ``(G_h/2) int_{D \ crack} |grad u|^2 + G_c,h * crack_length`` in J (per unit thickness).
+
+    The bulk term is ``(G_h/2) sum (u_j - u_i)^2`` over nearest-neighbour edges that are
+    not broken (each edge once; edges from ``D`` into a dirichlet collar included), which is
+    ``(G_h / 2) int |grad u|^2`` to second order off the crack. ``G_h``, ``G_c,h`` are the
+    model's discrete modulus and release rate.
+    """
+    u = _check(model, u, history)
+    eta = bond_elongation(model, u, collar=collar)
+    broken = critical_bonds(model, u, collar=collar, history=history)
+    wrap = "wrap" if model.grid.boundary == "periodic" else "constant"
+    present, in_body = _present(model), np.pad(model.grid.mask, model.pad, mode=wrap)
+    bulk = jnp.zeros((), eta.dtype)
+    for o in ((1, 0), (0, 1), (-1, 0), (0, -1)):
+        k = _unit_index(model, o)
+        once = present[k] if o[0] + o[1] > 0 else present[k] & ~model._shifted(in_body, o)
+        bulk = bulk + jnp.sum(jnp.where(once & ~broken[k], eta[k] ** 2, 0.0))
+    length = crack_length(model, u, collar=collar, history=history)
+    return 0.5 * model.shear_modulus.astype(eta.dtype) * bulk + model.energy_release_rate.astype(eta.dtype) * length

@@ -1,0 +1,113 @@
+r"""Irreversible bonds (off by default): a bond that passed its critical stretch stays softened.
+
+The paper's model has no memory. This extension carries, per bond, the largest strain
+``s = eta^2 / r`` reached beyond critical, ``kappa`` (0 while the bond never passed
+``s_c = rbar^2``). A bond with ``kappa > 0`` unloads and reloads along the secant of the
+softening branch, ``f'(kappa) s`` for ``s <= kappa``, and follows ``f`` again past ``kappa``:
+
+    e(s; kappa) = f'(kappa) s                  (s <= kappa),
+                  f(s) - D(kappa)              (s >  kappa),   D(kappa) = f(kappa) - kappa f'(kappa),
+
+continuous with a continuous slope, so the force is ``-grad`` of the stored energy for a
+fixed history. Raising ``kappa`` to the current ``s`` (after each step) moves ``D(kappa)``
+from stored to dissipated energy (``D`` grows with ``kappa``: ``D' = -kappa f'' > 0``), so
+``kinetic + stored + dissipated - work`` is conserved up to the integrator's error.
+History arrays are ``(K, nx, ny)``, like the diagnostics' per-bond arrays.
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jaxtyping import Array
+
+from ._model import Model, _as_field, _cast
+
+
+def _factors(model: Model, *, energy: bool) -> np.ndarray:
+    """Host ``(K, nx, ny)`` multiplicative masks of the model's kernels (collar factor 2 in the energy)."""
+    out = np.ones((len(model.offsets),) + model.grid.shape)
+    for k, o in enumerate(model.offsets):
+        if energy and model._collar is not None:
+            out[k] += model._shifted(model._collar.array, o)
+        if model._exists is not None:
+            out[k] *= model._shifted(model._exists.array, o)
+        if model._intact is not None:
+            out[k] *= model._intact.array[k]
+    if model._body is not None:
+        out *= model._shifted(model._body.array, (0, 0))
+    return out
+
+
+def _scan_bonds(model: Model, u: Array, collar: Array | None, per_bond, init, extra=()):
+    """``lax.scan`` over the stencil (compile time independent of its size): ``per_bond(eta, s, k, *extra_k)``."""
+    U = model._padded(u, collar)
+    p, (nx, ny) = model.pad, model.grid.shape
+    centre = model._shifted(U, (0, 0))
+    offsets = jnp.asarray(model.offsets + p, dtype=jnp.int32)
+    r = jnp.asarray(model.bond_length, u.dtype)
+
+    def body(carry, xs):
+        k, o, rk = xs[:3]
+        eta = jax.lax.dynamic_slice(U, (o[0], o[1]), (nx, ny)) - centre
+        return per_bond(carry, eta, eta * eta / rk, k, *xs[3:])
+
+    return jax.lax.scan(body, init, (jnp.arange(len(model.offsets)), offsets, r) + tuple(extra))
+
+
+def update_history(model: Model, u: Array, collar: Array | None, history: Array) -> Array:
+    """``kappa <- max(kappa, s)`` where ``s > rbar^2`` (the bond is past critical), else unchanged."""
+    u = _as_field(u)
+    s_c = (model.material.potential.rbar**2).astype(u.dtype)
+    _, s = _scan_bonds(model, u, collar, lambda c, eta, s, k: (c, s), None)
+    return jnp.maximum(history, jnp.where(s > s_c, s, 0.0))
+
+
+def energy(model: Model, u: Array, collar: Array | None, history: Array) -> Array:
+    """Stored energy ``h^2 sum c_io w_o e(s_io; kappa_io)`` in J for a fixed history."""
+    u = _as_field(u)
+    pot, w = _cast((model.material.potential, model.weights), u.dtype)
+    factor = jnp.asarray(_factors(model, energy=True), u.dtype)
+
+    def per_bond(total, eta, s, k, kappa, wk, fk):
+        term = jnp.where((kappa > 0) & (s <= kappa), pot.d1(kappa) * s, pot(s) - _dissipation(pot, kappa))
+        return total + wk * term * fk, None
+
+    total, _ = _scan_bonds(model, u, collar, per_bond, jnp.zeros(u.shape, u.dtype), (history, w, factor))
+    return model.grid.cell_area * jnp.sum(total)
+
+
+def force(model: Model, u: Array, collar: Array | None, history: Array) -> Array:
+    """Force per unit area ``-grad energy / h^2 = 4 sum_o w_o e'(s; kappa) eta / r`` in Pa/m."""
+    u = _as_field(u)
+    pot, w = _cast((model.material.potential, model.weights), u.dtype)
+    coef = 4.0 * w / jnp.asarray(model.bond_length, u.dtype)
+    factor = jnp.asarray(_factors(model, energy=False), u.dtype)
+
+    def per_bond(total, eta, s, k, kappa, ck, fk):
+        slope = jnp.where((kappa > 0) & (s <= kappa), pot.d1(kappa), pot.d1(s))
+        return total + ck * slope * eta * fk, None
+
+    total, _ = _scan_bonds(model, u, collar, per_bond, jnp.zeros(u.shape, u.dtype), (history, coef, factor))
+    return total
+
+
+def _dissipation(pot, kappa: Array) -> Array:
+    return jnp.where(kappa > 0, pot(kappa) - kappa * pot.d1(kappa), 0.0)
+
+
+def dissipated(model: Model, history: Array) -> Array:
+    """Energy dissipated by the broken bonds, ``h^2 sum c_io w_o D(kappa_io)`` in J."""
+    pot, w = _cast((model.material.potential, model.weights), history.dtype)
+    factor = jnp.asarray(_factors(model, energy=True), history.dtype)
+    return model.grid.cell_area * jnp.sum(w[:, None, None] * factor * _dissipation(pot, history))
+
+
+def bond_history(solution) -> Array:
+    """The final per-bond history ``kappa`` ``(K, nx, ny)`` of an irreversible run (for the diagnostics' ``history=``)."""
+    if getattr(solution, "history", None) is None:
+        raise ValueError(
+            "this run carried no bond history (it was reversible); run simulate(..., irreversible=True) to track broken bonds"
+        )
+    return solution.history
