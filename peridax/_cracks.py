@@ -120,9 +120,11 @@ def cut_bonds(grid: Grid, offsets: np.ndarray, points: ArrayLike) -> np.ndarray:
     """
     p = _polyline(points)
     lx, ly = grid.extent
-    inside = (p[:, 0] >= 0) & (p[:, 0] <= lx) & (p[:, 1] >= 0) & (p[:, 1] <= ly)
+    t = np.linspace(0.0, 1.0, 1025)[:, None, None]
+    samples = (p[:-1] + t * (p[1:] - p[:-1])).reshape(-1, 2)
+    inside = (samples[:, 0] > 0) & (samples[:, 0] < lx) & (samples[:, 1] > 0) & (samples[:, 1] < ly)
     if not inside.any():
-        raise ValueError(f"notch must put part of the crack inside the body [0, {lx:g}] x [0, {ly:g}], got points {p.tolist()}")
+        raise ValueError(f"notch must cross the body [0, {lx:g}] x [0, {ly:g}]; got points {p.tolist()} (outside)")
     nx, ny = grid.shape
     x = np.stack(np.meshgrid(np.arange(nx), np.arange(ny), indexing="ij"), axis=-1).astype(np.float64)
     p = p / grid.spacing - 0.5  # node (i, j) sits at index coordinates (i, j)

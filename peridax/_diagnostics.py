@@ -129,6 +129,9 @@ class Nucleation(eqx.Module):
     ``a`` is ``(n, nx, ny)`` for the ``n`` directions ``angles`` (rad; ``nu = (cos, sin)``);
     ``a_max`` the maximum over directions (units of density / s^2: ``rho delta_tt = A_nu delta``),
     ``direction`` the maximizing unit vector ``(nx, ny, 2)``, ``can_nucleate`` where ``a_max > 0``.
+    ``A_nu`` is piecewise constant in ``nu`` (it changes only when the half-disk's edge passes
+    a bond direction of the stencil), so its maximum is a plateau of directions; ``direction``
+    is the plateau's centre (the normalized mean of the maximizing ``nu``).
     """
 
     angles: Float[Array, " n"]
@@ -174,10 +177,19 @@ def nucleation(
     tie = 1e-9 * model.bond_length[:, None]
     half = np.where(side > tie, 1.0, np.where(side >= -tie, 0.5, 0.0)).T  # (n, K)
     a = -jnp.tensordot(jnp.asarray(half, eta.dtype), stiffness, axes=1)
-    best = jnp.argmax(a, axis=0)
-    nu = jnp.asarray(np.stack([np.cos(theta), np.sin(theta)], axis=1), eta.dtype)[best]
+    return Nucleation(jnp.asarray(theta, eta.dtype), a, jnp.max(a, axis=0), _plateau_centre(a, theta), jnp.max(a, axis=0) > 0)
+
+
+def _plateau_centre(a: Array, theta: np.ndarray) -> Array:
+    """Unit vector at the centre of the set of maximizing directions (argmax where that set has no centre)."""
+    nu = jnp.asarray(np.stack([np.cos(theta), np.sin(theta)], axis=1), a.dtype)
     a_max = jnp.max(a, axis=0)
-    return Nucleation(jnp.asarray(theta, eta.dtype), a, a_max, nu, a_max > 0)
+    on = a >= a_max - 1e-9 * jnp.max(jnp.abs(a), axis=0)
+    mean = jnp.tensordot(on.astype(a.dtype), nu, axes=((0,), (0,)))  # (nx, ny, 2)
+    norm = jnp.linalg.norm(mean, axis=-1, keepdims=True)
+    first = nu[jnp.argmax(a, axis=0)]
+    ok = norm > 1e-6 * jnp.sum(on, axis=0)[..., None]
+    return jnp.where(ok, mean / jnp.where(ok, norm, 1.0), first)
 
 
 def _crofton_weights(offsets: np.ndarray, h: float) -> np.ndarray:

@@ -1,0 +1,202 @@
+r"""Fracture scenes as pure builders, and the measurements made on their runs.
+
+Each builder takes plain parameters and returns ``(model, u0, v0, run)`` with ``run`` the
+keyword arguments of :func:`peridax.simulate`, so ``simulate(model, u0, v0, **run)``
+runs the scene. Units are scaled: ``G = 1`` Pa, ``rho = 1`` kg/m^2 (so ``c_s = 1`` m/s),
+height ``H = 1`` m; the potential is exponential and ``J`` linear, with ``f'(0)`` and
+``f_inf`` set from ``G`` and ``G_c`` (continuum constants, PHYSICS.md §2).
+
+* :func:`mode_iii_edge_crack`: a ``W x H`` plate, an edge notch along ``y = H/2`` from the
+  left edge, collar displacements ``+U(t)`` above and ``-U(t)`` below (on the faces
+  parallel to the crack), ``U`` ramped to ``load`` times the discrete Griffith threshold
+  ``U_c = sqrt(G_c,h H / (2 G_h))`` of a strip (release rate ``2 G U^2 / H``). The collar
+  on the left continues the crack (``U sign(y - H/2)``), on the right the uncracked
+  shear (``U (2y/H - 1)``).
+* :func:`nucleation_plate`: a free ``W x H`` plate with a circular hole, sheared by
+  opposite body forces in bands along its top and bottom edges, ramped; the hole
+  concentrates the shear at its ends on the horizontal diameter, where a crack along ``x``
+  should appear.
+"""
+
+from __future__ import annotations
+
+import math
+
+import jax.numpy as jnp
+import numpy as np
+from jaxtyping import Array
+
+from . import _checks
+from ._diagnostics import damage
+from ._grid import Grid
+from ._influence import Linear
+from ._material import Material
+from ._model import Model
+from ._potentials import Exponential
+
+
+def _material(energy_release_rate: float, horizon: float) -> Material:
+    influence = Linear()
+    m2 = float(influence.moment(2))
+    pot = Exponential(fp0=1.0 / (2.0 * math.pi * m2), finf=energy_release_rate / (4.0 * m2))
+    return Material(potential=pot, influence=influence, horizon=horizon, density=1.0)
+
+
+def _steps(duration: float, dt: float, saves: int) -> tuple[int, int]:
+    every = max(1, int(math.ceil(duration / dt / saves)))
+    return every * saves, every
+
+
+def griffith_displacement(model: Model, height: float = 1.0) -> float:
+    """``U_c = sqrt(G_c,h H / (2 G_h))``: face displacement at which a strip's release rate ``2 G U^2 / H`` reaches ``G_c``."""
+    return math.sqrt(float(model.energy_release_rate) * height / (2.0 * float(model.shear_modulus)))
+
+
+def mode_iii_edge_crack(
+    *,
+    resolution: int = 32,
+    width: float = 2.0,
+    notch_length: float = 0.5,
+    load: float = 1.4,
+    ramp_time: float = 1.0,
+    duration: float = 3.0,
+    horizon_ratio: float = 3.0,
+    energy_release_rate: float = 0.01,
+    saves: int = 30,
+    courant: float = 0.8,
+    irreversible: bool = False,
+):
+    """Mode III edge crack: returns ``(model, u0, v0, run)`` (see the module doc).
+
+    Args:
+        resolution: nodes across the height ``H = 1`` (even, so the crack line ``y = H/2``
+            runs between node rows), >= 8.
+        width: plate width ``W`` (m), > ``notch_length``.
+        notch_length: length of the edge notch (m), in ``(0, W)``.
+        load: ``U_max / U_c`` (> 0); ``U(t) = U_max min(t / ramp_time, 1)``.
+        ramp_time, duration: s, > 0.
+        horizon_ratio: ``m = eps / h`` (>= 1).
+        energy_release_rate: ``G_c`` in J/m^2 (> 0).
+        saves: number of saved states after the initial one.
+        courant: ``dt`` as a fraction of ``model.stable_time_step()`` in ``(0, 1]``.
+        irreversible: carry the bond history (see :func:`peridax.simulate`).
+    """
+    n = _checks.integer("resolution", resolution, minimum=8)
+    if n % 2:
+        raise ValueError(f"resolution must be even (the crack line runs between node rows), got {n}")
+    for name, value in (("width", width), ("load", load), ("ramp_time", ramp_time), ("duration", duration)):
+        _checks.positive(name, value)
+    if not 0 < notch_length < width:
+        raise ValueError(f"notch_length must be in (0, width = {width:g}), got {notch_length!r}")
+    if not 0 < courant <= 1:
+        raise ValueError(f"courant must be in (0, 1], got {courant!r}")
+    h = 1.0 / n
+    nx = int(round(width / h))
+    grid = Grid((nx, n), h, boundary="dirichlet")
+    model = Model(_material(energy_release_rate, horizon_ratio * h), grid, notch=[[-h, 0.5], [notch_length, 0.5]])
+    u_max = load * griffith_displacement(model)
+
+    def collar(t, x):
+        y = x[..., 1] - 0.5
+        shape = jnp.where(x[..., 0] < 0, jnp.sign(y), jnp.clip(2.0 * y, -1.0, 1.0))
+        shape = jnp.where(x[..., 1] > 1.0, 1.0, jnp.where(x[..., 1] < 0.0, -1.0, shape))
+        return u_max * jnp.minimum(t / ramp_time, 1.0) * shape
+
+    dt = courant * float(model.stable_time_step())
+    steps, every = _steps(duration, dt, saves)
+    zero = jnp.zeros(grid.shape)
+    run = dict(dt=dt, steps=steps, save_every=every, boundary_displacement=collar, irreversible=irreversible)
+    return model, zero, zero, run
+
+
+def nucleation_plate(
+    *,
+    resolution: int = 32,
+    width: float = 2.0,
+    hole_radius: float = 0.15,
+    band: float = 0.15,
+    load_rate: float = 0.3,
+    duration: float = 6.0,
+    horizon_ratio: float = 3.0,
+    energy_release_rate: float = 0.01,
+    saves: int = 60,
+    courant: float = 0.8,
+):
+    """Nucleation without a notch (free plate with a hole): returns ``(model, u0, v0, run)``.
+
+    Body force ``b = B(t) [s((y - (H - band)) / h) - s((band - y) / h)]`` with ``s`` the
+    logistic step and ``B = load_rate t`` (N/m^3 per s): zero net force, a shear
+    ``tau ~ B band`` across the plate. ``resolution`` nodes across ``H = 1``; the hole of
+    radius ``hole_radius`` (m) sits at the plate's centre.
+    """
+    n = _checks.integer("resolution", resolution, minimum=8)
+    for name, value in (("width", width), ("hole_radius", hole_radius), ("band", band), ("load_rate", load_rate), ("duration", duration)):
+        _checks.positive(name, value)
+    if not hole_radius < 0.25:
+        raise ValueError(f"hole_radius must be < 0.25 H, got {hole_radius!r}")
+    h = 1.0 / n
+    nx = int(round(width / h))
+    x = (np.arange(nx) + 0.5) * h
+    y = (np.arange(n) + 0.5) * h
+    X, Y = np.meshgrid(x, y, indexing="ij")
+    centre = (0.5 * nx * h, 0.5)
+    mask = np.hypot(X - centre[0], Y - centre[1]) > hole_radius
+    grid = Grid((nx, n), h, boundary="free", mask=mask)
+    model = Model(_material(energy_release_rate, horizon_ratio * h), grid)
+
+    def body_force(t, xy):
+        yy = xy[..., 1]
+        profile = jnp.tanh((yy - (1.0 - band)) / h) - jnp.tanh((band - yy) / h)
+        return 0.5 * load_rate * t * profile
+
+    dt = courant * float(model.stable_time_step())
+    steps, every = _steps(duration, dt, saves)
+    zero = jnp.zeros(grid.shape)
+    return model, zero, zero, dict(dt=dt, steps=steps, save_every=every, body_force=body_force)
+
+
+def crack_tip(model: Model, P: Array, *, origin: tuple[float, float], threshold: float = 0.2) -> Array:
+    """Position ``(2,)`` (m) of the damaged node (``P > threshold``) farthest from ``origin`` (the crack's mouth).
+
+    ``origin`` itself when no node is damaged.
+    """
+    x = model.grid.coordinates()
+    o = jnp.asarray(origin, x.dtype)
+    d = jnp.where(P > threshold, jnp.linalg.norm(x - o, axis=-1), -1.0)
+    k = jnp.argmax(d)
+    return jnp.where(jnp.max(d) > 0, x.reshape(-1, 2)[k], o)
+
+
+def track_crack(model: Model, solution, *, origin, collar=None, threshold: float = 0.2) -> dict:
+    """Crack tip versus time of a run: ``t``, ``tip`` ``(n, 2)``, ``speed`` ``(n,)`` (m/s), ``damage`` of the last save.
+
+    ``collar`` is the scene's ``boundary_displacement`` (needed for dirichlet runs). The
+    speed is the slope of a least-squares line through the tip's distance from ``origin``
+    over 5 saves (3 at the ends): tip positions move by whole spacings.
+    """
+    xc = model.collar_coordinates()
+    tips, fields = [], []
+    for t, u in zip(np.asarray(solution.t), solution.u):
+        g = None if collar is None else collar(jnp.asarray(t), xc)
+        P = damage(model, u, collar=g)
+        tips.append(np.asarray(crack_tip(model, P, origin=origin, threshold=threshold)))
+        fields.append(P)
+    tip = np.stack(tips)
+    t = np.asarray(solution.t)
+    dist = np.hypot(*(tip - np.asarray(origin)).T)
+    speed = np.zeros_like(dist)
+    for i in range(len(t)):
+        lo, hi = max(0, i - 2), min(len(t), i + 3)
+        speed[i] = np.polyfit(t[lo:hi], dist[lo:hi], 1)[0] if hi - lo >= 2 else 0.0
+    return dict(t=t, tip=tip, speed=speed, damage=np.asarray(fields[-1]))
+
+
+def path_deviation(model: Model, P: np.ndarray, *, line_y: float, x_from: float, threshold: float = 0.2) -> float:
+    """Largest distance (m) of the damage-weighted centroid of a column from ``y = line_y``, over damaged columns past ``x_from``."""
+    x = np.asarray(model.grid.coordinates())
+    w = np.where(P > threshold, P, 0.0)
+    cols = (w.sum(axis=1) > 0) & (x[:, 0, 0] > x_from)
+    if not cols.any():
+        return 0.0
+    yc = (w[cols] * x[cols, :, 1]).sum(axis=1) / w[cols].sum(axis=1)
+    return float(np.max(np.abs(yc - line_y)))
