@@ -38,7 +38,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, ArrayLike, Float, Int
 
-from . import _checks
+from . import _checks, _irreversible
 from ._model import Model
 
 BodyForce = Union[None, ArrayLike, Callable[[Array, Array], Array]]
@@ -70,16 +70,19 @@ class Solution(eqx.Module):
     first_bad_step: Int[Array, ""]  # first step that failed a check; -1 when healthy
     bad_check: Int[Array, ""] = eqx.field(default=0, converter=jnp.asarray)  # index into CHECKS
     bad_value: Float[Array, ""] = eqx.field(default=0.0, converter=jnp.asarray)  # the quantity that failed
+    dissipated: Float[Array, " n"] | None = None  # energy dissipated by broken bonds (irreversible runs)
+    history: Array | None = None  # final per-bond history (K, nx, ny) (irreversible runs)
 
     @property
     def total_energy(self) -> Float[Array, " n"]:
-        """``E(t) = kinetic + potential - work``."""
-        return self.kinetic + self.potential - self.work
+        """``E(t) = kinetic + potential - work`` (``+ dissipated`` for irreversible runs)."""
+        total = self.kinetic + self.potential - self.work
+        return total if self.dissipated is None else total + self.dissipated
 
     @property
     def energy_scale(self) -> Float[Array, ""]:
         """Largest of kinetic, strain and load energies over the run: what the residual is relative to."""
-        return _energy_scale(self.kinetic, self.potential, self.work, self.load_work, self.collar_work)
+        return _energy_scale(self.kinetic, self.potential, self.work, self.load_work, self.collar_work, self.dissipated)
 
     @property
     def energy_residual(self) -> Float[Array, " n"]:
@@ -134,6 +137,7 @@ def simulate(
     throw: bool = True,
     max_displacement: float | None = None,
     max_energy_residual: float | None = None,
+    irreversible: bool = False,
 ) -> Solution:
     """Integrate ``rho u_tt = F(u) + b(t, x)`` with velocity Verlet for ``steps`` steps of ``dt``.
 
@@ -156,19 +160,21 @@ def simulate(
         max_displacement: optional bound on ``max |u|`` (m), checked every step.
         max_energy_residual: optional bound on ``|energy_residual|`` (relative to the energy
             scale up to that save), checked at every save: the step named is the first save past it.
+        irreversible: carry a per-bond history so that bonds past critical stay softened
+            (:mod:`peridax._irreversible`); ``Solution.dissipated`` and ``Solution.history`` are set.
 
     Returns:
         A :class:`Solution` with saves at steps ``0, save_every, ..., steps``.
     """
     _validate(model, u0, v0, dt, steps, save_every, body_force, boundary_displacement, allow_unstable)
-    for name, flag in (("allow_unstable", allow_unstable), ("throw", throw)):
+    for name, flag in (("allow_unstable", allow_unstable), ("throw", throw), ("irreversible", irreversible)):
         if not isinstance(flag, (bool, np.bool_)):
             raise TypeError(f"{name} must be True or False, got {flag!r}")
     dtype = jnp.result_type(u0, v0, float)
     u0, v0 = jnp.asarray(u0, dtype), jnp.asarray(v0, dtype)
     body = body_force if (body_force is None or callable(body_force)) else jnp.asarray(body_force, dtype)
     limits = _Limits.make(max_displacement, max_energy_residual, dtype)
-    sol = _run(model, u0, v0, jnp.asarray(dt, dtype), body, boundary_displacement, steps // save_every, save_every, limits)
+    sol = _run(model, u0, v0, jnp.asarray(dt, dtype), body, boundary_displacement, steps // save_every, save_every, limits, bool(irreversible))
     return _report(sol, throw)
 
 
@@ -267,14 +273,15 @@ class _State(eqx.Module):
     load_work: Array
     collar_work: Array
     health: _Health
+    history: Array | None = None  # per-bond history (irreversible runs only)
 
 
-def _run(model, u0, v0, dt, body, collar_fn, n_chunks, save_every, limits) -> Solution:
-    return _run_jit(model, u0, v0, dt, body, collar_fn, n_chunks, save_every, limits)
+def _run(model, u0, v0, dt, body, collar_fn, n_chunks, save_every, limits, irreversible=False) -> Solution:
+    return _run_jit(model, u0, v0, dt, body, collar_fn, n_chunks, save_every, limits, irreversible)
 
 
 @eqx.filter_jit
-def _run_jit(model, u0, v0, dt, body, collar_fn, n_chunks, save_every, limits) -> Solution:
+def _run_jit(model, u0, v0, dt, body, collar_fn, n_chunks, save_every, limits, irreversible) -> Solution:
     dtype, h2 = u0.dtype, model.grid.cell_area
     rigid = _Rigid.of(model, u0, v0)
 
@@ -294,7 +301,12 @@ def _run_jit(model, u0, v0, dt, body, collar_fn, n_chunks, save_every, limits) -
     def collar(t):
         return None if collar_fn is None else jnp.asarray(collar_fn(t, xc), dtype)
 
-    def force_and_reaction(u, g):
+    def force_and_reaction(u, g, hist=None):
+        if hist is not None:
+            if collar_fn is None:
+                return _irreversible.force(model, u, None, hist), None
+            du, dg = jax.grad(_irreversible.energy, argnums=(1, 2))(model, u, g, hist)
+            return -du / h2, dg
         if collar_fn is None:
             return model.force(u), None
         du, dg = jax.grad(model.energy, argnums=(0, 1))(u, g)
@@ -310,7 +322,8 @@ def _run_jit(model, u0, v0, dt, body, collar_fn, n_chunks, save_every, limits) -
         v_half = state.v + 0.5 * dt * state.a
         u1 = state.u + dt * v_half
         b1, g1 = (load(t1) if callable(body) else None), collar(t1)
-        force, reaction = force_and_reaction(u1, g1)
+        hist1 = None if state.history is None else _irreversible.update_history(model, u1, g1, state.history)
+        force, reaction = force_and_reaction(u1, g1, hist1)
         a1 = acceleration(force, b1 if callable(body) else body)
         v1 = v_half + 0.5 * dt * a1
         load_work, collar_work = state.load_work, state.collar_work
@@ -319,7 +332,7 @@ def _run_jit(model, u0, v0, dt, body, collar_fn, n_chunks, save_every, limits) -
         if g1 is not None:
             collar_work = collar_work + 0.5 * jnp.sum((state.reaction + reaction) * (g1 - state.g))
         health = state.health.after_step(limits, full(u1, n + 1), v1, n + 1)
-        return _State(u1, v1, a1, b1, g1, reaction, load_work, collar_work, health), None
+        return _State(u1, v1, a1, b1, g1, reaction, load_work, collar_work, health, hist1), None
 
     def observe(state: _State, n):
         t = n.astype(dtype) * dt
@@ -328,7 +341,11 @@ def _run_jit(model, u0, v0, dt, body, collar_fn, n_chunks, save_every, limits) -
         g = state.g if collar_fn is not None else None
         kinetic = 0.5 * rho * h2 * jnp.sum(_on_body(v, in_body) ** 2)
         work = jnp.zeros((), dtype) if b is None else h2 * jnp.sum(_on_body(b * u, in_body))
-        return (t, u, v, kinetic, model.energy(state.u, g), work, state.load_work, state.collar_work)
+        if state.history is None:
+            return (t, u, v, kinetic, model.energy(state.u, g), work, state.load_work, state.collar_work, None)
+        potential = _irreversible.energy(model, state.u, g, state.history)
+        dissipated = _irreversible.dissipated(model, state.history)
+        return (t, u, v, kinetic, potential, work, state.load_work, state.collar_work, dissipated)
 
     @jax.checkpoint
     def chunk(carry, c):
@@ -338,7 +355,7 @@ def _run_jit(model, u0, v0, dt, body, collar_fn, n_chunks, save_every, limits) -
         saved = observe(state, (c + 1) * save_every)
         if limits.energy is not None:
             scale = jnp.maximum(scale, _energy_scale(*saved[3:]))
-            residual = (saved[3] + saved[4] - saved[5] - energy0 + saved[6] - saved[7]) / scale
+            residual = (_total_energy(saved) - energy0 + saved[6] - saved[7]) / scale
             state = eqx.tree_at(lambda s: s.health, state, state.health.after_save(limits, residual, (c + 1) * save_every))
         return (state, (energy0, scale)), saved
 
@@ -346,22 +363,32 @@ def _run_jit(model, u0, v0, dt, body, collar_fn, n_chunks, save_every, limits) -
     b0 = load(jnp.zeros((), dtype))
     if rigid is not None:
         u0, v0 = u0 - rigid.displacement, v0 - rigid.velocity
-    f0, r0 = force_and_reaction(u0, g0)
+    hist0 = None
+    if irreversible:
+        hist0 = _irreversible.update_history(model, u0, g0, jnp.zeros((len(model.offsets),) + u0.shape, dtype))
+    f0, r0 = force_and_reaction(u0, g0, hist0)
     zero = jnp.zeros((), dtype)
     healthy = _Health(jnp.asarray(-1), jnp.asarray(0), zero)
-    state = _State(u0, v0, acceleration(f0, b0), b0 if callable(body) else None, g0, r0, zero, zero, healthy)
+    state = _State(u0, v0, acceleration(f0, b0), b0 if callable(body) else None, g0, r0, zero, zero, healthy, hist0)
     first = observe(state, jnp.asarray(0))
-    energy0 = (first[3] + first[4] - first[5], _energy_scale(*first[3:]))
+    energy0 = (_total_energy(first), _energy_scale(*first[3:]))
     (state, _), rest = jax.lax.scan(chunk, (state, energy0), jnp.arange(n_chunks))
-    t, u, v, kinetic, potential, work, load_work, collar_work = jax.tree.map(
+    t, u, v, kinetic, potential, work, load_work, collar_work, dissipated = jax.tree.map(
         lambda a, b: jnp.concatenate([a[None], b]), first, rest
     )
     h = state.health
-    return Solution(t, u, v, kinetic, potential, work, load_work, collar_work, dt, h.step, h.check, h.value)
+    return Solution(t, u, v, kinetic, potential, work, load_work, collar_work, dt, h.step, h.check, h.value, dissipated, state.history)
 
 
-def _energy_scale(kinetic, potential, work, load_work, collar_work):
-    return jnp.maximum(jnp.max(jnp.abs(jnp.stack([kinetic, potential, work, load_work, collar_work]))), jnp.finfo(kinetic.dtype).tiny)
+def _total_energy(saved: tuple) -> Array:
+    """``kinetic + potential - work (+ dissipated)`` from the tuple ``observe`` returns."""
+    kinetic, potential, work, dissipated = saved[3], saved[4], saved[5], saved[8]
+    return kinetic + potential - work + (0.0 if dissipated is None else dissipated)
+
+
+def _energy_scale(kinetic, potential, work, load_work, collar_work, dissipated=None):
+    parts = [kinetic, potential, work, load_work, collar_work] + ([] if dissipated is None else [dissipated])
+    return jnp.maximum(jnp.max(jnp.abs(jnp.stack(parts))), jnp.finfo(kinetic.dtype).tiny)
 
 
 def _on_body(a: Array, in_body: Array | None) -> Array:

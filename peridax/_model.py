@@ -28,6 +28,7 @@ import numpy as np
 from jaxtyping import Array, ArrayLike, Float
 
 from . import _checks
+from ._cracks import cut_bonds
 from ._grid import FrozenArray, Grid
 from ._material import Material
 from ._stencil import QUADRATURES, build_stencil
@@ -47,6 +48,8 @@ class Model(eqx.Module):
         quadrature: ``"partial_area"`` (default) or ``"full"`` (see :mod:`peridax._stencil`).
         stencil_radius: optional larger stencil reach (nodes), so that models of
             several horizons share one set of offsets and can be stacked for ``vmap``.
+        notch: optional polyline ``(n, 2)`` (m): a geometric pre-crack; the bonds crossing it
+            are removed (:func:`peridax._cracks.cut_bonds`). Costs nothing when ``None``.
     """
 
     material: Material
@@ -56,9 +59,18 @@ class Model(eqx.Module):
     _body: FrozenArray | None = eqx.field(static=True)  # D in padded coordinates (masked grids)
     _exists: FrozenArray | None = eqx.field(static=True)  # D ∪ C in padded coordinates (where not all)
     _collar: FrozenArray | None = eqx.field(static=True)  # C in padded coordinates (dirichlet)
+    _intact: FrozenArray | None = eqx.field(static=True)  # (K, nx, ny) bonds not cut by the notch
     area: Float[Array, " K"]  # A_o / h^2, differentiable so that horizon sweeps can stack models
 
-    def __init__(self, material: Material, grid: Grid, quadrature: str = "partial_area", *, stencil_radius: int | None = None):
+    def __init__(
+        self,
+        material: Material,
+        grid: Grid,
+        quadrature: str = "partial_area",
+        *,
+        stencil_radius: int | None = None,
+        notch: ArrayLike | None = None,
+    ):
         if not isinstance(material, Material):
             raise TypeError(f"material must be a peridax.Material, got {type(material).__name__}")
         if not isinstance(grid, Grid):
@@ -77,6 +89,7 @@ class Model(eqx.Module):
         self._offsets = FrozenArray(stencil.offsets)
         self.area = jnp.asarray(stencil.area, dtype=jnp.result_type(float))
         self._body, self._exists, self._collar = _padded_masks(grid, stencil.radius)
+        self._intact = None if notch is None else FrozenArray(~cut_bonds(grid, stencil.offsets, notch))
         if _checks.is_concrete(material) and not float(jnp.sum(self.weights)) > 0:
             raise ValueError(
                 f"the stencil at m = horizon / spacing = {eps / h:g} sees no bond with J > 0 "
@@ -137,7 +150,8 @@ class Model(eqx.Module):
     def _bond_sum(self, U: Array, bond, per_offset: tuple, masks: tuple) -> Array:
         """``sum_o bond(eta_o, *per_offset[o], *masks(x + o))`` on ``D``'s grid, ``eta_o = U(x + o) - U(x)``.
 
-        ``U`` is the padded field, ``per_offset`` arrays ``(K,)`` of per-bond scalars,
+        ``U`` is the padded field, ``per_offset`` arrays ``(K, ...)`` of per-offset scalars
+        (or per-bond fields ``(K, nx, ny)``),
         ``masks`` padded arrays. Up to ``_FUSED_MAX`` offsets the sum is unrolled into
         one fused pass; past that it loops over groups of ``_GROUP`` offsets (one fused
         pass each): the compile time stays bounded, and LLVM still vectorizes the
@@ -157,7 +171,10 @@ class Model(eqx.Module):
         extra = groups * _GROUP - len(offsets)
         starts = np.concatenate([offsets, np.zeros((extra, 2), offsets.dtype)]) + p
         starts = jnp.asarray(starts.reshape(groups, _GROUP, 2), jnp.int32)
-        scalars = [jnp.pad(jnp.asarray(a), (0, extra)).reshape(groups, _GROUP) for a in per_offset]
+        scalars = [
+            jnp.pad(jnp.asarray(a), [(0, extra)] + [(0, 0)] * (jnp.ndim(a) - 1)).reshape((groups, _GROUP) + jnp.shape(a)[1:])
+            for a in per_offset
+        ]
 
         def group(g, total):
             for j in range(_GROUP):
@@ -168,6 +185,10 @@ class Model(eqx.Module):
             return total
 
         return jax.lax.fori_loop(0, groups, group, jnp.zeros(shape, U.dtype))
+
+    def _intact_bonds(self, dtype) -> tuple:
+        """``((K, nx, ny) 0/1 field of bonds the notch leaves,)``, or ``()`` without a notch."""
+        return () if self._intact is None else (jnp.asarray(self._intact.array, dtype),)
 
     def energy(self, u: Float[ArrayLike, "nx ny"], collar: Float[ArrayLike, "px py"] | None = None) -> Float[Array, ""]:
         """Strain energy ``PD_h(u)`` in J (per unit thickness); ``collar`` is the collar's displacement (dirichlet)."""
@@ -186,7 +207,7 @@ class Model(eqx.Module):
                 term = term * factor
             return term
 
-        total = self._bond_sum(self._padded(u, collar), bond, (w, inv_length), tuple(masks))
+        total = self._bond_sum(self._padded(u, collar), bond, (w, inv_length) + self._intact_bonds(u.dtype), tuple(masks))
         if self._body is not None:
             total = jnp.where(self._shifted(self._body.array, (0, 0)), total, 0.0)
         return self.grid.cell_area * jnp.sum(total)
@@ -198,11 +219,13 @@ class Model(eqx.Module):
         inv_length = jnp.asarray(1.0 / self.bond_length, u.dtype)
         masks = () if self._exists is None else (jnp.asarray(self._exists.array, u.dtype),)
 
-        def bond(eta, w_o, inv_r, *exists):
+        def bond(eta, w_o, inv_r, *factors):
             term = (4.0 * w_o * inv_r) * potential.d1(eta * eta * inv_r) * eta
-            return term * exists[0] if exists else term
+            for factor in factors:
+                term = term * factor
+            return term
 
-        total = self._bond_sum(self._padded(u, collar), bond, (w, inv_length), masks)
+        total = self._bond_sum(self._padded(u, collar), bond, (w, inv_length) + self._intact_bonds(u.dtype), masks)
         if self._body is not None:
             total = jnp.where(self._shifted(self._body.array, (0, 0)), total, 0.0)
         return total
