@@ -87,6 +87,7 @@ def simulate(
     boundary_displacement: Callable[[Array, Array], Array] | None = None,
     allow_unstable: bool = False,
     throw: bool = True,
+    start_step: int = 0,
 ) -> Solution:
     """Integrate ``rho u_tt = F(u) + b(t, x)`` with velocity Verlet for ``steps`` steps of ``dt``.
 
@@ -103,15 +104,21 @@ def simulate(
         allow_unstable: permit ``dt`` above the stable step (for stability studies).
         throw: raise :class:`RunError` when the state becomes non-finite, naming the step;
             with ``throw=False`` the step is in ``Solution.first_bad_step``.
+        start_step: index ``n0 >= 0`` of the first step, so that time runs as ``t = (n0 + n) dt``
+            (loads, saves and reported steps included): a run continued from the state at
+            step ``n0`` computes exactly what the run that got there would (chunked runs, restarts).
+            Traced, so changing it does not recompile.
 
     Returns:
         A :class:`Solution` with saves at steps ``0, save_every, ..., steps``.
     """
     _validate(model, u0, v0, dt, steps, save_every, body_force, boundary_displacement, allow_unstable)
+    start_step = _checks.integer("start_step", start_step, minimum=0)
     dtype = jnp.result_type(u0, v0, float)
     u0, v0 = jnp.asarray(u0, dtype), jnp.asarray(v0, dtype)
     body = body_force if (body_force is None or callable(body_force)) else jnp.asarray(body_force, dtype)
-    sol = _run(model, u0, v0, jnp.asarray(dt, dtype), body, boundary_displacement, steps // save_every, save_every)
+    n0 = jnp.asarray(start_step)
+    sol = _run(model, u0, v0, jnp.asarray(dt, dtype), body, boundary_displacement, steps // save_every, save_every, n0)
     return _report(sol, throw)
 
 
@@ -154,12 +161,12 @@ class _State(eqx.Module):
     first_bad: Array
 
 
-def _run(model, u0, v0, dt, body, collar_fn, n_chunks, save_every) -> Solution:
-    return _run_jit(model, u0, v0, dt, body, collar_fn, n_chunks, save_every)
+def _run(model, u0, v0, dt, body, collar_fn, n_chunks, save_every, n0) -> Solution:
+    return _run_jit(model, u0, v0, dt, body, collar_fn, n_chunks, save_every, n0)
 
 
 @eqx.filter_jit
-def _run_jit(model, u0, v0, dt, body, collar_fn, n_chunks, save_every) -> Solution:
+def _run_jit(model, u0, v0, dt, body, collar_fn, n_chunks, save_every, n0) -> Solution:
     dtype, h2 = u0.dtype, model.grid.cell_area
     rho = model.material.density.astype(dtype)
     in_body = None if not model.grid.is_masked else jnp.asarray(model.grid.mask)
@@ -186,7 +193,7 @@ def _run_jit(model, u0, v0, dt, body, collar_fn, n_chunks, save_every) -> Soluti
         return a if in_body is None else jnp.where(in_body, a, 0.0)
 
     def step(state: _State, n):
-        t1 = (n + 1).astype(dtype) * dt
+        t1 = (n0 + n + 1).astype(dtype) * dt
         v_half = state.v + 0.5 * dt * state.a
         u1 = state.u + dt * v_half
         b1, g1 = (load(t1) if callable(body) else None), collar(t1)
@@ -199,11 +206,11 @@ def _run_jit(model, u0, v0, dt, body, collar_fn, n_chunks, save_every) -> Soluti
         if g1 is not None:
             collar_work = collar_work + 0.5 * jnp.sum((state.reaction + reaction) * (g1 - state.g))
         finite = jnp.all(jnp.isfinite(u1)) & jnp.all(jnp.isfinite(a1))
-        first_bad = jnp.where((state.first_bad < 0) & ~finite, n + 1, state.first_bad)
+        first_bad = jnp.where((state.first_bad < 0) & ~finite, n0 + n + 1, state.first_bad)
         return _State(u1, v1, a1, b1, g1, reaction, load_work, collar_work, first_bad), None
 
     def observe(state: _State, n):
-        t = n.astype(dtype) * dt
+        t = (n0 + n).astype(dtype) * dt
         b = load(t)
         g = state.g if collar_fn is not None else None
         kinetic = 0.5 * rho * h2 * jnp.sum(_on_body(state.v, in_body) ** 2)
@@ -216,8 +223,9 @@ def _run_jit(model, u0, v0, dt, body, collar_fn, n_chunks, save_every) -> Soluti
         state, _ = jax.lax.scan(step, state, steps)
         return state, observe(state, (c + 1) * save_every)
 
-    g0 = collar(jnp.zeros((), dtype))
-    b0 = load(jnp.zeros((), dtype))
+    t0 = n0.astype(dtype) * dt
+    g0 = collar(t0)
+    b0 = load(t0)
     f0, r0 = force_and_reaction(u0, g0)
     zero = jnp.zeros((), dtype)
     state = _State(u0, v0, acceleration(f0, b0), b0 if callable(body) else None, g0, r0, zero, zero, jnp.asarray(-1))
