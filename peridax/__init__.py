@@ -1,5 +1,7 @@
 """peridax: differentiable nonlinear peridynamics for dynamic brittle fracture in antiplane shear."""
 
+from . import io as io
+from ._chunked import simulate_chunks as simulate_chunks
 from ._cracks import crack_opening as crack_opening
 from ._grid import Grid as Grid
 from ._influence import AbstractInfluence as AbstractInfluence

@@ -1,3 +1,5 @@
+"""``python -m peridax``: the same command line as ``peridax``."""
+
 from .cli import main
 
-main()
+raise SystemExit(main())

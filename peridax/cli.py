@@ -1,38 +1,235 @@
-"""The ``peridax`` command: a short demonstration run of the default material."""
+"""The ``peridax`` command: run scenes, list and show them, resume interrupted runs, redraw figures.
+
+    peridax run [SCENE] [--out DIR] [--set key=value ...] [--overwrite]
+    peridax scenes
+    peridax show SCENE
+    peridax resume DIR
+    peridax plot DIR [--times T ...]
+
+SCENE is the name of an embedded scene (``peridax scenes``) or a TOML file;
+without one, ``run`` runs the mode III edge crack.
+"""
 
 from __future__ import annotations
 
 import argparse
+import sys
 import time
+from pathlib import Path
+from typing import TextIO
 
-import jax.numpy as jnp
+import numpy as np
+from tqdm import tqdm
 
-from . import Exponential, Grid, Linear, Material, Model, simulate
-
-
-def demo(n: int = 64, steps: int = 400) -> None:
-    """Print the constants of a small periodic model and the energy balance of a short run."""
-    material = Material(potential=Exponential(fp0=1.0, finf=0.05), influence=Linear(), horizon=3.0 / n, density=1.0)
-    model = Model(material, Grid(shape=(n, n), spacing=1.0 / n, boundary="periodic"))
-    dt = 0.5 * model.stable_time_step()
-    x = model.grid.coordinates()
-    u0 = 1e-3 * jnp.sin(2 * jnp.pi * x[..., 0]) * jnp.sin(4 * jnp.pi * x[..., 1])
-    print(f"shear modulus        G   = {float(material.shear_modulus):.6g} Pa  (discrete G_h = {float(model.shear_modulus):.6g})")
-    print(f"wave speed           c_s = {float(material.wave_speed):.6g} m/s")
-    print(f"energy release rate  G_c = {float(material.energy_release_rate):.6g} J/m^2  (discrete {float(model.energy_release_rate):.6g})")
-    print(f"stable time step     dt  = {float(model.stable_time_step()):.6g} s  (running at 0.5x)")
-    start = time.perf_counter()
-    sol = simulate(model, u0, jnp.zeros_like(u0), dt=dt, steps=steps, save_every=steps // 4)
-    sol.u.block_until_ready()
-    wall = time.perf_counter() - start
-    print(f"{steps} steps on a {n}x{n} grid in {wall:.2f} s (compile included)")
-    for t, e, r in zip(sol.t, sol.total_energy, sol.energy_residual):
-        print(f"  t = {float(t):9.4f} s   E = {float(e):.10e} J   residual = {float(r):+.2e}")
+from . import _scene, io
+from ._chunked import concatenate, simulate_chunks
+from ._integrate import RunError
+from ._schema import SceneError
 
 
-def main(argv: list[str] | None = None) -> None:
-    parser = argparse.ArgumentParser(prog="peridax", description=__doc__)
-    parser.add_argument("--n", type=int, default=64, help="nodes per side of the demonstration grid")
-    parser.add_argument("--steps", type=int, default=400, help="number of time steps")
-    args = parser.parse_args(argv)
-    demo(args.n, args.steps)
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of ``peridax`` and ``python -m peridax``; returns the exit status."""
+    args = _parser().parse_args(argv)
+    try:
+        return args.command(args)
+    except SceneError as e:
+        print(f"peridax: error in the scene: {e}", file=sys.stderr)
+        return 2
+    except (io.ResultsError, RunError) as e:
+        print(f"peridax: error: {e}", file=sys.stderr)
+        return 1
+
+
+def _parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="peridax", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    sub = p.add_subparsers(title="commands", metavar="COMMAND", required=True)
+    run = sub.add_parser("run", help="run a scene (default: the mode III edge crack)", description="Run a scene and write results.h5, results.xdmf and figures into DIR.")
+    run.add_argument("scene", nargs="?", default=None, metavar="SCENE", help="embedded scene name or TOML file (default: %(default)s -> mode3_edge_crack)")
+    run.add_argument("--out", metavar="DIR", help="output folder (default: runs/<scene name>)")
+    run.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE", help="override a scene key, e.g. --set grid.shape=[64,64] (TOML value syntax)")
+    run.add_argument("--overwrite", action="store_true", help="replace a run already in DIR")
+    run.set_defaults(command=cmd_run)
+    scenes = sub.add_parser("scenes", help="list the embedded scenes", description="List the embedded scenes.")
+    scenes.set_defaults(command=cmd_scenes)
+    show = sub.add_parser("show", help="print a scene's TOML (to copy and edit)", description="Print an embedded scene, a scene file, or the scene stored in a results folder.")
+    show.add_argument("scene", metavar="SCENE", help="embedded scene name, TOML file, or results folder")
+    show.set_defaults(command=cmd_show)
+    resume = sub.add_parser("resume", help="continue an interrupted run", description="Continue the run in DIR from its last completed chunk (bit for bit what the uninterrupted run computes).")
+    resume.add_argument("directory", metavar="DIR", help="folder holding results.h5")
+    resume.set_defaults(command=cmd_resume)
+    plot = sub.add_parser("plot", help="redraw the figures of a run", description="Redraw fields.png, crack.png, energy.png and residual.png from DIR/results.h5.")
+    plot.add_argument("directory", metavar="DIR", help="folder holding results.h5")
+    plot.add_argument("--times", type=float, nargs="+", metavar="T", help="times (s) of the field snapshots")
+    plot.set_defaults(command=cmd_plot)
+    return p
+
+
+# -- commands ---------------------------------------------------------------------------------------
+
+
+def cmd_scenes(args) -> int:
+    for name in io.embedded_scenes():
+        scene = _scene.load(name)
+        print(f"{name:24s} {scene.data['description']}")
+    return 0
+
+
+def cmd_show(args) -> int:
+    if Path(args.scene).is_dir():
+        print(io.read_info(Path(args.scene), with_fields=False).scene_text, end="")
+    elif args.scene in io.embedded_scenes():
+        print(io.embedded_scene_text(args.scene), end="")
+    else:
+        print(io.read_scene_file(args.scene), end="")
+    return 0
+
+
+def cmd_run(args) -> int:
+    scene = _scene.load(args.scene, tuple(args.overrides))
+    setup = _scene.build(scene)
+    out = Path(args.out) if args.out else Path("runs") / scene.name
+    writer = io.ResultsWriter.create(out, scene_text=scene.text, name=scene.name, info=describe(setup), grid=_grid_record(setup), saves=setup.saves, overwrite=args.overwrite)
+    _print_header(setup, out)
+    return _execute(setup, writer, checkpoint=None)
+
+
+def cmd_resume(args) -> int:
+    directory = Path(args.directory)
+    info = io.read_info(directory, with_fields=False)
+    if info.status == "complete":
+        print(f"{info.path}: the run is complete ({info.saves_completed} saves); nothing to resume")
+        return 0
+    setup = _scene.build(_scene.parse(info.scene_text, f"{info.path}:/scene"))
+    checkpoint = io.read_checkpoint(directory) if info.saves_completed else None
+    done = checkpoint.chunk if checkpoint else 0
+    print(f"resuming {info.path} at save {done} of {setup.saves} (step {done * setup.steps_per_save} of {setup.steps})")
+    return _execute(setup, io.ResultsWriter.reopen(directory), checkpoint=checkpoint)
+
+
+def cmd_plot(args) -> int:
+    directory = Path(args.directory)
+    info = io.read_info(directory, with_fields=False)
+    setup = _scene.build(_scene.parse(info.scene_text, f"{info.path}:/scene"))
+    sol = io.load(directory)
+    paths = _draw(setup, info.path, np.asarray(sol.t), args.times)
+    print("figures: " + ", ".join(str(p) for p in paths))
+    return 0
+
+
+# -- the run loop -----------------------------------------------------------------------------------
+
+
+def progress(total: int, initial: int = 0, stream: TextIO | None = None) -> tqdm:
+    """Progress bar over steps (steps/s, ETA; simulated time as postfix), shown only when ``stream`` is a terminal."""
+    stream = sys.stderr if stream is None else stream
+    return tqdm(total=total, initial=initial, unit="step", file=stream, disable=not stream.isatty(), dynamic_ncols=True, leave=True)
+
+
+def _execute(setup: _scene.Setup, writer: io.ResultsWriter, checkpoint: io.Checkpoint | None) -> int:
+    S, start = setup.steps_per_save, (checkpoint.chunk if checkpoint else 0)
+    u, v = (checkpoint.u, checkpoint.v) if checkpoint else (setup.u0, setup.v0)
+    work = (checkpoint.load_work, checkpoint.collar_work) if checkpoint else (0.0, 0.0)
+    chunks = simulate_chunks(
+        setup.model, u, v, dt=setup.dt, chunks=setup.saves, steps_per_chunk=S, start_chunk=start, work_so_far=work,
+        body_force=setup.body_force, boundary_displacement=setup.boundary_displacement,
+    )
+    wall = time.perf_counter()
+    bar = progress(setup.steps, start * S)
+    try:
+        for c, part in enumerate(chunks, start=start):
+            fields, diagnostics = _diagnose(setup, part)
+            done = c + 1 == setup.saves
+            writer.append(part, fields=fields, diagnostics=diagnostics, checkpoint=_checkpoint(setup, part, c + 1), status="finishing" if done else "running")
+            bar.update(S)
+            bar.set_postfix_str(f"t = {float(part.t[-1]):.4g} s", refresh=False)
+    except RunError as e:
+        bar.close()
+        writer.set_status("failed", error=str(e))
+        raise
+    except KeyboardInterrupt:
+        bar.close()
+        print(f"\ninterrupted; the completed chunks are saved: continue with `peridax resume {writer.directory}`", file=sys.stderr)
+        return 130
+    bar.close()
+    wall = time.perf_counter() - wall
+    return _finish(setup, writer, wall, steps_run=(setup.saves - start) * S)
+
+
+def _diagnose(setup: _scene.Setup, part) -> tuple[dict, dict]:
+    """Requested derived fields and diagnostics at each save of a chunk."""
+    from ._plots import DIAGNOSTICS
+
+    names = setup.fields + setup.diagnostics
+    values = {n: [] for n in names}
+    for t, u in zip(np.asarray(part.t), part.u):
+        collar = setup.collar_at(float(t))
+        for n in names:
+            values[n].append(np.asarray(DIAGNOSTICS[n](setup.model, u, collar)))
+    stacked = {n: np.stack(v) for n, v in values.items()}
+    return {n: stacked[n] for n in setup.fields}, {n: stacked[n] for n in setup.diagnostics}
+
+
+def _checkpoint(setup: _scene.Setup, part, chunks_done: int) -> io.Checkpoint:
+    return io.Checkpoint(
+        u=np.asarray(part.u[-1]), v=np.asarray(part.v[-1]), chunk=chunks_done, step=chunks_done * setup.steps_per_save,
+        time=float(part.t[-1]), load_work=float(part.load_work[-1]), collar_work=float(part.collar_work[-1]), key=np.asarray(setup.key),
+    )
+
+
+def _finish(setup: _scene.Setup, writer: io.ResultsWriter, wall: float, steps_run: int) -> int:
+    from ._plots import provisional_crack_length
+
+    sol = io.load(writer.path)
+    residual = float(np.max(np.abs(np.asarray(sol.energy_residual))))
+    t_end = float(sol.t[-1])
+    length = float(provisional_crack_length(setup.model, sol.u[-1], setup.collar_at(t_end)))
+    length0 = float(provisional_crack_length(setup.model, sol.u[0], setup.collar_at(float(sol.t[0]))))
+    writer.set_status("complete", energy_residual=residual, crack_length=length, wall_time=wall)
+    figures = _draw(setup, writer.path, np.asarray(sol.t)) if setup.scene.data["outputs"]["figures"] else []
+    print(f"done: {steps_run} steps in {wall:.1f} s ({steps_run / max(wall, 1e-9):.0f} steps/s, compile included), t = {t_end:.4g} s")
+    print(f"  energy balance: max |residual| = {residual:.2e} of the energy scale")
+    print(f"  crack length (provisional diagnostic): {length0:.4g} m at t = 0 -> {length:.4g} m at t = {t_end:.4g} s")
+    print(f"  results: {writer.path}, {writer.path.with_name(io.XDMF)} (ParaView)")
+    if figures:
+        print("  figures: " + ", ".join(str(p.name) for p in figures))
+    return 0
+
+
+def _draw(setup: _scene.Setup, results: Path, t: np.ndarray, times=None) -> list[Path]:
+    from ._plots import draw
+
+    collars = [setup.collar_at(float(s)) for s in t]
+    return draw(results, setup.model, collars, times or setup.scene.data["outputs"]["figure_times"] or None)
+
+
+# -- what is printed and stored about a run ---------------------------------------------------------
+
+
+def describe(setup: _scene.Setup) -> dict:
+    """Material constants, discrete constants and time stepping of a setup (stored in /material)."""
+    m, model = setup.model.material, setup.model
+    return {
+        "potential": type(m.potential).__name__, "influence": type(m.influence).__name__,
+        "fp0": float(m.potential.fp0), "finf": float(m.potential.finf), "horizon": float(m.horizon), "density": float(m.density),
+        "shear_modulus": float(m.shear_modulus), "wave_speed": float(m.wave_speed), "energy_release_rate": float(m.energy_release_rate),
+        "discrete_shear_modulus": float(model.shear_modulus), "discrete_energy_release_rate": float(model.energy_release_rate),
+        "stable_time_step": float(model.stable_time_step()), "dt": setup.dt, "steps": setup.steps, "steps_per_save": setup.steps_per_save,
+    }
+
+
+def _grid_record(setup: _scene.Setup) -> dict:
+    grid = setup.model.grid
+    x = np.asarray(grid.coordinates(), np.float64)
+    return {"shape": grid.shape, "spacing": grid.spacing, "boundary": grid.boundary, "x": x[:, 0, 0], "y": x[0, :, 1], "xy": x.reshape(-1, 2), "mask": grid.mask.astype(np.uint8)}
+
+
+def _print_header(setup: _scene.Setup, out: Path) -> None:
+    d, grid = describe(setup), setup.model.grid
+    print(f"peridax run: {setup.scene.source} -> {out}")
+    print(f"  material: {d['potential']} potential (f'(0) = {d['fp0']:.4g}, f_inf = {d['finf']:.4g}), {d['influence']} influence, "
+          f"horizon {d['horizon']:.4g} m (m = {d['horizon'] / grid.spacing:.3g}), density {d['density']:.4g} kg/m^2")
+    print(f"  shear modulus G = {d['shear_modulus']:.5g} Pa (discrete {d['discrete_shear_modulus']:.5g}), wave speed c_s = {d['wave_speed']:.5g} m/s, "
+          f"G_c = {d['energy_release_rate']:.5g} J/m^2 (discrete {d['discrete_energy_release_rate']:.5g})")
+    print(f"  grid {grid.shape[0]} x {grid.shape[1]}, spacing {grid.spacing:.4g} m, {grid.boundary} boundary")
+    print(f"  stable step {d['stable_time_step']:.4g} s; dt = {setup.dt:.4g} s ({setup.dt / d['stable_time_step']:.3f} of it); "
+          f"{setup.steps} steps, {setup.saves} saves of {setup.steps_per_save} steps", flush=True)

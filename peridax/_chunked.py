@@ -1,0 +1,90 @@
+"""A run in chunks: :func:`peridax.simulate` called once per save, each call continuing from the last state.
+
+Chunk ``c`` covers steps ``c S .. (c + 1) S`` and is
+``simulate(model, u_c, v_c, dt=dt, steps=S, save_every=S, start_step=c S)``. Every
+chunk is a call of the same compiled function (the start step is traced), so a
+run restarted at chunk ``c`` from the saved ``(u_c, v_c)`` computes bit for bit
+what the uninterrupted chunked run computes. The work integrals restart at zero
+in each call; the host adds the total so far, so the saved series are the
+run's, from ``t = 0``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Callable, Iterator
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jaxtyping import Array, ArrayLike
+
+from ._integrate import Solution, simulate
+from ._model import Model
+
+
+
+def simulate_chunks(
+    model: Model,
+    u0: ArrayLike,
+    v0: ArrayLike,
+    *,
+    dt: float,
+    chunks: int,
+    steps_per_chunk: int,
+    start_chunk: int = 0,
+    work_so_far: tuple[float, float] = (0.0, 0.0),
+    body_force: Callable[[Array, Array], Array] | None = None,
+    boundary_displacement: Callable[[Array, Array], Array] | None = None,
+) -> Iterator[Solution]:
+    """Yield one :class:`Solution` per chunk, for chunks ``start_chunk .. chunks - 1``.
+
+    Args:
+        model, dt, body_force, boundary_displacement: as for :func:`peridax.simulate`.
+        u0, v0: the state at the start of chunk ``start_chunk`` (the initial data when 0).
+        chunks: total number of chunks of the run (its number of saves after ``t = 0``).
+        steps_per_chunk: steps ``S`` between saves.
+        start_chunk: first chunk to run (a restart continues from a saved chunk).
+        work_so_far: ``(load_work, collar_work)`` accumulated up to the start of ``start_chunk``.
+
+    Each yielded Solution holds the save at its chunk's end (the first, when
+    ``start_chunk == 0``, also the save at ``t = 0``) with run-wide work
+    integrals. A chunk that goes non-finite raises :class:`peridax.RunError`
+    naming the step; the chunks before it have been yielded.
+    """
+    u, v = jnp.asarray(u0), jnp.asarray(v0)
+    load_work, collar_work = work_so_far
+    for c in range(start_chunk, chunks):
+        sol = simulate(
+            model, u, v, dt=dt, steps=steps_per_chunk, save_every=steps_per_chunk, start_step=c * steps_per_chunk,
+            body_force=body_force, boundary_displacement=boundary_displacement,
+        )
+        keep = slice(0, 2) if c == 0 else slice(1, 2)
+        offsets = {"load_work": load_work, "collar_work": collar_work}
+        sol = _map_saves(sol, lambda name, a: (a + jnp.asarray(offsets[name], a.dtype) if name in offsets else a)[keep])
+        load_work, collar_work = sol.load_work[-1], sol.collar_work[-1]
+        u, v = sol.u[-1], sol.v[-1]
+        yield sol
+
+
+def concatenate(parts: list[Solution]) -> Solution:
+    """One :class:`Solution` from consecutive chunks (time series joined; scalars from the last chunk)."""
+    n = [p.t.shape[0] for p in parts]
+    out = {}
+    for f in dataclasses.fields(Solution):
+        values = [getattr(p, f.name) for p in parts]
+        if _is_series(values[0], n[0]):
+            out[f.name] = jnp.concatenate(values)
+        else:
+            out[f.name] = values[-1]
+    return Solution(**out)
+
+
+def _is_series(a, n_saves: int) -> bool:
+    return isinstance(a, (jax.Array, np.ndarray)) and a.ndim >= 1 and a.shape[0] == n_saves
+
+
+def _map_saves(sol: Solution, fn: Callable[[str, Array], Array]) -> Solution:
+    n = sol.t.shape[0]
+    changes = {f.name: fn(f.name, getattr(sol, f.name)) for f in dataclasses.fields(Solution) if _is_series(getattr(sol, f.name), n)}
+    return dataclasses.replace(sol, **changes)
