@@ -17,5 +17,8 @@ from ._potentials import AbstractPotential as AbstractPotential
 from ._potentials import Arctan as Arctan
 from ._potentials import Exponential as Exponential
 from ._potentials import Rational as Rational
+from ._scene import build as build_scene
+from ._scene import load as load_scene
+from ._schema import SceneError as SceneError
 
 __version__ = "0.1.0"

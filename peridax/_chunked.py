@@ -14,6 +14,7 @@ from __future__ import annotations
 import dataclasses
 from typing import Callable, Iterator
 
+import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -50,14 +51,18 @@ def simulate_chunks(
     Each yielded Solution holds the save at its chunk's end (the first, when
     ``start_chunk == 0``, also the save at ``t = 0``) with run-wide work
     integrals. A chunk that goes non-finite raises :class:`peridax.RunError`
-    naming the step; the chunks before it have been yielded.
+    naming the step; the chunks before it have been yielded. ``dt`` is checked
+    against ``model.stable_time_step()`` once, here, not in every chunk.
     """
+    stable = float(_stable_time_step(model))
+    if not dt <= stable * (1.0 + 1e-9):
+        raise ValueError(f"dt = {float(dt):.6g} s exceeds model.stable_time_step() = {stable:.6g} s; use dt <= {stable:.6g}")
     u, v = jnp.asarray(u0), jnp.asarray(v0)
     load_work, collar_work = work_so_far
     for c in range(start_chunk, chunks):
         sol = simulate(
             model, u, v, dt=dt, steps=steps_per_chunk, save_every=steps_per_chunk, start_step=c * steps_per_chunk,
-            body_force=body_force, boundary_displacement=boundary_displacement,
+            body_force=body_force, boundary_displacement=boundary_displacement, allow_unstable=True,  # checked above
         )
         keep = slice(0, 2) if c == 0 else slice(1, 2)
         offsets = {"load_work": load_work, "collar_work": collar_work}
@@ -65,6 +70,11 @@ def simulate_chunks(
         load_work, collar_work = sol.load_work[-1], sol.collar_work[-1]
         u, v = sol.u[-1], sol.v[-1]
         yield sol
+
+
+@eqx.filter_jit
+def _stable_time_step(model: Model):
+    return model.stable_time_step()
 
 
 def concatenate(parts: list[Solution]) -> Solution:

@@ -7,9 +7,11 @@ functions) with them.
 
 * damage (PHYSICS.md §3): the weighted fraction of critically stretched bonds,
   ``P_i = sum_o w_o r_o chi(|eta_io| > sqrt(r_o) rbar) / sum_o w_o r_o``;
-* crack length: the broken bonds' weight over what a unit length of a straight
-  crack along ``x`` breaks, ``L = h^2 sum_{i in D} sum_o w_o chi_io / (sum_o w_o |o_y| h)``
-  (exact for a straight, fully opened crack along a grid axis, the pre-crack included).
+* crack length: the opened bonds' weight over what a unit length of a straight
+  crack along ``x`` opens, ``L = h^2 sum_{i in D} sum_o w_o chi2_io / (sum_o w_o |o_y| h)``
+  with ``chi2`` for bonds past twice their critical stretch (exact for a straight,
+  opened crack along a grid axis; the factor 2 leaves out the near-critical bonds
+  of the process zone at a running tip, which would count as crack).
 """
 
 from __future__ import annotations
@@ -30,8 +32,8 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402  (after selecting the headless backend)
 
 
-def _broken_bonds(model: Model, u: Array, collar: Array | None):
-    """Per offset: ``(w_o, r_o, chi_io * exists_io)`` over the nodes of the grid."""
+def _broken_bonds(model: Model, u: Array, collar: Array | None, factor: float = 1.0):
+    """Per offset: ``(w_o, r_o, chi(|eta_io| > factor sqrt(r_o) rbar) * exists_io, exists_io)`` over the grid's nodes."""
     U = model._padded(u, collar)
     centre = model._shifted(U, (0, 0))
     rbar = model.material.potential.rbar.astype(u.dtype)
@@ -39,7 +41,7 @@ def _broken_bonds(model: Model, u: Array, collar: Array | None):
     for k, (o, r) in enumerate(zip(model.offsets, model.bond_length)):
         eta = model._shifted(U, o) - centre
         exists = 1.0 if model._exists is None else model._mask(model._exists, o, u.dtype)
-        yield w[k], float(r), (jnp.abs(eta) > jnp.sqrt(r) * rbar) * exists, exists
+        yield w[k], float(r), (jnp.abs(eta) > factor * jnp.sqrt(r) * rbar) * exists, exists
 
 
 @eqx.filter_jit
@@ -56,7 +58,7 @@ def provisional_crack_length(model: Model, u: Array, collar: Array | None = None
     """PROVISIONAL stand-in for ``pdx.crack_length``: broken-bond weight per unit length of a straight crack (m)."""
     h = model.grid.spacing
     total = jnp.zeros(u.shape, u.dtype)
-    for w, _, broken, _ in _broken_bonds(model, u, collar):
+    for w, _, broken, _ in _broken_bonds(model, u, collar, factor=2.0):
         total = total + w * broken
     total = jnp.where(jnp.asarray(model.grid.mask), total, 0.0)
     per_length = jnp.sum(model.weights * jnp.abs(jnp.asarray(model.offsets[:, 1])) * h)

@@ -26,6 +26,7 @@ import tomllib
 from dataclasses import dataclass
 from typing import Callable
 
+import equinox as eqx
 import jax
 import jax.numpy as jnp
 from jaxtyping import Array
@@ -98,6 +99,7 @@ class Setup:
     u0: Array
     v0: Array
     dt: float
+    stable_time_step: float  # model.stable_time_step(), s
     saves: int
     steps_per_save: int
     body_force: Callable[[Array, Array], Array] | None
@@ -120,7 +122,18 @@ class Setup:
         """Collar displacement at time ``t`` (what diagnostics see at a save), or ``None``."""
         if self.boundary_displacement is None:
             return None
-        return self.boundary_displacement(jnp.asarray(t, self.u0.dtype), self.model.collar_coordinates().astype(self.u0.dtype))
+        return _evaluate(self.boundary_displacement, jnp.asarray(t, self.u0.dtype), self.model.collar_coordinates().astype(self.u0.dtype))
+
+
+@eqx.filter_jit
+def _evaluate(g: Callable, t: Array, x: Array) -> Array:
+    """``g(t, x)`` compiled once per ``g`` (op-by-op evaluation compiles every primitive separately)."""
+    return g(t, x)
+
+
+@eqx.filter_jit
+def _stable_time_step(model: Model) -> Array:
+    return model.stable_time_step()
 
 
 def build(scene: Scene) -> Setup:
@@ -132,20 +145,12 @@ def build(scene: Scene) -> Setup:
         model = Model(material(s), grid)
     except ValueError as e:  # what the schema's cross checks cannot see (a stencil with no bond)
         raise SceneError(scene.source, [("material" if "material" in s else "calibration", str(e))]) from None
-    dtype = jnp.result_type(float)
     key = jax.random.PRNGKey(s["seed"])
     u_init = _initial_field(s.get("initial", {}))
-    u0 = jnp.asarray(u_init(grid, grid.coordinates()), dtype)
-    for crack in s.get("initial", {}).get("cracks", []):
-        u0 = u0 + crack_opening(grid, crack["points"], crack["jump"]).astype(dtype)
-    load = s.get("loading", {}).get("collar")
-    if load is not None:
-        u0 = u0 + load["start"] * _face_profile(load, grid.extent, grid.coordinates()).astype(dtype)
-    noise = s.get("initial", {}).get("noise", 0.0)
-    if noise > 0:
-        u0 = u0 + jax.random.uniform(key, grid.shape, dtype, -noise, noise)
+    u0 = jax.jit(lambda key: _initial_displacement(s, grid, u_init, key))(key)
     t = s["time"]
-    dt_max = t["dt_fraction"] * float(model.stable_time_step())
+    stable = float(_stable_time_step(model))
+    dt_max = t["dt_fraction"] * stable
     saves = s["outputs"]["saves"]
     per_save = max(1, math.ceil(t["duration"] / (saves * dt_max)))
     return Setup(
@@ -154,6 +159,7 @@ def build(scene: Scene) -> Setup:
         u0=u0,
         v0=jnp.zeros_like(u0),
         dt=t["duration"] / (saves * per_save),
+        stable_time_step=stable,
         saves=saves,
         steps_per_save=per_save,
         body_force=_body_force(s.get("loading", {}).get("body_force")),
@@ -181,6 +187,21 @@ def _influence(spec) -> AbstractInfluence:
     if spec == "linear":
         return Linear()
     return Polynomial(jnp.asarray(spec, jnp.result_type(float)))
+
+
+def _initial_displacement(s: dict, grid: Grid, u_init: Callable, key: Array) -> Array:
+    """``u0``: standing wave + pre-cracks + collar pre-load + seeded noise, on the body's nodes."""
+    dtype = jnp.result_type(float)
+    u0 = jnp.asarray(u_init(grid, grid.coordinates()), dtype)
+    for crack in s.get("initial", {}).get("cracks", []):
+        u0 = u0 + crack_opening(grid, crack["points"], crack["jump"]).astype(dtype)
+    load = s.get("loading", {}).get("collar")
+    if load is not None:
+        u0 = u0 + load["start"] * _face_profile(load, grid.extent, grid.coordinates()).astype(dtype)
+    noise = s.get("initial", {}).get("noise", 0.0)
+    if noise > 0:
+        u0 = u0 + jax.random.uniform(key, grid.shape, dtype, -noise, noise)
+    return u0
 
 
 def _initial_field(initial: dict) -> Callable:

@@ -97,7 +97,7 @@ def choices_list(*allowed: str):
 
 
 def numbers_list(v):
-    return None if isinstance(v, list) and v and all(_is_number(x) and math.isfinite(x) for x in v) else "a non-empty list of finite numbers"
+    return None if isinstance(v, list) and all(_is_number(x) and math.isfinite(x) for x in v) else "a list of finite numbers"
 
 
 def polyline(v):
@@ -114,7 +114,7 @@ def polyline(v):
 def influence(v):
     if v in ("constant", "linear"):
         return None
-    return None if numbers_list(v) is None else "'constant', 'linear' or a list of polynomial coefficients [c0, c1, ...] of J(q)"
+    return None if v and numbers_list(v) is None else "'constant', 'linear' or a list of polynomial coefficients [c0, c1, ...] of J(q)"
 
 
 POTENTIALS = ("exponential", "arctan", "rational")
@@ -312,18 +312,20 @@ def set_key(scene: dict, dotted: str, value: Any) -> None:
     """Set ``a.b.c = value`` (``a.list.0.c`` indexes arrays of tables), creating tables on the way."""
     node: Any = scene
     parts = dotted.split(".")
-    for part in parts[:-1]:
-        if isinstance(node, list):
+    for i, part in enumerate(parts):
+        if isinstance(node, list) and not _is_value_list(node):
             if not part.isdigit() or int(part) >= len(node):
-                raise SceneError("--set", [(dotted, f"{part!r} is not an index of this array (0 to {len(node) - 1})")])
+                raise SceneError("--set", [(dotted, f"{part!r} is not an index of the array {'.'.join(parts[:i])} (0 to {len(node) - 1})")])
+            if i == len(parts) - 1:
+                raise SceneError("--set", [(dotted, "cannot replace a whole table in an array; set one of its keys")])
             node = node[int(part)]
-        else:
+        elif isinstance(node, dict):
+            if i == len(parts) - 1:
+                node[part] = value
+                return
             node = node.setdefault(part, {})
-        if not isinstance(node, (dict, list)):
-            raise SceneError("--set", [(dotted, f"{part!r} is a value, not a table")])
-    if isinstance(node, list):
-        raise SceneError("--set", [(dotted, "cannot replace a whole table in an array; set one of its keys")])
-    node[parts[-1]] = value
+        else:
+            raise SceneError("--set", [(dotted, f"{'.'.join(parts[:i])} is a value, not a table")])
 
 
 def dumps(scene: dict) -> str:

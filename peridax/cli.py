@@ -213,7 +213,7 @@ def describe(setup: _scene.Setup) -> dict:
         "fp0": float(m.potential.fp0), "finf": float(m.potential.finf), "horizon": float(m.horizon), "density": float(m.density),
         "shear_modulus": float(m.shear_modulus), "wave_speed": float(m.wave_speed), "energy_release_rate": float(m.energy_release_rate),
         "discrete_shear_modulus": float(model.shear_modulus), "discrete_energy_release_rate": float(model.energy_release_rate),
-        "stable_time_step": float(model.stable_time_step()), "dt": setup.dt, "steps": setup.steps, "steps_per_save": setup.steps_per_save,
+        "stable_time_step": setup.stable_time_step, "dt": setup.dt, "steps": setup.steps, "steps_per_save": setup.steps_per_save,
     }
 
 

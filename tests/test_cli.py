@@ -1,0 +1,184 @@
+"""The command line through its real entry point: a shortened default run, SIGKILL and resume, progress, bad input.
+
+Subprocesses run ``python -m peridax`` (the same ``main`` as the ``peridax``
+script) in float32, as a user would; they share a persistent compilation cache
+so that only the first pays the compile.
+"""
+
+import fcntl
+import os
+import pty
+import random
+import signal
+import struct
+import subprocess
+import sys
+import termios
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import peridax as pdx
+from peridax import cli, io
+
+ROOT = Path(__file__).resolve().parents[1]
+# the default scene, shortened: 20 x 20 nodes, an 8-bond stencil, 48 saves of 2 steps
+SHORT = ["--set", "grid.shape=[20,20]", "--set", "material.horizon=0.06", "--set", "time.duration=1.5", "--set", "outputs.saves=48"]
+
+
+@pytest.fixture(scope="module")
+def env(tmp_path_factory):
+    e = dict(os.environ)
+    e["PYTHONPATH"] = os.pathsep.join([str(ROOT)] + ([e["PYTHONPATH"]] if e.get("PYTHONPATH") else []))
+    e["JAX_COMPILATION_CACHE_DIR"] = str(tmp_path_factory.mktemp("jax-cache"))
+    e["JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS"] = "0"
+    return e
+
+
+def _peridax(args, env, **kw):
+    return subprocess.Popen([sys.executable, "-m", "peridax", *args], env=env, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, **kw)
+
+
+@pytest.fixture(scope="module")
+def reference(env, tmp_path_factory):
+    """The uninterrupted shortened default run."""
+    out = tmp_path_factory.mktemp("reference") / "run"
+    p = _peridax(["run", "--out", str(out), *SHORT], env)
+    stdout, stderr = p.communicate(timeout=300)
+    assert p.returncode == 0, stderr
+    return out, stdout, stderr
+
+
+def test_run_through_the_entry_point_writes_everything(reference):
+    out, stdout, stderr = reference
+    for name in ("results.h5", "results.xdmf", "fields.png", "crack.png", "energy.png", "residual.png"):
+        assert (out / name).stat().st_size > 0, name
+    for words in ("shear modulus G = 0.5236 Pa", "stable step", "48 saves", "energy balance: max |residual|", "crack length", "steps/s"):
+        assert words in stdout, words
+    assert stderr == ""  # not a terminal: no progress bar
+    info = io.read_info(out, with_fields=False)
+    assert info.status == "complete" and info.saves_completed == 49
+    assert np.isfinite(pdx.io.load(out).u).all()
+
+
+def _wait_for(path: Path, more_than: int, proc, timeout=240.0) -> bool:
+    """Poll until the results file holds more than ``more_than`` saves; False if the process ended first."""
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        if proc.poll() is not None:
+            return False
+        try:
+            if (path / io.RESULTS).exists() and io.completed_saves(path) > more_than:
+                return True
+        except io.ResultsError:
+            pass  # between the copy and the swap nothing is half-written, but the first file may not exist yet
+        time.sleep(0.01)
+    raise AssertionError("no progress")
+
+
+def test_sigkill_at_random_points_then_resume_is_identical(reference, env, tmp_path):
+    ref_dir, _, _ = reference
+    ref = pdx.io.load(ref_dir)
+    out, rng, kills, done = tmp_path / "run", random.Random(1234), 0, 0
+    proc = _peridax(["run", "--out", str(out), *SHORT], env)
+    while kills < 5:
+        assert _wait_for(out, done, proc), "the run ended before it could be killed"
+        time.sleep(rng.uniform(0.0, 0.12))
+        proc.send_signal(signal.SIGKILL)
+        proc.communicate()
+        kills += 1
+        sol = pdx.io.load(out)  # opens, every time
+        done = sol.t.shape[0]
+        assert done == io.completed_saves(out) and 1 < done < ref.t.shape[0]
+        for name in ("t", "u", "v", "kinetic", "potential", "collar_work"):
+            np.testing.assert_array_equal(getattr(sol, name), getattr(ref, name)[:done], err_msg=name)  # only completed chunks
+        np.testing.assert_array_equal(io.read_checkpoint(out).u, ref.u[done - 1])
+        proc = _peridax(["resume", str(out)], env)
+    stdout, stderr = proc.communicate(timeout=300)
+    assert proc.returncode == 0, stderr
+    assert "resuming" in stdout
+    final = pdx.io.load(out)
+    for name in ("t", "u", "v", "kinetic", "potential", "work", "load_work", "collar_work"):
+        np.testing.assert_array_equal(getattr(final, name), getattr(ref, name), err_msg=name)
+    np.testing.assert_array_equal(io.read_info(out).fields["damage"], io.read_info(ref_dir).fields["damage"])
+
+
+def test_plot_redraws_figures(reference, tmp_path, capsys):
+    out, _, _ = reference
+    for png in out.glob("*.png"):
+        png.unlink()
+    assert cli.main(["plot", str(out), "--times", "0", "0.75"]) == 0
+    assert {p.name for p in out.glob("*.png")} == {"fields.png", "crack.png", "energy.png", "residual.png"}
+
+
+def test_resume_of_a_complete_run_does_nothing(reference, capsys):
+    out, _, _ = reference
+    assert cli.main(["resume", str(out)]) == 0
+    assert "nothing to resume" in capsys.readouterr().out
+
+
+def test_refuses_a_folder_holding_another_run(reference, capsys):
+    out, _, _ = reference
+    assert cli.main(["run", "--out", str(out), *SHORT]) == 1
+    err = capsys.readouterr().err
+    assert f"{out} already holds a run" in err and "--overwrite" in err
+
+
+def test_unwritable_output_folder(tmp_path, capsys):
+    (tmp_path / "file").write_text("")
+    assert cli.main(["run", "--out", str(tmp_path / "file" / "out"), *SHORT]) == 1
+    assert "cannot write to the output folder" in capsys.readouterr().err
+
+
+def test_bad_scene_fails_before_writing(tmp_path, capsys):
+    out = tmp_path / "out"
+    assert cli.main(["run", "--out", str(out), *SHORT, "--set", "time.dt_fraction=2"]) == 2
+    err = capsys.readouterr().err
+    assert "time.dt_fraction: must be a finite number in (0, 1]" in err and not out.exists()
+
+
+@pytest.mark.parametrize("command", ["resume", "plot"])
+@pytest.mark.parametrize("damage", ["garbage", "truncated"])
+def test_damaged_results_give_clear_errors(reference, tmp_path, capsys, command, damage):
+    out, _, _ = reference
+    data = (out / io.RESULTS).read_bytes()
+    (tmp_path / io.RESULTS).write_bytes(b"\0garbage" * 64 if damage == "garbage" else data[: len(data) // 3])
+    assert cli.main([command, str(tmp_path)]) == 1
+    err = capsys.readouterr().err
+    assert str(tmp_path / io.RESULTS) in err and "truncated or corrupted" in err and "Traceback" not in err
+
+
+def test_scenes_and_show(capsys):
+    assert cli.main(["scenes"]) == 0
+    listing = capsys.readouterr().out
+    assert all(name in listing for name in ("mode3_edge_crack", "standing_wave", "nucleation"))
+    assert cli.main(["show", "nucleation"]) == 0
+    assert "[calibration]" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize("command", [[], ["run"], ["scenes"], ["show"], ["resume"], ["plot"]])
+def test_help(command, capsys):
+    with pytest.raises(SystemExit) as info:
+        cli.main([*command, "--help"])
+    assert info.value.code == 0 and "usage: peridax" in capsys.readouterr().out
+
+
+def test_progress_on_a_terminal_not_in_a_pipe():
+    master, slave = pty.openpty()
+    fcntl.ioctl(slave, termios.TIOCSWINSZ, struct.pack("HHHH", 24, 100, 0, 0))  # a terminal 100 columns wide
+    with os.fdopen(slave, "w") as terminal:
+        bar = cli.progress(10, stream=terminal)
+        bar.update(4)
+        bar.close()
+    shown = os.read(master, 4096).decode()
+    os.close(master)
+    assert "4/10" in shown and "step" in shown
+    r, w = os.pipe()
+    with os.fdopen(w, "w") as pipe:
+        bar = cli.progress(10, stream=pipe)
+        bar.update(4)
+        bar.close()
+    with os.fdopen(r) as pipe:
+        assert pipe.read() == ""
