@@ -22,7 +22,6 @@ the arguments of :func:`peridax.simulate`:
 from __future__ import annotations
 
 import math
-import tomllib
 from dataclasses import dataclass
 from typing import Callable
 
@@ -30,6 +29,11 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 from jaxtyping import Array
+
+try:
+    import tomllib
+except ModuleNotFoundError:  # Python 3.10
+    import tomli as tomllib
 
 from . import io
 from ._cracks import crack_opening, subtended_angle

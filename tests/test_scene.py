@@ -1,7 +1,6 @@
 """Scene files: schema validation (table of wrong scenes), overrides, TOML round trip, what a scene builds."""
 
 import math
-import tomllib
 
 import jax.numpy as jnp
 import numpy as np
@@ -9,6 +8,7 @@ import pytest
 
 import peridax as pdx
 from peridax import _scene, io
+from peridax._scene import tomllib
 from peridax._schema import SceneError, dumps
 
 SMALL = """
