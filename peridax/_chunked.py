@@ -54,7 +54,7 @@ def simulate_chunks(
     naming the step; the chunks before it have been yielded. ``dt`` is checked
     against ``model.stable_time_step()`` once, here, not in every chunk.
     """
-    stable = float(_stable_time_step(model))
+    stable = float(stable_time_step(model))
     if not dt <= stable * (1.0 + 1e-9):
         raise ValueError(f"dt = {float(dt):.6g} s exceeds model.stable_time_step() = {stable:.6g} s; use dt <= {stable:.6g}")
     u, v = jnp.asarray(u0), jnp.asarray(v0)
@@ -73,7 +73,8 @@ def simulate_chunks(
 
 
 @eqx.filter_jit
-def _stable_time_step(model: Model):
+def stable_time_step(model: Model):
+    """``model.stable_time_step()`` compiled as one program (op by op, each primitive compiles on its own: seconds)."""
     return model.stable_time_step()
 
 

@@ -36,6 +36,7 @@ except ModuleNotFoundError:  # Python 3.10
     import tomli as tomllib
 
 from . import io
+from ._chunked import stable_time_step
 from ._cracks import crack_opening, subtended_angle
 from ._grid import Grid
 from ._influence import AbstractInfluence, Constant, Linear, Polynomial
@@ -135,10 +136,6 @@ def _evaluate(g: Callable, t: Array, x: Array) -> Array:
     return g(t, x)
 
 
-@eqx.filter_jit
-def _stable_time_step(model: Model) -> Array:
-    return model.stable_time_step()
-
 
 def build(scene: Scene) -> Setup:
     """Model, initial data, loads and time step of ``scene`` (host work; nothing is compiled for the run yet)."""
@@ -153,7 +150,7 @@ def build(scene: Scene) -> Setup:
     u_init = _initial_field(s.get("initial", {}))
     u0 = jax.jit(lambda key: _initial_displacement(s, grid, u_init, key))(key)
     t = s["time"]
-    stable = float(_stable_time_step(model))
+    stable = float(stable_time_step(model))
     dt_max = t["dt_fraction"] * stable
     saves = s["outputs"]["saves"]
     per_save = max(1, math.ceil(t["duration"] / (saves * dt_max)))

@@ -38,6 +38,9 @@ def main(argv: list[str] | None = None) -> int:
     except (io.ResultsError, RunError) as e:
         print(f"peridax: error: {e}", file=sys.stderr)
         return 1
+    except OSError as e:  # a figure or sidecar that cannot be written
+        print(f"peridax: error: {e.filename or ''}: {e.strerror or e}", file=sys.stderr)
+        return 1
 
 
 def _parser() -> argparse.ArgumentParser:

@@ -294,6 +294,8 @@ def load(path: str | os.PathLike) -> Solution:
     """The :class:`peridax.Solution` of the saves in a results file (or its folder), as ``simulate`` returns it."""
 
     def read(f):
+        if int(f.attrs["saves_completed"]) == 0:
+            raise ResultsError(f"{f.filename}: holds no completed save yet (the run stopped before its first chunk); `peridax resume` starts it")
         g = f["solution"]
         out = {}
         for field in fields(Solution):
