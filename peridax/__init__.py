@@ -1,5 +1,7 @@
 """peridax: differentiable nonlinear peridynamics for dynamic brittle fracture in antiplane shear."""
 
+from . import io as io
+from ._chunked import simulate_chunks as simulate_chunks
 from ._cracks import crack_opening as crack_opening
 from ._cracks import opened_crack_energy as opened_crack_energy
 from ._cracks import periodic_step as periodic_step
@@ -30,5 +32,8 @@ from ._potentials import AbstractPotential as AbstractPotential
 from ._potentials import Arctan as Arctan
 from ._potentials import Exponential as Exponential
 from ._potentials import Rational as Rational
+from ._scene import build as build_scene
+from ._scene import load as load_scene
+from ._schema import SceneError as SceneError
 
 __version__ = "0.1.0"

@@ -138,6 +138,7 @@ def simulate(
     max_displacement: float | None = None,
     max_energy_residual: float | None = None,
     irreversible: bool = False,
+    start_step: int = 0,
 ) -> Solution:
     """Integrate ``rho u_tt = F(u) + b(t, x)`` with velocity Verlet for ``steps`` steps of ``dt``.
 
@@ -162,6 +163,10 @@ def simulate(
             scale up to that save), checked at every save: the step named is the first save past it.
         irreversible: carry a per-bond history so that bonds past critical stay softened
             (:mod:`peridax._irreversible`); ``Solution.dissipated`` and ``Solution.history`` are set.
+        start_step: index ``n0 >= 0`` of the first step, so that time runs as ``t = (n0 + n) dt``
+            (loads, saves and reported steps included): a run continued from the state at
+            step ``n0`` computes exactly what the run that got there would (chunked runs, restarts).
+            Traced, so changing it does not recompile.
 
     Returns:
         A :class:`Solution` with saves at steps ``0, save_every, ..., steps``.
@@ -170,11 +175,12 @@ def simulate(
     for name, flag in (("allow_unstable", allow_unstable), ("throw", throw), ("irreversible", irreversible)):
         if not isinstance(flag, (bool, np.bool_)):
             raise TypeError(f"{name} must be True or False, got {flag!r}")
+    start_step = _checks.integer("start_step", start_step, minimum=0)
     dtype = jnp.result_type(u0, v0, float)
     u0, v0 = jnp.asarray(u0, dtype), jnp.asarray(v0, dtype)
     body = body_force if (body_force is None or callable(body_force)) else jnp.asarray(body_force, dtype)
     limits = _Limits.make(max_displacement, max_energy_residual, dtype)
-    sol = _run(model, u0, v0, jnp.asarray(dt, dtype), body, boundary_displacement, steps // save_every, save_every, limits, bool(irreversible))
+    sol = _run(model, u0, v0, jnp.asarray(dt, dtype), body, boundary_displacement, steps // save_every, save_every, limits, bool(irreversible), jnp.asarray(start_step))
     return _report(sol, throw)
 
 
@@ -276,12 +282,13 @@ class _State(eqx.Module):
     history: Array | None = None  # per-bond history (irreversible runs only)
 
 
-def _run(model, u0, v0, dt, body, collar_fn, n_chunks, save_every, limits, irreversible=False) -> Solution:
-    return _run_jit(model, u0, v0, dt, body, collar_fn, n_chunks, save_every, limits, irreversible)
+def _run(model, u0, v0, dt, body, collar_fn, n_chunks, save_every, limits, irreversible, n0) -> Solution:
+    return _run_jit(model, u0, v0, dt, body, collar_fn, n_chunks, save_every, limits, irreversible, n0)
 
 
 @eqx.filter_jit
-def _run_jit(model, u0, v0, dt, body, collar_fn, n_chunks, save_every, limits, irreversible) -> Solution:
+def _run_jit(model, u0, v0, dt, body, collar_fn, n_chunks, save_every, limits, irreversible, n0) -> Solution:
+    """Steps ``n`` count from this call's start; times and reported steps are offset by ``n0``."""
     dtype, h2 = u0.dtype, model.grid.cell_area
     rigid = _Rigid.of(model, u0, v0)
 
@@ -318,7 +325,7 @@ def _run_jit(model, u0, v0, dt, body, collar_fn, n_chunks, save_every, limits, i
         return a if in_body is None else jnp.where(in_body, a, 0.0)
 
     def step(state: _State, n):
-        t1 = (n + 1).astype(dtype) * dt
+        t1 = (n0 + n + 1).astype(dtype) * dt
         v_half = state.v + 0.5 * dt * state.a
         u1 = state.u + dt * v_half
         b1, g1 = (load(t1) if callable(body) else None), collar(t1)
@@ -331,11 +338,11 @@ def _run_jit(model, u0, v0, dt, body, collar_fn, n_chunks, save_every, limits, i
             load_work = load_work + 0.5 * h2 * jnp.sum(_on_body(b1 - state.b, in_body) * (full(state.u, n) + full(u1, n + 1)))
         if g1 is not None:
             collar_work = collar_work + 0.5 * jnp.sum((state.reaction + reaction) * (g1 - state.g))
-        health = state.health.after_step(limits, full(u1, n + 1), v1, n + 1)
+        health = state.health.after_step(limits, full(u1, n + 1), v1, n0 + n + 1)
         return _State(u1, v1, a1, b1, g1, reaction, load_work, collar_work, health, hist1), None
 
     def observe(state: _State, n):
-        t = n.astype(dtype) * dt
+        t = (n0 + n).astype(dtype) * dt
         b, u = load(t), full(state.u, n)
         v = state.v if rigid is None else state.v + rigid.velocity
         g = state.g if collar_fn is not None else None
@@ -356,11 +363,12 @@ def _run_jit(model, u0, v0, dt, body, collar_fn, n_chunks, save_every, limits, i
         if limits.energy is not None:
             scale = jnp.maximum(scale, _energy_scale(*saved[3:]))
             residual = (_total_energy(saved) - energy0 + saved[6] - saved[7]) / scale
-            state = eqx.tree_at(lambda s: s.health, state, state.health.after_save(limits, residual, (c + 1) * save_every))
+            state = eqx.tree_at(lambda s: s.health, state, state.health.after_save(limits, residual, n0 + (c + 1) * save_every))
         return (state, (energy0, scale)), saved
 
-    g0 = collar(jnp.zeros((), dtype))
-    b0 = load(jnp.zeros((), dtype))
+    t0 = n0.astype(dtype) * dt
+    g0 = collar(t0)
+    b0 = load(t0)
     if rigid is not None:
         u0, v0 = u0 - rigid.displacement, v0 - rigid.velocity
     hist0 = None
