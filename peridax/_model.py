@@ -30,7 +30,7 @@ from jaxtyping import Array, ArrayLike, Float
 from . import _checks
 from ._grid import FrozenArray, Grid
 from ._material import Material
-from ._stencil import QUADRATURES, build_stencil
+from ._stencil import COMPATIBLE_SUFFIX, QUADRATURES, build_stencil
 
 
 class Model(eqx.Module):
@@ -39,7 +39,9 @@ class Model(eqx.Module):
     Args:
         material: the continuum :class:`Material` (its horizon must be concrete).
         grid: the :class:`Grid` of ``D`` and its boundary kind.
-        quadrature: ``"partial_area"`` (default) or ``"full"`` (see :mod:`peridax._stencil`).
+        quadrature: ``"partial_area"`` (default), ``"full"``, or either with the suffix
+            ``"_compatible"``: areas scaled by ``G / G_h`` so that ``shear_modulus``
+            equals ``material.shear_modulus`` at every ``m`` (see :mod:`peridax._stencil`).
         stencil_radius: optional larger stencil reach (nodes), so that models of
             several horizons share one set of offsets and can be stacked for ``vmap``.
     """
@@ -70,6 +72,8 @@ class Model(eqx.Module):
         self.material, self.grid, self.quadrature = material, grid, quadrature
         self._offsets = FrozenArray(stencil.offsets)
         self.area = jnp.asarray(stencil.area, dtype=jnp.result_type(float))
+        if quadrature.endswith(COMPATIBLE_SUFFIX):  # moment matching: G_h = G at every m
+            self.area = self.area * (material.shear_modulus / self.shear_modulus)
         self._body, self._exists, self._collar = _padded_masks(grid, stencil.radius)
         if _checks.is_concrete(material) and not float(jnp.sum(self.weights)) > 0:
             raise ValueError(

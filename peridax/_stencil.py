@@ -8,7 +8,11 @@ its cell ``[o - 1/2, o + 1/2]^2`` (in units of ``h``) meets the disk of radius
 * ``"partial_area"`` (default): ``A_o`` the exact area of cell ``∩`` disk, from
   the closed form of the circular segment;
 * ``"full"``: ``A_o = h^2`` for cells whose centre lies in the closed disk, 0
-  otherwise (the classic "meshfree" rule).
+  otherwise (the classic "meshfree" rule);
+* ``"partial_area_compatible"``, ``"full_compatible"``: the same areas, scaled
+  by the model (which knows ``J``) by one factor ``G / G_h`` so that the
+  discrete shear modulus equals the continuum one at every ``m`` (second
+  moment matched; asymptotically compatible at fixed ``m``, PHYSICS.md §5).
 """
 
 from __future__ import annotations
@@ -19,7 +23,8 @@ import numpy as np
 
 from . import _checks
 
-QUADRATURES = ("partial_area", "full")
+QUADRATURES = ("partial_area", "full", "partial_area_compatible", "full_compatible")
+COMPATIBLE_SUFFIX = "_compatible"
 
 
 class Stencil(NamedTuple):
@@ -84,7 +89,7 @@ def build_stencil(ratio: float, quadrature: str = "partial_area", *, radius: int
     offsets = np.stack([ox.ravel(), oy.ravel()], axis=1)
     offsets = offsets[np.any(offsets != 0, axis=1)]
     length = np.hypot(offsets[:, 0], offsets[:, 1]).astype(np.float64)
-    if quadrature == "partial_area":
+    if quadrature.startswith("partial_area"):
         area = cell_disk_area(offsets, ratio)
     else:
         area = (length <= ratio * (1 + 1e-12)).astype(np.float64)
