@@ -1,0 +1,230 @@
+r"""The small-horizon limit: the local wave equation, exact modes and measured convergence (PHYSICS.md §4, §5).
+
+The limit of the peridynamic motions as ``eps -> 0`` solves ``rho u_tt = G Laplace(u) + b``
+away from the crack set. :class:`LocalModel` discretizes it with the
+five-point Laplacian on the same grid (traction-free crack faces: the links that
+cross a crack are cut) and runs under the same velocity-Verlet loop as the sweeps.
+
+On a periodic grid a standing mode ``phi = sin(k . x)``-type is an exact eigenmode
+of every linear operator here, so its frequency separates the errors:
+``c_s |k|`` (local limit), ``material.dispersion`` (continuum peridynamics: the
+nonlocal error), ``model.dispersion`` (the discrete operator: the spatial error)
+and :func:`verlet_frequency` (the time stepper: ``sin(W dt / 2) = w dt / 2``, exact
+for the discrete-in-time run).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple, Sequence
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jaxtyping import Array, ArrayLike, Float
+
+from . import _checks
+from ._grid import FrozenArray, Grid
+from ._material import Material
+from ._model import Model
+from ._verlet import SweepResult, observer, report, verlet
+
+_DIRECTIONS = ((1, 0), (-1, 0), (0, 1), (0, -1))
+
+
+class LocalModel(eqx.Module):
+    r"""The local limit ``rho u_tt = G Laplace(u)`` by second-order finite differences.
+
+    ``F_i = (G / h^2) sum_{j ~ i} (u_j - u_i)`` over the four neighbours ``j`` linked
+    to ``i``; ``E_h = (G / 2) sum_links (u_j - u_i)^2`` so ``F = -grad E_h / h^2``.
+    Periodic grids wrap, a Dirichlet grid links to a zero collar, a free
+    boundary, a mask's void and a crack cut links (zero normal derivative).
+
+    Args:
+        material: gives ``G = material.shear_modulus`` (Pa) and ``rho = material.density``.
+        grid: the :class:`Grid`.
+        crack: optional polyline ``(n, 2)`` (m), or a list of them: links crossing it are cut.
+    """
+
+    shear_modulus: Float[Array, ""]
+    density: Float[Array, ""]
+    grid: Grid = eqx.field(static=True)
+    _links: FrozenArray = eqx.field(static=True)  # (4, nx, ny): link to the neighbour in each direction
+
+    def __init__(self, material: Material, grid: Grid, *, crack: ArrayLike | Sequence[ArrayLike] | None = None):
+        if not isinstance(material, Material):
+            raise TypeError(f"material must be a peridax.Material, got {type(material).__name__}")
+        if not isinstance(grid, Grid):
+            raise TypeError(f"grid must be a peridax.Grid, got {type(grid).__name__}")
+        self.shear_modulus, self.density, self.grid = material.shear_modulus, material.density, grid
+        self._links = FrozenArray(_links(grid, _polylines(crack)))
+
+    def _neighbours(self, u: Array) -> list[Array]:
+        mode = "wrap" if self.grid.boundary == "periodic" else "constant"
+        U = jnp.pad(u, 1, mode=mode)
+        nx, ny = self.grid.shape
+        return [U[1 + dx : 1 + dx + nx, 1 + dy : 1 + dy + ny] for dx, dy in _DIRECTIONS]
+
+    def force(self, u: Float[ArrayLike, "nx ny"]) -> Float[Array, "nx ny"]:
+        """``G Laplace_h u`` in Pa/m (force per unit area), zero off ``D``."""
+        u = jnp.asarray(u)
+        links = jnp.asarray(self._links.array, u.dtype)
+        total = sum(links[d] * (nb - u) for d, nb in enumerate(self._neighbours(u)))
+        return self.shear_modulus.astype(u.dtype) / self.grid.cell_area * total
+
+    def energy(self, u: Float[ArrayLike, "nx ny"]) -> Float[Array, ""]:
+        """``E_h = (G / 2) sum_links (u_j - u_i)^2`` in J (a link to the collar counted from ``D``)."""
+        u = jnp.asarray(u)
+        links = jnp.asarray(self._links.array, u.dtype)
+        inside = jnp.asarray(_inside(self.grid), u.dtype)
+        total = sum(links[d] * (nb - u) ** 2 * (1.0 - 0.5 * _nb(inside, d, self.grid)) for d, nb in enumerate(self._neighbours(u)))
+        return 0.5 * self.shear_modulus.astype(u.dtype) * jnp.sum(total)
+
+    def dispersion(self, k: Float[ArrayLike, "... 2"]) -> Float[Array, "..."]:
+        """``w(k) = c_s (2 / h) (sin^2(k_x h / 2) + sin^2(k_y h / 2))^(1/2)`` (rad/s), periodic grids."""
+        k, h = jnp.asarray(k), self.grid.spacing
+        s = jnp.sum(jnp.sin(0.5 * k * h) ** 2, axis=-1)
+        return jnp.sqrt(self.shear_modulus / self.density) * (2.0 / h) * jnp.sqrt(s)
+
+    def stable_time_step(self) -> Float[Array, ""]:
+        """``dt = 2 / w_max = h / (sqrt(2) c_s)`` in s."""
+        return self.grid.spacing / (math.sqrt(2.0) * jnp.sqrt(self.shear_modulus / self.density))
+
+
+def local_reference(local: LocalModel, u0, v0, *, dt, steps: int, save_every: int = 1, save="u", throw: bool = True) -> SweepResult:
+    """Run the :class:`LocalModel` with velocity Verlet; a :class:`peridax.SweepResult` without batch axis."""
+    if not isinstance(local, LocalModel):
+        raise TypeError(f"local must be a peridax.LocalModel, got {type(local).__name__}")
+    steps = _checks.integer("steps", steps, minimum=1)
+    save_every = _checks.integer("save_every", save_every, minimum=1)
+    if steps % save_every:
+        raise ValueError(f"save_every must divide steps; got steps={steps}, save_every={save_every}")
+    _checks.field("u0", u0, local.grid.shape)
+    _checks.field("v0", v0, local.grid.shape)
+    _checks.positive("dt", dt)
+    if _checks.is_concrete((local, dt)) and float(dt) > float(local.stable_time_step()) * (1 + 1e-9):
+        raise ValueError(f"dt = {float(dt):.6g} s exceeds local.stable_time_step() = {float(local.stable_time_step()):.6g} s")
+    dtype = jnp.result_type(u0, v0, float)
+    saved, bad = _run_local(local, jnp.asarray(u0, dtype), jnp.asarray(v0, dtype), jnp.asarray(dt, dtype),
+                            steps, save_every, observer(save, local.grid.cell_area))
+    t = jnp.asarray(dt, dtype) * save_every * jnp.arange(steps // save_every + 1, dtype=dtype)
+    result = SweepResult(t, saved, bad)
+    if throw:
+        report(jax.tree.map(lambda x: x[None], result))
+    return result
+
+
+@eqx.filter_jit
+def _run_local(local, u0, v0, dt, steps, save_every, observe):
+    return verlet(local.force, local.density.astype(u0.dtype), u0, v0, dt, steps, save_every, observe)
+
+
+# -- exact modes ---------------------------------------------------------------
+
+
+def wave_vector(grid: Grid, mode: tuple[int, int]) -> Float[Array, " 2"]:
+    """``k = 2 pi (k1 / L_x, k2 / L_y)`` (rad/m) of the integer ``mode = (k1, k2)`` on the grid's box."""
+    k1, k2 = (_checks.integer(f"mode[{i}]", m, minimum=0) for i, m in enumerate(mode))
+    if k1 == k2 == 0:
+        raise ValueError("mode must not be (0, 0)")
+    lx, ly = grid.extent
+    return jnp.asarray([2 * math.pi * k1 / lx, 2 * math.pi * k2 / ly])
+
+
+def standing_wave(grid: Grid, mode: tuple[int, int], amplitude: float = 1.0) -> Float[Array, "nx ny"]:
+    """``phi = A sin(k_x x) sin(k_y y)`` (``cos`` along an axis with ``k = 0``), periodic on the grid's box."""
+    k, x = wave_vector(grid, mode), grid.coordinates()
+    fx = jnp.sin(k[0] * x[..., 0]) if mode[0] else jnp.ones(grid.shape)
+    fy = jnp.sin(k[1] * x[..., 1]) if mode[1] else jnp.ones(grid.shape)
+    return amplitude * fx * fy
+
+
+def verlet_frequency(omega: ArrayLike, dt: ArrayLike) -> Array:
+    """Frequency of velocity Verlet on ``u'' = -w^2 u``: ``W = (2 / dt) asin(w dt / 2)`` (rad/s)."""
+    return (2.0 / jnp.asarray(dt)) * jnp.arcsin(0.5 * jnp.asarray(omega) * jnp.asarray(dt))
+
+
+class ModeFrequencies(NamedTuple):
+    """Angular frequencies (rad/s) of one standing mode, from the local limit to the stepped discrete run."""
+
+    local: Array  # c_s |k|
+    nonlocal_: Array  # continuum peridynamics: material.dispersion(|k|)
+    discrete: Array  # the discrete operator: model.dispersion(k)
+    stepped: Array  # velocity Verlet with dt on the discrete operator
+
+
+def mode_frequencies(model: Model, mode: tuple[int, int], dt: ArrayLike) -> ModeFrequencies:
+    """The four frequencies of ``mode`` that separate nonlocal, spatial and temporal errors."""
+    k = wave_vector(model.grid, mode)
+    mat = model.material
+    discrete = model.dispersion(k)
+    return ModeFrequencies(mat.wave_speed * jnp.linalg.norm(k), mat.dispersion(jnp.linalg.norm(k)), discrete,
+                           verlet_frequency(discrete, dt))
+
+
+def eigenmode_solution(model: Model | LocalModel, mode: tuple[int, int], amplitude: float, t: ArrayLike,
+                       *, dt: ArrayLike | None = None) -> Float[Array, "... nx ny"]:
+    """Exact linearized solution from ``u0 = standing_wave(mode, amplitude)``, ``v0 = 0``: ``cos(w t) u0``.
+
+    ``w = model.dispersion(k)`` (periodic grids); with ``dt``, the Verlet frequency, so that the
+    result equals the run of the linearized model at steps ``t / dt`` to round-off.
+    """
+    if model.grid.boundary != "periodic":
+        raise ValueError(f"eigenmode_solution needs a periodic grid; got {model.grid.boundary!r}")
+    w = model.dispersion(wave_vector(model.grid, mode))
+    w = w if dt is None else verlet_frequency(w, dt)
+    return jnp.cos(w * jnp.asarray(t))[..., None, None] * standing_wave(model.grid, mode, amplitude)
+
+
+# -- cracks --------------------------------------------------------------------
+
+
+def _polylines(crack) -> list[np.ndarray]:
+    if crack is None:
+        return []
+    lines = [crack] if np.ndim(np.asarray(crack[0], dtype=float)) == 1 else list(crack)
+    out = []
+    for i, line in enumerate(lines):
+        p = np.asarray(line, dtype=float)
+        if p.ndim != 2 or p.shape[1] != 2 or p.shape[0] < 2 or not np.all(np.isfinite(p)):
+            raise ValueError(f"crack[{i}] must be a finite polyline of shape (n >= 2, 2), got shape {p.shape}")
+        out.append(p)
+    return out
+
+
+def _crosses(a: np.ndarray, b: np.ndarray, c: np.ndarray, d: np.ndarray) -> np.ndarray:
+    """Whether segments ``a -> b`` (arrays ``(..., 2)``) and ``c -> d`` (points) properly intersect."""
+
+    def side(p, q, r):
+        return (q[..., 0] - p[..., 0]) * (r[..., 1] - p[..., 1]) - (q[..., 1] - p[..., 1]) * (r[..., 0] - p[..., 0])
+
+    d1, d2 = side(c, d, a), side(c, d, b)
+    d3, d4 = side(a, b, c), side(a, b, d)
+    return (d1 * d2 < 0) & (d3 * d4 < 0)
+
+
+def _inside(grid: Grid) -> np.ndarray:
+    mode = "wrap" if grid.boundary == "periodic" else "constant"
+    return np.pad(grid.mask, 1, mode=mode)
+
+
+def _nb(padded: Array | np.ndarray, d: int, grid: Grid):
+    (dx, dy), (nx, ny) = _DIRECTIONS[d], grid.shape
+    return padded[1 + dx : 1 + dx + nx, 1 + dy : 1 + dy + ny]
+
+
+def _links(grid: Grid, cracks: list[np.ndarray]) -> np.ndarray:
+    """``(4, nx, ny)`` 0/1 links from each node of ``D`` to its neighbours (see :class:`LocalModel`)."""
+    inside = _inside(grid)
+    exists = np.ones_like(inside) if grid.boundary == "dirichlet" else inside
+    x = np.asarray(grid.coordinates())
+    links = []
+    for d, (dx, dy) in enumerate(_DIRECTIONS):
+        link = grid.mask & _nb(exists, d, grid)
+        y = x + grid.spacing * np.array([dx, dy], dtype=float)
+        for p in cracks:
+            for c, e in zip(p[:-1], p[1:]):
+                link = link & ~_crosses(x, y, c, e)
+        links.append(link)
+    return np.stack(links).astype(np.float64)

@@ -1,0 +1,327 @@
+r"""Batched runs: one compiled velocity-Verlet loop, ``vmap``-ped over a stack of models (PHYSICS.md §5).
+
+A *stack* of models is one :class:`Model` pytree whose array leaves (areas,
+horizon, density, ``fp0``, ``finf``, ``J`` coefficients) carry a leading batch
+axis; its static configuration (grid, quadrature, stencil offsets) is shared.
+Models of different horizons share offsets when they are built with one
+``stencil_radius`` ``R``: every member then sums over the ``(2R + 1)^2 - 1``
+offsets of the square of reach ``R``, with zero area past its own horizon.
+That padding costs ``((2R + 1)^2 - 1) / K_i`` times the bond evaluations of
+member ``i``'s own stencil of ``K_i`` offsets (about ``4 / pi`` for the
+largest horizon, more for the smaller ones; ``benchmarks/sweep.py`` measures it).
+
+Saves are reduced to what the caller asks for: the fields ``"u"``, both fields
+``"uv"``, only the norm ``"norm"`` (``||u||_L2 = (h^2 sum u^2)^(1/2)`` per save),
+or any callable ``observe(u, v) -> pytree``.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any, NamedTuple, Sequence
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jaxtyping import ArrayLike, Float
+
+from . import _checks, _sharding
+from ._grid import Grid
+from ._influence import Polynomial
+from ._material import Material
+from ._model import Model
+from ._verlet import Save, SweepResult, observer, report, verlet
+
+
+def stack_models(models: Sequence[Model]) -> Model:
+    """One :class:`Model` whose array leaves are the members' leaves stacked on a leading batch axis."""
+    models = list(models)
+    if not models:
+        raise ValueError("models must be a non-empty sequence of peridax.Model")
+    for i, m in enumerate(models):
+        if not isinstance(m, Model):
+            raise TypeError(f"models[{i}] must be a peridax.Model, got {type(m).__name__}")
+    first, shapes = jax.tree.structure(models[0]), [np.shape(x) for x in jax.tree.leaves(models[0])]
+    for i, m in enumerate(models[1:], 1):
+        if jax.tree.structure(m) != first or [np.shape(x) for x in jax.tree.leaves(m)] != shapes:
+            raise ValueError(
+                f"models[{i}] differs from models[0] in its static configuration (grid, quadrature, stencil "
+                "offsets, potential or influence family); build every member on one grid with one stencil_radius"
+            )
+    return jax.tree.map(lambda *xs: jnp.stack([jnp.asarray(x) for x in xs]), *models)
+
+
+def sweep(
+    models: Sequence[Model],
+    u0: Float[ArrayLike, "... nx ny"],
+    v0: Float[ArrayLike, "... nx ny"],
+    *,
+    dt: float | ArrayLike,
+    steps: int,
+    save_every: int = 1,
+    save: Save = "u",
+    devices: int | Sequence[Any] | None = None,
+    uneven: str = "pad",
+    memory_limit: float | None = None,
+    allow_unstable: bool = False,
+    throw: bool = True,
+) -> SweepResult:
+    """Run a batch of models (one grid, one stencil) in one compiled, ``vmap``-ped loop.
+
+    Args:
+        models: the members, built on one grid with one set of offsets (see :func:`stack_models`).
+        u0, v0: initial displacement (m) and velocity (m/s), ``grid.shape`` (shared) or ``(batch, nx, ny)``.
+        dt: time step in s, one for all or one per member, each ``<= stable_time_step()`` unless ``allow_unstable``.
+        steps, save_every: as in :func:`peridax.simulate`.
+        save: ``"u"``, ``"uv"``, ``"norm"`` or a callable ``observe(u, v)``; what is kept per save.
+        devices: ``None`` (all visible), a count, or a list of devices; the batch axis is
+            split across them with a ``Mesh`` / ``NamedSharding``.
+        uneven: ``"pad"`` (repeat the last member until the device count divides the batch;
+            the extra runs cost time and are dropped) or ``"error"`` (refuse).
+        memory_limit: bytes per device (default: what the device reports, or the host's
+            available memory); a batch whose :func:`sweep_memory` exceeds it is refused before allocating.
+        throw: raise :class:`peridax.RunError` when a member goes non-finite.
+    """
+    stacked = stack_models(models)
+    return run_stacked(stacked, len(list(models)), u0, v0, dt=dt, steps=steps, save_every=save_every, save=save,
+                       devices=devices, uneven=uneven, memory_limit=memory_limit, allow_unstable=allow_unstable, throw=throw)
+
+
+def run_stacked(stacked: Model, batch: int, u0, v0, *, dt, steps, save_every=1, save="u", devices=None,
+                uneven="pad", memory_limit=None, allow_unstable=False, throw=True) -> SweepResult:
+    """:func:`sweep` for a model already stacked along a batch axis of length ``batch``."""
+    grid = stacked.grid
+    steps = _checks.integer("steps", steps, minimum=1)
+    save_every = _checks.integer("save_every", save_every, minimum=1)
+    if steps % save_every:
+        raise ValueError(f"save_every must divide steps; got steps={steps}, save_every={save_every}")
+    observe = observer(save, grid.cell_area)
+    _checks.choice("uneven", uneven, ("pad", "error"))
+    dtype = jnp.result_type(u0, v0, float)
+    u0, v0 = (_batched(name, x, batch, grid.shape, dtype) for name, x in (("u0", u0), ("v0", v0)))
+    dt = _batched_dt(dt, batch, dtype)
+    if not allow_unstable:
+        _check_stable(stacked, dt)
+    devices = _sharding.resolve_devices(devices)
+    extra = (-batch) % len(devices)
+    if extra and uneven == "error":
+        raise ValueError(f"the batch of {batch} runs does not divide across {len(devices)} devices; "
+                         f"pass uneven='pad' (adds {extra} runs) or a batch that is a multiple of {len(devices)}")
+    per_device = (batch + extra) // len(devices)
+    need = sweep_memory(grid.shape, stacked.pad, per_device, steps=steps, save_every=save_every, save=observe, dtype=dtype)
+    _check_memory(need, memory_limit, devices[0], per_device)
+    args = jax.tree.map(lambda x: _pad_batch(x, extra), (stacked, u0, v0, dt))
+    args = _sharding.shard_batch(args, devices)
+    saved, bad = _run_batch(*args, steps, save_every, observe)
+    t = dt[:, None] * (save_every * jnp.arange(steps // save_every + 1, dtype=dtype))
+    result = SweepResult(t, jax.tree.map(lambda x: x[:batch], saved), bad[:batch])
+    return report(result) if throw else result
+
+
+@eqx.filter_jit
+def _run_batch(models, u0, v0, dt, steps, save_every, observe):
+    def one(model, u0, v0, dt):
+        return verlet(model.force, model.material.density.astype(u0.dtype), u0, v0, dt, steps, save_every, observe)
+
+    return jax.vmap(one)(models, u0, v0, dt)
+
+
+class MemoryEstimate(NamedTuple):
+    """Bytes per device of a batched run: ``state + temporaries + saves = total``."""
+
+    state: int  # u, v, a and the initial data of every member, twice (scan carry in and out)
+    temporaries: int  # the padded field and the fused stencil accumulators of every member
+    saves: int  # what observe keeps, for every save of every member
+    total: int
+
+
+def sweep_memory(shape: tuple[int, int], pad: int, batch: int, *, steps: int, save_every: int = 1,
+                 save: Save = "u", dtype: Any = None) -> MemoryEstimate:
+    """Predicted device memory (bytes) of ``batch`` runs on a grid of ``shape`` with stencil padding ``pad``.
+
+    Per member with ``N = nx ny`` nodes and ``b`` bytes per value:
+    state ``8 N b`` (``u0, v0`` and the scan carry ``u, v, a`` in and out),
+    temporaries ``(nx + 2 pad)(ny + 2 pad) b + 3 N b`` (the padded field, the
+    shifted difference, the accumulator and the new force), saves
+    ``(steps / save_every + 1) * size(observe(u, v))``.
+    """
+    dtype = jnp.dtype(jnp.result_type(float) if dtype is None else dtype)
+    b, (nx, ny) = dtype.itemsize, shape
+    n = nx * ny
+    field = jax.ShapeDtypeStruct((nx, ny), dtype)
+    observe = save if callable(save) else observer(save, 1.0)
+    per_save = sum(x.size * x.dtype.itemsize for x in jax.tree.leaves(jax.eval_shape(observe, field, field)))
+    state = 8 * n * b
+    temporaries = ((nx + 2 * pad) * (ny + 2 * pad) + 3 * n) * b
+    saves = (steps // save_every + 1) * per_save
+    parts = [batch * x for x in (state, temporaries, saves)]
+    return MemoryEstimate(*parts, sum(parts))
+
+
+def horizon_sweep(material: Material, grid: Grid, horizons: Sequence[float], u0, v0, *, dt, steps,
+                  quadrature: str = "partial_area", **options) -> SweepResult:
+    """Runs of ``material`` at each of ``horizons`` (m) on one ``grid``, ``vmap``-ped over one shared stencil.
+
+    Every member uses the offsets of the largest horizon (``stencil_radius``), with
+    zero weight past its own; see the module doc for that padding's cost.
+    ``options`` are those of :func:`sweep`.
+    """
+    horizons = _horizons(horizons, grid)
+    radius = max(int(math.ceil(eps / grid.spacing + 0.5)) for eps in horizons)
+    models = [Model(eqx.tree_at(lambda m: m.horizon, material, jnp.asarray(eps)), grid, quadrature, stencil_radius=radius)
+              for eps in horizons]
+    return sweep(models, u0, v0, dt=dt, steps=steps, **options)
+
+
+def parameter_sweep(model: Model, u0, v0, *, dt, steps, fp0=None, finf=None, density=None,
+                    influence_coeffs=None, amplitude=None, **options) -> SweepResult:
+    """Runs of ``model`` with its parameters replaced member by member, ``vmap``-ped on one grid.
+
+    Args:
+        fp0, finf, density: 1-D arrays (one value per member) or ``None`` (keep the model's).
+        influence_coeffs: ``(batch, n)`` coefficients of a :class:`Polynomial` ``J`` per member.
+        amplitude: 1-D array; member ``i`` starts from ``amplitude[i] * (u0, v0)``.
+        options: those of :func:`sweep`.
+    A compatible quadrature re-matches ``G_h = G`` for each member's ``J``.
+    """
+    given = {k: v for k, v in dict(fp0=fp0, finf=finf, density=density, influence_coeffs=influence_coeffs,
+                                   amplitude=amplitude).items() if v is not None}
+    if not given:
+        raise ValueError("parameter_sweep needs at least one of fp0, finf, density, influence_coeffs, amplitude")
+    sizes = {k: len(np.atleast_1d(np.asarray(v)) if k != "influence_coeffs" else np.atleast_2d(v)) for k, v in given.items()}
+    batch = max(sizes.values())
+    if set(sizes.values()) != {batch}:
+        raise ValueError(f"the swept parameters must have one length (the batch); got {sizes}")
+    members = [_member(model, i, given) for i in range(batch)]
+    scale = jnp.asarray(given.get("amplitude", np.ones(batch)), jnp.result_type(float)).reshape(batch, 1, 1)
+    u0, v0 = (scale * jnp.asarray(x) for x in (u0, v0))
+    return sweep(members, u0, v0, dt=dt, steps=steps, **options)
+
+
+def pair_sweep(material: Material, grids: Sequence[Grid], horizons: Sequence[float], initial, *, dt, steps,
+               quadrature: str = "partial_area", **options) -> list[SweepResult]:
+    r"""Runs at pairs ``(horizons[i], grids[i])`` of one ratio ``m = eps / h``; compiles once per grid shape.
+
+    At fixed ``m`` the model is scale-invariant: with ``x = h x'``,
+    ``rho u_tt = F(u)`` is ``(rho h^2) u_tt = F'(u)`` for the model on unit spacing with
+    horizon ``m`` and ``f_inf`` replaced by ``f_inf h`` (every potential is a function of
+    ``fp0 s / f_inf``). Pairs whose grids have one shape therefore share one compiled
+    program and run as one ``vmap``-ped batch.
+
+    Args:
+        initial: ``initial(grid) -> (u0, v0)`` on each dimensional grid.
+        dt: one time step (s) for all pairs or one per pair.
+        options: those of :func:`sweep`.
+    Returns:
+        One :class:`SweepResult` per pair, in order, without a batch axis.
+    """
+    grids, horizons = list(grids), list(np.atleast_1d(np.asarray(horizons, dtype=float)))
+    if not grids or len(grids) != len(horizons):
+        raise ValueError(f"grids and horizons must be non-empty and of one length; got {len(grids)} and {len(horizons)}")
+    m = horizons[0] / grids[0].spacing
+    for i, (g, eps) in enumerate(zip(grids, horizons)):
+        _horizons([eps], g)
+        if abs(eps / g.spacing - m) > 1e-9 * m:
+            raise ValueError(f"horizons[{i}] / grids[{i}].spacing = {eps / g.spacing:g} differs from m = {m:g}: pairs need one ratio")
+    dts = np.broadcast_to(np.asarray(dt, dtype=float), (len(grids),))
+    results: list[SweepResult | None] = [None] * len(grids)
+    for key in dict.fromkeys((g.shape, g.boundary, g._mask) for g in grids):
+        group = [i for i, g in enumerate(grids) if (g.shape, g.boundary, g._mask) == key]
+        members = [_unit_model(material, grids[i], m, quadrature) for i in group]
+        data = [initial(grids[i]) for i in group]
+        u0, v0 = (jnp.stack([jnp.asarray(d[j]) for d in data]) for j in (0, 1))
+        out = sweep(members, u0, v0, dt=dts[group], steps=steps, **options)
+        for b, i in enumerate(group):
+            results[i] = jax.tree.map(lambda x: x[b], out)
+    return results
+
+
+def _unit_model(material: Material, grid: Grid, m: float, quadrature: str) -> Model:
+    h = grid.spacing
+    scaled = eqx.tree_at(lambda mat: (mat.horizon, mat.density, mat.potential.finf), material,
+                         (jnp.asarray(m), material.density * h * h, material.potential.finf * h))
+    unit = Grid(grid.shape, 1.0, grid.boundary, None if grid._mask is None else grid.mask)
+    return Model(scaled, unit, quadrature)
+
+
+def _member(model: Model, i: int, given: dict) -> Model:
+    mat = model.material
+    pot = type(mat.potential)(fp0=_pick(given, "fp0", i, mat.potential.fp0), finf=_pick(given, "finf", i, mat.potential.finf))
+    influence = mat.influence
+    if "influence_coeffs" in given:
+        influence = Polynomial(np.atleast_2d(given["influence_coeffs"])[i])
+    new = Material(pot, influence, mat.horizon, _pick(given, "density", i, mat.density))
+    member = eqx.tree_at(lambda md: md.material, model, new)
+    if model.quadrature.endswith("_compatible"):
+        member = eqx.tree_at(lambda md: md.area, member, member.area * (new.shear_modulus / member.shear_modulus))
+    return member
+
+
+def _pick(given, name, i, default):
+    return default if name not in given else np.atleast_1d(np.asarray(given[name], dtype=float))[i]
+
+
+def _horizons(horizons, grid: Grid) -> list[float]:
+    values = list(np.atleast_1d(np.asarray(horizons, dtype=float)))
+    if not values:
+        raise ValueError("horizons must hold at least one horizon (m); got an empty list")
+    size = min(grid.extent)
+    for i, eps in enumerate(values):
+        if not (np.isfinite(eps) and grid.spacing <= eps < size):
+            raise ValueError(f"horizons[{i}] = {eps:g} must lie in [spacing, body size) = [{grid.spacing:g}, {size:g})")
+    return values
+
+
+def _batched(name, x, batch, shape, dtype):
+    x = jnp.asarray(x, dtype)
+    if x.shape == tuple(shape):
+        return jnp.broadcast_to(x, (batch, *shape))
+    if x.shape != (batch, *shape):
+        raise ValueError(f"{name} must have shape {tuple(shape)} or {(batch, *shape)}, got {x.shape}")
+    if _checks.is_concrete(x) and not bool(jnp.all(jnp.isfinite(x))):
+        raise ValueError(f"{name} must be finite everywhere")
+    return x
+
+
+def _batched_dt(dt, batch, dtype):
+    _checks.positive("dt", dt)
+    dt = jnp.asarray(dt, dtype)
+    if dt.ndim == 0:
+        return jnp.broadcast_to(dt, (batch,))
+    if dt.shape != (batch,):
+        raise ValueError(f"dt must be a scalar or have shape ({batch},) (one per member), got {dt.shape}")
+    return dt
+
+
+def _check_stable(stacked: Model, dt):
+    if not _checks.is_concrete((stacked, dt)):
+        return
+    stable = np.asarray(stable_steps(stacked))
+    over = np.flatnonzero(np.asarray(dt) > stable * (1 + 1e-9))
+    if over.size:
+        i = int(over[0])
+        raise ValueError(f"dt = {float(dt[i]):.6g} s of member {i} exceeds its stable_time_step() = {stable[i]:.6g} s; "
+                         "use a smaller dt or pass allow_unstable=True")
+
+
+@eqx.filter_jit
+def stable_steps(stacked: Model):
+    """``stable_time_step()`` of every member of a stacked model (compiled once per configuration)."""
+    return jax.vmap(lambda m: m.stable_time_step())(stacked)
+
+
+def _check_memory(need: MemoryEstimate, limit, device, per_device):
+    limit = _sharding.available_memory(device) if limit is None else limit
+    if limit is not None and need.total > limit:
+        raise ValueError(
+            f"the sweep needs about {need.total / 2**20:.1f} MiB per device ({per_device} runs: state "
+            f"{need.state / 2**20:.1f}, temporaries {need.temporaries / 2**20:.1f}, saves {need.saves / 2**20:.1f} MiB), "
+            f"more than the {limit / 2**20:.1f} MiB allowed; use fewer runs, more devices, save='norm' or a larger save_every"
+        )
+
+
+def _pad_batch(x, extra):
+    if extra == 0 or not eqx.is_array(x):
+        return x
+    return jnp.concatenate([x, jnp.repeat(x[-1:], extra, axis=0)])
