@@ -1,0 +1,105 @@
+"""Sweeps sharded over devices and one run split by slabs, on 4 host CPU devices (in a subprocess).
+
+The main test process has already initialized JAX with one device, so the
+checks run in a fresh interpreter with ``--xla_force_host_platform_device_count=4``
+and report their measurements as JSON.
+"""
+
+import json
+import os
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+
+import pytest
+
+SCRIPT = textwrap.dedent(
+    """
+    import json
+    import jax
+    jax.config.update("jax_enable_x64", True)
+    import jax.numpy as jnp, numpy as np
+    import peridax as pdx
+
+    out = {"devices": len(jax.devices())}
+    grid = pdx.Grid((32, 32), 1 / 32, "periodic")
+    x = grid.coordinates()
+    u0 = 0.05 * jnp.sin(2 * np.pi * x[..., 0]) * jnp.cos(2 * np.pi * x[..., 1]) \\
+        + 0.03 * jnp.exp(-((x[..., 0] - 0.4) ** 2 + (x[..., 1] - 0.6) ** 2) / 0.01)
+    v0 = jnp.zeros_like(u0)
+    mat = pdx.Material(pdx.Exponential(1.0, 5e-3), pdx.Constant(), horizon=2 / 32)
+    model = pdx.Model(mat, grid)
+    dt = 0.5 * float(pdx._sweep.stable_steps(pdx.stack_models([model]))[0])
+
+    # batch sharding: 4 members (fp0 swept; the last is `model`) over 4 devices, and 3 members padded to 4
+    members = [pdx.Model(pdx.Material(pdx.Exponential(f, 5e-3), pdx.Constant(), horizon=2 / 32), grid)
+               for f in (0.6, 0.8, 0.9, 1.0)]
+    one = pdx.sweep(members, u0, v0, dt=dt, steps=500, save_every=250, devices=1)
+    four = pdx.sweep(members, u0, v0, dt=dt, steps=500, save_every=250)
+    out["sharded_spec"] = str(four.saved.sharding.spec) if hasattr(four.saved, "sharding") else ""
+    out["batch_diff"] = float(jnp.max(jnp.abs(four.saved - one.saved)))
+    padded = pdx.sweep(members[:3], u0, v0, dt=dt, steps=500, save_every=250)
+    out["padded_shape"] = list(padded.saved.shape)
+    out["padded_diff"] = float(jnp.max(jnp.abs(padded.saved - one.saved[:3])))
+    try:
+        pdx.sweep(members[:3], u0, v0, dt=dt, steps=40, save_every=20, uneven="error")
+    except ValueError as e:
+        out["uneven_error"] = str(e)
+
+    # domain decomposition: 500 steps, with bonds past their critical stretch
+    single = pdx.sweep([model], u0, v0, dt=dt, steps=500, save_every=250, devices=1).saved[0]
+    split = pdx.simulate_decomposed(model, u0, v0, dt=dt, steps=500, save_every=250)
+    out["scale"] = float(jnp.max(jnp.abs(single)))
+    out["split_diff"] = float(jnp.max(jnp.abs(split.saved - single)))
+    u = single[-1]
+    eta = jnp.abs(jnp.roll(u, -1, axis=0) - u)
+    out["softened_fraction"] = float(jnp.mean(eta > mat.critical_stretch(grid.spacing)))
+    dirichlet = pdx.Model(mat, pdx.Grid((32, 24), 1 / 32, "dirichlet"))
+    d_single = pdx.sweep([dirichlet], u0[:, :24], v0[:, :24], dt=dt, steps=100, save_every=100, devices=1)
+    d_split = pdx.simulate_decomposed(dirichlet, u0[:, :24], v0[:, :24], dt=dt, steps=100, save_every=100, devices=2)
+    out["dirichlet_diff"] = float(jnp.max(jnp.abs(d_split.saved - d_single.saved[0])))
+    for name, shape in (("indivisible_error", (30, 32)), ("thin_error", (4, 32))):
+        try:
+            m = pdx.Model(mat, pdx.Grid(shape, 1 / 32, "periodic"))
+            pdx.simulate_decomposed(m, jnp.zeros(shape), jnp.zeros(shape), dt=dt, steps=2)
+        except ValueError as e:
+            out[name] = str(e)
+    print("RESULT" + json.dumps(out))
+    """
+)
+
+
+@pytest.fixture(scope="module")
+def four_devices():
+    env = dict(os.environ, XLA_FLAGS="--xla_force_host_platform_device_count=4", JAX_PLATFORMS="cpu",
+               PYTHONPATH=str(Path(__file__).resolve().parents[1]))
+    proc = subprocess.run([sys.executable, "-c", SCRIPT], env=env, capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr[-4000:]
+    line = [s for s in proc.stdout.splitlines() if s.startswith("RESULT")][-1]
+    return json.loads(line[len("RESULT"):])
+
+
+def test_four_devices_visible(four_devices):
+    assert four_devices["devices"] == 4
+
+
+def test_sharded_batch_equals_unsharded(four_devices):
+    assert four_devices["batch_diff"] <= 1e-15
+    assert "batch" in four_devices["sharded_spec"]
+
+
+def test_uneven_batch_is_padded_or_refused(four_devices):
+    assert four_devices["padded_shape"] == [3, 3, 32, 32] and four_devices["padded_diff"] <= 1e-15
+    assert "does not divide across 4 devices" in four_devices["uneven_error"]
+
+
+def test_domain_decomposition_equals_single_device(four_devices):
+    assert 0.01 < four_devices["softened_fraction"] < 0.9  # a nonlinear, softening field
+    assert four_devices["split_diff"] <= 1e-12 * four_devices["scale"]
+    assert four_devices["dirichlet_diff"] <= 1e-12 * four_devices["scale"]
+
+
+def test_decomposition_refuses_bad_device_counts(four_devices):
+    assert "nx divisible by the device count" in four_devices["indivisible_error"]
+    assert "of equal height >= the stencil width" in four_devices["thin_error"]
