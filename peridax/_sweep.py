@@ -99,18 +99,18 @@ def run_stacked(stacked: Model, batch: int, u0, v0, *, dt, steps, save_every=1, 
     observe = observer(save, grid.cell_area)
     _checks.choice("uneven", uneven, ("pad", "error"))
     dtype = jnp.result_type(u0, v0, float)
-    u0, v0 = (_batched(name, x, batch, grid.shape, dtype) for name, x in (("u0", u0), ("v0", v0)))
-    dt = _batched_dt(dt, batch, dtype)
-    if not allow_unstable:
-        _check_stable(stacked, dt)
     devices = _sharding.resolve_devices(devices)
     extra = (-batch) % len(devices)
     if extra and uneven == "error":
         raise ValueError(f"the batch of {batch} runs does not divide across {len(devices)} devices; "
                          f"pass uneven='pad' (adds {extra} runs) or a batch that is a multiple of {len(devices)}")
     per_device = (batch + extra) // len(devices)
-    need = sweep_memory(grid.shape, stacked.pad, per_device, steps=steps, save_every=save_every, save=observe, dtype=dtype)
-    _check_memory(need, memory_limit, devices[0], per_device)
+    need = sweep_memory(stacked, per_device, steps=steps, save_every=save_every, save=observe, dtype=dtype)
+    _check_memory(need, memory_limit, devices[0], per_device)  # before the batched fields are allocated
+    u0, v0 = (_batched(name, x, batch, grid.shape, dtype) for name, x in (("u0", u0), ("v0", v0)))
+    dt = _batched_dt(dt, batch, dtype)
+    if not allow_unstable:
+        _check_stable(stacked, dt)
     args = jax.tree.map(lambda x: _pad_batch(x, extra), (stacked, u0, v0, dt))
     args = _sharding.shard_batch(args, devices)
     saved, bad = _run_batch(*args, steps, save_every, observe)
@@ -130,30 +130,31 @@ def _run_batch(models, u0, v0, dt, steps, save_every, observe):
 class MemoryEstimate(NamedTuple):
     """Bytes per device of a batched run: ``state + temporaries + saves = total``."""
 
-    state: int  # u, v, a and the initial data of every member, twice (scan carry in and out)
-    temporaries: int  # the padded field and the fused stencil accumulators of every member
+    state: int  # the initial data u0, v0 of every member
+    temporaries: int  # the loop's carry, the padded field and the per-bond terms of every member
     saves: int  # what observe keeps, for every save of every member
     total: int
 
 
-def sweep_memory(shape: tuple[int, int], pad: int, batch: int, *, steps: int, save_every: int = 1,
-                 save: Save = "u", dtype: Any = None) -> MemoryEstimate:
-    """Predicted device memory (bytes) of ``batch`` runs on a grid of ``shape`` with stencil padding ``pad``.
+def sweep_memory(model: Model, batch: int = 1, *, steps: int, save_every: int = 1, save: Save = "u",
+                 dtype: Any = None) -> MemoryEstimate:
+    """Predicted device memory (bytes) of ``batch`` runs of ``model`` (a single or a stacked model).
 
-    Per member with ``N = nx ny`` nodes and ``b`` bytes per value:
-    state ``8 N b`` (``u0, v0`` and the scan carry ``u, v, a`` in and out),
-    temporaries ``(nx + 2 pad)(ny + 2 pad) b + 3 N b`` (the padded field, the
-    shifted difference, the accumulator and the new force), saves
+    Per member, with ``N = nx ny`` nodes, ``P = (nx + 2 pad)(ny + 2 pad)`` padded nodes,
+    ``K`` stencil offsets and ``b`` bytes per value: state ``2 N b`` (``u0, v0``);
+    temporaries ``(K + 5) N b + 2 P b`` (the compiled force keeps one field per bond
+    offset live, plus the carry ``u, v_{1/2}`` and the kept ``u, v`` and the padded field,
+    as XLA's buffer assignment on the CPU shows, ``benchmarks/sweep.py``); saves
     ``(steps / save_every + 1) * size(observe(u, v))``.
     """
     dtype = jnp.dtype(jnp.result_type(float) if dtype is None else dtype)
-    b, (nx, ny) = dtype.itemsize, shape
-    n = nx * ny
+    b, (nx, ny), p = dtype.itemsize, model.grid.shape, model.pad
+    n, k = nx * ny, len(model.offsets)
     field = jax.ShapeDtypeStruct((nx, ny), dtype)
     observe = save if callable(save) else observer(save, 1.0)
     per_save = sum(x.size * x.dtype.itemsize for x in jax.tree.leaves(jax.eval_shape(observe, field, field)))
-    state = 8 * n * b
-    temporaries = ((nx + 2 * pad) * (ny + 2 * pad) + 3 * n) * b
+    state = 2 * n * b
+    temporaries = ((k + 5) * n + 2 * (nx + 2 * p) * (ny + 2 * p)) * b
     saves = (steps // save_every + 1) * per_save
     parts = [batch * x for x in (state, temporaries, saves)]
     return MemoryEstimate(*parts, sum(parts))

@@ -96,8 +96,10 @@ def test_saves_reduced_to_a_norm(model16, field16):
     full = pdx.sweep([model16], *field16, dt=dt, steps=STEPS, save_every=EVERY)
     norm = pdx.sweep([model16], *field16, dt=dt, steps=STEPS, save_every=EVERY, save="norm")
     np.testing.assert_allclose(norm.saved[0], jnp.sqrt(model16.grid.cell_area * jnp.sum(full.saved[0] ** 2, axis=(1, 2))), rtol=1e-13)
-    est = [pdx.sweep_memory((16, 16), model16.pad, 4, steps=STEPS, save_every=EVERY, save=s) for s in ("u", "norm")]
+    est = [pdx.sweep_memory(model16, 4, steps=STEPS, save_every=EVERY, save=s) for s in ("u", "norm")]
     assert est[1].saves == 4 * 3 * 8 and est[0].saves == 4 * 3 * 16 * 16 * 8 and est[0].state == est[1].state
+    k, padded = len(model16.offsets), (16 + 2 * model16.pad) ** 2
+    assert est[0].temporaries == 4 * ((k + 5) * 256 + 2 * padded) * 8
 
 
 # -- exact modes and the local reference -------------------------------------------
