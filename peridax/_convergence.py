@@ -77,7 +77,9 @@ def convergence_study(
         amplitude: mode amplitude (m), small enough for the linear regime.
         jump: crack opening (m) for ``"precrack"`` (default ``50 sqrt(eps_max) rbar``).
         quadratures: rules compared in one batch per base rule (e.g. plain and ``_compatible``).
-        courant: ``dt`` as a fraction of the smallest stable step.
+        courant: ``dt`` as a fraction of the stable step of the coarsest run, scaled with ``h``
+            for the finer ones (at fixed ``eps`` the stable step hardly shrinks with ``h``, so a
+            ``dt`` at the stability limit would leave a temporal error floor).
         band: half-width of the excluded crack band, in units of ``eps``.
     """
     _checks.choice("data", data, DATA)
@@ -93,7 +95,9 @@ def convergence_study(
     times = time * np.arange(1, saves + 1) / saves
     error = np.zeros((len(quadratures), len(eps), saves))
     ratios = np.zeros((len(quadratures), len(eps)))
-    for r, (e, hh) in enumerate(zip(eps, h)):
+    per_spacing = math.inf  # dt / h of the coarsest run: time is refined with space in both families
+    for r in np.argsort(-np.asarray(h), kind="stable"):
+        e, hh = eps[r], h[r]
         n = int(round(side / hh))
         if abs(n * hh - side) > 1e-9 * side:
             raise ValueError(f"side / spacing must be an integer; got {side:g} / {hh:g} = {side / hh:g}")
@@ -102,7 +106,8 @@ def convergence_study(
         u0, reference, region = _data(data, grid, mat, mode, amplitude, jump or 50 * math.sqrt(max(eps)) * float(mat.potential.rbar), band, fixed_eps)
         models = [Model(mat, grid, q) for q in quadratures]
         ratios[:, r] = [float(m.shear_modulus / mat.shear_modulus) for m in models]
-        u = _run(models, u0, time, saves, courant)
+        u, dt = _run(models, u0, time, saves, courant, per_spacing * hh)
+        per_spacing = min(per_spacing, dt / hh)
         ref = np.stack([reference(t) for t in times])
         static = reference(None)
         for q in range(len(quadratures)):
@@ -161,17 +166,19 @@ def _data(data, grid: Grid, mat: Material, mode, amplitude, jump, band, fixed_ep
     w = float(mat.wave_speed) * _frequency_factor(data, mode, side)
     dist = np.minimum(np.abs(y - 0.25), np.abs(y - 0.75)) * side
     region = dist > band * float(mat.horizon)
+    if not region.any():
+        raise ValueError(f"band = {band:g} horizons leaves no node to measure at eps = {float(mat.horizon):g}; use a smaller band")
     return static + phi, lambda t: static if t is None else static + math.cos(w * t) * phi, region
 
 
-def _run(models: list[Model], u0, time, saves, courant) -> list[np.ndarray]:
-    """``u`` at the saves of each model, the quadratures of one base rule batched together."""
+def _run(models: list[Model], u0, time, saves, courant, dt_max) -> tuple[list[np.ndarray], float]:
+    """``u`` at the saves of each model (the quadratures of one base rule batched together), and ``dt``."""
     bases = [m.quadrature.removesuffix("_compatible") for m in models]
     # the quadratures of one base rule differ only in their areas (a leaf): stack them on one model
     stacks = {base: stack_models([eqx.tree_at(lambda m: m.area, models[bases.index(base)], models[i].area)
                                   for i, b in enumerate(bases) if b == base]) for base in dict.fromkeys(bases)}
     stable = min(float(np.min(stable_steps(st))) for st in stacks.values())
-    sub = int(math.ceil(time / saves / (courant * stable)))
+    sub = int(math.ceil(time / saves / min(courant * stable, dt_max)))
     u0 = jnp.asarray(u0)
     out: list[np.ndarray | None] = [None] * len(models)
     for base, stacked in stacks.items():
@@ -179,4 +186,4 @@ def _run(models: list[Model], u0, time, saves, courant) -> list[np.ndarray]:
         res = run_stacked(stacked, len(group), u0, jnp.zeros_like(u0), dt=time / (saves * sub), steps=saves * sub, save_every=sub)
         for b, i in enumerate(group):
             out[i] = np.asarray(res.saved[b])
-    return out
+    return out, time / (saves * sub)
