@@ -40,7 +40,7 @@ def field16(grid16):
 
 def test_horizon_sweep_equals_separate_runs(grid16, field16):
     mat = _material(0.1, pdx.Linear(), finf=1e-3)  # softening: bonds pass the critical stretch
-    horizons = [1.25 / 16, 1.5 / 16, 2.0 / 16, 2.5 / 16]
+    horizons = [1.25 / 16, 1.5 / 16, 1.75 / 16, 2.0 / 16]
     singles = [pdx.Model(eqx.tree_at(lambda m: m.horizon, mat, jnp.asarray(e)), grid16) for e in horizons]
     dt = 0.5 * min(float(_sweep.stable_steps(_sweep.stack_models([m]))[0]) for m in singles)
     res = pdx.horizon_sweep(mat, grid16, horizons, *field16, dt=dt, steps=STEPS, save_every=EVERY)
