@@ -2,18 +2,20 @@
 
 from . import io as io
 from ._chunked import simulate_chunks as simulate_chunks
+from ._convergence import convergence_study as convergence_study
+from ._convergence import ConvergenceStudy as ConvergenceStudy
 from ._cracks import crack_opening as crack_opening
 from ._cracks import opened_crack_energy as opened_crack_energy
 from ._cracks import periodic_step as periodic_step
-from ._diagnostics import Nucleation as Nucleation
 from ._diagnostics import bond_elongation as bond_elongation
+from ._diagnostics import crack_length as crack_length
 from ._diagnostics import critical_bonds as critical_bonds
 from ._diagnostics import critical_count as critical_count
 from ._diagnostics import critical_stretch as critical_stretch
-from ._diagnostics import crack_length as crack_length
 from ._diagnostics import damage as damage
 from ._diagnostics import lefm_energy as lefm_energy
 from ._diagnostics import nucleation as nucleation
+from ._diagnostics import Nucleation as Nucleation
 from ._diagnostics import unstable_area as unstable_area
 from ._diagnostics import unstable_neighborhoods as unstable_neighborhoods
 from ._grid import Grid as Grid
@@ -23,9 +25,17 @@ from ._influence import Linear as Linear
 from ._influence import Polynomial as Polynomial
 from ._integrate import CHECKS as CHECKS
 from ._integrate import RunError as RunError
-from ._integrate import Solution as Solution
 from ._integrate import simulate as simulate
+from ._integrate import Solution as Solution
 from ._irreversible import bond_history as bond_history
+from ._limit import eigenmode_solution as eigenmode_solution
+from ._limit import local_reference as local_reference
+from ._limit import LocalModel as LocalModel
+from ._limit import mode_frequencies as mode_frequencies
+from ._limit import ModeFrequencies as ModeFrequencies
+from ._limit import standing_wave as standing_wave
+from ._limit import verlet_frequency as verlet_frequency
+from ._limit import wave_vector as wave_vector
 from ._material import Material as Material
 from ._model import Model as Model
 from ._potentials import AbstractPotential as AbstractPotential
@@ -35,5 +45,14 @@ from ._potentials import Rational as Rational
 from ._scene import build as build_scene
 from ._scene import load as load_scene
 from ._schema import SceneError as SceneError
+from ._sharding import simulate_decomposed as simulate_decomposed
+from ._sweep import horizon_sweep as horizon_sweep
+from ._sweep import MemoryEstimate as MemoryEstimate
+from ._sweep import pair_sweep as pair_sweep
+from ._sweep import parameter_sweep as parameter_sweep
+from ._sweep import stack_models as stack_models
+from ._sweep import sweep as sweep
+from ._sweep import sweep_memory as sweep_memory
+from ._verlet import SweepResult as SweepResult
 
 __version__ = "0.1.0"
