@@ -1,8 +1,16 @@
 """peridax: differentiable nonlinear peridynamics for dynamic brittle fracture in antiplane shear."""
 
+from ._calibrate import Calibration as Calibration
+from ._calibrate import calibrate as calibrate
 from ._cracks import crack_opening as crack_opening
+from ._forward import Constants as Constants
+from ._forward import constants as constants
+from ._forward import shear_strength as shear_strength
+from ._forward import shear_stress as shear_stress
 from ._grid import Grid as Grid
+from ._identify import Identifiability as Identifiability
 from ._influence import AbstractInfluence as AbstractInfluence
+from ._influence import Bernstein as Bernstein
 from ._influence import Constant as Constant
 from ._influence import Linear as Linear
 from ._influence import Polynomial as Polynomial
@@ -15,5 +23,6 @@ from ._potentials import AbstractPotential as AbstractPotential
 from ._potentials import Arctan as Arctan
 from ._potentials import Exponential as Exponential
 from ._potentials import Rational as Rational
+from . import materials as materials
 
 __version__ = "0.1.0"

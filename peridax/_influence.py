@@ -12,6 +12,8 @@ centre may sit just outside it (it is never negative there).
 
 from __future__ import annotations
 
+from math import comb
+
 import equinox as eqx
 import jax.numpy as jnp
 import numpy as np
@@ -95,3 +97,34 @@ class Polynomial(AbstractInfluence):
 
 
 INFLUENCES = {"constant": Constant, "linear": Linear}
+
+
+class Bernstein(AbstractInfluence):
+    r"""``J(q) = sum_k weights[k] C(n, k) q^k (1 - q)^(n - k)`` on ``[0, 1]``, degree ``n = len(weights) - 1``.
+
+    Non-negative weights give ``J >= 0`` on ``[0, 1]`` by construction (each
+    Bernstein basis polynomial is), which is why calibration fits the logs of the
+    weights. ``J(0) = weights[0]`` and ``J(1) = weights[-1]``; ``Bernstein([1, 0])``
+    is :class:`Linear`, ``Bernstein([1, 1, ..., 1])`` is :class:`Constant`.
+    """
+
+    weights: Float[Array, " n"] = eqx.field(converter=jnp.asarray)
+
+    def __check_init__(self):
+        w = self.weights
+        if w.ndim != 1 or w.shape[0] < 1:
+            raise ValueError(f"weights must be a non-empty 1-D array, got shape {w.shape}")
+        if not _checks.is_concrete(w):
+            return
+        a = np.asarray(w, dtype=np.float64)
+        if not np.all(np.isfinite(a)) or np.any(a < 0) or not np.any(a > 0):
+            raise ValueError(f"weights must be finite, >= 0 and not all 0 (so that J >= 0 on [0, 1]), got {a}")
+
+    @property
+    def coeffs(self):
+        return self.weights @ jnp.asarray(_bernstein_to_monomial(self.weights.shape[0] - 1), self.weights.dtype)
+
+
+def _bernstein_to_monomial(n: int) -> np.ndarray:
+    """Matrix ``T`` with ``B_{k,n}(q) = sum_j T[k, j] q^j``: ``T[k, j] = C(n, j) C(j, k) (-1)^(j - k)``."""
+    return np.array([[comb(n, j) * comb(j, k) * (-1) ** (j - k) if j >= k else 0 for j in range(n + 1)] for k in range(n + 1)], float)

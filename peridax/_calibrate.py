@@ -1,0 +1,501 @@
+r"""Inverse calibration: measured constants -> ``fp0``, ``finf``, ``J``, density, horizon (PHYSICS.md §2).
+
+The classic three targets with a fixed ``J`` have a closed form, for the
+continuum and for the discrete model alike (both are linear in ``fp0`` and
+``finf``):
+
+    fp0 = G / S_G,   finf = G_c / S_c,   density = G / c_s^2,
+
+with ``S_G = 2 pi M_2`` and ``S_c = 4 M_2`` (continuum) or the stencil sums
+``S_G = sum_o w_o |o| h``, ``S_c = sum_o w_o |o_y| h`` of a unit potential
+(discrete, :class:`Model`). A strength adds
+``tau_max = C sqrt(fp0 finf / eps)``, closed form for ``eps`` (or ``finf``).
+Everything else (free coefficients of ``J``, dispersion data, inconsistent
+combinations) is fitted by L-BFGS (optax) on the log-residuals
+``log(predicted / target)``, over the logs of the free parameters, so that
+positivity is kept by the parametrization and decades of scale do not matter.
+
+Every answer comes with the :class:`~peridax._identify.Identifiability`
+report: a request the targets cannot determine is answered with that report
+(``converged = False``), not with an arbitrary optimum.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from typing import Any
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+import optax
+
+from . import _checks, _forward
+from ._grid import Grid
+from ._identify import Identifiability, analyse, rank_of
+from ._influence import AbstractInfluence, Bernstein, Constant, Linear, Polynomial
+from ._material import Material
+from ._model import Model
+from ._potentials import POTENTIALS, AbstractPotential
+from ._stencil import QUADRATURES
+
+FREE = ("fp0", "finf", "density", "horizon", "influence")
+_SCALARS = ("shear_modulus", "wave_speed", "energy_release_rate", "shear_strength")
+
+
+@dataclasses.dataclass(frozen=True)
+class Calibration:
+    """Result of :func:`calibrate`.
+
+    Attributes:
+        material: the fitted :class:`Material` (the start point when ``converged`` is False).
+        targets: ``{name: value}`` as given (SI); ``"dispersion"`` is ``(k, w)``.
+        predicted: the same quantities for ``material`` (on ``grid`` when one was given).
+        residuals: ``{name: (predicted - target) / target}``; an array for dispersion.
+        converged: True only when the targets are fixed (full rank) and reproduced within ``residual_tol``.
+        message: how the answer was found, or why it is not a solution.
+        iterations: optimizer iterations (0 for the closed form).
+        identifiability: rank, condition number and what the targets fix, at the solution.
+        free: the free parameter names.
+        grid, quadrature: the discrete model fitted (``grid`` is None for the continuum).
+    """
+
+    material: Material
+    targets: dict
+    predicted: dict
+    residuals: dict
+    converged: bool
+    message: str
+    iterations: int
+    identifiability: Identifiability
+    free: tuple[str, ...]
+    grid: Grid | None
+    quadrature: str
+
+    @property
+    def max_residual(self) -> float:
+        return max(float(np.max(np.abs(r))) for r in self.residuals.values())
+
+
+def closed_form(
+    *,
+    shear_modulus: Any,
+    energy_release_rate: Any,
+    horizon: float,
+    potential: type[AbstractPotential],
+    influence: AbstractInfluence,
+    density: Any = 1.0,
+    grid: Grid | None = None,
+    quadrature: str = "partial_area",
+) -> Material:
+    """The material (continuum, or discrete on ``grid``) with ``G``, ``G_c`` and ``density`` exactly.
+
+    ``fp0 = G / S_G`` and ``finf = G_c / S_c`` (module doc); pure ``jnp``, so it
+    can be ``vmap``-ed over the targets. Units: Pa, J/m^2, m, kg/m^2.
+    """
+    unit = _object(Material(potential(1.0, 1.0), influence, horizon, 1.0), grid, quadrature)
+    fp0 = shear_modulus / _forward.shear_modulus(unit)
+    finf = energy_release_rate / _forward.energy_release_rate(unit)
+    return Material(potential(fp0, finf), influence, horizon, density)
+
+
+def _object(mat: Material, grid: Grid | None, quadrature: str) -> Material | Model:
+    return mat if grid is None else Model(mat, grid, quadrature)
+
+
+class _Problem(eqx.Module):
+    """Targets, fixed data and free log-parameters of one calibration.
+
+    A pytree whose configuration (families, names, the model's grid and
+    stencil) is static, so that the jitted fit and Jacobian are compiled once
+    per kind of problem, not once per call.
+    """
+
+    potential: type = eqx.field(static=True)
+    influence: AbstractInfluence
+    horizon: jax.Array
+    density: Any  # None when free
+    free: tuple[str, ...] = eqx.field(static=True)
+    kinds: tuple[str, ...] = eqx.field(static=True)
+    names: tuple[str, ...] = eqx.field(static=True)
+    labels: tuple[str, ...] = eqx.field(static=True)
+    log_target: jax.Array
+    k: jax.Array | None
+    model: Model | None  # the discrete model (its material is replaced by each trial material)
+    quadrature: str = eqx.field(static=True)
+
+    def __init__(self, potential, influence, horizon, density, free, kinds, values, k, grid, quadrature):
+        self.potential, self.influence, self.quadrature = potential, influence, quadrature
+        dtype = jnp.result_type(float)
+        self.horizon = jnp.asarray(horizon, dtype)
+        self.model = None if grid is None else Model(Material(potential(1.0, 1.0), influence, horizon, 1.0), grid, quadrature)
+        self.density = None if density is None else jnp.asarray(density, dtype)
+        self.free, self.kinds = free, kinds
+        self.k = None if k is None else jnp.asarray(k, dtype)
+        self.log_target = jnp.log(jnp.asarray(values, dtype))
+        n_w = influence.weights.shape[0] - 1 if "influence" in free else 0
+        self.names = tuple(p for p in free if p != "influence") + tuple(f"J w{i}" for i in range(1, n_w + 1))
+        self.labels = _labels(kinds, k)
+
+    def material(self, theta: jax.Array) -> Material:
+        value = dict(zip(self.names, jnp.exp(theta)))
+        fixed = {"horizon": self.horizon, "density": self.density}
+        scalar = {p: value.get(p, fixed.get(p)) for p in ("fp0", "finf", "density", "horizon")}
+        influence = self.influence
+        if "influence" in self.free:
+            w = influence.weights
+            influence = Bernstein(jnp.concatenate([w[:1], jnp.stack([value[f"J w{i}"] for i in range(1, w.shape[0])])]))
+        return Material(self.potential(scalar["fp0"], scalar["finf"]), influence, scalar["horizon"], scalar["density"])
+
+    def theta(self, mat: Material) -> jax.Array:
+        known = {"fp0": mat.potential.fp0, "finf": mat.potential.finf, "density": mat.density, "horizon": mat.horizon}
+        if "influence" in self.free:
+            known.update({f"J w{i}": w for i, w in enumerate(mat.influence.weights) if i > 0})
+        return jnp.log(jnp.stack([jnp.asarray(known[n], jnp.result_type(float)) for n in self.names]))
+
+    @property
+    def grid(self) -> Grid | None:
+        return None if self.model is None else self.model.grid
+
+    def discrete(self, mat: Material) -> Material | Model:
+        """``mat`` itself (continuum) or the discrete model of ``mat`` on the grid."""
+        return mat if self.model is None else eqx.tree_at(lambda m: m.material, self.model, mat)
+
+    def log_predict(self, theta, kinds=None, k=None) -> jax.Array:
+        obj = self.discrete(self.material(theta))
+        return jnp.log(_predict(obj, self.kinds if kinds is None else kinds, self.k if k is None else k))
+
+    def residual(self, theta) -> jax.Array:
+        return self.log_predict(theta) - self.log_target
+
+    def jacobian(self, theta, kinds=None, k=None) -> np.ndarray:
+        return np.asarray(_jacobian(self, theta, kinds, k))
+
+
+@eqx.filter_jit
+def _jacobian(problem: _Problem, theta, kinds, k):
+    return jax.jacfwd(lambda t: problem.log_predict(t, kinds, k))(theta)
+
+
+def _predict(obj: Material | Model, kinds: tuple[str, ...], k) -> jax.Array:
+    out = []
+    for kind in kinds:
+        if kind == "dispersion":
+            out.append(_forward.dispersion(obj, k))
+        else:
+            out.append(jnp.atleast_1d(getattr(_forward, kind)(obj)))
+    return jnp.concatenate(out)
+
+
+def _labels(kinds, k) -> tuple[str, ...]:
+    labels = []
+    for kind in kinds:
+        labels += [f"dispersion[{i}]" for i in range(len(k))] if kind == "dispersion" else [kind]
+    return tuple(labels)
+
+
+def calibrate(
+    *,
+    shear_modulus: float | None = None,
+    wave_speed: float | None = None,
+    energy_release_rate: float | None = None,
+    shear_strength: float | None = None,
+    dispersion: tuple[Any, Any] | None = None,
+    phase_speed: tuple[Any, Any] | None = None,
+    horizon: float,
+    potential: type[AbstractPotential] | str = "exponential",
+    influence: AbstractInfluence | None = None,
+    density: float | None = None,
+    free: tuple[str, ...] = ("fp0", "finf"),
+    grid: Grid | None = None,
+    quadrature: str = "partial_area",
+    consistency_rtol: float = 1e-6,
+    residual_tol: float = 1e-8,
+    tol: float = 1e-13,
+    max_iter: int = 2000,
+) -> Calibration:
+    """Fit a material (continuum, or the discrete model on ``grid``) to measured constants.
+
+    Args:
+        shear_modulus: ``G`` in Pa.  wave_speed: ``c_s`` in m/s.
+        energy_release_rate: ``G_c`` in J/m^2.  shear_strength: peak shear stress in Pa.
+        dispersion: ``(k, w)``: wavenumbers (rad/m) and angular frequencies (rad/s)
+            of plane waves (along x on a grid).
+        phase_speed: ``(wavelength, c)`` in m and m/s; added to the dispersion data as ``k = 2 pi / wavelength``, ``w = c k``.
+        horizon: ``eps`` in m (the start value when ``"horizon"`` is free).
+        potential: a potential class or name (``"exponential"``, ``"arctan"``, ``"rational"``).
+        influence: ``J`` (default :class:`Linear`); a :class:`Bernstein` when ``"influence"`` is free,
+            whose ``weights[0] = J(0)`` is kept as the normalization.
+        density: in kg/m^2; when None it is fitted from ``G`` and ``c_s`` (``"density"`` joins ``free``).
+        free: names from ``("fp0", "finf", "density", "horizon", "influence")``.
+        grid, quadrature: fit the discrete :class:`Model` on this grid instead of the continuum.
+        consistency_rtol: allowed ``|density c_s^2 / G - 1|`` when all three are given.
+        residual_tol: largest relative residual a converged fit may leave.
+        tol: L-BFGS stops when the gradient norm of ``0.5 |log residuals|^2`` is below it.
+        max_iter: iteration cap; a fit stopped by it has ``converged = False``.
+    """
+    pot = _potential_class(potential)
+    influence = Linear() if influence is None else influence
+    if not isinstance(influence, AbstractInfluence):
+        raise TypeError(f"influence must be a peridax influence function (Constant, Linear, Polynomial, Bernstein), got {influence!r}")
+    _checks.positive("horizon", horizon)
+    scalars = {"shear_modulus": shear_modulus, "wave_speed": wave_speed, "energy_release_rate": energy_release_rate, "shear_strength": shear_strength}
+    scalars = {n: v for n, v in scalars.items() if v is not None}
+    for n, v in scalars.items():
+        _checks.positive(n, v)
+    scalars = {n: float(v) for n, v in scalars.items()}
+    k, w = _dispersion_data(dispersion, phase_speed)
+    if not scalars and k is None:
+        raise ValueError("calibrate needs at least one target: shear_modulus, wave_speed, energy_release_rate, shear_strength, dispersion or phase_speed")
+    if density is not None:
+        _checks.positive("density", density)
+        density = float(density)
+        _check_consistent(scalars, density, consistency_rtol)
+    elif "wave_speed" not in scalars:
+        raise ValueError("density: give a density (kg/m^2), or a wave_speed so that it is fitted from G = density c_s^2")
+    free = _free_names(free, density, influence, grid)
+    if grid is not None and not isinstance(grid, Grid):
+        raise TypeError(f"grid must be a peridax.Grid, got {type(grid).__name__}")
+    _checks.choice("quadrature", quadrature, QUADRATURES)
+    kinds = tuple(n for n in _SCALARS if n in scalars) + (("dispersion",) if k is not None else ())
+    values = np.concatenate([[scalars[n] for n in kinds if n != "dispersion"], [] if w is None else w])
+    problem = _Problem(pot, influence, horizon, density, free, kinds, values, k, grid, quadrature)
+    targets = {n: scalars[n] for n in kinds if n != "dispersion"} | ({} if k is None else {"dispersion": (k, w)})
+    return _solve(problem, _start(problem, scalars), targets, residual_tol, tol, max_iter)
+
+
+def _solve(problem: _Problem, start: Material, targets, residual_tol, tol, max_iter) -> Calibration:
+    theta0 = problem.theta(start)
+    jac0 = problem.jacobian(theta0)
+    if rank_of(jac0) < len(problem.names):
+        report = analyse(jac0, problem.names, problem.labels, _suggestions(problem, theta0, jac0))
+        message = "not identifiable: the targets do not fix the free parameters; material is the closed-form start point\n" + report.statement
+        return _result(problem, theta0, targets, False, message, 0, report)
+    if float(jnp.max(jnp.abs(problem.residual(theta0)))) <= 1e-13:
+        theta, iterations, message, converged = theta0, 0, "closed form", True
+    else:
+        theta, iterations, gnorm = _lbfgs(problem, theta0, tol, max_iter)
+        worst = float(jnp.max(jnp.abs(jnp.expm1(problem.residual(theta)))))
+        converged = gnorm <= tol and worst <= residual_tol
+        if gnorm > tol:
+            message = f"did not converge within max_iter={max_iter} iterations (gradient norm {gnorm:.3g} > tol {tol:.3g}); material is the last iterate, not a solution"
+        elif worst > residual_tol:
+            message = (
+                f"stationary point after {iterations} iterations, but residuals reach {worst:.3g} > residual_tol {residual_tol:.3g}: "
+                "no material of this family reproduces these targets (they are inconsistent with each other or with the family); "
+                "material is the least-squares compromise"
+            )
+        else:
+            message = f"L-BFGS (optax) from the closed form: {iterations} iterations, gradient norm {gnorm:.3g}"
+    report = analyse(problem.jacobian(theta), problem.names, problem.labels)
+    return _result(problem, theta, targets, converged, message, iterations, report)
+
+
+def _lbfgs(problem: _Problem, theta0, tol: float, max_iter: int):
+    """Minimize ``0.5 |residual|^2`` over the free log-parameters; returns (theta, iterations, gradient norm)."""
+    theta, it, gnorm = _lbfgs_run(problem, theta0, jnp.asarray(tol, theta0.dtype), jnp.asarray(max_iter))
+    return theta, int(it), float(gnorm)
+
+
+@eqx.filter_jit
+def _lbfgs_run(problem: _Problem, theta0, tol, max_iter):
+
+    def loss(theta):
+        r = problem.residual(theta)
+        return 0.5 * jnp.sum(r * r)
+
+    opt = optax.lbfgs()
+    value_and_grad = optax.value_and_grad_from_state(loss)
+
+    def step(carry):
+        theta, state, it = carry
+        value, grad = value_and_grad(theta, state=state)
+        updates, state = opt.update(grad, state, theta, value=value, grad=grad, value_fn=loss)
+        return optax.apply_updates(theta, updates), state, it + 1
+
+    def keep_going(carry):
+        _, state, it = carry
+        gnorm = optax.tree_utils.tree_norm(optax.tree_utils.tree_get(state, "grad"))
+        return (it == 0) | ((it < max_iter) & (gnorm > tol))
+
+    theta, _, it = jax.lax.while_loop(keep_going, step, (theta0, opt.init(theta0), jnp.asarray(0)))
+    return theta, it, jnp.linalg.norm(jax.grad(loss)(theta))
+
+
+def _start(problem: _Problem, scalars: dict) -> Material:
+    """Closed-form start: ``fp0``, ``finf``, density (and ``eps`` from a strength) with ``J`` as given."""
+    eps0 = float(problem.horizon)
+    rho = None if problem.density is None else float(problem.density)
+    unit = problem.discrete(Material(problem.potential(1.0, 1.0), problem.influence, eps0, 1.0))
+    g = scalars.get("shear_modulus")
+    c = scalars.get("wave_speed")
+    if g is None and c is not None and rho is not None:
+        g = rho * c * c
+    fp0 = (1.0 if g is None else g) / float(_forward.shear_modulus(unit))
+    finf = scalars.get("energy_release_rate")
+    finf = None if finf is None else finf / float(_forward.energy_release_rate(unit))
+    eps = eps0
+    if "shear_strength" in scalars:
+        tau1 = float(_forward.shear_strength(unit))  # tau = tau1 sqrt(fp0 finf) at eps0
+        if finf is None:
+            finf = (scalars["shear_strength"] / tau1) ** 2 / fp0
+        elif "horizon" in problem.free:  # continuum: tau scales like eps^(-1/2)
+            eps = eps0 * (tau1 * math.sqrt(fp0 * finf) / scalars["shear_strength"]) ** 2
+    finf = 1.0 / float(_forward.energy_release_rate(unit)) if finf is None else finf
+    if rho is None:
+        rho = 1.0 if g is None else g / (c * c)
+    return Material(problem.potential(fp0, finf), problem.influence, eps, rho)
+
+
+def _suggestions(problem: _Problem, theta, jac) -> dict:
+    """Rank reached when a dispersion curve and/or a shear strength are added to the targets."""
+    eps = float(problem.material(theta).horizon)
+    k = np.linspace(0.5, 8.0, 8) / eps
+    extra = {}
+    if "dispersion" not in problem.kinds:
+        extra["a dispersion curve (k eps from 0.5 to 8)"] = problem.jacobian(theta, ("dispersion",), k)
+    if "shear_strength" not in problem.kinds:
+        extra["a shear strength"] = problem.jacobian(theta, ("shear_strength",), k)
+    out = {name: rank_of(np.vstack([jac, j])) for name, j in extra.items()}
+    if len(extra) == 2:
+        out["both"] = rank_of(np.vstack([jac, *extra.values()]))
+    return out
+
+
+def _result(problem, theta, targets, converged, message, iterations, report) -> Calibration:
+    mat = problem.material(theta)
+    obj = problem.discrete(mat)
+    pred = np.asarray(_predict(obj, problem.kinds, problem.k))
+    rel = np.expm1(np.asarray(problem.residual(theta)))
+    predicted, residuals, i = {}, {}, 0
+    for kind in problem.kinds:
+        n = len(problem.k) if kind == "dispersion" else 1
+        predicted[kind] = pred[i : i + n] if n > 1 or kind == "dispersion" else float(pred[i])
+        residuals[kind] = rel[i : i + n] if n > 1 or kind == "dispersion" else float(rel[i])
+        i += n
+    return Calibration(mat, targets, predicted, residuals, bool(converged), message, iterations, report, problem.free, problem.grid, problem.quadrature)
+
+
+def _potential_class(potential) -> type[AbstractPotential]:
+    if isinstance(potential, str):
+        return POTENTIALS[_checks.choice("potential", potential.lower(), tuple(POTENTIALS))]
+    if isinstance(potential, type) and issubclass(potential, AbstractPotential) and potential is not AbstractPotential:
+        return potential
+    if isinstance(potential, AbstractPotential):
+        return type(potential)
+    raise TypeError(f"potential must be a potential class (Exponential, Arctan, Rational) or its name, got {potential!r}")
+
+
+def _dispersion_data(dispersion, phase_speed):
+    ks, ws = [], []
+    for name, data in (("dispersion", dispersion), ("phase_speed", phase_speed)):
+        if data is None:
+            continue
+        if not isinstance(data, (tuple, list)) or len(data) != 2:
+            raise ValueError(f"{name} must be a pair of equal-length 1-D arrays, got {type(data).__name__}")
+        a, b = (np.atleast_1d(np.asarray(x, dtype=np.float64)) for x in data)
+        if a.ndim != 1 or a.shape != b.shape or a.size == 0:
+            raise ValueError(f"{name} must be a pair of equal-length 1-D arrays, got shapes {a.shape} and {b.shape}")
+        _checks.positive(f"{name}[0]", a)
+        _checks.positive(f"{name}[1]", b)
+        k = a if name == "dispersion" else 2.0 * math.pi / a
+        ks.append(k)
+        ws.append(b if name == "dispersion" else b * k)
+    if not ks:
+        return None, None
+    return np.concatenate(ks), np.concatenate(ws)
+
+
+def _check_consistent(scalars: dict, density: float, rtol: float) -> None:
+    if "shear_modulus" in scalars and "wave_speed" in scalars:
+        implied = density * scalars["wave_speed"] ** 2
+        mismatch = implied / scalars["shear_modulus"] - 1.0
+        if abs(mismatch) > rtol:
+            raise ValueError(
+                f"density, shear_modulus and wave_speed are inconsistent: density * wave_speed^2 = {implied:.6g} Pa "
+                f"but shear_modulus = {scalars['shear_modulus']:.6g} Pa (relative mismatch {mismatch:.3g}, allowed "
+                f"consistency_rtol = {rtol:g}); give two of the three"
+            )
+
+
+def _free_names(free, density, influence, grid) -> tuple[str, ...]:
+    if isinstance(free, str) or not all(isinstance(f, str) for f in free):
+        raise TypeError(f"free must be a tuple of names from {FREE}, got {free!r}")
+    for f in free:
+        _checks.choice("free", f, FREE)
+    names = tuple(dict.fromkeys(free))
+    if density is None and "density" not in names:
+        names = names + ("density",)
+    if density is not None and "density" in names:
+        raise ValueError("free: 'density' is free but a density was given; drop one")
+    if "horizon" in names and grid is not None:
+        raise ValueError("free: 'horizon' cannot be free in a discrete calibration (the stencil changes with eps / h); fix it or fit the continuum")
+    if "influence" in names:
+        if not isinstance(influence, Bernstein) or influence.weights.shape[0] < 2:
+            raise ValueError("free: 'influence' needs influence=peridax.Bernstein(weights) of degree >= 1 (its weights are the free coefficients)")
+        if _checks.is_concrete(influence.weights) and np.any(np.asarray(influence.weights) <= 0):
+            raise ValueError(f"influence: a free Bernstein J needs weights > 0 (they are fitted as logs), got {np.asarray(influence.weights)}")
+    return names
+
+
+# -- reports for the command line ---------------------------------------------
+
+
+def _influence_spec(j: AbstractInfluence) -> tuple[str, list[float]]:
+    if isinstance(j, Bernstein):
+        return "bernstein", [float(x) for x in j.weights]
+    name = {Constant: "constant", Linear: "linear"}.get(type(j), "polynomial")
+    return name, [float(x) for x in j.coeffs]
+
+
+def calibration_table(fit: Calibration) -> str:
+    """Plain-text table: targets, fitted parameters, residuals, identifiability."""
+    mat = fit.material
+    kind = "continuum" if fit.grid is None else f"discrete, grid spacing {fit.grid.spacing:g} m, m = {float(mat.horizon) / fit.grid.spacing:g}, {fit.quadrature}"
+    lines = [f"calibration ({kind}): {'converged' if fit.converged else 'NOT CONVERGED'}: {fit.message.splitlines()[0]}", "", f"{'target':<22}{'given':>15}{'fitted':>15}{'rel. residual':>15}"]
+    for name, target in fit.targets.items():
+        if name == "dispersion":
+            for kk, ww, pp, rr in zip(*target, fit.predicted[name], fit.residuals[name]):
+                lines.append(f"{'w(k=' + format(kk, '.4g') + ')':<22}{ww:>15.6g}{pp:>15.6g}{rr:>15.2e}")
+        else:
+            lines.append(f"{name:<22}{target:>15.6g}{fit.predicted[name]:>15.6g}{fit.residuals[name]:>15.2e}")
+    jname, jcoef = _influence_spec(mat.influence)
+    lines += ["", f"{'parameter':<22}{'value':>15}", f"{'potential':<22}{type(mat.potential).__name__.lower():>15}"]
+    lines += [f"{'fp0':<22}{float(mat.potential.fp0):>15.8g}", f"{'finf':<22}{float(mat.potential.finf):>15.8g}"]
+    lines += [f"{'horizon':<22}{float(mat.horizon):>15.8g}", f"{'density':<22}{float(mat.density):>15.8g}"]
+    lines += [f"{'influence':<22}{jname:>15}", f"{'  coefficients':<22}{' '.join(f'{c:.6g}' for c in jcoef):>15}"]
+    lines += ["", "identifiability: " + fit.identifiability.statement]
+    return "\n".join(lines)
+
+
+def fit_to_toml(fit: Calibration) -> str:
+    """The fitted material as a TOML ``[material]`` block (keys potential, influence, influence_coefficients, fp0, finf, horizon, density)."""
+    mat = fit.material
+    jname, jcoef = _influence_spec(mat.influence)
+    header = "continuum" if fit.grid is None else f"discrete model, spacing = {fit.grid.spacing!r} m, quadrature = {fit.quadrature}"
+    res = ", ".join(f"{n} {float(np.max(np.abs(r))):.2e}" for n, r in fit.residuals.items())
+    return "\n".join(
+        [
+            f"# peridax calibrate ({header}); converged = {str(fit.converged).lower()}; max relative residuals: {res}",
+            "[material]",
+            f'potential = "{type(mat.potential).__name__.lower()}"',
+            f'influence = "{jname}"',
+            f"influence_coefficients = [{', '.join(repr(c) for c in jcoef)}]",
+            f"fp0 = {float(mat.potential.fp0)!r}",
+            f"finf = {float(mat.potential.finf)!r}",
+            f"horizon = {float(mat.horizon)!r}",
+            f"density = {float(mat.density)!r}",
+            "",
+        ]
+    )
+
+
+def material_from_table(table: dict) -> Material:
+    """The :class:`Material` of a ``[material]`` table as :func:`fit_to_toml` writes it (parsed TOML)."""
+    pot = _potential_class(table["potential"])
+    name, coef = table["influence"], table.get("influence_coefficients")
+    families = {"constant": lambda c: Constant(), "linear": lambda c: Linear(), "polynomial": Polynomial, "bernstein": Bernstein}
+    influence = families[_checks.choice("influence", name, tuple(families))](coef)
+    return Material(pot(table["fp0"], table["finf"]), influence, table["horizon"], table["density"])
