@@ -68,29 +68,35 @@ def shear_stress(obj: Material | Model, g: ArrayLike, direction: float = 0.0) ->
     the continuum integral (isotropic, ``direction`` unused); for a :class:`Model`
     the stencil sum, which depends on ``direction`` (rad).
     """
-    g = jnp.asarray(g)
+    return _stress(obj, jnp.asarray(g), direction)[0]
+
+
+def _stress(obj: Material | Model, g: Array, direction: float) -> tuple[Array, Array]:
+    """``tau(g)`` and ``dtau/dg``, both in closed form from ``f'`` and ``f''``.
+
+    With ``s = g^2 a`` for a bond of weight ``a``: ``tau = 2 g sum a f'(s)`` and
+    ``dtau/dg = 2 sum a (f'(s) + 2 s f''(s))`` (the inflection quantity of PHYSICS §3).
+    """
     if isinstance(obj, Model):
-        return _tau_discrete(obj, g, direction)
-    return _tau_continuum(_material(obj), g)
-
-
-def _tau_continuum(mat: Material, g: Array) -> Array:
-    q = jnp.asarray(_GL_Q)[:, None]
-    c2 = jnp.cos(jnp.asarray(_THETA)) ** 2
-    s = mat.horizon * q * c2 * (g * g)[..., None, None]
-    integrand = mat.influence(q) * q * q * c2 * mat.potential.d1(s)
-    # int_0^{2 pi} = 2 int_0^pi; midpoint weights pi / N
-    inner = (2.0 * math.pi / _N_THETA) * jnp.sum(integrand, axis=-1)
-    return 2.0 * g * jnp.sum(jnp.asarray(_GL_W) * inner, axis=-1)
-
-
-def _tau_discrete(model: Model, g: Array, direction: float) -> Array:
-    e = np.array([math.cos(direction), math.sin(direction)])
-    proj = jnp.asarray(model.offsets @ e * model.grid.spacing)  # e . o h
-    r = jnp.asarray(model.bond_length)
-    a = proj * proj / r
-    s = (g * g)[..., None] * a
-    return 2.0 * g * jnp.sum(model.weights * model.material.potential.d1(s) * a, axis=-1)
+        e = np.array([math.cos(direction), math.sin(direction)])
+        proj = jnp.asarray(obj.offsets @ e * obj.grid.spacing)  # e . o h
+        a = proj * proj / jnp.asarray(obj.bond_length)
+        weight = obj.weights * a
+        potential, axes = obj.material.potential, (-1,)
+        s = (g * g)[..., None] * a
+    else:
+        mat = _material(obj)
+        q = jnp.asarray(_GL_Q)[:, None]
+        c2 = jnp.cos(jnp.asarray(_THETA)) ** 2
+        a = mat.horizon * q * c2
+        # int_0^{2 pi} dtheta = 2 int_0^pi, midpoint weights pi / N; Gauss weights in q
+        weight = (2.0 * math.pi / _N_THETA) * jnp.asarray(_GL_W)[:, None] * mat.influence(q) * q * q * c2
+        potential, axes = mat.potential, (-2, -1)
+        s = (g * g)[..., None, None] * a
+    d1 = potential.d1(s)
+    tau = 2.0 * g * jnp.sum(weight * d1, axis=axes)
+    slope = 2.0 * jnp.sum(weight * (d1 + 2.0 * s * potential.d2(s)), axis=axes)
+    return tau, slope
 
 
 def _strain_scale(mat: Material) -> Array:
@@ -100,26 +106,38 @@ def _strain_scale(mat: Material) -> Array:
 
 @eqx.filter_jit
 def peak_strain(obj: Material | Model, direction: float = 0.0) -> Array:
-    """Shear strain ``g*`` at the peak of ``tau(g)``: grid search in ``log g`` then Newton on ``d tau / d log g = 0``."""
-    mat = _material(obj)
-    scale = jax.lax.stop_gradient(_strain_scale(mat))
+    """Shear strain ``g*`` at the peak of ``tau(g)``, where ``dtau/dg = 0``.
+
+    A grid search in ``log g`` brackets the root of ``dtau/dg``; the Illinois
+    (modified regula falsi) iteration then converges to round-off.
+    """
     obj = jax.lax.stop_gradient(obj)
+    scale = _strain_scale(_material(obj))
+    gs = scale * jnp.exp(jnp.linspace(-4.0, 3.0, 141))
+    i = jnp.clip(jnp.argmax(_stress(obj, gs, direction)[0]), 1, gs.shape[0] - 2)
+    lo, hi = gs[i - 1], gs[i + 1]
 
-    def log_tau(x):
-        return jnp.log(shear_stress(obj, scale * jnp.exp(x), direction))
+    def slope(g):
+        return _stress(obj, g, direction)[1]
 
-    xs = jnp.linspace(-4.0, 3.0, 141)
-    x0 = xs[jnp.argmax(log_tau(xs))]
+    def illinois(_, state):
+        lo, flo, hi, fhi, side = state
+        g = (lo * fhi - hi * flo) / (fhi - flo)
+        fg = slope(g)
+        left = fg * flo > 0  # the root lies in [g, hi]
+        flo_new = jnp.where(left, fg, jnp.where(side == -1, 0.5 * flo, flo))
+        fhi_new = jnp.where(left, jnp.where(side == 1, 0.5 * fhi, fhi), fg)
+        keep = fhi - flo == 0  # converged exactly: stay
+        return (
+            jnp.where(keep, lo, jnp.where(left, g, lo)),
+            jnp.where(keep, flo, jnp.where(left, fg, flo_new)),
+            jnp.where(keep, hi, jnp.where(left, hi, g)),
+            jnp.where(keep, fhi, jnp.where(left, fhi_new, fg)),
+            jnp.where(left, 1, -1),
+        )
 
-    def slope(x):
-        return jax.jvp(log_tau, (x,), (jnp.ones_like(x),))[1]
-
-    def newton(_, x):
-        d1, d2 = jax.jvp(slope, (x,), (jnp.ones_like(x),))
-        return x - jnp.clip(d1 / d2, -0.05, 0.05)  # a grid cell is 0.05 wide: stay in the basin
-
-    x = jax.lax.fori_loop(0, 12, newton, x0)
-    return scale * jnp.exp(x)
+    lo, flo, hi, fhi, _ = jax.lax.fori_loop(0, 60, illinois, (lo, slope(lo), hi, slope(hi), 0))
+    return jnp.where(jnp.abs(flo) < jnp.abs(fhi), lo, hi)
 
 
 def shear_strength(obj: Material | Model, direction: float = 0.0) -> Array:

@@ -1,0 +1,353 @@
+"""Calibration: forward maps, closed form and fitted inverse, identifiability, discrete models, simulation."""
+
+import math
+import tomllib
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import peridax as pdx
+from peridax import _forward, _pulse
+from peridax._calibrate import calibration_table, closed_form, fit_to_toml, material_from_table
+
+POTENTIALS = (pdx.Exponential, pdx.Arctan, pdx.Rational)
+INFLUENCES = (pdx.Constant(), pdx.Linear(), pdx.Polynomial([1.0, 0.0, -0.5]), pdx.Bernstein([1.0, 0.4, 0.2]))
+
+
+def _rel(a, b):
+    return np.abs(np.asarray(a) / np.asarray(b) - 1.0)
+
+
+# -- round trip ----------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def targets():
+    """50 target sets, log-uniform over 6 decades in each constant."""
+    rng = np.random.default_rng(0)
+    g = 10.0 ** rng.uniform(4, 10, 50)  # Pa
+    c = 10.0 ** rng.uniform(1, 7, 50)  # m/s
+    gc = 10.0 ** rng.uniform(-2, 4, 50)  # J/m^2
+    return g, c, gc
+
+
+@pytest.mark.parametrize("potential", POTENTIALS)
+@pytest.mark.parametrize("influence", INFLUENCES, ids=lambda j: type(j).__name__)
+def test_round_trip_closed_form_50_sets(targets, potential, influence):
+    g, c, gc = targets
+
+    def fit(g, c, gc):
+        mat = closed_form(shear_modulus=g, energy_release_rate=gc, density=g / c**2, horizon=1e-3, potential=potential, influence=influence)
+        return mat.shear_modulus, mat.wave_speed, mat.energy_release_rate
+
+    got = jax.vmap(fit)(jnp.asarray(g), jnp.asarray(c), jnp.asarray(gc))
+    for have, want in zip(got, (g, c, gc)):
+        assert np.max(_rel(have, want)) < 1e-8
+
+
+@pytest.mark.parametrize("potential", POTENTIALS)
+def test_calibrate_reproduces_targets(targets, potential):
+    g, c, gc = targets
+    for i in range(0, 50, 10):
+        fit = pdx.calibrate(shear_modulus=g[i], wave_speed=c[i], energy_release_rate=gc[i], horizon=1e-3, potential=potential)
+        assert fit.converged and fit.message == "closed form"
+        mat = fit.material
+        assert max(_rel(mat.shear_modulus, g[i]), _rel(mat.wave_speed, c[i]), _rel(mat.energy_release_rate, gc[i])) < 1e-8
+        assert fit.identifiability.rank == 3 and fit.identifiability.parameters == ("fp0", "finf", "density")
+
+
+@pytest.mark.parametrize("m", [2, 3, 4])
+@pytest.mark.parametrize("influence", INFLUENCES[:3], ids=lambda j: type(j).__name__)
+def test_discrete_calibration_hits_model_constants(m, influence):
+    eps, g, c, gc = 1e-3, 2.5e9, 1400.0, 350.0
+    grid = pdx.Grid((16, 16), eps / m)
+    fit = pdx.calibrate(shear_modulus=g, wave_speed=c, energy_release_rate=gc, horizon=eps, influence=influence, grid=grid)
+    model = pdx.Model(fit.material, grid)
+    assert fit.converged
+    assert _rel(model.shear_modulus, g) < 1e-8 and _rel(model.energy_release_rate, gc) < 1e-8
+    assert _rel(jnp.sqrt(model.shear_modulus / fit.material.density), c) < 1e-8
+    # the continuum constants of the same material are off by the quadrature error
+    assert _rel(fit.material.shear_modulus, g) > 1e-3
+
+
+# -- forward maps -------------------------------------------------------------
+
+
+def test_strength_scaling_and_small_strain_limit():
+    base = pdx.Material(pdx.Exponential(2.0, 0.05), pdx.Linear(), horizon=0.1, density=3.0)
+    tau0 = _forward.shear_strength(base)
+    scaled = pdx.Material(pdx.Exponential(8.0, 0.2), pdx.Linear(), horizon=0.4, density=3.0)  # fp0 finf / eps x 4
+    assert _rel(_forward.shear_strength(scaled), 2.0 * tau0) < 1e-10
+    assert _rel(_forward.shear_stress(base, 1e-7) / 1e-7, base.shear_modulus) < 1e-9
+    model = pdx.Model(base, pdx.Grid((16, 16), 0.1 / 3))
+    assert _rel(_forward.shear_stress(model, 1e-7) / 1e-7, model.shear_modulus) < 1e-9
+    # the discrete strength approaches the continuum one as m grows
+    # one stencil reach for all m, so that the models share one compiled strength
+    models = [pdx.Model(base, pdx.Grid((48, 48), 0.1 / m), stencil_radius=9) for m in (2, 4, 8)]
+    errors = [float(_rel(_forward.shear_strength(model), tau0)) for model in models]
+    assert errors[0] > errors[1] > errors[2] and errors[2] < 0.02
+    c = pdx.constants(base)
+    assert _rel(c.critical_stretch, base.potential.rbar / np.sqrt(0.1)) < 1e-14
+
+
+@pytest.fixture(scope="module")
+def parameter_map():
+    """Log-parameters -> (G, G_c, w(k) at 3 wavenumbers, strength), continuum and discrete."""
+    grid = pdx.Grid((16, 16), 0.1 / 3)
+    k = jnp.array([3.0, 20.0, 60.0])
+    model0 = pdx.Model(pdx.Material(pdx.Exponential(1.0, 1.0), pdx.Bernstein([1.0, 0.5, 0.3]), horizon=0.1), grid)
+
+    def material(p):
+        e = jnp.exp(p)
+        return pdx.Material(pdx.Exponential(e[0], e[1]), pdx.Bernstein(jnp.stack([1.0, e[2], e[3]])), horizon=e[4], density=e[5])
+
+    def continuum(p):
+        mat = material(p)
+        return jnp.concatenate([jnp.stack([mat.shear_modulus, mat.energy_release_rate, _forward.shear_strength(mat)]), mat.dispersion(k)])
+
+    def discrete(p):
+        model = eqx_tree_at_material(model0, material(jnp.concatenate([p, jnp.log(jnp.array([0.1]))])[jnp.array([0, 1, 2, 3, 5, 4])]))
+        return jnp.concatenate([jnp.stack([model.shear_modulus, model.energy_release_rate, _forward.shear_strength(model)]), _forward.dispersion(model, k)])
+
+    return continuum, discrete
+
+
+def eqx_tree_at_material(model, mat):
+    import equinox as eqx
+
+    return eqx.tree_at(lambda m: m.material, model, mat)
+
+
+@pytest.mark.parametrize("kind", ["continuum", "discrete"])
+def test_gradients_match_finite_differences(parameter_map, kind):
+    """d(G, G_c, strength, w(k)) / d log(fp0, finf, J weights, horizon, density) against central differences."""
+    fn = parameter_map[0 if kind == "continuum" else 1]
+    p = jnp.log(jnp.array([2.0, 0.05, 0.5, 0.3, 0.1, 3.0]))
+    if kind == "discrete":
+        p = p[jnp.array([0, 1, 2, 3, 5])]  # the stencil fixes the horizon
+    step = 1e-5
+    shifts = jnp.concatenate([jnp.eye(p.shape[0]), -jnp.eye(p.shape[0])]) * step
+    values = jax.jit(jax.vmap(fn))(p + shifts)
+    fd = (values[: p.shape[0]] - values[p.shape[0] :]).T / (2 * step)
+    jac = jax.jit(jax.jacfwd(fn))(p)
+    scale = jnp.abs(jax.jit(fn)(p))[:, None]
+    assert float(jnp.max(jnp.abs(jac - fd) / scale)) < 1e-7
+
+
+# -- crack energy -------------------------------------------------------------
+
+
+def _torus_crack(model, a, b, height=1e3):
+    """A band ``(a i + b j) mod P < P / 2`` of height ``height`` on the torus: two straight cracks with normal ``(a, b)``.
+
+    ``P = gcd(a nx, b ny)`` is the period of ``a i + b j`` on the torus; each crack line has length
+    ``nx ny |(a, b)| h / P``. Every bond of the stencil crosses at most one of them (its ``|a o_x + b o_y| < P / 2``).
+    """
+    nx, ny = model.grid.shape
+    period = math.gcd(a * nx, b * ny)
+    i, j = np.meshgrid(np.arange(nx), np.arange(ny), indexing="ij")
+    u = height * (((a * i + b * j) % period) < period / 2)
+    return jnp.asarray(u, float), 2 * nx * ny * math.hypot(a, b) * model.grid.spacing / period
+
+
+def _gc_direction(model, normal):
+    return model.material.potential.finf * jnp.sum(model.weights * jnp.abs(model.offsets @ normal) * model.grid.spacing)
+
+
+@pytest.mark.parametrize("m", [2, 3, 4])
+def test_crack_energy_per_length(m):
+    """Energy per length of a fully opened crack at 0, 45 and atan(15/26) = 29.98 degrees.
+
+    Equals ``finf sum_o w_o |o . n| h`` to round-off, so ``model.energy_release_rate`` (the crack along x)
+    up to the direction dependence of the stencil (at m = 3, linear J: 2.7% at 45 degrees, 4.6% at 30).
+    """
+    mat = pdx.Material(pdx.Exponential(1.0, 0.05), pdx.Linear(), horizon=1e-2)
+    theta = np.linspace(0.0, np.pi / 2, 91)
+    for a, b, shape in [(0, 1, (16, 16)), (1, -1, (16, 16)), (15, -26, (52, 30))]:
+        model = pdx.Model(mat, pdx.Grid(shape, 1e-2 / m))
+        anisotropy = max(_rel(_gc_direction(model, np.array([np.cos(t), np.sin(t)])), model.energy_release_rate) for t in theta)
+        u, length = _torus_crack(model, a, b)
+        per_length = model.energy(u) / length
+        assert _rel(per_length, _gc_direction(model, np.array([a, b]) / math.hypot(a, b))) < 1e-12
+        assert _rel(per_length, model.energy_release_rate) <= anisotropy + 1e-12
+        if a == 0:
+            assert _rel(per_length, model.energy_release_rate) < 1e-12
+        # the paper's 2 pi finf M_2 is off by far more than any quadrature error
+        assert _rel(per_length, 2 * np.pi * 0.05 * mat.influence.moment(2)) > 0.3
+
+
+def test_discrete_crack_energy_converges_to_4_finf_m2():
+    mat = pdx.Material(pdx.Exponential(1.0, 0.05), pdx.Linear(), horizon=0.05)
+    target = 4 * 0.05 * mat.influence.moment(2)
+    errors = [float(_rel(pdx.Model(mat, pdx.Grid((64, 64), 0.05 / m)).energy_release_rate, target)) for m in (2, 4, 8, 16)]
+    assert all(e1 < e0 for e0, e1 in zip(errors, errors[1:])) and errors[-1] < 0.01
+    order = np.polyfit(np.log([2, 4, 8, 16]), np.log(errors), 1)[0]
+    assert order < -0.9  # about first order in 1/m for partial areas
+
+
+# -- wave speed through simulation --------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def strip():
+    h, m = 1e-3, 3
+    grid = pdx.Grid((400, 4), h)
+    setup = dict(source=100 * h, sensor=250 * h, width=4 * m * h)
+    return grid, m * h, setup
+
+
+def _run_setup(model, setup, dt=None):
+    dt = 0.5 * float(model.stable_time_step()) if dt is None else dt
+    return dict(setup, dt=dt, steps=300)
+
+
+def test_pulse_arrival_wave_speed(strip):
+    grid, eps, setup = strip
+    target = dict(shear_modulus=1e9, wave_speed=1000.0, energy_release_rate=100.0, horizon=eps)
+    errors = {}
+    for name, g in (("continuum", None), ("discrete", grid)):
+        fit = pdx.calibrate(**target, grid=g)
+        model = pdx.Model(fit.material, grid)
+        errors[name] = float(_pulse.measured_wave_speed(model, **_run_setup(model, setup)) / 1000.0 - 1.0)
+    assert abs(errors["discrete"]) < 0.005  # measured: -0.09%
+    assert errors["continuum"] < -0.02  # linear J, m = 3: G_h is 6% low, so c is 3% slow
+
+
+def test_calibrate_fp0_through_simulation(strip):
+    grid, eps, setup = strip
+    fit = pdx.calibrate(shear_modulus=1e9, wave_speed=1000.0, energy_release_rate=100.0, horizon=eps)  # continuum: 3% slow
+    model = pdx.Model(fit.material, grid)
+    run = _run_setup(model, setup, dt=0.4 * float(model.stable_time_step()))
+    fitted, errors = _pulse.calibrate_by_arrival(model, wave_speed=1000.0, iterations=3, **run)
+    assert abs(errors[0]) > 0.02 and abs(errors[-1]) < 1e-6
+    discrete = pdx.calibrate(shear_modulus=1e9, wave_speed=1000.0, energy_release_rate=100.0, horizon=eps, grid=grid)
+    # fitted through the pulse = discrete closed form up to the pulse's own dispersion (a few 1e-3 in fp0)
+    assert _rel(fitted.material.potential.fp0, discrete.material.potential.fp0) < 0.005
+
+
+# -- identifiability ------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def shaped():
+    """A known material with a curved J and its dispersion curve at k eps from 0.5 to 8."""
+    true = pdx.Material(pdx.Arctan(3e10, 50.0), pdx.Bernstein([1.0, 0.6, 0.3]), horizon=2e-3, density=2500.0)
+    k = np.linspace(0.5, 8.0, 8) / 2e-3
+    data = dict(shear_modulus=float(true.shear_modulus), wave_speed=float(true.wave_speed), energy_release_rate=float(true.energy_release_rate))
+    return true, k, np.asarray(true.dispersion(k)), data
+
+
+def test_classic_targets_do_not_fix_the_shape_of_j(shaped):
+    _, _, _, data = shaped
+    fit = pdx.calibrate(**data, horizon=2e-3, potential="arctan", influence=pdx.Bernstein([1.0, 1.0, 1.0]), free=("fp0", "finf", "influence"))
+    ident = fit.identifiability
+    assert not fit.converged and ident.rank == 3 and len(ident.parameters) == 5
+    assert ident.identified == ("density",) and ident.condition_number == math.inf
+    assert "fix fp0 M_2, finf M_2 and the density only" in ident.statement
+    assert ident.suggestions["a dispersion curve (k eps from 0.5 to 8)"] == 5
+    assert "not identifiable" in fit.message
+
+
+def test_dispersion_recovers_the_shape_of_j(shaped):
+    true, k, w, data = shaped
+    fit = pdx.calibrate(**data, dispersion=(k, w), horizon=2e-3, potential="arctan", influence=pdx.Bernstein([1.0, 1.0, 1.0]), free=("fp0", "finf", "influence"))
+    assert fit.converged and fit.identifiability.rank == 5
+    assert np.max(np.abs(np.asarray(fit.material.influence.weights) - np.array([1.0, 0.6, 0.3]))) < 1e-4
+    assert _rel(fit.material.potential.fp0, true.potential.fp0) < 1e-4
+
+
+def test_strength_fixes_the_horizon():
+    true = pdx.Material(pdx.Exponential(4e9, 30.0), pdx.Linear(), horizon=5e-4, density=1200.0)
+    data = dict(shear_modulus=float(true.shear_modulus), wave_speed=float(true.wave_speed), energy_release_rate=float(true.energy_release_rate))
+    fit = pdx.calibrate(**data, shear_strength=float(_forward.shear_strength(true)), horizon=1e-3, free=("fp0", "finf", "horizon"))
+    assert fit.converged and fit.identifiability.rank == 4
+    assert _rel(fit.material.horizon, 5e-4) < 1e-8
+    without = pdx.calibrate(**data, horizon=1e-3, free=("fp0", "finf", "horizon"))
+    assert not without.converged and without.identifiability.suggestions["a shear strength"] == 4
+
+
+# -- materials table, reports ---------------------------------------------------
+
+
+@pytest.mark.parametrize("name", sorted(pdx.materials.TABLE))
+def test_real_materials_calibrate(name):
+    data = pdx.materials.get(name)
+    assert "typical" in data.source and data.mode.startswith("I ")
+    eps = 1e-3
+    for grid in (None, pdx.Grid((16, 16), eps / 3)):
+        fit = data.calibrate(eps, grid=grid)
+        obj = fit.material if grid is None else pdx.Model(fit.material, grid)
+        assert fit.converged
+        assert _rel(obj.shear_modulus, data.shear_modulus) < 1e-10 and _rel(obj.energy_release_rate, data.energy_release_rate) < 1e-10
+        assert _rel(fit.material.density, data.density) < 1e-10
+    assert 500 < data.wave_speed < 4000 and 1 < data.energy_release_rate < 1e5
+
+
+def test_toml_block_round_trips_and_table_prints(shaped):
+    _, k, w, data = shaped
+    for influence, free in ((pdx.Linear(), ("fp0", "finf")), (pdx.Bernstein([1.0, 1.0, 1.0]), ("fp0", "finf", "influence"))):
+        fit = pdx.calibrate(**data, dispersion=(k, w) if free[-1] == "influence" else None, horizon=2e-3, potential="arctan", influence=influence, free=free)
+        table = tomllib.loads(fit_to_toml(fit))["material"]
+        assert set(table) == {"potential", "influence", "influence_coefficients", "fp0", "finf", "horizon", "density"}
+        mat = material_from_table(table)
+        assert _rel(mat.shear_modulus, data["shear_modulus"]) < 1e-12 and _rel(mat.energy_release_rate, data["energy_release_rate"]) < 1e-12
+        text = calibration_table(fit)
+        assert "shear_modulus" in text and "identifiability" in text and "rank 3 of 3" in text or "rank 5 of 5" in text
+
+
+# -- bad input ------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("bad", [0.0, -1.0, float("nan"), float("inf")])
+def test_non_positive_or_non_finite_targets(bad):
+    with pytest.raises(ValueError, match="energy_release_rate must be finite and > 0"):
+        pdx.calibrate(shear_modulus=1e9, wave_speed=1e3, energy_release_rate=bad, horizon=1e-3)
+    with pytest.raises(ValueError, match=r"dispersion\[1\] must be finite and > 0"):
+        pdx.calibrate(shear_modulus=1e9, wave_speed=1e3, dispersion=([1.0, 2.0], [1.0, bad]), horizon=1e-3)
+
+
+def test_inconsistent_density_modulus_and_speed():
+    with pytest.raises(ValueError, match="inconsistent.*consistency_rtol"):
+        pdx.calibrate(shear_modulus=1e9, wave_speed=1e3, energy_release_rate=1.0, density=1100.0, horizon=1e-3)
+    fit = pdx.calibrate(shear_modulus=1e9, wave_speed=1e3, energy_release_rate=1.0, density=1000.0 * (1 + 1e-9), horizon=1e-3)
+    assert fit.converged
+
+
+def test_too_few_targets_answered_with_the_report():
+    fit = pdx.calibrate(wave_speed=1e3, energy_release_rate=1.0, horizon=1e-3)  # G unknown: fp0 and density only as G / density
+    assert not fit.converged and fit.identifiability.rank == 2 and len(fit.identifiability.parameters) == 3
+    assert "finf" in fit.identifiability.identified and "Left free" in fit.message
+
+
+def test_contradictory_dispersion_is_not_a_success(shaped):
+    true, k, w, data = shaped
+    wiggly = w * (1 + 0.02 * np.sin(np.arange(k.size)))  # no J of degree 1 fits this curve
+    fit = pdx.calibrate(**data, dispersion=(k, wiggly), horizon=2e-3, potential="arctan", influence=pdx.Bernstein([1.0, 1.0]), free=("fp0", "finf", "influence"))
+    assert not fit.converged and "no material of this family" in fit.message
+    assert fit.max_residual > 1e-3 and np.max(np.abs(fit.residuals["dispersion"])) == pytest.approx(fit.max_residual)
+
+
+def test_iteration_cap_reports_not_converged(shaped):
+    _, k, w, data = shaped
+    fit = pdx.calibrate(**data, dispersion=(k, w), horizon=2e-3, potential="arctan", influence=pdx.Bernstein([1.0, 1.0, 1.0]), free=("fp0", "finf", "influence"), max_iter=2)
+    assert not fit.converged and "max_iter=2" in fit.message and fit.iterations == 2
+
+
+def test_bad_names_and_combinations():
+    base = dict(shear_modulus=1e9, wave_speed=1e3, energy_release_rate=1.0, horizon=1e-3)
+    with pytest.raises(ValueError, match="potential must be one of"):
+        pdx.calibrate(**base, potential="gaussian")
+    with pytest.raises(ValueError, match="free must be one of"):
+        pdx.calibrate(**base, free=("fp0", "stiffness"))
+    with pytest.raises(ValueError, match="Bernstein"):
+        pdx.calibrate(**base, free=("fp0", "finf", "influence"))
+    with pytest.raises(ValueError, match="horizon' cannot be free"):
+        pdx.calibrate(**base, free=("fp0", "finf", "horizon"), grid=pdx.Grid((16, 16), 1e-3 / 3))
+    with pytest.raises(ValueError, match="density: give a density"):
+        pdx.calibrate(shear_modulus=1e9, energy_release_rate=1.0, horizon=1e-3)
+    with pytest.raises(ValueError, match="influence must be one of"):
+        material_from_table({"potential": "exponential", "influence": "gaussian", "fp0": 1.0, "finf": 1.0, "horizon": 1.0, "density": 1.0})
+    with pytest.raises(ValueError, match="name must be one of"):
+        pdx.materials.get("unobtainium")
