@@ -1,6 +1,6 @@
 """Benchmark: time and iterations of calibrations, and the cost of one gradient through a long simulation.
 
-    PYTHONPATH=. python benchmarks/calibrate.py [--steps 10000] [--sizes 128 256]
+    PYTHONPATH=. python benchmarks/calibrate.py [--steps 10000] [--sizes 128 256] [--reverse-steps N]
 
 1. Calibration (float64): continuum and discrete (m = 3, partial areas), closed
    form (G, c_s, G_c) and L-BFGS (dispersion curve + free Bernstein J), first
@@ -104,18 +104,23 @@ def gradient_case(n: int, steps: int, mode: str) -> dict:
     return dict(n=n, steps=steps, mode=mode, compile_s=compile_s, run_s=run_s, xla_temp_bytes=temp, peak_rss_bytes=rss)
 
 
-def gradient_costs(sizes, steps) -> list[dict]:
+def _case(n, steps, mode) -> dict:
+    cmd = [sys.executable, __file__, "--gradient-case", str(n), str(steps), mode]
+    row = json.loads(subprocess.run(cmd, capture_output=True, text=True, check=True, env=os.environ).stdout.strip().splitlines()[-1])
+    print(f"  {n}^2 {steps} steps {mode}: {row['run_s']:.1f} s", flush=True)
+    return row
+
+
+def gradient_costs(sizes, steps, reverse_steps) -> list[dict]:
+    """Each mode at ``steps`` (reverse mode at ``reverse_steps``), with the simulate reference at the same step count."""
     rows = []
     for n in sizes:
-        for mode in ("simulate", "forward (jvp)", "reverse (grad)"):
-            out = subprocess.run(
-                [sys.executable, __file__, "--gradient-case", str(n), str(steps), mode], capture_output=True, text=True, check=True, env=os.environ
-            )
-            rows.append(json.loads(out.stdout.strip().splitlines()[-1]))
-            print(f"  {n}^2 {mode}: {rows[-1]['run_s']:.1f} s", flush=True)
-        base = rows[-3]["run_s"]
-        for row in rows[-3:]:
-            row["run_vs_simulate"] = row["run_s"] / base
+        counts = sorted({steps, reverse_steps})
+        base = {s: _case(n, s, "simulate") for s in counts}
+        group = list(base.values()) + [_case(n, steps, "forward (jvp)"), _case(n, reverse_steps, "reverse (grad)")]
+        for row in group:
+            row["run_vs_simulate"] = row["run_s"] / base[row["steps"]]["run_s"]
+        rows += group
     return rows
 
 
@@ -123,6 +128,7 @@ def main():
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--steps", type=int, default=10_000)
     parser.add_argument("--sizes", type=int, nargs="+", default=[128, 256])
+    parser.add_argument("--reverse-steps", type=int, default=None, help="steps for the reverse-mode case (default: --steps)")
     parser.add_argument("--gradient-case", nargs=3, metavar=("N", "STEPS", "MODE"), help=argparse.SUPPRESS)
     args = parser.parse_args()
     if args.gradient_case:
@@ -135,17 +141,17 @@ def main():
     for r in calib:
         print(f"{r['case']:<48}{r['iterations']:>6}{r['max_residual']:>11.1e}{r['first_call_s']:>11.2f}{r['warm_call_s']:>10.3f}")
     print(f"gradient of a pulse arrival time through simulate, {args.steps} steps (float32):")
-    grads = gradient_costs(args.sizes, args.steps)
-    print(f"{'grid':>6} {'mode':<16}{'compile (s)':>12}{'run (s)':>10}{'x simulate':>11}{'XLA temp (MB)':>14}{'peak RSS (MB)':>14}")
+    grads = gradient_costs(args.sizes, args.steps, args.reverse_steps or args.steps)
+    print(f"{'grid':>6} {'steps':>6} {'mode':<16}{'compile (s)':>12}{'run (s)':>10}{'x simulate':>11}{'XLA temp (MB)':>14}{'peak RSS (MB)':>14}")
     for r in grads:
         temp = float("nan") if r["xla_temp_bytes"] is None else r["xla_temp_bytes"] / 2**20
-        print(f"{r['n']:>4}^2 {r['mode']:<16}{r['compile_s']:>12.1f}{r['run_s']:>10.1f}{r['run_vs_simulate']:>11.2f}{temp:>14.1f}{r['peak_rss_bytes'] / 2**20:>14.0f}")
+        print(f"{r['n']:>4}^2 {r['steps']:>6} {r['mode']:<16}{r['compile_s']:>12.1f}{r['run_s']:>10.1f}{r['run_vs_simulate']:>11.2f}{temp:>14.1f}{r['peak_rss_bytes'] / 2**20:>14.0f}")
     import jax
 
     machine = dict(platform=platform.platform(), processor=platform.processor() or platform.machine(), cpus=os.cpu_count(), jax=jax.__version__, device=str(jax.devices()[0]))
     out = Path(__file__).parent / "results" / "calibrate.json"
     out.parent.mkdir(exist_ok=True)
-    out.write_text(json.dumps(dict(machine=machine, steps=args.steps, calibration=calib, gradient=grads), indent=2))
+    out.write_text(json.dumps(dict(machine=machine, command=" ".join(sys.argv), calibration=calib, gradient=grads), indent=2))
     print(f"wrote {out}")
 
 

@@ -38,10 +38,10 @@ from ._identify import Identifiability, analyse, rank_of
 from ._influence import AbstractInfluence, Bernstein, Constant, Linear, Polynomial
 from ._material import Material
 from ._model import Model
-from ._potentials import POTENTIALS, AbstractPotential
+from ._potentials import AbstractPotential
 from ._stencil import QUADRATURES
+from ._targets import check_consistent, dispersion_data, free_names, influence_of, potential_class
 
-FREE = ("fp0", "finf", "density", "horizon", "influence")
 _SCALARS = ("shear_modulus", "wave_speed", "energy_release_rate", "shear_strength")
 
 
@@ -117,6 +117,8 @@ class _Problem(eqx.Module):
     influence: AbstractInfluence
     horizon: jax.Array
     density: Any  # None when free
+    fp0: Any  # None when free
+    finf: Any  # None when free
     free: tuple[str, ...] = eqx.field(static=True)
     kinds: tuple[str, ...] = eqx.field(static=True)
     names: tuple[str, ...] = eqx.field(static=True)
@@ -127,11 +129,15 @@ class _Problem(eqx.Module):
     quadrature: str = eqx.field(static=True)
 
     def __init__(self, potential, influence, horizon, density, free, kinds, values, k, grid, quadrature):
-        self.potential, self.influence, self.quadrature = potential, influence, quadrature
+        pot = potential if isinstance(potential, type) else type(potential)
+        self.potential, self.influence, self.quadrature = pot, influence, quadrature
         dtype = jnp.result_type(float)
         self.horizon = jnp.asarray(horizon, dtype)
-        self.model = None if grid is None else Model(Material(potential(1.0, 1.0), influence, horizon, 1.0), grid, quadrature)
+        self.model = None if grid is None else Model(Material(pot(1.0, 1.0), influence, horizon, 1.0), grid, quadrature)
         self.density = None if density is None else jnp.asarray(density, dtype)
+        given = not isinstance(potential, type)
+        self.fp0 = jnp.asarray(potential.fp0, dtype) if given and "fp0" not in free else None
+        self.finf = jnp.asarray(potential.finf, dtype) if given and "finf" not in free else None
         self.free, self.kinds = free, kinds
         self.k = None if k is None else jnp.asarray(k, dtype)
         self.log_target = jnp.log(jnp.asarray(values, dtype))
@@ -141,8 +147,8 @@ class _Problem(eqx.Module):
 
     def material(self, theta: jax.Array) -> Material:
         value = dict(zip(self.names, jnp.exp(theta)))
-        fixed = {"horizon": self.horizon, "density": self.density}
-        scalar = {p: value.get(p, fixed.get(p)) for p in ("fp0", "finf", "density", "horizon")}
+        fixed = {"horizon": self.horizon, "density": self.density, "fp0": self.fp0, "finf": self.finf}
+        scalar = {p: value.get(p, fixed[p]) for p in fixed}
         influence = self.influence
         if "influence" in self.free:
             w = influence.weights
@@ -205,8 +211,8 @@ def calibrate(
     dispersion: tuple[Any, Any] | None = None,
     phase_speed: tuple[Any, Any] | None = None,
     horizon: float,
-    potential: type[AbstractPotential] | str = "exponential",
-    influence: AbstractInfluence | None = None,
+    potential: type[AbstractPotential] | AbstractPotential | str = "exponential",
+    influence: AbstractInfluence | str | None = None,
     density: float | None = None,
     free: tuple[str, ...] = ("fp0", "finf"),
     grid: Grid | None = None,
@@ -225,9 +231,10 @@ def calibrate(
             of plane waves (along x on a grid).
         phase_speed: ``(wavelength, c)`` in m and m/s; added to the dispersion data as ``k = 2 pi / wavelength``, ``w = c k``.
         horizon: ``eps`` in m (the start value when ``"horizon"`` is free).
-        potential: a potential class or name (``"exponential"``, ``"arctan"``, ``"rational"``).
-        influence: ``J`` (default :class:`Linear`); a :class:`Bernstein` when ``"influence"`` is free,
-            whose ``weights[0] = J(0)`` is kept as the normalization.
+        potential: a potential class or name (``"exponential"``, ``"arctan"``, ``"rational"``), or an
+            instance, whose ``fp0``/``finf`` are kept where they are not free.
+        influence: ``J`` or its name (``"constant"``, ``"linear"``; default :class:`Linear`); a
+            :class:`Bernstein` when ``"influence"`` is free, whose ``weights[0] = J(0)`` is kept as the normalization.
         density: in kg/m^2; when None it is fitted from ``G`` and ``c_s`` (``"density"`` joins ``free``).
         free: names from ``("fp0", "finf", "density", "horizon", "influence")``.
         grid, quadrature: fit the discrete :class:`Model` on this grid instead of the continuum.
@@ -236,26 +243,24 @@ def calibrate(
         tol: L-BFGS stops when the gradient norm of ``0.5 |log residuals|^2`` is below it.
         max_iter: iteration cap; a fit stopped by it has ``converged = False``.
     """
-    pot = _potential_class(potential)
-    influence = Linear() if influence is None else influence
-    if not isinstance(influence, AbstractInfluence):
-        raise TypeError(f"influence must be a peridax influence function (Constant, Linear, Polynomial, Bernstein), got {influence!r}")
+    pot = potential if isinstance(potential, AbstractPotential) else potential_class(potential)
+    influence = influence_of(influence)
     _checks.positive("horizon", horizon)
     scalars = {"shear_modulus": shear_modulus, "wave_speed": wave_speed, "energy_release_rate": energy_release_rate, "shear_strength": shear_strength}
     scalars = {n: v for n, v in scalars.items() if v is not None}
     for n, v in scalars.items():
         _checks.positive(n, v)
     scalars = {n: float(v) for n, v in scalars.items()}
-    k, w = _dispersion_data(dispersion, phase_speed)
+    k, w = dispersion_data(dispersion, phase_speed)
     if not scalars and k is None:
         raise ValueError("calibrate needs at least one target: shear_modulus, wave_speed, energy_release_rate, shear_strength, dispersion or phase_speed")
     if density is not None:
         _checks.positive("density", density)
         density = float(density)
-        _check_consistent(scalars, density, consistency_rtol)
+        check_consistent(scalars, density, consistency_rtol)
     elif "wave_speed" not in scalars:
         raise ValueError("density: give a density (kg/m^2), or a wave_speed so that it is fitted from G = density c_s^2")
-    free = _free_names(free, density, influence, grid)
+    free = free_names(free, density, influence, grid, given_potential=isinstance(pot, AbstractPotential))
     if grid is not None and not isinstance(grid, Grid):
         raise TypeError(f"grid must be a peridax.Grid, got {type(grid).__name__}")
     _checks.choice("quadrature", quadrature, QUADRATURES)
@@ -344,6 +349,8 @@ def _start(problem: _Problem, scalars: dict) -> Material:
         elif "horizon" in problem.free:  # continuum: tau scales like eps^(-1/2)
             eps = eps0 * (tau1 * math.sqrt(fp0 * finf) / scalars["shear_strength"]) ** 2
     finf = 1.0 / float(_forward.energy_release_rate(unit)) if finf is None else finf
+    fp0 = fp0 if problem.fp0 is None else float(problem.fp0)
+    finf = finf if problem.finf is None else float(problem.finf)
     if rho is None:
         rho = 1.0 if g is None else g / (c * c)
     return Material(problem.potential(fp0, finf), problem.influence, eps, rho)
@@ -376,68 +383,6 @@ def _result(problem, theta, targets, converged, message, iterations, report) -> 
         residuals[kind] = rel[i : i + n] if n > 1 or kind == "dispersion" else float(rel[i])
         i += n
     return Calibration(mat, targets, predicted, residuals, bool(converged), message, iterations, report, problem.free, problem.grid, problem.quadrature)
-
-
-def _potential_class(potential) -> type[AbstractPotential]:
-    if isinstance(potential, str):
-        return POTENTIALS[_checks.choice("potential", potential.lower(), tuple(POTENTIALS))]
-    if isinstance(potential, type) and issubclass(potential, AbstractPotential) and potential is not AbstractPotential:
-        return potential
-    if isinstance(potential, AbstractPotential):
-        return type(potential)
-    raise TypeError(f"potential must be a potential class (Exponential, Arctan, Rational) or its name, got {potential!r}")
-
-
-def _dispersion_data(dispersion, phase_speed):
-    ks, ws = [], []
-    for name, data in (("dispersion", dispersion), ("phase_speed", phase_speed)):
-        if data is None:
-            continue
-        if not isinstance(data, (tuple, list)) or len(data) != 2:
-            raise ValueError(f"{name} must be a pair of equal-length 1-D arrays, got {type(data).__name__}")
-        a, b = (np.atleast_1d(np.asarray(x, dtype=np.float64)) for x in data)
-        if a.ndim != 1 or a.shape != b.shape or a.size == 0:
-            raise ValueError(f"{name} must be a pair of equal-length 1-D arrays, got shapes {a.shape} and {b.shape}")
-        _checks.positive(f"{name}[0]", a)
-        _checks.positive(f"{name}[1]", b)
-        k = a if name == "dispersion" else 2.0 * math.pi / a
-        ks.append(k)
-        ws.append(b if name == "dispersion" else b * k)
-    if not ks:
-        return None, None
-    return np.concatenate(ks), np.concatenate(ws)
-
-
-def _check_consistent(scalars: dict, density: float, rtol: float) -> None:
-    if "shear_modulus" in scalars and "wave_speed" in scalars:
-        implied = density * scalars["wave_speed"] ** 2
-        mismatch = implied / scalars["shear_modulus"] - 1.0
-        if abs(mismatch) > rtol:
-            raise ValueError(
-                f"density, shear_modulus and wave_speed are inconsistent: density * wave_speed^2 = {implied:.6g} Pa "
-                f"but shear_modulus = {scalars['shear_modulus']:.6g} Pa (relative mismatch {mismatch:.3g}, allowed "
-                f"consistency_rtol = {rtol:g}); give two of the three"
-            )
-
-
-def _free_names(free, density, influence, grid) -> tuple[str, ...]:
-    if isinstance(free, str) or not all(isinstance(f, str) for f in free):
-        raise TypeError(f"free must be a tuple of names from {FREE}, got {free!r}")
-    for f in free:
-        _checks.choice("free", f, FREE)
-    names = tuple(dict.fromkeys(free))
-    if density is None and "density" not in names:
-        names = names + ("density",)
-    if density is not None and "density" in names:
-        raise ValueError("free: 'density' is free but a density was given; drop one")
-    if "horizon" in names and grid is not None:
-        raise ValueError("free: 'horizon' cannot be free in a discrete calibration (the stencil changes with eps / h); fix it or fit the continuum")
-    if "influence" in names:
-        if not isinstance(influence, Bernstein) or influence.weights.shape[0] < 2:
-            raise ValueError("free: 'influence' needs influence=peridax.Bernstein(weights) of degree >= 1 (its weights are the free coefficients)")
-        if _checks.is_concrete(influence.weights) and np.any(np.asarray(influence.weights) <= 0):
-            raise ValueError(f"influence: a free Bernstein J needs weights > 0 (they are fitted as logs), got {np.asarray(influence.weights)}")
-    return names
 
 
 # -- reports for the command line ---------------------------------------------
@@ -494,7 +439,7 @@ def fit_to_toml(fit: Calibration) -> str:
 
 def material_from_table(table: dict) -> Material:
     """The :class:`Material` of a ``[material]`` table as :func:`fit_to_toml` writes it (parsed TOML)."""
-    pot = _potential_class(table["potential"])
+    pot = potential_class(table["potential"])
     name, coef = table["influence"], table.get("influence_coefficients")
     families = {"constant": lambda c: Constant(), "linear": lambda c: Linear(), "polynomial": Polynomial, "bernstein": Bernstein}
     influence = families[_checks.choice("influence", name, tuple(families))](coef)

@@ -50,7 +50,7 @@ def test_round_trip_closed_form_50_sets(targets, potential, influence):
 @pytest.mark.parametrize("potential", POTENTIALS)
 def test_calibrate_reproduces_targets(targets, potential):
     g, c, gc = targets
-    for i in range(0, 50, 10):
+    for i in range(0, 50, 5):  # calibrate returns the closed form here, checked on all 50 sets above
         fit = pdx.calibrate(shear_modulus=g[i], wave_speed=c[i], energy_release_rate=gc[i], horizon=1e-3, potential=potential)
         assert fit.converged and fit.message == "closed form"
         mat = fit.material
@@ -258,6 +258,21 @@ def test_dispersion_recovers_the_shape_of_j(shaped):
     assert _rel(fit.material.potential.fp0, true.potential.fp0) < 1e-4
 
 
+def test_phase_speeds_are_dispersion_data(shaped):
+    true, k, w, data = shaped
+    wavelength, speed = 2 * np.pi / k, w / k
+    fit = pdx.calibrate(**data, phase_speed=(wavelength, speed), horizon=2e-3, potential="arctan", influence=pdx.Bernstein([1.0, 1.0, 1.0]), free=("fp0", "finf", "influence"))
+    assert fit.converged and np.max(np.abs(np.asarray(fit.material.influence.weights) - np.array([1.0, 0.6, 0.3]))) < 1e-4
+
+
+def test_fixed_parameters_come_from_a_potential_instance():
+    pot = pdx.Rational(fp0=3e9, finf=1.0)
+    fit = pdx.calibrate(energy_release_rate=40.0, density=1000.0, horizon=1e-3, potential=pot, influence="constant", free=("finf",))
+    assert fit.converged and fit.identifiability.parameters == ("finf",)
+    assert float(fit.material.potential.fp0) == 3e9 and _rel(fit.material.energy_release_rate, 40.0) < 1e-12
+    assert isinstance(fit.material.potential, pdx.Rational) and isinstance(fit.material.influence, pdx.Constant)
+
+
 def test_strength_fixes_the_horizon():
     true = pdx.Material(pdx.Exponential(4e9, 30.0), pdx.Linear(), horizon=5e-4, density=1200.0)
     data = dict(shear_modulus=float(true.shear_modulus), wave_speed=float(true.wave_speed), energy_release_rate=float(true.energy_release_rate))
@@ -345,6 +360,10 @@ def test_bad_names_and_combinations():
         pdx.calibrate(**base, free=("fp0", "finf", "influence"))
     with pytest.raises(ValueError, match="horizon' cannot be free"):
         pdx.calibrate(**base, free=("fp0", "finf", "horizon"), grid=pdx.Grid((16, 16), 1e-3 / 3))
+    with pytest.raises(ValueError, match="'finf' is not free, so potential must be an instance"):
+        pdx.calibrate(**base, free=("fp0",))
+    with pytest.raises(ValueError, match="influence must be one of"):
+        pdx.calibrate(**base, influence="gaussian")
     with pytest.raises(ValueError, match="density: give a density"):
         pdx.calibrate(shear_modulus=1e9, energy_release_rate=1.0, horizon=1e-3)
     with pytest.raises(ValueError, match="influence must be one of"):
