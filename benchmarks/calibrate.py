@@ -148,7 +148,7 @@ def main():
         print(f"{r['n']:>4}^2 {r['steps']:>6} {r['mode']:<16}{r['compile_s']:>12.1f}{r['run_s']:>10.1f}{r['run_vs_simulate']:>11.2f}{temp:>14.1f}{r['peak_rss_bytes'] / 2**20:>14.0f}")
     import jax
 
-    machine = dict(platform=platform.platform(), processor=platform.processor() or platform.machine(), cpus=os.cpu_count(), jax=jax.__version__, device=str(jax.devices()[0]))
+    machine = dict(platform=platform.platform(), processor=platform.processor() or platform.machine(), cpus=os.cpu_count(), jax=jax.__version__, device=str(jax.devices()[0]), load_average_at_end=os.getloadavg())
     out = Path(__file__).parent / "results" / "calibrate.json"
     out.parent.mkdir(exist_ok=True)
     out.write_text(json.dumps(dict(machine=machine, command=" ".join(sys.argv), calibration=calib, gradient=grads), indent=2))
