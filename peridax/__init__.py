@@ -23,6 +23,8 @@ from ._potentials import AbstractPotential as AbstractPotential
 from ._potentials import Arctan as Arctan
 from ._potentials import Exponential as Exponential
 from ._potentials import Rational as Rational
+from ._pulse import arrival_time as arrival_time
+from ._pulse import calibrate_by_arrival as calibrate_by_arrival
 from . import materials as materials
 
 __version__ = "0.1.0"
