@@ -253,7 +253,9 @@ def calibrate(
     scalars = {n: float(v) for n, v in scalars.items()}
     k, w = dispersion_data(dispersion, phase_speed)
     if not scalars and k is None:
-        raise ValueError("calibrate needs at least one target: shear_modulus, wave_speed, energy_release_rate, shear_strength, dispersion or phase_speed")
+        raise ValueError(
+            "calibrate needs at least one target: shear_modulus, wave_speed, energy_release_rate, shear_strength, dispersion or phase_speed"
+        )
     if density is not None:
         _checks.positive("density", density)
         density = float(density)
@@ -285,7 +287,10 @@ def _solve(problem: _Problem, start: Material, targets, residual_tol, tol, max_i
         worst = float(jnp.max(jnp.abs(jnp.expm1(problem.residual(theta)))))
         converged = gnorm <= tol and worst <= residual_tol
         if gnorm > tol:
-            message = f"did not converge within max_iter={max_iter} iterations (gradient norm {gnorm:.3g} > tol {tol:.3g}); material is the last iterate, not a solution"
+            message = (
+                f"did not converge within max_iter={max_iter} iterations (gradient norm {gnorm:.3g} > tol {tol:.3g}); "
+                "material is the last iterate, not a solution"
+            )
         elif worst > residual_tol:
             message = (
                 f"stationary point after {iterations} iterations, but residuals reach {worst:.3g} > residual_tol {residual_tol:.3g}: "
@@ -379,10 +384,12 @@ def _result(problem, theta, targets, converged, message, iterations, report) -> 
     predicted, residuals, i = {}, {}, 0
     for kind in problem.kinds:
         n = len(problem.k) if kind == "dispersion" else 1
-        predicted[kind] = pred[i : i + n] if n > 1 or kind == "dispersion" else float(pred[i])
-        residuals[kind] = rel[i : i + n] if n > 1 or kind == "dispersion" else float(rel[i])
+        predicted[kind] = pred[i : i + n] if kind == "dispersion" else float(pred[i])
+        residuals[kind] = rel[i : i + n] if kind == "dispersion" else float(rel[i])
         i += n
-    return Calibration(mat, targets, predicted, residuals, bool(converged), message, iterations, report, problem.free, problem.grid, problem.quadrature)
+    return Calibration(
+        mat, targets, predicted, residuals, bool(converged), message, iterations, report, problem.free, problem.grid, problem.quadrature
+    )
 
 
 # -- reports for the command line ---------------------------------------------
@@ -398,8 +405,12 @@ def _influence_spec(j: AbstractInfluence) -> tuple[str, list[float]]:
 def calibration_table(fit: Calibration) -> str:
     """Plain-text table: targets, fitted parameters, residuals, identifiability."""
     mat = fit.material
-    kind = "continuum" if fit.grid is None else f"discrete, grid spacing {fit.grid.spacing:g} m, m = {float(mat.horizon) / fit.grid.spacing:g}, {fit.quadrature}"
-    lines = [f"calibration ({kind}): {'converged' if fit.converged else 'NOT CONVERGED'}: {fit.message.splitlines()[0]}", "", f"{'target':<22}{'given':>15}{'fitted':>15}{'rel. residual':>15}"]
+    kind = "continuum"
+    if fit.grid is not None:
+        kind = f"discrete, grid spacing {fit.grid.spacing:g} m, m = {float(mat.horizon) / fit.grid.spacing:g}, {fit.quadrature}"
+    status = "converged" if fit.converged else "NOT CONVERGED"
+    lines = [f"calibration ({kind}): {status}: {fit.message.splitlines()[0]}", ""]
+    lines.append(f"{'target':<22}{'given':>15}{'fitted':>15}{'rel. residual':>15}")
     for name, target in fit.targets.items():
         if name == "dispersion":
             for kk, ww, pp, rr in zip(*target, fit.predicted[name], fit.residuals[name]):

@@ -1,7 +1,6 @@
 """Calibration: forward maps, closed form and fitted inverse, identifiability, discrete models, simulation."""
 
 import math
-import tomllib
 
 import jax
 import jax.numpy as jnp
@@ -301,6 +300,7 @@ def test_real_materials_calibrate(name):
 
 
 def test_toml_block_round_trips_and_table_prints(shaped):
+    tomllib = pytest.importorskip("tomllib")  # Python >= 3.11
     _, k, w, data = shaped
     for influence, free in ((pdx.Linear(), ("fp0", "finf")), (pdx.Bernstein([1.0, 1.0, 1.0]), ("fp0", "finf", "influence"))):
         fit = pdx.calibrate(**data, dispersion=(k, w) if free[-1] == "influence" else None, horizon=2e-3, potential="arctan", influence=influence, free=free)
