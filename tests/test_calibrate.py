@@ -309,7 +309,8 @@ def test_toml_block_round_trips_and_table_prints(shaped):
         mat = material_from_table(table)
         assert _rel(mat.shear_modulus, data["shear_modulus"]) < 1e-12 and _rel(mat.energy_release_rate, data["energy_release_rate"]) < 1e-12
         text = calibration_table(fit)
-        assert "shear_modulus" in text and "identifiability" in text and "rank 3 of 3" in text or "rank 5 of 5" in text
+        assert "shear_modulus" in text and "identifiability" in text
+        assert f"rank {len(fit.identifiability.parameters)} of {len(fit.identifiability.parameters)}" in text
 
 
 # -- bad input ------------------------------------------------------------------
