@@ -1,6 +1,9 @@
 """peridax: differentiable nonlinear peridynamics for dynamic brittle fracture in antiplane shear."""
 
 from . import io as io
+from . import materials as materials
+from ._calibrate import calibrate as calibrate
+from ._calibrate import Calibration as Calibration
 from ._chunked import simulate_chunks as simulate_chunks
 from ._convergence import convergence_study as convergence_study
 from ._convergence import ConvergenceStudy as ConvergenceStudy
@@ -18,8 +21,14 @@ from ._diagnostics import nucleation as nucleation
 from ._diagnostics import Nucleation as Nucleation
 from ._diagnostics import unstable_area as unstable_area
 from ._diagnostics import unstable_neighborhoods as unstable_neighborhoods
+from ._forward import constants as constants
+from ._forward import Constants as Constants
+from ._forward import shear_strength as shear_strength
+from ._forward import shear_stress as shear_stress
 from ._grid import Grid as Grid
+from ._identify import Identifiability as Identifiability
 from ._influence import AbstractInfluence as AbstractInfluence
+from ._influence import Bernstein as Bernstein
 from ._influence import Constant as Constant
 from ._influence import Linear as Linear
 from ._influence import Polynomial as Polynomial
@@ -42,6 +51,8 @@ from ._potentials import AbstractPotential as AbstractPotential
 from ._potentials import Arctan as Arctan
 from ._potentials import Exponential as Exponential
 from ._potentials import Rational as Rational
+from ._pulse import arrival_time as arrival_time
+from ._pulse import calibrate_by_arrival as calibrate_by_arrival
 from ._scene import build as build_scene
 from ._scene import load as load_scene
 from ._schema import SceneError as SceneError
