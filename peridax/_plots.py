@@ -136,8 +136,8 @@ def _energy_figure(sol: Solution):
     t = np.asarray(sol.t)
     fig, ax = plt.subplots(figsize=(6.4, 4.2), constrained_layout=True)
     for name, series in [("kinetic", sol.kinetic), ("strain PD_h", sol.potential), ("load potential -int b u", -sol.work),
-                         ("total E", sol.total_energy), ("work in (collar + loads)", sol.collar_work - sol.load_work)]:
-        ax.plot(t, np.asarray(series), label=name)
+                         ("total E", sol.total_energy), ("E(0) + work in (collar, loads)", sol.total_energy[0] + sol.collar_work - sol.load_work)]:
+        ax.plot(t, np.asarray(series), "--" if name.startswith("E(0)") else "-", label=name)
     ax.set_xlabel("t (s)")
     ax.set_ylabel("energy (J per unit thickness)")
     ax.legend()
