@@ -13,6 +13,7 @@ without one, ``run`` runs the mode III edge crack.
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import time
 from pathlib import Path
@@ -125,7 +126,15 @@ def cmd_plot(args) -> int:
 def progress(total: int, initial: int = 0, stream: TextIO | None = None) -> tqdm:
     """Progress bar over steps (steps/s, ETA; simulated time as postfix), shown only when ``stream`` is a terminal."""
     stream = sys.stderr if stream is None else stream
-    return tqdm(total=total, initial=initial, unit="step", file=stream, disable=not stream.isatty(), dynamic_ncols=True, leave=True)
+    try:
+        size = os.get_terminal_size(stream.fileno())
+    except (OSError, ValueError, AttributeError):
+        size = os.terminal_size((0, 0))
+    sized = min(size) > 0  # some ptys report 0 x 0, which tqdm would take as "no room for a bar"
+    return tqdm(
+        total=total, initial=initial, unit="step", file=stream, disable=not stream.isatty(), leave=True,
+        dynamic_ncols=sized, ncols=None if sized else 80, nrows=None if sized else 24,
+    )
 
 
 def _execute(setup: _scene.Setup, writer: io.ResultsWriter, checkpoint: io.Checkpoint | None) -> int:

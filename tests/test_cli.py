@@ -9,6 +9,7 @@ import fcntl
 import os
 import pty
 import random
+import select
 import signal
 import struct
 import subprocess
@@ -165,16 +166,23 @@ def test_help(command, capsys):
     assert info.value.code == 0 and "usage: peridax" in capsys.readouterr().out
 
 
-def test_progress_on_a_terminal_not_in_a_pipe():
+@pytest.mark.parametrize("rows, columns", [(24, 100), (0, 0)])  # 0 x 0: a pseudo-terminal that reports no size
+def test_progress_on_a_terminal_not_in_a_pipe(rows, columns):
     master, slave = pty.openpty()
-    fcntl.ioctl(slave, termios.TIOCSWINSZ, struct.pack("HHHH", 24, 100, 0, 0))  # a terminal 100 columns wide
+    fcntl.ioctl(slave, termios.TIOCSWINSZ, struct.pack("HHHH", rows, columns, 0, 0))
     with os.fdopen(slave, "w") as terminal:
         bar = cli.progress(10, stream=terminal)
         bar.update(4)
         bar.close()
-    shown = os.read(master, 4096).decode()
+    shown = b""
+    while select.select([master], [], [], 0.2)[0]:  # a pty hands its output over in pieces
+        try:
+            shown += os.read(master, 4096)
+        except OSError:  # EIO: the terminal side is closed and drained
+            break
+    shown = shown.decode()
     os.close(master)
-    assert "4/10" in shown and "step" in shown
+    assert "4/10" in shown and "step/s" in shown
     r, w = os.pipe()
     with os.fdopen(w, "w") as pipe:
         bar = cli.progress(10, stream=pipe)
