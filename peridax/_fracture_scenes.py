@@ -12,16 +12,16 @@ height ``H = 1`` m; the potential is exponential and ``J`` linear, with ``f'(0)`
   ``U_c = sqrt(G_c,h H / (2 G_h))`` of a strip (release rate ``2 G U^2 / H``). The collar
   on the left continues the crack (``U sign(y - H/2)``), on the right the uncracked
   shear (``U (2y/H - 1)``).
-* :func:`nucleation_plate`: a free ``W x H`` plate with a circular hole, sheared by
-  opposite body forces in bands along its top and bottom edges, ramped; the hole
-  concentrates the shear at its ends on the horizontal diameter, where a crack along ``x``
-  should appear.
+* :func:`nucleation_plate`: the same plate without a notch, sheared through its collar,
+  with a clamped circular hole (a rigid inclusion, masked out of ``D``); the inclusion
+  doubles the shear at its top and bottom, where a crack along ``x`` should appear.
 """
 
 from __future__ import annotations
 
 import math
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array
@@ -111,48 +111,47 @@ def mode_iii_edge_crack(
 
 def nucleation_plate(
     *,
-    resolution: int = 32,
+    resolution: int = 24,
     width: float = 2.0,
-    hole_radius: float = 0.15,
-    band: float = 0.15,
-    load_rate: float = 0.3,
-    duration: float = 6.0,
+    inclusion_radius: float = 0.15,
+    load_rate: float = 0.01,
+    duration: float = 10.0,
     horizon_ratio: float = 3.0,
     energy_release_rate: float = 0.01,
-    saves: int = 60,
+    saves: int = 25,
     courant: float = 0.8,
 ):
-    """Nucleation without a notch (free plate with a hole): returns ``(model, u0, v0, run)``.
+    """Nucleation without a notch: a sheared plate with a clamped circular hole; returns ``(model, u0, v0, run)``.
 
-    Body force ``b = B(t) [s((y - (H - band)) / h) - s((band - y) / h)]`` with ``s`` the
-    logistic step and ``B = load_rate t`` (N/m^3 per s): zero net force, a shear
-    ``tau ~ B band`` across the plate. ``resolution`` nodes across ``H = 1``; the hole of
-    radius ``hole_radius`` (m) sits at the plate's centre.
+    The collar (dirichlet, and the masked-out disk of radius ``inclusion_radius`` at the
+    plate's centre, a rigid inclusion) holds ``U(t) phi(x)`` with ``U = load_rate t`` (m/s),
+    ``phi = +-1`` on the faces ``y = H, 0``, ``2y/H - 1`` on the side collars (the uniform
+    shear) and 0 in the inclusion. The inclusion doubles the shear strain ``du/dr`` at its
+    top and bottom (``u = gamma (r - a^2/r) sin(theta)``), where a crack along ``x`` should
+    appear. ``resolution`` nodes across ``H = 1``.
     """
     n = _checks.integer("resolution", resolution, minimum=8)
-    for name, value in (("width", width), ("hole_radius", hole_radius), ("band", band), ("load_rate", load_rate), ("duration", duration)):
+    for name, value in (("width", width), ("inclusion_radius", inclusion_radius), ("load_rate", load_rate), ("duration", duration)):
         _checks.positive(name, value)
-    if not hole_radius < 0.25:
-        raise ValueError(f"hole_radius must be < 0.25 H, got {hole_radius!r}")
+    if not inclusion_radius < 0.25:
+        raise ValueError(f"inclusion_radius must be < 0.25 H, got {inclusion_radius!r}")
     h = 1.0 / n
     nx = int(round(width / h))
-    x = (np.arange(nx) + 0.5) * h
-    y = (np.arange(n) + 0.5) * h
-    X, Y = np.meshgrid(x, y, indexing="ij")
-    centre = (0.5 * nx * h, 0.5)
-    mask = np.hypot(X - centre[0], Y - centre[1]) > hole_radius
-    grid = Grid((nx, n), h, boundary="free", mask=mask)
+    centre = np.array([0.5 * nx * h, 0.5])
+    X = np.asarray(Grid((nx, n), h).coordinates())
+    mask = np.hypot(X[..., 0] - centre[0], X[..., 1] - centre[1]) > inclusion_radius
+    grid = Grid((nx, n), h, boundary="dirichlet", mask=mask)
     model = Model(_material(energy_release_rate, horizon_ratio * h), grid)
 
-    def body_force(t, xy):
-        yy = xy[..., 1]
-        profile = jnp.tanh((yy - (1.0 - band)) / h) - jnp.tanh((band - yy) / h)
-        return 0.5 * load_rate * t * profile
+    def collar(t, x):
+        shape = jnp.clip(2.0 * x[..., 1] - 1.0, -1.0, 1.0)
+        inside = jnp.hypot(x[..., 0] - centre[0], x[..., 1] - centre[1]) <= inclusion_radius
+        return load_rate * t * jnp.where(inside, 0.0, shape)
 
     dt = courant * float(model.stable_time_step())
     steps, every = _steps(duration, dt, saves)
     zero = jnp.zeros(grid.shape)
-    return model, zero, zero, dict(dt=dt, steps=steps, save_every=every, body_force=body_force)
+    return model, zero, zero, dict(dt=dt, steps=steps, save_every=every, boundary_displacement=collar)
 
 
 def crack_tip(model: Model, P: Array, *, origin: tuple[float, float], threshold: float = 0.2) -> Array:
@@ -175,20 +174,25 @@ def track_crack(model: Model, solution, *, origin, collar=None, threshold: float
     over 5 saves (3 at the ends): tip positions move by whole spacings.
     """
     xc = model.collar_coordinates()
-    tips, fields = [], []
-    for t, u in zip(np.asarray(solution.t), solution.u):
-        g = None if collar is None else collar(jnp.asarray(t), xc)
-        P = damage(model, u, collar=g)
-        tips.append(np.asarray(crack_tip(model, P, origin=origin, threshold=threshold)))
-        fields.append(P)
-    tip = np.stack(tips)
-    t = np.asarray(solution.t)
+
+    def per_save(t, u):
+        P = damage(model, u, collar=None if collar is None else collar(t, xc))
+        return P, crack_tip(model, P, origin=origin, threshold=threshold)
+
+    fields, tip = jax.jit(jax.vmap(per_save))(solution.t, solution.u)
+    tip, t = np.asarray(tip), np.asarray(solution.t)
     dist = np.hypot(*(tip - np.asarray(origin)).T)
     speed = np.zeros_like(dist)
     for i in range(len(t)):
         lo, hi = max(0, i - 2), min(len(t), i + 3)
         speed[i] = np.polyfit(t[lo:hi], dist[lo:hi], 1)[0] if hi - lo >= 2 else 0.0
     return dict(t=t, tip=tip, speed=speed, damage=np.asarray(fields[-1]))
+
+
+def _per_save(model, solution, collar, fn):
+    """``fn(u, g)`` over the saves of a run, compiled once (``g`` the collar displacement at each save)."""
+    xc = model.collar_coordinates()
+    return jax.jit(jax.vmap(lambda t, u: fn(u, None if collar is None else collar(t, xc))))(solution.t, solution.u)
 
 
 def path_deviation(model: Model, P: np.ndarray, *, line_y: float, x_from: float, threshold: float = 0.2) -> float:
@@ -200,3 +204,56 @@ def path_deviation(model: Model, P: np.ndarray, *, line_y: float, x_from: float,
         return 0.0
     yc = (w[cols] * x[cols, :, 1]).sum(axis=1) / w[cols].sum(axis=1)
     return float(np.max(np.abs(yc - line_y)))
+
+
+def _principal_axis(points: np.ndarray, weights: np.ndarray) -> np.ndarray:
+    centre = (weights[:, None] * points).sum(0) / weights.sum()
+    d = points - centre
+    cov = (weights[:, None, None] * d[:, :, None] * d[:, None, :]).sum(0)
+    return np.linalg.eigh(cov)[1][:, -1]
+
+
+def nucleation_report(model: Model, solution, *, collar=None, directions: int = 72, later: int = 5) -> dict:
+    """Where and along which direction the crack first appears, against ``A_nu`` just before the onset.
+
+    ``onset_save`` is the first save with a critically stretched bond; ``A_nu`` is taken
+    at the save before it. ``distance`` (m) runs from the node maximizing ``A_nu`` to the
+    nearest node with a critical bond at the onset; ``angle_deg`` is the angle (mod 180)
+    between ``A_nu``'s direction there and the principal axis of the damage within
+    ``2 eps`` of that node, ``later`` saves after the onset (or at the last save).
+    """
+    from ._diagnostics import critical_count, nucleation
+
+    xc = model.collar_coordinates()
+
+    def g(k):
+        return None if collar is None else collar(jnp.asarray(solution.t[k]), xc)
+
+    counts = np.asarray(_per_save(model, solution, collar, lambda u, gk: jnp.sum(critical_count(model, u, collar=gk))))
+    onset = next((k for k, c in enumerate(counts) if c > 0), None)
+    if onset is None or onset == 0:
+        raise ValueError("nucleation_report needs a run whose first critically stretched bond appears after its first save")
+    x = np.asarray(model.grid.coordinates())
+    nuc = nucleation(model, solution.u[onset - 1], directions=directions, collar=g(onset - 1))
+    a = np.where(model.grid.mask, np.asarray(nuc.a_max), -np.inf)
+    best = np.unravel_index(np.argmax(a), a.shape)
+    sites = x[np.asarray(critical_count(model, solution.u[onset], collar=g(onset))) > 0]
+    distance = float(np.min(np.hypot(*(sites - x[best]).T)))
+    k = min(onset + later, len(solution.t) - 1)
+    P = np.asarray(damage(model, solution.u[k], collar=g(k)))
+    near = (P > 0) & (np.hypot(*(x - x[best]).transpose(2, 0, 1)) < 2.0 * float(model.material.horizon))
+    nu = np.asarray(nuc.direction)[best]
+    angle = float("nan")
+    if near.sum() >= 3:
+        axis = _principal_axis(x[near], P[near])
+        angle = float(np.degrees(np.arccos(min(1.0, abs(float(axis @ nu))))))
+    return dict(
+        onset_save=onset,
+        onset_time=float(solution.t[onset]),
+        a_max_before=float(a[best]),
+        predicted_site=x[best].tolist(),
+        predicted_direction=nu.tolist(),
+        first_critical_sites=sites.tolist(),
+        distance=distance,
+        angle_deg=angle,
+    )
