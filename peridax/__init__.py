@@ -14,6 +14,10 @@ from ._diagnostics import lefm_energy as lefm_energy
 from ._diagnostics import nucleation as nucleation
 from ._diagnostics import unstable_area as unstable_area
 from ._diagnostics import unstable_neighborhoods as unstable_neighborhoods
+from ._fracture_scenes import mode_iii_edge_crack as mode_iii_edge_crack
+from ._fracture_scenes import nucleation_plate as nucleation_plate
+from ._fracture_scenes import nucleation_report as nucleation_report
+from ._fracture_scenes import track_crack as track_crack
 from ._grid import Grid as Grid
 from ._influence import AbstractInfluence as AbstractInfluence
 from ._influence import Constant as Constant
