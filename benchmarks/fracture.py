@@ -32,7 +32,7 @@ def _model(n, m, boundary="dirichlet", influence=None):
 
 
 def _open_jump(model):
-    return 1.2 * float(model.material.potential.rbar) * math.sqrt(model.bond_length.max())
+    return 2.5 * float(model.material.potential.rbar) * math.sqrt(model.bond_length.max())
 
 
 def _length_errors(model):

@@ -172,12 +172,31 @@ def nucleation(
     coef = model.area * model.grid.cell_area / eps**2 * 2.0 * model.material.influence.extension(r / eps) / (eps * r)
     intact = _present(model) if model._intact is None else _present(model) & model._intact.array
     stiffness = coef.astype(eta.dtype)[:, None, None] * (pot.d1(s) + 2.0 * s * pot.d2(s)) * intact
-    normal = np.stack([-np.sin(theta), np.cos(theta)], axis=1)
-    side = model.offsets @ normal.T  # (K, n)
-    tie = 1e-9 * model.bond_length[:, None]
-    half = np.where(side > tie, 1.0, np.where(side >= -tie, 0.5, 0.0)).T  # (n, K)
-    a = -jnp.tensordot(jnp.asarray(half, eta.dtype), stiffness, axes=1)
+    order, (lo_open, hi_open), (lo_closed, hi_closed) = _half_disk_ranges(model.offsets, model.bond_length, theta)
+    sorted_ = stiffness[order]
+    cum = jnp.concatenate([jnp.zeros_like(sorted_[:1]), jnp.cumsum(jnp.concatenate([sorted_, sorted_]), axis=0)])
+    a = -0.5 * (cum[hi_open] - cum[lo_open] + cum[hi_closed] - cum[lo_closed])
     return Nucleation(jnp.asarray(theta, eta.dtype), a, jnp.max(a, axis=0), _plateau_centre(a, theta), jnp.max(a, axis=0) > 0)
+
+
+def _half_disk_ranges(offsets: np.ndarray, length: np.ndarray, theta: np.ndarray):
+    """Offsets sorted by angle, and for each direction the cyclic ranges of the open and closed half-disks.
+
+    The bonds with ``o . nu_perp > 0`` (open) and ``>= 0`` (closed) are contiguous in angle
+    order, so ``A_nu = -(1/2)(sum_open + sum_closed)`` (weight 1 inside, 1/2 on the line) is
+    two differences of one cumulative sum over the doubled sorted stencil: ``O(K + n)`` per
+    node instead of ``O(K n)``.
+    """
+    phi = np.mod(np.arctan2(offsets[:, 1], offsets[:, 0]), 2 * math.pi)
+    order = np.argsort(phi, kind="stable")
+    side = offsets[order] @ np.stack([-np.sin(theta), np.cos(theta)])  # (K, n)
+    tie = 1e-9 * length[order][:, None]
+    ranges = []
+    for member in (side > tie, side >= -tie):
+        starts = member & ~np.roll(member, 1, axis=0)
+        lo = np.argmax(starts, axis=0)
+        ranges.append((lo, lo + member.sum(axis=0)))
+    return order, ranges[0], ranges[1]
 
 
 def _plateau_centre(a: Array, theta: np.ndarray) -> Array:

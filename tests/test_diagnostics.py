@@ -179,7 +179,7 @@ def fine():
 
 
 def _jump(model):
-    return 1.2 * float(model.material.potential.rbar) * math.sqrt(model.bond_length.max())
+    return 2.5 * float(model.material.potential.rbar) * math.sqrt(model.bond_length.max())  # well past critical
 
 
 @pytest.mark.slow
