@@ -161,14 +161,18 @@ def nucleation_study(n):
     return report, (model, np.asarray(P))
 
 
-def localization_study(ks, times, force):
+def localization_study(ks, times, force, irreversible=False):
     """eps_k = 2^-k at m = 3 on the unit square (zero collar): same pre-crack, same body force.
 
     ``u0`` is a tapered pre-crack ``(0.4, 0.5) -> (0.6, 0.5)`` with jump 0.1 m (past critical
     for every horizon here); the body force ``b = force tanh((y - 1/2) / 0.05) exp(-((x - 1/2)/0.25)^2)``
-    is constant in time (so ``int b_t u = 0``) and pushes the crack's faces apart.
+    is constant in time (so ``int b_t u = 0``) and pushes the crack's faces apart. With
+    ``irreversible`` the bonds past critical stay softened (the pre-crack cannot heal) and the
+    dissipated energy joins the peridynamic energy.
     """
     out = {"eps": [], "unstable_area": {str(t): [] for t in times}, "max_pd_energy": [], "lefm_margin_min": [], "gf0": []}
+    out["area_note"] = ("unstable area from the current stretches; for irreversible runs the last save uses the "
+                        "bond history (kept for the last save only)") if irreversible else "unstable area from the current stretches"
     out["margin_note"] = "min over saves of GF(0) - int b_t u - GF(t), over max_t (kinetic + |LEFM| + |work|)"
     for k in ks:
         eps = 2.0**-k
@@ -184,9 +188,14 @@ def localization_study(ks, times, force):
         dt = 0.8 * float(model.stable_time_step())
         every = int(math.ceil(min(np.diff([0.0] + list(times))) / dt))
         steps = every * int(round(max(times) / (every * dt)))
-        sol = pdx.simulate(model, u0, jnp.zeros_like(u0), dt=dt, steps=steps, save_every=every, body_force=body)
+        sol = pdx.simulate(model, u0, jnp.zeros_like(u0), dt=dt, steps=steps, save_every=every, body_force=body, irreversible=irreversible)
         ts = np.asarray(sol.t)
-        area = jax.jit(jax.vmap(lambda v: pdx.unstable_area(model, v, reference_length=1.0)))(sol.u)
+        if irreversible:  # the history is kept for the last save only: the broken set there, and now-critical bonds before
+            hist = pdx.bond_history(sol)
+            area = jax.jit(jax.vmap(lambda v: pdx.unstable_area(model, v, reference_length=1.0)))(sol.u)
+            area = area.at[-1].set(pdx.unstable_area(model, sol.u[-1], reference_length=1.0, history=hist))
+        else:
+            area = jax.jit(jax.vmap(lambda v: pdx.unstable_area(model, v, reference_length=1.0)))(sol.u)
         lefm = jax.jit(jax.vmap(lambda v: pdx.lefm_energy(model, v)))(sol.u)
         gf = np.asarray(sol.kinetic + lefm - sol.work)
         margin = gf[0] - np.asarray(sol.load_work) - gf  # >= 0 when GF(t) <= GF(0) - int b_t u
@@ -194,7 +203,7 @@ def localization_study(ks, times, force):
         out["eps"].append(eps)
         for t in times:
             out["unstable_area"][str(t)].append(float(np.asarray(area)[np.argmin(np.abs(ts - t))]))
-        out["max_pd_energy"].append(float(jnp.max(sol.potential)))
+        out["max_pd_energy"].append(float(jnp.max(sol.potential if sol.dissipated is None else sol.potential + sol.dissipated)))
         out["lefm_margin_min"].append(float(margin.min() / scale))
         out["gf0"].append(float(gf[0]))
     slopes = {}
@@ -245,7 +254,10 @@ def main():
     result["mode_iii"], mode_damage = mode_iii_study((16, 24) if q else (24, 48), load=1.4)
     result["nucleation"], nuc_damage = nucleation_study(24 if q else 48)
     save()
-    result["localization"] = localization_study((3, 4, 5) if q else (3, 4, 5, 6), (0.25, 0.5, 0.75, 1.0), force=2.0)
+    ks = (3, 4, 5) if q else (3, 4, 5, 6)
+    result["localization"] = localization_study(ks, (0.25, 0.5, 0.75, 1.0), force=2.0)
+    save()
+    result["localization_irreversible"] = localization_study(ks, (0.25, 0.5, 0.75, 1.0), force=2.0, irreversible=True)
     save()
     plot({"mode III edge crack (final damage)": mode_damage, "nucleation at a clamped inclusion (final damage)": nuc_damage},
          os.path.join(RESULTS, "fracture_damage.png"))
@@ -272,12 +284,13 @@ def _print(r):
         )
     nuc = r["nucleation"]
     print(f"nucleation: onset t = {nuc['onset_time']:.2f} s, A_nu argmax {nuc['distance']:.3f} m from the first critical bond (eps = {nuc['horizon']:.3f}), direction off by {nuc['angle_deg']:.1f} deg")
-    loc = r["localization"]
-    print("localization: eps = " + ", ".join(f"{e:.4f}" for e in loc["eps"]))
-    for t, a in loc["unstable_area"].items():
-        print(f"  t = {t}: area " + ", ".join(f"{x:.2e}" for x in a) + f"   slope {loc['fitted_slope'][t]}")
-    print("  max PD energy " + ", ".join(f"{x:.3e}" for x in loc["max_pd_energy"]))
-    print("  min LEFM margin / GF(0) " + ", ".join(f"{x:+.2e}" for x in loc["lefm_margin_min"]))
+    for key in ("localization", "localization_irreversible"):
+        loc = r[key]
+        print(f"{key}: eps = " + ", ".join(f"{e:.4f}" for e in loc["eps"]))
+        for t, a in loc["unstable_area"].items():
+            print(f"  t = {t}: area " + ", ".join(f"{x:.2e}" for x in a) + f"   slope {loc['fitted_slope'][t]}")
+        print("  max PD energy " + ", ".join(f"{x:.3e}" for x in loc["max_pd_energy"]))
+        print("  min LEFM margin / energy scale " + ", ".join(f"{x:+.2e}" for x in loc["lefm_margin_min"]))
     print(f"total {r['total_wall_s']:.0f} s")
 
 

@@ -172,10 +172,16 @@ def nucleation(
     coef = model.area * model.grid.cell_area / eps**2 * 2.0 * model.material.influence.extension(r / eps) / (eps * r)
     intact = _present(model) if model._intact is None else _present(model) & model._intact.array
     stiffness = coef.astype(eta.dtype)[:, None, None] * (pot.d1(s) + 2.0 * s * pot.d2(s)) * intact
-    order, (lo_open, hi_open), (lo_closed, hi_closed) = _half_disk_ranges(model.offsets, model.bond_length, theta)
-    sorted_ = stiffness[order]
-    cum = jnp.concatenate([jnp.zeros_like(sorted_[:1]), jnp.cumsum(jnp.concatenate([sorted_, sorted_]), axis=0)])
-    a = -0.5 * (cum[hi_open] - cum[lo_open] + cum[hi_closed] - cum[lo_closed])
+    order, ranges = _half_disk_ranges(model.offsets, model.bond_length, theta)
+    cum = [jnp.zeros_like(stiffness[0])]
+    for k in order:  # running sum (XLA's cumsum on CPU is a quadratic reduce-window)
+        cum.append(cum[-1] + stiffness[k])
+    cum = jnp.stack(cum)
+    K = len(order)
+    total = jnp.zeros((len(theta),) + u.shape, cum.dtype)
+    for lo, hi in ranges:  # a cyclic range [lo, hi) of the sorted stencil, hi <= 2K
+        total = total + cum[np.minimum(hi, K)] - cum[lo] + cum[np.maximum(hi - K, 0)]
+    a = -0.5 * total
     return Nucleation(jnp.asarray(theta, eta.dtype), a, jnp.max(a, axis=0), _plateau_centre(a, theta), jnp.max(a, axis=0) > 0)
 
 
@@ -184,8 +190,8 @@ def _half_disk_ranges(offsets: np.ndarray, length: np.ndarray, theta: np.ndarray
 
     The bonds with ``o . nu_perp > 0`` (open) and ``>= 0`` (closed) are contiguous in angle
     order, so ``A_nu = -(1/2)(sum_open + sum_closed)`` (weight 1 inside, 1/2 on the line) is
-    two differences of one cumulative sum over the doubled sorted stencil: ``O(K + n)`` per
-    node instead of ``O(K n)``.
+    differences of one running sum over the sorted stencil: ``O(K + n)`` per node instead of
+    ``O(K n)``.
     """
     phi = np.mod(np.arctan2(offsets[:, 1], offsets[:, 0]), 2 * math.pi)
     order = np.argsort(phi, kind="stable")
@@ -196,19 +202,24 @@ def _half_disk_ranges(offsets: np.ndarray, length: np.ndarray, theta: np.ndarray
         starts = member & ~np.roll(member, 1, axis=0)
         lo = np.argmax(starts, axis=0)
         ranges.append((lo, lo + member.sum(axis=0)))
-    return order, ranges[0], ranges[1]
+    return order, ranges
 
 
 def _plateau_centre(a: Array, theta: np.ndarray) -> Array:
-    """Unit vector at the centre of the set of maximizing directions (argmax where that set has no centre)."""
-    nu = jnp.asarray(np.stack([np.cos(theta), np.sin(theta)], axis=1), a.dtype)
+    """Unit vector at the centre of the set of maximizing directions (the first maximizer where it has no centre)."""
     a_max = jnp.max(a, axis=0)
-    on = a >= a_max - 1e-9 * jnp.max(jnp.abs(a), axis=0)
-    mean = jnp.tensordot(on.astype(a.dtype), nu, axes=((0,), (0,)))  # (nx, ny, 2)
-    norm = jnp.linalg.norm(mean, axis=-1, keepdims=True)
-    first = nu[jnp.argmax(a, axis=0)]
-    ok = norm > 1e-6 * jnp.sum(on, axis=0)[..., None]
-    return jnp.where(ok, mean / jnp.where(ok, norm, 1.0), first)
+    floor = a_max - 1e-9 * jnp.max(jnp.abs(a), axis=0)
+    mx, my, count = jnp.zeros_like(a_max), jnp.zeros_like(a_max), jnp.zeros_like(a_max)
+    fx, fy, found = jnp.zeros_like(a_max), jnp.zeros_like(a_max), jnp.zeros(a_max.shape, bool)
+    for d, th in enumerate(theta):  # elementwise over directions: fuses into one pass
+        on = a[d] >= floor
+        mx, my, count = mx + jnp.where(on, math.cos(th), 0.0), my + jnp.where(on, math.sin(th), 0.0), count + on
+        first = on & ~found
+        fx, fy, found = jnp.where(first, math.cos(th), fx), jnp.where(first, math.sin(th), fy), found | on
+    norm = jnp.hypot(mx, my)
+    ok = norm > 1e-6 * count
+    safe = jnp.where(ok, norm, 1.0)
+    return jnp.stack([jnp.where(ok, mx / safe, fx), jnp.where(ok, my / safe, fy)], axis=-1)
 
 
 def _crofton_weights(offsets: np.ndarray, h: float) -> np.ndarray:

@@ -115,10 +115,10 @@ def nucleation_plate(
     width: float = 2.0,
     inclusion_radius: float = 0.15,
     load_rate: float = 0.01,
-    duration: float = 10.0,
+    duration: float = 14.0,
     horizon_ratio: float = 3.0,
     energy_release_rate: float = 0.01,
-    saves: int = 25,
+    saves: int = 35,
     courant: float = 0.8,
 ):
     """Nucleation without a notch: a sheared plate with a clamped circular hole; returns ``(model, u0, v0, run)``.
