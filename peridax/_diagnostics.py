@@ -255,7 +255,7 @@ def crack_length(
     ``c_o = h dtheta_e / (2 |e| j n_e)`` (see :func:`_crofton_weights`): each direction of
     the stencil is a family of lattice lines, and ``(1/2) sum_e dtheta_e (crossings of e)``
     is the Crofton integral with the angular rule of the stencil's directions. For a straight
-    crack the angular rule's error is below 1.5% at m = 3 and shrinks as m grows (more
+    crack the angular rule's error is below 1% at m = 3 and shrinks as m grows (more
     directions); a bond counts only when broken, so a crack whose opening is below critical
     near its tip is counted up to where it is open.
     """
