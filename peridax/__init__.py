@@ -25,6 +25,10 @@ from ._forward import constants as constants
 from ._forward import Constants as Constants
 from ._forward import shear_strength as shear_strength
 from ._forward import shear_stress as shear_stress
+from ._fracture_scenes import mode_iii_edge_crack as mode_iii_edge_crack
+from ._fracture_scenes import nucleation_plate as nucleation_plate
+from ._fracture_scenes import nucleation_report as nucleation_report
+from ._fracture_scenes import track_crack as track_crack
 from ._grid import Grid as Grid
 from ._identify import Identifiability as Identifiability
 from ._influence import AbstractInfluence as AbstractInfluence
