@@ -1,17 +1,8 @@
-r"""Figures of a run (matplotlib, headless Agg) and the provisional fracture diagnostics they draw.
+r"""Figures of a run (matplotlib, headless Agg), and the fracture diagnostics a scene can save.
 
-PROVISIONAL: :func:`provisional_damage` and :func:`provisional_crack_length`
-stand in for ``pdx.damage`` and ``pdx.crack_length`` until the fracture module
-lands; the lead replaces the two entries of :data:`DIAGNOSTICS` (and the two
-functions) with them.
-
-* damage (PHYSICS.md §3): the weighted fraction of critically stretched bonds,
-  ``P_i = sum_o w_o r_o chi(|eta_io| > sqrt(r_o) rbar) / sum_o w_o r_o``;
-* crack length: the opened bonds' weight over what a unit length of a straight
-  crack along ``x`` opens, ``L = h^2 sum_{i in D} sum_o w_o chi2_io / (sum_o w_o |o_y| h)``
-  with ``chi2`` for bonds past twice their critical stretch (exact for a straight,
-  opened crack along a grid axis; the factor 2 leaves out the near-critical bonds
-  of the process zone at a running tip, which would count as crack).
+The diagnostics are :func:`peridax.damage` (the weighted fraction of critically
+stretched bonds, PHYSICS.md §3) and :func:`peridax.crack_length` (a Cauchy-Crofton
+count of broken bonds over the stencil's directions).
 """
 
 from __future__ import annotations
@@ -25,6 +16,7 @@ import numpy as np
 from jaxtyping import Array
 
 from . import io
+from ._diagnostics import crack_length, damage
 from ._integrate import Solution
 from ._model import Model
 
@@ -32,45 +24,24 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402  (after selecting the headless backend)
 
 
-def _broken_bonds(model: Model, u: Array, collar: Array | None, factor: float = 1.0):
-    """Per offset: ``(w_o, r_o, chi(|eta_io| > factor sqrt(r_o) rbar) * exists_io, exists_io)`` over the grid's nodes."""
-    U = model._padded(u, collar)
-    centre = model._shifted(U, (0, 0))
-    rbar = model.material.potential.rbar.astype(u.dtype)
-    w = model.weights.astype(u.dtype)
-    for k, (o, r) in enumerate(zip(model.offsets, model.bond_length)):
-        eta = model._shifted(U, o) - centre
-        exists = 1.0 if model._exists is None else model._mask(model._exists, o, u.dtype)
-        yield w[k], float(r), (jnp.abs(eta) > factor * jnp.sqrt(r) * rbar) * exists, exists
+@eqx.filter_jit
+def damage_field(model: Model, u: Array, collar: Array | None = None) -> Array:
+    """:func:`peridax.damage` at one save (jitted once per model)."""
+    return damage(model, u, collar=collar)
 
 
 @eqx.filter_jit
-def provisional_damage(model: Model, u: Array, collar: Array | None = None) -> Array:
-    """PROVISIONAL stand-in for ``pdx.damage``: weighted fraction of critically stretched bonds, in [0, 1]."""
-    num = den = jnp.zeros(u.shape, u.dtype)
-    for w, r, broken, exists in _broken_bonds(model, u, collar):
-        num, den = num + w * r * broken, den + w * r * exists
-    return jnp.where(jnp.asarray(model.grid.mask), num / jnp.maximum(den, 1e-30), 0.0)
-
-
-@eqx.filter_jit
-def provisional_crack_length(model: Model, u: Array, collar: Array | None = None) -> Array:
-    """PROVISIONAL stand-in for ``pdx.crack_length``: broken-bond weight per unit length of a straight crack (m)."""
-    h = model.grid.spacing
-    total = jnp.zeros(u.shape, u.dtype)
-    for w, _, broken, _ in _broken_bonds(model, u, collar, factor=2.0):
-        total = total + w * broken
-    total = jnp.where(jnp.asarray(model.grid.mask), total, 0.0)
-    per_length = jnp.sum(model.weights * jnp.abs(jnp.asarray(model.offsets[:, 1])) * h)
-    return h**2 * jnp.sum(total) / per_length.astype(u.dtype)
+def crack_length_of(model: Model, u: Array, collar: Array | None = None) -> Array:
+    """:func:`peridax.crack_length` at one save, in m (jitted once per model)."""
+    return crack_length(model, u, collar=collar)
 
 
 def max_damage(model: Model, u: Array, collar: Array | None = None) -> Array:
-    return jnp.max(provisional_damage(model, u, collar))
+    return jnp.max(damage_field(model, u, collar))
 
 
 # name -> f(model, u, collar): fields (nx, ny) go to /fields, scalars to /diagnostics
-DIAGNOSTICS = {"damage": provisional_damage, "crack_length": provisional_crack_length, "max_damage": max_damage}
+DIAGNOSTICS = {"damage": damage_field, "crack_length": crack_length_of, "max_damage": max_damage}
 
 
 def draw(results: str | Path, model: Model, collars: list[Array | None] | None = None, times: list[float] | None = None) -> list[Path]:
@@ -82,7 +53,7 @@ def draw(results: str | Path, model: Model, collars: list[Array | None] | None =
     collars = collars or [None] * len(t)
     damage = info.fields.get("damage")
     if damage is None:
-        damage = np.stack([np.asarray(provisional_damage(model, sol.u[i], collars[i])) for i in range(len(t))])
+        damage = np.stack([np.asarray(damage_field(model, sol.u[i], collars[i])) for i in range(len(t))])
     extent = [0, model.grid.extent[0], 0, model.grid.extent[1]]
     out = results.parent
     paths = [
@@ -110,7 +81,7 @@ def _fields_figure(u, damage, t, picks, extent):
         b = axes[1, j].imshow(damage[i].T, origin="lower", extent=extent, cmap="inferno", vmin=0, vmax=1)
         axes[1, j].set_title(f"damage at t = {t[i]:.3g} s")
     fig.colorbar(a, ax=axes[0, :], label="displacement u (m)", shrink=0.8)
-    fig.colorbar(b, ax=axes[1, :], label="damage P (provisional)", shrink=0.8)
+    fig.colorbar(b, ax=axes[1, :], label="damage P", shrink=0.8)
     return fig
 
 
@@ -123,7 +94,7 @@ def _crack_figure(damage, t, length, extent):
     fig.colorbar(im, ax=ax0, label="t (s)")
     if length is not None:
         ax1.plot(t, length, "k-")
-        ax1.set_ylabel("crack length (m, provisional)")
+        ax1.set_ylabel("crack length (m)")
     else:
         ax1.plot(t, (damage > 0.5).sum(axis=(1, 2)), "k-")
         ax1.set_ylabel("nodes with damage > 1/2")

@@ -189,18 +189,18 @@ def _checkpoint(setup: _scene.Setup, part, chunks_done: int) -> io.Checkpoint:
 
 
 def _finish(setup: _scene.Setup, writer: io.ResultsWriter, wall: float, steps_run: int) -> int:
-    from ._plots import provisional_crack_length
+    from ._plots import crack_length_of
 
     sol = io.load(writer.path)
     residual = float(np.max(np.abs(np.asarray(sol.energy_residual))))
     t_end = float(sol.t[-1])
-    length = float(provisional_crack_length(setup.model, sol.u[-1], setup.collar_at(t_end)))
-    length0 = float(provisional_crack_length(setup.model, sol.u[0], setup.collar_at(float(sol.t[0]))))
+    length = float(crack_length_of(setup.model, sol.u[-1], setup.collar_at(t_end)))
+    length0 = float(crack_length_of(setup.model, sol.u[0], setup.collar_at(float(sol.t[0]))))
     writer.set_status("complete", energy_residual=residual, crack_length=length, wall_time=wall)
     figures = _draw(setup, writer.path, np.asarray(sol.t)) if setup.scene.data["outputs"]["figures"] else []
     print(f"done: {steps_run} steps in {wall:.1f} s ({steps_run / max(wall, 1e-9):.0f} steps/s, compile included), t = {t_end:.4g} s")
     print(f"  energy balance: max |residual| = {residual:.2e} of the energy scale")
-    print(f"  crack length (provisional diagnostic): {length0:.4g} m at t = 0 -> {length:.4g} m at t = {t_end:.4g} s")
+    print(f"  crack length: {length0:.4g} m at t = 0 -> {length:.4g} m at t = {t_end:.4g} s")
     print(f"  results: {writer.path}, {writer.path.with_name(io.XDMF)} (ParaView)")
     if figures:
         print("  figures: " + ", ".join(str(p.name) for p in figures))
