@@ -35,7 +35,7 @@ import optax
 from . import _checks, _forward
 from ._grid import Grid
 from ._identify import Identifiability, analyse, rank_of
-from ._influence import AbstractInfluence, Bernstein, Constant, Linear, Polynomial
+from ._influence import AbstractInfluence, Bernstein, Constant, Linear
 from ._material import Material
 from ._model import Model
 from ._potentials import AbstractPotential
@@ -395,7 +395,8 @@ def _result(problem, theta, targets, converged, message, iterations, report) -> 
 # -- reports for the command line ---------------------------------------------
 
 
-def _influence_spec(j: AbstractInfluence) -> tuple[str, list[float]]:
+def _influence_name(j: AbstractInfluence) -> tuple[str, list[float]]:
+    """The family of ``J`` and its parameters (Bernstein weights, or monomial coefficients), for the table."""
     if isinstance(j, Bernstein):
         return "bernstein", [float(x) for x in j.weights]
     name = {Constant: "constant", Linear: "linear"}.get(type(j), "polynomial")
@@ -417,7 +418,7 @@ def calibration_table(fit: Calibration) -> str:
                 lines.append(f"{'w(k=' + format(kk, '.4g') + ')':<22}{ww:>15.6g}{pp:>15.6g}{rr:>15.2e}")
         else:
             lines.append(f"{name:<22}{target:>15.6g}{fit.predicted[name]:>15.6g}{fit.residuals[name]:>15.2e}")
-    jname, jcoef = _influence_spec(mat.influence)
+    jname, jcoef = _influence_name(mat.influence)
     lines += ["", f"{'parameter':<22}{'value':>15}", f"{'potential':<22}{type(mat.potential).__name__.lower():>15}"]
     lines += [f"{'fp0':<22}{float(mat.potential.fp0):>15.8g}", f"{'finf':<22}{float(mat.potential.finf):>15.8g}"]
     lines += [f"{'horizon':<22}{float(mat.horizon):>15.8g}", f"{'density':<22}{float(mat.density):>15.8g}"]
@@ -427,9 +428,8 @@ def calibration_table(fit: Calibration) -> str:
 
 
 def fit_to_toml(fit: Calibration) -> str:
-    """The fitted material as a TOML ``[material]`` block (keys potential, influence, influence_coefficients, fp0, finf, horizon, density)."""
+    """The fitted material as the ``[material]`` table of a scene file (``peridax run`` reads it as it is)."""
     mat = fit.material
-    jname, jcoef = _influence_spec(mat.influence)
     header = "continuum" if fit.grid is None else f"discrete model, spacing = {fit.grid.spacing!r} m, quadrature = {fit.quadrature}"
     res = ", ".join(f"{n} {float(np.max(np.abs(r))):.2e}" for n, r in fit.residuals.items())
     return "\n".join(
@@ -437,8 +437,7 @@ def fit_to_toml(fit: Calibration) -> str:
             f"# peridax calibrate ({header}); converged = {str(fit.converged).lower()}; max relative residuals: {res}",
             "[material]",
             f'potential = "{type(mat.potential).__name__.lower()}"',
-            f'influence = "{jname}"',
-            f"influence_coefficients = [{', '.join(repr(c) for c in jcoef)}]",
+            f"influence = {_influence_spec(mat.influence)}",
             f"fp0 = {float(mat.potential.fp0)!r}",
             f"finf = {float(mat.potential.finf)!r}",
             f"horizon = {float(mat.horizon)!r}",
@@ -448,10 +447,8 @@ def fit_to_toml(fit: Calibration) -> str:
     )
 
 
-def material_from_table(table: dict) -> Material:
-    """The :class:`Material` of a ``[material]`` table as :func:`fit_to_toml` writes it (parsed TOML)."""
-    pot = potential_class(table["potential"])
-    name, coef = table["influence"], table.get("influence_coefficients")
-    families = {"constant": lambda c: Constant(), "linear": lambda c: Linear(), "polynomial": Polynomial, "bernstein": Bernstein}
-    influence = families[_checks.choice("influence", name, tuple(families))](coef)
-    return Material(pot(table["fp0"], table["finf"]), influence, table["horizon"], table["density"])
+def _influence_spec(j: AbstractInfluence) -> str:
+    """A scene's ``influence`` value: ``"constant"``, ``"linear"`` or the monomial coefficients of ``J``."""
+    if type(j) in (Constant, Linear):
+        return f'"{type(j).__name__.lower()}"'
+    return "[" + ", ".join(repr(float(c)) for c in j.coeffs) + "]"

@@ -36,6 +36,7 @@ except ModuleNotFoundError:  # Python 3.10
     import tomli as tomllib
 
 from . import io
+from ._calibrate import calibrate
 from ._chunked import stable_time_step
 from ._cracks import crack_opening, subtended_angle
 from ._grid import Grid
@@ -170,16 +171,17 @@ def build(scene: Scene) -> Setup:
 
 
 def material(s: dict) -> Material:
-    """The scene's :class:`Material`: from ``[material]``, or inverted from ``[calibration]`` (continuum, §2)."""
+    """The scene's :class:`Material`: from ``[material]``, or by :func:`peridax.calibrate` from ``[calibration]`` (continuum)."""
     if "material" in s:
         m = s["material"]
         J = _influence(m["influence"])
         return Material(potential=_POTENTIALS[m["potential"]](fp0=m["fp0"], finf=m["finf"]), influence=J, horizon=m["horizon"], density=m["density"])
     c = s["calibration"]
-    J = _influence(c["influence"])
-    m2 = float(J.moment(2))
-    potential = _POTENTIALS[c["potential"]](fp0=c["shear_modulus"] / (2 * math.pi * m2), finf=c["energy_release_rate"] / (4 * m2))
-    return Material(potential=potential, influence=J, horizon=c["horizon"], density=c["shear_modulus"] / c["wave_speed"] ** 2)
+    fit = calibrate(
+        shear_modulus=c["shear_modulus"], wave_speed=c["wave_speed"], energy_release_rate=c["energy_release_rate"],
+        horizon=c["horizon"], potential=c["potential"], influence=_influence(c["influence"]),
+    )
+    return fit.material
 
 
 def _influence(spec) -> AbstractInfluence:

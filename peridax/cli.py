@@ -5,6 +5,7 @@
     peridax show SCENE
     peridax resume DIR
     peridax plot DIR [--times T ...]
+    peridax calibrate --shear-modulus G --wave-speed C --energy-release-rate GC --horizon EPS [...]
 
 SCENE is the name of an embedded scene (``peridax scenes``) or a TOML file;
 without one, ``run`` runs the mode III edge crack.
@@ -13,6 +14,7 @@ without one, ``run`` runs the mode III edge crack.
 from __future__ import annotations
 
 import argparse
+import math
 import os
 import sys
 import time
@@ -65,10 +67,63 @@ def _parser() -> argparse.ArgumentParser:
     plot.add_argument("directory", metavar="DIR", help="folder holding results.h5")
     plot.add_argument("--times", type=float, nargs="+", metavar="T", help="times (s) of the field snapshots")
     plot.set_defaults(command=cmd_plot)
+    _calibrate_parser(sub)
     return p
 
 
+def _calibrate_parser(sub) -> None:
+    from ._potentials import POTENTIALS
+    from ._stencil import QUADRATURES
+
+    c = sub.add_parser(
+        "calibrate",
+        help="fit f'(0), f_inf (and density) to measured constants",
+        description="Fit the material to a shear modulus, wave speed and fracture energy (SI units), for the "
+        "continuum model or, with --spacing, for the discrete model on a grid of that spacing; print the "
+        "targets, fitted parameters, residuals and identifiability, and optionally write the [material] table of a scene.",
+    )
+    c.add_argument("--shear-modulus", type=float, metavar="G", help="shear modulus G (Pa)")
+    c.add_argument("--wave-speed", type=float, metavar="C", help="shear wave speed c_s (m/s); fixes the density with G")
+    c.add_argument("--energy-release-rate", type=float, metavar="GC", help="critical energy release rate G_c (J/m^2)")
+    c.add_argument("--horizon", type=float, required=True, metavar="EPS", help="horizon eps (m)")
+    c.add_argument("--density", type=float, metavar="RHO", help="density (kg/m^2), when no wave speed is given")
+    c.add_argument("--potential", default="exponential", choices=sorted(POTENTIALS), help="bond potential (default: %(default)s)")
+    c.add_argument("--influence", default="linear", choices=["constant", "linear"], help="influence function J (default: %(default)s)")
+    c.add_argument("--spacing", type=float, metavar="H", help="calibrate the discrete model on a grid of this spacing (m)")
+    c.add_argument("--quadrature", default="partial_area", choices=QUADRATURES, help="quadrature of the discrete model (default: %(default)s)")
+    c.add_argument("--out", metavar="FILE", help="write the fitted [material] table (TOML) to FILE")
+    c.add_argument("--overwrite", action="store_true", help="replace FILE if it exists")
+    c.set_defaults(command=cmd_calibrate)
+
+
 # -- commands ---------------------------------------------------------------------------------------
+
+
+def cmd_calibrate(args) -> int:
+    import jax
+
+    from ._calibrate import calibrate, calibration_table, fit_to_toml
+    from ._grid import Grid
+
+    jax.config.update("jax_enable_x64", True)  # residuals of 1e-8 need float64
+
+    targets = {"shear_modulus": args.shear_modulus, "wave_speed": args.wave_speed, "energy_release_rate": args.energy_release_rate}
+    grid = None
+    try:
+        if args.spacing is not None:
+            # G_h and G_c,h depend on m = eps / h alone: a grid a few horizons wide suffices
+            n = max(8, int(math.ceil(4 * args.horizon / args.spacing)))
+            grid = Grid((n, n), args.spacing, boundary="periodic")
+        fit = calibrate(**targets, horizon=args.horizon, density=args.density, potential=args.potential,
+                        influence=args.influence, grid=grid, quadrature=args.quadrature)
+    except (ValueError, TypeError) as e:
+        print(f"peridax calibrate: error: {e}", file=sys.stderr)
+        return 2
+    print(calibration_table(fit))
+    if args.out:
+        io.write_text(args.out, fit_to_toml(fit), overwrite=args.overwrite)
+        print(f"\nwrote the [material] table to {args.out}")
+    return 0 if fit.converged else 1
 
 
 def cmd_scenes(args) -> int:

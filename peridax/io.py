@@ -396,8 +396,11 @@ def write_xdmf(h5path: str | os.PathLike) -> Path:
     return out
 
 
-def write_text(path: Path, text: str) -> None:
-    """Write ``text`` to ``path`` atomically (temporary file and swap)."""
+def write_text(path: str | os.PathLike, text: str, *, overwrite: bool = True) -> None:
+    """Write ``text`` to ``path`` atomically (temporary file and swap); refuse an existing file unless ``overwrite``."""
+    path = Path(path)
+    if path.exists() and not overwrite:
+        raise ResultsError(f"{path}: exists; pass --overwrite to replace it")
     tmp = path.with_name(path.name + ".tmp")
     tmp.write_text(text, encoding="utf-8")
     os.replace(tmp, path)

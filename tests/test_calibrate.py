@@ -9,7 +9,8 @@ import pytest
 
 import peridax as pdx
 from peridax import _forward, _pulse
-from peridax._calibrate import calibration_table, closed_form, fit_to_toml, material_from_table
+from peridax._calibrate import calibration_table, closed_form, fit_to_toml
+from peridax._scene import material as scene_material
 
 POTENTIALS = (pdx.Exponential, pdx.Arctan, pdx.Rational)
 INFLUENCES = (pdx.Constant(), pdx.Linear(), pdx.Polynomial([1.0, 0.0, -0.5]), pdx.Bernstein([1.0, 0.4, 0.2]))
@@ -305,8 +306,8 @@ def test_toml_block_round_trips_and_table_prints(shaped):
     for influence, free in ((pdx.Linear(), ("fp0", "finf")), (pdx.Bernstein([1.0, 1.0, 1.0]), ("fp0", "finf", "influence"))):
         fit = pdx.calibrate(**data, dispersion=(k, w) if free[-1] == "influence" else None, horizon=2e-3, potential="arctan", influence=influence, free=free)
         table = tomllib.loads(fit_to_toml(fit))["material"]
-        assert set(table) == {"potential", "influence", "influence_coefficients", "fp0", "finf", "horizon", "density"}
-        mat = material_from_table(table)
+        assert set(table) == {"potential", "influence", "fp0", "finf", "horizon", "density"}
+        mat = scene_material({"material": table})
         assert _rel(mat.shear_modulus, data["shear_modulus"]) < 1e-12 and _rel(mat.energy_release_rate, data["energy_release_rate"]) < 1e-12
         text = calibration_table(fit)
         assert "shear_modulus" in text and "identifiability" in text
@@ -367,7 +368,5 @@ def test_bad_names_and_combinations():
         pdx.calibrate(**base, influence="gaussian")
     with pytest.raises(ValueError, match="density: give a density"):
         pdx.calibrate(shear_modulus=1e9, energy_release_rate=1.0, horizon=1e-3)
-    with pytest.raises(ValueError, match="influence must be one of"):
-        material_from_table({"potential": "exponential", "influence": "gaussian", "fp0": 1.0, "finf": 1.0, "horizon": 1.0, "density": 1.0})
     with pytest.raises(ValueError, match="name must be one of"):
         pdx.materials.get("unobtainium")

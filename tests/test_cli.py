@@ -5,6 +5,7 @@ script) in float32, as a user would; they share a persistent compilation cache
 so that only the first pays the compile.
 """
 
+import contextlib
 import fcntl
 import os
 import pty
@@ -17,6 +18,11 @@ import sys
 import termios
 import time
 from pathlib import Path
+
+try:
+    import tomllib
+except ImportError:  # Python 3.10
+    import tomli as tomllib
 
 import numpy as np
 import pytest
@@ -190,3 +196,30 @@ def test_progress_on_a_terminal_not_in_a_pipe(rows, columns):
         bar.close()
     with os.fdopen(r) as pipe:
         assert pipe.read() == ""
+
+
+def test_calibrate_command_prints_the_table_and_writes_a_scene_material(tmp_path):
+    """`peridax calibrate` hits the discrete targets, and its TOML is a [material] table that scenes read."""
+    from peridax import cli
+    from peridax._scene import material
+
+    out = tmp_path / "pmma.toml"
+    args = ["calibrate", "--shear-modulus", "1.7e9", "--wave-speed", "1300", "--energy-release-rate", "400",
+            "--horizon", "1e-3", "--spacing", "3.3333333333e-4", "--out", str(out)]
+    assert cli.main(args) == 0
+    mat = material(tomllib.loads(out.read_text()))
+    grid = pdx.Grid((12, 12), 3.3333333333e-4)
+    model = pdx.Model(mat, grid)
+    assert float(model.shear_modulus) == pytest.approx(1.7e9, rel=1e-8)
+    assert float(model.energy_release_rate) == pytest.approx(400, rel=1e-8)
+    assert cli.main(args) == 1  # FILE exists: refused without --overwrite
+
+
+@pytest.mark.parametrize("bad", [["--potential", "gauss"], ["--influence", "cubic"], ["--shear-modulus", "-1"]])
+def test_calibrate_command_rejects_bad_input(bad, capsys):
+    from peridax import cli
+
+    args = ["calibrate", "--shear-modulus", "1e9", "--wave-speed", "1000", "--energy-release-rate", "10", "--horizon", "1e-3"]
+    with pytest.raises(SystemExit) if bad[0] != "--shear-modulus" else contextlib.nullcontext():
+        assert cli.main(args + bad) == 2
+    assert bad[0].lstrip("-").replace("-", "_") in capsys.readouterr().err.replace("-", "_")
