@@ -57,6 +57,8 @@ def vmapped_vs_loop(batch: int, steps: int, dt: float):
     grid, mat, horizons, u0, v0 = setup(batch)
     compile_s, run_s = timed(lambda: pdx.horizon_sweep(mat, grid, horizons, u0, v0, dt=dt, steps=steps,
                                                        save_every=steps, save="norm", devices=1).saved)
+    map_compile, map_s = timed(lambda: pdx.horizon_sweep(mat, grid, horizons, u0, v0, dt=dt, steps=steps, chunk=1,
+                                                         save_every=steps, save="norm", devices=1).saved)
     singles = [pdx.Model(eqx.tree_at(lambda m: m.horizon, mat, jnp.asarray(e)), grid) for e in horizons]
     loop_compile, loop_run = 0.0, 0.0
     for m in singles:
@@ -65,7 +67,8 @@ def vmapped_vs_loop(batch: int, steps: int, dt: float):
     radius = int(np.ceil(M_MAX + 0.5))
     padded_k = (2 * radius + 1) ** 2 - 1
     own_k = [len(m.offsets) for m in singles]
-    return dict(batch=batch, steps=steps, vmapped_s=run_s, vmapped_compile_s=compile_s, loop_s=loop_run,
+    return dict(batch=batch, steps=steps, vmapped_s=run_s, vmapped_compile_s=compile_s, chunk1_s=map_s,
+                chunk1_compile_s=map_compile, chunk1_throughput=batch * steps / map_s, loop_s=loop_run,
                 loop_compile_s=loop_compile, vmapped_throughput=batch * steps / run_s, loop_throughput=batch * steps / loop_run,
                 padded_offsets=padded_k, own_offsets=own_k, padding_factor=batch * padded_k / sum(own_k))
 
@@ -77,7 +80,7 @@ def memory_check(batch: int, steps: int, save_every: int, save: str, dt: float):
     stacked = pdx.stack_models(models)
     args = (stacked, jnp.broadcast_to(u0, (batch, N, N)), jnp.broadcast_to(v0, (batch, N, N)), jnp.full((batch,), dt))
     observe = _sweep.observer(save, grid.cell_area)
-    compiled = _sweep._run_batch.lower(*args, steps, save_every, observe).compile().compiled
+    compiled = _sweep._run_batch.lower(*args, steps, save_every, observe, batch, None).compile().compiled
     mem = compiled.memory_analysis()
     measured = mem.argument_size_in_bytes + mem.output_size_in_bytes + mem.temp_size_in_bytes - mem.alias_size_in_bytes
     est = pdx.sweep_memory(stacked, batch, steps=steps, save_every=save_every, save=save)
@@ -122,11 +125,13 @@ def main():
     grid, mat, *_ = setup(1)
     dt = 0.5 * float(pdx.Model(eqx.tree_at(lambda m: m.horizon, mat, jnp.asarray(M_MIN * H)), grid).stable_time_step())
     sweeps = [vmapped_vs_loop(b, steps, dt) for b in ((1, 4) if args.quick else (1, 4, 16))]
-    print(f"{'batch':>5} {'vmapped runs*steps/s':>21} {'loop runs*steps/s':>18} {'ratio':>6} {'padding x':>9} {'compile s (vmap/loop)':>22}")
+    print("runs x steps / s (compile s)")
+    print(f"{'batch':>5} {'vmap (chunk=all)':>18} {'chunk=1 (lax.map)':>18} {'loop of own-stencil runs':>25} "
+          f"{'vmap/loop':>9} {'padding x':>9}")
     for r in sweeps:
-        print(f"{r['batch']:5d} {r['vmapped_throughput']:21.1f} {r['loop_throughput']:18.1f} "
-              f"{r['vmapped_throughput'] / r['loop_throughput']:6.2f} {r['padding_factor']:9.2f} "
-              f"{r['vmapped_compile_s']:10.1f} / {r['loop_compile_s']:.1f}")
+        print(f"{r['batch']:5d} {r['vmapped_throughput']:9.1f} ({r['vmapped_compile_s']:4.1f}s) "
+              f"{r['chunk1_throughput']:9.1f} ({r['chunk1_compile_s']:4.1f}s) {r['loop_throughput']:15.1f} ({r['loop_compile_s']:4.1f}s) "
+              f"{r['vmapped_throughput'] / r['loop_throughput']:9.2f} {r['padding_factor']:9.2f}")
     memory = [memory_check(b, steps, every, save, dt) for b, every, save in ((4, steps // 10, "u"), (16, steps // 10, "u"),
                                                                              (16, 1, "norm"), (16, steps // 10, "uv"))]
     print(f"\n{'batch':>5} {'save':>5} {'saves':>5} {'estimate MiB':>12} {'XLA buffers MiB':>15} {'est/XLA':>7}")

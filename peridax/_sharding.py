@@ -1,8 +1,8 @@
 r"""Runs across devices: a sweep's batch axis on a ``Mesh``, and one run split into slabs with halo exchange.
 
 **Batch sharding.** A stacked model and its initial data are placed with a
-``NamedSharding(Mesh(devices, ("batch",)), PartitionSpec("batch"))``; the
-``vmap``-ped loop then runs each device's members locally, no communication.
+``NamedSharding(Mesh(devices, ("batch",)), PartitionSpec("batch"))``; the loop
+runs under ``shard_map`` over that mesh, each device on its own members, no communication.
 
 **Domain decomposition.** One run on ``P`` devices: the grid is cut along x
 into ``P`` slabs of ``nx / P`` rows. Each step, every slab receives the
@@ -50,11 +50,16 @@ def resolve_devices(devices: int | Sequence[Any] | None) -> list:
     return devices
 
 
+def batch_mesh(devices: list) -> Mesh | None:
+    """The one-axis ``("batch",)`` mesh over ``devices`` (``None`` for a single device)."""
+    return None if len(devices) == 1 else Mesh(np.asarray(devices), ("batch",))
+
+
 def shard_batch(tree, devices: list):
     """Place every array leaf of ``tree`` with its leading (batch) axis split over ``devices``."""
     if len(devices) == 1:
         return tree
-    sharding = NamedSharding(Mesh(np.asarray(devices), ("batch",)), PartitionSpec("batch"))
+    sharding = NamedSharding(batch_mesh(devices), PartitionSpec("batch"))
     return jax.tree.map(lambda x: jax.device_put(x, sharding) if eqx.is_array(x) else x, tree)
 
 

@@ -63,6 +63,7 @@ def sweep(
     save: Save = "u",
     devices: int | Sequence[Any] | None = None,
     uneven: str = "pad",
+    chunk: int | None = None,
     memory_limit: float | None = None,
     allow_unstable: bool = False,
     throw: bool = True,
@@ -79,17 +80,21 @@ def sweep(
             split across them with a ``Mesh`` / ``NamedSharding``.
         uneven: ``"pad"`` (repeat the last member until the device count divides the batch;
             the extra runs cost time and are dropped) or ``"error"`` (refuse).
+        chunk: members ``vmap``-ped at once on each device, the rest looped (``lax.map``);
+            ``None``: the whole batch in one ``vmap``. On a CPU, where one run already
+            vectorizes over the grid, ``chunk=1`` keeps the working set in cache and is faster.
         memory_limit: bytes per device (default: what the device reports, or the host's
             available memory); a batch whose :func:`sweep_memory` exceeds it is refused before allocating.
         throw: raise :class:`peridax.RunError` when a member goes non-finite.
     """
-    stacked = stack_models(models)
-    return run_stacked(stacked, len(list(models)), u0, v0, dt=dt, steps=steps, save_every=save_every, save=save,
-                       devices=devices, uneven=uneven, memory_limit=memory_limit, allow_unstable=allow_unstable, throw=throw)
+    models = list(models)
+    return run_stacked(stack_models(models), len(models), u0, v0, dt=dt, steps=steps, save_every=save_every, save=save,
+                       devices=devices, uneven=uneven, chunk=chunk, memory_limit=memory_limit,
+                       allow_unstable=allow_unstable, throw=throw)
 
 
 def run_stacked(stacked: Model, batch: int, u0, v0, *, dt, steps, save_every=1, save="u", devices=None,
-                uneven="pad", memory_limit=None, allow_unstable=False, throw=True) -> SweepResult:
+                uneven="pad", chunk=None, memory_limit=None, allow_unstable=False, throw=True) -> SweepResult:
     """:func:`sweep` for a model already stacked along a batch axis of length ``batch``."""
     grid = stacked.grid
     steps = _checks.integer("steps", steps, minimum=1)
@@ -105,7 +110,8 @@ def run_stacked(stacked: Model, batch: int, u0, v0, *, dt, steps, save_every=1, 
         raise ValueError(f"the batch of {batch} runs does not divide across {len(devices)} devices; "
                          f"pass uneven='pad' (adds {extra} runs) or a batch that is a multiple of {len(devices)}")
     per_device = (batch + extra) // len(devices)
-    need = sweep_memory(stacked, per_device, steps=steps, save_every=save_every, save=observe, dtype=dtype)
+    chunk = per_device if chunk is None else min(_checks.integer("chunk", chunk, minimum=1), per_device)
+    need = sweep_memory(stacked, per_device, steps=steps, save_every=save_every, save=observe, dtype=dtype, chunk=chunk)
     _check_memory(need, memory_limit, devices[0], per_device)  # before the batched fields are allocated
     u0, v0 = (_batched(name, x, batch, grid.shape, dtype) for name, x in (("u0", u0), ("v0", v0)))
     dt = _batched_dt(dt, batch, dtype)
@@ -113,18 +119,26 @@ def run_stacked(stacked: Model, batch: int, u0, v0, *, dt, steps, save_every=1, 
         _check_stable(stacked, dt)
     args = jax.tree.map(lambda x: _pad_batch(x, extra), (stacked, u0, v0, dt))
     args = _sharding.shard_batch(args, devices)
-    saved, bad = _run_batch(*args, steps, save_every, observe)
+    mesh = _sharding.batch_mesh(devices)
+    saved, bad = _run_batch(*args, steps, save_every, observe, chunk, mesh)
     t = dt[:, None] * (save_every * jnp.arange(steps // save_every + 1, dtype=dtype))
     result = SweepResult(t, jax.tree.map(lambda x: x[:batch], saved), bad[:batch])
     return report(result) if throw else result
 
 
 @eqx.filter_jit
-def _run_batch(models, u0, v0, dt, steps, save_every, observe):
-    def one(model, u0, v0, dt):
+def _run_batch(models, u0, v0, dt, steps, save_every, observe, chunk, mesh):
+    def one(args):
+        model, u0, v0, dt = args
         return verlet(model.force, model.material.density.astype(u0.dtype), u0, v0, dt, steps, save_every, observe)
 
-    return jax.vmap(one)(models, u0, v0, dt)
+    def local(models, u0, v0, dt):  # this device's members: chunks of `chunk` vmapped, the chunks looped
+        return jax.lax.map(one, (models, u0, v0, dt), batch_size=chunk)
+
+    if mesh is None:
+        return local(models, u0, v0, dt)
+    spec = _sharding.PartitionSpec("batch")
+    return jax.shard_map(local, mesh=mesh, in_specs=(spec,) * 4, out_specs=spec, check_vma=False)(models, u0, v0, dt)
 
 
 class MemoryEstimate(NamedTuple):
@@ -137,7 +151,7 @@ class MemoryEstimate(NamedTuple):
 
 
 def sweep_memory(model: Model, batch: int = 1, *, steps: int, save_every: int = 1, save: Save = "u",
-                 dtype: Any = None) -> MemoryEstimate:
+                 dtype: Any = None, chunk: int | None = None) -> MemoryEstimate:
     """Predicted device memory (bytes) of ``batch`` runs of ``model`` (a single or a stacked model).
 
     Per member, with ``N = nx ny`` nodes, ``P = (nx + 2 pad)(ny + 2 pad)`` padded nodes,
@@ -145,7 +159,8 @@ def sweep_memory(model: Model, batch: int = 1, *, steps: int, save_every: int = 
     temporaries ``(K + 5) N b + 2 P b`` (the compiled force keeps one field per bond
     offset live, plus the carry ``u, v_{1/2}`` and the kept ``u, v`` and the padded field,
     as XLA's buffer assignment on the CPU shows, ``benchmarks/sweep.py``); saves
-    ``(steps / save_every + 1) * size(observe(u, v))``.
+    ``(steps / save_every + 1) * size(observe(u, v))``. State and saves are held for every
+    member, temporaries for the ``chunk`` members computed at once (default: all).
     """
     dtype = jnp.dtype(jnp.result_type(float) if dtype is None else dtype)
     b, (nx, ny), p = dtype.itemsize, model.grid.shape, model.pad
@@ -156,7 +171,8 @@ def sweep_memory(model: Model, batch: int = 1, *, steps: int, save_every: int = 
     state = 2 * n * b
     temporaries = ((k + 5) * n + 2 * (nx + 2 * p) * (ny + 2 * p)) * b
     saves = (steps // save_every + 1) * per_save
-    parts = [batch * x for x in (state, temporaries, saves)]
+    live = batch if chunk is None else min(chunk, batch)
+    parts = [batch * state, live * temporaries, batch * saves]
     return MemoryEstimate(*parts, sum(parts))
 
 
@@ -169,7 +185,7 @@ def horizon_sweep(material: Material, grid: Grid, horizons: Sequence[float], u0,
     ``options`` are those of :func:`sweep`.
     """
     horizons = _horizons(horizons, grid)
-    radius = max(int(math.ceil(eps / grid.spacing + 0.5)) for eps in horizons)
+    radius = max(int(math.ceil(eps / grid.spacing + 0.5)) for eps in horizons) if len(horizons) > 1 else None
     models = [Model(eqx.tree_at(lambda m: m.horizon, material, jnp.asarray(eps)), grid, quadrature, stencil_radius=radius)
               for eps in horizons]
     return sweep(models, u0, v0, dt=dt, steps=steps, **options)

@@ -86,6 +86,9 @@ def verlet(force, density, u0, v0, dt, steps: int, save_every: int, observe):
 
 
 def report(result: SweepResult) -> SweepResult:
+    """Raise :class:`peridax.RunError` naming the first member that went non-finite (under a trace: ``error_if``)."""
+    if not _checks.is_concrete(result.first_bad_step):
+        return eqx.error_if(result, jnp.any(result.first_bad_step >= 0), "peridax.sweep: a member went non-finite")
     bad = np.asarray(result.first_bad_step)
     if np.any(bad >= 0):
         i = int(np.flatnonzero(bad >= 0)[0])

@@ -35,7 +35,9 @@ SCRIPT = textwrap.dedent(
     # batch sharding: 4 members (fp0 swept; the last is `model`) over 4 devices, and 3 members padded to 4
     members = [pdx.Model(pdx.Material(pdx.Exponential(f, 5e-3), pdx.Constant(), horizon=2 / 32), grid)
                for f in (0.6, 0.8, 0.9, 1.0)]
-    one = pdx.sweep(members, u0, v0, dt=dt, steps=500, save_every=250, devices=1)
+    # chunk=1: every member runs the single-run arithmetic on one device or four (a vmapped chunk
+    # may round differently, and this softening field amplifies round-off over 500 steps)
+    one = pdx.sweep(members, u0, v0, dt=dt, steps=500, save_every=250, devices=1, chunk=1)
     four = pdx.sweep(members, u0, v0, dt=dt, steps=500, save_every=250)
     out["sharded_spec"] = str(four.saved.sharding.spec) if hasattr(four.saved, "sharding") else ""
     out["batch_diff"] = float(jnp.max(jnp.abs(four.saved - one.saved)))
@@ -48,7 +50,7 @@ SCRIPT = textwrap.dedent(
         out["uneven_error"] = str(e)
 
     # domain decomposition: 500 steps, with bonds past their critical stretch
-    single = pdx.sweep([model], u0, v0, dt=dt, steps=500, save_every=250, devices=1).saved[0]
+    single = one.saved[3]
     split = pdx.simulate_decomposed(model, u0, v0, dt=dt, steps=500, save_every=250)
     out["scale"] = float(jnp.max(jnp.abs(single)))
     out["split_diff"] = float(jnp.max(jnp.abs(split.saved - single)))
