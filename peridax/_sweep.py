@@ -7,8 +7,12 @@ Models of different horizons share offsets when they are built with one
 ``stencil_radius`` ``R``: every member then sums over the ``(2R + 1)^2 - 1``
 offsets of the square of reach ``R``, with zero area past its own horizon.
 That padding costs ``((2R + 1)^2 - 1) / K_i`` times the bond evaluations of
-member ``i``'s own stencil of ``K_i`` offsets (about ``4 / pi`` for the
-largest horizon, more for the smaller ones; ``benchmarks/sweep.py`` measures it).
+member ``i``'s own stencil of ``K_i`` offsets (80 / 44 = 1.82 for ``m = 3``
+itself, more for the smaller horizons; ``benchmarks/sweep.py`` measures it).
+
+On each device the members run in chunks of ``chunk`` ``vmap``-ped members,
+the chunks looped by ``lax.map``; across devices the batch axis is sharded
+(:mod:`peridax._sharding`).
 
 Saves are reduced to what the caller asks for: the fields ``"u"``, both fields
 ``"uv"``, only the norm ``"norm"`` (``||u||_L2 = (h^2 sum u^2)^(1/2)`` per save),
