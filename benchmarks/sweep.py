@@ -41,7 +41,7 @@ def setup(batch: int):
     return grid, mat, horizons, u0, jnp.zeros_like(u0)
 
 
-def timed(fn, repeat=2):
+def timed(fn, repeat=3):
     t0 = time.perf_counter()
     jax.block_until_ready(fn())
     first = time.perf_counter() - t0
@@ -62,7 +62,7 @@ def vmapped_vs_loop(batch: int, steps: int, dt: float):
     singles = [pdx.Model(eqx.tree_at(lambda m: m.horizon, mat, jnp.asarray(e)), grid) for e in horizons]
     loop_compile, loop_run = 0.0, 0.0
     for m in singles:
-        c, r = timed(lambda m=m: pdx.sweep([m], u0, v0, dt=dt, steps=steps, save_every=steps, save="norm", devices=1).saved, repeat=1)
+        c, r = timed(lambda m=m: pdx.sweep([m], u0, v0, dt=dt, steps=steps, save_every=steps, save="norm", devices=1).saved)
         loop_compile, loop_run = loop_compile + c, loop_run + r
     radius = int(np.ceil(M_MAX + 0.5))
     padded_k = (2 * radius + 1) ** 2 - 1
@@ -100,10 +100,13 @@ x = grid.coordinates()
 u0 = 0.02 * jnp.sin(2 * np.pi * x[..., 0]) * jnp.sin(2 * np.pi * x[..., 1])
 out = {{}}
 for d in (1, 2, 4):
-    run = lambda: pdx.horizon_sweep(mat, grid, horizons, u0, jnp.zeros_like(u0), dt=sys_args["dt"],
+    run = lambda: pdx.horizon_sweep(mat, grid, horizons, u0, jnp.zeros_like(u0), dt=sys_args["dt"], chunk=1,
                                     steps=sys_args["steps"], save_every=sys_args["steps"], save="norm", devices=d).saved
     jax.block_until_ready(run())
-    t0 = time.perf_counter(); jax.block_until_ready(run()); out[d] = time.perf_counter() - t0
+    best = float("inf")
+    for _ in range(3):
+        t0 = time.perf_counter(); jax.block_until_ready(run()); best = min(best, time.perf_counter() - t0)
+    out[d] = best
 print("RESULT" + json.dumps(out))
 """
 
@@ -139,7 +142,7 @@ def main():
         print(f"{r['batch']:5d} {r['save']:>5} {r['steps'] // r['save_every'] + 1:5d} {r['estimate_bytes'] / 2**20:12.2f} "
               f"{r['measured_bytes'] / 2**20:15.2f} {r['ratio']:7.2f}")
     shard = sharded(steps, dt)
-    print(f"\n{'host devices':>12} {'runs*steps/s':>13} {'speedup':>8}   (16 horizons)")
+    print(f"\n{'host devices':>12} {'runs*steps/s':>13} {'speedup':>8}   (16 horizons, chunk=1)")
     for d, r in shard.items():
         print(f"{d:>12} {r['throughput']:13.1f} {r['speedup']:8.2f}")
     out = dict(machine=dict(platform=platform.platform(), processor=platform.processor(), cpus=os.cpu_count(),

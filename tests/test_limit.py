@@ -236,12 +236,13 @@ def test_bad_input(grid16, model16, field16):
         pdx.Model(mat, grid16, "compatible")
 
 
-def test_sweep_is_differentiable(model16):
-    u0 = pdx.standing_wave(model16.grid, (1, 1), 1e-3)
+def test_sweep_is_differentiable(grid16):
+    model = pdx.Model(_material(1.25 / 16), grid16)  # a small stencil: a cheap compile
+    u0 = pdx.standing_wave(grid16, (1, 1), 1e-3)
     direction = jax.random.normal(jax.random.PRNGKey(1), u0.shape)
 
     def final_norm(u0):
-        return pdx.sweep([model16], u0, 0 * u0, dt=0.01, steps=STEPS, save_every=EVERY, save="norm").saved[0, -1]
+        return pdx.sweep([model], u0, 0 * u0, dt=0.01, steps=STEPS, save_every=EVERY, save="norm").saved[0, -1]
 
     slope = jnp.sum(jax.grad(final_norm)(u0) * direction)
     # central difference, error ~ step^2: 4e-6 relative at 1e-6, 4e-8 at 1e-7 (measured)
