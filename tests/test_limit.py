@@ -81,10 +81,10 @@ def test_pair_sweep_compiles_once_per_shape():
         return 0.02 * g.extent[0] * jnp.sin(2 * np.pi * x[..., 0]) * jnp.sin(2 * np.pi * x[..., 1]), jnp.zeros(g.shape)
 
     dts = [0.3 * g.spacing for g in grids]
-    before = _sweep._run_batch._cached._cache_size() if hasattr(_sweep._run_batch, "_cached") else None
+    compiled = _sweep._run_batch._cached  # equinox's filter_jit wraps one jax.jit
+    before = compiled._cache_size()
     out = pdx.pair_sweep(mat, grids, horizons, initial, dt=dts, steps=STEPS, save_every=EVERY)
-    if before is not None:
-        assert _sweep._run_batch._cached._cache_size() - before == 2  # shapes (16, 16) and (20, 20)
+    assert compiled._cache_size() - before == 2  # shapes (16, 16) and (20, 20)
     direct = pdx.Model(eqx.tree_at(lambda m: m.horizon, mat, jnp.asarray(horizons[2])), grids[2])
     sol = pdx.simulate(direct, *initial(grids[2]), dt=dts[2], steps=STEPS, save_every=EVERY, allow_unstable=True)
     np.testing.assert_allclose(out[2].saved, sol.u, rtol=0, atol=1e-12 * float(jnp.max(jnp.abs(sol.u))))
