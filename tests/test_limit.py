@@ -81,10 +81,10 @@ def test_pair_sweep_compiles_once_per_shape():
         return 0.02 * g.extent[0] * jnp.sin(2 * np.pi * x[..., 0]) * jnp.sin(2 * np.pi * x[..., 1]), jnp.zeros(g.shape)
 
     dts = [0.3 * g.spacing for g in grids]
-    before = _sweep._run_batch._cached._cache_size() if hasattr(_sweep._run_batch, "_cached") else None
+    compiled = _sweep._run_batch._cached  # equinox's filter_jit wraps one jax.jit
+    before = compiled._cache_size()
     out = pdx.pair_sweep(mat, grids, horizons, initial, dt=dts, steps=STEPS, save_every=EVERY)
-    if before is not None:
-        assert _sweep._run_batch._cached._cache_size() - before == 2  # shapes (16, 16) and (20, 20)
+    assert compiled._cache_size() - before == 2  # shapes (16, 16) and (20, 20)
     direct = pdx.Model(eqx.tree_at(lambda m: m.horizon, mat, jnp.asarray(horizons[2])), grids[2])
     sol = pdx.simulate(direct, *initial(grids[2]), dt=dts[2], steps=STEPS, save_every=EVERY, allow_unstable=True)
     np.testing.assert_allclose(out[2].saved, sol.u, rtol=0, atol=1e-12 * float(jnp.max(jnp.abs(sol.u))))
@@ -234,3 +234,17 @@ def test_bad_input(grid16, model16, field16):
         pdx.sweep([model16], *field16, dt=1e-3, steps=2, save="everything")
     with pytest.raises(ValueError, match="quadrature must be one of"):
         pdx.Model(mat, grid16, "compatible")
+
+
+def test_sweep_is_differentiable(grid16):
+    model = pdx.Model(_material(1.25 / 16), grid16)  # a small stencil: a cheap compile
+    u0 = pdx.standing_wave(grid16, (1, 1), 1e-3)
+    direction = jax.random.normal(jax.random.PRNGKey(1), u0.shape)
+
+    def final_norm(u0):
+        return pdx.sweep([model], u0, 0 * u0, dt=0.01, steps=STEPS, save_every=EVERY, save="norm").saved[0, -1]
+
+    slope = jnp.sum(jax.grad(final_norm)(u0) * direction)
+    # central difference, error ~ step^2: 4e-6 relative at 1e-6, 4e-8 at 1e-7 (measured)
+    fd = (final_norm(u0 + 1e-7 * direction) - final_norm(u0 - 1e-7 * direction)) / 2e-7
+    np.testing.assert_allclose(slope, fd, rtol=1e-6)
