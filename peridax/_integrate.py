@@ -94,16 +94,16 @@ class Solution(eqx.Module):
 
     def raise_if_bad(self) -> Solution:
         """Raise :class:`RunError` naming each bad member's first bad step, time and quantity; else return self."""
-        steps = np.atleast_1d(np.asarray(self.first_bad_step))
-        if np.all(steps < 0):
+        shape = np.shape(self.first_bad_step)
+        steps = np.asarray(self.first_bad_step).ravel()
+        bad = np.flatnonzero(steps >= 0)
+        if bad.size == 0:
             return self
-        checks, values = (np.broadcast_to(np.asarray(a), np.shape(self.first_bad_step)).ravel() for a in (self.bad_check, self.bad_value))
-        dts = np.broadcast_to(np.asarray(self.dt), np.shape(self.first_bad_step)).ravel()
-        batched = np.ndim(self.first_bad_step) > 0
+        checks, values, dts = (np.broadcast_to(np.asarray(a), shape).ravel() for a in (self.bad_check, self.bad_value, self.dt))
         lines = [
-            (f"member {tuple(int(j) for j in np.unravel_index(i, np.shape(self.first_bad_step)))}: " if batched else "")
+            (f"member {tuple(int(j) for j in np.unravel_index(i, shape))}: " if shape else "")
             + _describe(int(steps[i]), float(steps[i] * dts[i]), int(checks[i]), float(values[i]))
-            for i in np.flatnonzero(steps >= 0)
+            for i in bad
         ]
         raise RunError(
             "peridax.simulate: " + "; ".join(lines) + ". Reduce dt (see model.stable_time_step()) or the loading, "
@@ -371,7 +371,7 @@ def _on_body(a: Array, in_body: Array | None) -> Array:
 def _report(sol: Solution, throw: bool) -> Solution:
     if not throw:
         return sol
-    if not _checks.is_concrete(sol.first_bad_step):
+    if not _checks.is_concrete((sol.first_bad_step, sol.bad_check, sol.bad_value, sol.dt)):  # under jit, vmap or grad
         messages = [f"peridax.simulate: the run went bad ({c}); pass throw=False to see the step" for c in CHECKS[1:]]
         return eqx.branched_error_if(sol, sol.first_bad_step >= 0, jnp.clip(sol.bad_check - 1, 0, 2), messages)
     return sol.raise_if_bad()

@@ -1,5 +1,6 @@
 """Run health in simulate: the first bad step, its time and quantity, per member under vmap."""
 
+import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -19,7 +20,7 @@ def setup():
     x = model.grid.coordinates()
     noise = 1e-9 * jax.random.normal(jax.random.PRNGKey(0), (N, N))
     u0 = 1e-3 * jnp.sin(2 * jnp.pi * x[..., 0]) + noise
-    return model, u0, float(model.stable_time_step())
+    return model, u0, float(eqx.filter_jit(lambda m: m.stable_time_step())(model))  # one compile, not op by op
 
 
 def run(setup, factor, *, max_displacement=OFF, max_energy_residual=OFF, **kw):
@@ -104,3 +105,13 @@ def test_large_rigid_offset_keeps_float32_precision(setup):
     assert np.max(np.abs(sol.potential - ref.potential)) < 1e-5 * np.max(ref.potential)
     shift = c + 3.0 * np.asarray(ref.t)[:, None, None]
     assert np.max(np.abs(np.asarray(sol.u, np.float64) - shift - ref.u)) <= 2 * np.spacing(np.float32(c + 3 * ref.t[-1]))
+
+
+def test_gradient_flows_through_the_checked_run(setup):
+    """d PD(u(T)) / d(amplitude) by reverse mode equals the central difference (checks and rigid split on)."""
+    model, u0, dt = setup
+    final_energy = lambda a: run((model, a * u0 + 2.0, dt), 0.9, max_displacement=10.0).potential[-1]
+    grad = float(jax.grad(final_energy)(1.0))
+    step = 1e-4
+    central = (float(final_energy(1.0 + step)) - float(final_energy(1.0 - step))) / (2 * step)
+    np.testing.assert_allclose(grad, central, rtol=1e-6)

@@ -1,0 +1,297 @@
+"""Stability map: which runs stay finite, their energy-balance residual and float32 error, at the extremes.
+
+Each case builds a model and initial data, runs ``simulate`` in float64 and float32 (``throw=False``),
+and records: finite (no check failed), ``max |energy_residual|``, the float32 run's relative L2 error
+against the float64 one at the end, and wall time (compile included). Construction errors are
+recorded as "refused" with their message. Cases:
+
+* horizon from 1e-4 to 1 of the body size, for a 1 mm body and a 1 km body (lengths in m);
+* m = eps / h = 1 ... 20;
+* dt = 0.5 ... 1.0 times ``model.stable_time_step()`` (broadband initial data, 4000 steps);
+* jumps across a pre-crack of 1e-8 ... 1e8 critical stretches; displacements and velocities up to 1e6;
+* moduli 1 MPa ... 1 TPa and fracture energies 1 mJ/m^2 ... 1 MJ/m^2;
+* 10^6 steps on a 16 x 16 grid: energy residual drift, float32 with plain and with compensated
+  (Kahan) updates of u and v, against float64.
+
+Usage: ``python benchmarks/extremes.py [--quick]`` (``--quick``: a few cases, 10^4 long-run steps).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import platform
+import sys
+import time
+
+import jax
+
+jax.config.update("jax_enable_x64", True)
+import jax.numpy as jnp  # noqa: E402
+import numpy as np  # noqa: E402
+
+sys.path.insert(0, os.path.join(os.path.dirname(__file__), ".."))
+import peridax as pdx  # noqa: E402
+
+G, GC, RHO = 3e10, 10.0, 2500.0  # glass-like defaults: Pa, J/m^2, kg/m^3
+M2 = 1.0 / 12.0  # second moment of the linear influence function
+
+
+def material(horizon, shear_modulus=G, energy_release_rate=GC, potential=pdx.Exponential):
+    pot = potential(fp0=shear_modulus / (2 * math.pi * M2), finf=energy_release_rate / (4 * M2))
+    return pdx.Material(potential=pot, influence=pdx.Linear(), horizon=horizon, density=RHO)
+
+
+def standing_wave(model, amplitude=0.1):
+    """``A sin(2 pi x / L) sin(2 pi y / L)`` on the grid, its shortest bonds at ``amplitude`` critical stretches."""
+    h, (lx, _) = model.grid.spacing, model.grid.extent
+    x = model.grid.coordinates()
+    a = amplitude * float(model.material.critical_stretch(h)) * lx / (2 * math.pi * h)
+    return a * jnp.sin(2 * math.pi * x[..., 0] / lx) * jnp.sin(2 * math.pi * x[..., 1] / lx)
+
+
+def run(make, steps=200, saves=10, dt_factor=0.9):
+    """Both dtypes of one case; ``make()`` returns ``(model, u0, v0)`` or raises ValueError (refused)."""
+    start = time.perf_counter()
+    try:
+        model, u0, v0 = make()
+    except ValueError as error:
+        return {"outcome": "refused", "message": str(error)}
+    dt = dt_factor * float(model.stable_time_step())
+    out, ref = {}, None
+    for name, dtype in (("float64", jnp.float64), ("float32", jnp.float32)):
+        sol = pdx.simulate(model, u0.astype(dtype), v0.astype(dtype), dt=dt, steps=steps, save_every=steps // saves, throw=False)
+        u = np.asarray(sol.u[-1], np.float64)
+        ref = u if ref is None else ref
+        res = np.asarray(sol.energy_residual, np.float64)
+        half = len(res) // 2
+        out[name] = {
+            "finite": bool(sol.healthy) and bool(np.all(np.isfinite(u))),
+            "energy_residual": float(np.max(np.abs(res))) if np.all(np.isfinite(res)) else float("nan"),
+            # velocity Verlet's energy error oscillates with amplitude O((w dt)^2) and does not grow
+            "residual_growth": float(np.max(np.abs(res[half:])) / max(np.max(np.abs(res[1 : half + 1])), 1e-300)),
+            "error_vs_float64": float(np.linalg.norm(u - ref) / max(np.linalg.norm(ref), 1e-300)),
+        }
+    if not all(d["finite"] for d in out.values()):
+        outcome = "fails"
+    elif out["float32"]["error_vs_float64"] > 1e-2 or any(d["residual_growth"] > 2 for d in out.values()):
+        outcome = "degraded"
+    else:
+        outcome = "ok"
+    out.update(outcome=outcome, dt_over_stable=dt_factor, steps=steps, wall_s=time.perf_counter() - start)
+    return out
+
+
+def periodic(n, h, horizon, **kw):
+    return pdx.Model(material(horizon, **kw), pdx.Grid((n, n), h))
+
+
+def horizon_cases(quick):
+    cases = {}
+    for body, unit in ((1e-3, "1 mm"), (1e3, "1 km")):
+        for ratio in ((1e-4, 1e-2, 1.0) if quick else (1e-4, 1e-3, 1e-2, 1e-1, 0.3, 1.0)):
+            eps = ratio * body
+            h = eps / 3
+            n = int(min(32, round(body / h)))  # a periodic patch of the body when it has more nodes than that
+
+            def make(n=n, h=h, eps=eps):
+                model = periodic(n, h, eps)
+                return model, standing_wave(model), jnp.zeros((n, n))
+
+            cases[f"horizon {ratio:g} of a {unit} body (patch {n}^2)"] = run(make)
+    return cases
+
+
+def ratio_cases(quick):
+    cases = {}
+    for m in (1, 3, 6) if quick else (1, 1.5, 2, 3, 6, 12, 20):
+        n = 48
+
+        def make(m=m, n=n):
+            model = periodic(n, 1e-3 / n, m * 1e-3 / n)
+            return model, standing_wave(model), jnp.zeros((n, n))
+
+        cases[f"m = {m:g}"] = run(make, steps=100)
+    return cases
+
+
+def time_step_cases(quick):
+    cases = {}
+    n = 32
+    model = periodic(n, 1e-3 / n, 3e-3 / n)
+    noise = jax.random.normal(jax.random.PRNGKey(1), (n, n)) * 0.01 * float(model.material.critical_stretch(1e-3 / n))
+    for factor in (0.5, 1.0) if quick else (0.5, 0.9, 0.99, 1.0):
+        cases[f"dt = {factor:g} stable, broadband"] = run(lambda: (model, noise, jnp.zeros((n, n))), steps=4000, saves=40, dt_factor=factor)
+    try:
+        pdx.simulate(model, noise, 0 * noise, dt=1.01 * float(model.stable_time_step()), steps=1)
+    except ValueError as error:
+        cases["dt = 1.01 stable"] = {"outcome": "refused", "message": str(error)}
+    return cases
+
+
+def loading_cases(quick):
+    cases = {}
+    n, h = 32, 1e-3 / 32
+    model = pdx.Model(material(3 * h), pdx.Grid((n, n), h, boundary="free"))
+    crit = float(model.material.critical_stretch(h))
+    rate = crit * float(model.material.wave_speed) / (3 * h)  # a bond reaching critical in one horizon's wave transit
+    for jump in (1e-8, 1.0, 1e8) if quick else (1e-8, 1e-4, 1.0, 1e4, 1e8):
+        u0 = pdx.crack_opening(model.grid, [[0.3e-3, 0.5e-3], [0.7e-3, 0.5e-3]], jump * crit)
+        cases[f"pre-crack jump {jump:g} crit"] = run(lambda u0=u0: (model, u0, jnp.zeros((n, n))))
+    for scale in (1e-8, 1.0, 1e6) if quick else (1e-8, 1e-4, 1.0, 1e3, 1e6):
+        key_u, key_v = jax.random.split(jax.random.PRNGKey(2))
+        u0, v0 = (scale * s * jax.random.normal(k, (n, n)) for s, k in ((crit, key_u), (rate, key_v)))
+        cases[f"random u, v at {scale:g} crit"] = run(lambda u0=u0, v0=v0: (model, u0, v0))
+    return cases
+
+
+def material_cases(quick):
+    cases = {}
+    n, h = 24, 1e-3 / 24
+    for g in (1e6, 1e12) if quick else (1e6, 1e9, 1e12):
+        for gc in (1e-3, 1e6) if quick else (1e-3, 1.0, 1e6):
+
+            def make(g=g, gc=gc):
+                model = periodic(n, h, 3 * h, shear_modulus=g, energy_release_rate=gc)
+                return model, standing_wave(model), jnp.zeros((n, n))
+
+            cases[f"G = {g:g} Pa, G_c = {gc:g} J/m^2"] = run(make)
+    return cases
+
+
+def long_run(steps):
+    """Energy residual drift over ``steps`` steps on a 16^2 periodic grid: float64, float32, float32 compensated."""
+    n, h = 16, 1e-3 / 16
+    model = periodic(n, h, 3 * h)
+    u0 = standing_wave(model, amplitude=0.3) + 0.01 * jax.random.normal(jax.random.PRNGKey(3), (n, n)) * float(model.material.critical_stretch(h))
+    dt = 0.9 * float(model.stable_time_step())
+    saves = 100
+    out = {}
+    for name, dtype in (("float64", jnp.float64), ("float32", jnp.float32)):
+        start = time.perf_counter()
+        sol = pdx.simulate(model, u0.astype(dtype), jnp.zeros((n, n), dtype), dt=dt, steps=steps, save_every=steps // saves, throw=False)
+        res = np.abs(np.asarray(exact_residual(model, sol.u, sol.v)))
+        out[name] = {"finite": bool(sol.healthy), "residual_end": float(res[-1]), "residual_max": float(res.max()), "residual_library": float(np.max(np.abs(sol.energy_residual))), "wall_s": time.perf_counter() - start}
+    start = time.perf_counter()
+    us, vs = compensated_verlet(model, u0.astype(jnp.float32), jnp.zeros((n, n), jnp.float32), jnp.float32(dt), steps // saves, saves)
+    res = np.abs(np.asarray(exact_residual(model, us, vs)))
+    out["float32 compensated"] = {"finite": bool(np.all(np.isfinite(us))), "residual_end": float(res[-1]), "residual_max": float(res.max()), "wall_s": time.perf_counter() - start}
+    return {"steps": steps, "grid": f"{n}^2", "dt_over_stable": 0.9, **out}
+
+
+def exact_residual(model, us, vs):
+    """``(E(t) - E(0)) / E(0)`` evaluated in float64 from the saved states (whatever their dtype)."""
+    us, vs = (jnp.asarray(a, jnp.float64) for a in (us, vs))
+    energy = jax.vmap(model.energy)(us) + 0.5 * float(model.material.density) * model.grid.cell_area * jnp.sum(vs**2, axis=(1, 2))
+    return (energy - energy[0]) / energy[0]
+
+
+@jax.jit
+def _kahan(total, compensation, increment):
+    y = increment - compensation
+    t = total + y
+    return t, (t - total) - y
+
+
+def compensated_verlet(model, u, v, dt, every, saves):
+    """Velocity Verlet with Kahan-compensated updates of ``u`` and ``v`` (float32 state, float32 force)."""
+    rho = jnp.float32(model.material.density)
+
+    def step(carry, _):
+        u, cu, v, cv, a = carry
+        v, cv = _kahan(v, cv, 0.5 * dt * a)
+        u, cu = _kahan(u, cu, dt * v)
+        a = model.force(u) / rho
+        v, cv = _kahan(v, cv, 0.5 * dt * a)
+        return (u, cu, v, cv, a), None
+
+    def chunk(carry, _):
+        carry, _ = jax.lax.scan(step, carry, None, length=every)
+        return carry, (carry[0], carry[2])
+
+    zero = jnp.zeros_like(u)
+    carry = (u, zero, v, zero, model.force(u) / rho)
+    _, (us, vs) = jax.jit(lambda c: jax.lax.scan(chunk, c, None, length=saves))(carry)
+    return jnp.concatenate([u[None], us]), jnp.concatenate([v[None], vs])
+
+
+def summation():
+    """float32 energy of a 512^2 field (XLA's reductions): relative error against the float64 energy."""
+    n = 512
+    model = periodic(n, 1e-3 / n, 3e-3 / n)
+    u = standing_wave(model, amplitude=0.5) + 0.05 * jax.random.normal(jax.random.PRNGKey(4), (n, n)) * float(model.material.critical_stretch(1e-3 / n))
+    energy = jax.jit(model.energy)
+    e32, e64 = float(energy(u.astype(jnp.float32))), float(energy(u))
+    return {"grid": f"{n}^2", "float32_energy_rel_error": abs(e32 - e64) / abs(e64)}
+
+
+def table(results):
+    lines = [f"{'case':46s} {'outcome':8s} {'f64 resid':>10s} {'f32 resid':>10s} {'growth':>7s} {'f32 error':>10s} {'wall s':>7s}"]
+    for group, cases in results.items():
+        if not isinstance(cases, dict) or group in ("machine", "long_run", "summation"):
+            continue
+        for name, c in cases.items():
+            if c["outcome"] == "refused":
+                lines.append(f"{name:46s} refused  {c['message'][:70]}")
+                continue
+            f64, f32 = c["float64"], c["float32"]
+            growth = max(f64["residual_growth"], f32["residual_growth"])
+            lines.append(
+                f"{name:46s} {c['outcome']:8s} {f64['energy_residual']:10.2e} {f32['energy_residual']:10.2e} {growth:7.2f} "
+                f"{f32['error_vs_float64']:10.2e} {c['wall_s']:7.1f}"
+            )
+    return "\n".join(lines)
+
+
+def markdown(results):
+    """The stability map as a markdown table (for docs/stability.md)."""
+    lines = ["| case | outcome | f64 residual | f32 residual | residual growth | f32 error vs f64 |", "|---|---|---|---|---|---|"]
+    for group, cases in results.items():
+        if group in ("machine", "long_run", "summation"):
+            continue
+        for name, c in cases.items():
+            if c["outcome"] == "refused":
+                lines.append(f"| {name} | refused: {c['message'].split(';')[0]} | | | | |")
+                continue
+            f64, f32 = c["float64"], c["float32"]
+            growth = max(f64["residual_growth"], f32["residual_growth"])
+            lines.append(
+                f"| {name} | {c['outcome']} | {f64['energy_residual']:.2e} | {f32['energy_residual']:.2e} | {growth:.2f} | {f32['error_vs_float64']:.1e} |"
+            )
+    return "\n".join(lines)
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--quick", action="store_true")
+    parser.add_argument("--only", default=None, help="comma-separated groups")
+    parser.add_argument("--markdown", action="store_true", help="print the table of results/extremes.json as markdown and exit")
+    args = parser.parse_args()
+    if args.markdown:
+        with open(os.path.join(os.path.dirname(__file__), "results", "extremes.json")) as f:
+            print(markdown(json.load(f)))
+        return
+    groups = {"horizon": horizon_cases, "ratio": ratio_cases, "time_step": time_step_cases, "loading": loading_cases, "material": material_cases}
+    wanted = args.only.split(",") if args.only else list(groups) + ["long_run", "summation"]
+    results = {"machine": f"{platform.machine()} {platform.processor() or ''} {os.cpu_count()} cores, jax {jax.__version__}, {jax.devices()[0].platform}"}
+    for name, fn in groups.items():
+        if name in wanted:
+            results[name] = fn(args.quick)
+            print(table({name: results[name]}), flush=True)
+    if "long_run" in wanted:
+        results["long_run"] = long_run(10_000 if args.quick else 1_000_000)
+        print(json.dumps(results["long_run"], indent=1), flush=True)
+    if "summation" in wanted:
+        results["summation"] = summation()
+        print(results["summation"])
+    name = "extremes_quick.json" if args.quick else "extremes.json"
+    path = os.path.join(os.path.dirname(__file__), "results", name)
+    with open(path, "w") as f:
+        json.dump(results, f, indent=1)
+    print(f"wrote {path}")
+
+
+if __name__ == "__main__":
+    main()
