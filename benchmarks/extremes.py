@@ -104,16 +104,16 @@ def horizon_cases(quick):
     return cases
 
 
-def ratio_cases(quick):
+def ratio_cases(quick, only=None):
     cases = {}
-    for m in (1, 3, 6) if quick else (1, 1.5, 2, 3, 6, 12, 20):
+    for m in only or ((1, 3, 6) if quick else (1, 1.5, 2, 3, 6, 12, 20)):
         n = 48
 
         def make(m=m, n=n):
             model = periodic(n, 1e-3 / n, m * 1e-3 / n)
             return model, standing_wave(model), jnp.zeros((n, n))
 
-        cases[f"m = {m:g}"] = run(make, steps=100)
+        cases[f"m = {m:g}"] = run(make, steps=400, saves=40)
     return cases
 
 
@@ -247,18 +247,18 @@ def table(results):
 
 def markdown(results):
     """The stability map as a markdown table (for docs/stability.md)."""
-    lines = ["| case | outcome | f64 residual | f32 residual | residual growth | f32 error vs f64 |", "|---|---|---|---|---|---|"]
+    lines = ["| case | outcome | steps | f64 residual | f32 residual | residual growth | f32 error vs f64 |", "|---|---|---|---|---|---|---|"]
     for group, cases in results.items():
         if group in ("machine", "long_run", "summation"):
             continue
         for name, c in cases.items():
             if c["outcome"] == "refused":
-                lines.append(f"| {name} | refused: {c['message'].split(';')[0]} | | | | |")
+                lines.append(f"| {name} | refused: {c['message'].split(';')[0]} | | | | | |")
                 continue
             f64, f32 = c["float64"], c["float32"]
             growth = max(f64["residual_growth"], f32["residual_growth"])
             lines.append(
-                f"| {name} | {c['outcome']} | {f64['energy_residual']:.2e} | {f32['energy_residual']:.2e} | {growth:.2f} | {f32['error_vs_float64']:.1e} |"
+                f"| {name} | {c['outcome']} | {c['steps']} | {f64['energy_residual']:.2e} | {f32['energy_residual']:.2e} | {growth:.2f} | {f32['error_vs_float64']:.1e} |"
             )
     return "\n".join(lines)
 
@@ -268,6 +268,7 @@ def main():
     parser.add_argument("--quick", action="store_true")
     parser.add_argument("--only", default=None, help="comma-separated groups")
     parser.add_argument("--markdown", action="store_true", help="print the table of results/extremes.json as markdown and exit")
+    parser.add_argument("--m", default=None, help="comma-separated m values: rerun only these ratio cases, merged into extremes.json")
     args = parser.parse_args()
     if args.markdown:
         with open(os.path.join(os.path.dirname(__file__), "results", "extremes.json")) as f:
@@ -275,19 +276,27 @@ def main():
         return
     groups = {"horizon": horizon_cases, "ratio": ratio_cases, "time_step": time_step_cases, "loading": loading_cases, "material": material_cases}
     wanted = args.only.split(",") if args.only else list(groups) + ["long_run", "summation"]
+    name = "extremes_quick.json" if args.quick else "extremes.json"
+    path = os.path.join(os.path.dirname(__file__), "results", name)
+    if args.m:
+        with open(path) as f:
+            results = json.load(f)
+        results["ratio"].update(ratio_cases(False, [float(m) for m in args.m.split(",")]))
+        with open(path, "w") as f:
+            json.dump(results, f, indent=1)
+        print(table({"ratio": results["ratio"]}))
+        return
     results = {"machine": f"{platform.machine()} {platform.processor() or ''} {os.cpu_count()} cores, jax {jax.__version__}, {jax.devices()[0].platform}"}
-    for name, fn in groups.items():
-        if name in wanted:
-            results[name] = fn(args.quick)
-            print(table({name: results[name]}), flush=True)
+    for group, fn in groups.items():
+        if group in wanted:
+            results[group] = fn(args.quick)
+            print(table({group: results[group]}), flush=True)
     if "long_run" in wanted:
         results["long_run"] = long_run(10_000 if args.quick else 1_000_000)
         print(json.dumps(results["long_run"], indent=1), flush=True)
     if "summation" in wanted:
         results["summation"] = summation()
         print(results["summation"])
-    name = "extremes_quick.json" if args.quick else "extremes.json"
-    path = os.path.join(os.path.dirname(__file__), "results", name)
     with open(path, "w") as f:
         json.dump(results, f, indent=1)
     print(f"wrote {path}")
