@@ -161,12 +161,12 @@ def material_cases(quick):
     return cases
 
 
-def long_run(steps):
+def long_run(steps, dt_factor):
     """Energy residual drift over ``steps`` steps on a 16^2 periodic grid: float64, float32, float32 compensated."""
     n, h = 16, 1e-3 / 16
     model = periodic(n, h, 3 * h)
     u0 = standing_wave(model, amplitude=0.3) + 0.01 * jax.random.normal(jax.random.PRNGKey(3), (n, n)) * float(model.material.critical_stretch(h))
-    dt = 0.9 * float(model.stable_time_step())
+    dt = dt_factor * float(model.stable_time_step())
     saves = 100
     out = {}
     for name, dtype in (("float64", jnp.float64), ("float32", jnp.float32)):
@@ -178,7 +178,7 @@ def long_run(steps):
     us, vs = compensated_verlet(model, u0.astype(jnp.float32), jnp.zeros((n, n), jnp.float32), jnp.float32(dt), steps // saves, saves)
     res = np.abs(np.asarray(exact_residual(model, us, vs)))
     out["float32 compensated"] = {"finite": bool(np.all(np.isfinite(us))), "residual_end": float(res[-1]), "residual_max": float(res.max()), "wall_s": time.perf_counter() - start}
-    return {"steps": steps, "grid": f"{n}^2", "dt_over_stable": 0.9, **out}
+    return {"steps": steps, "grid": f"{n}^2", "dt_over_stable": dt_factor, **out}
 
 
 def exact_residual(model, us, vs):
@@ -222,7 +222,7 @@ def summation():
     n = 512
     model = periodic(n, 1e-3 / n, 3e-3 / n)
     u = standing_wave(model, amplitude=0.5) + 0.05 * jax.random.normal(jax.random.PRNGKey(4), (n, n)) * float(model.material.critical_stretch(1e-3 / n))
-    energy = jax.jit(model.energy)
+    energy = jax.jit(lambda u: model.energy(u))
     e32, e64 = float(energy(u.astype(jnp.float32))), float(energy(u))
     return {"grid": f"{n}^2", "float32_energy_rel_error": abs(e32 - e64) / abs(e64)}
 
@@ -230,7 +230,7 @@ def summation():
 def table(results):
     lines = [f"{'case':46s} {'outcome':8s} {'f64 resid':>10s} {'f32 resid':>10s} {'growth':>7s} {'f32 error':>10s} {'wall s':>7s}"]
     for group, cases in results.items():
-        if not isinstance(cases, dict) or group in ("machine", "long_run", "summation"):
+        if not isinstance(cases, dict) or group == "machine" or group.startswith("long_run") or group == "summation":
             continue
         for name, c in cases.items():
             if c["outcome"] == "refused":
@@ -249,7 +249,7 @@ def markdown(results):
     """The stability map as a markdown table (for docs/stability.md)."""
     lines = ["| case | outcome | steps | f64 residual | f32 residual | residual growth | f32 error vs f64 |", "|---|---|---|---|---|---|---|"]
     for group, cases in results.items():
-        if group in ("machine", "long_run", "summation"):
+        if group == "machine" or group.startswith("long_run") or group == "summation":
             continue
         for name, c in cases.items():
             if c["outcome"] == "refused":
@@ -268,16 +268,39 @@ def main():
     parser.add_argument("--quick", action="store_true")
     parser.add_argument("--only", default=None, help="comma-separated groups")
     parser.add_argument("--markdown", action="store_true", help="print the table of results/extremes.json as markdown and exit")
+    parser.add_argument("--merge", action="store_true", help="merge the part files written by parallel --only runs")
     parser.add_argument("--m", default=None, help="comma-separated m values: rerun only these ratio cases, merged into extremes.json")
     args = parser.parse_args()
     if args.markdown:
         with open(os.path.join(os.path.dirname(__file__), "results", "extremes.json")) as f:
             print(markdown(json.load(f)))
         return
-    groups = {"horizon": horizon_cases, "ratio": ratio_cases, "time_step": time_step_cases, "loading": loading_cases, "material": material_cases}
-    wanted = args.only.split(",") if args.only else list(groups) + ["long_run", "summation"]
-    name = "extremes_quick.json" if args.quick else "extremes.json"
-    path = os.path.join(os.path.dirname(__file__), "results", name)
+    steps = 10_000 if args.quick else 1_000_000
+    groups = {
+        "horizon": lambda: horizon_cases(args.quick),
+        "ratio": lambda: ratio_cases(args.quick),
+        "time_step": lambda: time_step_cases(args.quick),
+        "loading": lambda: loading_cases(args.quick),
+        "material": lambda: material_cases(args.quick),
+        "long_run_0.9": lambda: long_run(steps, 0.9),
+        "long_run_0.7": lambda: long_run(steps, 0.7),
+        "long_run_0.5": lambda: long_run(steps, 0.5),
+        "summation": summation,
+    }
+    results_dir = os.path.join(os.path.dirname(__file__), "results")
+    path = os.path.join(results_dir, "extremes_quick.json" if args.quick else "extremes.json")
+    if args.merge:  # combine the part files of parallel --only runs
+        parts = sorted(f for f in os.listdir(results_dir) if f.startswith("extremes.part-"))
+        results = {}
+        for part in parts:
+            with open(os.path.join(results_dir, part)) as f:
+                results.update(json.load(f))
+            os.remove(os.path.join(results_dir, part))
+        ordered = {k: results[k] for k in ["machine", *groups] if k in results}
+        with open(path, "w") as f:
+            json.dump(ordered, f, indent=1)
+        print(f"merged {len(parts)} parts into {path}")
+        return
     if args.m:
         with open(path) as f:
             results = json.load(f)
@@ -286,17 +309,16 @@ def main():
             json.dump(results, f, indent=1)
         print(table({"ratio": results["ratio"]}))
         return
+    wanted = args.only.split(",") if args.only else list(groups)
     results = {"machine": f"{platform.machine()} {platform.processor() or ''} {os.cpu_count()} cores, jax {jax.__version__}, {jax.devices()[0].platform}"}
-    for group, fn in groups.items():
-        if group in wanted:
-            results[group] = fn(args.quick)
+    for group in wanted:
+        results[group] = groups[group]()
+        if group.startswith("long_run") or group == "summation":
+            print(group, json.dumps(results[group], indent=1), flush=True)
+        else:
             print(table({group: results[group]}), flush=True)
-    if "long_run" in wanted:
-        results["long_run"] = long_run(10_000 if args.quick else 1_000_000)
-        print(json.dumps(results["long_run"], indent=1), flush=True)
-    if "summation" in wanted:
-        results["summation"] = summation()
-        print(results["summation"])
+    if args.only:
+        path = os.path.join(results_dir, f"extremes.part-{'-'.join(wanted)}.json")
     with open(path, "w") as f:
         json.dump(results, f, indent=1)
     print(f"wrote {path}")

@@ -4,7 +4,8 @@ Three variants of the same compiled scan (periodic grid, m = 3, float32, saves e
 ``off`` (no checks: the internal switch), ``default`` (what ``simulate`` always checks: a non-finite
 state, from one reduction of the new state per step) and ``all`` (plus ``max_displacement`` every
 step and ``max_energy_residual`` at every save). Repeats are interleaved; the minimum wall time of
-each variant is compared with ``off``'s, measured in the same run.
+each variant is compared with ``off``'s, measured in the same run. Times are CPU seconds of the
+process (all threads), not wall time, so that other jobs on a shared machine do not count.
 
 Usage: ``python benchmarks/health.py [--n 512] [--steps 40] [--repeats 5] [--dtype float32]``
 """
@@ -51,10 +52,10 @@ def main():
     }
 
     def once(limits):
-        start = time.perf_counter()
+        start = time.process_time()  # CPU time of all threads: robust to other processes sharing the cores
         sol = _integrate._run(model, u0, v0, dt, None, None, args.steps // 10, 10, limits)
         jax.block_until_ready(sol)
-        return time.perf_counter() - start, sol
+        return time.process_time() - start, sol
 
     for limits in variants.values():
         once(limits)  # compile
@@ -70,7 +71,7 @@ def main():
         for name, w in walls.items()
     }
     print(f"run health overhead, {n}^2 periodic, m = 3 ({len(model.offsets)} bonds per node), {args.dtype}, {args.steps} steps, min of {args.repeats}")
-    print(f"{'variant':10s} {'min s':>9s} {'median s':>9s} {'ms/step':>9s} {'overhead':>9s}")
+    print(f"{'variant':10s} {'min cpu s':>9s} {'median':>9s} {'ms/step':>9s} {'overhead':>9s}")
     for name, r in rows.items():
         print(f"{name:10s} {r['min_s']:9.3f} {r['median_s']:9.3f} {r['per_step_ms']:9.2f} {100 * r['overhead_vs_off']:+8.2f}%")
     result = {
@@ -79,6 +80,7 @@ def main():
         "dtype": args.dtype,
         "steps": args.steps,
         "repeats": args.repeats,
+        "clock": "process CPU time (all threads)",
         "variants": rows,
     }
     path = os.path.join(os.path.dirname(__file__), "results", "health.json")
