@@ -17,8 +17,8 @@ collar reaction ``R = dPD_h/dg``, so the residual
 
 Run health travels in the scan carry as a :class:`_Health` (first bad step,
 which check, the quantity) and surfaces once, at the end. Checked each step:
-a non-finite state and ``max |u| > max_displacement``, from one reduction of
-the new state; each save: ``|energy residual| > max_energy_residual``, from
+a non-finite state (one reduction of ``|u| + |v|``) and, when asked,
+``max |u| > max_displacement``; each save: ``|energy residual| > max_energy_residual``, from
 the energies computed there anyway. Unused bounds are static switches.
 
 Round-off: on periodic and free grids the energy depends on differences of
@@ -113,7 +113,7 @@ class Solution(eqx.Module):
 
 def _describe(step: int, time: float, check: int, value: float) -> str:
     what = {
-        1: f"the state is not finite (max |u| or sum v = {value})",
+        1: f"the state is not finite (max |u| + |v| = {value})",
         2: f"max |u| = {value:.6g} m passed max_displacement",
         3: f"the energy residual {value:.6g} passed max_energy_residual",
     }[check]
@@ -226,12 +226,16 @@ class _Health(eqx.Module):
         new = bad & (self.step < 0)
         return _Health(jnp.where(new, step, self.step), jnp.where(new, check, self.check), jnp.where(new, value, self.value))
 
-    def after_step(self, limits: _Limits, u: Array, v: Array, step: Array) -> _Health:
+    def after_step(self, limits: _Limits, u: Array, v: Array, step: Array, full: Callable[[Array], Array]) -> _Health:
+        """``u``, ``v``: the carried state; ``full(u)`` the displacement (for the bound only)."""
         if not limits.enabled:
             return self
-        peak, total = jnp.max(jnp.abs(u)), jnp.sum(v)
-        health = self.flag(~(jnp.isfinite(peak) & jnp.isfinite(total)), step, 1, jnp.where(jnp.isfinite(peak), total, peak))
-        return health if limits.displacement is None else health.flag(peak > limits.displacement, step, 2, peak)
+        size = jnp.max(jnp.abs(u) + jnp.abs(v))  # one reduction: inf or NaN in either propagates
+        health = self.flag(~jnp.isfinite(size), step, 1, size)
+        if limits.displacement is None:
+            return health
+        peak = jnp.max(jnp.abs(full(u)))
+        return health.flag(peak > limits.displacement, step, 2, peak)
 
     def after_save(self, limits: _Limits, residual: Array, step: Array) -> _Health:
         if limits.energy is None:
@@ -318,7 +322,7 @@ def _run_jit(model, u0, v0, dt, body, collar_fn, n_chunks, save_every, limits) -
             load_work = load_work + 0.5 * h2 * jnp.sum(_on_body(b1 - state.b, in_body) * (full(state.u, n) + full(u1, n + 1)))
         if g1 is not None:
             collar_work = collar_work + 0.5 * jnp.sum((state.reaction + reaction) * (g1 - state.g))
-        health = state.health.after_step(limits, full(u1, n + 1), v1, n + 1)
+        health = state.health.after_step(limits, u1, v1, n + 1, lambda u: full(u, n + 1))
         return _State(u1, v1, a1, b1, g1, reaction, load_work, collar_work, health), None
 
     def observe(state: _State, n):
