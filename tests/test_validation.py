@@ -5,6 +5,7 @@ regex the message must match (the argument's name, and where useful the allowed 
 A new public function gets its rows here, one line each.
 """
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
@@ -242,5 +243,5 @@ VALID = (
 
 @pytest.mark.parametrize("call", [row[1] for row in VALID], ids=[row[0] for row in VALID])
 def test_no_nan_for_finite_valid_input(call):
-    leaves = [np.asarray(leaf) for leaf in __import__("jax").tree.leaves(call())]
+    leaves = [np.asarray(leaf) for leaf in jax.tree.leaves(call())]
     assert leaves and all(np.all(np.isfinite(leaf)) for leaf in leaves)
