@@ -17,8 +17,8 @@ collar reaction ``R = dPD_h/dg``, so the residual
 
 Run health travels in the scan carry as a :class:`_Health` (first bad step,
 which check, the quantity) and surfaces once, at the end. Checked each step:
-a non-finite state and ``max |u| > max_displacement``, from one reduction of
-the new state; each save: ``|energy residual| > max_energy_residual``, from
+a non-finite state (one reduction of ``|u| + |v|``) and, when asked,
+``max |u| > max_displacement``; each save: ``|energy residual| > max_energy_residual``, from
 the energies computed there anyway. Unused bounds are static switches.
 
 Round-off: on periodic and free grids the energy depends on differences of
@@ -97,16 +97,16 @@ class Solution(eqx.Module):
 
     def raise_if_bad(self) -> Solution:
         """Raise :class:`RunError` naming each bad member's first bad step, time and quantity; else return self."""
-        steps = np.atleast_1d(np.asarray(self.first_bad_step))
-        if np.all(steps < 0):
+        shape = np.shape(self.first_bad_step)
+        steps = np.asarray(self.first_bad_step).ravel()
+        bad = np.flatnonzero(steps >= 0)
+        if bad.size == 0:
             return self
-        checks, values = (np.broadcast_to(np.asarray(a), np.shape(self.first_bad_step)).ravel() for a in (self.bad_check, self.bad_value))
-        dts = np.broadcast_to(np.asarray(self.dt), np.shape(self.first_bad_step)).ravel()
-        batched = np.ndim(self.first_bad_step) > 0
+        checks, values, dts = (np.broadcast_to(np.asarray(a), shape).ravel() for a in (self.bad_check, self.bad_value, self.dt))
         lines = [
-            (f"member {tuple(int(j) for j in np.unravel_index(i, np.shape(self.first_bad_step)))}: " if batched else "")
+            (f"member {tuple(int(j) for j in np.unravel_index(i, shape))}: " if shape else "")
             + _describe(int(steps[i]), float(steps[i] * dts[i]), int(checks[i]), float(values[i]))
-            for i in np.flatnonzero(steps >= 0)
+            for i in bad
         ]
         raise RunError(
             "peridax.simulate: " + "; ".join(lines) + ". Reduce dt (see model.stable_time_step()) or the loading, "
@@ -116,7 +116,7 @@ class Solution(eqx.Module):
 
 def _describe(step: int, time: float, check: int, value: float) -> str:
     what = {
-        1: f"the state is not finite (max |u| or sum v = {value})",
+        1: f"the state is not finite (max |u| + |v| = {value})",
         2: f"max |u| = {value:.6g} m passed max_displacement",
         3: f"the energy residual {value:.6g} passed max_energy_residual",
     }[check]
@@ -238,12 +238,16 @@ class _Health(eqx.Module):
         new = bad & (self.step < 0)
         return _Health(jnp.where(new, step, self.step), jnp.where(new, check, self.check), jnp.where(new, value, self.value))
 
-    def after_step(self, limits: _Limits, u: Array, v: Array, step: Array) -> _Health:
+    def after_step(self, limits: _Limits, u: Array, v: Array, step: Array, full: Callable[[Array], Array]) -> _Health:
+        """``u``, ``v``: the carried state; ``full(u)`` the displacement (for the bound only)."""
         if not limits.enabled:
             return self
-        peak, total = jnp.max(jnp.abs(u)), jnp.sum(v)
-        health = self.flag(~(jnp.isfinite(peak) & jnp.isfinite(total)), step, 1, jnp.where(jnp.isfinite(peak), total, peak))
-        return health if limits.displacement is None else health.flag(peak > limits.displacement, step, 2, peak)
+        size = jnp.max(jnp.abs(u) + jnp.abs(v))  # one reduction: inf or NaN in either propagates
+        health = self.flag(~jnp.isfinite(size), step, 1, size)
+        if limits.displacement is None:
+            return health
+        peak = jnp.max(jnp.abs(full(u)))
+        return health.flag(peak > limits.displacement, step, 2, peak)
 
     def after_save(self, limits: _Limits, residual: Array, step: Array) -> _Health:
         if limits.energy is None:
@@ -338,7 +342,7 @@ def _run_jit(model, u0, v0, dt, body, collar_fn, n_chunks, save_every, limits, i
             load_work = load_work + 0.5 * h2 * jnp.sum(_on_body(b1 - state.b, in_body) * (full(state.u, n) + full(u1, n + 1)))
         if g1 is not None:
             collar_work = collar_work + 0.5 * jnp.sum((state.reaction + reaction) * (g1 - state.g))
-        health = state.health.after_step(limits, full(u1, n + 1), v1, n0 + n + 1)
+        health = state.health.after_step(limits, u1, v1, n0 + n + 1, lambda u: full(u, n + 1))
         return _State(u1, v1, a1, b1, g1, reaction, load_work, collar_work, health, hist1), None
 
     def observe(state: _State, n):
@@ -406,7 +410,7 @@ def _on_body(a: Array, in_body: Array | None) -> Array:
 def _report(sol: Solution, throw: bool) -> Solution:
     if not throw:
         return sol
-    if not _checks.is_concrete(sol.first_bad_step):
+    if not _checks.is_concrete((sol.first_bad_step, sol.bad_check, sol.bad_value, sol.dt)):  # under jit, vmap or grad
         messages = [f"peridax.simulate: the run went bad ({c}); pass throw=False to see the step" for c in CHECKS[1:]]
         return eqx.branched_error_if(sol, sol.first_bad_step >= 0, jnp.clip(sol.bad_check - 1, 0, 2), messages)
     return sol.raise_if_bad()
