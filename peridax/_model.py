@@ -32,9 +32,7 @@ from ._grid import FrozenArray, Grid
 from ._material import Material
 from ._stencil import QUADRATURES, build_stencil
 
-# Kernel layout, measured (docs/speed.md): stencils up to _FUSED_MAX offsets are one
-# unrolled fused pass; larger ones loop over groups of _GROUP offsets.
-_FUSED_MAX = 160
+# Offsets per fused pass of the stencil sums (measured, docs/speed.md: 8 to 24 run alike).
 _GROUP = 16
 
 
@@ -137,29 +135,26 @@ class Model(eqx.Module):
         """``sum_o bond(eta_o, *per_offset[o], *masks(x + o))`` on ``D``'s grid, ``eta_o = U(x + o) - U(x)``.
 
         ``U`` is the padded field, ``per_offset`` arrays ``(K,)`` of per-bond scalars,
-        ``masks`` padded arrays. Up to ``_FUSED_MAX`` offsets the sum is unrolled into
-        one fused pass; past that it loops over groups of ``_GROUP`` offsets (one fused
-        pass each): the compile time stays bounded, and LLVM still vectorizes the
-        loop body (one pass over a few hundred offsets falls back to scalar code,
-        8x slower). Offsets that pad the last group have all scalars zero, so
-        ``bond`` must vanish there (every caller's bond carries a weight factor).
+        ``masks`` padded arrays. The sum loops over groups of at most ``_GROUP``
+        offsets, each group one fused pass over the grid (measured, docs/speed.md):
+        one unrolled pass over a few hundred offsets compiles to scalar code (8x
+        slower) and compiles for seconds, and its reverse mode materializes a field
+        per offset (18x the force, against 3x for the loop). Offsets that pad the
+        last group have all scalars zero, so ``bond`` must vanish there (every
+        caller's bond carries a weight factor).
         """
         offsets, shape, p = self.offsets, self.grid.shape, self.pad
         centre = self._shifted(U, (0, 0))
-        if len(offsets) <= _FUSED_MAX:
-            total = jnp.zeros(shape, U.dtype)
-            for k, o in enumerate(offsets):
-                eta = self._shifted(U, o) - centre
-                total = total + bond(eta, *(a[k] for a in per_offset), *(self._shifted(m, o) for m in masks))
-            return total
         groups = -(-len(offsets) // _GROUP)
-        extra = groups * _GROUP - len(offsets)
+        size = -(-len(offsets) // groups)  # balanced groups: at most groups - 1 padding offsets
+        extra = groups * size - len(offsets)
         starts = np.concatenate([offsets, np.zeros((extra, 2), offsets.dtype)]) + p
-        starts = jnp.asarray(starts.reshape(groups, _GROUP, 2), jnp.int32)
-        scalars = [jnp.pad(jnp.asarray(a), (0, extra)).reshape(groups, _GROUP) for a in per_offset]
+        starts = jnp.asarray(starts.reshape(groups, size, 2), jnp.int32)
+        scalars = [jnp.pad(jnp.asarray(a), (0, extra)).reshape(groups, size) for a in per_offset]
 
+        @jax.checkpoint  # reverse mode stores no per-group fields
         def group(g, total):
-            for j in range(_GROUP):
+            for j in range(size):
                 corner = (starts[g, j, 0], starts[g, j, 1])
                 eta = jax.lax.dynamic_slice(U, corner, shape) - centre
                 shifted = (jax.lax.dynamic_slice(m, corner, shape) for m in masks)
@@ -197,11 +192,15 @@ class Model(eqx.Module):
         inv_length = jnp.asarray(1.0 / self.bond_length, u.dtype)
         masks = () if self._exists is None else (jnp.asarray(self._exists.array, u.dtype),)
 
-        def bond(eta, w_o, inv_r, *exists):
-            term = (4.0 * w_o * inv_r) * potential.d1(eta * eta * inv_r) * eta
-            return term * exists[0] if exists else term
+        @jax.checkpoint  # reverse mode recomputes the bonds instead of storing ~4 K fields per call
+        def kernel(U, potential, w):
+            def bond(eta, w_o, inv_r, *exists):
+                term = (4.0 * w_o * inv_r) * potential.d1(eta * eta * inv_r) * eta
+                return term * exists[0] if exists else term
 
-        total = self._bond_sum(self._padded(u, collar), bond, (w, inv_length), masks)
+            return self._bond_sum(U, bond, (w, inv_length), masks)
+
+        total = kernel(self._padded(u, collar), potential, w)
         if self._body is not None:
             total = jnp.where(self._shifted(self._body.array, (0, 0)), total, 0.0)
         return total

@@ -1,0 +1,435 @@
+"""Bond throughput of peridax against reference kernels of the same physics, all in one run.
+
+Every kernel computes the periodic-grid force of the exponential potential,
+
+    F_i = sum_o c_o exp(-a_o eta_io^2) eta_io,   eta_io = u_{i+o} - u_i,
+    c_o = 4 w_o fp0 / (|o| h),   a_o = fp0 / (finf |o| h),
+
+over the model's stencil (the same offsets and weights as ``peridax.Model.force``).
+A bond-update is one (node, offset) pair per evaluation, each pair counted from
+both ends as the full stencil does. References: NumPy with a neighbour list
+(``np.bincount``), NumPy with array slices, Numba (``parallel=True, fastmath=True``)
+and C with OpenMP compiled here with ``gcc -O3 -march=native -ffast-math -fopenmp``
+(numba and gcc are benchmark-only; a missing one is reported and skipped). The
+compute ceiling is the same C compiler's rate on an L1-resident exp-multiply-add
+loop (the kernel's arithmetic with no memory traffic).
+
+    python benchmarks/throughput.py            # full sweep, ~8 min on 2 cores
+    python benchmarks/throughput.py --quick    # 512^2, m = 3 and 12 only
+"""
+
+from __future__ import annotations
+
+import argparse
+import ctypes
+import json
+import os
+import pathlib
+import platform
+import resource
+import shutil
+import subprocess
+import tempfile
+import time
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+jax.config.update("jax_enable_x64", True)
+
+import peridax as pdx  # noqa: E402
+
+RESULTS = pathlib.Path(__file__).parent / "results"
+GCC_FLAGS = ["-O3", "-march=native", "-ffast-math", "-fopenmp"]
+FP0, FINF = 1.0, 0.05
+
+
+class Unavailable(RuntimeError):
+    """A reference kernel whose tool (numba, gcc) is missing; the message says why."""
+
+
+# -- the scene ----------------------------------------------------------------
+
+
+def periodic_model(n: int, m: float, influence=None) -> pdx.Model:
+    """The benchmark's model: unit square, ``n x n`` periodic grid, ``eps = m h``, exponential potential."""
+    h = 1.0 / n
+    material = pdx.Material(pdx.Exponential(FP0, FINF), influence or pdx.Constant(), horizon=m * h)
+    return pdx.Model(material, pdx.Grid((n, n), h, "periodic"))
+
+
+def field(n: int, dtype, seed: int = 0) -> np.ndarray:
+    """Smooth-plus-rough displacement with stretches on both branches of the potential."""
+    rng = np.random.default_rng(seed)
+    x = (np.arange(n) + 0.5) / n
+    smooth = 0.05 * np.sin(2 * np.pi * x)[:, None] * np.cos(4 * np.pi * x)[None, :]
+    return (smooth + 2e-3 * rng.standard_normal((n, n))).astype(dtype)
+
+
+def stencil_of(model: pdx.Model) -> dict:
+    """Offsets ``(K, 2)`` and the per-bond constants ``c_o``, ``a_o`` of the reference kernels (float64)."""
+    pot, r = model.material.potential, model.bond_length
+    weights = np.asarray(model.weights, np.float64)
+    return {
+        "offsets": np.asarray(model.offsets, np.int64),
+        "c": 4.0 * weights * float(pot.fp0) / r,
+        "a": float(pot.fp0) / (float(pot.finf) * r),
+    }
+
+
+# -- reference kernels: factory(stencil, shape, dtype) -> force(u) --------------
+
+
+def numpy_neighbour_list(st: dict, shape, dtype):
+    """Gather ``u[j] - u[i]`` over a flat neighbour list, scatter with ``np.bincount``."""
+    nx, ny = shape
+    i = np.arange(nx * ny)
+    ix, iy = np.divmod(i, ny)
+    j = np.concatenate([((ix + ox) % nx) * ny + (iy + oy) % ny for ox, oy in st["offsets"]])
+    i = np.tile(i, len(st["offsets"]))
+    c = np.repeat(st["c"], nx * ny).astype(dtype)
+    a = np.repeat(st["a"], nx * ny).astype(dtype)
+
+    def force(u):
+        flat = u.ravel()
+        eta = flat[j] - flat[i]
+        return np.bincount(i, weights=c * np.exp(-a * eta * eta) * eta, minlength=nx * ny).reshape(shape).astype(dtype)
+
+    return force
+
+
+def numpy_slices(st: dict, shape, dtype):
+    """Sum over the stencil of slices of one wrap-padded array."""
+    nx, ny = shape
+    p = int(np.abs(st["offsets"]).max())
+    c, a = st["c"].astype(dtype), st["a"].astype(dtype)
+
+    def force(u):
+        U = np.pad(u, p, mode="wrap")
+        total = np.zeros(shape, dtype)
+        for k, (ox, oy) in enumerate(st["offsets"]):
+            eta = U[p + ox : p + ox + nx, p + oy : p + oy + ny] - u
+            total += c[k] * np.exp(-a[k] * eta * eta) * eta
+        return total
+
+    return force
+
+
+_NUMBA_KERNEL = None
+
+
+def _numba_kernel():
+    global _NUMBA_KERNEL
+    if _NUMBA_KERNEL is None:
+        try:
+            import numba
+        except ImportError as err:
+            raise Unavailable(f"numba is not installed (pip install '.[bench]'): {err}") from err
+
+        @numba.njit(parallel=True, fastmath=True, cache=False)
+        def kernel(U, p, ox, oy, c, a, F):
+            nx, ny = F.shape
+            for i in numba.prange(nx):
+                for j in range(ny):
+                    F[i, j] = 0.0
+                for k in range(ox.shape[0]):
+                    ck, ak, ii, jo = c[k], a[k], i + p + ox[k], p + oy[k]
+                    for j in range(ny):
+                        e = U[ii, j + jo] - U[i + p, j + p]
+                        F[i, j] += ck * np.exp(-ak * e * e) * e
+
+        _NUMBA_KERNEL = kernel
+    return _NUMBA_KERNEL
+
+
+def numba_parallel(st: dict, shape, dtype):
+    """Row-parallel loops over rows, offsets, columns (``numba.njit(parallel=True, fastmath=True)``)."""
+    kernel = _numba_kernel()
+    p = int(np.abs(st["offsets"]).max())
+    ox, oy = (np.ascontiguousarray(st["offsets"][:, d]) for d in (0, 1))
+    c, a = st["c"].astype(dtype), st["a"].astype(dtype)
+
+    def force(u):
+        F = np.empty(shape, dtype)
+        kernel(np.pad(u, p, mode="wrap"), p, ox, oy, c, a, F)
+        return F
+
+    force(np.zeros(shape, dtype))  # compile outside the timing
+    return force
+
+
+C_SOURCE = r"""
+#include <math.h>
+#define KERNEL(NAME, T, EXP)                                                              \
+void NAME(const T* U, long P, long nx, long ny, long pad, long K, const long* ox,        \
+          const long* oy, const T* c, const T* a, T* F) {                                  \
+  _Pragma("omp parallel for schedule(static)")                                             \
+  for (long i = 0; i < nx; i++) {                                                          \
+    T* Fi = F + i * ny;                                                                    \
+    const T* Ui = U + (i + pad) * P + pad;                                                 \
+    for (long j = 0; j < ny; j++) Fi[j] = 0;                                               \
+    for (long k = 0; k < K; k++) {                                                         \
+      const T* Uo = Ui + ox[k] * P + oy[k];                                                \
+      const T ck = c[k], ak = a[k];                                                        \
+      _Pragma("omp simd")                                                                  \
+      for (long j = 0; j < ny; j++) { T e = Uo[j] - Ui[j]; Fi[j] += ck * EXP(-ak * e * e) * e; } \
+    }                                                                                      \
+  }                                                                                        \
+}
+KERNEL(force_f32, float, expf)
+KERNEL(force_f64, double, exp)
+/* The kernel's arithmetic on L1-resident data: bond-updates per call = threads * reps * n. */
+#define CEILING(NAME, T, EXP)                                                             \
+double NAME(const T* x, long n, long reps) {                                               \
+  double total = 0;                                                                        \
+  _Pragma("omp parallel reduction(+:total)")                                               \
+  {                                                                                        \
+    T acc[4096] = {0};                                                                     \
+    for (long r = 0; r < reps; r++) {                                                      \
+      const T ck = (T)1.0 + (T)1e-7 * r, ak = (T)20.0;                                     \
+      _Pragma("omp simd")                                                                  \
+      for (long j = 0; j < n; j++) { T e = x[j]; acc[j] += ck * EXP(-ak * e * e) * e; }    \
+    }                                                                                      \
+    for (long j = 0; j < n; j++) total += acc[j];                                          \
+  }                                                                                        \
+  return total;                                                                            \
+}
+CEILING(ceiling_f32, float, expf)
+CEILING(ceiling_f64, double, exp)
+int threads(void) { int t = 1; _Pragma("omp parallel") { _Pragma("omp single") t = omp_get_num_threads(); } return t; }
+"""
+
+_C_LIBRARY = None
+
+
+def c_library():
+    """The C kernels, compiled once per process into a temporary folder."""
+    global _C_LIBRARY
+    if _C_LIBRARY is None:
+        gcc = shutil.which("gcc")
+        if gcc is None:
+            raise Unavailable("gcc is not on PATH")
+        folder = pathlib.Path(tempfile.mkdtemp(prefix="peridax-bench-"))
+        source, library = folder / "kernels.c", folder / "kernels.so"
+        source.write_text("#include <omp.h>\n" + C_SOURCE)
+        run = subprocess.run([gcc, *GCC_FLAGS, "-shared", "-fPIC", str(source), "-o", str(library), "-lm"], capture_output=True, text=True)
+        if run.returncode:
+            raise Unavailable(f"gcc {' '.join(GCC_FLAGS)} failed: {run.stderr.strip()[:300]}")
+        lib = ctypes.CDLL(str(library))
+        for name in ("ceiling_f32", "ceiling_f64"):
+            getattr(lib, name).restype = ctypes.c_double
+        _C_LIBRARY = lib
+    return _C_LIBRARY
+
+
+def c_openmp(st: dict, shape, dtype):
+    """Rows in parallel (OpenMP), offsets, then a vectorized loop over the row (glibc's vector exp)."""
+    lib = c_library()
+    kernel = lib.force_f32 if np.dtype(dtype) == np.float32 else lib.force_f64
+    nx, ny = shape
+    p = int(np.abs(st["offsets"]).max())
+    ox, oy = (np.ascontiguousarray(st["offsets"][:, d], np.int64) for d in (0, 1))
+    c, a = (np.ascontiguousarray(st[k], dtype) for k in ("c", "a"))
+    ptr = ctypes.c_void_p
+
+    def force(u):
+        U = np.ascontiguousarray(np.pad(u, p, mode="wrap"))
+        F = np.empty(shape, dtype)
+        longs = [ctypes.c_long(v) for v in (ny + 2 * p, nx, ny, p, len(ox))]
+        kernel(U.ctypes.data_as(ptr), *longs, ox.ctypes.data_as(ptr), oy.ctypes.data_as(ptr), c.ctypes.data_as(ptr), a.ctypes.data_as(ptr), F.ctypes.data_as(ptr))
+        return F
+
+    return force
+
+
+REFERENCES = {
+    "numpy_list": numpy_neighbour_list,
+    "numpy_slices": numpy_slices,
+    "numba": numba_parallel,
+    "c_openmp": c_openmp,
+}
+
+
+def compute_ceiling(dtype, seconds: float = 0.5) -> dict:
+    """Bond-updates/s of the kernel's arithmetic on L1-resident data (C, same flags, all threads)."""
+    lib = c_library()
+    fn = lib.ceiling_f32 if np.dtype(dtype) == np.float32 else lib.ceiling_f64
+    n = 2048
+    x = np.ascontiguousarray(np.linspace(-0.3, 0.3, n), dtype)
+    threads = lib.threads()
+    reps = 64
+    while True:
+        t0, c0 = time.perf_counter(), time.process_time()
+        fn(x.ctypes.data_as(ctypes.c_void_p), ctypes.c_long(n), ctypes.c_long(reps))
+        elapsed, cpu = time.perf_counter() - t0, time.process_time() - c0
+        if elapsed > seconds:
+            break
+        reps *= 4
+    bonds = threads * reps * n
+    return {"bond_updates_per_s": bonds / elapsed, "cpu_bond_updates_per_core_s": bonds / cpu, "threads": threads}
+
+
+# -- timing -------------------------------------------------------------------
+
+
+def best_time(call, seconds: float = 0.4, min_calls: int = 2) -> dict:
+    """Best wall time of one call (after one warm-up), and its process CPU time."""
+    call()
+    best, best_cpu, calls, start = np.inf, np.inf, 0, time.perf_counter()
+    while calls < min_calls or time.perf_counter() - start < seconds:
+        t0, c0 = time.perf_counter(), time.process_time()
+        call()
+        best, best_cpu = min(best, time.perf_counter() - t0), min(best_cpu, time.process_time() - c0)
+        calls += 1
+    return {"wall_s": best, "cpu_s": best_cpu, "calls": calls}
+
+
+def _compiled(fn, *args):
+    """Compile ``fn`` for ``args``; return the executable, compile seconds and XLA's memory estimate (bytes)."""
+    t0 = time.perf_counter()
+    compiled = jax.jit(fn).lower(*args).compile()
+    seconds = time.perf_counter() - t0
+    memory = None
+    try:
+        mem = compiled.memory_analysis()
+        memory = int(mem.argument_size_in_bytes + mem.output_size_in_bytes + mem.temp_size_in_bytes)
+    except Exception:  # memory analysis is backend-dependent
+        pass
+    return compiled, seconds, memory
+
+
+def measure_force(model: pdx.Model, u: np.ndarray, seconds: float = 0.4) -> dict:
+    """``model.force`` under jit: bond-updates/s, compile time, XLA memory."""
+    bonds = len(model.offsets) * u.size
+    uj = jnp.asarray(u)
+    compiled, compile_s, memory = _compiled(lambda mo, v: mo.force(v), model, uj)
+    t = best_time(lambda: compiled(model, uj).block_until_ready(), seconds)
+    return {"bond_updates_per_s": bonds / t["wall_s"], "cpu_bond_updates_per_core_s": bonds / t["cpu_s"], "compile_s": compile_s, "xla_bytes": memory, **t}
+
+
+def measure_step(model: pdx.Model, u: np.ndarray, seconds: float = 0.4) -> dict:
+    """A whole ``simulate`` step (velocity Verlet, bookkeeping, one save per call): bond-updates/s."""
+    bonds = len(model.offsets) * u.size
+    steps = int(np.clip(2e8 // bonds, 2, 100))
+    u0, v0 = jnp.asarray(u), jnp.zeros(u.shape, u.dtype)
+    dt = 0.5 * float(model.stable_time_step())
+
+    def run(mo, a, b):
+        return pdx.simulate(mo, a, b, dt=dt, steps=steps, save_every=steps, allow_unstable=True, throw=False).u
+
+    compiled, compile_s, memory = _compiled(run, model, u0, v0)
+    t = best_time(lambda: compiled(model, u0, v0).block_until_ready(), seconds, min_calls=1)
+    per = {k: t[k] / steps for k in ("wall_s", "cpu_s")}
+    return {"bond_updates_per_s": bonds / per["wall_s"], "cpu_bond_updates_per_core_s": bonds / per["cpu_s"], "compile_s": compile_s, "xla_bytes": memory, "steps_per_call": steps, **per}
+
+
+def measure_reference(name: str, model: pdx.Model, u: np.ndarray, seconds: float = 0.4) -> dict:
+    st = stencil_of(model)
+    try:
+        t0 = time.perf_counter()
+        force = REFERENCES[name](st, u.shape, u.dtype)
+        prepare = time.perf_counter() - t0
+    except Unavailable as why:
+        return {"skipped": str(why)}
+    t = best_time(lambda: force(u), seconds)
+    bonds = len(st["offsets"]) * u.size
+    return {"bond_updates_per_s": bonds / t["wall_s"], "cpu_bond_updates_per_core_s": bonds / t["cpu_s"], "prepare_s": prepare, **t}
+
+
+def machine() -> dict:
+    cpu = platform.processor() or platform.machine()
+    try:
+        for line in open("/proc/cpuinfo"):
+            if line.startswith("model name"):
+                cpu = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    return {"cpu": cpu, "cores": os.cpu_count(), "jax": jax.__version__, "backend": jax.default_backend(), "load_average_1min": os.getloadavg()[0]}
+
+
+def main(argv=None) -> dict:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--quick", action="store_true", help="512^2, m = 3 and 12 only")
+    parser.add_argument("--grids", type=int, nargs="*", default=[128, 256, 512, 1024, 2048])
+    parser.add_argument("--ratios", type=int, nargs="*", default=[2, 3, 4, 6, 12])
+    parser.add_argument("--out", default=str(RESULTS / "throughput.json"))
+    args = parser.parse_args(argv)
+    grids, ratios = ([512], [3, 12]) if args.quick else (args.grids, args.ratios)
+    rows, dtypes = [], (np.float32, np.float64)
+    ceiling = {}
+    for dtype in dtypes:
+        try:
+            ceiling[np.dtype(dtype).name] = compute_ceiling(dtype)
+        except Unavailable as why:
+            ceiling[np.dtype(dtype).name] = {"skipped": str(why)}
+    for n in grids:
+        for m in ratios:
+            model = periodic_model(n, m)
+            slow_refs = n == 512 and m == 3  # the slow references only where the issue compares them
+            for dtype in dtypes:
+                u = field(n, dtype)
+                row = {"n": n, "m": m, "K": len(model.offsets), "dtype": np.dtype(dtype).name}
+                row["force"] = measure_force(model, u)
+                row["step"] = measure_step(model, u)
+                for name in REFERENCES:
+                    if name == "c_openmp" or slow_refs:
+                        row[name] = measure_reference(name, model, u)
+                rows.append(row)
+                _print_row(row)
+    out = {"machine": machine(), "gcc_flags": GCC_FLAGS, "ceiling": ceiling, "rows": rows,
+           "peak_rss_bytes": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024}
+    out["summary"] = summary(out)
+    pathlib.Path(args.out).parent.mkdir(parents=True, exist_ok=True)
+    pathlib.Path(args.out).write_text(json.dumps(out, indent=1))
+    print(json.dumps(out["summary"], indent=1))
+    return out
+
+
+def _rate(entry) -> str:
+    return f"{entry['bond_updates_per_s'] / 1e9:6.2f}" if entry and "bond_updates_per_s" in entry else "     -"
+
+
+def _print_row(row: dict) -> None:
+    if not hasattr(_print_row, "header"):
+        _print_row.header = True
+        print(f"{'n':>5} {'m':>3} {'K':>4} {'dtype':>8} | G bond-updates/s: {'force':>6} {'step':>6} {'C':>6} {'numba':>6} {'np.sl':>6} {'np.nl':>6} | compile force/step s | XLA MB")
+    f, s = row["force"], row["step"]
+    print(
+        f"{row['n']:5d} {row['m']:3d} {row['K']:4d} {row['dtype']:>8} |                   {_rate(f)} {_rate(s)} {_rate(row.get('c_openmp'))}"
+        f" {_rate(row.get('numba'))} {_rate(row.get('numpy_slices'))} {_rate(row.get('numpy_list'))} | {f['compile_s']:6.2f} {s['compile_s']:6.2f}"
+        f"        | {(f['xla_bytes'] or 0) / 2**20:6.1f}",
+        flush=True,
+    )
+
+
+def summary(out: dict) -> dict:
+    """The issue's ratios, from the rows of this run: by wall time, and by CPU time per core
+    (``cpu``: what each kernel does with the core-seconds it gets, robust to other load on a shared machine)."""
+    res = {}
+    for row in out["rows"]:
+        key = f"{row['dtype']} n={row['n']} m={row['m']}"
+        force = row["force"]["bond_updates_per_s"]
+        for rate, tag in (("bond_updates_per_s", "wall"), ("cpu_bond_updates_per_core_s", "cpu")):
+            force = row["force"][rate]
+            entry = {"force_G": force / 1e9, "step_over_force": row["step"][rate] / force}
+            for name in REFERENCES:
+                ref = row.get(name)
+                if ref and rate in ref:
+                    entry[f"force_over_{name}"] = force / ref[rate]
+            ceil = out["ceiling"].get(row["dtype"], {})
+            if rate in ceil:
+                entry["fraction_of_ceiling"] = force / ceil[rate]
+            res[f"{key} ({tag})"] = entry
+    for dtype in ("float32", "float64"):
+        for n in {r["n"] for r in out["rows"]}:
+            by_m = {r["m"]: r["force"] for r in out["rows"] if r["dtype"] == dtype and r["n"] == n}
+            if 3 in by_m and 12 in by_m:
+                res[f"{dtype} n={n} m12_over_m3"] = by_m[12]["bond_updates_per_s"] / by_m[3]["bond_updates_per_s"]
+                res[f"{dtype} n={n} m12_compile_s"] = by_m[12]["compile_s"]
+    return res
+
+
+if __name__ == "__main__":
+    main()

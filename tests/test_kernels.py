@@ -1,0 +1,146 @@
+"""The force and energy kernels: every layout against a plain reference, and the benchmark's reference kernels against peridax.
+
+``Model`` evaluates its stencil sums in a loop over balanced groups of at most ``_GROUP``
+offsets, the last padded with zero-weight offsets; every grouping must give the same sums. The reference
+here walks the padded grid with a node kind (body ``D``, collar ``C``, void) and sums
+over offsets with plain numpy, following PHYSICS.md §5 and the collar convention of §1.
+"""
+
+import importlib.util
+import pathlib
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import peridax as pdx
+from peridax import _model
+
+N, H = 24, 1.0 / 24
+BENCH = pathlib.Path(__file__).resolve().parent.parent / "benchmarks" / "throughput.py"
+
+
+@pytest.fixture(scope="module")
+def throughput():
+    spec = importlib.util.spec_from_file_location("bench_throughput", BENCH)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def _disk() -> np.ndarray:
+    x = (np.arange(N) + 0.5) * H
+    X, Y = np.meshgrid(x, x, indexing="ij")
+    return (X - 0.45) ** 2 + (Y - 0.5) ** 2 < 0.35**2
+
+
+def _model_of(boundary, masked, m=3.0, potential=None):
+    mat = pdx.Material(potential or pdx.Arctan(fp0=1.3, finf=0.04), pdx.Linear(), horizon=m * H, density=1.0)
+    return pdx.Model(mat, pdx.Grid((N, N), H, boundary, mask=_disk() if masked else None))
+
+
+def _kinds(model) -> np.ndarray:
+    """Padded node kinds: 1 body, 2 collar, 0 void."""
+    p, grid = model.pad, model.grid
+    body = np.pad(grid.mask, p, mode="wrap" if grid.boundary == "periodic" else "constant")
+    if grid.boundary == "dirichlet":
+        return np.where(body, 1, 2)
+    return np.where(body, 1, 0)
+
+
+def _reference(model, u, collar):
+    """Energy and force by plain numpy sums over offsets (float64)."""
+    p, (nx, ny) = model.pad, model.grid.shape
+    pot = model.material.potential
+    kinds = _kinds(model)
+    if model.grid.boundary == "periodic":
+        U = np.pad(u, p, mode="wrap")
+    else:
+        U = np.zeros(model.padded_shape) if collar is None else np.array(collar, dtype=float)
+        U[p : p + nx, p : p + ny] = np.where(kinds[p : p + nx, p : p + ny] == 1, u, U[p : p + nx, p : p + ny])
+    centre, here = U[p : p + nx, p : p + ny], kinds[p : p + nx, p : p + ny] == 1
+    energy, force = 0.0, np.zeros((nx, ny))
+    for (ox, oy), w, r in zip(model.offsets, np.asarray(model.weights), model.bond_length):
+        there = kinds[p + ox : p + ox + nx, p + oy : p + oy + ny]
+        eta = U[p + ox : p + ox + nx, p + oy : p + oy + ny] - centre
+        s = eta * eta / r
+        count = np.where(here, np.select([there == 1, there == 2], [1.0, 2.0], 0.0), 0.0)
+        energy += H * H * np.sum(count * w * np.asarray(pot(s)))
+        force += np.where(here & (there > 0), 4.0 * w * np.asarray(pot.d1(s)) * eta / r, 0.0)
+    return energy, force
+
+
+def _data(model, seed=0):
+    rng = np.random.default_rng(seed)
+    u = 0.3 * rng.standard_normal(model.grid.shape) * np.sqrt(H)  # stretches on both branches
+    collar = 0.3 * rng.standard_normal(model.padded_shape) * np.sqrt(H) if model.grid.boundary == "dirichlet" else None
+    return u, collar
+
+
+@pytest.fixture(params=["default_groups", "padded_groups"])
+def layout(request, monkeypatch):
+    """The default grouping (44 offsets: 3 groups of 15, one padding offset), or 9 groups of 5 (4 padding)."""
+    if request.param == "padded_groups":
+        monkeypatch.setattr(_model, "_GROUP", 5)
+    return request.param
+
+
+@pytest.mark.parametrize("masked", [False, True], ids=["box", "disk"])
+@pytest.mark.parametrize("boundary", ["periodic", "dirichlet", "free"])
+def test_kernels_match_reference(boundary, masked, layout):
+    model = _model_of(boundary, masked)
+    u, collar = _data(model)
+    e_ref, f_ref = _reference(model, u, collar)
+    # a fresh function, so that it is traced under this layout
+    both = jax.jit(lambda mo, v, g: (jax.value_and_grad(mo.energy)(v, g), mo.force(v, g)))
+    (energy, grad), f = both(model, u, collar)
+    f, scale = np.asarray(f), np.max(np.abs(f_ref))
+    assert scale > 0 and abs(float(energy) / e_ref - 1) < 1e-12
+    np.testing.assert_allclose(f, f_ref, rtol=0, atol=1e-12 * scale)
+    np.testing.assert_allclose(f, -np.asarray(grad) / H**2, rtol=0, atol=1e-12 * scale)
+    assert np.all(f[~model.grid.mask] == 0)
+
+
+def test_layouts_agree_in_parameter_gradients(monkeypatch):
+    """d(energy + |force|^2)/d(fp0, finf, area) does not depend on the grouping of the offsets."""
+    model = _model_of("free", True, potential=pdx.Exponential(fp0=1.0, finf=0.05))
+    u, _ = _data(model, seed=3)
+
+    def grads():
+        g = jax.jit(jax.grad(lambda mo: mo.energy(u) + jnp.sum(mo.force(u) ** 2)))(model)
+        return np.array([g.material.potential.fp0, g.material.potential.finf, *np.asarray(g.area)])
+
+    whole = grads()
+    monkeypatch.setattr(_model, "_GROUP", 7)
+    grouped = grads()
+    assert np.all(np.isfinite(whole)) and np.max(np.abs(whole)) > 0
+    np.testing.assert_allclose(grouped, whole, rtol=1e-11, atol=1e-13 * np.max(np.abs(whole)))
+
+
+def test_large_stencil():
+    """m = 9 (292 offsets, 19 groups of the default size): the force matches the reference."""
+    model = _model_of("periodic", False, m=9.0)
+    assert len(model.offsets) > 10 * _model._GROUP
+    u, _ = _data(model, seed=5)
+    _, f_ref = _reference(model, u, None)
+    f = np.asarray(jax.jit(lambda mo, v: mo.force(v))(model, u))
+    np.testing.assert_allclose(f, f_ref, rtol=0, atol=1e-12 * np.max(np.abs(f_ref)))
+
+
+@pytest.mark.parametrize("dtype", [np.float32, np.float64])
+@pytest.mark.parametrize("name", ["numpy_list", "numpy_slices", "numba", "c_openmp"])
+def test_benchmark_references_match_peridax(throughput, name, dtype):
+    """Each reference kernel of benchmarks/throughput.py computes peridax's force (same physics, same stencil)."""
+    model = throughput.periodic_model(32, 3)
+    u = throughput.field(32, dtype)
+    try:
+        force = throughput.REFERENCES[name](throughput.stencil_of(model), u.shape, dtype)
+    except throughput.Unavailable as why:
+        pytest.skip(f"{name}: {why}")
+    ours = np.asarray(model.force(jnp.asarray(u)), np.float64)
+    theirs = np.asarray(force(u), np.float64)
+    assert theirs.dtype == np.float64 and np.asarray(force(u)).dtype == dtype
+    # float32: a few ulps of each term times sqrt(K) terms; float64: round-off (gcc's -ffast-math exp included)
+    tol = 2e-5 if dtype == np.float32 else 1e-12
+    np.testing.assert_allclose(theirs, ours, rtol=0, atol=tol * np.max(np.abs(ours)))
