@@ -1,0 +1,88 @@
+"""Cost of gradients through ``simulate`` relative to one forward run (issue 7, item 4).
+
+Scene: periodic 256^2 grid, m = 3, exponential potential, linear J, float32, a smooth
+standing wave, ``dt = 0.5 stable_time_step()``. Loss: ``sum(u_final^2)``. Parameters:
+``theta = (fp0, finf, density)``. Compared with one forward run:
+
+* reverse mode, ``jax.grad`` with respect to ``theta`` (``simulate`` checkpoints each save
+  chunk, so ``save_every`` sets the memory: a few chunk carries plus the steps of one chunk);
+* forward mode, ``jax.jacfwd`` (three tangents, one pass, nothing stored).
+
+Memory is XLA's estimate for the compiled function (arguments + outputs + temporaries);
+times are the best wall and the CPU time of one call after compilation.
+
+    python benchmarks/gradient.py               # 10^3 steps (~3 min on 2 idle cores)
+    python benchmarks/gradient.py --steps 1000 10000
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import pathlib
+import time
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+import peridax as pdx
+from throughput import RESULTS, _compiled, machine
+
+
+def scene(n: int = 256):
+    h = 1.0 / n
+    model = pdx.Model(pdx.Material(pdx.Exponential(1.0, 0.05), pdx.Linear(), horizon=3 * h), pdx.Grid((n, n), h, "periodic"))
+    x = (np.arange(n) + 0.5) * h
+    u0 = jnp.asarray(0.01 * np.sin(2 * np.pi * x)[:, None] * np.sin(2 * np.pi * x)[None, :], jnp.float32)
+    theta = jnp.asarray([1.0, 0.05, 1.0], jnp.float32)
+    return model, u0, theta, 0.5 * float(model.stable_time_step())
+
+
+def loss_fn(model, u0, dt, steps, save_every):
+    def loss(theta):
+        mo = eqx.tree_at(lambda m: (m.material.potential.fp0, m.material.potential.finf, m.material.density), model, tuple(theta))
+        sol = pdx.simulate(mo, u0, jnp.zeros_like(u0), dt=dt, steps=steps, save_every=save_every, allow_unstable=True, throw=False)
+        return jnp.sum(sol.u[-1] ** 2)
+
+    return loss
+
+
+def timed(compiled, *args) -> dict:
+    t0, c0 = time.perf_counter(), time.process_time()
+    jax.block_until_ready(compiled(*args))
+    return {"wall_s": time.perf_counter() - t0, "cpu_s": time.process_time() - c0}
+
+
+def main(argv=None) -> dict:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--steps", type=int, nargs="*", default=[1000])
+    parser.add_argument("--n", type=int, default=256)
+    parser.add_argument("--out", default=str(RESULTS / "gradient.json"))
+    args = parser.parse_args(argv)
+    model, u0, theta, dt = scene(args.n)
+    rows = []
+    print(f"{'steps':>6} {'save_every':>10} {'mode':>8} | wall s   cpu s  x forward (wall, cpu) | XLA MB | compile s")
+    for steps in args.steps:
+        for save_every in sorted({100, steps // 10, steps}):
+            loss = loss_fn(model, u0, dt, steps, save_every)
+            base = None
+            for mode, fn in (("forward", loss), ("grad", jax.grad(loss)), ("jacfwd", jax.jacfwd(loss))):
+                compiled, compile_s, memory = _compiled(fn, theta)
+                jax.block_until_ready(compiled(theta))
+                t = timed(compiled, theta)
+                base = base or t
+                row = {"n": args.n, "steps": steps, "save_every": save_every, "mode": mode, "compile_s": compile_s, "xla_bytes": memory, **t,
+                       "over_forward_wall": t["wall_s"] / base["wall_s"], "over_forward_cpu": t["cpu_s"] / base["cpu_s"]}
+                rows.append(row)
+                print(f"{steps:6d} {save_every:10d} {mode:>8} | {t['wall_s']:6.2f} {t['cpu_s']:7.2f}  {row['over_forward_wall']:6.2f} {row['over_forward_cpu']:6.2f}"
+                      f"          | {(memory or 0) / 2**20:6.0f} | {compile_s:6.1f}", flush=True)
+    out = {"machine": machine(), "rows": rows}
+    pathlib.Path(args.out).parent.mkdir(parents=True, exist_ok=True)
+    pathlib.Path(args.out).write_text(json.dumps(out, indent=1))
+    return out
+
+
+if __name__ == "__main__":
+    main()
