@@ -14,7 +14,7 @@ and C with OpenMP compiled here with ``gcc -O3 -march=native -ffast-math -fopenm
 compute ceiling is the same C compiler's rate on an L1-resident exp-multiply-add
 loop (the kernel's arithmetic with no memory traffic).
 
-    python benchmarks/throughput.py            # full sweep, ~8 min on 2 cores
+    python benchmarks/throughput.py            # full sweep, ~13 min on 2 (shared) cores
     python benchmarks/throughput.py --quick    # 512^2, m = 3 and 12 only
 """
 
@@ -32,9 +32,12 @@ import subprocess
 import tempfile
 import time
 
-import jax
-import jax.numpy as jnp
-import numpy as np
+# OpenMP threads that spin at barriers lose whole time slices on a shared, loaded machine
+os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
+
+import jax  # noqa: E402
+import jax.numpy as jnp  # noqa: E402
+import numpy as np  # noqa: E402
 
 jax.config.update("jax_enable_x64", True)
 
@@ -309,19 +312,26 @@ def measure_force(model: pdx.Model, u: np.ndarray, seconds: float = 0.4) -> dict
 
 
 def measure_step(model: pdx.Model, u: np.ndarray, seconds: float = 0.4) -> dict:
-    """A whole ``simulate`` step (velocity Verlet, bookkeeping, one save per call): bond-updates/s."""
+    """A whole ``simulate`` step (velocity Verlet and its bookkeeping): bond-updates/s.
+
+    The marginal cost of a step: calls of ``S`` and ``2 S`` steps (one save each) are timed
+    and the difference divided by ``S``, so the per-call work (initial force, the two
+    energy evaluations of the saves) is not charged to the steps.
+    """
     bonds = len(model.offsets) * u.size
-    steps = int(np.clip(2e8 // bonds, 2, 100))
+    steps = int(np.clip(1e8 // bonds, 1, 50))
     u0, v0 = jnp.asarray(u), jnp.zeros(u.shape, u.dtype)
     dt = 0.5 * float(model.stable_time_step())
+    timings, compile_s, memory = [], 0.0, None
+    for n_steps in (steps, 2 * steps):
+        def run(mo, a, b, n_steps=n_steps):
+            return pdx.simulate(mo, a, b, dt=dt, steps=n_steps, save_every=n_steps, allow_unstable=True, throw=False).u
 
-    def run(mo, a, b):
-        return pdx.simulate(mo, a, b, dt=dt, steps=steps, save_every=steps, allow_unstable=True, throw=False).u
-
-    compiled, compile_s, memory = _compiled(run, model, u0, v0)
-    t = best_time(lambda: compiled(model, u0, v0).block_until_ready(), seconds, min_calls=1)
-    per = {k: t[k] / steps for k in ("wall_s", "cpu_s")}
-    return {"bond_updates_per_s": bonds / per["wall_s"], "cpu_bond_updates_per_core_s": bonds / per["cpu_s"], "compile_s": compile_s, "xla_bytes": memory, "steps_per_call": steps, **per}
+        compiled, seconds_c, memory = _compiled(run, model, u0, v0)
+        compile_s = max(compile_s, seconds_c)
+        timings.append(best_time(lambda: compiled(model, u0, v0).block_until_ready(), seconds, min_calls=1))
+    per = {k: max(timings[1][k] - timings[0][k], 1e-12) / steps for k in ("wall_s", "cpu_s")}
+    return {"bond_updates_per_s": bonds / per["wall_s"], "cpu_bond_updates_per_core_s": bonds / per["cpu_s"], "compile_s": compile_s, "xla_bytes": memory, "steps_per_call": [steps, 2 * steps], **per}
 
 
 def measure_reference(name: str, model: pdx.Model, u: np.ndarray, seconds: float = 0.4) -> dict:
@@ -426,7 +436,8 @@ def summary(out: dict) -> dict:
         for n in {r["n"] for r in out["rows"]}:
             by_m = {r["m"]: r["force"] for r in out["rows"] if r["dtype"] == dtype and r["n"] == n}
             if 3 in by_m and 12 in by_m:
-                res[f"{dtype} n={n} m12_over_m3"] = by_m[12]["bond_updates_per_s"] / by_m[3]["bond_updates_per_s"]
+                res[f"{dtype} n={n} m12_over_m3 (wall)"] = by_m[12]["bond_updates_per_s"] / by_m[3]["bond_updates_per_s"]
+                res[f"{dtype} n={n} m12_over_m3 (cpu)"] = by_m[12]["cpu_bond_updates_per_core_s"] / by_m[3]["cpu_bond_updates_per_core_s"]
                 res[f"{dtype} n={n} m12_compile_s"] = by_m[12]["compile_s"]
     return res
 

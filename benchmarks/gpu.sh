@@ -1,0 +1,26 @@
+#!/usr/bin/env bash
+# Throughput and Pareto benchmarks on a GPU, in under 5 minutes (issue 7, item 5).
+#
+#   bash benchmarks/gpu.sh [PYTHON]     # results in benchmarks/results/gpu-<card>/
+#
+# Needs a JAX with a GPU backend (e.g. pip install -e ".[bench]" "jax[cuda12]").
+# The CPU reference kernels (C/OpenMP, Numba, NumPy) run on the host as usual, so
+# the ratios compare the GPU against this host's CPU in the same run.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+PY="${1:-python}"
+export PYTHONPATH="$PWD${PYTHONPATH:+:$PYTHONPATH}"
+backend=$("$PY" -c 'import jax; print(jax.default_backend())')
+if [ "$backend" != "gpu" ]; then
+    echo "gpu.sh: JAX's default backend is '$backend', not 'gpu'; install a CUDA build of jax" >&2
+    exit 2
+fi
+card=$(nvidia-smi --query-gpu=name --format=csv,noheader | head -1 | tr -c 'A-Za-z0-9\n' '-' | tr -s '-')
+out="benchmarks/results/gpu-${card}"
+mkdir -p "$out"
+nvidia-smi > "$out/nvidia-smi.txt"
+# throughput: peridax on the GPU at 512^2 .. 2048^2, m = 3 and 12; CPU references at 512^2
+timeout 150 "$PY" benchmarks/throughput.py --grids 512 1024 2048 --ratios 3 12 --out "$out/throughput.json" | tee "$out/throughput.txt"
+# Pareto sweep: three horizons, four ratios, two time steps, every quadrature, both precisions
+timeout 120 "$PY" benchmarks/pareto.py --horizons 0.125 0.0625 0.03125 --ratios 2 3 4 6 --fractions 0.9 0.3 --out "$out/pareto.json" | tee "$out/pareto.txt"
+echo "gpu.sh: results in $out"

@@ -1,0 +1,139 @@
+"""The speed-accuracy trade: error against wall time over the knobs a user picks (issue 7, item 3).
+
+Scene (PHYSICS.md §4): a small standing wave ``u0 = A sin(2 pi x) sin(2 pi y)``, ``v0 = 0``
+on the periodic unit square, whose exact continuum-peridynamic solution is
+``cos(w t) u0`` with ``w = material.dispersion(|k|)`` at the material's horizon. Each
+configuration (horizon ``eps``, ``m = eps / h``, quadrature rule, ``dt / stable_time_step()``,
+precision) runs ``simulate`` to ``T = 1.17`` periods; the error is the relative L2
+error of ``u(T)``, the cost its wall time after compilation (compile time and XLA
+memory recorded too). The script marks the Pareto front (no configuration both
+faster and more accurate), draws error against time (log-log) to
+``benchmarks/results/pareto.png`` and prints, per target accuracy, the cheapest
+configuration that reaches it. Every quadrature rule the library offers is swept
+(the calibrated, asymptotically compatible rules join when they exist).
+
+    python benchmarks/pareto.py      # ~5 min on 2 idle cores
+"""
+
+from __future__ import annotations
+
+import argparse
+import itertools
+import json
+import math
+import pathlib
+import time
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+jax.config.update("jax_enable_x64", True)
+
+import peridax as pdx  # noqa: E402
+from peridax._stencil import QUADRATURES  # noqa: E402
+
+RESULTS = pathlib.Path(__file__).parent / "results"
+AMPLITUDE, PERIODS = 1e-3, 1.17
+TARGETS = (1e-1, 1e-2, 1e-3)
+
+
+def run(eps: float, m: int, quadrature: str, fraction: float, dtype) -> dict:
+    n = int(round(m / eps))
+    h = 1.0 / n
+    material = pdx.Material(pdx.Exponential(1.0, 0.05), pdx.Linear(), horizon=m * h)
+    model = pdx.Model(material, pdx.Grid((n, n), h, "periodic"), quadrature=quadrature)
+    x = (np.arange(n) + 0.5) * h
+    u0 = AMPLITUDE * np.sin(2 * np.pi * x)[:, None] * np.sin(2 * np.pi * x)[None, :]
+    k = 2 * math.pi * math.sqrt(2.0)
+    omega = float(material.dispersion(k))
+    T = PERIODS * 2 * math.pi / omega
+    steps = int(math.ceil(T / (fraction * float(model.stable_time_step()))))
+    dt = T / steps
+    u0j = jnp.asarray(u0, dtype)
+
+    def go():
+        return pdx.simulate(model, u0j, jnp.zeros_like(u0j), dt=dt, steps=steps, save_every=steps).u[-1].block_until_ready()
+
+    t0 = time.perf_counter()
+    go()
+    first = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    u = np.asarray(go(), np.float64)
+    wall = time.perf_counter() - t0
+    exact = math.cos(omega * T) * u0
+    error = float(np.linalg.norm(u - exact) / np.linalg.norm(u0))
+    return {"eps": eps, "m": m, "n": n, "quadrature": quadrature, "dt_fraction": fraction, "dtype": np.dtype(dtype).name,
+            "steps": steps, "K": len(model.offsets), "wall_s": wall, "compile_s": max(first - wall, 0.0), "error": error}
+
+
+def pareto_front(rows: list[dict]) -> None:
+    """Mark ``on_front``: no other row is at least as fast and at least as accurate, and better in one."""
+    for r in rows:
+        r["on_front"] = not any(
+            (o["wall_s"] <= r["wall_s"] and o["error"] <= r["error"]) and (o["wall_s"] < r["wall_s"] or o["error"] < r["error"]) for o in rows
+        )
+
+
+def recommend(rows: list[dict]) -> dict:
+    best = {}
+    for target in TARGETS:
+        ok = [r for r in rows if r["error"] <= target]
+        if ok:
+            r = min(ok, key=lambda r: r["wall_s"])
+            best[f"{target:g}"] = {k: r[k] for k in ("eps", "m", "n", "quadrature", "dt_fraction", "dtype", "error", "wall_s")}
+    return best
+
+
+def plot(rows: list[dict], path: pathlib.Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(7, 5))
+    markers = {q: mk for q, mk in zip(sorted({r["quadrature"] for r in rows}), "osD^v")}
+    for (q, dt), colour in zip(itertools.product(sorted(markers), ("float32", "float64")), plt.cm.tab10.colors):
+        sel = [r for r in rows if r["quadrature"] == q and r["dtype"] == dt]
+        ax.scatter([r["wall_s"] for r in sel], [r["error"] for r in sel], marker=markers[q], color=colour, alpha=0.6, label=f"{q}, {dt}")
+    front = sorted((r for r in rows if r["on_front"]), key=lambda r: r["wall_s"])
+    ax.plot([r["wall_s"] for r in front], [r["error"] for r in front], "k-", lw=1.5, label="Pareto front")
+    for r in front:
+        ax.annotate(f"eps={r['eps']:g} m={r['m']} dt={r['dt_fraction']}", (r["wall_s"], r["error"]), fontsize=6)
+    ax.set(xscale="log", yscale="log", xlabel="wall time after compile (s)", ylabel="relative L2 error of u(T)",
+           title="Standing wave, continuum PD exact solution: error vs cost")
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+
+
+def main(argv=None) -> dict:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--horizons", type=float, nargs="*", default=[1 / 8, 1 / 16])
+    parser.add_argument("--ratios", type=int, nargs="*", default=[2, 3, 4, 6])
+    parser.add_argument("--fractions", type=float, nargs="*", default=[0.9, 0.3])
+    parser.add_argument("--out", default=str(RESULTS / "pareto.json"))
+    args = parser.parse_args(argv)
+    rows = []
+    print(f"{'eps':>7} {'m':>2} {'n':>4} {'quadrature':>24} {'dt/dt_s':>7} {'dtype':>8} | {'error':>9} {'wall s':>7} {'compile s':>9}")
+    for eps, m, q, fr, dt in itertools.product(args.horizons, args.ratios, QUADRATURES, args.fractions, (np.float32, np.float64)):
+        r = run(eps, m, q, fr, dt)
+        rows.append(r)
+        print(f"{eps:7.4f} {m:2d} {r['n']:4d} {q:>24} {fr:7.2f} {r['dtype']:>8} | {r['error']:9.2e} {r['wall_s']:7.3f} {r['compile_s']:9.2f}", flush=True)
+    pareto_front(rows)
+    out = {"scene": {"amplitude": AMPLITUDE, "periods": PERIODS, "k": [1, 1]}, "rows": rows, "recommendations": recommend(rows)}
+    path = pathlib.Path(args.out)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(out, indent=1))
+    plot(rows, path.with_suffix(".png"))
+    print("Pareto front:")
+    for r in sorted((r for r in rows if r["on_front"]), key=lambda r: r["wall_s"]):
+        print(f"  error {r['error']:.2e} in {r['wall_s']:.3f} s: eps={r['eps']:g} m={r['m']} {r['quadrature']} dt={r['dt_fraction']} {r['dtype']}")
+    for target, r in out["recommendations"].items():
+        print(f"for error <= {target}: eps={r['eps']:g}, m={r['m']} (n={r['n']}), {r['quadrature']}, dt = {r['dt_fraction']} stable, {r['dtype']}"
+              f" -> {r['error']:.2e} in {r['wall_s']:.3f} s")
+    return out
+
+
+if __name__ == "__main__":
+    main()
