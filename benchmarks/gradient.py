@@ -65,7 +65,7 @@ def main(argv=None) -> dict:
     rows = []
     print(f"{'steps':>6} {'save_every':>10} {'mode':>8} | wall s   cpu s  x forward (wall, cpu) | XLA MB | compile s")
     for steps in args.steps:
-        for save_every in sorted({100, steps // 10, steps}):
+        for save_every in sorted({min(100, steps), steps}):
             loss = loss_fn(model, u0, dt, steps, save_every)
             base = None
             for mode, fn in (("forward", loss), ("grad", jax.grad(loss)), ("jacfwd", jax.jacfwd(loss))):
@@ -76,11 +76,17 @@ def main(argv=None) -> dict:
                 row = {"n": args.n, "steps": steps, "save_every": save_every, "mode": mode, "compile_s": compile_s, "xla_bytes": memory, **t,
                        "over_forward_wall": t["wall_s"] / base["wall_s"], "over_forward_cpu": t["cpu_s"] / base["cpu_s"]}
                 rows.append(row)
+                _write(args.out, rows)
                 print(f"{steps:6d} {save_every:10d} {mode:>8} | {t['wall_s']:6.2f} {t['cpu_s']:7.2f}  {row['over_forward_wall']:6.2f} {row['over_forward_cpu']:6.2f}"
                       f"          | {(memory or 0) / 2**20:6.0f} | {compile_s:6.1f}", flush=True)
+    return _write(args.out, rows)
+
+
+def _write(path, rows) -> dict:
+    """Written after every row, so that a long sweep keeps what it measured."""
     out = {"machine": machine(), "rows": rows}
-    pathlib.Path(args.out).parent.mkdir(parents=True, exist_ok=True)
-    pathlib.Path(args.out).write_text(json.dumps(out, indent=1))
+    pathlib.Path(path).parent.mkdir(parents=True, exist_ok=True)
+    pathlib.Path(path).write_text(json.dumps(out, indent=1))
     return out
 
 
