@@ -319,7 +319,7 @@ def measure_step(model: pdx.Model, u: np.ndarray, seconds: float = 0.4) -> dict:
     energy evaluations of the saves) is not charged to the steps.
     """
     bonds = len(model.offsets) * u.size
-    steps = int(np.clip(1e8 // bonds, 1, 50))
+    steps = int(np.clip(1e8 // bonds, 2, 50))  # a one-step scan compiles differently: not a marginal step
     u0, v0 = jnp.asarray(u), jnp.zeros(u.shape, u.dtype)
     dt = 0.5 * float(model.stable_time_step())
     timings, compile_s, memory = [], 0.0, None
