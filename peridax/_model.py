@@ -14,7 +14,8 @@ pairs with both ends in the collar are left out. The force per unit area is
 
 for ``i`` in ``D`` (the sum over existing neighbours), so ``F = -grad PD_h / h^2``
 holds to round-off. Both are sums over the static stencil of shifted slices
-of one padded field, which XLA fuses into a single pass over the grid.
+of one padded field, one fused pass over the grid per group of offsets
+(``Model._bond_sum``).
 """
 
 from __future__ import annotations
