@@ -18,6 +18,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, ArrayLike, Float
 
+from . import _checks
 from ._grid import Grid
 
 
@@ -51,9 +52,95 @@ def crack_opening(grid: Grid, points: ArrayLike, jump: float | Array) -> Float[A
 
     At least one vertex must lie inside the grid's bounding box.
     """
+    if not isinstance(grid, Grid):
+        raise TypeError(f"grid must be a peridax.Grid, got {type(grid).__name__}")
+    _checks.finite("jump", jump)
     p = _polyline(points)
     lx, ly = grid.extent
     inside = (p[:, 0] >= 0) & (p[:, 0] <= lx) & (p[:, 1] >= 0) & (p[:, 1] <= ly)
     if not inside.any():
         raise ValueError(f"points must put part of the crack inside the body [0, {lx:g}] x [0, {ly:g}]")
     return jnp.asarray(jump) * subtended_angle(grid.coordinates(), p) / (2.0 * np.pi)
+
+
+def opened_crack_energy(model, angle: float | Array, jump: float | Array) -> Float[Array, ""]:
+    r"""Discrete strain energy per unit length (J/m) of a straight crack along ``angle`` opened by ``jump``.
+
+    A step ``u = jump * H(n . x - c)`` with normal ``n = (-sin angle, cos angle)`` is cut by
+    ``|o . n| / h`` bonds of offset ``o`` per unit crack length (averaged over the line's
+    position ``c``; exact on a periodic grid for every rational direction), each holding
+    ``h^2 w_o f(jump^2 / (|o| h))`` from each end, so
+
+        E / length = sum_o w_o |o . n| h f(jump^2 / (|o| h)).
+
+    With ``jump -> inf`` at ``angle = 0`` this is ``model.energy_release_rate`` (the discrete
+    ``G_c,h``); at other angles it shows the stencil's anisotropy. Bulk value: bonds leaving a
+    free boundary or reaching a collar are not modelled. ``angle`` in rad, ``jump`` in m.
+    """
+    oh = jnp.asarray(model.offsets * model.grid.spacing)
+    angle = jnp.asarray(angle, oh.dtype)
+    normal = jnp.stack([-jnp.sin(angle), jnp.cos(angle)])
+    r = jnp.asarray(model.bond_length)
+    s = jnp.asarray(jump) ** 2 / r
+    return jnp.sum(model.weights * jnp.abs(oh @ normal) * model.material.potential(s))
+
+
+def periodic_step(grid: Grid, direction: tuple[int, int], jump: float | Array) -> tuple[Float[Array, "nx ny"], float]:
+    r"""Two fully opened straight cracks on a periodic grid, and their total length (m).
+
+    ``direction = (p, q)`` (coprime integers, not both zero) is the cracks' direction in
+    units of ``h``; with the integer normal ``N = (-q, p)``, node ``i`` gets ``u_i = jump``
+    where ``(N . i) mod n < n / 2`` and 0 elsewhere (``n = nx = ny``), a band bounded by two
+    cracks of total length ``2 n |N| h``. Every bond crossing them sees exactly ``jump``,
+    so ``model.energy(u) = length * opened_crack_energy(model, atan2(q, p), jump)`` to round-off.
+    """
+    nx, ny = grid.shape
+    if grid.boundary != "periodic" or nx != ny:
+        raise ValueError(f"grid must be periodic and square for a periodic step; got {grid.boundary!r}, shape {grid.shape}")
+    p, q = (int(c) for c in direction)
+    if (p, q) == (0, 0) or np.gcd(p, q) != 1:
+        raise ValueError(f"direction must be two coprime integers (p, q), not both zero; got {direction!r}")
+    i, j = np.meshgrid(np.arange(nx), np.arange(ny), indexing="ij")
+    band = np.mod(-q * i + p * j, nx) < nx // 2
+    return jnp.asarray(jump) * jnp.asarray(band, dtype=jnp.result_type(float)), 2.0 * nx * float(np.hypot(p, q)) * grid.spacing
+
+
+def _side(d: np.ndarray, w: np.ndarray) -> np.ndarray:
+    """Sign of the cross product ``d x w``, with ``|d x w| < 1e-9`` (collinear up to round-off) as 0."""
+    c = d[..., 0] * w[..., 1] - d[..., 1] * w[..., 0]
+    return np.where(np.abs(c) < 1e-9, 0.0, np.sign(c))
+
+
+def cut_bonds(grid: Grid, offsets: np.ndarray, points: ArrayLike) -> np.ndarray:
+    r"""Boolean ``(K, nx, ny)``: which bonds ``(x_i, x_i + o h)`` cross the polyline ``points`` (host numpy).
+
+    A bond is cut when its segment and a notch segment ``A -> B`` straddle each other
+    (``P`` and ``Q`` on opposite sides of ``AB`` and ``A``, ``B`` on opposite sides of ``PQ``).
+    The test runs in node-index units with collinear-to-round-off counted as "on the line"
+    and a point on a line counted on its negative side, with ``PQ`` oriented the same way
+    for ``o`` and ``-o``: bond ``(i, o)`` is cut exactly when its reverse ``(i + o, -o)`` is,
+    so the force stays the gradient of the energy. On a periodic grid the notch's periodic
+    images cut too. At least one vertex must lie in the grid's box.
+    """
+    p = _polyline(points)
+    lx, ly = grid.extent
+    t = np.linspace(0.0, 1.0, 1025)[:, None, None]
+    samples = (p[:-1] + t * (p[1:] - p[:-1])).reshape(-1, 2)
+    inside = (samples[:, 0] > 0) & (samples[:, 0] < lx) & (samples[:, 1] > 0) & (samples[:, 1] < ly)
+    if not inside.any():
+        raise ValueError(f"notch must cross the body [0, {lx:g}] x [0, {ly:g}]; got points {p.tolist()} (outside)")
+    nx, ny = grid.shape
+    x = np.stack(np.meshgrid(np.arange(nx), np.arange(ny), indexing="ij"), axis=-1).astype(np.float64)
+    p = p / grid.spacing - 0.5  # node (i, j) sits at index coordinates (i, j)
+    shifts = [(0.0, 0.0)]
+    if grid.boundary == "periodic":
+        shifts = [(a * nx, b * ny) for a in (-1, 0, 1) for b in (-1, 0, 1)]
+    cut = np.zeros((len(offsets),) + grid.shape, dtype=bool)
+    for k, o in enumerate(np.asarray(offsets, dtype=np.float64)):
+        sign = 1.0 if (o[0] > 0 or (o[0] == 0 and o[1] > 0)) else -1.0
+        for shift in shifts:
+            for a, b in zip(p[:-1] + shift, p[1:] + shift):
+                straddle_ab = (_side(b - a, x - a) > 0) != (_side(b - a, x + o - a) > 0)
+                straddle_pq = (sign * _side(o, a - x) > 0) != (sign * _side(o, b - x) > 0)
+                cut[k] |= straddle_ab & straddle_pq
+    return cut

@@ -12,6 +12,8 @@ centre may sit just outside it (it is never negative there).
 
 from __future__ import annotations
 
+from math import comb
+
 import equinox as eqx
 import jax.numpy as jnp
 import numpy as np
@@ -42,7 +44,10 @@ class AbstractInfluence(eqx.Module):
         return jnp.where((q >= 0) & (q <= 1), self.extension(q), 0.0)
 
     def moment(self, p: float) -> Array:
-        """``M_p = int_0^1 q^p J(q) dq = sum_k coeffs[k] / (p + k + 1)`` (exact)."""
+        """``M_p = int_0^1 q^p J(q) dq = sum_k coeffs[k] / (p + k + 1)`` (exact), for ``p > -1``."""
+        _checks.finite("p", p)
+        if _checks.is_concrete(p) and np.any(np.asarray(p) <= -1):
+            raise ValueError(f"p must be > -1 (M_p diverges at q = 0 otherwise), got {p}")
         c = self.coeffs
         return jnp.sum(c / (p + 1.0 + jnp.arange(c.shape[0], dtype=c.dtype)))
 
@@ -66,7 +71,7 @@ class Linear(AbstractInfluence):
 class Polynomial(AbstractInfluence):
     """``J(q) = sum_k coeffs[k] q^k`` on ``[0, 1]``; must be >= 0 there and not identically 0."""
 
-    _coeffs: Float[Array, " n"] = eqx.field(converter=jnp.asarray)
+    _coeffs: Float[Array, " n"] = eqx.field(converter=_checks.as_array("coeffs"))
 
     def __init__(self, coeffs: ArrayLike):
         self._coeffs = coeffs
@@ -81,9 +86,8 @@ class Polynomial(AbstractInfluence):
             raise ValueError(f"coeffs must be a non-empty 1-D array, got shape {c.shape}")
         if not _checks.is_concrete(c):
             return
+        _checks.finite("coeffs", c)
         a = np.asarray(c, dtype=np.float64)
-        if not np.all(np.isfinite(a)):
-            raise ValueError(f"coeffs must be finite, got {a}")
         q = np.linspace(0.0, 1.0, 1025)
         values = np.polynomial.polynomial.polyval(q, a)
         if np.any(values < -1e-12 * np.max(np.abs(a))):
@@ -95,3 +99,34 @@ class Polynomial(AbstractInfluence):
 
 
 INFLUENCES = {"constant": Constant, "linear": Linear}
+
+
+class Bernstein(AbstractInfluence):
+    r"""``J(q) = sum_k weights[k] C(n, k) q^k (1 - q)^(n - k)`` on ``[0, 1]``, degree ``n = len(weights) - 1``.
+
+    Non-negative weights give ``J >= 0`` on ``[0, 1]`` by construction (each
+    Bernstein basis polynomial is), which is why calibration fits the logs of the
+    weights. ``J(0) = weights[0]`` and ``J(1) = weights[-1]``; ``Bernstein([1, 0])``
+    is :class:`Linear`, ``Bernstein([1, 1, ..., 1])`` is :class:`Constant`.
+    """
+
+    weights: Float[Array, " n"] = eqx.field(converter=jnp.asarray)
+
+    def __check_init__(self):
+        w = self.weights
+        if w.ndim != 1 or w.shape[0] < 1:
+            raise ValueError(f"weights must be a non-empty 1-D array, got shape {w.shape}")
+        if not _checks.is_concrete(w):
+            return
+        a = np.asarray(w, dtype=np.float64)
+        if not np.all(np.isfinite(a)) or np.any(a < 0) or not np.any(a > 0):
+            raise ValueError(f"weights must be finite, >= 0 and not all 0 (so that J >= 0 on [0, 1]), got {a}")
+
+    @property
+    def coeffs(self):
+        return self.weights @ jnp.asarray(_bernstein_to_monomial(self.weights.shape[0] - 1), self.weights.dtype)
+
+
+def _bernstein_to_monomial(n: int) -> np.ndarray:
+    """Matrix ``T`` with ``B_{k,n}(q) = sum_j T[k, j] q^j``: ``T[k, j] = C(n, j) C(j, k) (-1)^(j - k)``."""
+    return np.array([[comb(n, j) * comb(j, k) * (-1) ** (j - k) if j >= k else 0 for j in range(n + 1)] for k in range(n + 1)], float)

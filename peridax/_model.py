@@ -29,9 +29,10 @@ import numpy as np
 from jaxtyping import Array, ArrayLike, Float
 
 from . import _checks
+from ._cracks import cut_bonds
 from ._grid import FrozenArray, Grid
 from ._material import Material
-from ._stencil import QUADRATURES, build_stencil
+from ._stencil import COMPATIBLE_SUFFIX, QUADRATURES, build_stencil
 
 # Offsets per fused pass of the stencil sums (measured, docs/speed.md: 8 to 24 run alike).
 _GROUP = 16
@@ -43,9 +44,13 @@ class Model(eqx.Module):
     Args:
         material: the continuum :class:`Material` (its horizon must be concrete).
         grid: the :class:`Grid` of ``D`` and its boundary kind.
-        quadrature: ``"partial_area"`` (default) or ``"full"`` (see :mod:`peridax._stencil`).
+        quadrature: ``"partial_area"`` (default), ``"full"``, or either with the suffix
+            ``"_compatible"``: areas scaled by ``G / G_h`` so that ``shear_modulus``
+            equals ``material.shear_modulus`` at every ``m`` (see :mod:`peridax._stencil`).
         stencil_radius: optional larger stencil reach (nodes), so that models of
             several horizons share one set of offsets and can be stacked for ``vmap``.
+        notch: optional polyline ``(n, 2)`` (m): a geometric pre-crack; the bonds crossing it
+            are removed (:func:`peridax._cracks.cut_bonds`). Costs nothing when ``None``.
     """
 
     material: Material
@@ -55,14 +60,24 @@ class Model(eqx.Module):
     _body: FrozenArray | None = eqx.field(static=True)  # D in padded coordinates (masked grids)
     _exists: FrozenArray | None = eqx.field(static=True)  # D ∪ C in padded coordinates (where not all)
     _collar: FrozenArray | None = eqx.field(static=True)  # C in padded coordinates (dirichlet)
+    _intact: FrozenArray | None = eqx.field(static=True)  # (K, nx, ny) bonds not cut by the notch
     area: Float[Array, " K"]  # A_o / h^2, differentiable so that horizon sweeps can stack models
 
-    def __init__(self, material: Material, grid: Grid, quadrature: str = "partial_area", *, stencil_radius: int | None = None):
+    def __init__(
+        self,
+        material: Material,
+        grid: Grid,
+        quadrature: str = "partial_area",
+        *,
+        stencil_radius: int | None = None,
+        notch: ArrayLike | None = None,
+    ):
         if not isinstance(material, Material):
             raise TypeError(f"material must be a peridax.Material, got {type(material).__name__}")
         if not isinstance(grid, Grid):
             raise TypeError(f"grid must be a peridax.Grid, got {type(grid).__name__}")
         _checks.choice("quadrature", quadrature, QUADRATURES)
+        _checks.scalar("material.horizon", material.horizon)
         if not _checks.is_concrete(material.horizon):
             raise ValueError("material.horizon must be concrete when a Model is built (build models outside jit)")
         eps, h = float(material.horizon), grid.spacing
@@ -74,7 +89,10 @@ class Model(eqx.Module):
         self.material, self.grid, self.quadrature = material, grid, quadrature
         self._offsets = FrozenArray(stencil.offsets)
         self.area = jnp.asarray(stencil.area, dtype=jnp.result_type(float))
+        if quadrature.endswith(COMPATIBLE_SUFFIX):  # moment matching: G_h = G at every m
+            self.area = self.area * (material.shear_modulus / self.shear_modulus)
         self._body, self._exists, self._collar = _padded_masks(grid, stencil.radius)
+        self._intact = None if notch is None else FrozenArray(~cut_bonds(grid, stencil.offsets, notch))
         if _checks.is_concrete(material) and not float(jnp.sum(self.weights)) > 0:
             raise ValueError(
                 f"the stencil at m = horizon / spacing = {eps / h:g} sees no bond with J > 0 "
@@ -135,14 +153,14 @@ class Model(eqx.Module):
     def _bond_sum(self, U: Array, bond, per_offset: tuple, masks: tuple) -> Array:
         """``sum_o bond(eta_o, *per_offset[o], *masks(x + o))`` on ``D``'s grid, ``eta_o = U(x + o) - U(x)``.
 
-        ``U`` is the padded field, ``per_offset`` arrays ``(K,)`` of per-bond scalars,
-        ``masks`` padded arrays. The sum loops over groups of at most ``_GROUP``
-        offsets, each group one fused pass over the grid (measured, docs/speed.md):
-        one unrolled pass over a few hundred offsets compiles to scalar code (8x
-        slower) and compiles for seconds, and its reverse mode materializes a field
-        per offset (18x the force, against 3x for the loop). Offsets that pad the
-        last group have all scalars zero, so ``bond`` must vanish there (every
-        caller's bond carries a weight factor).
+        ``U`` is the padded field, ``per_offset`` arrays ``(K, ...)`` of per-offset scalars
+        (or per-bond fields ``(K, nx, ny)``), ``masks`` padded arrays. The sum loops over
+        groups of at most ``_GROUP`` offsets, each group one fused pass over the grid
+        (measured, docs/speed.md): one unrolled pass over a few hundred offsets compiles
+        to scalar code (8x slower) and compiles for seconds, and its reverse mode
+        materializes a field per offset (18x the force, against 3x for the loop).
+        Offsets that pad the last group have all scalars zero, so ``bond`` must vanish
+        there (every caller's bond carries a weight factor).
         """
         offsets, shape, p = self.offsets, self.grid.shape, self.pad
         centre = self._shifted(U, (0, 0))
@@ -151,7 +169,10 @@ class Model(eqx.Module):
         extra = groups * size - len(offsets)
         starts = np.concatenate([offsets, np.zeros((extra, 2), offsets.dtype)]) + p
         starts = jnp.asarray(starts.reshape(groups, size, 2), jnp.int32)
-        scalars = [jnp.pad(jnp.asarray(a), (0, extra)).reshape(groups, size) for a in per_offset]
+        scalars = [
+            jnp.pad(jnp.asarray(a), [(0, extra)] + [(0, 0)] * (jnp.ndim(a) - 1)).reshape((groups, size) + jnp.shape(a)[1:])
+            for a in per_offset
+        ]
 
         @jax.checkpoint  # reverse mode stores no per-group fields
         def group(g, total):
@@ -163,6 +184,10 @@ class Model(eqx.Module):
             return total
 
         return jax.lax.fori_loop(0, groups, group, jnp.zeros(shape, U.dtype))
+
+    def _intact_bonds(self, dtype) -> tuple:
+        """``((K, nx, ny) 0/1 field of bonds the notch leaves,)``, or ``()`` without a notch."""
+        return () if self._intact is None else (jnp.asarray(self._intact.array, dtype),)
 
     def energy(self, u: Float[ArrayLike, "nx ny"], collar: Float[ArrayLike, "px py"] | None = None) -> Float[Array, ""]:
         """Strain energy ``PD_h(u)`` in J (per unit thickness); ``collar`` is the collar's displacement (dirichlet)."""
@@ -181,7 +206,7 @@ class Model(eqx.Module):
                 term = term * factor
             return term
 
-        total = self._bond_sum(self._padded(u, collar), bond, (w, inv_length), tuple(masks))
+        total = self._bond_sum(self._padded(u, collar), bond, (w, inv_length) + self._intact_bonds(u.dtype), tuple(masks))
         if self._body is not None:
             total = jnp.where(self._shifted(self._body.array, (0, 0)), total, 0.0)
         return self.grid.cell_area * jnp.sum(total)
@@ -194,14 +219,16 @@ class Model(eqx.Module):
         masks = () if self._exists is None else (jnp.asarray(self._exists.array, u.dtype),)
 
         @jax.checkpoint  # reverse mode recomputes the bonds instead of storing ~4 K fields per call
-        def kernel(U, potential, w):
-            def bond(eta, w_o, inv_r, *exists):
+        def kernel(U, potential, w, *intact):
+            def bond(eta, w_o, inv_r, *factors):
                 term = (4.0 * w_o * inv_r) * potential.d1(eta * eta * inv_r) * eta
-                return term * exists[0] if exists else term
+                for factor in factors:
+                    term = term * factor
+                return term
 
-            return self._bond_sum(U, bond, (w, inv_length), masks)
+            return self._bond_sum(U, bond, (w, inv_length) + intact, masks)
 
-        total = kernel(self._padded(u, collar), potential, w)
+        total = kernel(self._padded(u, collar), potential, w, *self._intact_bonds(u.dtype))
         if self._body is not None:
             total = jnp.where(self._shifted(self._body.array, (0, 0)), total, 0.0)
         return total
