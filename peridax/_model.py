@@ -191,7 +191,7 @@ class Model(eqx.Module):
 
     def energy(self, u: Float[ArrayLike, "nx ny"], collar: Float[ArrayLike, "px py"] | None = None) -> Float[Array, ""]:
         """Strain energy ``PD_h(u)`` in J (per unit thickness); ``collar`` is the collar's displacement (dirichlet)."""
-        u = _as_field(u)
+        u = _as_field(u, self.grid.shape)
         potential, w = _cast((self.material.potential, self.weights), u.dtype)
         inv_length = jnp.asarray(1.0 / self.bond_length, u.dtype)
         masks = []
@@ -213,7 +213,7 @@ class Model(eqx.Module):
 
     def force(self, u: Float[ArrayLike, "nx ny"], collar: Float[ArrayLike, "px py"] | None = None) -> Float[Array, "nx ny"]:
         """Force per unit area ``F(u) = -grad PD_h(u) / h^2`` in Pa/m; zero off ``D``."""
-        u = _as_field(u)
+        u = _as_field(u, self.grid.shape)
         potential, w = _cast((self.material.potential, self.weights), u.dtype)
         inv_length = jnp.asarray(1.0 / self.bond_length, u.dtype)
         masks = () if self._exists is None else (jnp.asarray(self._exists.array, u.dtype),)
@@ -275,8 +275,11 @@ class Model(eqx.Module):
         return 2.0 / omega_max
 
 
-def _as_field(u: ArrayLike) -> Array:
+def _as_field(u: ArrayLike, shape: tuple[int, ...] | None = None) -> Array:
+    """``u`` as a floating array, checked against the grid's ``shape`` (static, so also under ``jit``)."""
     u = jnp.asarray(u)
+    if shape is not None and u.shape != tuple(shape):
+        raise ValueError(f"u must have shape {tuple(shape)} (the grid's shape), got {u.shape}")
     return u if jnp.issubdtype(u.dtype, jnp.floating) else u.astype(jnp.result_type(float))
 
 

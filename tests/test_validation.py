@@ -120,6 +120,8 @@ BAD = _potential_rows() + [
     ("simulate(dt=str)", lambda: sim(dt="0.1"), TypeError, "dt"),
     ("simulate(dt=None)", lambda: sim(dt=None), TypeError, "dt"),
     ("simulate(dt=array)", lambda: sim(dt=jnp.array([1e-3, 2e-3])), TypeError, "dt.*scalar"),
+    ("model.energy(u shape)", lambda: MODEL.energy(jnp.zeros((16, 17))), ValueError, "u.*shape"),
+    ("model.force(u shape)", lambda: MODEL.force(jnp.zeros((17, 16))), ValueError, "u.*shape"),
     ("simulate(dt > stable)", lambda: sim(dt=10 * float(MODEL.stable_time_step())), ValueError, "dt.*stable_time_step"),
     ("simulate(steps=0)", lambda: sim(steps=0), ValueError, "steps.*>= 1"),
     ("simulate(steps=1.5)", lambda: sim(steps=1.5), TypeError, "steps"),
@@ -154,12 +156,6 @@ BAD = _potential_rows() + [
 ]
 
 # Known gaps in code this branch does not own (reported to the lead): they must fail today.
-GAPS = [
-    ("model.energy(u shape)", lambda: MODEL.energy(jnp.zeros((16, 17))), ValueError, "u.*shape"),
-    ("model.force(u shape)", lambda: MODEL.force(jnp.zeros((17, 16))), ValueError, "u.*shape"),
-]
-
-
 def test_the_audit_is_large_enough():
     assert len(BAD) >= 60
     assert len({row[0] for row in BAD}) == len(BAD), "row ids must be unique"
@@ -167,13 +163,6 @@ def test_the_audit_is_large_enough():
 
 @pytest.mark.parametrize("call, error, message", [row[1:] for row in BAD], ids=[row[0] for row in BAD])
 def test_bad_input_is_refused_naming_the_argument(call, error, message):
-    with pytest.raises(error, match=message):
-        call()
-
-
-@pytest.mark.xfail(strict=True, reason="Model.energy/force (perf engineer's kernels) do not check u's shape")
-@pytest.mark.parametrize("call, error, message", [row[1:] for row in GAPS], ids=[row[0] for row in GAPS])
-def test_known_gaps(call, error, message):
     with pytest.raises(error, match=message):
         call()
 
