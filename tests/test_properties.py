@@ -129,8 +129,6 @@ def test_stable_time_step_decreases_with_stiffness(model, factors):
 
 @given(model=models(), seed=st.integers(0, 2**31 - 1))
 def test_damage_is_in_the_unit_interval(model, seed):
-    if not hasattr(pdx, "damage"):
-        pytest.skip("pdx.damage lands with the fracture capability")
     u = 10.0 * float(model.material.critical_stretch(model.grid.spacing)) * jax.random.normal(jax.random.PRNGKey(seed), model.grid.shape)
     d = np.asarray(pdx.damage(model, u))
     assert np.all((d >= 0) & (d <= 1))
