@@ -214,11 +214,15 @@ def c_library():
         if gcc is None:
             raise Unavailable("gcc is not on PATH")
         folder = pathlib.Path(tempfile.mkdtemp(prefix="peridax-bench-"))
-        source, library = folder / "kernels.c", folder / "kernels.so"
+        source, objects, library = folder / "kernels.c", folder / "kernels.o", folder / "kernels.so"
         source.write_text("#include <omp.h>\n" + C_SOURCE)
-        run = subprocess.run([gcc, *GCC_FLAGS, "-shared", "-fPIC", str(source), "-o", str(library), "-lm"], capture_output=True, text=True)
-        if run.returncode:
-            raise Unavailable(f"gcc {' '.join(GCC_FLAGS)} failed: {run.stderr.strip()[:300]}")
+        # compile with -ffast-math, but link without it: linking with it adds crtfastmath.o, whose
+        # constructor sets flush-to-zero for the whole process once the library is loaded
+        for command in ([gcc, *GCC_FLAGS, "-fPIC", "-c", str(source), "-o", str(objects)],
+                        [gcc, "-shared", "-fopenmp", str(objects), "-o", str(library), "-lm"]):
+            run = subprocess.run(command, capture_output=True, text=True)
+            if run.returncode:
+                raise Unavailable(f"{' '.join(command[:6])} ... failed: {run.stderr.strip()[:300]}")
         lib = ctypes.CDLL(str(library))
         for name in ("ceiling_f32", "ceiling_f64"):
             getattr(lib, name).restype = ctypes.c_double
