@@ -155,7 +155,7 @@ BAD = _potential_rows() + [
     ("crack_opening(jump=None)", lambda: pdx.crack_opening(GRID, CRACK, None), TypeError, "jump"),
 ]
 
-# Known gaps in code this branch does not own (reported to the lead): they must fail today.
+
 def test_the_audit_is_large_enough():
     assert len(BAD) >= 60
     assert len({row[0] for row in BAD}) == len(BAD), "row ids must be unique"
