@@ -141,7 +141,7 @@ def _evaluate(g: Callable, t: Array, x: Array) -> Array:
 def build(scene: Scene) -> Setup:
     """Model, initial data, loads and time step of ``scene`` (host work; nothing is compiled for the run yet)."""
     s = scene.data
-    (nx, ny), (lx, ly) = s["grid"]["shape"], s["grid"]["size"]
+    (nx, ny), (lx, _) = s["grid"]["shape"], s["grid"]["size"]  # equal spacings are checked by the schema
     grid = Grid(shape=(nx, ny), spacing=lx / nx, boundary=s["grid"]["boundary"])
     try:
         model = Model(material(s), grid)

@@ -32,7 +32,7 @@ from jax.sharding import Mesh, NamedSharding, PartitionSpec
 from . import _checks
 from ._grid import Grid
 from ._model import Model
-from ._verlet import SweepResult, observer, report, verlet
+from ._verlet import SAVES, SweepResult, observer, report, verlet
 
 
 def resolve_devices(devices: int | Sequence[Any] | None) -> list:
@@ -95,9 +95,9 @@ def simulate_decomposed(model: Model, u0, v0, *, dt, steps: int, save_every: int
     if grid.boundary not in ("periodic", "dirichlet") or (grid.boundary == "dirichlet" and grid.is_masked):
         raise ValueError(f"simulate_decomposed supports periodic grids and unmasked dirichlet grids; got {grid.boundary!r}"
                          + (" with a mask" if grid.is_masked else ""))
-    _checks.choice("save", save, ("u", "uv", "norm"))
+    _checks.choice("save", save, SAVES)
     devices = resolve_devices(devices)
-    n, (nx, ny) = len(devices), grid.shape
+    n, nx = len(devices), grid.shape[0]
     if nx % n or nx // n < p:
         raise ValueError(f"grid.shape[0] = {nx} must split into {n} slabs of equal height >= the stencil width {p} "
                          f"(nx divisible by the device count); use {n} devices with nx a multiple of {n}, or fewer devices")

@@ -25,7 +25,7 @@ import numpy as np
 from tqdm import tqdm
 
 from . import _scene, io
-from ._chunked import concatenate, simulate_chunks
+from ._chunked import simulate_chunks
 from ._integrate import RunError
 from ._schema import SceneError
 

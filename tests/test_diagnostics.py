@@ -160,7 +160,7 @@ def test_nucleation_negative_without_critical_bonds(periodic):
 def test_nucleation_direction_along_the_critical_line(periodic, direction):
     """Critically stretched bonds across one line: the most unstable direction is along it (within 360/72 deg)."""
     model = periodic
-    rbar, h = float(model.material.potential.rbar), model.grid.spacing
+    rbar = float(model.material.potential.rbar)
     jump = rbar * math.sqrt(2.0 * model.bond_length.max())  # every crossing bond well past its inflection
     u, _ = pdx.periodic_step(model.grid, direction, jump)
     nuc = pdx.nucleation(model, u, directions=72)

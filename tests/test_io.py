@@ -6,7 +6,6 @@ import shutil
 import xml.etree.ElementTree as ET
 
 import h5py
-import jax.numpy as jnp
 import numpy as np
 import pytest
 
