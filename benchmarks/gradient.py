@@ -5,14 +5,16 @@ standing wave, ``dt = 0.5 stable_time_step()``. Loss: ``sum(u_final^2)``. Parame
 ``theta = (fp0, finf, density)``. Compared with one forward run:
 
 * reverse mode, ``jax.grad`` with respect to ``theta`` (``simulate`` checkpoints each save
-  chunk, so ``save_every`` sets the memory: a few chunk carries plus the steps of one chunk);
+  chunk, so ``save_every`` sets the memory: a few chunk carries plus the steps of one chunk),
+  with ``adjoint="autodiff"`` (JAX's transpose of the force) and ``adjoint="symmetric"``
+  (the force's cotangent as a forward-mode product, :mod:`peridax._adjoint`);
 * forward mode, ``jax.jacfwd`` (three tangents, one pass, nothing stored).
 
 Memory is XLA's estimate for the compiled function (arguments + outputs + temporaries);
-times are the best wall and the CPU time of one call after compilation.
+times are the best wall and CPU times of three calls (one at 10^4 steps) after compilation.
 
     python benchmarks/gradient.py               # 10^3 steps (~3 min on 2 idle cores)
-    python benchmarks/gradient.py --steps 1000 10000
+    python benchmarks/gradient.py --steps 1000 10000   # ~10 min
 """
 
 from __future__ import annotations
@@ -40,19 +42,24 @@ def scene(n: int = 256):
     return model, u0, theta, 0.5 * float(model.stable_time_step())
 
 
-def loss_fn(model, u0, dt, steps, save_every):
+def loss_fn(model, u0, dt, steps, save_every, adjoint="autodiff"):
     def loss(theta):
         mo = eqx.tree_at(lambda m: (m.material.potential.fp0, m.material.potential.finf, m.material.density), model, tuple(theta))
-        sol = pdx.simulate(mo, u0, jnp.zeros_like(u0), dt=dt, steps=steps, save_every=save_every, allow_unstable=True, throw=False)
+        sol = pdx.simulate(mo, u0, jnp.zeros_like(u0), dt=dt, steps=steps, save_every=save_every, allow_unstable=True, throw=False,
+                           adjoint=adjoint)
         return jnp.sum(sol.u[-1] ** 2)
 
     return loss
 
 
-def timed(compiled, *args) -> dict:
-    t0, c0 = time.perf_counter(), time.process_time()
-    jax.block_until_ready(compiled(*args))
-    return {"wall_s": time.perf_counter() - t0, "cpu_s": time.process_time() - c0}
+def timed(compiled, *args, repeat: int = 1) -> dict:
+    """Best wall and CPU time of ``repeat`` calls (the machine is shared: the best is the least disturbed)."""
+    best = {"wall_s": float("inf"), "cpu_s": float("inf")}
+    for _ in range(repeat):
+        t0, c0 = time.perf_counter(), time.process_time()
+        jax.block_until_ready(compiled(*args))
+        best = {"wall_s": min(best["wall_s"], time.perf_counter() - t0), "cpu_s": min(best["cpu_s"], time.process_time() - c0)}
+    return best
 
 
 def main(argv=None) -> dict:
@@ -63,21 +70,23 @@ def main(argv=None) -> dict:
     args = parser.parse_args(argv)
     model, u0, theta, dt = scene(args.n)
     rows = []
-    print(f"{'steps':>6} {'save_every':>10} {'mode':>8} | wall s   cpu s  x forward (wall, cpu) | XLA MB | compile s")
+    print(f"{'steps':>6} {'save_every':>10} {'mode':>14} | wall s   cpu s  x forward (wall, cpu) | XLA MB | compile s")
     for steps in args.steps:
-        for save_every in sorted({min(100, steps), steps}):
+        for save_every in sorted({min(100, steps), steps}) if steps <= 1000 else [100]:  # one 10^4-step chunk: > 2 GB
             loss = loss_fn(model, u0, dt, steps, save_every)
+            modes = (("forward", loss), ("grad", jax.grad(loss)),
+                     ("grad_symmetric", jax.grad(loss_fn(model, u0, dt, steps, save_every, "symmetric"))), ("jacfwd", jax.jacfwd(loss)))
             base = None
-            for mode, fn in (("forward", loss), ("grad", jax.grad(loss)), ("jacfwd", jax.jacfwd(loss))):
+            for mode, fn in modes:
                 compiled, compile_s, memory = _compiled(fn, theta)
                 jax.block_until_ready(compiled(theta))
-                t = timed(compiled, theta)
+                t = timed(compiled, theta, repeat=3 if steps <= 1000 else 1)
                 base = base or t
                 row = {"n": args.n, "steps": steps, "save_every": save_every, "mode": mode, "compile_s": compile_s, "xla_bytes": memory, **t,
                        "over_forward_wall": t["wall_s"] / base["wall_s"], "over_forward_cpu": t["cpu_s"] / base["cpu_s"]}
                 rows.append(row)
                 _write(args.out, rows)
-                print(f"{steps:6d} {save_every:10d} {mode:>8} | {t['wall_s']:6.2f} {t['cpu_s']:7.2f}  {row['over_forward_wall']:6.2f} {row['over_forward_cpu']:6.2f}"
+                print(f"{steps:6d} {save_every:10d} {mode:>14} | {t['wall_s']:6.2f} {t['cpu_s']:7.2f}  {row['over_forward_wall']:6.2f} {row['over_forward_cpu']:6.2f}"
                       f"          | {(memory or 0) / 2**20:6.0f} | {compile_s:6.1f}", flush=True)
     return _write(args.out, rows)
 

@@ -53,7 +53,7 @@ def main():
 
     def once(limits):
         start = time.process_time()  # CPU time of all threads: robust to other processes sharing the cores
-        sol = _integrate._run(model, u0, v0, dt, None, None, args.steps // 10, 10, limits, False, jnp.asarray(0))
+        sol = _integrate._run(model, u0, v0, dt, None, None, args.steps // 10, 10, limits, False, jnp.asarray(0), "autodiff")
         jax.block_until_ready(sol)
         return time.process_time() - start, sol
 

@@ -17,9 +17,11 @@ so each bond appears twice, once from each end.
 
 from __future__ import annotations
 
+import functools
 import math
 
 import equinox as eqx
+import jax
 import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, ArrayLike, Bool, Float, Int
@@ -78,7 +80,9 @@ def critical_count(
     model: Model, u: Float[ArrayLike, "nx ny"], *, collar: ArrayLike | None = None, history: ArrayLike | None = None
 ) -> Int[Array, "nx ny"]:
     """Number of broken bonds at each node (each bond counted at both of its ends)."""
-    return jnp.sum(critical_bonds(model, u, collar=collar, history=history), axis=0, dtype=jnp.int32)
+    u = _check(model, u, history)
+    ones = jnp.ones(len(model.offsets))
+    return jnp.round(_broken_sum(model, u, ones, collar, history)).astype(jnp.int32)
 
 
 def damage(
@@ -90,10 +94,37 @@ def damage(
     normalized by its own sum so that a node with every bond broken has ``P = 1``.
     Dimensionless; 0 off ``D``.
     """
-    broken = critical_bonds(model, u, collar=collar, history=history)
+    u = _check(model, u, history)
     c = model.weights * jnp.asarray(model.bond_length)
-    c = c.astype(jnp.result_type(c, float))
-    return jnp.tensordot(c, broken.astype(c.dtype), axes=1) / jnp.sum(c)
+    return _broken_sum(model, u, c, collar, history) / jnp.sum(c)
+
+
+def _broken_sum(model: Model, u: ArrayLike, coefficient: Array, collar, history) -> Array:
+    """``sum_o coefficient_o chi_o(x)`` over the bonds of ``x`` in ``D`` (``chi_o``: broken), one fused pass.
+
+    The same bonds as :func:`critical_bonds` without its ``(K, nx, ny)`` field: cost about a
+    force evaluation (``Model._bond_sum``).
+    """
+    u = _check(model, u, history)
+    dtype = jnp.result_type(u.dtype, coefficient.dtype, float)
+    per_offset = [jnp.asarray(coefficient, dtype), critical_stretch(model).astype(u.dtype)]
+    if history is not None:
+        per_offset.append(jnp.asarray(history) > 0)
+    if model._intact is not None:
+        per_offset.append(jnp.asarray(~model._intact.array))
+    n_fields = len(per_offset) - 2
+    masks = () if model._exists is None else (jnp.asarray(model._exists.array),)
+
+    def bond(eta, c, crit, *rest):
+        broken = jnp.abs(eta) > crit
+        for flag in rest[:n_fields]:  # past critical before (history), cut by the notch
+            broken = broken | flag
+        for exists in rest[n_fields:]:  # the bond's other end exists
+            broken = broken & exists
+        return jnp.where(broken, c, 0.0)
+
+    total = model._bond_sum((model._padded(u, collar),), bond, tuple(per_offset), masks, jnp.zeros(u.shape, dtype))
+    return jnp.where(jnp.asarray(model.grid.mask), total, 0.0) if model.grid.is_masked else total
 
 
 def unstable_neighborhoods(
@@ -162,53 +193,48 @@ def nucleation(
     ``eta``, so both integrals run over the bonds from ``x`` into the half disk on the
     ``nu_perp = (-sin, cos)`` side (weight 1, and 1/2 on the line): ``nu`` and ``-nu`` differ,
     hence a full turn of directions. Quadrature ``dxi = A_o h^2 / eps^2``; missing bonds drop out.
+    The half-disk sums for all directions are one ``(n, K) x (K, nx ny)`` matrix product.
     """
     u = _check(model, u)
     theta = _angles(directions)
     eps, pot = model.material.horizon, model.material.potential
-    eta = bond_elongation(model, u, collar=collar)
-    r = jnp.asarray(model.bond_length, eta.dtype)
-    s = eta * eta / r[:, None, None]
-    coef = model.area * model.grid.cell_area / eps**2 * 2.0 * model.material.influence.extension(r / eps) / (eps * r)
+    U = model._padded(u, collar)
+    centre = model._shifted(U, (0, 0))
+    r = jnp.asarray(model.bond_length, u.dtype)
+    coef = (model.area * model.grid.cell_area / eps**2 * 2.0 * model.material.influence.extension(r / eps) / (eps * r)).astype(u.dtype)
     intact = _present(model) if model._intact is None else _present(model) & model._intact.array
-    stiffness = coef.astype(eta.dtype)[:, None, None] * (pot.d1(s) + 2.0 * s * pot.d2(s)) * intact
-    order, ranges = _half_disk_ranges(model.offsets, model.bond_length, theta)
-    cum = [jnp.zeros_like(stiffness[0])]
-    for k in order:  # running sum (XLA's cumsum on CPU is a quadratic reduce-window)
-        cum.append(cum[-1] + stiffness[k])
-    cum = jnp.stack(cum)
-    K = len(order)
-    total = jnp.zeros((len(theta),) + u.shape, cum.dtype)
-    for lo, hi in ranges:  # a cyclic range [lo, hi) of the sorted stencil, hi <= 2K
-        total = total + cum[np.minimum(hi, K)] - cum[lo] + cum[np.maximum(hi - K, 0)]
-    a = -0.5 * total
-    return Nucleation(jnp.asarray(theta, eta.dtype), a, jnp.max(a, axis=0), _plateau_centre(a, theta), jnp.max(a, axis=0) > 0)
+
+    def stiffness(k):  # eps^2 W'' of the bonds of offset k: f'(s) and f''(s) from one exponential
+        eta = model._shifted(U, model.offsets[k]) - centre
+        s = eta * eta / r[k]
+        g, dg_ds = jax.jvp(pot.d1, (s,), (jnp.ones_like(s),))
+        return jnp.where(intact[k], coef[k] * (g + 2.0 * s * dg_ds), 0.0)
+
+    half_disks = jnp.asarray(_half_disk_weights(model.offsets, model.bond_length, theta), u.dtype)  # (n, K)
+    stiffness = jnp.stack([stiffness(k) for k in range(len(model.offsets))])
+    a = jnp.tensordot(half_disks, stiffness, axes=1)  # one matrix product (BLAS), (n, nx, ny)
+    a_max = _elementwise_max(list(a))
+    return Nucleation(jnp.asarray(theta, u.dtype), a, a_max, _plateau_centre(a, a_max, theta), a_max > 0)
 
 
-def _half_disk_ranges(offsets: np.ndarray, length: np.ndarray, theta: np.ndarray):
-    """Offsets sorted by angle, and for each direction the cyclic ranges of the open and closed half-disks.
-
-    The bonds with ``o . nu_perp > 0`` (open) and ``>= 0`` (closed) are contiguous in angle
-    order, so ``A_nu = -(1/2)(sum_open + sum_closed)`` (weight 1 inside, 1/2 on the line) is
-    differences of one running sum over the sorted stencil: ``O(K + n)`` per node instead of
-    ``O(K n)``.
+def _half_disk_weights(offsets: np.ndarray, length: np.ndarray, theta: np.ndarray) -> np.ndarray:
+    """``(n, K)`` weights with ``A_nu = sum_o weight[nu, o] eps^2 W''_o``: ``-1`` for the bonds with
+    ``o . nu_perp > 0``, ``-1/2`` on the line ``o . nu_perp = 0``, 0 behind it.
     """
-    phi = np.mod(np.arctan2(offsets[:, 1], offsets[:, 0]), 2 * math.pi)
-    order = np.argsort(phi, kind="stable")
-    side = offsets[order] @ np.stack([-np.sin(theta), np.cos(theta)])  # (K, n)
-    tie = 1e-9 * length[order][:, None]
-    ranges = []
-    for member in (side > tie, side >= -tie):
-        starts = member & ~np.roll(member, 1, axis=0)
-        lo = np.argmax(starts, axis=0)
-        ranges.append((lo, lo + member.sum(axis=0)))
-    return order, ranges
+    side = np.stack([-np.sin(theta), np.cos(theta)], axis=-1) @ offsets.T  # (n, K)
+    tie = 1e-9 * length[None, :]
+    return -0.5 * ((side > tie).astype(float) + (side >= -tie))
 
 
-def _plateau_centre(a: Array, theta: np.ndarray) -> Array:
+def _elementwise_max(fields) -> Array:
+    """Maximum over a sequence of fields as a chain of ``maximum`` (XLA's CPU reduction over a
+    leading axis is 20x slower, measured)."""
+    return functools.reduce(jnp.maximum, fields)
+
+
+def _plateau_centre(a: Array, a_max: Array, theta: np.ndarray) -> Array:
     """Unit vector at the centre of the set of maximizing directions (the first maximizer where it has no centre)."""
-    a_max = jnp.max(a, axis=0)
-    floor = a_max - 1e-9 * jnp.max(jnp.abs(a), axis=0)
+    floor = a_max - 1e-9 * _elementwise_max(jnp.abs(a_d) for a_d in a)
     mx, my, count = jnp.zeros_like(a_max), jnp.zeros_like(a_max), jnp.zeros_like(a_max)
     fx, fy, found = jnp.zeros_like(a_max), jnp.zeros_like(a_max), jnp.zeros(a_max.shape, bool)
     for d, th in enumerate(theta):  # elementwise over directions: fuses into one pass
@@ -259,9 +285,9 @@ def crack_length(
     directions); a bond counts only when broken, so a crack whose opening is below critical
     near its tip is counted up to where it is open.
     """
-    broken = critical_bonds(model, u, collar=collar, history=history)
+    u = _check(model, u, history)
     c = jnp.asarray(_crofton_weights(model.offsets, model.grid.spacing), jnp.result_type(float))
-    return jnp.tensordot(c, jnp.sum(broken, axis=(1, 2), dtype=c.dtype), axes=1)
+    return jnp.sum(_broken_sum(model, u, c, collar, history))
 
 
 def _unit_index(model: Model, o) -> int:
@@ -279,14 +305,22 @@ def lefm_energy(
     model's discrete modulus and release rate.
     """
     u = _check(model, u, history)
-    eta = bond_elongation(model, u, collar=collar)
-    broken = critical_bonds(model, u, collar=collar, history=history)
+    U = model._padded(u, collar)
+    centre = model._shifted(U, (0, 0))
+    crit = critical_stretch(model).astype(u.dtype)
     wrap = "wrap" if model.grid.boundary == "periodic" else "constant"
-    present, in_body = _present(model), np.pad(model.grid.mask, model.pad, mode=wrap)
-    bulk = jnp.zeros((), eta.dtype)
-    for o in ((1, 0), (0, 1), (-1, 0), (0, -1)):
+    in_body = np.pad(model.grid.mask, model.pad, mode=wrap)
+    bulk = jnp.zeros((), u.dtype)
+    for o in ((1, 0), (0, 1), (-1, 0), (0, -1)):  # each edge once: the backward ones only into the collar
         k = _unit_index(model, o)
-        once = present[k] if o[0] + o[1] > 0 else present[k] & ~model._shifted(in_body, o)
-        bulk = bulk + jnp.sum(jnp.where(once & ~broken[k], eta[k] ** 2, 0.0))
+        eta = model._shifted(U, o) - centre
+        present = model.grid.mask if model._exists is None else model.grid.mask & model._shifted(model._exists.array, o)
+        once = present if o[0] + o[1] > 0 else present & ~model._shifted(in_body, o)
+        broken = jnp.abs(eta) > crit[k]
+        if history is not None:
+            broken = broken | (jnp.asarray(history)[k] > 0)
+        if model._intact is not None:
+            broken = broken | ~model._intact.array[k]
+        bulk = bulk + jnp.sum(jnp.where(once & ~broken, eta**2, 0.0))
     length = crack_length(model, u, collar=collar, history=history)
-    return 0.5 * model.shear_modulus.astype(eta.dtype) * bulk + model.energy_release_rate.astype(eta.dtype) * length
+    return 0.5 * model.shear_modulus.astype(u.dtype) * bulk + model.energy_release_rate.astype(u.dtype) * length

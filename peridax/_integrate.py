@@ -38,7 +38,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, ArrayLike, Float, Int
 
-from . import _checks, _irreversible
+from . import _adjoint, _checks, _irreversible
 from ._model import Model
 
 BodyForce = Union[None, ArrayLike, Callable[[Array, Array], Array]]
@@ -50,6 +50,9 @@ class RunError(RuntimeError):
 
 # what Solution.bad_check means: index into this tuple
 CHECKS = ("healthy", "non-finite state", "max_displacement", "max_energy_residual")
+
+# how reverse mode goes through the force (peridax._adjoint)
+ADJOINTS = ("autodiff", "symmetric")
 
 
 class Solution(eqx.Module):
@@ -139,6 +142,7 @@ def simulate(
     max_energy_residual: float | None = None,
     irreversible: bool = False,
     start_step: int = 0,
+    adjoint: str = "autodiff",
 ) -> Solution:
     """Integrate ``rho u_tt = F(u) + b(t, x)`` with velocity Verlet for ``steps`` steps of ``dt``.
 
@@ -167,6 +171,11 @@ def simulate(
             (loads, saves and reported steps included): a run continued from the state at
             step ``n0`` computes exactly what the run that got there would (chunked runs, restarts).
             Traced, so changing it does not recompile.
+        adjoint: how reverse mode goes through the force: ``"autodiff"`` (JAX's own rules;
+            forward and reverse mode) or ``"symmetric"`` (reverse mode only: the cotangent of each
+            force evaluation is a forward-mode product, since ``dF/du`` is symmetric; see
+            :mod:`peridax._adjoint`, 1.6-2x cheaper gradients). Runs with a moving collar or
+            ``irreversible=True`` differentiate their force by ``"autodiff"`` either way.
 
     Returns:
         A :class:`Solution` with saves at steps ``0, save_every, ..., steps``.
@@ -176,11 +185,12 @@ def simulate(
         if not isinstance(flag, (bool, np.bool_)):
             raise TypeError(f"{name} must be True or False, got {flag!r}")
     start_step = _checks.integer("start_step", start_step, minimum=0)
+    _checks.choice("adjoint", adjoint, ADJOINTS)
     dtype = jnp.result_type(u0, v0, float)
     u0, v0 = jnp.asarray(u0, dtype), jnp.asarray(v0, dtype)
     body = body_force if (body_force is None or callable(body_force)) else jnp.asarray(body_force, dtype)
     limits = _Limits.make(max_displacement, max_energy_residual, dtype)
-    sol = _run(model, u0, v0, jnp.asarray(dt, dtype), body, boundary_displacement, steps // save_every, save_every, limits, bool(irreversible), jnp.asarray(start_step))
+    sol = _run(model, u0, v0, jnp.asarray(dt, dtype), body, boundary_displacement, steps // save_every, save_every, limits, bool(irreversible), jnp.asarray(start_step), adjoint)
     return _report(sol, throw)
 
 
@@ -242,6 +252,7 @@ class _Health(eqx.Module):
         """``u``, ``v``: the carried state; ``full(u)`` the displacement (for the bound only)."""
         if not limits.enabled:
             return self
+        u, v = jax.lax.stop_gradient((u, v))  # a diagnostic: no reverse pass through the checks
         size = jnp.max(jnp.abs(u) + jnp.abs(v))  # one reduction: inf or NaN in either propagates
         health = self.flag(~jnp.isfinite(size), step, 1, size)
         if limits.displacement is None:
@@ -252,6 +263,7 @@ class _Health(eqx.Module):
     def after_save(self, limits: _Limits, residual: Array, step: Array) -> _Health:
         if limits.energy is None:
             return self
+        residual = jax.lax.stop_gradient(residual)
         return self.flag(jnp.abs(residual) > limits.energy, step, 3, residual)
 
 
@@ -286,12 +298,12 @@ class _State(eqx.Module):
     history: Array | None = None  # per-bond history (irreversible runs only)
 
 
-def _run(model, u0, v0, dt, body, collar_fn, n_chunks, save_every, limits, irreversible, n0) -> Solution:
-    return _run_jit(model, u0, v0, dt, body, collar_fn, n_chunks, save_every, limits, irreversible, n0)
+def _run(model, u0, v0, dt, body, collar_fn, n_chunks, save_every, limits, irreversible, n0, adjoint) -> Solution:
+    return _run_jit(model, u0, v0, dt, body, collar_fn, n_chunks, save_every, limits, irreversible, n0, adjoint)
 
 
 @eqx.filter_jit
-def _run_jit(model, u0, v0, dt, body, collar_fn, n_chunks, save_every, limits, irreversible, n0) -> Solution:
+def _run_jit(model, u0, v0, dt, body, collar_fn, n_chunks, save_every, limits, irreversible, n0, adjoint) -> Solution:
     """Steps ``n`` count from this call's start; times and reported steps are offset by ``n0``."""
     dtype, h2 = u0.dtype, model.grid.cell_area
     rigid = _Rigid.of(model, u0, v0)
@@ -302,6 +314,7 @@ def _run_jit(model, u0, v0, dt, body, collar_fn, n_chunks, save_every, limits, i
     rho = model.material.density.astype(dtype)
     in_body = None if not model.grid.is_masked else jnp.asarray(model.grid.mask)
     x = model.grid.coordinates().astype(dtype)
+    model_force = _adjoint.force_function(model, adjoint)
     xc = model.collar_coordinates().astype(dtype)
 
     def load(t):
@@ -319,7 +332,7 @@ def _run_jit(model, u0, v0, dt, body, collar_fn, n_chunks, save_every, limits, i
             du, dg = jax.grad(_irreversible.energy, argnums=(1, 2))(model, u, g, hist)
             return -du / h2, dg
         if collar_fn is None:
-            return model.force(u), None
+            return model_force(u), None
         du, dg = jax.grad(model.energy, argnums=(0, 1))(u, g)
         return -du / h2, dg
 

@@ -150,11 +150,13 @@ class Model(eqx.Module):
         p, (nx, ny) = self.pad, self.grid.shape
         return field[p + o[0] : p + o[0] + nx, p + o[1] : p + o[1] + ny]
 
-    def _bond_sum(self, U: Array, bond, per_offset: tuple, masks: tuple) -> Array:
-        """``sum_o bond(eta_o, *per_offset[o], *masks(x + o))`` on ``D``'s grid, ``eta_o = U(x + o) - U(x)``.
+    def _bond_sum(self, fields: tuple, bond, per_offset: tuple, masks: tuple, init=None):
+        """``sum_o bond(*eta_o, *per_offset[o], *masks(x + o))`` on ``D``'s grid, ``eta_o = U(x + o) - U(x)``.
 
-        ``U`` is the padded field, ``per_offset`` arrays ``(K, ...)`` of per-offset scalars
-        (or per-bond fields ``(K, nx, ny)``), ``masks`` padded arrays. The sum loops over
+        ``fields`` are padded fields ``U`` (one ``eta_o`` each), ``per_offset`` arrays ``(K, ...)``
+        of per-offset scalars (or per-bond fields ``(K, nx, ny)``), ``masks`` padded arrays;
+        ``bond`` returns a field, or the pytree of fields given by ``init`` (zeros of its
+        structure; one zero field when ``None``). The sum loops over
         groups of at most ``_GROUP`` offsets, each group one fused pass over the grid
         (measured, docs/speed.md): one unrolled pass over a few hundred offsets compiles
         to scalar code (8x slower) and compiles for seconds, and its reverse mode
@@ -163,7 +165,7 @@ class Model(eqx.Module):
         there (every caller's bond carries a weight factor).
         """
         offsets, shape, p = self.offsets, self.grid.shape, self.pad
-        centre = self._shifted(U, (0, 0))
+        centres = [self._shifted(U, (0, 0)) for U in fields]
         groups = -(-len(offsets) // _GROUP)
         size = -(-len(offsets) // groups)  # balanced groups: at most groups - 1 padding offsets
         extra = groups * size - len(offsets)
@@ -178,12 +180,13 @@ class Model(eqx.Module):
         def group(g, total):
             for j in range(size):
                 corner = (starts[g, j, 0], starts[g, j, 1])
-                eta = jax.lax.dynamic_slice(U, corner, shape) - centre
+                etas = (jax.lax.dynamic_slice(U, corner, shape) - c for U, c in zip(fields, centres))
                 shifted = (jax.lax.dynamic_slice(m, corner, shape) for m in masks)
-                total = total + bond(eta, *(a[g, j] for a in scalars), *shifted)
+                total = jax.tree.map(jnp.add, total, bond(*etas, *(a[g, j] for a in scalars), *shifted))
             return total
 
-        return jax.lax.fori_loop(0, groups, group, jnp.zeros(shape, U.dtype))
+        zeros = jnp.zeros(shape, fields[0].dtype) if init is None else init
+        return jax.lax.fori_loop(0, groups, group, zeros)
 
     def _intact_bonds(self, dtype) -> tuple:
         """``((K, nx, ny) 0/1 field of bonds the notch leaves,)``, or ``()`` without a notch."""
@@ -206,7 +209,7 @@ class Model(eqx.Module):
                 term = term * factor
             return term
 
-        total = self._bond_sum(self._padded(u, collar), bond, (w, inv_length) + self._intact_bonds(u.dtype), tuple(masks))
+        total = self._bond_sum((self._padded(u, collar),), bond, (w, inv_length) + self._intact_bonds(u.dtype), tuple(masks))
         if self._body is not None:
             total = jnp.where(self._shifted(self._body.array, (0, 0)), total, 0.0)
         return self.grid.cell_area * jnp.sum(total)
@@ -226,7 +229,7 @@ class Model(eqx.Module):
                     term = term * factor
                 return term
 
-            return self._bond_sum(U, bond, (w, inv_length) + intact, masks)
+            return self._bond_sum((U,), bond, (w, inv_length) + intact, masks)
 
         total = kernel(self._padded(u, collar), potential, w, *self._intact_bonds(u.dtype))
         if self._body is not None:
