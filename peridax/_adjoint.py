@@ -27,6 +27,7 @@ from jax.flatten_util import ravel_pytree
 
 from ._model import Model, _cast
 
+
 @eqx.filter_custom_vjp
 def symmetric_force(primals):
     """``model.force(u)`` whose reverse-mode rule uses the symmetric Jacobian; ``primals = (model, u)``."""
