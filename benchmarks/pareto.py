@@ -12,7 +12,16 @@ faster and more accurate), draws error against time (log-log) to
 configuration that reaches it. Every quadrature rule the library offers is swept
 (the calibrated, asymptotically compatible rules join when they exist).
 
-    python benchmarks/pareto.py      # ~5 min on 2 idle cores
+Second scene, the mode III edge crack (``peridax.mode_iii_edge_crack``, irreversible bonds,
+load 1.4 ``U_c``): resolution ``n`` (nodes across the height), ``m``, ``dt / stable_time_step()``
+and precision are swept, and each run is compared with a converged reference (the finest
+``n`` at ``m = 3``, ``dt = 0.4`` stable, float64): the tip error is the largest difference of
+the crack tip's ``x`` over time (interpolated to the reference's save times), over the length
+the crack can run; the energy error the largest difference of the strain energy over time,
+over its maximum. Results under ``"crack"`` in the JSON and in ``pareto_crack.png``.
+
+    python benchmarks/pareto.py                  # both scenes, ~10 min on 2 idle cores
+    python benchmarks/pareto.py --scenes crack   # the crack scene only
 """
 
 from __future__ import annotations
@@ -107,13 +116,115 @@ def plot(rows: list[dict], path: pathlib.Path) -> None:
     fig.savefig(path, dpi=120)
 
 
+def crack_run(n: int, m: int, courant: float, dtype) -> dict:
+    """One mode III run: wall time after compile, and the tip and strain energy against time."""
+    model, u0, v0, run = pdx.mode_iii_edge_crack(resolution=n, horizon_ratio=m, courant=courant, irreversible=True, load=1.4)
+    u0, v0 = jnp.asarray(u0, dtype), jnp.asarray(v0, dtype)
+
+    def go():
+        sol = pdx.simulate(model, u0, v0, **run)
+        return jax.block_until_ready(sol)
+
+    t0 = time.perf_counter()
+    go()
+    first = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    sol = go()
+    wall = time.perf_counter() - t0
+    track = pdx.track_crack(model, sol, origin=(0.0, 0.5), collar=run["boundary_displacement"])
+    return {"n": n, "m": m, "dt_fraction": courant, "dtype": np.dtype(dtype).name, "grid": list(model.grid.shape), "steps": run["steps"],
+            "K": len(model.offsets), "wall_s": wall, "compile_s": max(first - wall, 0.0), "t": np.asarray(track["t"]).tolist(),
+            "tip_x": np.asarray(track["tip"][:, 0], np.float64).tolist(), "strain_energy": np.asarray(sol.potential, np.float64).tolist()}
+
+
+def crack_errors(row: dict, ref: dict, run_length: float) -> None:
+    t = np.asarray(ref["t"])
+    t = t[t <= row["t"][-1]]
+    tip = np.interp(t, row["t"], row["tip_x"]) - np.interp(t, ref["t"], ref["tip_x"])
+    energy = np.interp(t, row["t"], row["strain_energy"]) - np.interp(t, ref["t"], ref["strain_energy"])
+    row["tip_error"] = float(np.abs(tip).max() / run_length)
+    row["energy_error"] = float(np.abs(energy).max() / np.abs(ref["strain_energy"]).max())
+    row["error"] = row["tip_error"]
+
+
+def crack_study(resolutions, ratios, fractions, reference_n) -> dict:
+    print(f"mode III crack: reference n = {reference_n}, m = 3, dt = 0.4 stable, float64")
+    ref = crack_run(reference_n, 3, 0.4, np.float64)
+    rows = []
+    print(f"{'n':>4} {'m':>2} {'dt/dt_s':>7} {'dtype':>8} | {'tip err':>8} {'energy err':>10} {'wall s':>7} {'compile s':>9}")
+    for n, m, fr, dt in itertools.product(resolutions, ratios, fractions, (np.float32, np.float64)):
+        r = crack_run(n, m, fr, dt)
+        crack_errors(r, ref, 2.0 - 0.5)
+        rows.append(r)
+        print(f"{n:4d} {m:2d} {fr:7.2f} {r['dtype']:>8} | {r['tip_error']:8.2e} {r['energy_error']:10.2e} {r['wall_s']:7.3f} {r['compile_s']:9.2f}", flush=True)
+    pareto_front(rows)
+    for r in rows:
+        r["on_energy_front"] = not any(
+            o["wall_s"] <= r["wall_s"] and o["energy_error"] <= r["energy_error"] and (o["wall_s"] < r["wall_s"] or o["energy_error"] < r["energy_error"])
+            for o in rows
+        )
+    best = {}
+    for target in (0.1, 0.03, 0.01):
+        ok = [r for r in rows if r["tip_error"] <= target and r["energy_error"] <= target]
+        if ok:
+            r = min(ok, key=lambda r: r["wall_s"])
+            best[f"{target:g}"] = {k: r[k] for k in ("n", "m", "dt_fraction", "dtype", "tip_error", "energy_error", "wall_s")}
+    return {"reference": {k: ref[k] for k in ("n", "m", "dt_fraction", "dtype", "grid", "steps", "wall_s", "compile_s")}, "rows": rows, "recommendations": best}
+
+
+def plot_crack(study: dict, path: pathlib.Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    rows = study["rows"]
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4.5))
+    for ax, key, front in ((axes[0], "tip_error", "on_front"), (axes[1], "energy_error", "on_energy_front")):
+        for (m, dt), colour in zip(itertools.product(sorted({r["m"] for r in rows}), ("float32", "float64")), plt.cm.tab10.colors):
+            sel = [r for r in rows if r["m"] == m and r["dtype"] == dt]
+            ax.scatter([r["wall_s"] for r in sel], [max(r[key], 1e-6) for r in sel], color=colour, alpha=0.7, label=f"m={m}, {dt}")
+        line = sorted((r for r in rows if r[front]), key=lambda r: r["wall_s"])
+        ax.plot([r["wall_s"] for r in line], [max(r[key], 1e-6) for r in line], "k-", lw=1.5, label="Pareto front")
+        for r in line:
+            ax.annotate(f"n={r['n']} m={r['m']} dt={r['dt_fraction']}", (r["wall_s"], max(r[key], 1e-6)), fontsize=6)
+        ax.set(xscale="log", yscale="log", xlabel="wall time after compile (s)", ylabel=key.replace("_", " "))
+        ax.legend(fontsize=7)
+    fig.suptitle(f"Mode III edge crack (irreversible), against n = {study['reference']['n']}, m = 3: error vs cost")
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+
+
 def main(argv=None) -> dict:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--scenes", nargs="*", choices=("wave", "crack"), default=["wave", "crack"])
     parser.add_argument("--horizons", type=float, nargs="*", default=[1 / 8, 1 / 16])
     parser.add_argument("--ratios", type=int, nargs="*", default=[2, 3, 4, 6])
     parser.add_argument("--fractions", type=float, nargs="*", default=[0.9, 0.3])
+    parser.add_argument("--crack-resolutions", type=int, nargs="*", default=[16, 24, 32, 48])
+    parser.add_argument("--crack-ratios", type=int, nargs="*", default=[2, 3, 4])
+    parser.add_argument("--crack-fractions", type=float, nargs="*", default=[0.8, 0.4])
+    parser.add_argument("--crack-reference", type=int, default=96)
     parser.add_argument("--out", default=str(RESULTS / "pareto.json"))
     args = parser.parse_args(argv)
+    path = pathlib.Path(args.out)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    out = json.loads(path.read_text()) if path.exists() else {}
+    if "crack" in args.scenes:
+        out["crack"] = crack_study(args.crack_resolutions, args.crack_ratios, args.crack_fractions, args.crack_reference)
+        path.write_text(json.dumps(out, indent=1))
+        plot_crack(out["crack"], path.with_name("pareto_crack.png"))
+        for target, r in out["crack"]["recommendations"].items():
+            print(f"crack, tip and energy error <= {target}: n={r['n']}, m={r['m']}, dt = {r['dt_fraction']} stable, {r['dtype']}"
+                  f" -> tip {r['tip_error']:.2e}, energy {r['energy_error']:.2e} in {r['wall_s']:.3f} s")
+    if "wave" in args.scenes:
+        out.update(wave_study(args))
+        path.write_text(json.dumps(out, indent=1))
+        plot(out["rows"], path.with_suffix(".png"))
+    return out
+
+
+def wave_study(args) -> dict:
     rows = []
     print(f"{'eps':>7} {'m':>2} {'n':>4} {'quadrature':>24} {'dt/dt_s':>7} {'dtype':>8} | {'error':>9} {'wall s':>7} {'compile s':>9}")
     for eps, m, q, fr, dt in itertools.product(args.horizons, args.ratios, QUADRATURES, args.fractions, (np.float32, np.float64)):
@@ -122,10 +233,6 @@ def main(argv=None) -> dict:
         print(f"{eps:7.4f} {m:2d} {r['n']:4d} {q:>24} {fr:7.2f} {r['dtype']:>8} | {r['error']:9.2e} {r['wall_s']:7.3f} {r['compile_s']:9.2f}", flush=True)
     pareto_front(rows)
     out = {"scene": {"amplitude": AMPLITUDE, "periods": PERIODS, "k": [1, 1]}, "rows": rows, "recommendations": recommend(rows)}
-    path = pathlib.Path(args.out)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(json.dumps(out, indent=1))
-    plot(rows, path.with_suffix(".png"))
     print("Pareto front:")
     for r in sorted((r for r in rows if r["on_front"]), key=lambda r: r["wall_s"]):
         print(f"  error {r['error']:.2e} in {r['wall_s']:.3f} s: eps={r['eps']:g} m={r['m']} {r['quadrature']} dt={r['dt_fraction']} {r['dtype']}")

@@ -156,6 +156,22 @@ def test_nucleation_negative_without_critical_bonds(periodic):
     assert float(jnp.max(nuc.a)) < 0 and not bool(jnp.any(nuc.can_nucleate))
 
 
+@pytest.mark.parametrize("strain", [0.2, 3.0])  # below, and past critical stretch for the bonds along the strain
+def test_nucleation_is_isotropic_for_a_linear_field(strain):
+    """Identity: every half disk holds half of each pair ``o, -o`` and ``W''`` is even, so for a
+    linear field (the same ``eta_o`` at every node) ``A_nu`` is one value for all ``nu``. The
+    maximizing direction of a smooth field is set by the O(eps) variation of its strain only."""
+    n = 16
+    model = pdx.Model(_material(n), pdx.Grid((n, n), 1.0 / n, boundary="dirichlet"))
+    x = model.grid.coordinates()
+    g = strain * float(model.material.potential.rbar) / math.sqrt(model.bond_length.max()) * np.array([0.6, 0.8])
+    u = x @ g
+    nuc = pdx.nucleation(model, u, directions=72, collar=model.collar_coordinates() @ g)
+    a = np.asarray(nuc.a)
+    np.testing.assert_allclose(a, np.broadcast_to(a[:1], a.shape), rtol=1e-12, atol=1e-12 * np.abs(a).max())
+    assert (int(pdx.critical_count(model, u, collar=model.collar_coordinates() @ g).max()) > 0) == (strain > 1)  # both branches of W''
+
+
 @pytest.mark.parametrize("direction", [(1, 0), (0, 1), (1, 1), (-1, 1)])
 def test_nucleation_direction_along_the_critical_line(periodic, direction):
     """Critically stretched bonds across one line: the most unstable direction is along it (within 360/72 deg)."""
