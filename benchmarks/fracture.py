@@ -161,6 +161,17 @@ def nucleation_study(n):
     return report, (model, np.asarray(P))
 
 
+def _griffith_excess(model, u):
+    """``(bulk, crack)``: the Griffith energy's two terms minus the peridynamic energy of the bonds they stand for."""
+    eta = pdx.bond_elongation(model, u)
+    s = eta**2 / jnp.asarray(model.bond_length)[:, None, None]
+    broken = pdx.critical_bonds(model, u)
+    pd_broken = jnp.sum(jnp.where(broken, model.grid.cell_area * model.weights[:, None, None] * model.material.potential(s), 0.0))
+    crack = model.energy_release_rate * pdx.crack_length(model, u)
+    bulk = pdx.lefm_energy(model, u) - crack
+    return bulk - (model.energy(u) - pd_broken), crack - pd_broken
+
+
 def localization_study(ks, times, force, irreversible=False):
     """eps_k = 2^-k at m = 3 on the unit square (zero collar): same pre-crack, same body force.
 
@@ -170,7 +181,11 @@ def localization_study(ks, times, force, irreversible=False):
     ``irreversible`` the bonds past critical stay softened (the pre-crack cannot heal) and the
     dissipated energy joins the peridynamic energy.
     """
-    out = {"eps": [], "unstable_area": {str(t): [] for t in times}, "max_pd_energy": [], "lefm_margin_min": [], "gf0": []}
+    out = {"eps": [], "unstable_area": {str(t): [] for t in times}, "max_pd_energy": [], "lefm_margin_min": [], "gf0": [],
+           "bulk_excess_change": [], "crack_excess_change": []}
+    out["excess_note"] = ("at the save of the smallest margin, change since t = 0 (over the energy scale) of the Griffith terms' excess "
+                          "over the peridynamic energy of the same bonds: bulk = (G_h/2) int |grad u|^2 - PD(unbroken bonds), "
+                          "crack = G_c,h length - PD(broken bonds); margin = -(sum of the two) up to the integrator's residual")
     out["area_note"] = ("unstable area from the current stretches; for irreversible runs the last save uses the "
                         "bond history (kept for the last save only)") if irreversible else "unstable area from the current stretches"
     out["margin_note"] = "min over saves of GF(0) - int b_t u - GF(t), over max_t (kinetic + |LEFM| + |work|)"
@@ -200,6 +215,10 @@ def localization_study(ks, times, force, irreversible=False):
         gf = np.asarray(sol.kinetic + lefm - sol.work)
         margin = gf[0] - np.asarray(sol.load_work) - gf  # >= 0 when GF(t) <= GF(0) - int b_t u
         scale = max(float(jnp.max(sol.kinetic + jnp.abs(lefm) + jnp.abs(sol.work))), 1e-300)
+        bulk, crack = (np.asarray(a) for a in jax.jit(jax.vmap(lambda v: _griffith_excess(model, v)))(sol.u))
+        worst = int(np.argmin(margin))
+        out["bulk_excess_change"].append(float((bulk[worst] - bulk[0]) / scale))
+        out["crack_excess_change"].append(float((crack[worst] - crack[0]) / scale))
         out["eps"].append(eps)
         for t in times:
             out["unstable_area"][str(t)].append(float(np.asarray(area)[np.argmin(np.abs(ts - t))]))
@@ -291,6 +310,8 @@ def _print(r):
             print(f"  t = {t}: area " + ", ".join(f"{x:.2e}" for x in a) + f"   slope {loc['fitted_slope'][t]}")
         print("  max PD energy " + ", ".join(f"{x:.3e}" for x in loc["max_pd_energy"]))
         print("  min LEFM margin / energy scale " + ", ".join(f"{x:+.2e}" for x in loc["lefm_margin_min"]))
+        print("  its parts: bulk excess change " + ", ".join(f"{x:+.2e}" for x in loc["bulk_excess_change"])
+              + "; crack excess change " + ", ".join(f"{x:+.2e}" for x in loc["crack_excess_change"]))
     print(f"total {r['total_wall_s']:.0f} s")
 
 
