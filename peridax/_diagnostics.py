@@ -102,8 +102,8 @@ def damage(
 def _broken_sum(model: Model, u: ArrayLike, coefficient: Array, collar, history) -> Array:
     """``sum_o coefficient_o chi_o(x)`` over the bonds of ``x`` in ``D`` (``chi_o``: broken), one fused pass.
 
-    The same bonds as :func:`critical_bonds` without its ``(K, nx, ny)`` field: cost about a
-    force evaluation (``Model._bond_sum``).
+    The same bonds as :func:`critical_bonds` without its ``(K, nx, ny)`` field, in the force's
+    kernel (``Model._bond_sum``) without an exponential: 0.14-0.18 force evaluations (docs/fracture.md).
     """
     u = _check(model, u, history)
     dtype = jnp.result_type(u.dtype, coefficient.dtype, float)

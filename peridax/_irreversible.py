@@ -40,8 +40,8 @@ def _factors(model: Model, *, energy: bool) -> np.ndarray:
     return out
 
 
-def _scan_bonds(model: Model, u: Array, collar: Array | None, per_bond, init, extra=()):
-    """``lax.scan`` over the stencil (compile time independent of its size): ``per_bond(eta, s, k, *extra_k)``."""
+def _stretches(model: Model, u: Array, collar: Array | None) -> Array:
+    """``s = eta^2 / r`` of every bond, ``(K, nx, ny)``, by a ``lax.scan`` over the stencil (compile time independent of its size)."""
     U = model._padded(u, collar)
     p, (nx, ny) = model.pad, model.grid.shape
     centre = model._shifted(U, (0, 0))
@@ -49,48 +49,53 @@ def _scan_bonds(model: Model, u: Array, collar: Array | None, per_bond, init, ex
     r = jnp.asarray(model.bond_length, u.dtype)
 
     def body(carry, xs):
-        k, o, rk = xs[:3]
+        o, rk = xs
         eta = jax.lax.dynamic_slice(U, (o[0], o[1]), (nx, ny)) - centre
-        return per_bond(carry, eta, eta * eta / rk, k, *xs[3:])
+        return carry, eta * eta / rk
 
-    return jax.lax.scan(body, init, (jnp.arange(len(model.offsets)), offsets, r) + tuple(extra))
+    return jax.lax.scan(body, None, (offsets, r))[1]
 
 
 def update_history(model: Model, u: Array, collar: Array | None, history: Array) -> Array:
     """``kappa <- max(kappa, s)`` where ``s > rbar^2`` (the bond is past critical), else unchanged."""
     u = _as_field(u)
     s_c = (model.material.potential.rbar**2).astype(u.dtype)
-    _, s = _scan_bonds(model, u, collar, lambda c, eta, s, k: (c, s), None)
+    s = _stretches(model, u, collar)
     return jnp.maximum(history, jnp.where(s > s_c, s, 0.0))
 
 
 def energy(model: Model, u: Array, collar: Array | None, history: Array) -> Array:
     """Stored energy ``h^2 sum c_io w_o e(s_io; kappa_io)`` in J for a fixed history."""
     u = _as_field(u)
-    pot, w = _cast((model.material.potential, model.weights), u.dtype)
-    factor = jnp.asarray(_factors(model, energy=True), u.dtype)
+    pot = _cast(model.material.potential, u.dtype)
 
-    def per_bond(total, eta, s, k, kappa, wk, fk):
+    def bond(eta, w_o, inv_r, kappa, factor):
+        s = eta * eta * inv_r
         term = jnp.where((kappa > 0) & (s <= kappa), pot.d1(kappa) * s, pot(s) - _dissipation(pot, kappa))
-        return total + wk * term * fk, None
+        return w_o * term * factor
 
-    total, _ = _scan_bonds(model, u, collar, per_bond, jnp.zeros(u.shape, u.dtype), (history, w, factor))
-    return model.grid.cell_area * jnp.sum(total)
+    return model.grid.cell_area * jnp.sum(_bond_sum(model, u, collar, history, bond, energy=True))
 
 
 def force(model: Model, u: Array, collar: Array | None, history: Array) -> Array:
     """Force per unit area ``-grad energy / h^2 = 4 sum_o w_o e'(s; kappa) eta / r`` in Pa/m."""
     u = _as_field(u)
-    pot, w = _cast((model.material.potential, model.weights), u.dtype)
-    coef = 4.0 * w / jnp.asarray(model.bond_length, u.dtype)
-    factor = jnp.asarray(_factors(model, energy=False), u.dtype)
+    pot = _cast(model.material.potential, u.dtype)
 
-    def per_bond(total, eta, s, k, kappa, ck, fk):
+    def bond(eta, w_o, inv_r, kappa, factor):
+        s = eta * eta * inv_r
         slope = jnp.where((kappa > 0) & (s <= kappa), pot.d1(kappa), pot.d1(s))
-        return total + ck * slope * eta * fk, None
+        return (4.0 * w_o * inv_r) * slope * eta * factor
 
-    total, _ = _scan_bonds(model, u, collar, per_bond, jnp.zeros(u.shape, u.dtype), (history, coef, factor))
-    return total
+    return _bond_sum(model, u, collar, history, bond, energy=False)
+
+
+def _bond_sum(model: Model, u: Array, collar: Array | None, history: Array, bond, *, energy: bool) -> Array:
+    """The core's fused stencil sum (``Model._bond_sum``) with the history and the kernels' masks as per-bond fields."""
+    w = _cast(model.weights, u.dtype)
+    inv_length = jnp.asarray(1.0 / model.bond_length, u.dtype)
+    factor = jnp.asarray(_factors(model, energy=energy), u.dtype)
+    return model._bond_sum((model._padded(u, collar),), bond, (w, inv_length, jnp.asarray(history, u.dtype), factor), ())
 
 
 def _dissipation(pot, kappa: Array) -> Array:
