@@ -103,7 +103,7 @@ def _broken_sum(model: Model, u: ArrayLike, coefficient: Array, collar, history)
     """``sum_o coefficient_o chi_o(x)`` over the bonds of ``x`` in ``D`` (``chi_o``: broken), one fused pass.
 
     The same bonds as :func:`critical_bonds` without its ``(K, nx, ny)`` field, in the force's
-    kernel (``Model._bond_sum``) without an exponential: 0.14-0.18 force evaluations (docs/fracture.md).
+    kernel (``Model._bond_sum``) without an exponential: 0.13-0.26 force evaluations (docs/fracture.md).
     """
     u = _check(model, u, history)
     dtype = jnp.result_type(u.dtype, coefficient.dtype, float)
