@@ -227,39 +227,42 @@ def summation():
     return {"grid": f"{n}^2", "float32_energy_rel_error": abs(e32 - e64) / abs(e64)}
 
 
-def table(results):
-    lines = [f"{'case':46s} {'outcome':8s} {'f64 resid':>10s} {'f32 resid':>10s} {'growth':>7s} {'f32 error':>10s} {'wall s':>7s}"]
+def _cases(results):
+    """``(name, case, float64, float32, residual growth)`` of every stability case (``None``s for refused ones)."""
     for group, cases in results.items():
         if not isinstance(cases, dict) or group == "machine" or group.startswith("long_run") or group == "summation":
             continue
         for name, c in cases.items():
             if c["outcome"] == "refused":
-                lines.append(f"{name:46s} refused  {c['message'][:70]}")
+                yield name, c, None, None, None
                 continue
             f64, f32 = c["float64"], c["float32"]
-            growth = max(f64["residual_growth"], f32["residual_growth"])
-            lines.append(
-                f"{name:46s} {c['outcome']:8s} {f64['energy_residual']:10.2e} {f32['energy_residual']:10.2e} {growth:7.2f} "
-                f"{f32['error_vs_float64']:10.2e} {c['wall_s']:7.1f}"
-            )
+            yield name, c, f64, f32, max(f64["residual_growth"], f32["residual_growth"])
+
+
+def table(results):
+    lines = [f"{'case':46s} {'outcome':8s} {'f64 resid':>10s} {'f32 resid':>10s} {'growth':>7s} {'f32 error':>10s} {'wall s':>7s}"]
+    for name, c, f64, f32, growth in _cases(results):
+        if f64 is None:
+            lines.append(f"{name:46s} refused  {c['message'][:70]}")
+            continue
+        lines.append(
+            f"{name:46s} {c['outcome']:8s} {f64['energy_residual']:10.2e} {f32['energy_residual']:10.2e} {growth:7.2f} "
+            f"{f32['error_vs_float64']:10.2e} {c['wall_s']:7.1f}"
+        )
     return "\n".join(lines)
 
 
 def markdown(results):
     """The stability map as a markdown table (for docs/stability.md)."""
     lines = ["| case | outcome | steps | f64 residual | f32 residual | residual growth | f32 error vs f64 |", "|---|---|---|---|---|---|---|"]
-    for group, cases in results.items():
-        if group == "machine" or group.startswith("long_run") or group == "summation":
+    for name, c, f64, f32, growth in _cases(results):
+        if f64 is None:
+            lines.append(f"| {name} | refused: {c['message'].split(';')[0]} | | | | | |")
             continue
-        for name, c in cases.items():
-            if c["outcome"] == "refused":
-                lines.append(f"| {name} | refused: {c['message'].split(';')[0]} | | | | | |")
-                continue
-            f64, f32 = c["float64"], c["float32"]
-            growth = max(f64["residual_growth"], f32["residual_growth"])
-            lines.append(
-                f"| {name} | {c['outcome']} | {c['steps']} | {f64['energy_residual']:.2e} | {f32['energy_residual']:.2e} | {growth:.2f} | {f32['error_vs_float64']:.1e} |"
-            )
+        lines.append(
+            f"| {name} | {c['outcome']} | {c['steps']} | {f64['energy_residual']:.2e} | {f32['energy_residual']:.2e} | {growth:.2f} | {f32['error_vs_float64']:.1e} |"
+        )
     return "\n".join(lines)
 
 

@@ -7,6 +7,7 @@ Writes benchmarks/results/fracture.json and benchmarks/results/fracture_damage.p
 from __future__ import annotations
 
 import argparse
+import functools
 import json
 import math
 import os
@@ -107,7 +108,12 @@ def cost_study(n):
         "lefm_energy": jax.jit(lambda v: pdx.lefm_energy(model, v)),
     }
     times = {k: _time(f, u) for k, f in fns.items()}
-    return {"grid": n, "bonds_per_node": len(model.offsets), "seconds": times, "ratio_to_force": {k: t / times["force"] for k, t in times.items()}}
+    # why nucleation reduces over its 36 directions by a chain of maximum (XLA's CPU reduce over a leading axis)
+    a = jax.random.normal(jax.random.PRNGKey(1), (36,) + model.grid.shape)
+    reduction = {"max_over_axis0": _time(jax.jit(lambda a: jnp.max(a, axis=0)), a),
+                 "chain_of_maximum": _time(jax.jit(lambda a: functools.reduce(jnp.maximum, list(a))), a)}
+    return {"grid": n, "bonds_per_node": len(model.offsets), "seconds": times, "ratio_to_force": {k: t / times["force"] for k, t in times.items()},
+            "max_over_36_directions_seconds": reduction}
 
 
 def mode_iii_study(resolutions, load):
@@ -161,15 +167,15 @@ def nucleation_study(n):
     return report, (model, np.asarray(P))
 
 
-def _griffith_excess(model, u):
-    """``(bulk, crack)``: the Griffith energy's two terms minus the peridynamic energy of the bonds they stand for."""
+def _griffith_parts(model, u):
+    """``(lefm, bulk, crack)``: the Griffith energy, and its two terms' excess over the peridynamic energy of the bonds they stand for."""
     eta = pdx.bond_elongation(model, u)
     s = eta**2 / jnp.asarray(model.bond_length)[:, None, None]
     broken = pdx.critical_bonds(model, u)
     pd_broken = jnp.sum(jnp.where(broken, model.grid.cell_area * model.weights[:, None, None] * model.material.potential(s), 0.0))
+    lefm = pdx.lefm_energy(model, u)
     crack = model.energy_release_rate * pdx.crack_length(model, u)
-    bulk = pdx.lefm_energy(model, u) - crack
-    return bulk - (model.energy(u) - pd_broken), crack - pd_broken
+    return lefm, (lefm - crack) - (model.energy(u) - pd_broken), crack - pd_broken
 
 
 def localization_study(ks, times, force, irreversible=False):
@@ -211,11 +217,10 @@ def localization_study(ks, times, force, irreversible=False):
             area = area.at[-1].set(pdx.unstable_area(model, sol.u[-1], reference_length=1.0, history=hist))
         else:
             area = jax.jit(jax.vmap(lambda v: pdx.unstable_area(model, v, reference_length=1.0)))(sol.u)
-        lefm = jax.jit(jax.vmap(lambda v: pdx.lefm_energy(model, v)))(sol.u)
-        gf = np.asarray(sol.kinetic + lefm - sol.work)
+        lefm, bulk, crack = (np.asarray(a) for a in jax.jit(jax.vmap(lambda v: _griffith_parts(model, v)))(sol.u))
+        gf = np.asarray(sol.kinetic) + lefm - np.asarray(sol.work)
         margin = gf[0] - np.asarray(sol.load_work) - gf  # >= 0 when GF(t) <= GF(0) - int b_t u
-        scale = max(float(jnp.max(sol.kinetic + jnp.abs(lefm) + jnp.abs(sol.work))), 1e-300)
-        bulk, crack = (np.asarray(a) for a in jax.jit(jax.vmap(lambda v: _griffith_excess(model, v)))(sol.u))
+        scale = max(float(np.max(np.asarray(sol.kinetic) + np.abs(lefm) + np.abs(np.asarray(sol.work)))), 1e-300)
         worst = int(np.argmin(margin))
         out["bulk_excess_change"].append(float((bulk[worst] - bulk[0]) / scale))
         out["crack_excess_change"].append(float((crack[worst] - crack[0]) / scale))
@@ -295,6 +300,7 @@ def _print(r):
     print(f"diagnostic cost on {c['grid']}^2 ({c['bonds_per_node']} bonds/node), relative to one force evaluation:")
     for k, v in c["ratio_to_force"].items():
         print(f"  {k:24s} {v:6.2f}x  ({c['seconds'][k] * 1e3:.2f} ms)")
+    print("  max over 36 directions: " + ", ".join(f"{k} {v * 1e3:.2f} ms" for k, v in c["max_over_36_directions_seconds"].items()))
     print("mode III edge crack:")
     for k, v in r["mode_iii"].items():
         print(

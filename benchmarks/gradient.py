@@ -15,6 +15,7 @@ times are the best wall and CPU times of three calls (one at 10^4 steps) after c
 
     python benchmarks/gradient.py               # 10^3 steps (~3 min on 2 idle cores)
     python benchmarks/gradient.py --steps 1000 10000   # ~10 min
+    python benchmarks/gradient.py --kernels-only       # the force's derivatives alone (~1 min)
 """
 
 from __future__ import annotations
@@ -62,13 +63,50 @@ def timed(compiled, *args, repeat: int = 1) -> dict:
     return best
 
 
+def kernel_costs(model, u0, repeat: int = 30) -> dict:
+    """Wall time of one force call and of its derivatives (best of ``repeat``, interleaved), relative to the force.
+
+    ``vjp_*``: the cotangent for ``(fp0, finf, u)`` by JAX's rule and by ``adjoint="symmetric"``'s;
+    ``jvp_P``: forward mode with ``P`` tangents in ``u`` (vmapped, as ``jax.jacfwd`` does).
+    """
+    from peridax._adjoint import symmetric_force
+
+    lam = jnp.asarray(np.random.default_rng(1).normal(size=u0.shape), u0.dtype)
+    u = 3 * u0
+    path = lambda m: (m.material.potential.fp0, m.material.potential.finf)  # noqa: E731
+    p0 = path(model)
+    force = lambda p, u: eqx.tree_at(path, model, p).force(u)  # noqa: E731
+    fns = {"force": force,
+           "vjp_autodiff": lambda p, u: jax.vjp(force, p, u)[1](lam),
+           "vjp_symmetric": lambda p, u: jax.vjp(lambda p, u: symmetric_force((eqx.tree_at(path, model, p), u)), p, u)[1](lam)}
+    for tangents in (1, 2, 3):
+        fns[f"jvp_{tangents}"] = lambda p, u, P=tangents: jax.vmap(lambda d: jax.jvp(lambda u: force(p, u), (u,), (d,))[1])(jnp.stack([lam] * P))
+    fns = {k: jax.jit(f) for k, f in fns.items()}
+    for f in fns.values():
+        jax.block_until_ready(f(p0, u))
+    best = {k: float("inf") for k in fns}
+    for _ in range(repeat):
+        for k, f in fns.items():
+            t0 = time.perf_counter()
+            jax.block_until_ready(f(p0, u))
+            best[k] = min(best[k], time.perf_counter() - t0)
+    return {"seconds": best, "over_force": {k: t / best["force"] for k, t in best.items()}}
+
+
 def main(argv=None) -> dict:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--steps", type=int, nargs="*", default=[1000])
     parser.add_argument("--n", type=int, default=256)
+    parser.add_argument("--kernels-only", action="store_true", help="measure the force's derivatives only (kept beside the stored rows)")
     parser.add_argument("--out", default=str(RESULTS / "gradient.json"))
     args = parser.parse_args(argv)
     model, u0, theta, dt = scene(args.n)
+    kernels = kernel_costs(model, u0)
+    print("one force call and its derivatives, x force: " + ", ".join(f"{k} {v:.2f}" for k, v in kernels["over_force"].items()))
+    if args.kernels_only:
+        path = pathlib.Path(args.out)
+        rows = json.loads(path.read_text())["rows"] if path.exists() else []
+        return _write(args.out, rows, kernels)
     rows = []
     print(f"{'steps':>6} {'save_every':>10} {'mode':>14} | wall s   cpu s  x forward (wall, cpu) | XLA MB | compile s")
     for steps in args.steps:
@@ -85,15 +123,15 @@ def main(argv=None) -> dict:
                 row = {"n": args.n, "steps": steps, "save_every": save_every, "mode": mode, "compile_s": compile_s, "xla_bytes": memory, **t,
                        "over_forward_wall": t["wall_s"] / base["wall_s"], "over_forward_cpu": t["cpu_s"] / base["cpu_s"]}
                 rows.append(row)
-                _write(args.out, rows)
+                _write(args.out, rows, kernels)
                 print(f"{steps:6d} {save_every:10d} {mode:>14} | {t['wall_s']:6.2f} {t['cpu_s']:7.2f}  {row['over_forward_wall']:6.2f} {row['over_forward_cpu']:6.2f}"
                       f"          | {(memory or 0) / 2**20:6.0f} | {compile_s:6.1f}", flush=True)
-    return _write(args.out, rows)
+    return _write(args.out, rows, kernels)
 
 
-def _write(path, rows) -> dict:
+def _write(path, rows, kernels) -> dict:
     """Written after every row, so that a long sweep keeps what it measured."""
-    out = {"machine": machine(), "rows": rows}
+    out = {"machine": machine(), "kernels": kernels, "rows": rows}
     pathlib.Path(path).parent.mkdir(parents=True, exist_ok=True)
     pathlib.Path(path).write_text(json.dumps(out, indent=1))
     return out

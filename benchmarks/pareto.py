@@ -76,11 +76,11 @@ def run(eps: float, m: int, quadrature: str, fraction: float, dtype) -> dict:
             "steps": steps, "K": len(model.offsets), "wall_s": wall, "compile_s": max(first - wall, 0.0), "error": error}
 
 
-def pareto_front(rows: list[dict]) -> None:
-    """Mark ``on_front``: no other row is at least as fast and at least as accurate, and better in one."""
+def pareto_front(rows: list[dict], error: str = "error", flag: str = "on_front") -> None:
+    """Mark ``flag``: no other row is at least as fast and at least as accurate in ``error``, and better in one."""
     for r in rows:
-        r["on_front"] = not any(
-            (o["wall_s"] <= r["wall_s"] and o["error"] <= r["error"]) and (o["wall_s"] < r["wall_s"] or o["error"] < r["error"]) for o in rows
+        r[flag] = not any(
+            (o["wall_s"] <= r["wall_s"] and o[error] <= r[error]) and (o["wall_s"] < r["wall_s"] or o[error] < r[error]) for o in rows
         )
 
 
@@ -144,7 +144,6 @@ def crack_errors(row: dict, ref: dict, run_length: float) -> None:
     energy = np.interp(t, row["t"], row["strain_energy"]) - np.interp(t, ref["t"], ref["strain_energy"])
     row["tip_error"] = float(np.abs(tip).max() / run_length)
     row["energy_error"] = float(np.abs(energy).max() / np.abs(ref["strain_energy"]).max())
-    row["error"] = row["tip_error"]
 
 
 def crack_study(resolutions, ratios, fractions, reference_n) -> dict:
@@ -157,12 +156,8 @@ def crack_study(resolutions, ratios, fractions, reference_n) -> dict:
         crack_errors(r, ref, 2.0 - 0.5)
         rows.append(r)
         print(f"{n:4d} {m:2d} {fr:7.2f} {r['dtype']:>8} | {r['tip_error']:8.2e} {r['energy_error']:10.2e} {r['wall_s']:7.3f} {r['compile_s']:9.2f}", flush=True)
-    pareto_front(rows)
-    for r in rows:
-        r["on_energy_front"] = not any(
-            o["wall_s"] <= r["wall_s"] and o["energy_error"] <= r["energy_error"] and (o["wall_s"] < r["wall_s"] or o["energy_error"] < r["energy_error"])
-            for o in rows
-        )
+    pareto_front(rows, "tip_error")
+    pareto_front(rows, "energy_error", "on_energy_front")
     best = {}
     for target in (0.1, 0.03, 0.01):
         ok = [r for r in rows if r["tip_error"] <= target and r["energy_error"] <= target]

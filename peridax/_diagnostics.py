@@ -68,12 +68,19 @@ def critical_bonds(
     """Broken bonds ``(K, nx, ny)``: ``|eta| > sqrt(r) rbar``, cut by the notch, or (``history``) once past critical."""
     u = _check(model, u, history)
     eta = bond_elongation(model, u, collar=collar)
-    broken = jnp.abs(eta) > critical_stretch(model).astype(eta.dtype)[:, None, None]
+    crit = critical_stretch(model).astype(eta.dtype)[:, None, None]
+    cut = None if model._intact is None else ~model._intact.array
+    return _broken(eta, crit, history, cut) & _present(model)
+
+
+def _broken(eta: Array, crit: Array, history: ArrayLike | None, cut: ArrayLike | None) -> Array:
+    """The one rule: past the critical stretch now, past it before (``history > 0``), or cut by the notch."""
+    broken = jnp.abs(eta) > crit
     if history is not None:
         broken = broken | (jnp.asarray(history) > 0)
-    if model._intact is not None:
-        broken = broken | ~model._intact.array
-    return broken & _present(model)
+    if cut is not None:
+        broken = broken | cut
+    return broken
 
 
 def critical_count(
@@ -103,23 +110,19 @@ def _broken_sum(model: Model, u: ArrayLike, coefficient: Array, collar, history)
     """``sum_o coefficient_o chi_o(x)`` over the bonds of ``x`` in ``D`` (``chi_o``: broken), one fused pass.
 
     The same bonds as :func:`critical_bonds` without its ``(K, nx, ny)`` field, in the force's
-    kernel (``Model._bond_sum``) without an exponential: 0.13-0.26 force evaluations (docs/fracture.md).
+    kernel (``Model._bond_sum``) without an exponential (cost in docs/fracture.md). ``u`` is checked.
     """
-    u = _check(model, u, history)
     dtype = jnp.result_type(u.dtype, coefficient.dtype, float)
-    per_offset = [jnp.asarray(coefficient, dtype), critical_stretch(model).astype(u.dtype)]
-    if history is not None:
-        per_offset.append(jnp.asarray(history) > 0)
-    if model._intact is not None:
-        per_offset.append(jnp.asarray(~model._intact.array))
-    n_fields = len(per_offset) - 2
+    per_bond = [None if history is None else jnp.asarray(history), None if model._intact is None else jnp.asarray(~model._intact.array)]
+    given = [a is not None for a in per_bond]
+    per_offset = [jnp.asarray(coefficient, dtype), critical_stretch(model).astype(u.dtype)] + [a for a in per_bond if a is not None]
     masks = () if model._exists is None else (jnp.asarray(model._exists.array),)
 
     def bond(eta, c, crit, *rest):
-        broken = jnp.abs(eta) > crit
-        for flag in rest[:n_fields]:  # past critical before (history), cut by the notch
-            broken = broken | flag
-        for exists in rest[n_fields:]:  # the bond's other end exists
+        fields = iter(rest)
+        history_o, cut_o = (next(fields) if g else None for g in given)
+        broken = _broken(eta, crit, history_o, cut_o)
+        for exists in fields:  # the bond's other end exists
             broken = broken & exists
         return jnp.where(broken, c, 0.0)
 
@@ -228,7 +231,7 @@ def _half_disk_weights(offsets: np.ndarray, length: np.ndarray, theta: np.ndarra
 
 def _elementwise_max(fields) -> Array:
     """Maximum over a sequence of fields as a chain of ``maximum`` (XLA's CPU reduction over a
-    leading axis is 20x slower, measured)."""
+    leading axis is much slower; ``benchmarks/fracture.py`` times both)."""
     return functools.reduce(jnp.maximum, fields)
 
 
@@ -309,18 +312,14 @@ def lefm_energy(
     centre = model._shifted(U, (0, 0))
     crit = critical_stretch(model).astype(u.dtype)
     wrap = "wrap" if model.grid.boundary == "periodic" else "constant"
-    in_body = np.pad(model.grid.mask, model.pad, mode=wrap)
+    present, in_body = _present(model), np.pad(model.grid.mask, model.pad, mode=wrap)
     bulk = jnp.zeros((), u.dtype)
     for o in ((1, 0), (0, 1), (-1, 0), (0, -1)):  # each edge once: the backward ones only into the collar
         k = _unit_index(model, o)
         eta = model._shifted(U, o) - centre
-        present = model.grid.mask if model._exists is None else model.grid.mask & model._shifted(model._exists.array, o)
-        once = present if o[0] + o[1] > 0 else present & ~model._shifted(in_body, o)
-        broken = jnp.abs(eta) > crit[k]
-        if history is not None:
-            broken = broken | (jnp.asarray(history)[k] > 0)
-        if model._intact is not None:
-            broken = broken | ~model._intact.array[k]
+        once = present[k] if o[0] + o[1] > 0 else present[k] & ~model._shifted(in_body, o)
+        broken = _broken(eta, crit[k], None if history is None else jnp.asarray(history)[k],
+                         None if model._intact is None else ~model._intact.array[k])
         bulk = bulk + jnp.sum(jnp.where(once & ~broken, eta**2, 0.0))
     length = crack_length(model, u, collar=collar, history=history)
     return 0.5 * model.shear_modulus.astype(u.dtype) * bulk + model.energy_release_rate.astype(u.dtype) * length
