@@ -19,7 +19,7 @@ import resource
 
 import numpy as np
 
-from throughput import RESULTS, field, machine, measure_force, measure_step, periodic_model
+from throughput import RESULTS, field, machine, measure, periodic_model, prepare_force, prepare_step
 
 
 def main(argv=None) -> dict:
@@ -35,7 +35,8 @@ def main(argv=None) -> dict:
             model = periodic_model(n, m)
             for dtype in (np.float32, np.float64):
                 u = field(n, dtype)
-                f, s = measure_force(model, u), measure_step(model, u)
+                timed = measure({"force": prepare_force(model, u), "step": prepare_step(model, u)})
+                f, s = timed["force"], timed["step"]
                 rows.append({"n": n, "m": m, "K": len(model.offsets), "dtype": np.dtype(dtype).name, "force": f, "step": s})
                 mb = [(x["xla_bytes"] or 0) / 2**20 for x in (f, s)]
                 print(

@@ -81,7 +81,7 @@ def kernel_costs(model, u0, repeat: int = 30) -> dict:
            "vjp_symmetric": lambda p, u: jax.vjp(lambda p, u: symmetric_force((eqx.tree_at(path, model, p), u)), p, u)[1](lam)}
     for tangents in (1, 2, 3):
         fns[f"jvp_{tangents}"] = lambda p, u, P=tangents: jax.vmap(lambda d: jax.jvp(lambda u: force(p, u), (u,), (d,))[1])(jnp.stack([lam] * P))
-    fns = {k: jax.jit(f) for k, f in fns.items()}
+    fns = {k: jax.jit(f, compiler_options=pdx.compiler_options()) for k, f in fns.items()}
     for f in fns.values():
         jax.block_until_ready(f(p0, u))
     best = {k: float("inf") for k in fns}
@@ -99,7 +99,11 @@ def main(argv=None) -> dict:
     parser.add_argument("--n", type=int, default=256)
     parser.add_argument("--kernels-only", action="store_true", help="measure the force's derivatives only (kept beside the stored rows)")
     parser.add_argument("--out", default=str(RESULTS / "gradient.json"))
+    parser.add_argument("--markdown", action="store_true", help="print the table of the --out file as markdown (docs/speed.md) and exit")
     args = parser.parse_args(argv)
+    if args.markdown:
+        print(markdown(json.loads(pathlib.Path(args.out).read_text())))
+        return {}
     model, u0, theta, dt = scene(args.n)
     kernels = kernel_costs(model, u0)
     print("one force call and its derivatives, x force: " + ", ".join(f"{k} {v:.2f}" for k, v in kernels["over_force"].items()))
@@ -127,6 +131,16 @@ def main(argv=None) -> dict:
                 print(f"{steps:6d} {save_every:10d} {mode:>14} | {t['wall_s']:6.2f} {t['cpu_s']:7.2f}  {row['over_forward_wall']:6.2f} {row['over_forward_cpu']:6.2f}"
                       f"          | {(memory or 0) / 2**20:6.0f} | {compile_s:6.1f}", flush=True)
     return _write(args.out, rows, kernels)
+
+
+def markdown(out: dict) -> str:
+    """docs/speed.md's table of a results file."""
+    lines = ["| steps | save_every | mode | wall s | CPU s | × forward (CPU) | × forward (wall) | XLA memory MB | compile s |", "|" + "---|" * 9]
+    for r in out["rows"]:
+        lines.append(f"| {r['steps']} | {r['save_every']} | {r['mode']} | {r['wall_s']:.2f} | {r['cpu_s']:.2f} | {r['over_forward_cpu']:.2f}"
+                     f" | {r['over_forward_wall']:.2f} | {(r['xla_bytes'] or 0) / 2**20:.0f} | {r['compile_s']:.1f} |")
+    kernels = ", ".join(f"{k} {v:.2f}" for k, v in out["kernels"]["over_force"].items())
+    return "\n".join(lines) + f"\n\nOne force call and its derivatives, relative to the force: {kernels}."
 
 
 def _write(path, rows, kernels) -> dict:

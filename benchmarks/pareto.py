@@ -9,8 +9,8 @@ error of ``u(T)``, the cost its wall time after compilation (compile time and XL
 memory recorded too). The script marks the Pareto front (no configuration both
 faster and more accurate), draws error against time (log-log) to
 ``benchmarks/results/pareto.png`` and prints, per target accuracy, the cheapest
-configuration that reaches it. Every quadrature rule the library offers is swept
-(the calibrated, asymptotically compatible rules join when they exist).
+configuration that reaches it. Every quadrature rule the library offers is swept:
+the plain rules and their discretely calibrated (``G_h = G``) compatible twins.
 
 Second scene, the mode III edge crack (``peridax.mode_iii_edge_crack``, irreversible bonds,
 load 1.4 ``U_c``): resolution ``n`` (nodes across the height), ``m``, ``dt / stable_time_step()``

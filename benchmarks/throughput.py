@@ -10,11 +10,13 @@ A bond-update is one (node, offset) pair per evaluation, each pair counted from
 both ends as the full stencil does. References: NumPy with a neighbour list
 (``np.bincount``), NumPy with array slices, Numba (``parallel=True, fastmath=True``)
 and C with OpenMP compiled here with ``gcc -O3 -march=native -ffast-math -fopenmp``
-(numba and gcc are benchmark-only; a missing one is reported and skipped). The
-compute ceiling is the same C compiler's rate on an L1-resident exp-multiply-add
-loop (the kernel's arithmetic with no memory traffic).
+(numba and gcc are benchmark-only; a missing one is reported and skipped), and the
+same C with ``-mprefer-vector-width=512`` (``c_openmp_512``): peridax compiles with
+``peridax.compiler_options()``, which asks XLA for 512-bit vectors on CPU, as its own
+entry points do. The compute ceiling is the same C compiler's rate on an L1-resident
+exp-multiply-add loop (the kernel's arithmetic with no memory traffic), at both widths.
 
-    python benchmarks/throughput.py            # full sweep, ~13 min on 2 (shared) cores
+    python benchmarks/throughput.py            # full sweep (5 grids), ~12 min on 2 (shared) cores
     python benchmarks/throughput.py --quick    # 512^2, m = 3 and 12 only
 """
 
@@ -22,6 +24,7 @@ from __future__ import annotations
 
 import argparse
 import ctypes
+import functools
 import json
 import os
 import pathlib
@@ -45,6 +48,8 @@ import peridax as pdx  # noqa: E402
 
 RESULTS = pathlib.Path(__file__).parent / "results"
 GCC_FLAGS = ["-O3", "-march=native", "-ffast-math", "-fopenmp"]
+# the same with the vector width peridax compiles for (peridax.compiler_options(): 512 bits on CPU)
+WIDE_FLAGS = [*GCC_FLAGS, "-mprefer-vector-width=512"]
 FP0, FINF = 1.0, 0.05
 
 
@@ -203,13 +208,13 @@ CEILING(ceiling_f64, double, exp)
 int threads(void) { int t = 1; _Pragma("omp parallel") { _Pragma("omp single") t = omp_get_num_threads(); } return t; }
 """
 
-_C_LIBRARY = None
+_C_LIBRARIES = {}
 
 
-def c_library():
-    """The C kernels, compiled once per process into a temporary folder."""
-    global _C_LIBRARY
-    if _C_LIBRARY is None:
+def c_library(flags=tuple(GCC_FLAGS)):
+    """The C kernels compiled with ``flags``, once per process, into a temporary folder."""
+    flags = tuple(flags)
+    if flags not in _C_LIBRARIES:
         gcc = shutil.which("gcc")
         if gcc is None:
             raise Unavailable("gcc is not on PATH")
@@ -218,7 +223,7 @@ def c_library():
         source.write_text("#include <omp.h>\n" + C_SOURCE)
         # compile with -ffast-math, but link without it: linking with it adds crtfastmath.o, whose
         # constructor sets flush-to-zero for the whole process once the library is loaded
-        for command in ([gcc, *GCC_FLAGS, "-fPIC", "-c", str(source), "-o", str(objects)],
+        for command in ([gcc, *flags, "-fPIC", "-c", str(source), "-o", str(objects)],
                         [gcc, "-shared", "-fopenmp", str(objects), "-o", str(library), "-lm"]):
             run = subprocess.run(command, capture_output=True, text=True)
             if run.returncode:
@@ -226,13 +231,13 @@ def c_library():
         lib = ctypes.CDLL(str(library))
         for name in ("ceiling_f32", "ceiling_f64"):
             getattr(lib, name).restype = ctypes.c_double
-        _C_LIBRARY = lib
-    return _C_LIBRARY
+        _C_LIBRARIES[flags] = lib
+    return _C_LIBRARIES[flags]
 
 
-def c_openmp(st: dict, shape, dtype):
+def c_openmp(st: dict, shape, dtype, flags=GCC_FLAGS):
     """Rows in parallel (OpenMP), offsets, then a vectorized loop over the row (glibc's vector exp)."""
-    lib = c_library()
+    lib = c_library(flags)
     kernel = lib.force_f32 if np.dtype(dtype) == np.float32 else lib.force_f64
     nx, ny = shape
     p = int(np.abs(st["offsets"]).max())
@@ -255,12 +260,13 @@ REFERENCES = {
     "numpy_slices": numpy_slices,
     "numba": numba_parallel,
     "c_openmp": c_openmp,
+    "c_openmp_512": functools.partial(c_openmp, flags=WIDE_FLAGS),
 }
 
 
-def compute_ceiling(dtype, seconds: float = 0.5) -> dict:
-    """Bond-updates/s of the kernel's arithmetic on L1-resident data (C, same flags, all threads)."""
-    lib = c_library()
+def compute_ceiling(dtype, flags=GCC_FLAGS, seconds: float = 0.5) -> dict:
+    """Bond-updates/s of the kernel's arithmetic on L1-resident data (C compiled with ``flags``, all threads)."""
+    lib = c_library(flags)
     fn = lib.ceiling_f32 if np.dtype(dtype) == np.float32 else lib.ceiling_f64
     n = 2048
     x = np.ascontiguousarray(np.linspace(-0.3, 0.3, n), dtype)
@@ -280,22 +286,30 @@ def compute_ceiling(dtype, seconds: float = 0.5) -> dict:
 # -- timing -------------------------------------------------------------------
 
 
-def best_time(call, seconds: float = 0.4, min_calls: int = 2) -> dict:
-    """Best wall time of one call (after one warm-up), and its process CPU time."""
-    call()
-    best, best_cpu, calls, start = np.inf, np.inf, 0, time.perf_counter()
-    while calls < min_calls or time.perf_counter() - start < seconds:
-        t0, c0 = time.perf_counter(), time.process_time()
+def interleaved(calls: dict, seconds: float = 1.5, min_rounds: int = 3) -> dict:
+    """Best wall time and process CPU time of each call (after one warm-up each).
+
+    The calls take turns, round after round, so that a burst of load on the shared
+    machine falls on all of them alike and the ratios of one run stay meaningful.
+    """
+    for call in calls.values():
         call()
-        best, best_cpu = min(best, time.perf_counter() - t0), min(best_cpu, time.process_time() - c0)
-        calls += 1
-    return {"wall_s": best, "cpu_s": best_cpu, "calls": calls}
+    best = {k: {"wall_s": np.inf, "cpu_s": np.inf, "calls": 0} for k in calls}
+    rounds, start = 0, time.perf_counter()
+    while rounds < min_rounds or time.perf_counter() - start < seconds:
+        for k, call in calls.items():
+            t0, c0 = time.perf_counter(), time.process_time()
+            call()
+            b = best[k]
+            b["wall_s"], b["cpu_s"], b["calls"] = min(b["wall_s"], time.perf_counter() - t0), min(b["cpu_s"], time.process_time() - c0), b["calls"] + 1
+        rounds += 1
+    return best
 
 
 def _compiled(fn, *args):
     """Compile ``fn`` for ``args``; return the executable, compile seconds and XLA's memory estimate (bytes)."""
     t0 = time.perf_counter()
-    compiled = jax.jit(fn).lower(*args).compile()
+    compiled = jax.jit(fn, compiler_options=pdx.compiler_options()).lower(*args).compile()
     seconds = time.perf_counter() - t0
     memory = None
     try:
@@ -306,16 +320,20 @@ def _compiled(fn, *args):
     return compiled, seconds, memory
 
 
-def measure_force(model: pdx.Model, u: np.ndarray, seconds: float = 0.4) -> dict:
-    """``model.force`` under jit: bond-updates/s, compile time, XLA memory."""
+def _rates(bonds: int, t: dict) -> dict:
+    return {"bond_updates_per_s": bonds / t["wall_s"], "cpu_bond_updates_per_core_s": bonds / t["cpu_s"]}
+
+
+def prepare_force(model: pdx.Model, u: np.ndarray):
+    """``model.force`` under jit: the call to time, and the result (bond-updates/s, compile time, XLA memory) of its times."""
     bonds = len(model.offsets) * u.size
     uj = jnp.asarray(u)
     compiled, compile_s, memory = _compiled(lambda mo, v: mo.force(v), model, uj)
-    t = best_time(lambda: compiled(model, uj).block_until_ready(), seconds)
-    return {"bond_updates_per_s": bonds / t["wall_s"], "cpu_bond_updates_per_core_s": bonds / t["cpu_s"], "compile_s": compile_s, "xla_bytes": memory, **t}
+    return ({"force": lambda: compiled(model, uj).block_until_ready()},
+            lambda t: {**_rates(bonds, t["force"]), "compile_s": compile_s, "xla_bytes": memory, **t["force"]})
 
 
-def measure_step(model: pdx.Model, u: np.ndarray, seconds: float = 0.4) -> dict:
+def prepare_step(model: pdx.Model, u: np.ndarray):
     """A whole ``simulate`` step (velocity Verlet and its bookkeeping): bond-updates/s.
 
     The marginal cost of a step: calls of ``S`` and ``2 S`` steps (one save each) are timed
@@ -326,29 +344,41 @@ def measure_step(model: pdx.Model, u: np.ndarray, seconds: float = 0.4) -> dict:
     steps = int(np.clip(1e8 // bonds, 2, 50))  # a one-step scan compiles differently: not a marginal step
     u0, v0 = jnp.asarray(u), jnp.zeros(u.shape, u.dtype)
     dt = 0.5 * float(model.stable_time_step())
-    timings, compile_s, memory = [], 0.0, None
+    calls, compile_s, memory = {}, 0.0, None
     for n_steps in (steps, 2 * steps):
         def run(mo, a, b, n_steps=n_steps):
             return pdx.simulate(mo, a, b, dt=dt, steps=n_steps, save_every=n_steps, allow_unstable=True, throw=False).u
 
         compiled, seconds_c, memory = _compiled(run, model, u0, v0)
         compile_s = max(compile_s, seconds_c)
-        timings.append(best_time(lambda: compiled(model, u0, v0).block_until_ready(), seconds, min_calls=1))
-    per = {k: max(timings[1][k] - timings[0][k], 1e-12) / steps for k in ("wall_s", "cpu_s")}
-    return {"bond_updates_per_s": bonds / per["wall_s"], "cpu_bond_updates_per_core_s": bonds / per["cpu_s"], "compile_s": compile_s, "xla_bytes": memory, "steps_per_call": [steps, 2 * steps], **per}
+        calls[f"step_{n_steps}"] = lambda compiled=compiled: compiled(model, u0, v0).block_until_ready()
+
+    def result(t):
+        per = {k: max(t[f"step_{2 * steps}"][k] - t[f"step_{steps}"][k], 1e-12) / steps for k in ("wall_s", "cpu_s")}
+        return {**_rates(bonds, per), "compile_s": compile_s, "xla_bytes": memory, "steps_per_call": [steps, 2 * steps], **per}
+
+    return calls, result
 
 
-def measure_reference(name: str, model: pdx.Model, u: np.ndarray, seconds: float = 0.4) -> dict:
+def prepare_reference(name: str, model: pdx.Model, u: np.ndarray):
+    """Reference kernel ``name``: its call and result, or no call and the reason it is skipped."""
     st = stencil_of(model)
     try:
         t0 = time.perf_counter()
         force = REFERENCES[name](st, u.shape, u.dtype)
         prepare = time.perf_counter() - t0
     except Unavailable as why:
-        return {"skipped": str(why)}
-    t = best_time(lambda: force(u), seconds)
+        skipped = {"skipped": str(why)}
+        return {}, lambda t: skipped
     bonds = len(st["offsets"]) * u.size
-    return {"bond_updates_per_s": bonds / t["wall_s"], "cpu_bond_updates_per_core_s": bonds / t["cpu_s"], "prepare_s": prepare, **t}
+    return {name: lambda: force(u)}, lambda t: {**_rates(bonds, t[name]), "prepare_s": prepare, **t[name]}
+
+
+def measure(prepared: dict, seconds: float = 1.5) -> dict:
+    """``{key: (calls, result)}`` timed together (:func:`interleaved`): ``{key: result}``."""
+    calls = {name: call for group, _ in prepared.values() for name, call in group.items()}
+    times = interleaved(calls, seconds)
+    return {key: result(times) for key, (_, result) in prepared.items()}
 
 
 def machine() -> dict:
@@ -369,15 +399,20 @@ def main(argv=None) -> dict:
     parser.add_argument("--grids", type=int, nargs="*", default=[128, 256, 512, 1024, 2048])
     parser.add_argument("--ratios", type=int, nargs="*", default=[2, 3, 4, 6, 12])
     parser.add_argument("--out", default=str(RESULTS / "throughput.json"))
+    parser.add_argument("--markdown", action="store_true", help="print the tables of the --out file as markdown (docs/speed.md) and exit")
     args = parser.parse_args(argv)
+    if args.markdown:
+        print(markdown(json.loads(pathlib.Path(args.out).read_text())))
+        return {}
     grids, ratios = ([512], [3, 12]) if args.quick else (args.grids, args.ratios)
     rows, dtypes = [], (np.float32, np.float64)
     ceiling = {}
-    for dtype in dtypes:
-        try:
-            ceiling[np.dtype(dtype).name] = compute_ceiling(dtype)
-        except Unavailable as why:
-            ceiling[np.dtype(dtype).name] = {"skipped": str(why)}
+    for dtype in dtypes:  # the ceiling at the vector width peridax compiles for, and at gcc's default
+        for tag, flags in (("", WIDE_FLAGS), (" 256-bit", GCC_FLAGS)):
+            try:
+                ceiling[np.dtype(dtype).name + tag] = compute_ceiling(dtype, flags)
+            except Unavailable as why:
+                ceiling[np.dtype(dtype).name + tag] = {"skipped": str(why)}
     for n in grids:
         for m in ratios:
             model = periodic_model(n, m)
@@ -385,14 +420,14 @@ def main(argv=None) -> dict:
             for dtype in dtypes:
                 u = field(n, dtype)
                 row = {"n": n, "m": m, "K": len(model.offsets), "dtype": np.dtype(dtype).name}
-                row["force"] = measure_force(model, u)
-                row["step"] = measure_step(model, u)
+                prepared = {"force": prepare_force(model, u), "step": prepare_step(model, u)}
                 for name in REFERENCES:
-                    if name == "c_openmp" or slow_refs:
-                        row[name] = measure_reference(name, model, u)
+                    if name.startswith("c_openmp") or slow_refs:
+                        prepared[name] = prepare_reference(name, model, u)
+                row.update(measure(prepared, seconds=3.0 if slow_refs else 1.5))
                 rows.append(row)
                 _print_row(row)
-    out = {"machine": machine(), "gcc_flags": GCC_FLAGS, "ceiling": ceiling, "rows": rows,
+    out = {"machine": machine(), "gcc_flags": GCC_FLAGS, "wide_gcc_flags": WIDE_FLAGS, "compiler_options": pdx.compiler_options(), "ceiling": ceiling, "rows": rows,
            "peak_rss_bytes": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024}
     out["summary"] = summary(out)
     pathlib.Path(args.out).parent.mkdir(parents=True, exist_ok=True)
@@ -408,14 +443,37 @@ def _rate(entry) -> str:
 def _print_row(row: dict) -> None:
     if not hasattr(_print_row, "header"):
         _print_row.header = True
-        print(f"{'n':>5} {'m':>3} {'K':>4} {'dtype':>8} | G bond-updates/s: {'force':>6} {'step':>6} {'C':>6} {'numba':>6} {'np.sl':>6} {'np.nl':>6} | compile force/step s | XLA MB")
+        print(f"{'n':>5} {'m':>3} {'K':>4} {'dtype':>8} | G bond-updates/s: {'force':>6} {'step':>6} {'C':>6} {'C512':>6} {'numba':>6} {'np.sl':>6} {'np.nl':>6} | compile force/step s | XLA MB")
     f, s = row["force"], row["step"]
     print(
-        f"{row['n']:5d} {row['m']:3d} {row['K']:4d} {row['dtype']:>8} |                   {_rate(f)} {_rate(s)} {_rate(row.get('c_openmp'))}"
+        f"{row['n']:5d} {row['m']:3d} {row['K']:4d} {row['dtype']:>8} |                   {_rate(f)} {_rate(s)} {_rate(row.get('c_openmp'))} {_rate(row.get('c_openmp_512'))}"
         f" {_rate(row.get('numba'))} {_rate(row.get('numpy_slices'))} {_rate(row.get('numpy_list'))} | {f['compile_s']:6.2f} {s['compile_s']:6.2f}"
         f"        | {(f['xla_bytes'] or 0) / 2**20:6.1f}",
         flush=True,
     )
+
+
+def markdown(out: dict) -> str:
+    """docs/speed.md's tables from a results file: every row (CPU time per core), then all references at 512^2, m = 3."""
+    g = lambda e, rate="cpu_bond_updates_per_core_s": e[rate] / 1e9 if e and rate in e else float("nan")  # noqa: E731
+    lines = ["| n² | m | K | dtype | force G/core-s | step / force | C G/core-s | force / C | C 512-bit G/core-s | force / C 512-bit"
+             " | compile force s | compile step s | XLA MB (force) |", "|" + "---|" * 13]
+    for r in out["rows"]:
+        f, c, w = r["force"], r.get("c_openmp"), r.get("c_openmp_512")
+        lines.append(f"| {r['n']}² | {r['m']} | {r['K']} | {r['dtype']} | {g(f):.2f} | {g(r['step']) / g(f):.2f} | {g(c):.2f} | {g(f) / g(c):.2f}"
+                     f" | {g(w):.2f} | {g(f) / g(w):.2f} | {f['compile_s']:.1f} | {r['step']['compile_s']:.1f} | {(f['xla_bytes'] or 0) / 2**20:.1f} |")
+    names = [n for n in ("c_openmp", "c_openmp_512", "numba", "numpy_slices", "numpy_list")]
+    heads = {"c_openmp": "C/OpenMP", "c_openmp_512": "C/OpenMP 512-bit", "numba": "Numba parallel", "numpy_slices": "NumPy slices",
+             "numpy_list": "NumPy neighbour list"}
+    for rate, title in (("cpu_bond_updates_per_core_s", "per core-second"), ("bond_updates_per_s", "per second of wall time")):
+        lines += ["", f"512², m = 3, bond-updates {title} (G), and peridax's force over each:", "",
+                  "| dtype | peridax force | " + " | ".join(heads[n] for n in names) + " |", "|" + "---|" * (len(names) + 2)]
+        for r in out["rows"]:
+            if r["n"] == 512 and r["m"] == 3:
+                f = g(r["force"], rate)
+                cells = [f"{g(r.get(n), rate):.3f} (×{f / g(r.get(n), rate):.2f})" for n in names]
+                lines.append(f"| {r['dtype']} | {f:.2f} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
 
 
 def summary(out: dict) -> dict:

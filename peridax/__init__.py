@@ -5,6 +5,7 @@ from . import materials as materials
 from ._calibrate import calibrate as calibrate
 from ._calibrate import Calibration as Calibration
 from ._chunked import simulate_chunks as simulate_chunks
+from ._compile import compiler_options as compiler_options
 from ._convergence import convergence_study as convergence_study
 from ._convergence import ConvergenceStudy as ConvergenceStudy
 from ._cracks import crack_opening as crack_opening

@@ -12,7 +12,7 @@ cotangent) and, for each perturbed scalar ``theta_k`` of the potential, ``c eta 
 (so that ``theta_bar_k = sum_x lam dF/dtheta_k``), with ``f''`` and ``dg/dtheta`` from one JVP
 of ``f'`` per bond. The weights ``w_o`` (areas, influence, horizon) enter every offset; when
 they are differentiated their path goes through JAX's reverse mode. The density is not read.
-Measured (``benchmarks/gradient.py --kernels-only``): the force's VJP costs 2.1x a force this way against 5.5x.
+Measured (``benchmarks/gradient.py --kernels-only``): the force's VJP costs 2.4x a force this way against 7.4x.
 
 ``jax.custom_vjp`` rules out forward mode: ``jax.jvp``/``jax.jacfwd`` through a run with
 ``adjoint="symmetric"`` raise JAX's error; use the default ``adjoint="autodiff"`` for those.

@@ -32,7 +32,7 @@ import jax.numpy as jnp
 import numpy as np
 import optax
 
-from . import _checks, _forward
+from . import _checks, _compile, _forward
 from ._grid import Grid
 from ._identify import Identifiability, analyse, rank_of
 from ._influence import AbstractInfluence, Bernstein, Constant, Linear
@@ -180,7 +180,7 @@ class _Problem(eqx.Module):
         return np.asarray(_jacobian(self, theta, kinds, k))
 
 
-@eqx.filter_jit
+@_compile.jit
 def _jacobian(problem: _Problem, theta, kinds, k):
     return jax.jacfwd(lambda t: problem.log_predict(t, kinds, k))(theta)
 
@@ -309,7 +309,7 @@ def _lbfgs(problem: _Problem, theta0, tol: float, max_iter: int):
     return theta, int(it), float(gnorm)
 
 
-@eqx.filter_jit
+@_compile.jit
 def _lbfgs_run(problem: _Problem, theta0, tol, max_iter):
 
     def loss(theta):

@@ -14,12 +14,12 @@ from __future__ import annotations
 import dataclasses
 from typing import Callable, Iterator
 
-import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, ArrayLike
 
+from . import _compile
 from ._integrate import Solution, simulate
 from ._model import Model
 
@@ -72,7 +72,7 @@ def simulate_chunks(
         yield sol
 
 
-@eqx.filter_jit
+@_compile.jit
 def stable_time_step(model: Model):
     """``model.stable_time_step()`` compiled as one program (op by op, each primitive compiles on its own: seconds)."""
     return model.stable_time_step()

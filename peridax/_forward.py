@@ -34,6 +34,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, ArrayLike, Float
 
+from . import _compile
 from ._material import Material
 from ._model import Model
 
@@ -104,7 +105,7 @@ def _strain_scale(mat: Material) -> Array:
     return jnp.sqrt(mat.potential.finf / (mat.potential.fp0 * mat.horizon))
 
 
-@eqx.filter_jit
+@_compile.jit
 def peak_strain(obj: Material | Model, direction: float = 0.0) -> Array:
     """Shear strain ``g*`` at the peak of ``tau(g)``, where ``dtau/dg = 0``.
 

@@ -38,7 +38,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, ArrayLike, Float, Int
 
-from . import _adjoint, _checks, _irreversible
+from . import _adjoint, _checks, _compile, _irreversible
 from ._model import Model
 
 BodyForce = Union[None, ArrayLike, Callable[[Array, Array], Array]]
@@ -302,7 +302,7 @@ def _run(model, u0, v0, dt, body, collar_fn, n_chunks, save_every, limits, irrev
     return _run_jit(model, u0, v0, dt, body, collar_fn, n_chunks, save_every, limits, irreversible, n0, adjoint)
 
 
-@eqx.filter_jit
+@_compile.jit
 def _run_jit(model, u0, v0, dt, body, collar_fn, n_chunks, save_every, limits, irreversible, n0, adjoint) -> Solution:
     """Steps ``n`` count from this call's start; times and reported steps are offset by ``n0``."""
     dtype, h2 = u0.dtype, model.grid.cell_area

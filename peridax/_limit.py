@@ -24,7 +24,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, ArrayLike, Float
 
-from . import _checks
+from . import _checks, _compile
 from ._grid import FrozenArray, Grid
 from ._material import Material
 from ._model import Model
@@ -115,7 +115,7 @@ def local_reference(local: LocalModel, u0, v0, *, dt, steps: int, save_every: in
     return result
 
 
-@eqx.filter_jit
+@_compile.jit
 def _run_local(local, u0, v0, dt, steps, save_every, observe):
     return verlet(local.force, local.density.astype(u0.dtype), u0, v0, dt, steps, save_every, observe)
 

@@ -9,13 +9,12 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import equinox as eqx
 import jax.numpy as jnp
 import matplotlib
 import numpy as np
 from jaxtyping import Array
 
-from . import io
+from . import _compile, io
 from ._diagnostics import crack_length, damage
 from ._integrate import Solution
 from ._model import Model
@@ -24,13 +23,13 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402  (after selecting the headless backend)
 
 
-@eqx.filter_jit
+@_compile.jit
 def damage_field(model: Model, u: Array, collar: Array | None = None) -> Array:
     """:func:`peridax.damage` at one save (jitted once per model)."""
     return damage(model, u, collar=collar)
 
 
-@eqx.filter_jit
+@_compile.jit
 def crack_length_of(model: Model, u: Array, collar: Array | None = None) -> Array:
     """:func:`peridax.crack_length` at one save, in m (jitted once per model)."""
     return crack_length(model, u, collar=collar)

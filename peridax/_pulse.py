@@ -27,6 +27,7 @@ import jax
 import jax.numpy as jnp
 from jaxtyping import Array
 
+from . import _compile
 from ._integrate import simulate
 from ._model import Model
 
@@ -67,7 +68,7 @@ def _with_fp0(model: Model, log_fp0: Array) -> Model:
     return eqx.tree_at(lambda m: m.material.potential.fp0, model, jnp.exp(log_fp0))
 
 
-@eqx.filter_jit
+@_compile.jit
 def _arrival_and_slope(model: Model, log_fp0: Array, source, sensor, width, dt, steps, save_every):
     def t_a(log_fp0):
         return arrival_time(_with_fp0(model, log_fp0), source=source, sensor=sensor, width=width, dt=dt, steps=steps, save_every=save_every)

@@ -25,7 +25,6 @@ import math
 from dataclasses import dataclass
 from typing import Callable
 
-import equinox as eqx
 import jax
 import jax.numpy as jnp
 from jaxtyping import Array
@@ -35,7 +34,7 @@ try:
 except ModuleNotFoundError:  # Python 3.10
     import tomli as tomllib
 
-from . import io
+from . import _compile, io
 from ._calibrate import calibrate
 from ._chunked import stable_time_step
 from ._cracks import crack_opening, subtended_angle
@@ -131,7 +130,7 @@ class Setup:
         return _evaluate(self.boundary_displacement, jnp.asarray(t, self.u0.dtype), self.model.collar_coordinates().astype(self.u0.dtype))
 
 
-@eqx.filter_jit
+@_compile.jit
 def _evaluate(g: Callable, t: Array, x: Array) -> Array:
     """``g(t, x)`` compiled once per ``g`` (op-by-op evaluation compiles every primitive separately)."""
     return g(t, x)

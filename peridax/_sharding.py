@@ -29,7 +29,7 @@ import jax.numpy as jnp
 import numpy as np
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
-from . import _checks
+from . import _checks, _compile
 from ._grid import Grid
 from ._model import Model
 from ._verlet import SAVES, SweepResult, observer, report, verlet
@@ -134,7 +134,7 @@ def _slab_model(model: Model, rows: int) -> Model:
     return eqx.tree_at(lambda s: s.area, slab, model.area)
 
 
-@eqx.filter_jit
+@_compile.jit
 def _decomposed(slab, u0, v0, dt, mesh, p, steps, save_every, save):
     n = mesh.devices.size
     ring = slab.grid.boundary == "periodic"

@@ -30,7 +30,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import ArrayLike, Float
 
-from . import _checks, _sharding
+from . import _checks, _compile, _sharding
 from ._grid import Grid
 from ._influence import Polynomial
 from ._material import Material
@@ -130,7 +130,7 @@ def run_stacked(stacked: Model, batch: int, u0, v0, *, dt, steps, save_every=1, 
     return report(result) if throw else result
 
 
-@eqx.filter_jit
+@_compile.jit
 def _run_batch(models, u0, v0, dt, steps, save_every, observe, chunk, mesh):
     def one(args):
         model, u0, v0, dt = args
@@ -326,7 +326,7 @@ def _check_stable(stacked: Model, dt):
                          "use a smaller dt or pass allow_unstable=True")
 
 
-@eqx.filter_jit
+@_compile.jit
 def stable_steps(stacked: Model):
     """``stable_time_step()`` of every member of a stacked model (compiled once per configuration)."""
     return jax.vmap(lambda m: m.stable_time_step())(stacked)

@@ -129,7 +129,7 @@ def test_large_stencil():
 
 
 @pytest.mark.parametrize("dtype", [np.float32, np.float64])
-@pytest.mark.parametrize("name", ["numpy_list", "numpy_slices", "numba", "c_openmp"])
+@pytest.mark.parametrize("name", ["numpy_list", "numpy_slices", "numba", "c_openmp", "c_openmp_512"])
 def test_benchmark_references_match_peridax(throughput, name, dtype):
     """Each reference kernel of benchmarks/throughput.py computes peridax's force (same physics, same stencil)."""
     model = throughput.periodic_model(32, 3)
@@ -144,3 +144,40 @@ def test_benchmark_references_match_peridax(throughput, name, dtype):
     # float32: a few ulps of each term times sqrt(K) terms; float64: round-off (gcc's -ffast-math exp included)
     tol = 2e-5 if dtype == np.float32 else 1e-12
     np.testing.assert_allclose(theirs, ours, rtol=0, atol=tol * np.max(np.abs(ours)))
+
+
+def test_compiler_options_ask_for_wide_vectors_on_cpu_only(monkeypatch):
+    """512-bit vectors on CPU; nothing on other backends; a user's XLA_FLAGS vector width wins."""
+    monkeypatch.delenv("XLA_FLAGS", raising=False)
+    assert pdx.compiler_options("cpu") == {"xla_cpu_prefer_vector_width": 512}
+    assert pdx.compiler_options("gpu") == {}
+    monkeypatch.setenv("XLA_FLAGS", "--xla_cpu_prefer_vector_width=256")
+    assert pdx.compiler_options("cpu") == {}
+
+
+@pytest.mark.parametrize("dtype", [np.float32, np.float64])
+def test_wide_vectors_compute_the_same_force(dtype):
+    """The vector width changes how lanes are packed, not the arithmetic of a node's sum: the same force
+    to a few ulps (the offsets are summed in the same order either way)."""
+    model = pdx.Model(pdx.Material(pdx.Exponential(1.0, 0.05), pdx.Constant(), horizon=3 / 32), pdx.Grid((32, 32), 1 / 32, "periodic"))
+    u = jnp.asarray(np.random.default_rng(3).normal(scale=0.02, size=(32, 32)), dtype)
+    plain = jax.jit(lambda mo, v: mo.force(v))(model, u)
+    wide = jax.jit(lambda mo, v: mo.force(v), compiler_options=pdx.compiler_options("cpu"))(model, u)
+    eps = np.finfo(dtype).eps
+    np.testing.assert_allclose(np.asarray(wide), np.asarray(plain), rtol=0, atol=8 * eps * float(jnp.max(jnp.abs(plain))))
+
+
+def test_entry_points_run_nested_in_the_callers_jit():
+    """``simulate`` compiles with the wide-vector options at top level and without them inside a
+    caller's ``jit`` (traced arguments, or constants through a closure) or ``grad``: same result."""
+    model = pdx.Model(pdx.Material(pdx.Exponential(1.0, 0.05), pdx.Constant(), horizon=2 / 16), pdx.Grid((16, 16), 1 / 16, "periodic"))
+    u0 = jnp.asarray(np.random.default_rng(4).normal(scale=0.01, size=(16, 16)))
+    dt = 0.5 * float(model.stable_time_step())
+
+    def final(u):
+        return pdx.simulate(model, u, jnp.zeros_like(u), dt=dt, steps=4, save_every=4, allow_unstable=True).u[-1]
+
+    top = final(u0)
+    for other in (jax.jit(final)(u0), jax.jit(lambda: final(u0))()):
+        np.testing.assert_allclose(np.asarray(other), np.asarray(top), rtol=0, atol=1e-12 * float(jnp.max(jnp.abs(top))))
+    assert np.all(np.isfinite(np.asarray(jax.grad(lambda u: jnp.sum(final(u) ** 2))(u0))))

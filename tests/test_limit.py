@@ -81,7 +81,7 @@ def test_pair_sweep_compiles_once_per_shape():
         return 0.02 * g.extent[0] * jnp.sin(2 * np.pi * x[..., 0]) * jnp.sin(2 * np.pi * x[..., 1]), jnp.zeros(g.shape)
 
     dts = [0.3 * g.spacing for g in grids]
-    compiled = _sweep._run_batch._cached  # equinox's filter_jit wraps one jax.jit
+    compiled = _sweep._run_batch.for_backend(jax.default_backend())._cached  # equinox's filter_jit wraps one jax.jit
     before = compiled._cache_size()
     out = pdx.pair_sweep(mat, grids, horizons, initial, dt=dts, steps=STEPS, save_every=EVERY)
     assert compiled._cache_size() - before == 2  # shapes (16, 16) and (20, 20)
