@@ -41,6 +41,7 @@ jax.config.update("jax_enable_x64", True)
 
 import peridax as pdx  # noqa: E402
 from peridax._stencil import QUADRATURES  # noqa: E402
+from throughput import _compiled  # noqa: E402  (compiles with peridax.compiler_options(); XLA's memory estimate)
 
 RESULTS = pathlib.Path(__file__).parent / "results"
 AMPLITUDE, PERIODS = 1e-3, 1.17
@@ -61,19 +62,26 @@ def run(eps: float, m: int, quadrature: str, fraction: float, dtype) -> dict:
     dt = T / steps
     u0j = jnp.asarray(u0, dtype)
 
-    def go():
-        return pdx.simulate(model, u0j, jnp.zeros_like(u0j), dt=dt, steps=steps, save_every=steps).u[-1].block_until_ready()
+    def final(u):  # dt is below the stable step by construction
+        return pdx.simulate(model, u, jnp.zeros_like(u), dt=dt, steps=steps, save_every=steps, allow_unstable=True).u[-1]
 
-    t0 = time.perf_counter()
-    go()
-    first = time.perf_counter() - t0
-    t0 = time.perf_counter()
-    u = np.asarray(go(), np.float64)
-    wall = time.perf_counter() - t0
+    compiled, compile_s, memory = _compiled(final, u0j)
+    u, wall = timed(compiled, u0j)
     exact = math.cos(omega * T) * u0
-    error = float(np.linalg.norm(u - exact) / np.linalg.norm(u0))
+    error = float(np.linalg.norm(np.asarray(u, np.float64) - exact) / np.linalg.norm(u0))
     return {"eps": eps, "m": m, "n": n, "quadrature": quadrature, "dt_fraction": fraction, "dtype": np.dtype(dtype).name,
-            "steps": steps, "K": len(model.offsets), "wall_s": wall, "compile_s": max(first - wall, 0.0), "error": error}
+            "steps": steps, "K": len(model.offsets), "wall_s": wall, "compile_s": compile_s, "xla_bytes": memory, "error": error}
+
+
+def timed(compiled, *args, calls: int = 5, seconds: float = 0.2):
+    """The result and the best wall time of at least ``calls`` calls (and ``seconds``) after a warm-up call."""
+    out = jax.block_until_ready(compiled(*args))
+    best, n, start = math.inf, 0, time.perf_counter()
+    while n < calls or time.perf_counter() - start < seconds:
+        t0 = time.perf_counter()
+        jax.block_until_ready(compiled(*args))
+        best, n = min(best, time.perf_counter() - t0), n + 1
+    return out, best
 
 
 def pareto_front(rows: list[dict], error: str = "error", flag: str = "on_front") -> None:
@@ -121,19 +129,11 @@ def crack_run(n: int, m: int, courant: float, dtype) -> dict:
     model, u0, v0, run = pdx.mode_iii_edge_crack(resolution=n, horizon_ratio=m, courant=courant, irreversible=True, load=1.4)
     u0, v0 = jnp.asarray(u0, dtype), jnp.asarray(v0, dtype)
 
-    def go():
-        sol = pdx.simulate(model, u0, v0, **run)
-        return jax.block_until_ready(sol)
-
-    t0 = time.perf_counter()
-    go()
-    first = time.perf_counter() - t0
-    t0 = time.perf_counter()
-    sol = go()
-    wall = time.perf_counter() - t0
+    compiled, compile_s, memory = _compiled(lambda a, b: pdx.simulate(model, a, b, allow_unstable=True, **run), u0, v0)
+    sol, wall = timed(compiled, u0, v0)
     track = pdx.track_crack(model, sol, origin=(0.0, 0.5), collar=run["boundary_displacement"])
     return {"n": n, "m": m, "dt_fraction": courant, "dtype": np.dtype(dtype).name, "grid": list(model.grid.shape), "steps": run["steps"],
-            "K": len(model.offsets), "wall_s": wall, "compile_s": max(first - wall, 0.0), "t": np.asarray(track["t"]).tolist(),
+            "K": len(model.offsets), "wall_s": wall, "compile_s": compile_s, "xla_bytes": memory, "t": np.asarray(track["t"]).tolist(),
             "tip_x": np.asarray(track["tip"][:, 0], np.float64).tolist(), "strain_energy": np.asarray(sol.potential, np.float64).tolist()}
 
 
@@ -150,12 +150,12 @@ def crack_study(resolutions, ratios, fractions, reference_n) -> dict:
     print(f"mode III crack: reference n = {reference_n}, m = 3, dt = 0.4 stable, float64")
     ref = crack_run(reference_n, 3, 0.4, np.float64)
     rows = []
-    print(f"{'n':>4} {'m':>2} {'dt/dt_s':>7} {'dtype':>8} | {'tip err':>8} {'energy err':>10} {'wall s':>7} {'compile s':>9}")
+    print(f"{'n':>4} {'m':>2} {'dt/dt_s':>7} {'dtype':>8} | {'tip err':>8} {'energy err':>10} {'wall s':>7} {'compile s':>9} {'XLA MB':>6}")
     for n, m, fr, dt in itertools.product(resolutions, ratios, fractions, (np.float32, np.float64)):
         r = crack_run(n, m, fr, dt)
         crack_errors(r, ref, 2.0 - 0.5)
         rows.append(r)
-        print(f"{n:4d} {m:2d} {fr:7.2f} {r['dtype']:>8} | {r['tip_error']:8.2e} {r['energy_error']:10.2e} {r['wall_s']:7.3f} {r['compile_s']:9.2f}", flush=True)
+        print(f"{n:4d} {m:2d} {fr:7.2f} {r['dtype']:>8} | {r['tip_error']:8.2e} {r['energy_error']:10.2e} {r['wall_s']:7.3f} {r['compile_s']:9.2f} {(r['xla_bytes'] or 0) / 2**20:6.1f}", flush=True)
     pareto_front(rows, "tip_error")
     pareto_front(rows, "energy_error", "on_energy_front")
     best = {}
@@ -221,11 +221,11 @@ def main(argv=None) -> dict:
 
 def wave_study(args) -> dict:
     rows = []
-    print(f"{'eps':>7} {'m':>2} {'n':>4} {'quadrature':>24} {'dt/dt_s':>7} {'dtype':>8} | {'error':>9} {'wall s':>7} {'compile s':>9}")
+    print(f"{'eps':>7} {'m':>2} {'n':>4} {'quadrature':>24} {'dt/dt_s':>7} {'dtype':>8} | {'error':>9} {'wall s':>7} {'compile s':>9} {'XLA MB':>6}")
     for eps, m, q, fr, dt in itertools.product(args.horizons, args.ratios, QUADRATURES, args.fractions, (np.float32, np.float64)):
         r = run(eps, m, q, fr, dt)
         rows.append(r)
-        print(f"{eps:7.4f} {m:2d} {r['n']:4d} {q:>24} {fr:7.2f} {r['dtype']:>8} | {r['error']:9.2e} {r['wall_s']:7.3f} {r['compile_s']:9.2f}", flush=True)
+        print(f"{eps:7.4f} {m:2d} {r['n']:4d} {q:>24} {fr:7.2f} {r['dtype']:>8} | {r['error']:9.2e} {r['wall_s']:7.3f} {r['compile_s']:9.2f} {(r['xla_bytes'] or 0) / 2**20:6.1f}", flush=True)
     pareto_front(rows)
     out = {"scene": {"amplitude": AMPLITUDE, "periods": PERIODS, "k": [1, 1]}, "rows": rows, "recommendations": recommend(rows)}
     print("Pareto front:")

@@ -2,14 +2,14 @@
 
 On CPUs, XLA's LLVM backend prefers 256-bit vectors even where the hardware has 512-bit ones.
 The stencil sums are bound by the arithmetic of one exponential per bond, so wider vectors
-pay: on the AVX-512 machine of docs/speed.md, 512-bit vectors raised the force from 1.6 to
-2.4-2.8 G bond-updates per core-second in float32 and from 0.55 to 0.8 in float64, with
-bitwise the same result. The option is per compilation, so it applies to peridax's own
+pay: on the AVX-512 machine of docs/speed.md (512², m = 3 and 12), 512-bit vectors raised
+the force from 1.5-1.8 to 2.2-2.9 G bond-updates per core-second in float32 and from
+0.55-0.59 to 0.76-0.85 in float64, with the same result to round-off. The option is per compilation, so it applies to peridax's own
 jitted functions (``simulate``, the sweeps, the fits) and not to the rest of the user's
 process. Code the user jits around peridax compiles with the user's options; pass
 ``compiler_options=peridax.compiler_options()`` to ``jax.jit`` for the same speed. On
-CPUs without 512-bit vectors LLVM keeps the widest it has. An ``XLA_FLAGS`` that sets
-``--xla_cpu_prefer_vector_width`` is left to win.
+CPUs without 512-bit vectors the preference cannot be met and LLVM keeps the widest the
+target has. An ``XLA_FLAGS`` that sets ``--xla_cpu_prefer_vector_width`` is left to win.
 """
 
 from __future__ import annotations
