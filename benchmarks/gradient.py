@@ -23,7 +23,6 @@ from __future__ import annotations
 import argparse
 import json
 import pathlib
-import time
 
 import equinox as eqx
 import jax
@@ -31,7 +30,7 @@ import jax.numpy as jnp
 import numpy as np
 
 import peridax as pdx
-from throughput import RESULTS, _compiled, machine
+from throughput import RESULTS, _compiled, interleaved, machine
 
 
 def scene(n: int = 256):
@@ -53,16 +52,6 @@ def loss_fn(model, u0, dt, steps, save_every, adjoint="autodiff"):
     return loss
 
 
-def timed(compiled, *args, repeat: int = 1) -> dict:
-    """Best wall and CPU time of ``repeat`` calls (the machine is shared: the best is the least disturbed)."""
-    best = {"wall_s": float("inf"), "cpu_s": float("inf")}
-    for _ in range(repeat):
-        t0, c0 = time.perf_counter(), time.process_time()
-        jax.block_until_ready(compiled(*args))
-        best = {"wall_s": min(best["wall_s"], time.perf_counter() - t0), "cpu_s": min(best["cpu_s"], time.process_time() - c0)}
-    return best
-
-
 def kernel_costs(model, u0, repeat: int = 30) -> dict:
     """Wall time of one force call and of its derivatives (best of ``repeat``, interleaved), relative to the force.
 
@@ -82,14 +71,8 @@ def kernel_costs(model, u0, repeat: int = 30) -> dict:
     for tangents in (1, 2, 3):
         fns[f"jvp_{tangents}"] = lambda p, u, P=tangents: jax.vmap(lambda d: jax.jvp(lambda u: force(p, u), (u,), (d,))[1])(jnp.stack([lam] * P))
     fns = {k: jax.jit(f, compiler_options=pdx.compiler_options()) for k, f in fns.items()}
-    for f in fns.values():
-        jax.block_until_ready(f(p0, u))
-    best = {k: float("inf") for k in fns}
-    for _ in range(repeat):
-        for k, f in fns.items():
-            t0 = time.perf_counter()
-            jax.block_until_ready(f(p0, u))
-            best[k] = min(best[k], time.perf_counter() - t0)
+    times = interleaved({k: lambda f=f: jax.block_until_ready(f(p0, u)) for k, f in fns.items()}, seconds=0.0, min_rounds=repeat)
+    best = {k: t["wall_s"] for k, t in times.items()}
     return {"seconds": best, "over_force": {k: t / best["force"] for k, t in best.items()}}
 
 
@@ -121,8 +104,7 @@ def main(argv=None) -> dict:
             base = None
             for mode, fn in modes:
                 compiled, compile_s, memory = _compiled(fn, theta)
-                jax.block_until_ready(compiled(theta))
-                t = timed(compiled, theta, repeat=3 if steps <= 1000 else 1)
+                t = interleaved({"run": lambda: jax.block_until_ready(compiled(theta))}, seconds=0.0, min_rounds=3 if steps <= 1000 else 1)["run"]
                 base = base or t
                 row = {"n": args.n, "steps": steps, "save_every": save_every, "mode": mode, "compile_s": compile_s, "xla_bytes": memory, **t,
                        "over_forward_wall": t["wall_s"] / base["wall_s"], "over_forward_cpu": t["cpu_s"] / base["cpu_s"]}

@@ -31,7 +31,6 @@ import itertools
 import json
 import math
 import pathlib
-import time
 
 import jax
 import jax.numpy as jnp
@@ -41,7 +40,7 @@ jax.config.update("jax_enable_x64", True)
 
 import peridax as pdx  # noqa: E402
 from peridax._stencil import QUADRATURES  # noqa: E402
-from throughput import _compiled  # noqa: E402  (compiles with peridax.compiler_options(); XLA's memory estimate)
+from throughput import _compiled, interleaved  # noqa: E402  (compiles with peridax.compiler_options(); XLA's memory estimate)
 
 RESULTS = pathlib.Path(__file__).parent / "results"
 AMPLITUDE, PERIODS = 1e-3, 1.17
@@ -73,15 +72,10 @@ def run(eps: float, m: int, quadrature: str, fraction: float, dtype) -> dict:
             "steps": steps, "K": len(model.offsets), "wall_s": wall, "compile_s": compile_s, "xla_bytes": memory, "error": error}
 
 
-def timed(compiled, *args, calls: int = 5, seconds: float = 0.2):
-    """The result and the best wall time of at least ``calls`` calls (and ``seconds``) after a warm-up call."""
+def timed(compiled, *args):
+    """The result (its call is the warm-up) and the best wall time of at least 5 more calls and 0.2 s."""
     out = jax.block_until_ready(compiled(*args))
-    best, n, start = math.inf, 0, time.perf_counter()
-    while n < calls or time.perf_counter() - start < seconds:
-        t0 = time.perf_counter()
-        jax.block_until_ready(compiled(*args))
-        best, n = min(best, time.perf_counter() - t0), n + 1
-    return out, best
+    return out, interleaved({"run": lambda: jax.block_until_ready(compiled(*args))}, seconds=0.2, min_rounds=5, warm_up=False)["run"]["wall_s"]
 
 
 def pareto_front(rows: list[dict], error: str = "error", flag: str = "on_front") -> None:

@@ -50,6 +50,8 @@ RESULTS = pathlib.Path(__file__).parent / "results"
 GCC_FLAGS = ["-O3", "-march=native", "-ffast-math", "-fopenmp"]
 # the same with the vector width peridax compiles for (peridax.compiler_options(): 512 bits on CPU)
 WIDE_FLAGS = [*GCC_FLAGS, "-mprefer-vector-width=512"]
+# peridax's force as XLA compiles it by default, timed beside it: what the wider vectors buy
+NARROW_OPTIONS = {"xla_cpu_prefer_vector_width": 256}
 FP0, FINF = 1.0, 0.05
 
 
@@ -286,13 +288,13 @@ def compute_ceiling(dtype, flags=GCC_FLAGS, seconds: float = 0.5) -> dict:
 # -- timing -------------------------------------------------------------------
 
 
-def interleaved(calls: dict, seconds: float = 1.5, min_rounds: int = 3) -> dict:
-    """Best wall time and process CPU time of each call (after one warm-up each).
+def interleaved(calls: dict, seconds: float = 1.5, min_rounds: int = 3, warm_up: bool = True) -> dict:
+    """Best wall time and process CPU time of each call (after one warm-up each, unless the caller did it).
 
     The calls take turns, round after round, so that a burst of load on the shared
     machine falls on all of them alike and the ratios of one run stay meaningful.
     """
-    for call in calls.values():
+    for call in calls.values() if warm_up else ():
         call()
     best = {k: {"wall_s": np.inf, "cpu_s": np.inf, "calls": 0} for k in calls}
     rounds, start = 0, time.perf_counter()
@@ -306,10 +308,12 @@ def interleaved(calls: dict, seconds: float = 1.5, min_rounds: int = 3) -> dict:
     return best
 
 
-def _compiled(fn, *args):
-    """Compile ``fn`` for ``args``; return the executable, compile seconds and XLA's memory estimate (bytes)."""
+def _compiled(fn, *args, options: dict | None = None):
+    """Compile ``fn`` for ``args`` with XLA ``options`` (default ``peridax.compiler_options()``); return
+    the executable, compile seconds and XLA's memory estimate (bytes)."""
     t0 = time.perf_counter()
-    compiled = jax.jit(fn, compiler_options=pdx.compiler_options()).lower(*args).compile()
+    options = pdx.compiler_options() if options is None else options
+    compiled = jax.jit(fn, compiler_options=options).lower(*args).compile()
     seconds = time.perf_counter() - t0
     memory = None
     try:
@@ -324,13 +328,14 @@ def _rates(bonds: int, t: dict) -> dict:
     return {"bond_updates_per_s": bonds / t["wall_s"], "cpu_bond_updates_per_core_s": bonds / t["cpu_s"]}
 
 
-def prepare_force(model: pdx.Model, u: np.ndarray):
-    """``model.force`` under jit: the call to time, and the result (bond-updates/s, compile time, XLA memory) of its times."""
+def prepare_force(model: pdx.Model, u: np.ndarray, name: str = "force", options: dict | None = None):
+    """``model.force`` under jit (``options``: XLA's, default ``peridax.compiler_options()``): the call to
+    time, and the result (bond-updates/s, compile time, XLA memory) of its times."""
     bonds = len(model.offsets) * u.size
     uj = jnp.asarray(u)
-    compiled, compile_s, memory = _compiled(lambda mo, v: mo.force(v), model, uj)
-    return ({"force": lambda: compiled(model, uj).block_until_ready()},
-            lambda t: {**_rates(bonds, t["force"]), "compile_s": compile_s, "xla_bytes": memory, **t["force"]})
+    compiled, compile_s, memory = _compiled(lambda mo, v: mo.force(v), model, uj, options=options)
+    return ({name: lambda: compiled(model, uj).block_until_ready()},
+            lambda t: {**_rates(bonds, t[name]), "compile_s": compile_s, "xla_bytes": memory, **t[name]})
 
 
 def prepare_step(model: pdx.Model, u: np.ndarray):
@@ -421,6 +426,8 @@ def main(argv=None) -> dict:
                 u = field(n, dtype)
                 row = {"n": n, "m": m, "K": len(model.offsets), "dtype": np.dtype(dtype).name}
                 prepared = {"force": prepare_force(model, u), "step": prepare_step(model, u)}
+                if jax.default_backend() == "cpu":
+                    prepared["force_256"] = prepare_force(model, u, "force_256", NARROW_OPTIONS)
                 for name in REFERENCES:
                     if name.startswith("c_openmp") or slow_refs:
                         prepared[name] = prepare_reference(name, model, u)
@@ -443,10 +450,10 @@ def _rate(entry) -> str:
 def _print_row(row: dict) -> None:
     if not hasattr(_print_row, "header"):
         _print_row.header = True
-        print(f"{'n':>5} {'m':>3} {'K':>4} {'dtype':>8} | G bond-updates/s: {'force':>6} {'step':>6} {'C':>6} {'C512':>6} {'numba':>6} {'np.sl':>6} {'np.nl':>6} | compile force/step s | XLA MB")
+        print(f"{'n':>5} {'m':>3} {'K':>4} {'dtype':>8} | G bond-updates/s: {'force':>6} {'f256':>6} {'step':>6} {'C':>6} {'C512':>6} {'numba':>6} {'np.sl':>6} {'np.nl':>6} | compile force/step s | XLA MB")
     f, s = row["force"], row["step"]
     print(
-        f"{row['n']:5d} {row['m']:3d} {row['K']:4d} {row['dtype']:>8} |                   {_rate(f)} {_rate(s)} {_rate(row.get('c_openmp'))} {_rate(row.get('c_openmp_512'))}"
+        f"{row['n']:5d} {row['m']:3d} {row['K']:4d} {row['dtype']:>8} |                   {_rate(f)} {_rate(row.get('force_256'))} {_rate(s)} {_rate(row.get('c_openmp'))} {_rate(row.get('c_openmp_512'))}"
         f" {_rate(row.get('numba'))} {_rate(row.get('numpy_slices'))} {_rate(row.get('numpy_list'))} | {f['compile_s']:6.2f} {s['compile_s']:6.2f}"
         f"        | {(f['xla_bytes'] or 0) / 2**20:6.1f}",
         flush=True,
@@ -456,22 +463,22 @@ def _print_row(row: dict) -> None:
 def markdown(out: dict) -> str:
     """docs/speed.md's tables from a results file: every row (CPU time per core), then all references at 512^2, m = 3."""
     g = lambda e, rate="cpu_bond_updates_per_core_s": e[rate] / 1e9 if e and rate in e else float("nan")  # noqa: E731
-    lines = ["| n² | m | K | dtype | force G/core-s | step / force | C G/core-s | force / C | C 512-bit G/core-s | force / C 512-bit"
-             " | compile force s | compile step s | XLA MB (force) |", "|" + "---|" * 13]
+    lines = ["| n² | m | K | dtype | force G/core-s | force 256-bit G/core-s | step / force | C G/core-s | force / C | C 512-bit G/core-s"
+             " | force / C 512-bit | compile force s | compile step s | XLA MB (force) |", "|" + "---|" * 14]
     for r in out["rows"]:
         f, c, w = r["force"], r.get("c_openmp"), r.get("c_openmp_512")
-        lines.append(f"| {r['n']}² | {r['m']} | {r['K']} | {r['dtype']} | {g(f):.2f} | {g(r['step']) / g(f):.2f} | {g(c):.2f} | {g(f) / g(c):.2f}"
-                     f" | {g(w):.2f} | {g(f) / g(w):.2f} | {f['compile_s']:.1f} | {r['step']['compile_s']:.1f} | {(f['xla_bytes'] or 0) / 2**20:.1f} |")
-    names = [n for n in ("c_openmp", "c_openmp_512", "numba", "numpy_slices", "numpy_list")]
+        lines.append(f"| {r['n']}² | {r['m']} | {r['K']} | {r['dtype']} | {g(f):.2f} | {g(r.get('force_256')):.2f} | {g(r['step']) / g(f):.2f}"
+                     f" | {g(c):.2f} | {g(f) / g(c):.2f} | {g(w):.2f} | {g(f) / g(w):.2f} | {f['compile_s']:.1f} | {r['step']['compile_s']:.1f}"
+                     f" | {(f['xla_bytes'] or 0) / 2**20:.1f} |")
     heads = {"c_openmp": "C/OpenMP", "c_openmp_512": "C/OpenMP 512-bit", "numba": "Numba parallel", "numpy_slices": "NumPy slices",
              "numpy_list": "NumPy neighbour list"}
     for rate, title in (("cpu_bond_updates_per_core_s", "per core-second"), ("bond_updates_per_s", "per second of wall time")):
         lines += ["", f"512², m = 3, bond-updates {title} (G), and peridax's force over each:", "",
-                  "| dtype | peridax force | " + " | ".join(heads[n] for n in names) + " |", "|" + "---|" * (len(names) + 2)]
+                  "| dtype | peridax force | " + " | ".join(heads.values()) + " |", "|" + "---|" * (len(heads) + 2)]
         for r in out["rows"]:
             if r["n"] == 512 and r["m"] == 3:
                 f = g(r["force"], rate)
-                cells = [f"{g(r.get(n), rate):.3f} (×{f / g(r.get(n), rate):.2f})" for n in names]
+                cells = [f"{g(r.get(n), rate):.3f} (×{f / g(r.get(n), rate):.2f})" for n in heads]
                 lines.append(f"| {r['dtype']} | {f:.2f} | " + " | ".join(cells) + " |")
     return "\n".join(lines)
 
@@ -486,6 +493,8 @@ def summary(out: dict) -> dict:
         for rate, tag in (("bond_updates_per_s", "wall"), ("cpu_bond_updates_per_core_s", "cpu")):
             force = row["force"][rate]
             entry = {"force_G": force / 1e9, "step_over_force": row["step"][rate] / force}
+            if "force_256" in row:
+                entry["force_over_force_256"] = force / row["force_256"][rate]
             for name in REFERENCES:
                 ref = row.get(name)
                 if ref and rate in ref:

@@ -2,9 +2,9 @@
 
 On CPUs, XLA's LLVM backend prefers 256-bit vectors even where the hardware has 512-bit ones.
 The stencil sums are bound by the arithmetic of one exponential per bond, so wider vectors
-pay: on the AVX-512 machine of docs/speed.md (512², m = 3 and 12), 512-bit vectors raised
-the force from 1.5-1.8 to 2.2-2.9 G bond-updates per core-second in float32 and from
-0.55-0.59 to 0.76-0.85 in float64, with the same result to round-off. The option is per compilation, so it applies to peridax's own
+pay: on the AVX-512 machine of docs/speed.md, 512-bit vectors make the force 1.17-1.81x
+faster on grids of 512² and up (``benchmarks/throughput.py`` times both widths), with the
+same result to round-off. The option is per compilation, so it applies to peridax's own
 jitted functions (``simulate``, the sweeps, the fits) and not to the rest of the user's
 process. Code the user jits around peridax compiles with the user's options; pass
 ``compiler_options=peridax.compiler_options()`` to ``jax.jit`` for the same speed. On

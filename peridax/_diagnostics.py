@@ -113,16 +113,15 @@ def _broken_sum(model: Model, u: ArrayLike, coefficient: Array, collar, history)
     kernel (``Model._bond_sum``) without an exponential (cost in docs/fracture.md). ``u`` is checked.
     """
     dtype = jnp.result_type(u.dtype, coefficient.dtype, float)
-    per_bond = [None if history is None else jnp.asarray(history), None if model._intact is None else jnp.asarray(~model._intact.array)]
-    given = [a is not None for a in per_bond]
-    per_offset = [jnp.asarray(coefficient, dtype), critical_stretch(model).astype(u.dtype)] + [a for a in per_bond if a is not None]
+    per_bond = {"history": history, "cut": None if model._intact is None else ~model._intact.array}
+    given = [name for name, a in per_bond.items() if a is not None]
+    per_offset = [jnp.asarray(coefficient, dtype), critical_stretch(model).astype(u.dtype)] + [jnp.asarray(per_bond[k]) for k in given]
     masks = () if model._exists is None else (jnp.asarray(model._exists.array),)
 
     def bond(eta, c, crit, *rest):
-        fields = iter(rest)
-        history_o, cut_o = (next(fields) if g else None for g in given)
-        broken = _broken(eta, crit, history_o, cut_o)
-        for exists in fields:  # the bond's other end exists
+        fields = dict(zip(given, rest))
+        broken = _broken(eta, crit, fields.get("history"), fields.get("cut"))
+        for exists in rest[len(given):]:  # the bond's other end exists
             broken = broken & exists
         return jnp.where(broken, c, 0.0)
 

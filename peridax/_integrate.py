@@ -174,7 +174,7 @@ def simulate(
         adjoint: how reverse mode goes through the force: ``"autodiff"`` (JAX's own rules;
             forward and reverse mode) or ``"symmetric"`` (reverse mode only: the cotangent of each
             force evaluation is a forward-mode product, since ``dF/du`` is symmetric; see
-            :mod:`peridax._adjoint`; gradients 1.6-1.9x cheaper, measured). Runs with a moving collar or
+            :mod:`peridax._adjoint`; gradients 1.9-2.0x cheaper, ``benchmarks/gradient.py``). Runs with a moving collar or
             ``irreversible=True`` differentiate their force by ``"autodiff"`` either way.
 
     Returns:
