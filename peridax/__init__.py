@@ -1,5 +1,6 @@
 """peridax: differentiable nonlinear peridynamics for dynamic brittle fracture in antiplane shear."""
 
+from . import _compile  # first: asks XLA for wide CPU vectors before a backend starts
 from . import io as io
 from . import materials as materials
 from ._calibrate import calibrate as calibrate
