@@ -20,13 +20,13 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import platform
 import resource
 import statistics
 import subprocess
 import sys
 import time
-from pathlib import Path
+
+import harness
 
 
 def _timed(fn, repeats=5):
@@ -146,12 +146,8 @@ def main():
     for r in grads:
         temp = float("nan") if r["xla_temp_bytes"] is None else r["xla_temp_bytes"] / 2**20
         print(f"{r['n']:>4}^2 {r['steps']:>6} {r['mode']:<16}{r['compile_s']:>12.1f}{r['run_s']:>10.1f}{r['run_vs_simulate']:>11.2f}{temp:>14.1f}{r['peak_rss_bytes'] / 2**20:>14.0f}")
-    import jax
-
-    machine = dict(platform=platform.platform(), processor=platform.processor() or platform.machine(), cpus=os.cpu_count(), jax=jax.__version__, device=str(jax.devices()[0]), load_average_at_end=os.getloadavg())
-    out = Path(__file__).parent / "results" / "calibrate.json"
-    out.parent.mkdir(exist_ok=True)
-    out.write_text(json.dumps(dict(machine=machine, command=" ".join(sys.argv), calibration=calib, gradient=grads), indent=2))
+    out = harness.RESULTS / "calibrate.json"
+    harness.write_json(out, dict(calibration=calib, gradient=grads), indent=2)
     print(f"wrote {out}")
 
 

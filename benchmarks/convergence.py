@@ -15,12 +15,8 @@ Studies (periodic unit square, float64, Exponential potential with fp0 = finf = 
 from __future__ import annotations
 
 import argparse
-import json
 import math
-import os
-import platform
 import time
-from pathlib import Path
 
 import jax
 
@@ -32,6 +28,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 import peridax as pdx  # noqa: E402
+import harness  # noqa: E402
 
 STUDY = dict(time=0.3, saves=3, quadratures=("partial_area", "partial_area_compatible"))
 
@@ -128,12 +125,11 @@ def main():
     ax.legend(fontsize=7)
     ax.set_title("h -> 0")
     fig.tight_layout()
-    out_dir = Path(__file__).parent / "results"
+    out_dir = harness.RESULTS
     out_dir.mkdir(exist_ok=True)
     fig.savefig(out_dir / "convergence.png", dpi=120)
-    out = dict(machine=dict(platform=platform.platform(), cpus=os.cpu_count(), jax=jax.__version__, backend=jax.default_backend()),
-               seconds=elapsed, studies={k: as_dict(v) for k, v in studies.items()}, local_reference=local, error_budget=split)
-    (out_dir / "convergence.json").write_text(json.dumps(out, indent=2))
+    out = dict(seconds=elapsed, studies={k: as_dict(v) for k, v in studies.items()}, local_reference=local, error_budget=split)
+    harness.write_json(out_dir / "convergence.json", out, indent=2)
     print(f"\nwrote {out_dir / 'convergence.json'} and convergence.png ({elapsed:.0f} s)")
 
 

@@ -22,7 +22,6 @@ import argparse
 import json
 import math
 import os
-import platform
 import sys
 import time
 
@@ -34,6 +33,7 @@ import numpy as np  # noqa: E402
 
 sys.path.insert(0, os.path.join(os.path.dirname(__file__), ".."))
 import peridax as pdx  # noqa: E402
+import harness  # noqa: E402
 
 G, GC, RHO = 3e10, 10.0, 2500.0  # glass-like defaults: Pa, J/m^2, kg/m^3
 M2 = 1.0 / 12.0  # second moment of the linear influence function
@@ -240,30 +240,32 @@ def _cases(results):
             yield name, c, f64, f32, max(f64["residual_growth"], f32["residual_growth"])
 
 
+def _cells(name, c, f64, f32, growth, markdown: bool) -> list:
+    """One case's cells: refused (its message), or outcome, (steps,) residuals, growth, float32 error, (wall time)."""
+    if f64 is None:
+        return [name, f"refused: {c['message'].split(';')[0]}" if markdown else f"refused  {c['message'][:70]}"]
+    error = f"{f32['error_vs_float64']:.1e}" if markdown else f"{f32['error_vs_float64']:.2e}"
+    cells = [f"{f64['energy_residual']:.2e}", f"{f32['energy_residual']:.2e}", f"{growth:.2f}", error]
+    return [name, c["outcome"], c["steps"], *cells] if markdown else [name, c["outcome"], *cells, f"{c['wall_s']:.1f}"]
+
+
 def table(results):
     lines = [f"{'case':46s} {'outcome':8s} {'f64 resid':>10s} {'f32 resid':>10s} {'growth':>7s} {'f32 error':>10s} {'wall s':>7s}"]
-    for name, c, f64, f32, growth in _cases(results):
-        if f64 is None:
-            lines.append(f"{name:46s} refused  {c['message'][:70]}")
+    for case in _cases(results):
+        cells = _cells(*case, markdown=False)
+        if len(cells) == 2:
+            lines.append(f"{cells[0]:46s} {cells[1]}")
             continue
-        lines.append(
-            f"{name:46s} {c['outcome']:8s} {f64['energy_residual']:10.2e} {f32['energy_residual']:10.2e} {growth:7.2f} "
-            f"{f32['error_vs_float64']:10.2e} {c['wall_s']:7.1f}"
-        )
+        name, outcome, f64, f32, growth, error, wall = cells
+        lines.append(f"{name:46s} {outcome:8s} {f64:>10s} {f32:>10s} {growth:>7s} {error:>10s} {wall:>7s}")
     return "\n".join(lines)
 
 
 def markdown(results):
     """The stability map as a markdown table (for docs/stability.md)."""
-    lines = ["| case | outcome | steps | f64 residual | f32 residual | residual growth | f32 error vs f64 |", "|---|---|---|---|---|---|---|"]
-    for name, c, f64, f32, growth in _cases(results):
-        if f64 is None:
-            lines.append(f"| {name} | refused: {c['message'].split(';')[0]} | | | | | |")
-            continue
-        lines.append(
-            f"| {name} | {c['outcome']} | {c['steps']} | {f64['energy_residual']:.2e} | {f32['energy_residual']:.2e} | {growth:.2f} | {f32['error_vs_float64']:.1e} |"
-        )
-    return "\n".join(lines)
+    header = ["case", "outcome", "steps", "f64 residual", "f32 residual", "residual growth", "f32 error vs f64"]
+    rows = [(cells + [""] * 5)[:7] for cells in (_cells(*case, markdown=True) for case in _cases(results))]
+    return harness.markdown_table(header, rows)
 
 
 def main():
@@ -313,7 +315,7 @@ def main():
         print(table({"ratio": results["ratio"]}))
         return
     wanted = args.only.split(",") if args.only else list(groups)
-    results = {"machine": f"{platform.machine()} {platform.processor() or ''} {os.cpu_count()} cores, jax {jax.__version__}, {jax.devices()[0].platform}"}
+    results = {"machine": harness.machine()}
     for group in wanted:
         results[group] = groups[group]()
         if group.startswith("long_run") or group == "summation":

@@ -12,21 +12,17 @@ temporaries) of each compiled function, and the process's peak resident memory.
 
 from __future__ import annotations
 
-import argparse
-import json
-import pathlib
-import resource
-
 import numpy as np
 
-from throughput import RESULTS, field, machine, measure, periodic_model, prepare_force, prepare_step
+from harness import parser as harness_parser
+from harness import peak_rss_bytes, write_json
+from throughput import field, measure, periodic_model, prepare_force, prepare_step
 
 
 def main(argv=None) -> dict:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = harness_parser(__doc__, "force.json")
     parser.add_argument("--grids", type=int, nargs="*", default=[256, 512, 1024])
     parser.add_argument("--ratios", type=int, nargs="*", default=[3, 6])
-    parser.add_argument("--out", default=str(RESULTS / "force.json"))
     args = parser.parse_args(argv)
     rows = []
     print(f"{'n':>5} {'m':>2} {'K':>4} {'dtype':>8} | force G/s wall  cpu/core | step G/s wall  cpu/core | compile force step s | XLA MB force step")
@@ -45,9 +41,7 @@ def main(argv=None) -> dict:
                     f" | {mb[0]:8.1f} {mb[1]:5.1f}",
                     flush=True,
                 )
-    out = {"machine": machine(), "rows": rows, "peak_rss_bytes": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024}
-    pathlib.Path(args.out).parent.mkdir(parents=True, exist_ok=True)
-    pathlib.Path(args.out).write_text(json.dumps(out, indent=1))
+    out = write_json(args.out, {"rows": rows, "peak_rss_bytes": peak_rss_bytes()})
     print(f"peak resident memory {out['peak_rss_bytes'] / 2**20:.0f} MB; wrote {args.out}")
     return out
 

@@ -8,10 +8,8 @@ from __future__ import annotations
 
 import argparse
 import functools
-import json
 import math
 import os
-import platform
 import time
 
 import jax
@@ -23,6 +21,7 @@ import numpy as np  # noqa: E402
 
 import peridax as pdx  # noqa: E402
 from peridax import _fracture_scenes as scenes  # noqa: E402
+import harness  # noqa: E402
 
 RESULTS = os.path.join(os.path.dirname(__file__), "results")
 
@@ -263,13 +262,12 @@ def main():
     args = parser.parse_args()
     os.makedirs(RESULTS, exist_ok=True)
     q = args.quick
-    result = {"machine": f"{platform.processor() or platform.machine()}, {os.cpu_count()} cores, jax {jax.__version__} on {jax.devices()[0].platform}"}
+    result = {}
     t0 = time.perf_counter()
 
     def save():
         result["total_wall_s"] = time.perf_counter() - t0
-        with open(os.path.join(RESULTS, "fracture.json"), "w") as fh:
-            json.dump(result, fh, indent=1)
+        result["machine"] = harness.write_json(os.path.join(RESULTS, "fracture.json"), result)["machine"]
 
     result["crack_length"] = crack_length_study(q)
     result["opened_crack_energy"] = crack_energy_study()

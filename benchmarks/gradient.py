@@ -20,8 +20,6 @@ times are the best wall and CPU times of three calls (one at 10^4 steps) after c
 
 from __future__ import annotations
 
-import argparse
-import json
 import pathlib
 
 import equinox as eqx
@@ -30,7 +28,8 @@ import jax.numpy as jnp
 import numpy as np
 
 import peridax as pdx
-from throughput import RESULTS, _compiled, interleaved, machine
+import harness
+from harness import compiled, interleaved
 
 
 def scene(n: int = 256):
@@ -77,22 +76,19 @@ def kernel_costs(model, u0, repeat: int = 30) -> dict:
 
 
 def main(argv=None) -> dict:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = harness.parser(__doc__, "gradient.json", markdown=True)
     parser.add_argument("--steps", type=int, nargs="*", default=[1000])
     parser.add_argument("--n", type=int, default=256)
     parser.add_argument("--kernels-only", action="store_true", help="measure the force's derivatives only (kept beside the stored rows)")
-    parser.add_argument("--out", default=str(RESULTS / "gradient.json"))
-    parser.add_argument("--markdown", action="store_true", help="print the table of the --out file as markdown (docs/speed.md) and exit")
     args = parser.parse_args(argv)
     if args.markdown:
-        print(markdown(json.loads(pathlib.Path(args.out).read_text())))
+        print(markdown(harness.read_json(args.out)))
         return {}
     model, u0, theta, dt = scene(args.n)
     kernels = kernel_costs(model, u0)
     print("one force call and its derivatives, x force: " + ", ".join(f"{k} {v:.2f}" for k, v in kernels["over_force"].items()))
     if args.kernels_only:
-        path = pathlib.Path(args.out)
-        rows = json.loads(path.read_text())["rows"] if path.exists() else []
+        rows = harness.read_json(args.out)["rows"] if pathlib.Path(args.out).exists() else []
         return _write(args.out, rows, kernels)
     rows = []
     print(f"{'steps':>6} {'save_every':>10} {'mode':>14} | wall s   cpu s  x forward (wall, cpu) | XLA MB | compile s")
@@ -103,8 +99,8 @@ def main(argv=None) -> dict:
                      ("grad_symmetric", jax.grad(loss_fn(model, u0, dt, steps, save_every, "symmetric"))), ("jacfwd", jax.jacfwd(loss)))
             base = None
             for mode, fn in modes:
-                compiled, compile_s, memory = _compiled(fn, theta)
-                t = interleaved({"run": lambda: jax.block_until_ready(compiled(theta))}, seconds=0.0, min_rounds=3 if steps <= 1000 else 1)["run"]
+                executable, compile_s, memory = compiled(fn, theta)
+                t = interleaved({"run": lambda: jax.block_until_ready(executable(theta))}, seconds=0.0, min_rounds=3 if steps <= 1000 else 1)["run"]
                 base = base or t
                 row = {"n": args.n, "steps": steps, "save_every": save_every, "mode": mode, "compile_s": compile_s, "xla_bytes": memory, **t,
                        "over_forward_wall": t["wall_s"] / base["wall_s"], "over_forward_cpu": t["cpu_s"] / base["cpu_s"]}
@@ -117,20 +113,16 @@ def main(argv=None) -> dict:
 
 def markdown(out: dict) -> str:
     """docs/speed.md's table of a results file."""
-    lines = ["| steps | save_every | mode | wall s | CPU s | × forward (CPU) | × forward (wall) | XLA memory MB | compile s |", "|" + "---|" * 9]
-    for r in out["rows"]:
-        lines.append(f"| {r['steps']} | {r['save_every']} | {r['mode']} | {r['wall_s']:.2f} | {r['cpu_s']:.2f} | {r['over_forward_cpu']:.2f}"
-                     f" | {r['over_forward_wall']:.2f} | {(r['xla_bytes'] or 0) / 2**20:.0f} | {r['compile_s']:.1f} |")
+    header = ["steps", "save_every", "mode", "wall s", "CPU s", "× forward (CPU)", "× forward (wall)", "XLA memory MB", "compile s"]
+    rows = [[r["steps"], r["save_every"], r["mode"], f"{r['wall_s']:.2f}", f"{r['cpu_s']:.2f}", f"{r['over_forward_cpu']:.2f}",
+             f"{r['over_forward_wall']:.2f}", f"{(r['xla_bytes'] or 0) / 2**20:.0f}", f"{r['compile_s']:.1f}"] for r in out["rows"]]
     kernels = ", ".join(f"{k} {v:.2f}" for k, v in out["kernels"]["over_force"].items())
-    return "\n".join(lines) + f"\n\nOne force call and its derivatives, relative to the force: {kernels}."
+    return harness.markdown_table(header, rows) + f"\n\nOne force call and its derivatives, relative to the force: {kernels}."
 
 
 def _write(path, rows, kernels) -> dict:
     """Written after every row, so that a long sweep keeps what it measured."""
-    out = {"machine": machine(), "kernels": kernels, "rows": rows}
-    pathlib.Path(path).parent.mkdir(parents=True, exist_ok=True)
-    pathlib.Path(path).write_text(json.dumps(out, indent=1))
-    return out
+    return harness.write_json(path, {"kernels": kernels, "rows": rows})
 
 
 if __name__ == "__main__":

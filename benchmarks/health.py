@@ -13,9 +13,7 @@ Usage: ``python benchmarks/health.py [--n 512] [--steps 40] [--repeats 5] [--dty
 from __future__ import annotations
 
 import argparse
-import json
 import os
-import platform
 import sys
 import time
 
@@ -26,6 +24,7 @@ import numpy as np
 sys.path.insert(0, os.path.join(os.path.dirname(__file__), ".."))
 import peridax as pdx  # noqa: E402
 from peridax import _integrate  # noqa: E402
+import harness  # noqa: E402
 
 
 def main():
@@ -75,7 +74,6 @@ def main():
     for name, r in rows.items():
         print(f"{name:10s} {r['min_s']:9.3f} {r['median_s']:9.3f} {r['per_step_ms']:9.2f} {100 * r['overhead_vs_off']:+8.2f}%")
     result = {
-        "machine": f"{platform.machine()} {os.cpu_count()} cores, jax {jax.__version__}, {jax.devices()[0].platform}",
         "grid": f"{n}^2",
         "dtype": args.dtype,
         "steps": args.steps,
@@ -83,9 +81,8 @@ def main():
         "clock": "process CPU time (all threads)",
         "variants": rows,
     }
-    path = os.path.join(os.path.dirname(__file__), "results", "health.json")
-    with open(path, "w") as f:
-        json.dump(result, f, indent=1)
+    path = harness.RESULTS / "health.json"
+    harness.write_json(path, result)
     print(f"wrote {path}")
 
 

@@ -26,9 +26,7 @@ over its maximum. Results under ``"crack"`` in the JSON and in ``pareto_crack.pn
 
 from __future__ import annotations
 
-import argparse
 import itertools
-import json
 import math
 import pathlib
 
@@ -40,9 +38,9 @@ jax.config.update("jax_enable_x64", True)
 
 import peridax as pdx  # noqa: E402
 from peridax._stencil import QUADRATURES  # noqa: E402
-from throughput import _compiled, interleaved  # noqa: E402  (compiles with peridax.compiler_options(); XLA's memory estimate)
+import harness  # noqa: E402
+from harness import compiled, interleaved  # noqa: E402  (compiles with peridax.compiler_options(); XLA's memory estimate)
 
-RESULTS = pathlib.Path(__file__).parent / "results"
 AMPLITUDE, PERIODS = 1e-3, 1.17
 TARGETS = (1e-1, 1e-2, 1e-3)
 
@@ -64,18 +62,18 @@ def run(eps: float, m: int, quadrature: str, fraction: float, dtype) -> dict:
     def final(u):  # dt is below the stable step by construction
         return pdx.simulate(model, u, jnp.zeros_like(u), dt=dt, steps=steps, save_every=steps, allow_unstable=True).u[-1]
 
-    compiled, compile_s, memory = _compiled(final, u0j)
-    u, wall = timed(compiled, u0j)
+    executable, compile_s, memory = compiled(final, u0j)
+    u, wall = timed(executable, u0j)
     exact = math.cos(omega * T) * u0
     error = float(np.linalg.norm(np.asarray(u, np.float64) - exact) / np.linalg.norm(u0))
     return {"eps": eps, "m": m, "n": n, "quadrature": quadrature, "dt_fraction": fraction, "dtype": np.dtype(dtype).name,
             "steps": steps, "K": len(model.offsets), "wall_s": wall, "compile_s": compile_s, "xla_bytes": memory, "error": error}
 
 
-def timed(compiled, *args):
+def timed(executable, *args):
     """The result (its call is the warm-up) and the best wall time of at least 5 more calls and 0.2 s."""
-    out = jax.block_until_ready(compiled(*args))
-    return out, interleaved({"run": lambda: jax.block_until_ready(compiled(*args))}, seconds=0.2, min_rounds=5, warm_up=False)["run"]["wall_s"]
+    out = jax.block_until_ready(executable(*args))
+    return out, interleaved({"run": lambda: jax.block_until_ready(executable(*args))}, seconds=0.2, min_rounds=5, warm_up=False)["run"]["wall_s"]
 
 
 def pareto_front(rows: list[dict], error: str = "error", flag: str = "on_front") -> None:
@@ -123,8 +121,8 @@ def crack_run(n: int, m: int, courant: float, dtype) -> dict:
     model, u0, v0, run = pdx.mode_iii_edge_crack(resolution=n, horizon_ratio=m, courant=courant, irreversible=True, load=1.4)
     u0, v0 = jnp.asarray(u0, dtype), jnp.asarray(v0, dtype)
 
-    compiled, compile_s, memory = _compiled(lambda a, b: pdx.simulate(model, a, b, allow_unstable=True, **run), u0, v0)
-    sol, wall = timed(compiled, u0, v0)
+    executable, compile_s, memory = compiled(lambda a, b: pdx.simulate(model, a, b, allow_unstable=True, **run), u0, v0)
+    sol, wall = timed(executable, u0, v0)
     track = pdx.track_crack(model, sol, origin=(0.0, 0.5), collar=run["boundary_displacement"])
     return {"n": n, "m": m, "dt_fraction": courant, "dtype": np.dtype(dtype).name, "grid": list(model.grid.shape), "steps": run["steps"],
             "K": len(model.offsets), "wall_s": wall, "compile_s": compile_s, "xla_bytes": memory, "t": np.asarray(track["t"]).tolist(),
@@ -185,7 +183,7 @@ def plot_crack(study: dict, path: pathlib.Path) -> None:
 
 
 def main(argv=None) -> dict:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = harness.parser(__doc__, "pareto.json")
     parser.add_argument("--scenes", nargs="*", choices=("wave", "crack"), default=["wave", "crack"])
     parser.add_argument("--horizons", type=float, nargs="*", default=[1 / 8, 1 / 16])
     parser.add_argument("--ratios", type=int, nargs="*", default=[2, 3, 4, 6])
@@ -194,21 +192,19 @@ def main(argv=None) -> dict:
     parser.add_argument("--crack-ratios", type=int, nargs="*", default=[2, 3, 4])
     parser.add_argument("--crack-fractions", type=float, nargs="*", default=[0.8, 0.4])
     parser.add_argument("--crack-reference", type=int, default=96)
-    parser.add_argument("--out", default=str(RESULTS / "pareto.json"))
     args = parser.parse_args(argv)
     path = pathlib.Path(args.out)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    out = json.loads(path.read_text()) if path.exists() else {}
+    out = harness.read_json(path) if path.exists() else {}
     if "crack" in args.scenes:
         out["crack"] = crack_study(args.crack_resolutions, args.crack_ratios, args.crack_fractions, args.crack_reference)
-        path.write_text(json.dumps(out, indent=1))
+        out = harness.write_json(path, out)
         plot_crack(out["crack"], path.with_name("pareto_crack.png"))
         for target, r in out["crack"]["recommendations"].items():
             print(f"crack, tip and energy error <= {target}: n={r['n']}, m={r['m']}, dt = {r['dt_fraction']} stable, {r['dtype']}"
                   f" -> tip {r['tip_error']:.2e}, energy {r['energy_error']:.2e} in {r['wall_s']:.3f} s")
     if "wave" in args.scenes:
         out.update(wave_study(args))
-        path.write_text(json.dumps(out, indent=1))
+        out = harness.write_json(path, out)
         plot(out["rows"], path.with_suffix(".png"))
     return out
 

@@ -8,14 +8,14 @@ G_h / G depends on m alone (scale invariance), so this needs no grid:
 
 from __future__ import annotations
 
-import json
 import math
-import pathlib
 
 import numpy as np
 
 import peridax as pdx
 from peridax._stencil import QUADRATURES, build_stencil
+
+import harness
 
 RATIOS = (1, 2, 3, 4, 6, 8, 12)
 INFLUENCES = {"constant": pdx.Constant(), "linear": pdx.Linear()}
@@ -33,9 +33,7 @@ def main() -> None:
     print("G_h / G".ljust(22) + "".join(f"m={m:<7}" for m in RATIOS))
     for key, row in rows.items():
         print(key.ljust(22) + "".join(f"{row[m]:<9.4f}" for m in RATIOS))
-    out = pathlib.Path(__file__).parent / "results" / "quadrature.json"
-    out.parent.mkdir(exist_ok=True)
-    out.write_text(json.dumps({"G_h_over_G": rows, "command": "python benchmarks/quadrature.py"}, indent=2))
+    harness.write_json(harness.RESULTS / "quadrature.json", {"G_h_over_G": rows}, indent=2)
 
 
 if __name__ == "__main__":

@@ -12,7 +12,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import platform
 import subprocess
 import sys
 import time
@@ -27,6 +26,7 @@ import numpy as np  # noqa: E402
 
 import peridax as pdx  # noqa: E402
 from peridax import _sweep  # noqa: E402
+import harness  # noqa: E402
 
 N, H = 64, 1 / 64
 M_MIN, M_MAX = 1.5, 3.0
@@ -145,12 +145,9 @@ def main():
     print(f"\n{'host devices':>12} {'runs*steps/s':>13} {'speedup':>8}   (16 horizons, chunk=1)")
     for d, r in shard.items():
         print(f"{d:>12} {r['throughput']:13.1f} {r['speedup']:8.2f}")
-    out = dict(machine=dict(platform=platform.platform(), processor=platform.processor(), cpus=os.cpu_count(),
-                            load_average=os.getloadavg(), jax=jax.__version__, backend=jax.default_backend()),
-               grid=[N, N], m_range=[M_MIN, M_MAX], dtype="float64", sweeps=sweeps, memory=memory, sharded=shard)
-    path = Path(__file__).parent / "results" / "sweep.json"
-    path.parent.mkdir(exist_ok=True)
-    path.write_text(json.dumps(out, indent=2))
+    out = dict(grid=[N, N], m_range=[M_MIN, M_MAX], dtype="float64", sweeps=sweeps, memory=memory, sharded=shard)
+    path = harness.RESULTS / "sweep.json"
+    harness.write_json(path, out, indent=2)
     print(f"\nwrote {path}")
 
 

@@ -22,17 +22,8 @@ exp-multiply-add loop (the kernel's arithmetic with no memory traffic), at both 
 
 from __future__ import annotations
 
-import argparse
-import ctypes
-import functools
 import json
 import os
-import pathlib
-import platform
-import resource
-import shutil
-import subprocess
-import tempfile
 import time
 
 # OpenMP threads that spin at barriers lose whole time slices on a shared, loaded machine
@@ -45,18 +36,13 @@ import numpy as np  # noqa: E402
 jax.config.update("jax_enable_x64", True)
 
 import peridax as pdx  # noqa: E402
+from harness import compiled, interleaved, peak_rss_bytes, rates, read_json, write_json
+from harness import parser as harness_parser  # noqa: E402
+from reference import GCC_FLAGS, REFERENCES, WIDE_FLAGS, Unavailable, compute_ceiling, stencil_of  # noqa: E402
 
-RESULTS = pathlib.Path(__file__).parent / "results"
-GCC_FLAGS = ["-O3", "-march=native", "-ffast-math", "-fopenmp"]
-# the same with the vector width peridax compiles for (peridax.compiler_options(): 512 bits on CPU)
-WIDE_FLAGS = [*GCC_FLAGS, "-mprefer-vector-width=512"]
 # peridax's force as XLA compiles it by default, timed beside it: what the wider vectors buy
 NARROW_OPTIONS = {"xla_cpu_prefer_vector_width": 256}
 FP0, FINF = 1.0, 0.05
-
-
-class Unavailable(RuntimeError):
-    """A reference kernel whose tool (numba, gcc) is missing; the message says why."""
 
 
 # -- the scene ----------------------------------------------------------------
@@ -77,255 +63,7 @@ def field(n: int, dtype, seed: int = 0) -> np.ndarray:
     return (smooth + 2e-3 * rng.standard_normal((n, n))).astype(dtype)
 
 
-def stencil_of(model: pdx.Model) -> dict:
-    """Offsets ``(K, 2)`` and the per-bond constants ``c_o``, ``a_o`` of the reference kernels (float64)."""
-    pot, r = model.material.potential, model.bond_length
-    weights = np.asarray(model.weights, np.float64)
-    return {
-        "offsets": np.asarray(model.offsets, np.int64),
-        "c": 4.0 * weights * float(pot.fp0) / r,
-        "a": float(pot.fp0) / (float(pot.finf) * r),
-    }
-
-
-# -- reference kernels: factory(stencil, shape, dtype) -> force(u) --------------
-
-
-def numpy_neighbour_list(st: dict, shape, dtype):
-    """Gather ``u[j] - u[i]`` over a flat neighbour list, scatter with ``np.bincount``."""
-    nx, ny = shape
-    i = np.arange(nx * ny)
-    ix, iy = np.divmod(i, ny)
-    j = np.concatenate([((ix + ox) % nx) * ny + (iy + oy) % ny for ox, oy in st["offsets"]])
-    i = np.tile(i, len(st["offsets"]))
-    c = np.repeat(st["c"], nx * ny).astype(dtype)
-    a = np.repeat(st["a"], nx * ny).astype(dtype)
-
-    def force(u):
-        flat = u.ravel()
-        eta = flat[j] - flat[i]
-        return np.bincount(i, weights=c * np.exp(-a * eta * eta) * eta, minlength=nx * ny).reshape(shape).astype(dtype)
-
-    return force
-
-
-def numpy_slices(st: dict, shape, dtype):
-    """Sum over the stencil of slices of one wrap-padded array."""
-    nx, ny = shape
-    p = int(np.abs(st["offsets"]).max())
-    c, a = st["c"].astype(dtype), st["a"].astype(dtype)
-
-    def force(u):
-        U = np.pad(u, p, mode="wrap")
-        total = np.zeros(shape, dtype)
-        for k, (ox, oy) in enumerate(st["offsets"]):
-            eta = U[p + ox : p + ox + nx, p + oy : p + oy + ny] - u
-            total += c[k] * np.exp(-a[k] * eta * eta) * eta
-        return total
-
-    return force
-
-
-_NUMBA_KERNEL = None
-
-
-def _numba_kernel():
-    global _NUMBA_KERNEL
-    if _NUMBA_KERNEL is None:
-        try:
-            import numba
-        except ImportError as err:
-            raise Unavailable(f"numba is not installed (pip install '.[bench]'): {err}") from err
-
-        @numba.njit(parallel=True, fastmath=True, cache=False)
-        def kernel(U, p, ox, oy, c, a, F):
-            nx, ny = F.shape
-            for i in numba.prange(nx):
-                for j in range(ny):
-                    F[i, j] = 0.0
-                for k in range(ox.shape[0]):
-                    ck, ak, ii, jo = c[k], a[k], i + p + ox[k], p + oy[k]
-                    for j in range(ny):
-                        e = U[ii, j + jo] - U[i + p, j + p]
-                        F[i, j] += ck * np.exp(-ak * e * e) * e
-
-        _NUMBA_KERNEL = kernel
-    return _NUMBA_KERNEL
-
-
-def numba_parallel(st: dict, shape, dtype):
-    """Row-parallel loops over rows, offsets, columns (``numba.njit(parallel=True, fastmath=True)``)."""
-    kernel = _numba_kernel()
-    p = int(np.abs(st["offsets"]).max())
-    ox, oy = (np.ascontiguousarray(st["offsets"][:, d]) for d in (0, 1))
-    c, a = st["c"].astype(dtype), st["a"].astype(dtype)
-
-    def force(u):
-        F = np.empty(shape, dtype)
-        kernel(np.pad(u, p, mode="wrap"), p, ox, oy, c, a, F)
-        return F
-
-    force(np.zeros(shape, dtype))  # compile outside the timing
-    return force
-
-
-C_SOURCE = r"""
-#include <math.h>
-#define KERNEL(NAME, T, EXP)                                                              \
-void NAME(const T* U, long P, long nx, long ny, long pad, long K, const long* ox,        \
-          const long* oy, const T* c, const T* a, T* F) {                                  \
-  _Pragma("omp parallel for schedule(static)")                                             \
-  for (long i = 0; i < nx; i++) {                                                          \
-    T* Fi = F + i * ny;                                                                    \
-    const T* Ui = U + (i + pad) * P + pad;                                                 \
-    for (long j = 0; j < ny; j++) Fi[j] = 0;                                               \
-    for (long k = 0; k < K; k++) {                                                         \
-      const T* Uo = Ui + ox[k] * P + oy[k];                                                \
-      const T ck = c[k], ak = a[k];                                                        \
-      _Pragma("omp simd")                                                                  \
-      for (long j = 0; j < ny; j++) { T e = Uo[j] - Ui[j]; Fi[j] += ck * EXP(-ak * e * e) * e; } \
-    }                                                                                      \
-  }                                                                                        \
-}
-KERNEL(force_f32, float, expf)
-KERNEL(force_f64, double, exp)
-/* The kernel's arithmetic on L1-resident data: bond-updates per call = threads * reps * n. */
-#define CEILING(NAME, T, EXP)                                                             \
-double NAME(const T* x, long n, long reps) {                                               \
-  double total = 0;                                                                        \
-  _Pragma("omp parallel reduction(+:total)")                                               \
-  {                                                                                        \
-    T acc[4096] = {0};                                                                     \
-    for (long r = 0; r < reps; r++) {                                                      \
-      const T ck = (T)1.0 + (T)1e-7 * r, ak = (T)20.0;                                     \
-      _Pragma("omp simd")                                                                  \
-      for (long j = 0; j < n; j++) { T e = x[j]; acc[j] += ck * EXP(-ak * e * e) * e; }    \
-    }                                                                                      \
-    for (long j = 0; j < n; j++) total += acc[j];                                          \
-  }                                                                                        \
-  return total;                                                                            \
-}
-CEILING(ceiling_f32, float, expf)
-CEILING(ceiling_f64, double, exp)
-int threads(void) { int t = 1; _Pragma("omp parallel") { _Pragma("omp single") t = omp_get_num_threads(); } return t; }
-"""
-
-_C_LIBRARIES = {}
-
-
-def c_library(flags=tuple(GCC_FLAGS)):
-    """The C kernels compiled with ``flags``, once per process, into a temporary folder."""
-    flags = tuple(flags)
-    if flags not in _C_LIBRARIES:
-        gcc = shutil.which("gcc")
-        if gcc is None:
-            raise Unavailable("gcc is not on PATH")
-        folder = pathlib.Path(tempfile.mkdtemp(prefix="peridax-bench-"))
-        source, objects, library = folder / "kernels.c", folder / "kernels.o", folder / "kernels.so"
-        source.write_text("#include <omp.h>\n" + C_SOURCE)
-        # compile with -ffast-math, but link without it: linking with it adds crtfastmath.o, whose
-        # constructor sets flush-to-zero for the whole process once the library is loaded
-        for command in ([gcc, *flags, "-fPIC", "-c", str(source), "-o", str(objects)],
-                        [gcc, "-shared", "-fopenmp", str(objects), "-o", str(library), "-lm"]):
-            run = subprocess.run(command, capture_output=True, text=True)
-            if run.returncode:
-                raise Unavailable(f"{' '.join(command[:6])} ... failed: {run.stderr.strip()[:300]}")
-        lib = ctypes.CDLL(str(library))
-        for name in ("ceiling_f32", "ceiling_f64"):
-            getattr(lib, name).restype = ctypes.c_double
-        _C_LIBRARIES[flags] = lib
-    return _C_LIBRARIES[flags]
-
-
-def c_openmp(st: dict, shape, dtype, flags=GCC_FLAGS):
-    """Rows in parallel (OpenMP), offsets, then a vectorized loop over the row (glibc's vector exp)."""
-    lib = c_library(flags)
-    kernel = lib.force_f32 if np.dtype(dtype) == np.float32 else lib.force_f64
-    nx, ny = shape
-    p = int(np.abs(st["offsets"]).max())
-    ox, oy = (np.ascontiguousarray(st["offsets"][:, d], np.int64) for d in (0, 1))
-    c, a = (np.ascontiguousarray(st[k], dtype) for k in ("c", "a"))
-    ptr = ctypes.c_void_p
-
-    def force(u):
-        U = np.ascontiguousarray(np.pad(u, p, mode="wrap"))
-        F = np.empty(shape, dtype)
-        longs = [ctypes.c_long(v) for v in (ny + 2 * p, nx, ny, p, len(ox))]
-        kernel(U.ctypes.data_as(ptr), *longs, ox.ctypes.data_as(ptr), oy.ctypes.data_as(ptr), c.ctypes.data_as(ptr), a.ctypes.data_as(ptr), F.ctypes.data_as(ptr))
-        return F
-
-    return force
-
-
-REFERENCES = {
-    "numpy_list": numpy_neighbour_list,
-    "numpy_slices": numpy_slices,
-    "numba": numba_parallel,
-    "c_openmp": c_openmp,
-    "c_openmp_512": functools.partial(c_openmp, flags=WIDE_FLAGS),
-}
-
-
-def compute_ceiling(dtype, flags=GCC_FLAGS, seconds: float = 0.5) -> dict:
-    """Bond-updates/s of the kernel's arithmetic on L1-resident data (C compiled with ``flags``, all threads)."""
-    lib = c_library(flags)
-    fn = lib.ceiling_f32 if np.dtype(dtype) == np.float32 else lib.ceiling_f64
-    n = 2048
-    x = np.ascontiguousarray(np.linspace(-0.3, 0.3, n), dtype)
-    threads = lib.threads()
-    reps = 64
-    while True:
-        t0, c0 = time.perf_counter(), time.process_time()
-        fn(x.ctypes.data_as(ctypes.c_void_p), ctypes.c_long(n), ctypes.c_long(reps))
-        elapsed, cpu = time.perf_counter() - t0, time.process_time() - c0
-        if elapsed > seconds:
-            break
-        reps *= 4
-    bonds = threads * reps * n
-    return {"bond_updates_per_s": bonds / elapsed, "cpu_bond_updates_per_core_s": bonds / cpu, "threads": threads}
-
-
 # -- timing -------------------------------------------------------------------
-
-
-def interleaved(calls: dict, seconds: float = 1.5, min_rounds: int = 3, warm_up: bool = True) -> dict:
-    """Best wall time and process CPU time of each call (after one warm-up each, unless the caller did it).
-
-    The calls take turns, round after round, so that a burst of load on the shared
-    machine falls on all of them alike and the ratios of one run stay meaningful.
-    """
-    for call in calls.values() if warm_up else ():
-        call()
-    best = {k: {"wall_s": np.inf, "cpu_s": np.inf, "calls": 0} for k in calls}
-    rounds, start = 0, time.perf_counter()
-    while rounds < min_rounds or time.perf_counter() - start < seconds:
-        for k, call in calls.items():
-            t0, c0 = time.perf_counter(), time.process_time()
-            call()
-            b = best[k]
-            b["wall_s"], b["cpu_s"], b["calls"] = min(b["wall_s"], time.perf_counter() - t0), min(b["cpu_s"], time.process_time() - c0), b["calls"] + 1
-        rounds += 1
-    return best
-
-
-def _compiled(fn, *args, options: dict | None = None):
-    """Compile ``fn`` for ``args`` with XLA ``options`` (default ``peridax.compiler_options()``); return
-    the executable, compile seconds and XLA's memory estimate (bytes)."""
-    t0 = time.perf_counter()
-    options = pdx.compiler_options() if options is None else options
-    compiled = jax.jit(fn, compiler_options=options).lower(*args).compile()
-    seconds = time.perf_counter() - t0
-    memory = None
-    try:
-        mem = compiled.memory_analysis()
-        memory = int(mem.argument_size_in_bytes + mem.output_size_in_bytes + mem.temp_size_in_bytes)
-    except Exception:  # memory analysis is backend-dependent
-        pass
-    return compiled, seconds, memory
-
-
-def _rates(bonds: int, t: dict) -> dict:
-    return {"bond_updates_per_s": bonds / t["wall_s"], "cpu_bond_updates_per_core_s": bonds / t["cpu_s"]}
 
 
 def prepare_force(model: pdx.Model, u: np.ndarray, name: str = "force", options: dict | None = None):
@@ -333,9 +71,9 @@ def prepare_force(model: pdx.Model, u: np.ndarray, name: str = "force", options:
     time, and the result (bond-updates/s, compile time, XLA memory) of its times."""
     bonds = len(model.offsets) * u.size
     uj = jnp.asarray(u)
-    compiled, compile_s, memory = _compiled(lambda mo, v: mo.force(v), model, uj, options=options)
-    return ({name: lambda: compiled(model, uj).block_until_ready()},
-            lambda t: {**_rates(bonds, t[name]), "compile_s": compile_s, "xla_bytes": memory, **t[name]})
+    executable, compile_s, memory = compiled(lambda mo, v: mo.force(v), model, uj, options=options)
+    return ({name: lambda: executable(model, uj).block_until_ready()},
+            lambda t: {**rates(bonds, t[name]), "compile_s": compile_s, "xla_bytes": memory, **t[name]})
 
 
 def prepare_step(model: pdx.Model, u: np.ndarray):
@@ -354,13 +92,13 @@ def prepare_step(model: pdx.Model, u: np.ndarray):
         def run(mo, a, b, n_steps=n_steps):
             return pdx.simulate(mo, a, b, dt=dt, steps=n_steps, save_every=n_steps, allow_unstable=True, throw=False).u
 
-        compiled, seconds_c, memory = _compiled(run, model, u0, v0)
+        executable, seconds_c, memory = compiled(run, model, u0, v0)
         compile_s = max(compile_s, seconds_c)
-        calls[f"step_{n_steps}"] = lambda compiled=compiled: compiled(model, u0, v0).block_until_ready()
+        calls[f"step_{n_steps}"] = lambda executable=executable: executable(model, u0, v0).block_until_ready()
 
     def result(t):
         per = {k: max(t[f"step_{2 * steps}"][k] - t[f"step_{steps}"][k], 1e-12) / steps for k in ("wall_s", "cpu_s")}
-        return {**_rates(bonds, per), "compile_s": compile_s, "xla_bytes": memory, "steps_per_call": [steps, 2 * steps], **per}
+        return {**rates(bonds, per), "compile_s": compile_s, "xla_bytes": memory, "steps_per_call": [steps, 2 * steps], **per}
 
     return calls, result
 
@@ -376,7 +114,7 @@ def prepare_reference(name: str, model: pdx.Model, u: np.ndarray):
         skipped = {"skipped": str(why)}
         return {}, lambda t: skipped
     bonds = len(st["offsets"]) * u.size
-    return {name: lambda: force(u)}, lambda t: {**_rates(bonds, t[name]), "prepare_s": prepare, **t[name]}
+    return {name: lambda: force(u)}, lambda t: {**rates(bonds, t[name]), "prepare_s": prepare, **t[name]}
 
 
 def measure(prepared: dict, seconds: float = 1.5) -> dict:
@@ -386,28 +124,14 @@ def measure(prepared: dict, seconds: float = 1.5) -> dict:
     return {key: result(times) for key, (_, result) in prepared.items()}
 
 
-def machine() -> dict:
-    cpu = platform.processor() or platform.machine()
-    try:
-        for line in open("/proc/cpuinfo"):
-            if line.startswith("model name"):
-                cpu = line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        pass
-    return {"cpu": cpu, "cores": os.cpu_count(), "jax": jax.__version__, "backend": jax.default_backend(), "load_average_1min": os.getloadavg()[0]}
-
-
 def main(argv=None) -> dict:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = harness_parser(__doc__, "throughput.json", markdown=True)
     parser.add_argument("--quick", action="store_true", help="512^2, m = 3 and 12 only")
     parser.add_argument("--grids", type=int, nargs="*", default=[128, 256, 512, 1024, 2048])
     parser.add_argument("--ratios", type=int, nargs="*", default=[2, 3, 4, 6, 12])
-    parser.add_argument("--out", default=str(RESULTS / "throughput.json"))
-    parser.add_argument("--markdown", action="store_true", help="print the tables of the --out file as markdown (docs/speed.md) and exit")
     args = parser.parse_args(argv)
     if args.markdown:
-        print(markdown(json.loads(pathlib.Path(args.out).read_text())))
+        print(markdown(read_json(args.out)))
         return {}
     grids, ratios = ([512], [3, 12]) if args.quick else (args.grids, args.ratios)
     rows, dtypes = [], (np.float32, np.float64)
@@ -434,11 +158,9 @@ def main(argv=None) -> dict:
                 row.update(measure(prepared, seconds=3.0 if slow_refs else 1.5))
                 rows.append(row)
                 _print_row(row)
-    out = {"machine": machine(), "gcc_flags": GCC_FLAGS, "wide_gcc_flags": WIDE_FLAGS, "compiler_options": pdx.compiler_options(), "ceiling": ceiling, "rows": rows,
-           "peak_rss_bytes": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024}
-    out["summary"] = summary(out)
-    pathlib.Path(args.out).parent.mkdir(parents=True, exist_ok=True)
-    pathlib.Path(args.out).write_text(json.dumps(out, indent=1))
+    out = {"gcc_flags": GCC_FLAGS, "wide_gcc_flags": WIDE_FLAGS, "compiler_options": pdx.compiler_options(), "ceiling": ceiling, "rows": rows,
+           "peak_rss_bytes": peak_rss_bytes()}
+    out = write_json(args.out, {**out, "summary": summary(out)})
     print(json.dumps(out["summary"], indent=1))
     return out
 

@@ -1,0 +1,125 @@
+"""What every benchmark shares: the interleaved timer, compilation with XLA's memory estimate,
+the machine description, the JSON writer and the markdown table printer.
+
+Benchmarks are scripts, not tests: each prints a table and writes JSON under
+``benchmarks/results/`` with :func:`write_json`, which records the machine
+(:func:`machine`) and the command line beside the results.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import pathlib
+import platform
+import resource
+import sys
+import time
+
+import numpy as np
+
+RESULTS = pathlib.Path(__file__).parent / "results"
+
+
+def interleaved(calls: dict, seconds: float = 1.5, min_rounds: int = 3, warm_up: bool = True, self_timed: bool = False) -> dict:
+    """Best wall time and process CPU time (s) of each call, after one warm-up call each unless ``warm_up=False``.
+
+    The calls take turns, round after round, for at least ``min_rounds`` rounds and
+    ``seconds`` of wall time, so that a burst of load on a shared machine falls on all of
+    them alike and the ratios of one run stay meaningful. ``self_timed``: each call
+    returns its own ``(wall_s, cpu_s)`` (a call timed in another process).
+    """
+    for call in calls.values() if warm_up else ():
+        call()
+    best = {k: {"wall_s": np.inf, "cpu_s": np.inf, "calls": 0} for k in calls}
+    rounds, start = 0, time.perf_counter()
+    while rounds < min_rounds or time.perf_counter() - start < seconds:
+        for k, call in calls.items():
+            t0, c0 = time.perf_counter(), time.process_time()
+            measured = call()
+            wall, cpu = measured if self_timed else (time.perf_counter() - t0, time.process_time() - c0)
+            b = best[k]
+            b["wall_s"], b["cpu_s"], b["calls"] = min(b["wall_s"], wall), min(b["cpu_s"], cpu), b["calls"] + 1
+        rounds += 1
+    return best
+
+
+def rates(bonds: int, t: dict) -> dict:
+    """Bond-updates per second of wall time and per CPU-second (``t``: ``wall_s``, ``cpu_s`` of one call)."""
+    return {"bond_updates_per_s": bonds / t["wall_s"], "cpu_bond_updates_per_core_s": bonds / t["cpu_s"]}
+
+
+def compiled(fn, *args, options: dict | None = None):
+    """``fn`` compiled for ``args`` with XLA ``options`` (default ``peridax.compiler_options()``).
+
+    Returns the executable, the compile time (s) and XLA's memory estimate (bytes:
+    arguments + outputs + temporaries; ``None`` where the backend gives none).
+    """
+    import jax
+
+    if options is None:
+        import peridax
+
+        options = peridax.compiler_options()
+    t0 = time.perf_counter()
+    executable = jax.jit(fn, compiler_options=options).lower(*args).compile()
+    seconds = time.perf_counter() - t0
+    memory = None
+    try:
+        mem = executable.memory_analysis()
+        memory = int(mem.argument_size_in_bytes + mem.output_size_in_bytes + mem.temp_size_in_bytes)
+    except Exception:  # memory analysis is backend-dependent
+        pass
+    return executable, seconds, memory
+
+
+def machine(**extra) -> dict:
+    """CPU model, core count, platform, Python, JAX version and backend (when JAX is loaded), 1-min load average."""
+    cpu = platform.processor() or platform.machine()
+    try:
+        with open("/proc/cpuinfo") as f:
+            cpu = next((line.split(":", 1)[1].strip() for line in f if line.startswith("model name")), cpu)
+    except OSError:
+        pass
+    out = {"cpu": cpu, "cores": os.cpu_count(), "platform": platform.platform(), "python": platform.python_version(),
+           "load_average_1min": os.getloadavg()[0], "shared": "a machine shared with other jobs: compare ratios of one run, not absolute rates"}
+    if "jax" in sys.modules:
+        jax = sys.modules["jax"]
+        out.update(jax=jax.__version__, backend=jax.default_backend(), device=str(jax.devices()[0]))
+    return {**out, **extra}
+
+
+def peak_rss_bytes() -> int:
+    """The process's peak resident memory (bytes; Linux reports KiB)."""
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
+
+
+def write_json(path, results: dict, indent: int = 1) -> dict:
+    """Write ``{"machine": ..., "command": ..., **results}`` to ``path`` (folders made); return what was written."""
+    out = {"machine": machine(), "command": " ".join(["python", *sys.argv]), **results}
+    path = pathlib.Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(out, indent=indent) + "\n")
+    return out
+
+
+def markdown_table(header: list, rows: list) -> str:
+    """A markdown table: one header row, a rule, then each row's cells as given (strings or numbers)."""
+    lines = ["| " + " | ".join(map(str, header)) + " |", "|" + "---|" * len(header)]
+    return "\n".join(lines + ["| " + " | ".join(map(str, row)) + " |" for row in rows])
+
+
+def parser(doc: str, out: str, markdown: bool = False) -> argparse.ArgumentParser:
+    """A script's argument parser: its description (first line of ``doc``), ``--out`` (default
+    ``results/<out>``) and, with ``markdown``, a ``--markdown`` flag that prints the tables of ``--out``."""
+    p = argparse.ArgumentParser(description=doc.splitlines()[0])
+    p.add_argument("--out", default=str(RESULTS / out), help="the JSON results file")
+    if markdown:
+        p.add_argument("--markdown", action="store_true", help="print the tables of the --out file as markdown (docs/speed.md) and exit")
+    return p
+
+
+def read_json(path) -> dict:
+    """A results file written by :func:`write_json`."""
+    return json.loads(pathlib.Path(path).read_text())
