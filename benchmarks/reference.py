@@ -50,7 +50,15 @@ def stencil_of(model) -> dict:
     }
 
 
-# -- reference kernels: factory(stencil, shape, dtype) -> force(u) --------------
+def field(n: int, dtype, seed: int = 0) -> np.ndarray:
+    """Smooth-plus-rough displacement with stretches on both branches of the potential."""
+    rng = np.random.default_rng(seed)
+    x = (np.arange(n) + 0.5) / n
+    smooth = 0.05 * np.sin(2 * np.pi * x)[:, None] * np.cos(4 * np.pi * x)[None, :]
+    return (smooth + 2e-3 * rng.standard_normal((n, n))).astype(dtype)
+
+
+# -- the kernels: factory(stencil, shape, dtype) -> force(u) ------------------
 
 
 def numpy_neighbour_list(st: dict, shape, dtype):

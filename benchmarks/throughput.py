@@ -38,7 +38,7 @@ jax.config.update("jax_enable_x64", True)
 import peridax as pdx  # noqa: E402
 from harness import compiled, interleaved, peak_rss_bytes, rates, read_json, write_json
 from harness import parser as harness_parser  # noqa: E402
-from reference import GCC_FLAGS, REFERENCES, WIDE_FLAGS, Unavailable, compute_ceiling, stencil_of  # noqa: E402
+from reference import GCC_FLAGS, REFERENCES, WIDE_FLAGS, Unavailable, compute_ceiling, field, stencil_of  # noqa: E402
 
 # peridax's force as XLA compiles it by default, timed beside it: what the wider vectors buy
 NARROW_OPTIONS = {"xla_cpu_prefer_vector_width": 256}
@@ -53,14 +53,6 @@ def periodic_model(n: int, m: float, influence=None) -> pdx.Model:
     h = 1.0 / n
     material = pdx.Material(pdx.Exponential(FP0, FINF), influence or pdx.Constant(), horizon=m * h)
     return pdx.Model(material, pdx.Grid((n, n), h, "periodic"))
-
-
-def field(n: int, dtype, seed: int = 0) -> np.ndarray:
-    """Smooth-plus-rough displacement with stretches on both branches of the potential."""
-    rng = np.random.default_rng(seed)
-    x = (np.arange(n) + 0.5) / n
-    smooth = 0.05 * np.sin(2 * np.pi * x)[:, None] * np.cos(4 * np.pi * x)[None, :]
-    return (smooth + 2e-3 * rng.standard_normal((n, n))).astype(dtype)
 
 
 # -- timing -------------------------------------------------------------------

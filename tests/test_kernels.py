@@ -6,8 +6,10 @@ here walks the padded grid with a node kind (body ``D``, collar ``C``, void) and
 over offsets with plain numpy, following PHYSICS.md §5 and the collar convention of §1.
 """
 
-import importlib.util
+import json
 import pathlib
+import subprocess
+import sys
 
 import jax
 import jax.numpy as jnp
@@ -18,15 +20,46 @@ import peridax as pdx
 from peridax import _model
 
 N, H = 24, 1.0 / 24
-BENCH = pathlib.Path(__file__).resolve().parent.parent / "benchmarks" / "throughput.py"
+BENCHMARKS = pathlib.Path(__file__).resolve().parent.parent / "benchmarks"
+REFERENCE_NAMES = ["numpy_list", "numpy_slices", "numba", "c_openmp", "c_openmp_512"]
+# the child process: benchmarks/reference.py's kernels on the stencil and fields written by the test
+_CHILD = """
+import json, sys, types
+import numpy as np
+sys.path.insert(0, sys.argv[1])
+import reference
+data = np.load(sys.argv[2])
+model = types.SimpleNamespace(offsets=data["offsets"], weights=data["weights"], bond_length=data["bond_length"],
+                              material=types.SimpleNamespace(potential=types.SimpleNamespace(fp0=data["fp0"], finf=data["finf"])))
+forces, skipped = {}, {}
+for dtype in ("float32", "float64"):
+    forces["u_" + dtype] = reference.field(int(data["n"]), dtype)
+for name in json.loads(sys.argv[4]):
+    for dtype in ("float32", "float64"):
+        u = forces["u_" + dtype]
+        try:
+            forces[name + "_" + dtype] = reference.REFERENCES[name](reference.stencil_of(model), u.shape, u.dtype)(u)
+        except reference.Unavailable as why:
+            skipped[name] = str(why)
+np.savez(sys.argv[3], **forces)
+print(json.dumps(skipped))
+"""
 
 
 @pytest.fixture(scope="module")
-def throughput():
-    spec = importlib.util.spec_from_file_location("bench_throughput", BENCH)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+def references(tmp_path_factory):
+    """The benchmark's 32^2 periodic model (m = 3, exponential potential), its fields and every reference kernel's
+    force on them, computed (fields included) in a child process: the benchmark's compilers, threads and settings stay out of this one."""
+    n = 32
+    mat = pdx.Material(pdx.Exponential(1.0, 0.05), pdx.Constant(), horizon=3.0 / n)
+    model = pdx.Model(mat, pdx.Grid((n, n), 1.0 / n, "periodic"))
+    folder = tmp_path_factory.mktemp("references")
+    np.savez(folder / "in.npz", offsets=np.asarray(model.offsets), weights=np.asarray(model.weights, np.float64),
+             bond_length=np.asarray(model.bond_length, np.float64), fp0=1.0, finf=0.05, n=n)
+    run = subprocess.run([sys.executable, "-c", _CHILD, str(BENCHMARKS), str(folder / "in.npz"), str(folder / "out.npz"), json.dumps(REFERENCE_NAMES)],
+                         capture_output=True, text=True, timeout=600, check=False)
+    assert run.returncode == 0, run.stderr[-2000:]
+    return model, dict(np.load(folder / "out.npz")), json.loads(run.stdout.strip().splitlines()[-1])
 
 
 def _disk() -> np.ndarray:
@@ -129,18 +162,17 @@ def test_large_stencil():
 
 
 @pytest.mark.parametrize("dtype", [np.float32, np.float64])
-@pytest.mark.parametrize("name", ["numpy_list", "numpy_slices", "numba", "c_openmp", "c_openmp_512"])
-def test_benchmark_references_match_peridax(throughput, name, dtype):
-    """Each reference kernel of benchmarks/throughput.py computes peridax's force (same physics, same stencil)."""
-    model = throughput.periodic_model(32, 3)
-    u = throughput.field(32, dtype)
-    try:
-        force = throughput.REFERENCES[name](throughput.stencil_of(model), u.shape, dtype)
-    except throughput.Unavailable as why:
-        pytest.skip(f"{name}: {why}")
+@pytest.mark.parametrize("name", REFERENCE_NAMES)
+def test_benchmark_references_match_peridax(references, name, dtype):
+    """Each reference kernel of benchmarks/reference.py computes peridax's force (same physics, same stencil)."""
+    model, forces, skipped = references
+    if name in skipped:
+        pytest.skip(f"{name}: {skipped[name]}")
+    u = forces[f"u_{np.dtype(dtype).name}"]
+    force = forces[f"{name}_{np.dtype(dtype).name}"]
     ours = np.asarray(model.force(jnp.asarray(u)), np.float64)
-    theirs = np.asarray(force(u), np.float64)
-    assert theirs.dtype == np.float64 and np.asarray(force(u)).dtype == dtype
+    theirs = np.asarray(force, np.float64)
+    assert force.dtype == dtype
     # float32: a few ulps of each term times sqrt(K) terms; float64: round-off (gcc's -ffast-math exp included)
     tol = 2e-5 if dtype == np.float32 else 1e-12
     np.testing.assert_allclose(theirs, ours, rtol=0, atol=tol * np.max(np.abs(ours)))

@@ -5,6 +5,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+import scipy.integrate
 
 import peridax as pdx
 from peridax._stencil import build_stencil
@@ -150,11 +151,36 @@ def test_stable_time_step_is_the_linear_bound():
     assert float(stiffer.stable_time_step()) == pytest.approx(dt / 2, rel=1e-12)
 
 
-def test_quadrature_table_of_the_readme():
-    from benchmarks.quadrature import shear_modulus_ratio
+def _partial_area_ratio_by_subsampling(m: float, J, sub: int = 400) -> float:
+    """``G_h / G`` of the partial-area rule at ``m = eps / h``, computed from scratch.
 
-    assert shear_modulus_ratio(3, "partial_area", pdx.Constant()) == pytest.approx(1.0139, abs=1e-4)
-    assert shear_modulus_ratio(3, "partial_area", pdx.Linear()) == pytest.approx(0.9427, abs=1e-4)
+    ``G_h / G = sum_o a_o J(|o| / m) |o| / (2 pi m^3 M_2)``, ``a_o`` the area (units of h^2) of the
+    cell of ``o`` inside the disk of radius ``m``, here the fraction of ``sub^2`` midpoints of the cell
+    inside it; ``M_2 = int_0^1 q^2 J(q) dq`` by adaptive quadrature (so ``G = 2 pi f'(0) M_2``).
+    """
+    s = (np.arange(sub) + 0.5) / sub - 0.5
+    X, Y = np.meshgrid(s, s, indexing="ij")
+    reach = math.ceil(m + 1)
+    total = 0.0
+    for ox, oy in itertools.product(range(-reach, reach + 1), repeat=2):
+        if (ox, oy) != (0, 0):
+            area = np.count_nonzero(np.hypot(ox + X, oy + Y) < m) / sub**2
+            total += area * J(math.hypot(ox, oy) / m) * math.hypot(ox, oy)
+    m2 = scipy.integrate.quad(lambda q: q * q * J(q), 0.0, 1.0, epsabs=1e-14)[0]
+    return total / (2 * math.pi * m**3 * m2)
+
+
+@pytest.mark.parametrize("influence,J,readme", [(pdx.Constant(), lambda q: 1.0, 1.0139), (pdx.Linear(), lambda q: max(1.0 - q, 0.0), 0.9427)])
+def test_quadrature_table_of_the_readme(influence, J, readme):
+    """Partial area, m = 3: the Model's G_h over a direct quadrature of G = 2 pi f'(0) M_2 is the sub-sampled
+    cell-area rule's ratio, and the README's figure."""
+    model = make_model(influence=influence, m=3.0, quadrature="partial_area")
+    fp0 = float(model.material.potential.fp0)
+    m2 = scipy.integrate.quad(lambda q: q * q * J(q), 0.0, 1.0, epsabs=1e-14)[0]
+    ratio = float(model.shear_modulus) / (2 * math.pi * fp0 * m2)
+    # 400^2 midpoints per cell: the disk's edge crosses ~2 pi m 400 sub-cells, whose errors largely cancel (< 1e-5 seen)
+    assert ratio == pytest.approx(_partial_area_ratio_by_subsampling(3.0, J), rel=1e-4)
+    assert ratio == pytest.approx(readme, abs=1e-4)
 
 
 @pytest.mark.parametrize("kwargs,match", [
