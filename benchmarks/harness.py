@@ -25,7 +25,8 @@ RESULTS = pathlib.Path(__file__).parent / "results"
 def interleaved(calls: dict, seconds: float = 1.5, min_rounds: int = 3, warm_up: bool = True, self_timed: bool = False) -> dict:
     """Best wall time and process CPU time (s) of each call, after one warm-up call each unless ``warm_up=False``.
 
-    The calls take turns, round after round, for at least ``min_rounds`` rounds and
+    The calls take turns, round after round (in reverse order every other round, so that
+    no call always follows the same one), for at least ``min_rounds`` rounds and
     ``seconds`` of wall time, so that a burst of load on a shared machine falls on all of
     them alike and the ratios of one run stay meaningful. ``self_timed``: each call
     returns its own ``(wall_s, cpu_s)`` (a call timed in another process).
@@ -35,7 +36,7 @@ def interleaved(calls: dict, seconds: float = 1.5, min_rounds: int = 3, warm_up:
     best = {k: {"wall_s": np.inf, "cpu_s": np.inf, "calls": 0} for k in calls}
     rounds, start = 0, time.perf_counter()
     while rounds < min_rounds or time.perf_counter() - start < seconds:
-        for k, call in calls.items():
+        for k, call in list(calls.items())[:: 1 if rounds % 2 == 0 else -1]:
             t0, c0 = time.perf_counter(), time.process_time()
             measured = call()
             wall, cpu = measured if self_timed else (time.perf_counter() - t0, time.process_time() - c0)

@@ -68,15 +68,18 @@ def prepare_force(model: pdx.Model, u: np.ndarray, name: str = "force", options:
             lambda t: {**rates(bonds, t[name]), "compile_s": compile_s, "xla_bytes": memory, **t[name]})
 
 
-def prepare_step(model: pdx.Model, u: np.ndarray):
+def prepare_step(model: pdx.Model, u: np.ndarray, steps: int | None = None):
     """A whole ``simulate`` step (velocity Verlet and its bookkeeping): bond-updates/s.
 
     The marginal cost of a step: calls of ``S`` and ``2 S`` steps (one save each) are timed
     and the difference divided by ``S``, so the per-call work (initial force, the two
-    energy evaluations of the saves) is not charged to the steps.
+    energy evaluations of the saves) is not charged to the steps. ``S = steps``, default
+    ``1e8`` bond-updates' worth, clipped to ``[2, 50]``.
     """
     bonds = len(model.offsets) * u.size
-    steps = int(np.clip(1e8 // bonds, 2, 50))  # a one-step scan compiles differently: not a marginal step
+    if steps is not None and steps < 2:
+        raise ValueError(f"steps must be >= 2 (a one-step scan compiles differently: not a marginal step), got {steps}")
+    steps = steps or int(np.clip(1e8 // bonds, 2, 50))
     u0, v0 = jnp.asarray(u), jnp.zeros(u.shape, u.dtype)
     dt = 0.5 * float(model.stable_time_step())
     calls, compile_s, memory = {}, 0.0, None
