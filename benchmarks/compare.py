@@ -3,8 +3,9 @@
 Each version runs in its own child process (its folder first on ``sys.path``), which
 compiles :mod:`throughput`'s force and step for the scene (periodic ``n x n`` grid, ``m``,
 exponential potential, constant J) and then runs one call at each request of this
-process. The calls of both versions take turns (:func:`harness.interleaved`, each call
-timed inside its child), so that load on a shared machine falls on both alike. Rates
+process. The calls of both versions take turns (:func:`harness.interleaved`; each turn
+repeats its call for ``BURST_S`` inside its child and reports the best time there), so
+that load on a shared machine falls on both alike. Rates
 are bond-updates per second of wall time and per CPU-second; the step rate is the
 marginal cost of a step (:func:`throughput.prepare_step`).
 
@@ -32,6 +33,7 @@ import harness
 HERE = pathlib.Path(__file__).resolve().parent
 REPO = HERE.parent
 PREFIX = "@@compare "  # marks the protocol's lines among whatever else a child prints
+BURST_S = 0.05  # each turn of a version repeats its call for this long (s) and reports the best time
 
 
 def source(spec: str, scratch: pathlib.Path) -> tuple[pathlib.Path, str]:
@@ -107,10 +109,13 @@ def worker(root: str) -> None:
                 prepared = {"force": throughput.prepare_force(model, u), "step": throughput.prepare_step(model, u, request["steps"])}
                 calls = {name: call for group, _ in prepared.values() for name, call in group.items()}
                 answer(calls=list(calls), K=len(model.offsets))
-            elif request["op"] == "call":
-                t0, c0 = time.perf_counter(), time.process_time()
-                calls[request["name"]]()
-                answer(wall_s=time.perf_counter() - t0, cpu_s=time.process_time() - c0)
+            elif request["op"] == "call":  # repeated for BURST_S: idle threads wake up once per turn, not once per call
+                best, start = [float("inf")] * 2, time.perf_counter()
+                while time.perf_counter() - start < BURST_S or best[0] == float("inf"):
+                    t0, c0 = time.perf_counter(), time.process_time()
+                    calls[request["name"]]()
+                    best = [min(best[0], time.perf_counter() - t0), min(best[1], time.process_time() - c0)]
+                answer(wall_s=best[0], cpu_s=best[1])
             else:
                 answer(**{key: result(request["times"]) for key, (_, result) in prepared.items()})
         except Exception as err:  # reported to the parent, which raises it with the version's name  # noqa: BLE001

@@ -1,20 +1,16 @@
 """Bond throughput of peridax against reference kernels of the same physics, all in one run.
 
-Every kernel computes the periodic-grid force of the exponential potential,
-
-    F_i = sum_o c_o exp(-a_o eta_io^2) eta_io,   eta_io = u_{i+o} - u_i,
-    c_o = 4 w_o fp0 / (|o| h),   a_o = fp0 / (finf |o| h),
-
-over the model's stencil (the same offsets and weights as ``peridax.Model.force``).
-A bond-update is one (node, offset) pair per evaluation, each pair counted from
-both ends as the full stencil does. References: NumPy with a neighbour list
-(``np.bincount``), NumPy with array slices, Numba (``parallel=True, fastmath=True``)
-and C with OpenMP compiled here with ``gcc -O3 -march=native -ffast-math -fopenmp``
-(numba and gcc are benchmark-only; a missing one is reported and skipped), and the
-same C with ``-mprefer-vector-width=512`` (``c_openmp_512``): peridax compiles with
-``peridax.compiler_options()``, which asks XLA for 512-bit vectors on CPU, as its own
-entry points do. The compute ceiling is the same C compiler's rate on an L1-resident
-exp-multiply-add loop (the kernel's arithmetic with no memory traffic), at both widths.
+Every kernel computes the periodic-grid force of the exponential potential over the
+model's stencil (the same offsets and weights as ``peridax.Model.force``; formula and
+kernels in :mod:`reference`). A bond-update is one (node, offset) pair per evaluation,
+each pair counted from both ends as the full stencil does. References: NumPy with a
+neighbour list, NumPy with array slices, Numba and C/OpenMP (``gcc -O3 -march=native
+-ffast-math -fopenmp``; numba and gcc are benchmark-only, a missing one is reported and
+skipped), and the same C with ``-mprefer-vector-width=512`` (``c_openmp_512``): peridax
+compiles with ``peridax.compiler_options()``, which asks XLA for 512-bit vectors on CPU,
+as its own entry points do. The compute ceiling is the same C compiler's rate on an
+L1-resident exp-multiply-add loop (the kernel's arithmetic with no memory traffic), at
+both widths. Two versions of peridax side by side: ``benchmarks/compare.py``.
 
     python benchmarks/throughput.py            # full sweep (5 grids), ~12 min on 2 (shared) cores
     python benchmarks/throughput.py --quick    # 512^2, m = 3 and 12 only
