@@ -1,4 +1,4 @@
-"""Bond-updates per second of ``Model.force`` and of a whole ``simulate`` step (issue 2's benchmark).
+"""Bond-updates per second of ``Model.force`` and of a whole ``simulate`` step.
 
 Periodic unit square, exponential potential, constant J, partial-area quadrature;
 float32 and float64; grids 256^2, 512^2, 1024^2; m = 3 and 6. A bond-update is one

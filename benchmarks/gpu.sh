@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Throughput and Pareto benchmarks on a GPU, in under 5 minutes (issue 7, item 5).
+# Throughput and Pareto benchmarks on a GPU, in under 5 minutes.
 #
 #   bash benchmarks/gpu.sh [PYTHON]     # results in benchmarks/results/gpu-<card>/
 #

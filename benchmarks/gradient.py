@@ -1,4 +1,4 @@
-"""Cost of gradients through ``simulate`` relative to one forward run (issue 7, item 4).
+"""Cost of gradients through ``simulate`` relative to one forward run.
 
 Scene: periodic 256^2 grid, m = 3, exponential potential, linear J, float32, a smooth
 standing wave, ``dt = 0.5 stable_time_step()``. Loss: ``sum(u_final^2)``. Parameters:

@@ -1,6 +1,6 @@
-"""The speed-accuracy trade: error against wall time over the knobs a user picks (issue 7, item 3).
+"""The speed-accuracy trade: error against wall time over the knobs a user picks.
 
-Scene (PHYSICS.md §4): a small standing wave ``u0 = A sin(2 pi x) sin(2 pi y)``, ``v0 = 0``
+Scene (docs/physics.md §4): a small standing wave ``u0 = A sin(2 pi x) sin(2 pi y)``, ``v0 = 0``
 on the periodic unit square, whose exact continuum-peridynamic solution is
 ``cos(w t) u0`` with ``w = material.dispersion(|k|)`` at the material's horizon. Each
 configuration (horizon ``eps``, ``m = eps / h``, quadrature rule, ``dt / stable_time_step()``,

@@ -421,7 +421,7 @@ def main(argv=None) -> dict:
     for n in grids:
         for m in ratios:
             model = periodic_model(n, m)
-            slow_refs = n == 512 and m == 3  # the slow references only where the issue compares them
+            slow_refs = n == 512 and m == 3  # the slow references only where the targets compare them
             for dtype in dtypes:
                 u = field(n, dtype)
                 row = {"n": n, "m": m, "K": len(model.offsets), "dtype": np.dtype(dtype).name}
@@ -484,7 +484,7 @@ def markdown(out: dict) -> str:
 
 
 def summary(out: dict) -> dict:
-    """The issue's ratios, from the rows of this run: by wall time, and by CPU time per core
+    """The target ratios, from the rows of this run: by wall time, and by CPU time per core
     (``cpu``: what each kernel does with the core-seconds it gets, robust to other load on a shared machine)."""
     res = {}
     for row in out["rows"]:

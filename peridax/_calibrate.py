@@ -1,4 +1,4 @@
-r"""Inverse calibration: measured constants -> ``fp0``, ``finf``, ``J``, density, horizon (PHYSICS.md §2).
+r"""Inverse calibration: measured constants -> ``fp0``, ``finf``, ``J``, density, horizon (docs/physics.md §2).
 
 The classic three targets with a fixed ``J`` have a closed form, for the
 continuum and for the discrete model alike (both are linear in ``fp0`` and

@@ -1,4 +1,4 @@
-r"""Measured convergence to the small-horizon limit on the periodic square (PHYSICS.md §4, §5).
+r"""Measured convergence to the small-horizon limit on the periodic square (docs/physics.md §4, §5).
 
 The error of a run at time ``t`` is ``||u_eps(t) - u_ref(t)||_L2 / ||u_ref(t) - u_static||_L2``
 over the nodes farther than ``band * eps`` from the crack (all nodes without one),

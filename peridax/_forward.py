@@ -1,4 +1,4 @@
-r"""Forward maps: material (or discrete model) -> the constants a measurement sees (PHYSICS.md §2, §3).
+r"""Forward maps: material (or discrete model) -> the constants a measurement sees (docs/physics.md §2, §3).
 
 Every map is a pure, differentiable function of the parameters (``fp0``,
 ``finf``, the influence coefficients, ``density`` and, for the continuum,

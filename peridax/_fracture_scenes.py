@@ -4,7 +4,7 @@ Each builder takes plain parameters and returns ``(model, u0, v0, run)`` with ``
 keyword arguments of :func:`peridax.simulate`, so ``simulate(model, u0, v0, **run)``
 runs the scene. Units are scaled: ``G = 1`` Pa, ``rho = 1`` kg/m^2 (so ``c_s = 1`` m/s),
 height ``H = 1`` m; the potential is exponential and ``J`` linear, with ``f'(0)`` and
-``f_inf`` set from ``G`` and ``G_c`` (continuum constants, PHYSICS.md §2).
+``f_inf`` set from ``G`` and ``G_c`` (continuum constants, docs/physics.md §2).
 
 * :func:`mode_iii_edge_crack`: a ``W x H`` plate, an edge notch along ``y = H/2`` from the
   left edge, collar displacements ``+U(t)`` above and ``-U(t)`` below (on the faces

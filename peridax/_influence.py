@@ -1,4 +1,4 @@
-r"""Influence functions ``J(q)`` on ``q = r / eps`` (PHYSICS.md §1).
+r"""Influence functions ``J(q)`` on ``q = r / eps`` (docs/physics.md §1).
 
 ``J`` is bounded, non-negative on ``[0, 1]`` and zero outside. Its moments
 ``M_p = int_0^1 q^p J(q) dq`` set the continuum constants (``G = 2 pi fp0 M_2``,

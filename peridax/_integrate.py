@@ -1,4 +1,4 @@
-r"""Explicit dynamics ``rho u_tt = F(u) + b`` by velocity Verlet under ``lax.scan`` (PHYSICS.md §1, §5).
+r"""Explicit dynamics ``rho u_tt = F(u) + b`` by velocity Verlet under ``lax.scan`` (docs/physics.md §1, §5).
 
 One step, with ``a = (F(u, g(t)) + b(t)) / rho`` carried from the last one:
 

@@ -1,4 +1,4 @@
-r"""The small-horizon limit: the local wave equation, exact modes and measured convergence (PHYSICS.md §4, §5).
+r"""The small-horizon limit: the local wave equation, exact modes and measured convergence (docs/physics.md §4, §5).
 
 The limit of the peridynamic motions as ``eps -> 0`` solves ``rho u_tt = G Laplace(u) + b``
 away from the crack set. :class:`LocalModel` discretizes it with the

@@ -1,4 +1,4 @@
-r"""Continuum constants of the peridynamic material (PHYSICS.md §2).
+r"""Continuum constants of the peridynamic material (docs/physics.md §2).
 
 Units (SI): lengths in m, ``density`` in kg/m^2 (per unit thickness, or kg/m^3
 with energies per unit thickness), ``shear_modulus`` in Pa, ``wave_speed`` in

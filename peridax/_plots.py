@@ -1,7 +1,7 @@
 r"""Figures of a run (matplotlib, headless Agg), and the fracture diagnostics a scene can save.
 
 The diagnostics are :func:`peridax.damage` (the weighted fraction of critically
-stretched bonds, PHYSICS.md §3) and :func:`peridax.crack_length` (a Cauchy-Crofton
+stretched bonds, docs/physics.md §3) and :func:`peridax.crack_length` (a Cauchy-Crofton
 count of broken bonds over the stencil's directions).
 """
 

@@ -1,4 +1,4 @@
-r"""Concave bond potentials ``f(s)``, ``s = eta^2 / r`` (PHYSICS.md §1, §3).
+r"""Concave bond potentials ``f(s)``, ``s = eta^2 / r`` (docs/physics.md §1, §3).
 
 Every family has ``f(0) = 0``, slope ``f'(0) = fp0 > 0`` at zero and limit
 ``f(s) -> finf`` as ``s -> inf``. Units: ``fp0`` and ``finf`` carry the energy

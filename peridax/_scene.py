@@ -4,7 +4,7 @@ The schema lives in :mod:`peridax._schema`; this module turns a valid scene into
 the arguments of :func:`peridax.simulate`:
 
 * material from its parameters, or from measured constants by the continuum
-  relations of PHYSICS.md §2: ``fp0 = G / (2 pi M_2)``, ``finf = G_c / (4 M_2)``,
+  relations of docs/physics.md §2: ``fp0 = G / (2 pi M_2)``, ``finf = G_c / (4 M_2)``,
   ``rho = G / c_s^2``;
 * initial displacement ``u0 = sum_cracks crack_opening(grid, points, jump) + A sin sin + noise``;
 * a dirichlet collar ``g(t, x) = u_init(x) + U(t) s(x)``: the initial field

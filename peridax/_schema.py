@@ -131,7 +131,7 @@ SCHEMA = Table(
             doc="the peridynamic material by its parameters",
             keys={
                 "potential": Key(choice(*POTENTIALS), "bond potential family f"),
-                "fp0": Key(positive, "f'(0), bond stiffness (Pa m^3... see PHYSICS.md)"),
+                "fp0": Key(positive, "f'(0), bond stiffness (Pa m^3... see docs/physics.md)"),
                 "finf": Key(positive, "f_inf, limit of f at infinity"),
                 "influence": Key(influence, "influence function J(q)", "linear"),
                 "horizon": Key(positive, "horizon eps (m)"),
@@ -139,7 +139,7 @@ SCHEMA = Table(
             },
         ),
         "calibration": Table(
-            doc="the material from measured constants (continuum targets, PHYSICS.md §2)",
+            doc="the material from measured constants (continuum targets, docs/physics.md §2)",
             keys={
                 "shear_modulus": Key(positive, "G (Pa)"),
                 "wave_speed": Key(positive, "c_s (m/s)"),

@@ -1,4 +1,4 @@
-r"""Batched runs: one compiled velocity-Verlet loop, ``vmap``-ped over a stack of models (PHYSICS.md §5).
+r"""Batched runs: one compiled velocity-Verlet loop, ``vmap``-ped over a stack of models (docs/physics.md §5).
 
 A *stack* of models is one :class:`Model` pytree whose array leaves (areas,
 horizon, density, ``fp0``, ``finf``, ``J`` coefficients) carry a leading batch

@@ -3,7 +3,7 @@
 ``Model`` evaluates its stencil sums in a loop over balanced groups of at most ``_GROUP``
 offsets, the last padded with zero-weight offsets; every grouping must give the same sums. The reference
 here walks the padded grid with a node kind (body ``D``, collar ``C``, void) and sums
-over offsets with plain numpy, following PHYSICS.md §5 and the collar convention of §1.
+over offsets with plain numpy, following docs/physics.md §5 and the collar convention of §1.
 """
 
 import importlib.util
