@@ -25,6 +25,15 @@ def test_every_test_named_on_the_physics_page_exists():
     assert not missing, missing
 
 
+def test_physics_page_keeps_the_section_numbers_the_code_cites():
+    text = (ROOT / "docs" / "physics.md").read_text()
+    assert re.findall(r"^## (\d)\. ", text, re.M) == ["1", "2", "3", "4", "5", "6"]
+    cited = set()
+    for path in [*(ROOT / "peridax").rglob("*.py"), *(ROOT / "peridax").rglob("*.toml"), *(ROOT / "docs").glob("*.md")]:
+        cited |= {int(n) for n in re.findall(r"docs/physics\.md §(\d)", path.read_text())}
+    assert cited and cited <= set(range(1, 7))
+
+
 def _polar(eps: float, half: bool = False, n: int = 48):
     """Nodes and weights (Jacobian ``r`` included) on the disk of radius ``eps``, or its upper half.
 
