@@ -3,7 +3,9 @@
 Blocks of one page share a namespace, as a reader typing them in order would. A block that must
 raise is marked by an HTML comment on the line before its fence, ``<!-- raises: Name -->`` or
 ``<!-- raises: Name: text -->``; the runner checks that it raises an exception of class ``Name``
-(or a subclass) whose message contains ``text``. A page runs in its own process with JAX's default
+(or a subclass) whose message contains ``text``. A comment ``# prints: text`` in a block asks that
+the block's printed output contain ``text``, so figures quoted beside the code are the ones it prints.
+A page runs in its own process with JAX's default
 settings (float32 unless the page itself turns x64 on), as a new user would run it.
 """
 
@@ -24,6 +26,7 @@ ROOT = Path(__file__).resolve().parents[1]
 PAGES = [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]
 FENCE = re.compile(r"^```python\s*$")
 RAISES = re.compile(r"^<!--\s*raises:\s*(\w+)(?::\s*(.*?))?\s*-->$")
+PRINTS = re.compile(r"#\s*prints:\s*(.*?)\s*$", re.M)
 
 
 def blocks(path: Path) -> list[dict]:
@@ -55,6 +58,9 @@ def run_page(path: Path) -> list[dict]:
                 exec(compile(b["code"], f"{path.name}:{b['line']}", "exec"), namespace)
             if b["raises"]:
                 error = f"expected {b['raises']}, nothing was raised"
+            missing = [text for text in PRINTS.findall(b["code"]) if text not in out.getvalue()]
+            if missing:
+                error = f"printed {out.getvalue()!r}, which lacks {missing}"
         except Exception as e:  # noqa: BLE001 - every failure of a block is reported
             names = {c.__name__ for c in type(e).__mro__}
             if not b["raises"]:
@@ -68,10 +74,11 @@ def run_page(path: Path) -> list[dict]:
 
 def test_marks_are_read(tmp_path):
     page = tmp_path / "probe.md"
-    page.write_text("a\n<!-- raises: ValueError: bad -->\n\n```python\nx = 1\n```\n```python\ny = 2\n```\n")
+    page.write_text("a\n<!-- raises: ValueError: bad -->\n\n```python\nx = 1\nraise ValueError('bad x')\n```\n"
+                    "```python\nprint(x + 1)  # prints: 2\n```\n```python\nprint(x)  # prints: 3\n```\n")
     got = blocks(page)
-    assert [(b["line"], b["code"], b["raises"], b["match"]) for b in got] == [
-        (4, "x = 1", "ValueError", "bad"), (7, "y = 2", None, None)]
+    assert [(b["line"], b["raises"], b["match"]) for b in got] == [(4, "ValueError", "bad"), (8, None, None), (11, None, None)]
+    assert [o["ok"] for o in run_page(page)] == [True, True, False]
 
 
 @pytest.mark.slow
