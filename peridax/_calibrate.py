@@ -1,4 +1,4 @@
-r"""Inverse calibration: measured constants -> ``fp0``, ``finf``, ``J``, density, horizon (PHYSICS.md §2).
+r"""Inverse calibration: measured constants -> ``fp0``, ``finf``, ``J``, density, horizon (docs/physics.md §2).
 
 The classic three targets with a fixed ``J`` have a closed form, for the
 continuum and for the discrete model alike (both are linear in ``fp0`` and
@@ -18,11 +18,17 @@ positivity is kept by the parametrization and decades of scale do not matter.
 Every answer comes with the :class:`~peridax._identify.Identifiability`
 report: a request the targets cannot determine is answered with that report
 (``converged = False``), not with an arbitrary optimum.
+
+Precision: :func:`calibrate` runs in float64 whatever the global setting (a
+scoped ``jax.enable_x64`` context), so that residuals of ``1e-8`` and the
+gradient tolerance ``1e-13`` mean the same with x64 off; the fitted material
+holds float64 numpy scalars, which JAX computes with in its default precision.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 from typing import Any
 
@@ -35,10 +41,10 @@ import optax
 from . import _checks, _compile, _forward
 from ._grid import Grid
 from ._identify import Identifiability, analyse, rank_of
-from ._influence import AbstractInfluence, Bernstein, Constant, Linear
+from ._influence import AbstractInfluence
 from ._material import Material
-from ._model import Model
 from ._potentials import AbstractPotential
+from ._problem import _object, _predict, _Problem
 from ._stencil import QUADRATURES
 from ._targets import check_consistent, dispersion_data, free_names, influence_of, potential_class
 
@@ -50,7 +56,8 @@ class Calibration:
     """Result of :func:`calibrate`.
 
     Attributes:
-        material: the fitted :class:`Material` (the start point when ``converged`` is False).
+        material: the fitted :class:`Material` (the start point when ``converged`` is False);
+            its parameters are float64 numpy scalars (the fit runs in float64).
         targets: ``{name: value}`` as given (SI); ``"dispersion"`` is ``(k, w)``.
         predicted: the same quantities for ``material`` (on ``grid`` when one was given).
         residuals: ``{name: (predicted - target) / target}``; an array for dispersion.
@@ -93,7 +100,7 @@ def closed_form(
     """The material (continuum, or discrete on ``grid``) with ``G``, ``G_c`` and ``density`` exactly.
 
     ``fp0 = G / S_G`` and ``finf = G_c / S_c`` (module doc); pure ``jnp``, so it
-    can be ``vmap``-ed over the targets. Units: Pa, J/m^2, m, kg/m^2.
+    can be ``vmap``-ed over the targets. Units: Pa, J/m^2, m, kg/m^3.
     """
     unit = _object(Material(potential(1.0, 1.0), influence, horizon, 1.0), grid, quadrature)
     fp0 = shear_modulus / _forward.shear_modulus(unit)
@@ -101,107 +108,18 @@ def closed_form(
     return Material(potential(fp0, finf), influence, horizon, density)
 
 
-def _object(mat: Material, grid: Grid | None, quadrature: str) -> Material | Model:
-    return mat if grid is None else Model(mat, grid, quadrature)
+def _float64(fn):
+    """``fn`` run inside ``jax.enable_x64(True)``: float64 arrays, traces and compilations, whatever the global setting."""
+
+    @functools.wraps(fn)
+    def in_float64(*args, **kwargs):
+        with jax.enable_x64(True):
+            return fn(*args, **kwargs)
+
+    return in_float64
 
 
-class _Problem(eqx.Module):
-    """Targets, fixed data and free log-parameters of one calibration.
-
-    A pytree whose configuration (families, names, the model's grid and
-    stencil) is static, so that the jitted fit and Jacobian are compiled once
-    per kind of problem, not once per call.
-    """
-
-    potential: type = eqx.field(static=True)
-    influence: AbstractInfluence
-    horizon: jax.Array
-    density: Any  # None when free
-    fp0: Any  # None when free
-    finf: Any  # None when free
-    free: tuple[str, ...] = eqx.field(static=True)
-    kinds: tuple[str, ...] = eqx.field(static=True)
-    names: tuple[str, ...] = eqx.field(static=True)
-    labels: tuple[str, ...] = eqx.field(static=True)
-    log_target: jax.Array
-    k: jax.Array | None
-    model: Model | None  # the discrete model (its material is replaced by each trial material)
-    quadrature: str = eqx.field(static=True)
-
-    def __init__(self, potential, influence, horizon, density, free, kinds, values, k, grid, quadrature):
-        pot = potential if isinstance(potential, type) else type(potential)
-        self.potential, self.influence, self.quadrature = pot, influence, quadrature
-        dtype = jnp.result_type(float)
-        self.horizon = jnp.asarray(horizon, dtype)
-        self.model = None if grid is None else Model(Material(pot(1.0, 1.0), influence, horizon, 1.0), grid, quadrature)
-        self.density = None if density is None else jnp.asarray(density, dtype)
-        given = not isinstance(potential, type)
-        self.fp0 = jnp.asarray(potential.fp0, dtype) if given and "fp0" not in free else None
-        self.finf = jnp.asarray(potential.finf, dtype) if given and "finf" not in free else None
-        self.free, self.kinds = free, kinds
-        self.k = None if k is None else jnp.asarray(k, dtype)
-        self.log_target = jnp.log(jnp.asarray(values, dtype))
-        n_w = influence.weights.shape[0] - 1 if "influence" in free else 0
-        self.names = tuple(p for p in free if p != "influence") + tuple(f"J w{i}" for i in range(1, n_w + 1))
-        self.labels = _labels(kinds, k)
-
-    def material(self, theta: jax.Array) -> Material:
-        value = dict(zip(self.names, jnp.exp(theta)))
-        fixed = {"horizon": self.horizon, "density": self.density, "fp0": self.fp0, "finf": self.finf}
-        scalar = {p: value.get(p, fixed[p]) for p in fixed}
-        influence = self.influence
-        if "influence" in self.free:
-            w = influence.weights
-            influence = Bernstein(jnp.concatenate([w[:1], jnp.stack([value[f"J w{i}"] for i in range(1, w.shape[0])])]))
-        return Material(self.potential(scalar["fp0"], scalar["finf"]), influence, scalar["horizon"], scalar["density"])
-
-    def theta(self, mat: Material) -> jax.Array:
-        known = {"fp0": mat.potential.fp0, "finf": mat.potential.finf, "density": mat.density, "horizon": mat.horizon}
-        if "influence" in self.free:
-            known.update({f"J w{i}": w for i, w in enumerate(mat.influence.weights) if i > 0})
-        return jnp.log(jnp.stack([jnp.asarray(known[n], jnp.result_type(float)) for n in self.names]))
-
-    @property
-    def grid(self) -> Grid | None:
-        return None if self.model is None else self.model.grid
-
-    def discrete(self, mat: Material) -> Material | Model:
-        """``mat`` itself (continuum) or the discrete model of ``mat`` on the grid."""
-        return mat if self.model is None else eqx.tree_at(lambda m: m.material, self.model, mat)
-
-    def log_predict(self, theta, kinds=None, k=None) -> jax.Array:
-        obj = self.discrete(self.material(theta))
-        return jnp.log(_predict(obj, self.kinds if kinds is None else kinds, self.k if k is None else k))
-
-    def residual(self, theta) -> jax.Array:
-        return self.log_predict(theta) - self.log_target
-
-    def jacobian(self, theta, kinds=None, k=None) -> np.ndarray:
-        return np.asarray(_jacobian(self, theta, kinds, k))
-
-
-@_compile.jit
-def _jacobian(problem: _Problem, theta, kinds, k):
-    return jax.jacfwd(lambda t: problem.log_predict(t, kinds, k))(theta)
-
-
-def _predict(obj: Material | Model, kinds: tuple[str, ...], k) -> jax.Array:
-    out = []
-    for kind in kinds:
-        if kind == "dispersion":
-            out.append(_forward.dispersion(obj, k))
-        else:
-            out.append(jnp.atleast_1d(getattr(_forward, kind)(obj)))
-    return jnp.concatenate(out)
-
-
-def _labels(kinds, k) -> tuple[str, ...]:
-    labels = []
-    for kind in kinds:
-        labels += [f"dispersion[{i}]" for i in range(len(k))] if kind == "dispersion" else [kind]
-    return tuple(labels)
-
-
+@_float64
 def calibrate(
     *,
     shear_modulus: float | None = None,
@@ -235,16 +153,18 @@ def calibrate(
             instance, whose ``fp0``/``finf`` are kept where they are not free.
         influence: ``J`` or its name (``"constant"``, ``"linear"``; default :class:`Linear`); a
             :class:`Bernstein` when ``"influence"`` is free, whose ``weights[0] = J(0)`` is kept as the normalization.
-        density: in kg/m^2; when None it is fitted from ``G`` and ``c_s`` (``"density"`` joins ``free``).
+        density: in kg/m^3; when None it is fitted from ``G`` and ``c_s`` (``"density"`` joins ``free``).
         free: names from ``("fp0", "finf", "density", "horizon", "influence")``.
         grid, quadrature: fit the discrete :class:`Model` on this grid instead of the continuum.
         consistency_rtol: allowed ``|density c_s^2 / G - 1|`` when all three are given.
         residual_tol: largest relative residual a converged fit may leave.
         tol: L-BFGS stops when the gradient norm of ``0.5 |log residuals|^2`` is below it.
         max_iter: iteration cap; a fit stopped by it has ``converged = False``.
+
+    Runs in float64 whatever ``jax_enable_x64`` says (module doc).
     """
-    pot = potential if isinstance(potential, AbstractPotential) else potential_class(potential)
-    influence = influence_of(influence)
+    pot = _to_float64(potential) if isinstance(potential, AbstractPotential) else potential_class(potential)
+    influence = _to_float64(influence_of(influence))
     _checks.positive("horizon", horizon)
     scalars = {"shear_modulus": shear_modulus, "wave_speed": wave_speed, "energy_release_rate": energy_release_rate, "shear_strength": shear_strength}
     scalars = {n: v for n, v in scalars.items() if v is not None}
@@ -253,15 +173,13 @@ def calibrate(
     scalars = {n: float(v) for n, v in scalars.items()}
     k, w = dispersion_data(dispersion, phase_speed)
     if not scalars and k is None:
-        raise ValueError(
-            "calibrate needs at least one target: shear_modulus, wave_speed, energy_release_rate, shear_strength, dispersion or phase_speed"
-        )
+        raise ValueError(f"calibrate needs at least one target: {', '.join(_SCALARS)}, dispersion or phase_speed")
     if density is not None:
         _checks.positive("density", density)
         density = float(density)
         check_consistent(scalars, density, consistency_rtol)
     elif "wave_speed" not in scalars:
-        raise ValueError("density: give a density (kg/m^2), or a wave_speed so that it is fitted from G = density c_s^2")
+        raise ValueError("density: give a density (kg/m^3), or a wave_speed so that it is fitted from G = density c_s^2")
     free = free_names(free, density, influence, grid, given_potential=isinstance(pot, AbstractPotential))
     if grid is not None and not isinstance(grid, Grid):
         raise TypeError(f"grid must be a peridax.Grid, got {type(grid).__name__}")
@@ -281,7 +199,7 @@ def _solve(problem: _Problem, start: Material, targets, residual_tol, tol, max_i
         message = "not identifiable: the targets do not fix the free parameters; material is the closed-form start point\n" + report.statement
         return _result(problem, theta0, targets, False, message, 0, report)
     if float(jnp.max(jnp.abs(problem.residual(theta0)))) <= 1e-13:
-        theta, iterations, message, converged = theta0, 0, "closed form", True
+        theta, iterations, message, converged = theta0, 0, "closed form (0 iterations)", True
     else:
         theta, iterations, gnorm = _lbfgs(problem, theta0, tol, max_iter)
         worst = float(jnp.max(jnp.abs(jnp.expm1(problem.residual(theta)))))
@@ -332,6 +250,11 @@ def _lbfgs_run(problem: _Problem, theta0, tol, max_iter):
 
     theta, _, it = jax.lax.while_loop(keep_going, step, (theta0, opt.init(theta0), jnp.asarray(0)))
     return theta, it, jnp.linalg.norm(jax.grad(loss)(theta))
+
+
+def _to_float64(tree):
+    """The floating leaves of ``tree`` (a potential or influence given by the caller) as float64 arrays."""
+    return jax.tree.map(lambda x: jnp.asarray(x, jnp.float64) if eqx.is_inexact_array(x) else x, tree)
 
 
 def _start(problem: _Problem, scalars: dict) -> Material:
@@ -388,67 +311,5 @@ def _result(problem, theta, targets, converged, message, iterations, report) -> 
         residuals[kind] = rel[i : i + n] if kind == "dispersion" else float(rel[i])
         i += n
     return Calibration(
-        mat, targets, predicted, residuals, bool(converged), message, iterations, report, problem.free, problem.grid, problem.quadrature
+        jax.tree.map(np.asarray, mat), targets, predicted, residuals, bool(converged), message, iterations, report, problem.free, problem.grid, problem.quadrature
     )
-
-
-# -- reports for the command line ---------------------------------------------
-
-
-def _influence_name(j: AbstractInfluence) -> tuple[str, list[float]]:
-    """The family of ``J`` and its parameters (Bernstein weights, or monomial coefficients), for the table."""
-    if isinstance(j, Bernstein):
-        return "bernstein", [float(x) for x in j.weights]
-    name = {Constant: "constant", Linear: "linear"}.get(type(j), "polynomial")
-    return name, [float(x) for x in j.coeffs]
-
-
-def calibration_table(fit: Calibration) -> str:
-    """Plain-text table: targets, fitted parameters, residuals, identifiability."""
-    mat = fit.material
-    kind = "continuum"
-    if fit.grid is not None:
-        kind = f"discrete, grid spacing {fit.grid.spacing:g} m, m = {float(mat.horizon) / fit.grid.spacing:g}, {fit.quadrature}"
-    status = "converged" if fit.converged else "NOT CONVERGED"
-    lines = [f"calibration ({kind}): {status}: {fit.message.splitlines()[0]}", ""]
-    lines.append(f"{'target':<22}{'given':>15}{'fitted':>15}{'rel. residual':>15}")
-    for name, target in fit.targets.items():
-        if name == "dispersion":
-            for kk, ww, pp, rr in zip(*target, fit.predicted[name], fit.residuals[name]):
-                lines.append(f"{'w(k=' + format(kk, '.4g') + ')':<22}{ww:>15.6g}{pp:>15.6g}{rr:>15.2e}")
-        else:
-            lines.append(f"{name:<22}{target:>15.6g}{fit.predicted[name]:>15.6g}{fit.residuals[name]:>15.2e}")
-    jname, jcoef = _influence_name(mat.influence)
-    lines += ["", f"{'parameter':<22}{'value':>15}", f"{'potential':<22}{type(mat.potential).__name__.lower():>15}"]
-    lines += [f"{'fp0':<22}{float(mat.potential.fp0):>15.8g}", f"{'finf':<22}{float(mat.potential.finf):>15.8g}"]
-    lines += [f"{'horizon':<22}{float(mat.horizon):>15.8g}", f"{'density':<22}{float(mat.density):>15.8g}"]
-    lines += [f"{'influence':<22}{jname:>15}", f"{'  coefficients':<22}{' '.join(f'{c:.6g}' for c in jcoef):>15}"]
-    lines += ["", "identifiability: " + fit.identifiability.statement]
-    return "\n".join(lines)
-
-
-def fit_to_toml(fit: Calibration) -> str:
-    """The fitted material as the ``[material]`` table of a scene file (``peridax run`` reads it as it is)."""
-    mat = fit.material
-    header = "continuum" if fit.grid is None else f"discrete model, spacing = {fit.grid.spacing!r} m, quadrature = {fit.quadrature}"
-    res = ", ".join(f"{n} {float(np.max(np.abs(r))):.2e}" for n, r in fit.residuals.items())
-    return "\n".join(
-        [
-            f"# peridax calibrate ({header}); converged = {str(fit.converged).lower()}; max relative residuals: {res}",
-            "[material]",
-            f'potential = "{type(mat.potential).__name__.lower()}"',
-            f"influence = {_influence_spec(mat.influence)}",
-            f"fp0 = {float(mat.potential.fp0)!r}",
-            f"finf = {float(mat.potential.finf)!r}",
-            f"horizon = {float(mat.horizon)!r}",
-            f"density = {float(mat.density)!r}",
-            "",
-        ]
-    )
-
-
-def _influence_spec(j: AbstractInfluence) -> str:
-    """A scene's ``influence`` value: ``"constant"``, ``"linear"`` or the monomial coefficients of ``J``."""
-    if type(j) in (Constant, Linear):
-        return f'"{type(j).__name__.lower()}"'
-    return "[" + ", ".join(repr(float(c)) for c in j.coeffs) + "]"

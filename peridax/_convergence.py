@@ -174,9 +174,10 @@ def _data(data, grid: Grid, mat: Material, mode, amplitude, jump, band, fixed_ep
 def _run(models: list[Model], u0, time, saves, courant, dt_max) -> tuple[list[np.ndarray], float]:
     """``u`` at the saves of each model (the quadratures of one base rule batched together), and ``dt``."""
     bases = [m.quadrature.removesuffix("_compatible") for m in models]
-    # the quadratures of one base rule differ only in their areas (a leaf): stack them on one model
-    stacks = {base: stack_models([eqx.tree_at(lambda m: m.area, models[bases.index(base)], models[i].area)
-                                  for i, b in enumerate(bases) if b == base]) for base in dict.fromkeys(bases)}
+    # the quadratures of one base rule differ only by the factor G_h / G_h(raw areas): stack them on the plain model
+    plain = {base: Model(models[bases.index(base)].material, models[0].grid, base) for base in dict.fromkeys(bases)}
+    stacks = {base: stack_models([eqx.tree_at(lambda m: m.area, p, p.area * (models[i].shear_modulus / p.shear_modulus))
+                                  for i, b in enumerate(bases) if b == base]) for base, p in plain.items()}
     stable = min(float(np.min(stable_steps(st))) for st in stacks.values())
     sub = int(math.ceil(time / saves / min(courant * stable, dt_max)))
     u0 = jnp.asarray(u0)

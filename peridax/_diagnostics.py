@@ -199,11 +199,11 @@ def nucleation(
     """
     u = _check(model, u)
     theta = _angles(directions)
-    eps, pot = model.material.horizon, model.material.potential
+    pot = model.material.potential
     U = model._padded(u, collar)
     centre = model._shifted(U, (0, 0))
     r = jnp.asarray(model.bond_length, u.dtype)
-    coef = (model.area * model.grid.cell_area / eps**2 * 2.0 * model.material.influence.extension(r / eps) / (eps * r)).astype(u.dtype)
+    coef = (2.0 * model.weights / r).astype(u.dtype)  # A_o h^2 J / eps^2 * 2 / (eps r), compatible factor included
     intact = _present(model) if model._intact is None else _present(model) & model._intact.array
 
     def stiffness(k):  # eps^2 W'' of the bonds of offset k: f'(s) and f''(s) from one exponential

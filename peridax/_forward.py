@@ -163,7 +163,7 @@ def energy_release_rate(obj: Material | Model) -> Array:
 
 def wave_speed(obj: Material | Model) -> Array:
     """``c_s = sqrt(G / rho)`` in m/s (``G_h`` for a model: the long-wave speed on its grid)."""
-    return jnp.sqrt(obj.shear_modulus / _material(obj).density)
+    return obj.wave_speed
 
 
 def critical_stretch(obj: Material | Model) -> Array:

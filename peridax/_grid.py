@@ -17,6 +17,7 @@ from jaxtyping import Array, Float
 from . import _checks
 
 BOUNDARIES = ("periodic", "dirichlet", "free")
+MIN_NODES = 2  # nodes per axis: a horizon with h <= eps < n h needs n >= 2 (scene files check the same rule)
 
 
 class FrozenArray:
@@ -44,7 +45,7 @@ class Grid(eqx.Module):
     """Nodes of ``D`` on a uniform grid.
 
     Args:
-        shape: ``(nx, ny)``, number of nodes along x and y (each >= 2).
+        shape: ``(nx, ny)``, number of nodes along x and y (each >= ``MIN_NODES`` = 2).
         spacing: ``h`` in m, > 0.
         boundary: ``"periodic"`` (a torus), ``"dirichlet"`` (a collar of
             prescribed displacement, wider than the horizon, is added around
@@ -62,8 +63,8 @@ class Grid(eqx.Module):
 
     def __init__(self, shape, spacing, boundary="periodic", mask=None):
         if not isinstance(shape, (tuple, list)) or len(shape) != 2:
-            raise ValueError(f"shape must be a pair (nx, ny) of integers >= 2, got {shape!r}")
-        self.shape = tuple(_checks.integer(f"shape[{i}]", n, minimum=2) for i, n in enumerate(shape))
+            raise ValueError(f"shape must be a pair (nx, ny) of integers >= {MIN_NODES}, got {shape!r}")
+        self.shape = tuple(_checks.integer(f"shape[{i}]", n, minimum=MIN_NODES) for i, n in enumerate(shape))
         _checks.positive("spacing", spacing)
         _checks.scalar("spacing", spacing)
         self.spacing = float(spacing)

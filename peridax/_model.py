@@ -45,8 +45,9 @@ class Model(eqx.Module):
         material: the continuum :class:`Material` (its horizon must be concrete).
         grid: the :class:`Grid` of ``D`` and its boundary kind.
         quadrature: ``"partial_area"`` (default), ``"full"``, or either with the suffix
-            ``"_compatible"``: areas scaled by ``G / G_h`` so that ``shear_modulus``
-            equals ``material.shear_modulus`` at every ``m`` (see :mod:`peridax._stencil`).
+            ``"_compatible"``: weights scaled by ``G / G_h`` (in :attr:`weights`, so for any
+            material swapped in) so that ``shear_modulus`` equals ``material.shear_modulus``
+            at every ``m`` (see :mod:`peridax._stencil`).
         stencil_radius: optional larger stencil reach (nodes), so that models of
             several horizons share one set of offsets and can be stacked for ``vmap``.
         notch: optional polyline ``(n, 2)`` (m): a geometric pre-crack; the bonds crossing it
@@ -61,7 +62,7 @@ class Model(eqx.Module):
     _exists: FrozenArray | None = eqx.field(static=True)  # D ∪ C in padded coordinates (where not all)
     _collar: FrozenArray | None = eqx.field(static=True)  # C in padded coordinates (dirichlet)
     _intact: FrozenArray | None = eqx.field(static=True)  # (K, nx, ny) bonds not cut by the notch
-    area: Float[Array, " K"]  # A_o / h^2, differentiable so that horizon sweeps can stack models
+    area: Float[Array, " K"]  # raw A_o / h^2, differentiable so that horizon sweeps can stack models
 
     def __init__(
         self,
@@ -89,8 +90,6 @@ class Model(eqx.Module):
         self.material, self.grid, self.quadrature = material, grid, quadrature
         self._offsets = FrozenArray(stencil.offsets)
         self.area = jnp.asarray(stencil.area, dtype=jnp.result_type(float))
-        if quadrature.endswith(COMPATIBLE_SUFFIX):  # moment matching: G_h = G at every m
-            self.area = self.area * (material.shear_modulus / self.shear_modulus)
         self._body, self._exists, self._collar = _padded_masks(grid, stencil.radius)
         self._intact = None if notch is None else FrozenArray(~cut_bonds(grid, stencil.offsets, notch))
         if _checks.is_concrete(material) and not float(jnp.sum(self.weights)) > 0:
@@ -124,10 +123,16 @@ class Model(eqx.Module):
 
     @property
     def weights(self) -> Float[Array, " K"]:
-        """``w_o = A_o J(|o| h / eps) / eps^3`` in 1/m (``J`` clipped at zero past the horizon)."""
-        eps = self.material.horizon
-        q = jnp.asarray(self.bond_length) / eps
-        return self.area * self.grid.cell_area * self.material.influence.extension(q) / eps**3
+        """``w_o = c A_o J(|o| h / eps) / eps^3`` in 1/m (``J`` clipped at zero past the horizon).
+
+        ``c = 1``, or for a ``*_compatible`` quadrature ``c = G / G_h`` of the raw areas
+        (``G = material.shear_modulus``), so that ``G_h = G`` for whatever material the model holds.
+        """
+        eps, length = self.material.horizon, jnp.asarray(self.bond_length)
+        w = self.area * self.grid.cell_area * self.material.influence.extension(length / eps) / eps**3
+        if self.quadrature.endswith(COMPATIBLE_SUFFIX):  # moment matching: G_h = G at every m
+            w = w * (self.material.shear_modulus / (self.material.potential.fp0 * jnp.sum(w * length)))
+        return w
 
     def collar_coordinates(self) -> Float[Array, "px py 2"]:
         """Positions of the padded grid's nodes, where a collar displacement ``g(t, x)`` is evaluated."""
@@ -242,6 +247,11 @@ class Model(eqx.Module):
     def shear_modulus(self) -> Float[Array, ""]:
         """Discrete ``G_h = f'(0) sum_o w_o |o| h`` in Pa: the modulus a linear field ``u = g . x`` sees."""
         return self.material.potential.fp0 * jnp.sum(self.weights * jnp.asarray(self.bond_length))
+
+    @property
+    def wave_speed(self) -> Float[Array, ""]:
+        """Discrete long-wave speed ``c_h = sqrt(G_h / rho)`` in m/s: ``lim_{k -> 0} w_h(k) / |k|``."""
+        return jnp.sqrt(self.shear_modulus / self.material.density)
 
     @property
     def energy_release_rate(self) -> Float[Array, ""]:

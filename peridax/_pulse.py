@@ -36,7 +36,7 @@ def pulse(model: Model, *, source: float, width: float, amplitude: float = 1e-6)
     """Initial ``(u0, v0)`` of a right-running Gaussian pulse centred at ``x = source`` (m), width ``width`` (m)."""
     x = model.grid.coordinates()[..., 0]
     u0 = amplitude * jnp.exp(-0.5 * ((x - source) / width) ** 2)
-    c = jnp.sqrt(model.shear_modulus / model.material.density)
+    c = model.wave_speed
     v0 = c * (x - source) / width**2 * u0  # -c du0/dx
     return u0, v0
 

@@ -143,7 +143,7 @@ def build(scene: Scene) -> Setup:
     (nx, ny), (lx, _) = s["grid"]["shape"], s["grid"]["size"]  # equal spacings are checked by the schema
     grid = Grid(shape=(nx, ny), spacing=lx / nx, boundary=s["grid"]["boundary"])
     try:
-        model = Model(material(s), grid)
+        model = Model(material(s), grid, s["material"]["quadrature"] if "material" in s else "partial_area")
     except ValueError as e:  # what the schema's cross checks cannot see (a stencil with no bond)
         raise SceneError(scene.source, [("material" if "material" in s else "calibration", str(e))]) from None
     key = jax.random.PRNGKey(s["seed"])

@@ -15,6 +15,9 @@ import math
 from dataclasses import dataclass, field
 from typing import Any, Callable
 
+from ._grid import MIN_NODES
+from ._stencil import QUADRATURES
+
 REQUIRED = object()
 
 
@@ -136,6 +139,7 @@ SCHEMA = Table(
                 "influence": Key(influence, "influence function J(q)", "linear"),
                 "horizon": Key(positive, "horizon eps (m)"),
                 "density": Key(positive, "density rho (kg/m^2)", 1.0),
+                "quadrature": Key(choice(*QUADRATURES), "quadrature of the discrete model (what peridax calibrate fitted)", "partial_area"),
             },
         ),
         "calibration": Table(
@@ -153,7 +157,7 @@ SCHEMA = Table(
             required=True,
             doc="the body and its boundary",
             keys={
-                "shape": Key(pair(integer(4), "integers >= 4"), "nodes (nx, ny)"),
+                "shape": Key(pair(integer(MIN_NODES), f"integers >= {MIN_NODES}"), "nodes (nx, ny)"),
                 "size": Key(pair(positive, "numbers > 0"), "side lengths (Lx, Ly) in m; spacing = size / shape", [1.0, 1.0]),
                 "boundary": Key(choice("periodic", "dirichlet", "free"), "boundary kind"),
             },

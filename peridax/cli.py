@@ -1,4 +1,4 @@
-"""The ``peridax`` command: run scenes, list and show them, resume interrupted runs, redraw figures.
+"""The peridax command: run scenes, list and show them, resume interrupted runs, redraw figures, calibrate.
 
     peridax run [SCENE] [--out DIR] [--set key=value ...] [--overwrite]
     peridax scenes
@@ -7,8 +7,8 @@
     peridax plot DIR [--times T ...]
     peridax calibrate --shear-modulus G --wave-speed C --energy-release-rate GC --horizon EPS [...]
 
-SCENE is the name of an embedded scene (``peridax scenes``) or a TOML file;
-without one, ``run`` runs the mode III edge crack.
+SCENE is the name of an embedded scene (see: peridax scenes) or a TOML file;
+without one, run runs the mode III edge crack.
 """
 
 from __future__ import annotations
@@ -16,6 +16,7 @@ from __future__ import annotations
 import argparse
 import math
 import os
+import re
 import sys
 import time
 from pathlib import Path
@@ -24,7 +25,7 @@ from typing import TextIO
 import numpy as np
 from tqdm import tqdm
 
-from . import _scene, io
+from . import __version__, _scene, io
 from ._chunked import simulate_chunks
 from ._integrate import RunError
 from ._schema import SceneError
@@ -32,7 +33,7 @@ from ._schema import SceneError
 
 def main(argv: list[str] | None = None) -> int:
     """Entry point of ``peridax`` and ``python -m peridax``; returns the exit status."""
-    args = _parser().parse_args(argv)
+    args = _parser().parse_args(_numbers_as_values(sys.argv[1:] if argv is None else argv))
     try:
         return args.command(args)
     except SceneError as e:
@@ -48,6 +49,7 @@ def main(argv: list[str] | None = None) -> int:
 
 def _parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="peridax", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--version", action="version", version=f"peridax {__version__}")
     sub = p.add_subparsers(title="commands", metavar="COMMAND", required=True)
     run = sub.add_parser("run", help="run a scene (default: the mode III edge crack)", description="Run a scene and write results.h5, results.xdmf and figures into DIR.")
     run.add_argument("scene", nargs="?", default=None, metavar="SCENE", help="embedded scene name or TOML file (default: %(default)s -> mode3_edge_crack)")
@@ -82,32 +84,61 @@ def _calibrate_parser(sub) -> None:
         "continuum model or, with --spacing, for the discrete model on a grid of that spacing; print the "
         "targets, fitted parameters, residuals and identifiability, and optionally write the [material] table of a scene.",
     )
-    c.add_argument("--shear-modulus", type=float, metavar="G", help="shear modulus G (Pa)")
-    c.add_argument("--wave-speed", type=float, metavar="C", help="shear wave speed c_s (m/s); fixes the density with G")
-    c.add_argument("--energy-release-rate", type=float, metavar="GC", help="critical energy release rate G_c (J/m^2)")
-    c.add_argument("--horizon", type=float, required=True, metavar="EPS", help="horizon eps (m)")
-    c.add_argument("--density", type=float, metavar="RHO", help="density (kg/m^2), when no wave speed is given")
+    c.add_argument("--shear-modulus", type=_positive, metavar="G", help="shear modulus G (Pa)")
+    c.add_argument("--wave-speed", type=_positive, metavar="C", help="shear wave speed c_s (m/s); fixes the density with G")
+    c.add_argument("--energy-release-rate", type=_positive, metavar="GC", help="critical energy release rate G_c (J/m^2)")
+    c.add_argument("--horizon", type=_positive, required=True, metavar="EPS", help="horizon eps (m)")
+    c.add_argument("--density", type=_positive, metavar="RHO", help="density (kg/m^3), when no wave speed is given")
     c.add_argument("--potential", default="exponential", choices=sorted(POTENTIALS), help="bond potential (default: %(default)s)")
     c.add_argument("--influence", default="linear", choices=["constant", "linear"], help="influence function J (default: %(default)s)")
-    c.add_argument("--spacing", type=float, metavar="H", help="calibrate the discrete model on a grid of this spacing (m)")
+    c.add_argument("--spacing", type=_positive, metavar="H", help="calibrate the discrete model on a grid of this spacing (m)")
     c.add_argument("--quadrature", default="partial_area", choices=QUADRATURES, help="quadrature of the discrete model (default: %(default)s)")
     c.add_argument("--out", metavar="FILE", help="write the fitted [material] table (TOML) to FILE")
     c.add_argument("--overwrite", action="store_true", help="replace FILE if it exists")
     c.set_defaults(command=cmd_calibrate)
 
 
+_CALIBRATE_NUMBERS = ("--shear-modulus", "--wave-speed", "--energy-release-rate", "--horizon", "--density", "--spacing")
+_TARGETS = ("--shear-modulus", "--wave-speed", "--energy-release-rate")
+_NEGATIVE = re.compile(r"-(\d+\.?\d*|\.\d+)(e[-+]?\d+)?|-(inf|infinity|nan)", re.IGNORECASE)
+
+
+def _numbers_as_values(argv: list[str]) -> list[str]:
+    """``--horizon -1e-3`` as ``--horizon=-1e-3``: argparse takes ``-1e-3`` for an option, and its error would not say the range."""
+    out: list[str] = []
+    for arg in argv:
+        if out and out[-1] in _CALIBRATE_NUMBERS and _NEGATIVE.fullmatch(arg):
+            out[-1] = f"{out[-1]}={arg}"
+        else:
+            out.append(arg)
+    return out
+
+
+def _positive(text: str) -> float:
+    """An argparse type: a finite number > 0 (argparse names the option in its error)."""
+    try:
+        value = float(text)
+    except ValueError:
+        value = math.nan
+    if not (math.isfinite(value) and value > 0):
+        raise argparse.ArgumentTypeError(f"must be a finite number > 0, in (0, inf); got {text!r}")
+    return value
+
+
 # -- commands ---------------------------------------------------------------------------------------
 
 
 def cmd_calibrate(args) -> int:
-    import jax
-
-    from ._calibrate import calibrate, calibration_table, fit_to_toml
+    from ._calibrate import calibrate
+    from ._calibration_report import calibration_table, fit_to_toml
     from ._grid import Grid
 
-    jax.config.update("jax_enable_x64", True)  # residuals of 1e-8 need float64
-
     targets = {"shear_modulus": args.shear_modulus, "wave_speed": args.wave_speed, "energy_release_rate": args.energy_release_rate}
+    if all(v is None for v in targets.values()):
+        print(f"peridax calibrate: error: give at least one target: {', '.join(_TARGETS)}", file=sys.stderr)
+        return 2
+    if args.out and Path(args.out).exists() and not args.overwrite:
+        raise io.ResultsError(f"{args.out}: exists; pass --overwrite to replace it")
     grid = None
     try:
         if args.spacing is not None:

@@ -164,7 +164,7 @@ def test_compatible_quadrature_matches_shear_modulus(influence):
         plain = pdx.Model(mat, grid)
         compatible = pdx.Model(mat, grid, "partial_area_compatible")
         np.testing.assert_allclose(compatible.shear_modulus, mat.shear_modulus, rtol=1e-13)
-        np.testing.assert_allclose(compatible.area / plain.area, mat.shear_modulus / plain.shear_modulus, rtol=1e-13)
+        np.testing.assert_allclose(compatible.weights, plain.weights * (mat.shear_modulus / plain.shear_modulus), rtol=1e-13)
 
 
 HORIZONS = [1 / 8, 1 / 16, 1 / 32]

@@ -43,7 +43,7 @@ def _with(text: str, old: str, new: str) -> str:
 # (scene text, dotted key the message must name, words the message must contain)
 BAD = [
     (_with(SMALL, "shape = [24, 24]", "shape = [24]"), "grid.shape", "pair"),
-    (_with(SMALL, "shape = [24, 24]", "shape = [2, 24]"), "grid.shape", "integers >= 4"),
+    (_with(SMALL, "shape = [24, 24]", "shape = [1, 24]"), "grid.shape", "integers >= 2"),
     (_with(SMALL, "shape = [24, 24]", 'shape = "24x24"'), "grid.shape", "'24x24'"),
     (_with(SMALL, 'boundary = "dirichlet"', 'boundary = "dirichlett"'), "grid.boundary", "'periodic', 'dirichlet', 'free'"),
     (_with(SMALL, 'potential = "exponential"', 'potential = "gaussian"'), "material.potential", "'arctan'"),
