@@ -1,6 +1,10 @@
 """Calibration: forward maps, closed form and fitted inverse, identifiability, discrete models, simulation."""
 
 import math
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
 
 import jax
 import jax.numpy as jnp
@@ -8,9 +12,11 @@ import numpy as np
 import pytest
 
 import peridax as pdx
-from peridax import _forward, _pulse
-from peridax._calibrate import calibration_table, closed_form, fit_to_toml
+from peridax import _forward, _pulse, _scene
+from peridax._calibrate import closed_form
+from peridax._calibration_report import calibration_table, fit_to_toml
 from peridax._scene import material as scene_material
+from peridax._stencil import QUADRATURES
 
 POTENTIALS = (pdx.Exponential, pdx.Arctan, pdx.Rational)
 INFLUENCES = (pdx.Constant(), pdx.Linear(), pdx.Polynomial([1.0, 0.0, -0.5]), pdx.Bernstein([1.0, 0.4, 0.2]))
@@ -52,7 +58,7 @@ def test_calibrate_reproduces_targets(targets, potential):
     g, c, gc = targets
     for i in range(0, 50, 5):  # calibrate returns the closed form here, checked on all 50 sets above
         fit = pdx.calibrate(shear_modulus=g[i], wave_speed=c[i], energy_release_rate=gc[i], horizon=1e-3, potential=potential)
-        assert fit.converged and fit.message == "closed form"
+        assert fit.converged and fit.message == "closed form (0 iterations)" and fit.iterations == 0
         mat = fit.material
         assert max(_rel(mat.shear_modulus, g[i]), _rel(mat.wave_speed, c[i]), _rel(mat.energy_release_rate, gc[i])) < 1e-8
         assert fit.identifiability.rank == 3 and fit.identifiability.parameters == ("fp0", "finf", "density")
@@ -70,6 +76,57 @@ def test_discrete_calibration_hits_model_constants(m, influence):
     assert _rel(jnp.sqrt(model.shear_modulus / fit.material.density), c) < 1e-8
     # the continuum constants of the same material are off by the quadrature error
     assert _rel(fit.material.shear_modulus, g) > 1e-3
+
+
+FREE_SETS = {"closed form": ("fp0", "finf"), "free J": ("fp0", "finf", "influence")}
+MATRIX_GRID = pdx.Grid((16, 16), 1e-3 / 3)  # one small periodic grid: every fit of a kind shares its compilation
+
+
+@pytest.mark.parametrize("free", list(FREE_SETS))
+@pytest.mark.parametrize("potential", POTENTIALS, ids=lambda p: p.__name__)
+@pytest.mark.parametrize("quadrature", QUADRATURES)
+def test_discrete_calibration_matrix(quadrature, potential, free):
+    """``Model(fit.material, grid, quadrature)`` hits G, c_s and G_c for every quadrature, potential and free set.
+
+    The free-J fits are given the dispersion of a known discrete model (5 points along x), so a
+    solution exists; the model built from the fit must then reproduce its G_h, c_h and G_c,h.
+    """
+    true = pdx.Material(potential(3e9, 40.0), pdx.Bernstein([1.0, 0.6, 0.3]), horizon=1e-3, density=2500.0)
+    reference = pdx.Model(true, MATRIX_GRID, quadrature)
+    data = dict(shear_modulus=float(reference.shear_modulus), wave_speed=float(reference.wave_speed),
+                energy_release_rate=float(reference.energy_release_rate))
+    extra = {}
+    if free == "free J":
+        k = np.linspace(0.5, 6.0, 5) / 1e-3
+        extra = dict(dispersion=(k, np.asarray(_forward.dispersion(reference, k))), influence=pdx.Bernstein([1.0, 1.0, 1.0]))
+    fit = pdx.calibrate(**data, **extra, horizon=1e-3, potential=potential, free=FREE_SETS[free], grid=MATRIX_GRID, quadrature=quadrature)
+    assert fit.converged, fit.message
+    model = pdx.Model(fit.material, MATRIX_GRID, quadrature=quadrature)
+    for name, value in data.items():
+        assert _rel(getattr(model, name), value) < 1e-8, name
+
+
+def test_compatible_factor_follows_a_swapped_material():
+    """A material swapped into a compatible model by ``tree_at`` keeps ``G_h = G`` (the factor lives in the weights)."""
+    import equinox as eqx
+
+    model = pdx.Model(pdx.Material(pdx.Exponential(1.0, 1.0), pdx.Linear(), horizon=1e-3), MATRIX_GRID, "full_compatible")
+    other = pdx.Material(pdx.Exponential(7.0, 2.0), pdx.Bernstein([1.0, 0.2, 0.9]), horizon=1e-3, density=3.0)
+    swapped = eqx.tree_at(lambda m: m.material, model, other)
+    assert _rel(swapped.shear_modulus, other.shear_modulus) < 1e-13
+    assert _rel(swapped.energy_release_rate, pdx.Model(other, MATRIX_GRID, "full_compatible").energy_release_rate) < 1e-13
+    # d G_h / d fp0 through the swap is the continuum G / fp0 (the factor is differentiable)
+    grad = jax.grad(lambda f: eqx.tree_at(lambda m: m.material.potential.fp0, swapped, f).shear_modulus)(7.0)
+    assert _rel(grad, other.shear_modulus / 7.0) < 1e-12
+
+
+def test_model_wave_speed_is_the_long_wave_limit():
+    """``Model.wave_speed = sqrt(G_h / rho)`` equals ``w_h(k) / k`` as ``k -> 0`` (defect O((k eps)^2) = 1e-10 here)."""
+    for quadrature in ("partial_area", "full_compatible"):
+        model = pdx.Model(pdx.Material(pdx.Arctan(2e9, 5.0), pdx.Linear(), horizon=1e-3, density=1200.0), MATRIX_GRID, quadrature)
+        k = 1e-5 / 1e-3
+        assert _rel(_forward.dispersion(model, k) / k, model.wave_speed) < 1e-9
+        assert _rel(model.wave_speed, jnp.sqrt(model.shear_modulus / 1200.0)) < 1e-15
 
 
 # -- forward maps -------------------------------------------------------------
