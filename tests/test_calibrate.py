@@ -1,5 +1,6 @@
 """Calibration: forward maps, closed form and fitted inverse, identifiability, discrete models, simulation."""
 
+import json
 import math
 import subprocess
 import sys
@@ -82,14 +83,17 @@ FREE_SETS = {"closed form": ("fp0", "finf"), "free J": ("fp0", "finf", "influenc
 MATRIX_GRID = pdx.Grid((16, 16), 1e-3 / 3)  # one small periodic grid: every fit of a kind shares its compilation
 
 
-@pytest.mark.parametrize("free", list(FREE_SETS))
-@pytest.mark.parametrize("potential", POTENTIALS, ids=lambda p: p.__name__)
-@pytest.mark.parametrize("quadrature", QUADRATURES)
+MATRIX = [(q, p, "closed form") for q in QUADRATURES for p in POTENTIALS] + [(q, pdx.Exponential, "free J") for q in QUADRATURES]
+
+
+@pytest.mark.parametrize("quadrature,potential,free", MATRIX, ids=lambda x: getattr(x, "__name__", x))
 def test_discrete_calibration_matrix(quadrature, potential, free):
     """``Model(fit.material, grid, quadrature)`` hits G, c_s and G_c for every quadrature, potential and free set.
 
     The free-J fits are given the dispersion of a known discrete model (5 points along x), so a
     solution exists; the model built from the fit must then reproduce its G_h, c_h and G_c,h.
+    G_h, G_c,h and w_h(k) see the potential only through fp0 and finf, so the free-J fits (one
+    L-BFGS compilation each, ~25 s) run with one family; the closed form covers all three.
     """
     true = pdx.Material(potential(3e9, 40.0), pdx.Bernstein([1.0, 0.6, 0.3]), horizon=1e-3, density=2500.0)
     reference = pdx.Model(true, MATRIX_GRID, quadrature)
@@ -260,6 +264,22 @@ def _run_setup(model, setup, dt=None):
     return dict(setup, dt=dt, steps=300)
 
 
+def _predicted_speed(model, width, dt):
+    """Speed of a Gaussian pulse of ``width`` predicted by the dispersion formula alone.
+
+    ``d / t_a`` with ``t_a = d <1 / c_g>``: the group slowness of the fully discrete (velocity
+    Verlet) relation ``sin(w dt / 2) = (dt / 2) w_h(k)`` along x, averaged over the pulse's
+    energy spectrum ``exp(-(k width)^2)``.
+    """
+    k = jnp.linspace(1e-3, 6.0 / width, 4001)  # the spectrum is exp(-36) at the end
+
+    def omega(kk):
+        return 2.0 / dt * jnp.arcsin(0.5 * dt * model.dispersion(jnp.stack([kk, 0.0 * kk])))
+
+    weight = jnp.exp(-((k * width) ** 2))
+    return float(jnp.sum(weight) / jnp.sum(weight / jax.vmap(jax.grad(omega))(k)))
+
+
 def test_pulse_arrival_wave_speed(strip):
     grid, eps, setup = strip
     target = dict(shear_modulus=1e9, wave_speed=1000.0, energy_release_rate=100.0, horizon=eps)
@@ -267,8 +287,15 @@ def test_pulse_arrival_wave_speed(strip):
     for name, g in (("continuum", None), ("discrete", grid)):
         fit = pdx.calibrate(**target, grid=g)
         model = pdx.Model(fit.material, grid)
-        errors[name] = float(_pulse.measured_wave_speed(model, **_run_setup(model, setup)) / 1000.0 - 1.0)
-    assert abs(errors["discrete"]) < 0.005  # measured: -0.09%
+        run = _run_setup(model, setup)
+        errors[name] = float(_pulse.measured_wave_speed(model, **run) / 1000.0 - 1.0)
+        predicted = _predicted_speed(model, setup["width"], run["dt"])
+        defect = predicted / float(model.wave_speed) - 1.0  # the pulse's own dispersion: about -9e-4 here
+        # The centroid of s(t)^2 is the spectrum-averaged group delay up to terms of second order in the
+        # dispersion (the 1/c_g Jacobian of the spectral weight, the small left-running part that
+        # v0 = -c_h du0/dx leaves): a tenth of the defect bounds them.
+        assert abs(errors[name] - (predicted / 1000.0 - 1.0)) < 0.1 * abs(defect), name
+    assert abs(errors["discrete"]) < 2e-3  # c_h = c exactly; what is left is the dispersion defect
     assert errors["continuum"] < -0.02  # linear J, m = 3: G_h is 6% low, so c is 3% slow
 
 
@@ -362,13 +389,75 @@ def test_toml_block_round_trips_and_table_prints(shaped):
     _, k, w, data = shaped
     for influence, free in ((pdx.Linear(), ("fp0", "finf")), (pdx.Bernstein([1.0, 1.0, 1.0]), ("fp0", "finf", "influence"))):
         fit = pdx.calibrate(**data, dispersion=(k, w) if free[-1] == "influence" else None, horizon=2e-3, potential="arctan", influence=influence, free=free)
-        table = tomllib.loads(fit_to_toml(fit))["material"]
-        assert set(table) == {"potential", "influence", "fp0", "finf", "horizon", "density"}
+        text = fit_to_toml(fit)
+        assert text.endswith("\n") and not text.endswith("\n\n")  # one final newline
+        table = tomllib.loads(text)["material"]
+        assert set(table) == {"potential", "influence", "fp0", "finf", "horizon", "density", "quadrature"}
         mat = scene_material({"material": table})
         assert _rel(mat.shear_modulus, data["shear_modulus"]) < 1e-12 and _rel(mat.energy_release_rate, data["energy_release_rate"]) < 1e-12
         text = calibration_table(fit)
-        assert "shear_modulus" in text and "identifiability" in text
+        assert "shear_modulus" in text and "identifiability" in text and "wave speed, continuum" in text
         assert f"rank {len(fit.identifiability.parameters)} of {len(fit.identifiability.parameters)}" in text
+
+
+def test_table_shows_both_wave_speeds_and_the_scene_runs_the_fitted_quadrature():
+    """A grid fit prints the continuum sqrt(G / rho) and the discrete sqrt(G_h / rho); its TOML builds that model."""
+    tomllib = pytest.importorskip("tomllib")
+    grid = pdx.Grid((8, 8), 1e-3 / 3)
+    fit = pdx.calibrate(shear_modulus=1e9, wave_speed=1200.0, energy_release_rate=100.0, horizon=1e-3, grid=grid, quadrature="full")
+    speeds = {line.split()[2]: float(line.split()[3]) for line in calibration_table(fit).splitlines() if line.startswith("wave speed,")}
+    assert set(speeds) == {"continuum", "discrete"}
+    assert _rel(speeds["discrete"], 1200.0) < 1e-7  # printed to 8 digits
+    assert _rel(speeds["continuum"], float(fit.material.wave_speed)) < 1e-7 and _rel(speeds["continuum"], 1200.0) > 1e-3
+    text = fit_to_toml(fit) + "[grid]\nshape = [8, 8]\nsize = [0.00266666666666666667, 0.00266666666666666667]\nboundary = \"periodic\"\n"
+    text = 'name = "fitted"\n' + text + "[time]\nduration = 1e-6\n[outputs]\nsaves = 1\n"
+    assert tomllib.loads(text)["material"]["quadrature"] == "full"
+    model = _scene.build(_scene.parse(text, "fitted")).model
+    assert model.quadrature == "full" and _rel(model.shear_modulus, 1e9) < 1e-8
+
+
+# the fits of docs/calibration.md, run with x64 off (tests/conftest.py turns it on in this process)
+_FLOAT32_FITS = textwrap.dedent(
+    """
+    import json
+    import jax, numpy as np
+    import peridax as pdx
+
+    assert not jax.config.jax_enable_x64
+    with jax.enable_x64(True):  # a known material's data, exactly
+        true = pdx.Material(pdx.Exponential(3e10, 50.0), pdx.Bernstein([1.0, 0.6, 0.3]), horizon=2e-3, density=2500.0)
+        k = np.linspace(0.5, 8.0, 8) / 2e-3
+        w = np.asarray(true.dispersion(k))
+        G, c, Gc = (float(x) for x in (true.shear_modulus, true.wave_speed, true.energy_release_rate))
+    grid = pdx.Grid((16, 16), spacing=1e-3 / 3, boundary="periodic")  # G_h depends on m only: the page's 256^2 fits alike
+    fits = {
+        "continuum": pdx.calibrate(shear_modulus=1.11e9, wave_speed=966.0, energy_release_rate=292.0,
+                                   horizon=1e-3, potential=pdx.Exponential, influence=pdx.Linear()),
+        "discrete": pdx.calibrate(shear_modulus=1.11e9, wave_speed=966.0, energy_release_rate=292.0,
+                                  horizon=1e-3, grid=grid, quadrature="partial_area"),
+        "free J": pdx.calibrate(shear_modulus=G, wave_speed=c, energy_release_rate=Gc, dispersion=(k, w),
+                                horizon=2e-3, influence=pdx.Bernstein([1.0, 1.0, 1.0]), free=("fp0", "finf", "influence")),
+        "glass": pdx.materials.get("soda_lime_glass").calibrate(horizon=1e-3, grid=grid),
+    }
+    assert not jax.config.jax_enable_x64
+    report = {n: [f.converged, f.iterations, f.message, str(f.material.potential.fp0.dtype)] for n, f in fits.items()}
+    report["weights error"] = float(np.max(np.abs(np.asarray(fits["free J"].material.influence.weights) - [1.0, 0.6, 0.3])))
+    print(json.dumps(report))
+    """
+)
+
+
+def test_docs_fits_converge_with_x64_off(tmp_path):
+    env = {"PYTHONPATH": str(Path(__file__).resolve().parents[1]), "JAX_ENABLE_X64": "0", "JAX_PLATFORMS": "cpu"}
+    out = subprocess.run([sys.executable, "-c", _FLOAT32_FITS], env=env, capture_output=True, text=True, timeout=600)
+    assert out.returncode == 0, out.stderr
+    report = json.loads(out.stdout.splitlines()[-1])
+    for name in ("continuum", "discrete", "glass"):
+        assert report[name] == [True, 0, "closed form (0 iterations)", "float64"], report[name]
+    converged, iterations, message, dtype = report["free J"]
+    assert converged and 0 < iterations < 2000 and dtype == "float64", report["free J"]
+    assert message.startswith(f"L-BFGS (optax) from the closed form: {iterations} iterations, gradient norm")
+    assert report["weights error"] < 1e-4
 
 
 # -- bad input ------------------------------------------------------------------
