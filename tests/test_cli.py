@@ -5,7 +5,6 @@ script) in float32, as a user would; they share a persistent compilation cache
 so that only the first pays the compile.
 """
 
-import contextlib
 import fcntl
 import os
 import pty
@@ -207,6 +206,7 @@ def test_calibrate_command_prints_the_table_and_writes_a_scene_material(tmp_path
     args = ["calibrate", "--shear-modulus", "1.7e9", "--wave-speed", "1300", "--energy-release-rate", "400",
             "--horizon", "1e-3", "--spacing", "3.3333333333e-4", "--out", str(out)]
     assert cli.main(args) == 0
+    assert out.read_text().endswith("\n")
     mat = material(tomllib.loads(out.read_text()))
     grid = pdx.Grid((12, 12), 3.3333333333e-4)
     model = pdx.Model(mat, grid)
@@ -220,6 +220,62 @@ def test_calibrate_command_rejects_bad_input(bad, capsys):
     from peridax import cli
 
     args = ["calibrate", "--shear-modulus", "1e9", "--wave-speed", "1000", "--energy-release-rate", "10", "--horizon", "1e-3"]
-    with pytest.raises(SystemExit) if bad[0] != "--shear-modulus" else contextlib.nullcontext():
-        assert cli.main(args + bad) == 2
-    assert bad[0].lstrip("-").replace("-", "_") in capsys.readouterr().err.replace("-", "_")
+    with pytest.raises(SystemExit) as exit_:
+        cli.main(args + bad)
+    assert exit_.value.code == 2
+    assert bad[0] in capsys.readouterr().err
+
+
+CALIBRATE = ["calibrate", "--shear-modulus", "1.11e9", "--wave-speed", "966", "--energy-release-rate", "292", "--horizon", "1e-3"]
+
+
+@pytest.mark.parametrize("option", ["--shear-modulus", "--wave-speed", "--energy-release-rate", "--horizon", "--density", "--spacing"])
+@pytest.mark.parametrize("value", ["-1.7e9", "-1e-3", "-.5", "0", "nan", "-inf", "inf", "ten"])
+def test_calibrate_refuses_non_positive_numbers_naming_the_option_and_range(option, value, tmp_path, capsys):
+    """Scientific negatives are values, not options; every bad number is refused before FILE is written."""
+    out = tmp_path / "m.toml"
+    with pytest.raises(SystemExit) as exit_:
+        cli.main([*CALIBRATE, option, value, "--out", str(out)])
+    err = capsys.readouterr()
+    assert exit_.value.code == 2 and err.out == "" and not out.exists()
+    assert f"argument {option}" in err.err and f"must be a finite number > 0, in (0, inf); got '{value}'" in err.err
+    assert "expected one argument" not in err.err
+
+
+def test_calibrate_without_targets_lists_the_options_it_has(capsys):
+    assert cli.main(["calibrate", "--horizon", "1e-3"]) == 2
+    err = capsys.readouterr().err
+    assert "--shear-modulus, --wave-speed, --energy-release-rate" in err
+    assert "dispersion" not in err and "shear_strength" not in err and "phase_speed" not in err
+
+
+def test_calibrate_refuses_an_existing_out_before_printing(tmp_path, capsys):
+    out = tmp_path / "m.toml"
+    out.write_text("keep\n")
+    assert cli.main([*CALIBRATE, "--out", str(out)]) == 1
+    captured = capsys.readouterr()
+    assert captured.out == "" and "exists; pass --overwrite" in captured.err and out.read_text() == "keep\n"
+    assert cli.main([*CALIBRATE, "--out", str(out), "--overwrite"]) == 0
+    text = out.read_text()
+    assert text.endswith("\n") and 'quadrature = "partial_area"' in text
+
+
+def test_readme_calibrate_example_is_pmma():
+    """The README's command line uses PMMA's constants from pdx.materials (so its density is PMMA's)."""
+    readme = (ROOT / "README.md").read_text()
+    line = next(l for l in readme.splitlines() if l.startswith("peridax calibrate"))
+    words = line.split()
+    g, c = float(words[words.index("--shear-modulus") + 1]), float(words[words.index("--wave-speed") + 1])
+    pmma = pdx.materials.get("pmma")
+    assert g / c**2 == pytest.approx(pmma.density, rel=2e-3)  # 3 significant digits in the README
+    assert g == pytest.approx(pmma.shear_modulus, rel=5e-3)
+
+
+def test_help_has_no_markup_and_version_prints(capsys):
+    for args in (["--help"], ["calibrate", "--help"], ["run", "--help"]):
+        with pytest.raises(SystemExit):
+            cli.main(args)
+        assert "``" not in capsys.readouterr().out
+    with pytest.raises(SystemExit) as exit_:
+        cli.main(["--version"])
+    assert exit_.value.code == 0 and capsys.readouterr().out.strip() == f"peridax {pdx.__version__}"
