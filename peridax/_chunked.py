@@ -4,7 +4,9 @@ Chunk ``c`` covers steps ``c S .. (c + 1) S`` and is
 ``simulate(model, u_c, v_c, dt=dt, steps=S, save_every=S, start_step=c S)``. Every
 chunk is a call of the same compiled function (the start step is traced), so a
 run restarted at chunk ``c`` from the saved ``(u_c, v_c)`` computes bit for bit
-what the uninterrupted chunked run computes. The work integrals restart at zero
+what the uninterrupted chunked run computes. An irreversible run carries its
+per-bond history from chunk to chunk (``Solution.history`` of one chunk is the
+``history0`` of the next), so a restart needs the saved history too. The work integrals restart at zero
 in each call; the host adds the total so far, so the saved series are the
 run's, from ``t = 0``.
 """
@@ -37,6 +39,8 @@ def simulate_chunks(
     work_so_far: tuple[float, float] = (0.0, 0.0),
     body_force: Callable[[Array, Array], Array] | None = None,
     boundary_displacement: Callable[[Array, Array], Array] | None = None,
+    irreversible: bool = False,
+    history0: ArrayLike | None = None,
 ) -> Iterator[Solution]:
     """Yield one :class:`Solution` per chunk, for chunks ``start_chunk .. chunks - 1``.
 
@@ -47,6 +51,9 @@ def simulate_chunks(
         steps_per_chunk: steps ``S`` between saves.
         start_chunk: first chunk to run (a restart continues from a saved chunk).
         work_so_far: ``(load_work, collar_work)`` accumulated up to the start of ``start_chunk``.
+        irreversible: carry the per-bond history across chunks (as for :func:`peridax.simulate`);
+            each yielded Solution's ``history`` is the history at its chunk's end.
+        history0: the per-bond history at the start of ``start_chunk`` (``None``: no bond broken).
 
     Each yielded Solution holds the save at its chunk's end (the first, when
     ``start_chunk == 0``, also the save at ``t = 0``) with run-wide work
@@ -57,18 +64,19 @@ def simulate_chunks(
     stable = float(stable_time_step(model))
     if not dt <= stable * (1.0 + 1e-9):
         raise ValueError(f"dt = {float(dt):.6g} s exceeds model.stable_time_step() = {stable:.6g} s; use dt <= {stable:.6g}")
-    u, v = jnp.asarray(u0), jnp.asarray(v0)
+    u, v, history = jnp.asarray(u0), jnp.asarray(v0), history0
     load_work, collar_work = work_so_far
     for c in range(start_chunk, chunks):
         sol = simulate(
             model, u, v, dt=dt, steps=steps_per_chunk, save_every=steps_per_chunk, start_step=c * steps_per_chunk,
             body_force=body_force, boundary_displacement=boundary_displacement, allow_unstable=True,  # checked above
+            irreversible=irreversible, history0=history,
         )
         keep = slice(0, 2) if c == 0 else slice(1, 2)
         offsets = {"load_work": load_work, "collar_work": collar_work}
         sol = _map_saves(sol, lambda name, a: (a + jnp.asarray(offsets[name], a.dtype) if name in offsets else a)[keep])
         load_work, collar_work = sol.load_work[-1], sol.collar_work[-1]
-        u, v = sol.u[-1], sol.v[-1]
+        u, v, history = sol.u[-1], sol.v[-1], sol.history
         yield sol
 
 

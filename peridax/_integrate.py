@@ -143,6 +143,7 @@ def simulate(
     irreversible: bool = False,
     start_step: int = 0,
     adjoint: str = "autodiff",
+    history0: ArrayLike | None = None,
 ) -> Solution:
     """Integrate ``rho u_tt = F(u) + b(t, x)`` with velocity Verlet for ``steps`` steps of ``dt``.
 
@@ -171,6 +172,9 @@ def simulate(
             (loads, saves and reported steps included): a run continued from the state at
             step ``n0`` computes exactly what the run that got there would (chunked runs, restarts).
             Traced, so changing it does not recompile.
+        history0: initial per-bond history ``kappa`` ``(K, nx, ny)`` of an irreversible run
+            (``Solution.history`` of the run that got to ``u0``); zero (no bond broken) when ``None``.
+            Needs ``irreversible=True``.
         adjoint: how reverse mode goes through the force: ``"autodiff"`` (JAX's own rules;
             forward and reverse mode) or ``"symmetric"`` (reverse mode only: the cotangent of each
             force evaluation is a forward-mode product, since ``dF/du`` is symmetric; see
@@ -188,10 +192,22 @@ def simulate(
     _checks.choice("adjoint", adjoint, ADJOINTS)
     dtype = jnp.result_type(u0, v0, float)
     u0, v0 = jnp.asarray(u0, dtype), jnp.asarray(v0, dtype)
+    history0 = _initial_history(model, history0, irreversible, dtype)
     body = body_force if (body_force is None or callable(body_force)) else jnp.asarray(body_force, dtype)
     limits = _Limits.make(max_displacement, max_energy_residual, dtype)
-    sol = _run(model, u0, v0, jnp.asarray(dt, dtype), body, boundary_displacement, steps // save_every, save_every, limits, bool(irreversible), jnp.asarray(start_step), adjoint)
+    sol = _run(model, u0, v0, jnp.asarray(dt, dtype), body, boundary_displacement, steps // save_every, save_every, limits, history0, jnp.asarray(start_step), adjoint)
     return _report(sol, throw)
+
+
+def _initial_history(model: Model, history0, irreversible, dtype) -> Array | None:
+    """The run's initial per-bond history: ``history0``, zeros for an irreversible run without one, else None."""
+    if history0 is None:
+        return jnp.zeros((len(model.offsets),) + model.grid.shape, dtype) if irreversible else None
+    if not irreversible:
+        raise ValueError("history0 is the per-bond history of an irreversible run; pass irreversible=True with it")
+    _checks.field("history0", history0, (len(model.offsets),) + model.grid.shape)
+    _checks.finite("history0", history0, minimum=0.0)
+    return jnp.asarray(history0, dtype)
 
 
 def _validate(model, u0, v0, dt, steps, save_every, body_force, boundary_displacement, allow_unstable):
@@ -298,12 +314,12 @@ class _State(eqx.Module):
     history: Array | None = None  # per-bond history (irreversible runs only)
 
 
-def _run(model, u0, v0, dt, body, collar_fn, n_chunks, save_every, limits, irreversible, n0, adjoint) -> Solution:
-    return _run_jit(model, u0, v0, dt, body, collar_fn, n_chunks, save_every, limits, irreversible, n0, adjoint)
+def _run(model, u0, v0, dt, body, collar_fn, n_chunks, save_every, limits, history0, n0, adjoint) -> Solution:
+    return _run_jit(model, u0, v0, dt, body, collar_fn, n_chunks, save_every, limits, history0, n0, adjoint)
 
 
 @_compile.jit
-def _run_jit(model, u0, v0, dt, body, collar_fn, n_chunks, save_every, limits, irreversible, n0, adjoint) -> Solution:
+def _run_jit(model, u0, v0, dt, body, collar_fn, n_chunks, save_every, limits, history0, n0, adjoint) -> Solution:
     """Steps ``n`` count from this call's start; times and reported steps are offset by ``n0``."""
     dtype, h2 = u0.dtype, model.grid.cell_area
     rigid = _Rigid.of(model, u0, v0)
@@ -388,9 +404,7 @@ def _run_jit(model, u0, v0, dt, body, collar_fn, n_chunks, save_every, limits, i
     b0 = load(t0)
     if rigid is not None:
         u0, v0 = u0 - rigid.displacement, v0 - rigid.velocity
-    hist0 = None
-    if irreversible:
-        hist0 = _irreversible.update_history(model, u0, g0, jnp.zeros((len(model.offsets),) + u0.shape, dtype))
+    hist0 = None if history0 is None else _irreversible.update_history(model, u0, g0, history0)
     f0, r0 = force_and_reaction(u0, g0, hist0)
     zero = jnp.zeros((), dtype)
     healthy = _Health(jnp.asarray(-1), jnp.asarray(0), zero)

@@ -191,3 +191,49 @@ def test_bad_simulate_input(bad, exc, match):
     kwargs = dict(u0=jnp.zeros((16, 16)), v0=jnp.zeros((16, 16)), dt=0.01, steps=10, save_every=1) | bad
     with pytest.raises(exc, match=match):
         pdx.simulate(model, kwargs.pop("u0"), kwargs.pop("v0"), **kwargs)
+
+
+def _irreversible_runs(boundary, collar):
+    """One irreversible simulate of 40 steps and the same run as 4 chunks of 10 (bonds break: history > 0)."""
+    from peridax._chunked import concatenate
+
+    model = model_of(boundary, n=16)
+    u0 = smooth_field(model, 0.05)
+    dt = 0.5 * float(model.stable_time_step())
+    kw = dict(dt=dt, irreversible=True, boundary_displacement=collar)
+    whole = pdx.simulate(model, u0, jnp.zeros_like(u0), steps=40, save_every=10, **kw)
+    parts = list(pdx.simulate_chunks(model, u0, jnp.zeros_like(u0), chunks=4, steps_per_chunk=10, **kw))
+    assert int(jnp.sum(whole.history > 0)) > 0
+    return model, u0, kw, whole, parts, concatenate(parts)
+
+
+def test_irreversible_chunks_equal_one_simulate_bitwise_on_a_dirichlet_grid():
+    """Same arithmetic per step (no rigid split on dirichlet grids): state, energies and history bit for bit;
+    the collar work is re-summed on the host across chunks (round-off)."""
+    _, _, _, whole, _, chunked = _irreversible_runs("dirichlet", moving_collar)
+    for name in ("t", "u", "v", "kinetic", "potential", "dissipated", "history"):
+        np.testing.assert_array_equal(getattr(chunked, name), getattr(whole, name), err_msg=name)
+    np.testing.assert_allclose(chunked.collar_work, whole.collar_work, rtol=1e-13, atol=1e-18)
+
+
+def test_irreversible_chunks_equal_one_simulate_to_round_off_on_a_periodic_grid():
+    """Each chunk re-splits off the rigid motion of its own start state: equal to round-off (float64)."""
+    _, _, _, whole, _, chunked = _irreversible_runs("periodic", None)
+    for name in ("u", "v", "kinetic", "potential", "dissipated", "history"):
+        scale = float(jnp.max(jnp.abs(getattr(whole, name))))
+        np.testing.assert_allclose(getattr(chunked, name), getattr(whole, name), rtol=0, atol=1e-13 * scale, err_msg=name)
+
+
+def test_irreversible_chunked_restart_with_saved_history_is_bitwise():
+    """A restart at chunk 2 from the saved (u, v, history) computes the uninterrupted chunked run bit for bit."""
+    model, _, kw, _, parts, _ = _irreversible_runs("dirichlet", moving_collar)
+    done = parts[1]
+    work = (done.load_work[-1], done.collar_work[-1])
+    rest = list(pdx.simulate_chunks(model, done.u[-1], done.v[-1], chunks=4, steps_per_chunk=10, start_chunk=2,
+                                    work_so_far=work, history0=done.history, **kw))
+    for new, old in zip(rest, parts[2:]):
+        for name in ("t", "u", "v", "potential", "dissipated", "history", "collar_work"):
+            np.testing.assert_array_equal(getattr(new, name), getattr(old, name), err_msg=name)
+    reversible = next(pdx.simulate_chunks(model, done.u[-1], done.v[-1], chunks=4, steps_per_chunk=10, start_chunk=2,
+                                          work_so_far=work, dt=kw["dt"], boundary_displacement=moving_collar))
+    assert reversible.history is None and not np.array_equal(reversible.u, rest[0].u)  # the history matters
