@@ -69,6 +69,6 @@ from ._sweep import parameter_sweep as parameter_sweep
 from ._sweep import stack_models as stack_models
 from ._sweep import sweep as sweep
 from ._sweep import sweep_memory as sweep_memory
-from ._verlet import SweepResult as SweepResult
+from ._solution import SweepResult as SweepResult
 
 __version__ = "0.1.0"

@@ -22,7 +22,7 @@ import numpy as np
 from jaxtyping import Array, ArrayLike
 
 from . import _compile
-from ._integrate import Solution, simulate
+from ._integrate import Solution, simulate, stable_time_step
 from ._model import Model
 
 
@@ -78,12 +78,6 @@ def simulate_chunks(
         load_work, collar_work = sol.load_work[-1], sol.collar_work[-1]
         u, v, history = sol.u[-1], sol.v[-1], sol.history
         yield sol
-
-
-@_compile.jit
-def stable_time_step(model: Model):
-    """``model.stable_time_step()`` compiled as one program (op by op, each primitive compiles on its own: seconds)."""
-    return model.stable_time_step()
 
 
 def concatenate(parts: list[Solution]) -> Solution:

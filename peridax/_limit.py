@@ -28,7 +28,9 @@ from . import _checks, _compile
 from ._grid import FrozenArray, Grid
 from ._material import Material
 from ._model import Model
-from ._verlet import SweepResult, observer, report, verlet
+from ._solution import Solution, report
+from ._stepper import Limits, check_save, solve
+from ._terms import FieldTerm
 
 _DIRECTIONS = ((1, 0), (-1, 0), (0, 1), (0, -1))
 
@@ -92,32 +94,66 @@ class LocalModel(eqx.Module):
         return self.grid.spacing / (math.sqrt(2.0) * jnp.sqrt(self.shear_modulus / self.density))
 
 
-def local_reference(local: LocalModel, u0, v0, *, dt, steps: int, save_every: int = 1, save="u", throw: bool = True) -> SweepResult:
-    """Run the :class:`LocalModel` with velocity Verlet; a :class:`peridax.SweepResult` without batch axis."""
+def local_reference(local: LocalModel, u0, v0, *, dt, steps: int, save_every: int = 1, save="u", throw: bool = True,
+                    allow_unstable: bool = False, max_displacement: float | None = None,
+                    max_energy_residual: float | None = None, start_step: int = 0, **unsupported) -> Solution:
+    """Run the :class:`LocalModel` with the velocity-Verlet stepper of :func:`peridax.simulate`.
+
+    Args:
+        local: the :class:`LocalModel`.
+        u0, v0, dt, steps, save_every, throw, allow_unstable, max_displacement, max_energy_residual,
+            start_step: as in :func:`peridax.simulate` (``dt <= local.stable_time_step()``).
+        save: what a save keeps, as in :func:`peridax.sweep` (``"state"`` and ``"energies"`` give
+            ``E_h = (G / 2) sum_links (u_j - u_i)^2``).
+        unsupported: ``body_force``, ``boundary_displacement``, ``irreversible``, ``adjoint``,
+            ``history0`` are refused by name.
+    Returns:
+        A :class:`peridax.Solution` without batch axis (``saved`` as asked).
+    """
     if not isinstance(local, LocalModel):
         raise TypeError(f"local must be a peridax.LocalModel, got {type(local).__name__}")
-    steps = _checks.integer("steps", steps, minimum=1)
-    save_every = _checks.integer("save_every", save_every, minimum=1)
-    if steps % save_every:
-        raise ValueError(f"save_every must divide steps; got steps={steps}, save_every={save_every}")
+    _checks.refuse("local_reference", {k: (None if v == "autodiff" else v) for k, v in unsupported.items()}, (),
+                   "the local wave equation has no loads, collar motion or bond history")
+    for name, value in (("throw", throw), ("allow_unstable", allow_unstable)):
+        _checks.flag(name, value)
+    dtype = _checks.run_dtype({"u0": u0, "v0": v0})
     _checks.field("u0", u0, local.grid.shape)
     _checks.field("v0", v0, local.grid.shape)
-    _checks.positive("dt", dt)
-    if _checks.is_concrete((local, dt)) and float(dt) > float(local.stable_time_step()) * (1 + 1e-9):
-        raise ValueError(f"dt = {float(dt):.6g} s exceeds local.stable_time_step() = {float(local.stable_time_step()):.6g} s")
-    dtype = jnp.result_type(u0, v0, float)
-    saved, bad = _run_local(local, jnp.asarray(u0, dtype), jnp.asarray(v0, dtype), jnp.asarray(dt, dtype),
-                            steps, save_every, observer(save, local.grid.cell_area))
-    t = jnp.asarray(dt, dtype) * save_every * jnp.arange(steps // save_every + 1, dtype=dtype)
-    result = SweepResult(t, saved, bad)
-    if throw:
-        report(jax.tree.map(lambda x: x[None], result))
-    return result
+    steps, save_every = _checks.steps_and_saves(steps, save_every)
+    dt = _checks.time_step(dt, dtype)
+    start_step = _checks.integer("start_step", start_step, minimum=0)
+    save = check_save(save)
+    if not allow_unstable:
+        _checks.stable_step(dt, local.stable_time_step, "local_reference", what="local.stable_time_step()")
+    limits = Limits.make(max_displacement, max_energy_residual, dtype)
+    sol = _run_local(local, jnp.asarray(u0, dtype), jnp.asarray(v0, dtype), jnp.asarray(dt, dtype),
+                     steps // save_every, save_every, save, limits, jnp.asarray(start_step))
+    return report(sol, throw)
+
+
+class LocalTerm(FieldTerm):
+    """The :class:`LocalModel`'s force ``G Laplace_h u`` and energy ``E_h`` as a force term."""
+
+    local: LocalModel
+    in_body = None
+
+    @property
+    def cell_area(self) -> float:
+        return self.local.grid.cell_area
+
+    def density(self, dtype) -> Array:
+        return self.local.density.astype(dtype)
+
+    def evaluate(self, u: Array, g: Array | None, history: Array | None) -> tuple[Array, None]:
+        return self.local.force(u), None
+
+    def potential(self, u: Array, g: Array | None, history: Array | None) -> Array:
+        return self.local.energy(u)
 
 
 @_compile.jit
-def _run_local(local, u0, v0, dt, steps, save_every, observe):
-    return verlet(local.force, local.density.astype(u0.dtype), u0, v0, dt, steps, save_every, observe)
+def _run_local(local, u0, v0, dt, n_saves, save_every, save, limits, n0):
+    return solve(LocalTerm(local), u0, v0, dt, n_saves=n_saves, save_every=save_every, save=save, limits=limits, n0=n0)
 
 
 # -- exact modes ---------------------------------------------------------------

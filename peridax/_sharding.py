@@ -28,11 +28,14 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
+from jaxtyping import Array
 
-from . import _checks, _compile
+from . import _checks, _compile, _integrate
 from ._grid import Grid
 from ._model import Model
-from ._verlet import SAVES, SweepResult, observer, report, verlet
+from ._solution import Solution, report
+from ._stepper import Health, Rigid, solve
+from ._terms import FieldTerm
 
 
 def resolve_devices(devices: int | Sequence[Any] | None) -> list:
@@ -78,50 +81,85 @@ def available_memory(device) -> int | None:
     return os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_AVPHYS_PAGES") if hasattr(os, "sysconf") else None
 
 
+DECOMPOSED_SAVES = ("u", "uv", "norm")
+
+
 def simulate_decomposed(model: Model, u0, v0, *, dt, steps: int, save_every: int = 1, save: str = "u",
-                        devices: int | Sequence[Any] | None = None, allow_unstable: bool = False, throw: bool = True):
+                        devices: int | Sequence[Any] | None = None, allow_unstable: bool = False, throw: bool = True,
+                        max_displacement: float | None = None, start_step: int = 0, **unsupported: Any):
     """One run of ``model`` split across ``devices`` by slabs along x with halo exchange (``shard_map``).
+
+    The stepper of :func:`peridax.simulate` over a halo-exchanged force term; run health is global
+    (``pmax`` over the slabs), as is the rigid-motion split of periodic grids.
 
     Args:
         model: a periodic model, or a Dirichlet model without a mask (zero collar).
-        u0, v0, dt, steps, save_every: as in :func:`peridax.simulate`.
-        save: ``"u"``, ``"uv"`` or ``"norm"`` (callables cannot be split across devices).
+        u0, v0, dt, steps, save_every, allow_unstable, throw, max_displacement, start_step: as in
+            :func:`peridax.simulate`.
+        save: ``"u"``, ``"uv"`` or ``"norm"`` (callables and energies cannot be split across devices).
         devices: ``None`` (all visible), a count, or a list; their number must divide ``nx``
             and leave at least ``model.pad`` rows per slab.
+        unsupported: the other options of :func:`peridax.simulate` (``body_force``,
+            ``boundary_displacement``, ``irreversible``, ``max_energy_residual``, ``adjoint``,
+            ``history0``) are refused by name.
     Returns:
-        A :class:`peridax.SweepResult` without a batch axis, equal to the single-device run to round-off.
+        A :class:`peridax.Solution` (``saved`` as asked), equal to the single-device run to round-off.
     """
+    _checks.refuse("simulate_decomposed", {k: (None if v == "autodiff" else v) for k, v in unsupported.items()}, (),
+                   "a slab's force is the model's own kernel on a zero-collar or periodic extended slab, with no loads, "
+                   "bond history or energies; use simulate or sweep")
     grid, p = model.grid, model.pad
     if grid.boundary not in ("periodic", "dirichlet") or (grid.boundary == "dirichlet" and grid.is_masked):
         raise ValueError(f"simulate_decomposed supports periodic grids and unmasked dirichlet grids; got {grid.boundary!r}"
                          + (" with a mask" if grid.is_masked else ""))
-    _checks.choice("save", save, SAVES)
+    _checks.choice("save", save, DECOMPOSED_SAVES)
     devices = resolve_devices(devices)
     n, nx = len(devices), grid.shape[0]
     if nx % n or nx // n < p:
         raise ValueError(f"grid.shape[0] = {nx} must split into {n} slabs of equal height >= the stencil width {p} "
                          f"(nx divisible by the device count); use {n} devices with nx a multiple of {n}, or fewer devices")
-    steps = _checks.integer("steps", steps, minimum=1)
-    save_every = _checks.integer("save_every", save_every, minimum=1)
-    if steps % save_every:
-        raise ValueError(f"save_every must divide steps; got steps={steps}, save_every={save_every}")
-    dtype = jnp.result_type(u0, v0, float)
-    _checks.field("u0", u0, grid.shape)
-    _checks.field("v0", v0, grid.shape)
-    _checks.positive("dt", dt)
-    if not allow_unstable and _checks.is_concrete((model, dt)) and float(dt) > float(model.stable_time_step()) * (1 + 1e-9):
-        raise ValueError(f"dt = {float(dt):.6g} s exceeds model.stable_time_step() = {float(model.stable_time_step()):.6g} s")
+    run = _integrate.prepare(model, u0, v0, dt=dt, steps=steps, save_every=save_every, allow_unstable=allow_unstable,
+                             throw=throw, max_displacement=max_displacement, start_step=start_step, path="simulate_decomposed")
     slab = _slab_model(model, nx // n)
     mesh = Mesh(np.asarray(devices), ("x",))
     fields = NamedSharding(mesh, PartitionSpec("x", None))
-    u0, v0 = (jax.device_put(jnp.asarray(a, dtype), fields) for a in (u0, v0))
-    saved, bad = _decomposed(slab, u0, v0, jnp.asarray(dt, dtype), mesh, p, steps, save_every, save)
-    t = jnp.asarray(dt, dtype) * (save_every * jnp.arange(steps // save_every + 1, dtype=dtype))
-    bad = np.asarray(bad)
-    result = SweepResult(t, saved, jnp.asarray(int(bad[bad >= 0].min()) if np.any(bad >= 0) else -1))
-    if throw:
-        report(jax.tree.map(lambda x: x[None], result))
-    return result
+    u0, v0 = (jax.device_put(a, fields) for a in (run.u0, run.v0))
+    t, u, v, observed, health = _decomposed(slab, u0, v0, run.dt, mesh, p, run.n_saves, run.save_every, save, run.limits, run.n0)
+    sol = Solution(t=t, dt=run.dt, first_bad_step=health.step, bad_check=health.check, bad_value=health.value,
+                   u=u, v=v, observed=observed, kept=save)
+    return report(sol, throw)
+
+
+class HaloTerm(FieldTerm):
+    """The slab model's force on a slab extended by ``pad`` rows from each neighbour (``ppermute``); global reductions."""
+
+    slab: Model
+    pad: int = eqx.field(static=True)
+    to_right: tuple = eqx.field(static=True)
+    to_left: tuple = eqx.field(static=True)
+    in_body = None
+
+    @property
+    def cell_area(self) -> float:
+        return self.slab.grid.cell_area
+
+    def density(self, dtype) -> Array:
+        return self.slab.material.density.astype(dtype)
+
+    def evaluate(self, u: Array, g: Array | None, history: Array | None) -> tuple[Array, None]:
+        p, rows = self.pad, u.shape[0]
+        below = jax.lax.ppermute(u[-p:], "x", list(self.to_right))  # my last rows are my right neighbour's left halo
+        above = jax.lax.ppermute(u[:p], "x", list(self.to_left))
+        return self.slab.force(jnp.concatenate([below, u, above]))[p : p + rows], None
+
+    def potential(self, u: Array, g: Array | None, history: Array | None) -> Array:
+        raise ValueError("simulate_decomposed saves no energies")
+
+    def total(self, x: Array) -> Array:
+        return jax.lax.psum(jnp.sum(x), "x")
+
+    def peak(self, x: Array) -> Array:
+        return jax.lax.pmax(jnp.max(x), "x")
 
 
 def _slab_model(model: Model, rows: int) -> Model:
@@ -135,31 +173,19 @@ def _slab_model(model: Model, rows: int) -> Model:
 
 
 @_compile.jit
-def _decomposed(slab, u0, v0, dt, mesh, p, steps, save_every, save):
+def _decomposed(slab, u0, v0, dt, mesh, p, n_saves, save_every, save, limits, n0):
     n = mesh.devices.size
     ring = slab.grid.boundary == "periodic"
-    to_right = [(i, (i + 1) % n) for i in range(n) if ring or i + 1 < n]
-    to_left = [(i, (i - 1) % n) for i in range(n) if ring or i > 0]
-    h2 = slab.grid.cell_area
-    local = observer("uv" if save == "uv" else "u", h2)
+    to_right = tuple((i, (i + 1) % n) for i in range(n) if ring or i + 1 < n)
+    to_left = tuple((i, (i - 1) % n) for i in range(n) if ring or i > 0)
+    term = HaloTerm(slab, p, to_right, to_left)
+    rigid = Rigid.of(jnp.ones(u0.shape, bool), u0, v0) if ring else None  # the global means, as simulate's
 
-    def run(u, v):
-        rows = u.shape[0]
+    def run(u, v, rigid):
+        sol = solve(term, u, v, dt, n_saves=n_saves, save_every=save_every, save=save, limits=limits, n0=n0, rigid=rigid)
+        return sol.t, sol.u, sol.v, sol.observed, Health(sol.first_bad_step, sol.bad_check, sol.bad_value)
 
-        def force(u):
-            below = jax.lax.ppermute(u[-p:], "x", to_right)  # my last rows are my right neighbour's left halo
-            above = jax.lax.ppermute(u[:p], "x", to_left)
-            return slab.force(jnp.concatenate([below, u, above]))[p : p + rows]
-
-        def observe(u, v):
-            if save == "norm":
-                return jnp.sqrt(jax.lax.psum(h2 * jnp.sum(u * u), "x"))
-            return local(u, v)
-
-        saves, bad = verlet(force, slab.material.density.astype(u.dtype), u, v, dt, steps, save_every, observe)
-        return saves, bad[None]
-
-    spec = PartitionSpec(None, "x", None)
-    out = (PartitionSpec() if save == "norm" else (spec, spec) if save == "uv" else spec, PartitionSpec("x"))
+    spec, whole = PartitionSpec(None, "x", None), PartitionSpec()
+    out = (whole, spec, spec if save == "uv" else None, whole if save == "norm" else None, whole)
     fields = PartitionSpec("x", None)
-    return jax.shard_map(run, mesh=mesh, in_specs=(fields, fields), out_specs=out, check_vma=False)(u0, v0)
+    return jax.shard_map(run, mesh=mesh, in_specs=(fields, fields, whole), out_specs=out, check_vma=False)(u0, v0, rigid)

@@ -30,12 +30,13 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import ArrayLike, Float
 
-from . import _checks, _compile, _sharding
+from . import _checks, _compile, _integrate, _sharding
 from ._grid import Grid
 from ._influence import Polynomial
 from ._material import Material
 from ._model import Model
-from ._verlet import Save, SweepResult, observer, report, verlet
+from ._solution import Solution, report
+from ._stepper import Limits, Save, check_save
 
 
 def stack_models(models: Sequence[Model]) -> Model:
@@ -71,15 +72,17 @@ def sweep(
     memory_limit: float | None = None,
     allow_unstable: bool = False,
     throw: bool = True,
-) -> SweepResult:
-    """Run a batch of models (one grid, one stencil) in one compiled, ``vmap``-ped loop.
+    **options: Any,
+) -> Solution:
+    """Run a batch of models (one grid, one stencil) in one compiled, ``vmap``-ped loop: ``simulate`` per member.
 
     Args:
         models: the members, built on one grid with one set of offsets (see :func:`stack_models`).
         u0, v0: initial displacement (m) and velocity (m/s), ``grid.shape`` (shared) or ``(batch, nx, ny)``.
         dt: time step in s, one for all or one per member, each ``<= stable_time_step()`` unless ``allow_unstable``.
         steps, save_every: as in :func:`peridax.simulate`.
-        save: ``"u"``, ``"uv"``, ``"norm"`` or a callable ``observe(u, v)``; what is kept per save.
+        save: what each save keeps: ``"u"``, ``"uv"``, ``"norm"``, ``"energies"``, ``"state"`` (fields and
+            energies, as :func:`peridax.simulate`) or a callable ``observe(u, v)``.
         devices: ``None`` (all visible), a count, or a list of devices; the batch axis is
             split across them with a ``Mesh`` / ``NamedSharding``.
         uneven: ``"pad"`` (repeat the last member until the device count divides the batch;
@@ -89,25 +92,51 @@ def sweep(
             vectorizes over the grid, ``chunk=1`` keeps the working set in cache and is faster.
         memory_limit: bytes per device (default: what the device reports, or the host's
             available memory); a batch whose :func:`sweep_memory` exceeds it is refused before allocating.
-        throw: raise :class:`peridax.RunError` when a member goes non-finite.
+        throw: raise :class:`peridax.RunError` when a member fails a health check.
+        options: the run options of :func:`peridax.simulate`, shared by every member: ``body_force``,
+            ``boundary_displacement``, ``irreversible``, ``max_displacement``, ``max_energy_residual``,
+            ``adjoint``, ``start_step``.
+
+    Returns:
+        A :class:`peridax.Solution` with a leading batch axis (``Solution.saved`` is what ``save`` kept).
     """
     models = list(models)
     return run_stacked(stack_models(models), len(models), u0, v0, dt=dt, steps=steps, save_every=save_every, save=save,
                        devices=devices, uneven=uneven, chunk=chunk, memory_limit=memory_limit,
-                       allow_unstable=allow_unstable, throw=throw)
+                       allow_unstable=allow_unstable, throw=throw, **options)
+
+
+RUN_OPTIONS = ("body_force", "boundary_displacement", "irreversible", "max_displacement", "max_energy_residual",
+               "adjoint", "start_step")
+
+
+class _Shared(eqx.Module):
+    """The run options every member of a batch shares (validated by :func:`peridax._integrate.prepare`)."""
+
+    body: Any
+    limits: Limits
+    n0: Any
+    collar_fn: Any = eqx.field(static=True)
+    adjoint: str = eqx.field(static=True)
 
 
 def run_stacked(stacked: Model, batch: int, u0, v0, *, dt, steps, save_every=1, save="u", devices=None,
-                uneven="pad", chunk=None, memory_limit=None, allow_unstable=False, throw=True) -> SweepResult:
+                uneven="pad", chunk=None, memory_limit=None, allow_unstable=False, throw=True, **options) -> Solution:
     """:func:`sweep` for a model already stacked along a batch axis of length ``batch``."""
+    unknown = sorted(set(options) - set(RUN_OPTIONS))
+    if unknown:
+        raise TypeError(f"sweep got unknown options {unknown}; the run options are {', '.join(RUN_OPTIONS)}")
     grid = stacked.grid
-    steps = _checks.integer("steps", steps, minimum=1)
-    save_every = _checks.integer("save_every", save_every, minimum=1)
-    if steps % save_every:
-        raise ValueError(f"save_every must divide steps; got steps={steps}, save_every={save_every}")
-    observe = observer(save, grid.cell_area)
+    steps, save_every = _checks.steps_and_saves(steps, save_every)
+    save = check_save(save)
     _checks.choice("uneven", uneven, ("pad", "error"))
-    dtype = jnp.result_type(u0, v0, float)
+    _checks.flag("allow_unstable", allow_unstable)
+    _checks.flag("throw", throw)
+    dtype = _checks.run_dtype({"u0": u0, "v0": v0})
+    dt = _checks.time_step(dt, dtype, per_member=batch)
+    first = jax.tree.map(lambda x: x[0] if eqx.is_array(x) else x, stacked)
+    run = _integrate.prepare(first, jnp.zeros(grid.shape, dtype), jnp.zeros(grid.shape, dtype), dt=jnp.max(jnp.asarray(dt)),
+                             steps=steps, save_every=save_every, allow_unstable=True, path="sweep", **options)
     devices = _sharding.resolve_devices(devices)
     extra = (-batch) % len(devices)
     if extra and uneven == "error":
@@ -115,34 +144,43 @@ def run_stacked(stacked: Model, batch: int, u0, v0, *, dt, steps, save_every=1, 
                          f"pass uneven='pad' (adds {extra} runs) or a batch that is a multiple of {len(devices)}")
     per_device = (batch + extra) // len(devices)
     chunk = per_device if chunk is None else min(_checks.integer("chunk", chunk, minimum=1), per_device)
-    need = sweep_memory(stacked, per_device, steps=steps, save_every=save_every, save=observe, dtype=dtype, chunk=chunk)
+    need = sweep_memory(stacked, per_device, steps=steps, save_every=save_every, save=save, dtype=dtype, chunk=chunk)
     _check_memory(need, memory_limit, devices[0], per_device)  # before the batched fields are allocated
     u0, v0 = (_batched(name, x, batch, grid.shape, dtype) for name, x in (("u0", u0), ("v0", v0)))
-    dt = _batched_dt(dt, batch, dtype)
+    dt = jnp.broadcast_to(jnp.asarray(dt, dtype), (batch,))
     if not allow_unstable:
-        _check_stable(stacked, dt)
-    args = jax.tree.map(lambda x: _pad_batch(x, extra), (stacked, u0, v0, dt))
+        _checks.stable_step(dt, lambda: stable_steps(stacked), "sweep", what="stable_time_step()")
+    history0 = None if run.history0 is None else jnp.broadcast_to(run.history0, (batch, *run.history0.shape))
+    shared = _Shared(run.body, run.limits, run.n0, options.get("boundary_displacement"), options.get("adjoint", "autodiff"))
+    args = jax.tree.map(lambda x: _pad_batch(x, extra), (stacked, u0, v0, dt, history0))
     args = _sharding.shard_batch(args, devices)
     mesh = _sharding.batch_mesh(devices)
-    saved, bad = _run_batch(*args, steps, save_every, observe, chunk, mesh)
-    t = dt[:, None] * (save_every * jnp.arange(steps // save_every + 1, dtype=dtype))
-    result = SweepResult(t, jax.tree.map(lambda x: x[:batch], saved), bad[:batch])
-    return report(result) if throw else result
+    sol = _run_batch(*args[:4], steps, save_every, save, chunk, mesh, shared, args[4])
+    return report(jax.tree.map(lambda x: x[:batch], sol), throw)
+
+
+def observer(save: Save, cell_area: float = 1.0) -> Save:
+    """The validated save request (the former hashable observer; ``cell_area`` is now the model's)."""
+    return check_save(save)
 
 
 @_compile.jit
-def _run_batch(models, u0, v0, dt, steps, save_every, observe, chunk, mesh):
-    def one(args):
-        model, u0, v0, dt = args
-        return verlet(model.force, model.material.density.astype(u0.dtype), u0, v0, dt, steps, save_every, observe)
+def _run_batch(models, u0, v0, dt, steps, save_every, save, chunk, mesh, shared=None, history0=None):
+    """``solve`` per member: chunks of ``chunk`` members ``vmap``-ped, the chunks looped, the batch sharded over ``mesh``."""
+    shared = _Shared(None, Limits(None, None), jnp.asarray(0), None, "autodiff") if shared is None else shared
 
-    def local(models, u0, v0, dt):  # this device's members: chunks of `chunk` vmapped, the chunks looped
-        return jax.lax.map(one, (models, u0, v0, dt), batch_size=chunk)
+    def one(args):
+        model, u0, v0, dt, hist = args
+        return _integrate.solve_model(model, u0, v0, dt, shared.body, shared.collar_fn, steps // save_every, save_every,
+                                      shared.limits, hist, shared.n0, shared.adjoint, save)
+
+    def local(models, u0, v0, dt, hist):  # this device's members: chunks of `chunk` vmapped, the chunks looped
+        return jax.lax.map(one, (models, u0, v0, dt, hist), batch_size=chunk)
 
     if mesh is None:
-        return local(models, u0, v0, dt)
+        return local(models, u0, v0, dt, history0)
     spec = _sharding.PartitionSpec("batch")
-    return jax.shard_map(local, mesh=mesh, in_specs=(spec,) * 4, out_specs=spec, check_vma=False)(models, u0, v0, dt)
+    return jax.shard_map(local, mesh=mesh, in_specs=(spec,) * 5, out_specs=spec, check_vma=False)(models, u0, v0, dt, history0)
 
 
 class MemoryEstimate(NamedTuple):
@@ -170,8 +208,7 @@ def sweep_memory(model: Model, batch: int = 1, *, steps: int, save_every: int = 
     b, (nx, ny), p = dtype.itemsize, model.grid.shape, model.pad
     n, k = nx * ny, len(model.offsets)
     field = jax.ShapeDtypeStruct((nx, ny), dtype)
-    observe = save if callable(save) else observer(save, 1.0)
-    per_save = sum(x.size * x.dtype.itemsize for x in jax.tree.leaves(jax.eval_shape(observe, field, field)))
+    per_save = _save_bytes(check_save(save), field)
     state = 2 * n * b
     temporaries = ((k + 5) * n + 2 * (nx + 2 * p) * (ny + 2 * p)) * b
     saves = (steps // save_every + 1) * per_save
@@ -180,8 +217,18 @@ def sweep_memory(model: Model, batch: int = 1, *, steps: int, save_every: int = 
     return MemoryEstimate(*parts, sum(parts))
 
 
+def _save_bytes(save: Save, field: jax.ShapeDtypeStruct) -> int:
+    """Bytes one save of ``save`` keeps for one member (fields, energies, the norm or the callable's pytree)."""
+    scalar = field.dtype.itemsize
+    if callable(save):
+        return sum(x.size * x.dtype.itemsize for x in jax.tree.leaves(jax.eval_shape(save, field, field)))
+    fields = {"state": 2, "uv": 2, "u": 1}.get(save, 0) * field.size * scalar
+    energies = 6 * scalar if save in ("state", "energies") else 0
+    return scalar * (1 if save == "norm" else 0) + fields + energies
+
+
 def horizon_sweep(material: Material, grid: Grid, horizons: Sequence[float], u0, v0, *, dt, steps,
-                  quadrature: str = "partial_area", **options) -> SweepResult:
+                  quadrature: str = "partial_area", **options) -> Solution:
     """Runs of ``material`` at each of ``horizons`` (m) on one ``grid``, ``vmap``-ped over one shared stencil.
 
     Every member uses the offsets of the largest horizon (``stencil_radius``), with
@@ -196,7 +243,7 @@ def horizon_sweep(material: Material, grid: Grid, horizons: Sequence[float], u0,
 
 
 def parameter_sweep(model: Model, u0, v0, *, dt, steps, fp0=None, finf=None, density=None,
-                    influence_coeffs=None, amplitude=None, **options) -> SweepResult:
+                    influence_coeffs=None, amplitude=None, **options) -> Solution:
     """Runs of ``model`` with its parameters replaced member by member, ``vmap``-ped on one grid.
 
     Args:
@@ -221,7 +268,7 @@ def parameter_sweep(model: Model, u0, v0, *, dt, steps, fp0=None, finf=None, den
 
 
 def pair_sweep(material: Material, grids: Sequence[Grid], horizons: Sequence[float], initial, *, dt, steps,
-               quadrature: str = "partial_area", **options) -> list[SweepResult]:
+               quadrature: str = "partial_area", **options) -> list[Solution]:
     r"""Runs at pairs ``(horizons[i], grids[i])`` of one ratio ``m = eps / h``; compiles once per grid shape.
 
     At fixed ``m`` the model is scale-invariant: with ``x = h x'``,
@@ -235,7 +282,7 @@ def pair_sweep(material: Material, grids: Sequence[Grid], horizons: Sequence[flo
         dt: one time step (s) for all pairs or one per pair.
         options: those of :func:`sweep`.
     Returns:
-        One :class:`SweepResult` per pair, in order, without a batch axis.
+        One :class:`Solution` per pair, in order, without a batch axis.
     """
     grids, horizons = list(grids), list(np.atleast_1d(np.asarray(horizons, dtype=float)))
     if not grids or len(grids) != len(horizons):
@@ -246,7 +293,7 @@ def pair_sweep(material: Material, grids: Sequence[Grid], horizons: Sequence[flo
         if abs(eps / g.spacing - m) > 1e-9 * m:
             raise ValueError(f"horizons[{i}] / grids[{i}].spacing = {eps / g.spacing:g} differs from m = {m:g}: pairs need one ratio")
     dts = np.broadcast_to(np.asarray(dt, dtype=float), (len(grids),))
-    results: list[SweepResult | None] = [None] * len(grids)
+    results: list[Solution | None] = [None] * len(grids)
     for key in dict.fromkeys((g.shape, g.boundary, g._mask) for g in grids):
         group = [i for i, g in enumerate(grids) if (g.shape, g.boundary, g._mask) == key]
         members = [_unit_model(material, grids[i], m, quadrature) for i in group]
@@ -303,27 +350,6 @@ def _batched(name, x, batch, shape, dtype):
     if _checks.is_concrete(x) and not bool(jnp.all(jnp.isfinite(x))):
         raise ValueError(f"{name} must be finite everywhere")
     return x
-
-
-def _batched_dt(dt, batch, dtype):
-    _checks.positive("dt", dt)
-    dt = jnp.asarray(dt, dtype)
-    if dt.ndim == 0:
-        return jnp.broadcast_to(dt, (batch,))
-    if dt.shape != (batch,):
-        raise ValueError(f"dt must be a scalar or have shape ({batch},) (one per member), got {dt.shape}")
-    return dt
-
-
-def _check_stable(stacked: Model, dt):
-    if not _checks.is_concrete((stacked, dt)):
-        return
-    stable = np.asarray(stable_steps(stacked))
-    over = np.flatnonzero(np.asarray(dt) > stable * (1 + 1e-9))
-    if over.size:
-        i = int(over[0])
-        raise ValueError(f"dt = {float(dt[i]):.6g} s of member {i} exceeds its stable_time_step() = {stable[i]:.6g} s; "
-                         "use a smaller dt or pass allow_unstable=True")
 
 
 @_compile.jit
