@@ -130,9 +130,10 @@ def run_dtype(fields: dict[str, Any]) -> np.dtype:
             except (TypeError, ValueError) as error:
                 raise TypeError(f"{name} must be a real array, got a {type(value).__name__} that is not one "
                                 "(a ragged or non-numeric list?)") from error
-        if dtype == np.bool_ or not (np.issubdtype(dtype, np.floating) or np.issubdtype(dtype, np.integer)):
+        low = dtype.name in ("float16", "bfloat16") or (np.issubdtype(dtype, np.floating) and dtype.name not in SUPPORTED_DTYPES)
+        if not low and (dtype == np.bool_ or not (np.issubdtype(dtype, np.floating) or np.issubdtype(dtype, np.integer))):
             raise TypeError(f"{name} must be a real array, got dtype {dtype}")
-        if np.issubdtype(dtype, np.floating) and dtype.name not in SUPPORTED_DTYPES:
+        if low:
             raise TypeError(f"{name} has dtype {dtype.name}, which peridax does not support (too few bits for the "
                             f"energy balance); supported dtypes: {', '.join(SUPPORTED_DTYPES)}")
         dtypes.append(dtype)

@@ -21,10 +21,9 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, ArrayLike
 
-from . import _compile
-from ._integrate import Solution, simulate, stable_time_step
+from . import _checks, _integrate
+from ._integrate import Solution, simulate, stable_time_step  # noqa: F401  (stable_time_step: _scene uses it from here)
 from ._model import Model
-
 
 
 def simulate_chunks(
@@ -37,41 +36,61 @@ def simulate_chunks(
     steps_per_chunk: int,
     start_chunk: int = 0,
     work_so_far: tuple[float, float] = (0.0, 0.0),
-    body_force: Callable[[Array, Array], Array] | None = None,
+    body_force: Callable[[Array, Array], Array] | ArrayLike | None = None,
     boundary_displacement: Callable[[Array, Array], Array] | None = None,
     irreversible: bool = False,
     history0: ArrayLike | None = None,
+    allow_unstable: bool = False,
+    throw: bool = True,
+    max_displacement: float | None = None,
+    max_energy_residual: float | None = None,
+    adjoint: str = "autodiff",
 ) -> Iterator[Solution]:
-    """Yield one :class:`Solution` per chunk, for chunks ``start_chunk .. chunks - 1``.
+    """One :class:`Solution` per chunk, for chunks ``start_chunk .. chunks - 1`` (an iterator).
 
     Args:
-        model, dt, body_force, boundary_displacement: as for :func:`peridax.simulate`.
+        model, dt, body_force, boundary_displacement, allow_unstable, throw, max_displacement, adjoint:
+            as for :func:`peridax.simulate`.
         u0, v0: the state at the start of chunk ``start_chunk`` (the initial data when 0).
-        chunks: total number of chunks of the run (its number of saves after ``t = 0``).
-        steps_per_chunk: steps ``S`` between saves.
-        start_chunk: first chunk to run (a restart continues from a saved chunk).
-        work_so_far: ``(load_work, collar_work)`` accumulated up to the start of ``start_chunk``.
+        chunks: total number of chunks of the run (its number of saves after ``t = 0``), >= 1.
+        steps_per_chunk: steps ``S`` between saves, >= 1.
+        start_chunk: first chunk to run, ``0 <= start_chunk <= chunks`` (a restart continues from a saved chunk).
+        work_so_far: ``(load_work, collar_work)`` (J) accumulated up to the start of ``start_chunk``.
         irreversible: carry the per-bond history across chunks (as for :func:`peridax.simulate`);
             each yielded Solution's ``history`` is the history at its chunk's end.
         history0: the per-bond history at the start of ``start_chunk`` (``None``: no bond broken).
+        max_energy_residual: bound on each chunk's own energy balance (from the chunk's start).
 
-    Each yielded Solution holds the save at its chunk's end (the first, when
-    ``start_chunk == 0``, also the save at ``t = 0``) with run-wide work
-    integrals. A chunk that goes non-finite raises :class:`peridax.RunError`
-    naming the step; the chunks before it have been yielded. ``dt`` is checked
-    against ``model.stable_time_step()`` once, here, not in every chunk.
+    Every argument is checked here, before the first chunk runs (``dt`` against
+    ``model.stable_time_step()`` once, not in every chunk). Each yielded Solution holds
+    the save at its chunk's end (the first, when ``start_chunk == 0``, also the save at
+    ``t = 0``) with run-wide work integrals. A chunk that fails a health check raises
+    :class:`peridax.RunError` naming the step (with ``throw=True``); the chunks before it
+    have been yielded.
     """
-    stable = float(stable_time_step(model))
-    if not dt <= stable * (1.0 + 1e-9):
-        raise ValueError(f"dt = {float(dt):.6g} s exceeds model.stable_time_step() = {stable:.6g} s; use dt <= {stable:.6g}")
-    u, v, history = jnp.asarray(u0), jnp.asarray(v0), history0
+    chunks = _checks.integer("chunks", chunks, minimum=1)
+    steps_per_chunk = _checks.integer("steps_per_chunk", steps_per_chunk, minimum=1)
+    start_chunk = _checks.integer("start_chunk", start_chunk, minimum=0)
+    if start_chunk > chunks:
+        raise ValueError(f"start_chunk must lie in [0, chunks] = [0, {chunks}], got {start_chunk}")
+    if np.shape(work_so_far) != (2,):
+        raise ValueError(f"work_so_far must be a pair (load_work, collar_work) in J, got shape {np.shape(work_so_far)}")
+    _checks.finite("work_so_far", np.asarray(work_so_far, dtype=float))
+    options = dict(body_force=body_force, boundary_displacement=boundary_displacement, irreversible=irreversible,
+                   throw=throw, max_displacement=max_displacement, max_energy_residual=max_energy_residual, adjoint=adjoint)
+    run = _integrate.prepare(model, u0, v0, dt=dt, steps=steps_per_chunk, save_every=steps_per_chunk, history0=history0,
+                             allow_unstable=allow_unstable, path="simulate_chunks", **options)
+    return _chunks(model, run, chunks, start_chunk, work_so_far, options)
+
+
+def _chunks(model: Model, run, chunks: int, start: int, work_so_far, options: dict) -> Iterator[Solution]:
+    """The chunks of a validated run (``run`` from :func:`peridax._integrate.prepare`)."""
+    S = run.save_every
+    u, v, history = run.u0, run.v0, run.history0
     load_work, collar_work = work_so_far
-    for c in range(start_chunk, chunks):
-        sol = simulate(
-            model, u, v, dt=dt, steps=steps_per_chunk, save_every=steps_per_chunk, start_step=c * steps_per_chunk,
-            body_force=body_force, boundary_displacement=boundary_displacement, allow_unstable=True,  # checked above
-            irreversible=irreversible, history0=history,
-        )
+    for c in range(start, chunks):
+        sol = simulate(model, u, v, dt=run.dt, steps=S, save_every=S, start_step=c * S, allow_unstable=True,  # checked
+                       history0=history, **options)
         keep = slice(0, 2) if c == 0 else slice(1, 2)
         offsets = {"load_work": load_work, "collar_work": collar_work}
         sol = _map_saves(sol, lambda name, a: (a + jnp.asarray(offsets[name], a.dtype) if name in offsets else a)[keep])

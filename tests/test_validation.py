@@ -28,6 +28,16 @@ def sim(**kw):
     return pdx.simulate(args.pop("model"), args.pop("u0"), args.pop("v0"), **args)
 
 
+def chunks(**kw):
+    """simulate_chunks with one argument changed; refusals come at the call, before any chunk runs."""
+    args = dict(dt=1e-3, chunks=2, steps_per_chunk=2)
+    args.update(kw)
+    return pdx.simulate_chunks(MODEL, U, U, **args)
+
+
+LOCAL = pdx.LocalModel(MAT, GRID)
+
+
 def _potential_rows():
     rows = []
     for cls in (pdx.Exponential, pdx.Arctan, pdx.Rational):
@@ -141,6 +151,39 @@ BAD = _potential_rows() + [
     ("simulate(max_displacement=str)", lambda: sim(max_displacement="1"), TypeError, "max_displacement"),
     ("simulate(max_energy_residual=-1)", lambda: sim(max_energy_residual=-1.0), ValueError, "max_energy_residual"),
     ("simulate(max_energy_residual=inf)", lambda: sim(max_energy_residual=np.inf), ValueError, "max_energy_residual"),
+    # -- the integrator's one validator, on every path
+    ("simulate(u0 float16)", lambda: sim(u0=U.astype(jnp.float16)), TypeError, "u0.*float16.*supported dtypes: float32, float64"),
+    ("simulate(v0 bfloat16)", lambda: sim(v0=U.astype(jnp.bfloat16)), TypeError, "v0.*bfloat16.*supported dtypes: float32, float64"),
+    ("simulate(dt underflows float32)", lambda: sim(u0=U.astype(jnp.float32), v0=U.astype(jnp.float32), dt=1e-46), ValueError, "dt.*float32"),
+    ("simulate(u0 list of wrong shape)", lambda: sim(u0=[[0.0] * 15] * 16), ValueError, r"u0 must have shape \(16, 16\), got \(16, 15\)$"),
+    ("simulate(u0 ragged list)", lambda: sim(u0=[[0.0] * 16] * 15 + [[0.0]]), TypeError, "u0 must be a real array"),
+    ("simulate(body_force callable shape)", lambda: sim(body_force=lambda t, x: jnp.zeros((3, 3))), ValueError, r"body_force must return an array of shape \(16, 16\)"),
+    ("simulate(body_force callable fails)", lambda: sim(body_force=lambda t: t), TypeError, "body_force must be a callable b\\(t, x\\)"),
+    ("simulate(collar callable shape)", lambda: sim(model=DIRICHLET, boundary_displacement=lambda t, x: x), ValueError, "boundary_displacement must return an array of shape"),
+    ("simulate(collar callable scalar)", lambda: sim(model=DIRICHLET, boundary_displacement=lambda t, x: t), ValueError, "boundary_displacement must return an array of shape .*got shape \\(\\)"),
+    ("simulate(history0 without irreversible)", lambda: sim(history0=jnp.zeros((len(MODEL.offsets), 16, 16))), ValueError, "history0.*irreversible=True"),
+    ("simulate(history0 shape)", lambda: sim(irreversible=True, history0=jnp.zeros((2, 16, 16))), ValueError, "history0.*shape"),
+    ("simulate(history0 negative)", lambda: sim(irreversible=True, history0=-jnp.ones((len(MODEL.offsets), 16, 16))), ValueError, "history0.*>= 0"),
+    ("simulate_chunks(chunks=-1)", lambda: chunks(chunks=-1), ValueError, "chunks must be an integer >= 1"),
+    ("simulate_chunks(chunks=0)", lambda: chunks(chunks=0), ValueError, "chunks must be an integer >= 1"),
+    ("simulate_chunks(chunks=1.5)", lambda: chunks(chunks=1.5), TypeError, "chunks"),
+    ("simulate_chunks(steps_per_chunk=0)", lambda: chunks(steps_per_chunk=0), ValueError, "steps_per_chunk"),
+    ("simulate_chunks(start_chunk > chunks)", lambda: chunks(start_chunk=5), ValueError, r"start_chunk must lie in \[0, chunks\]"),
+    ("simulate_chunks(dt array)", lambda: chunks(dt=jnp.array([1e-3, 2e-3])), TypeError, "dt must be a scalar"),
+    ("simulate_chunks(dt=nan)", lambda: chunks(dt=np.nan), ValueError, "dt must be finite and > 0, got nan"),
+    ("simulate_chunks(dt > stable)", lambda: chunks(dt=10 * float(MODEL.stable_time_step())), ValueError, "simulate_chunks: dt.*stable_time_step"),
+    ("simulate_chunks(work_so_far nan)", lambda: chunks(work_so_far=(np.nan, 0.0)), ValueError, "work_so_far"),
+    ("simulate_decomposed(body_force)", lambda: pdx.simulate_decomposed(MODEL, U, U, dt=1e-3, steps=2, body_force=U), ValueError, "simulate_decomposed does not support body_force"),
+    ("simulate_decomposed(irreversible)", lambda: pdx.simulate_decomposed(MODEL, U, U, dt=1e-3, steps=2, irreversible=True), ValueError, "simulate_decomposed does not support irreversible"),
+    ("simulate_decomposed(steps=0)", lambda: pdx.simulate_decomposed(MODEL, U, U, dt=1e-3, steps=0), ValueError, "steps.*>= 1"),
+    ("simulate_decomposed(dt float32 underflow)", lambda: pdx.simulate_decomposed(MODEL, U.astype(jnp.float32), U.astype(jnp.float32), dt=1e-46, steps=2), ValueError, "dt.*float32"),
+    ("local_reference(boundary_displacement)", lambda: pdx.local_reference(LOCAL, U, U, dt=1e-3, steps=2, boundary_displacement=lambda t, x: t), ValueError, "local_reference does not support boundary_displacement"),
+    ("local_reference(u0 float16)", lambda: pdx.local_reference(LOCAL, U.astype(jnp.float16), U, dt=1e-3, steps=2), TypeError, "supported dtypes"),
+    ("local_reference(dt > stable)", lambda: pdx.local_reference(LOCAL, U, U, dt=1.0, steps=2), ValueError, "local_reference: dt.*local.stable_time_step"),
+    ("sweep(steps=0)", lambda: pdx.sweep([MODEL], U, U, dt=1e-3, steps=0), ValueError, "steps.*>= 1"),
+    ("sweep(unknown option)", lambda: pdx.sweep([MODEL], U, U, dt=1e-3, steps=2, bodyforce=U), TypeError, "unknown options.*bodyforce"),
+    ("sweep(body_force shape)", lambda: pdx.sweep([MODEL], U, U, dt=1e-3, steps=2, body_force=jnp.zeros((3, 3))), ValueError, "body_force.*shape"),
+    ("sweep(u0 bfloat16)", lambda: pdx.sweep([MODEL], U.astype(jnp.bfloat16), U, dt=1e-3, steps=2), TypeError, "supported dtypes"),
     # -- pre-cracks
     ("crack_opening(grid=None)", lambda: pdx.crack_opening(None, CRACK, 1.0), TypeError, "grid"),
     ("crack_opening(grid=model)", lambda: pdx.crack_opening(MODEL, CRACK, 1.0), TypeError, "grid"),
@@ -234,3 +277,19 @@ VALID = (
 def test_no_nan_for_finite_valid_input(call):
     leaves = [np.asarray(leaf) for leaf in jax.tree.leaves(call())]
     assert leaves and all(np.all(np.isfinite(leaf)) for leaf in leaves)
+
+
+# -- counts given as NumPy integers reach the compiled loop as Python ints -------------------------
+
+
+def test_numpy_integer_counts_run_like_python_ints():
+    """``steps=np.int64(4)`` etc. on simulate, simulate_chunks and sweep: the same saves as Python ints."""
+    u0 = 0.01 * jnp.sin(2 * np.pi * GRID.coordinates()[..., 0])
+    dt = 0.5 * float(MODEL.stable_time_step())
+    a = pdx.simulate(MODEL, u0, U, dt=dt, steps=np.int64(4), save_every=np.int32(2))
+    b = pdx.simulate(MODEL, u0, U, dt=dt, steps=4, save_every=2)
+    np.testing.assert_array_equal(a.u, b.u)
+    parts = list(pdx.simulate_chunks(MODEL, u0, U, dt=dt, chunks=np.int64(2), steps_per_chunk=np.int64(2), start_chunk=np.int8(0)))
+    np.testing.assert_array_equal(parts[-1].t[-1], b.t[-1])
+    swept = pdx.sweep([MODEL], u0, U, dt=dt, steps=np.int64(4), save_every=np.uint8(2))
+    assert swept.saved.shape == (1, 3, 16, 16)
