@@ -53,6 +53,23 @@ def test_horizon_sweep_equals_separate_runs(grid16, field16):
     assert bool(jnp.any(past))  # the comparison includes the nonlinear branch
 
 
+def test_irreversible_horizon_sweep_equals_separate_simulate_runs(grid16, field16):
+    """Irreversible bonds through a horizon sweep: each member equals its own simulate(irreversible=True) to
+    round-off (the sweep sums over the largest horizon's stencil, zero weight past the member's own)."""
+    mat = _material(0.1, pdx.Linear(), finf=1e-3)
+    horizons = [1.5 / 16, 2.0 / 16]
+    singles = [pdx.Model(eqx.tree_at(lambda m: m.horizon, mat, jnp.asarray(e)), grid16) for e in horizons]
+    dt = 0.5 * min(float(m.stable_time_step()) for m in singles)
+    res = pdx.horizon_sweep(mat, grid16, horizons, *field16, dt=dt, steps=STEPS, save_every=EVERY, save="state", irreversible=True)
+    assert res.u.shape == (2, STEPS // EVERY + 1, 16, 16) and res.history.shape[0] == 2
+    for i, m in enumerate(singles):
+        sol = pdx.simulate(m, *field16, dt=dt, steps=STEPS, save_every=EVERY, irreversible=True)
+        assert float(sol.dissipated[-1]) > 0  # bonds broke
+        for name in ("u", "v", "kinetic", "potential", "dissipated"):
+            ref = getattr(sol, name)
+            np.testing.assert_allclose(getattr(res, name)[i], ref, rtol=0, atol=1e-12 * float(jnp.max(jnp.abs(ref))), err_msg=name)
+
+
 def test_parameter_sweep_equals_loop(model16, field16):
     fp0, finf, rho, amp = [1.0, 1.3, 0.8], [0.02, 0.05, 1.0], [1.0, 1.5, 0.7], [1.0, 0.5, 2.0]
     coeffs = [[1.0, 0.0], [1.0, -1.0], [0.5, 0.5]]
