@@ -26,7 +26,7 @@ ROOT = Path(__file__).resolve().parents[1]
 PAGES = [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]
 FENCE = re.compile(r"^```python\s*$")
 RAISES = re.compile(r"^<!--\s*raises:\s*(\w+)(?::\s*(.*?))?\s*-->$")
-PRINTS = re.compile(r"#\s*prints:\s*(.*?)\s*$", re.M)
+PRINTS = re.compile(r"#\s*prints:\s*(.*?)\s*$", re.MULTILINE)
 
 
 def blocks(path: Path) -> list[dict]:
@@ -55,7 +55,7 @@ def run_page(path: Path) -> list[dict]:
         start, error, out = time.perf_counter(), None, io.StringIO()
         try:
             with contextlib.redirect_stdout(out):
-                exec(compile(b["code"], f"{path.name}:{b['line']}", "exec"), namespace)
+                exec(compile(b["code"], f"{path.name}:{b['line']}", "exec"), namespace)  # noqa: S102 - running the page is the point
             if b["raises"]:
                 error = f"expected {b['raises']}, nothing was raised"
             missing = [text for text in PRINTS.findall(b["code"]) if text not in out.getvalue()]
@@ -87,7 +87,7 @@ def test_page_runs(page, tmp_path):
     env = dict(os.environ, MPLBACKEND="Agg",
                PYTHONPATH=os.pathsep.join(filter(None, [str(ROOT), os.environ.get("PYTHONPATH")])))
     env.pop("JAX_ENABLE_X64", None)
-    done = subprocess.run([sys.executable, __file__, str(page)], cwd=tmp_path, env=env,
+    done = subprocess.run([sys.executable, __file__, str(page)], check=False, cwd=tmp_path, env=env,
                           capture_output=True, text=True, timeout=600)
     assert done.returncode == 0, done.stderr[-3000:]
     outcomes = json.loads(done.stdout.splitlines()[-1])

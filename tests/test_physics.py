@@ -21,13 +21,13 @@ INFLUENCES = [pdx.Constant(), pdx.Linear(), pdx.Polynomial([1.0, 0.0, -0.5])]
 def test_every_test_named_on_the_physics_page_exists():
     named = set(re.findall(r"`tests/(\w+\.py)::(\w+)`", (ROOT / "docs" / "physics.md").read_text()))
     assert len(named) > 30
-    missing = [f"{f}::{t}" for f, t in sorted(named) if not re.search(rf"^def {t}\(", (ROOT / "tests" / f).read_text(), re.M)]
+    missing = [f"{f}::{t}" for f, t in sorted(named) if not re.search(rf"^def {t}\(", (ROOT / "tests" / f).read_text(), re.MULTILINE)]
     assert not missing, missing
 
 
 def test_physics_page_keeps_the_section_numbers_the_code_cites():
     text = (ROOT / "docs" / "physics.md").read_text()
-    assert re.findall(r"^## (\d)\. ", text, re.M) == ["1", "2", "3", "4", "5", "6"]
+    assert re.findall(r"^## (\d)\. ", text, re.MULTILINE) == ["1", "2", "3", "4", "5", "6"]
     cited = set()
     for path in [*(ROOT / "peridax").rglob("*.py"), *(ROOT / "peridax").rglob("*.toml"), *(ROOT / "docs").glob("*.md")]:
         cited |= {int(n) for n in re.findall(r"docs/physics\.md §(\d)", path.read_text())}
