@@ -1,0 +1,350 @@
+r"""The crack set of a field, its length, tips and process zone (docs/physics.md §3, §5).
+
+Host-side diagnostics (numpy on concrete arrays, not traceable), built on the public
+model API (``model.offsets``, ``model.grid``, :func:`peridax.critical_bonds`).
+
+* A **face** is the unit segment between two neighbouring nodes ``p`` and ``p + e``
+  (``e = (1, 0)`` or ``(0, 1)``), drawn on the dual grid through the cells' corners. It
+  belongs to the **crack set** ``S`` when the jump across it alone is past the critical
+  stretch of the longest bond of the stencil, ``|u_{p+e} - u_p| > opening sqrt(r_max) rbar``
+  (default ``opening = 1``), or when the model's notch cuts it. Such a jump breaks every
+  bond that crosses the face: the finite-eps jump set. In a smooth field a face needs
+  ``|grad u| > m opening rbar / sqrt(eps)``, ``m`` times the strain that breaks the longest
+  bonds, so a process zone or a damage spot is not crack. Pieces of ``S`` shorter than
+  ``min_length`` (default ``eps``) are dropped as spots.
+* A bond **crosses** ``S`` when the cells its segment passes through (from node to node)
+  are separated by a face of ``S``. The **crack length** is the Cauchy-Crofton count of
+  the broken bonds that cross ``S``, ``L = sum_o c_o N_o^cross`` with the weights of
+  :func:`peridax.crack_length`; the broken bonds that do not cross ``S`` give
+  ``off_crack_length``, so ``crack_length = length + off_crack_length`` exactly.
+* **Tips** are the corners where ``S`` ends inside the body (degree 1 in the dual graph,
+  the four cells around the corner in ``D``, or in its periodic copy); a crack's mouth on
+  the boundary is not a tip. Branches give several tips.
+* The **process zone** is the set of nodes with a broken bond that does not cross ``S``
+  within ``process_radius`` (default ``2 eps``) of a tip; its size is the largest distance
+  of its nodes from their tip. The other such nodes are damage **spots**.
+
+Dirichlet models: ``collar=None`` means the collar is at rest. It is accepted only while no
+bond from ``D`` into the collar is past critical with the collar at 0; otherwise the call
+is refused (pass the collar's displacement, or zeros when the collar really is at rest).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import connected_components
+
+from . import _checks
+from ._diagnostics import _crofton_weights, critical_bonds, critical_stretch
+from ._model import Model
+
+_SHIFT = np.array([0.3183e-3, 0.7071e-3])  # off-lattice shift: no bond passes through a corner
+
+
+@dataclasses.dataclass(frozen=True)
+class CrackSet:
+    """The crack set of one field and its measures (m, m^2); see the module doc.
+
+    ``faces`` is ``(2, px, py)`` bool on the padded grid (the model's collar frame):
+    ``faces[a, P]`` is the face between padded nodes ``P`` and ``P + e_a``. ``crossing`` is
+    ``(K, nx, ny)``: broken bonds crossing the crack set. ``tips`` is ``(n, 2)`` (m);
+    ``process_zone_size`` ``(n,)`` (m), one per tip; ``process_zone``, ``spots`` ``(nx, ny)``
+    node masks.
+    """
+
+    faces: np.ndarray
+    crossing: np.ndarray
+    length: float
+    off_crack_length: float
+    tips: np.ndarray
+    process_zone: np.ndarray
+    process_zone_area: float
+    process_zone_size: np.ndarray
+    spots: np.ndarray
+    spots_area: float
+    spacing: float
+    pad: int
+
+    def segments(self) -> np.ndarray:
+        """Faces of the crack set as ``(M, 2, 2)`` segment endpoints (m), for plotting."""
+        out = []
+        for a in (0, 1):
+            P = np.argwhere(self.faces[a])
+            start = P + np.array([1, 0]) if a == 0 else P + np.array([0, 1])
+            end = start + (np.array([0, 1]) if a == 0 else np.array([1, 0]))
+            out.append(np.stack([start, end], axis=1))
+        return (np.concatenate(out) - self.pad) * self.spacing
+
+
+def crack_set(
+    model: Model,
+    u,
+    *,
+    collar=None,
+    history=None,
+    opening: float = 1.0,
+    min_length: float | None = None,
+    process_radius: float | None = None,
+) -> CrackSet:
+    """The crack set of ``u`` (m) on ``model``, with its length, tips and process zone (module doc).
+
+    Args:
+        u: displacement ``(nx, ny)`` (m), finite.
+        collar: dirichlet collar displacement ``(px, py)`` = ``model.padded_shape`` (m).
+        history: bond history ``(K, nx, ny)`` of an irreversible run.
+        opening: face threshold over ``sqrt(r_max) rbar``, ``>= sqrt(h / r_max)`` (the
+            nearest-neighbour bond's own critical stretch) and finite.
+        min_length: pieces of the crack set shorter than this (m) are spots, in
+            ``[0, diagonal of the box]``; default ``eps``.
+        process_radius: process zone radius around a tip (m), ``> 0``; default ``2 eps``.
+    """
+    U, body, exists = _prepare(model, u, collar)
+    eps, h = float(model.material.horizon), model.grid.spacing
+    opening, min_length, radius = _options(model, opening, min_length, process_radius, eps, h)
+    broken = np.asarray(critical_bonds(model, u, collar=collar, history=history))
+    cut = np.asarray(critical_bonds(model, np.zeros(model.grid.shape), **_rest(model)))  # the notch's bonds
+    _refuse_loose_collar(model, broken & ~cut, collar)
+    crit = opening * float(np.max(np.asarray(critical_stretch(model))))
+    faces = _prune(model, _faces(model, U, exists, crit, cut), min_length)
+    crossing = broken & _crosses(model, faces)
+    c = _crofton_weights(model.offsets, h)
+    length = float(c @ crossing.sum(axis=(1, 2)))
+    off = broken & ~crossing
+    tips = _tips(model, faces, body)
+    pz, spots, size = _process_zone(model, off.any(axis=0), tips, radius)
+    return CrackSet(
+        faces=faces,
+        crossing=crossing,
+        length=length,
+        off_crack_length=float(c @ off.sum(axis=(1, 2))),
+        tips=tips,
+        process_zone=pz,
+        process_zone_area=float(pz.sum()) * h * h,
+        process_zone_size=size,
+        spots=spots,
+        spots_area=float(spots.sum()) * h * h,
+        spacing=h,
+        pad=model.pad,
+    )
+
+
+def crack_tips(model: Model, u, **options) -> np.ndarray:
+    """Tips ``(n, 2)`` (m) of the crack set of ``u`` (keywords as :func:`crack_set`)."""
+    return crack_set(model, u, **options).tips
+
+
+def _prepare(model: Model, u, collar):
+    """Padded displacement ``U``, the padded body mask (``D`` and its periodic copies), and the nodes bonds reach."""
+    if not isinstance(model, Model):
+        raise TypeError(f"model must be a peridax.Model, got {type(model).__name__}")
+    _checks.field("u", u, model.grid.shape)
+    p, mask, boundary = model.pad, model.grid.mask, model.grid.boundary
+    if collar is not None:
+        if boundary != "dirichlet":
+            raise ValueError(f"collar is only for a dirichlet model; this one is {boundary!r}")
+        _checks.field("collar", collar, model.padded_shape)
+    u = np.asarray(u, dtype=np.float64)
+    mode = "wrap" if boundary == "periodic" else "constant"
+    body = np.pad(mask, p, mode=mode)
+    U = np.pad(u, p, mode=mode)
+    if boundary == "dirichlet":
+        g = np.zeros(model.padded_shape) if collar is None else np.asarray(collar, dtype=np.float64)
+        U = np.where(body, U, g)
+        return U, body, np.ones_like(body)
+    return U, body, body
+
+
+def _options(model, opening, min_length, radius, eps, h):
+    lowest = math.sqrt(h / float(np.max(model.bond_length)))
+    _checks.finite("opening", opening, minimum=lowest)
+    diagonal = math.hypot(*model.grid.extent)
+    min_length = eps if min_length is None else min_length
+    _checks.finite("min_length", min_length, minimum=0.0)
+    if float(min_length) > diagonal:
+        raise ValueError(f"min_length must be in [0, {diagonal:g}] m (the box's diagonal), got {min_length!r}")
+    radius = 2.0 * eps if radius is None else radius
+    _checks.positive("process_radius", radius)
+    return float(opening), float(min_length), float(radius)
+
+
+def _refuse_loose_collar(model: Model, broken: np.ndarray, collar) -> None:
+    """Refuse ``collar=None`` on a dirichlet model whose bonds into the collar are past critical at rest."""
+    if collar is not None or model.grid.boundary != "dirichlet":
+        return
+    loose = int(np.sum(broken & ~_shifted_stack(model, np.pad(model.grid.mask, model.pad))))
+    if loose:
+        raise ValueError(
+            f"collar is required: with the dirichlet collar at rest (collar=None), {loose} bonds from D into the "
+            "collar are past their critical stretch, so u is not at rest near the collar; pass "
+            "collar=g(t, model.collar_coordinates()) (or zeros of model.padded_shape if the collar is at rest)"
+        )
+
+
+def _shifted_stack(model: Model, padded: np.ndarray) -> np.ndarray:
+    """``(K, nx, ny)``: ``padded`` at the far end ``i + o`` of every bond."""
+    p, (nx, ny) = model.pad, model.grid.shape
+    return np.stack([padded[p + a : p + a + nx, p + b : p + b + ny] for a, b in model.offsets])
+
+
+def _faces(model: Model, U: np.ndarray, exists: np.ndarray, crit: float, cut: np.ndarray) -> np.ndarray:
+    """``(2, px, py)`` faces whose jump exceeds ``crit`` or that the notch cuts (both nodes reached by bonds)."""
+    faces = np.zeros((2,) + U.shape, dtype=bool)
+    faces[0, :-1] = (np.abs(U[1:] - U[:-1]) > crit) & exists[1:] & exists[:-1]
+    faces[1, :, :-1] = (np.abs(U[:, 1:] - U[:, :-1]) > crit) & exists[:, 1:] & exists[:, :-1]
+    p, (nx, ny) = model.pad, model.grid.shape
+    for e in ((1, 0), (0, 1), (-1, 0), (0, -1)):  # the face between i and i + e, indexed at its lower node
+        k = int(np.flatnonzero((model.offsets == e).all(axis=1))[0])
+        a, lo = (0, p + min(e[0], 0)) if e[1] == 0 else (1, p + min(e[1], 0))
+        x0, y0 = (lo, p) if a == 0 else (p, lo)
+        faces[a, x0 : x0 + nx, y0 : y0 + ny] |= cut[k]
+    return faces
+
+
+def _rest(model: Model) -> dict:
+    return {"collar": np.zeros(model.padded_shape)} if model.grid.boundary == "dirichlet" else {}
+
+
+def _corner_graph(faces: np.ndarray):
+    """Corner indices of each face's two ends on the ``(px + 1, py + 1)`` corner lattice."""
+    px, py = faces.shape[1:]
+    a, P, Q = np.nonzero(faces)
+    start = np.stack([P + (a == 0), Q + (a == 1)], axis=1)
+    end = start + np.stack([(a == 1), (a == 0)], axis=1)
+    flat = lambda c: c[:, 0] * (py + 1) + c[:, 1]  # noqa: E731
+    return (a, P, Q), flat(start), flat(end), (px + 1) * (py + 1)
+
+
+def _prune(model: Model, faces: np.ndarray, min_length: float) -> np.ndarray:
+    """Drop the connected pieces of the crack set with fewer than ``min_length / h`` faces inside the body."""
+    if not faces.any() or min_length <= 0:
+        return faces
+    (a, P, Q), s, e, n = _corner_graph(faces)
+    graph = coo_matrix((np.ones(len(s)), (s, e)), shape=(n, n))
+    _, label = connected_components(graph, directed=False)
+    p, (nx, ny) = model.pad, model.grid.shape
+    inside = (P >= p) & (P < p + nx) & (Q >= p) & (Q < p + ny)
+    count = np.bincount(label[s], weights=inside, minlength=n)
+    keep = count[label[s]] * model.grid.spacing >= min_length
+    out = np.zeros_like(faces)
+    out[a[keep], P[keep], Q[keep]] = True
+    return out
+
+
+def _path(o) -> list[tuple[int, tuple[int, int]]]:
+    """Faces ``(axis, cell)`` crossed by the segment from node 0 to node ``o`` (cells of unit size, shifted off corners)."""
+    o = np.asarray(o, dtype=float)
+    events = []
+    for axis in (0, 1):
+        if o[axis] == 0:
+            continue
+        step = int(np.sign(o[axis]))
+        for k in range(int(abs(o[axis]))):
+            edge = 0.5 + k if step > 0 else -0.5 - k
+            events.append(((edge - _SHIFT[axis]) / o[axis], axis, step))
+    cell, out = np.zeros(2, dtype=int), []
+    for _, axis, step in sorted(events):
+        lower = cell.copy()
+        if step < 0:
+            lower[axis] -= 1
+        out.append((axis, (int(lower[0]), int(lower[1]))))
+        cell[axis] += step
+    return out
+
+
+def _crosses(model: Model, faces: np.ndarray) -> np.ndarray:
+    """``(K, nx, ny)``: the bond ``(i, o)`` passes through a face of the crack set."""
+    p, (nx, ny) = model.pad, model.grid.shape
+    out = np.zeros((len(model.offsets), nx, ny), dtype=bool)
+    for k, o in enumerate(model.offsets):
+        for axis, (qx, qy) in _path(o):
+            out[k] |= faces[axis, p + qx : p + qx + nx, p + qy : p + qy + ny]
+    return out
+
+
+def _tips(model: Model, faces: np.ndarray, body: np.ndarray) -> np.ndarray:
+    """Corners (m) where the crack set ends inside the body (degree 1, four body cells around)."""
+    if not faces.any():
+        return np.zeros((0, 2))
+    _, s, e, n = _corner_graph(faces)
+    degree = np.bincount(np.concatenate([s, e]), minlength=n)
+    px, py = body.shape
+    cells = np.zeros((px + 2, py + 2), dtype=bool)
+    cells[1:-1, 1:-1] = body
+    around = cells[:-1, :-1] & cells[1:, :-1] & cells[:-1, 1:] & cells[1:, 1:]  # (px + 1, py + 1)
+    p, (nx, ny) = model.pad, model.grid.shape
+    top = nx if model.grid.boundary == "periodic" else nx + 1
+    own = np.zeros_like(around)
+    own[p : p + top, p : p + (ny if model.grid.boundary == "periodic" else ny + 1)] = True
+    tip = (degree.reshape(px + 1, py + 1) == 1) & around & own
+    return (np.argwhere(tip) - p).astype(float) * model.grid.spacing
+
+
+def _process_zone(model: Model, off: np.ndarray, tips: np.ndarray, radius: float):
+    """Nodes with off-crack broken bonds within ``radius`` of a tip, the others (spots), and each tip's zone size."""
+    x = np.asarray(model.grid.coordinates()).reshape(-1, 2)
+    if len(tips) == 0:
+        return np.zeros_like(off), off.copy(), np.zeros(0)
+    d = np.linalg.norm(x[:, None, :] - tips[None, :, :], axis=-1)  # (N, n)
+    nearest = np.argmin(d, axis=1)
+    close = (d[np.arange(len(x)), nearest] <= radius).reshape(off.shape)
+    pz = off & close
+    dist = np.where(pz.reshape(-1), d[np.arange(len(x)), nearest], 0.0)
+    size = np.array([dist[nearest == k].max(initial=0.0) for k in range(len(tips))])
+    return pz, off & ~close, size
+
+
+def track_tips(model: Model, u, t, *, collar=None, history=None, window: int = 5, **options) -> dict:
+    """Crack set over the saves of a run: tips, length (m), its rate (m/s) and the process zone.
+
+    ``u`` is ``(n, nx, ny)`` at times ``t`` ``(n,)`` (s, increasing); ``collar`` the scene's
+    ``boundary_displacement`` ``g(t, x)`` (evaluated at ``model.collar_coordinates()``), an
+    array ``(px, py)`` or ``None``; ``history`` ``(n, K, nx, ny)`` or ``None``. ``speed`` is
+    the slope of a least-squares line through ``length`` over ``window`` saves (odd, >= 3;
+    fewer at the ends): the rate of crack advance, the tip speed of a single running tip.
+    Returns ``t``, ``tips`` ``(n, max_tips, 2)`` (unused rows 0), ``tip_count``, ``length``,
+    ``speed``, ``off_crack_length``, ``process_zone_area``, ``process_zone_size`` (largest
+    over tips) per save. Other keywords as :func:`crack_set`.
+    """
+    u, t = np.asarray(u), np.asarray(t, dtype=np.float64)
+    if u.ndim != 3 or t.shape != u.shape[:1]:
+        raise ValueError(f"u must have shape (n, nx, ny) and t shape (n,); got u {u.shape}, t {t.shape}")
+    _checks.finite("t", t)
+    if np.any(np.diff(t) <= 0):
+        raise ValueError("t must be strictly increasing")
+    window = _checks.integer("window", window, minimum=3)
+    if window % 2 == 0:
+        raise ValueError(f"window must be odd, got {window}")
+    if history is not None and np.shape(history)[:1] != t.shape:
+        raise ValueError(f"history must have shape (n, K, nx, ny) with n = {len(t)}, got {np.shape(history)}")
+    xc = model.collar_coordinates() if callable(collar) else None
+    sets = []
+    for i, ti in enumerate(t):
+        g = collar(ti, xc) if callable(collar) else collar
+        sets.append(crack_set(model, u[i], collar=g, history=None if history is None else history[i], **options))
+    return _history(sets, t, window)
+
+
+def _history(sets, t: np.ndarray, window: int) -> dict:
+    count = np.array([len(s.tips) for s in sets])
+    tips = np.zeros((len(t), max(1, count.max(initial=0)), 2))
+    for i, s in enumerate(sets):
+        tips[i, : len(s.tips)] = s.tips
+    length = np.array([s.length for s in sets])
+    half, speed = window // 2, np.zeros(len(t))
+    for i in range(len(t)):
+        lo, hi = max(0, i - half), min(len(t), i + half + 1)
+        speed[i] = np.polyfit(t[lo:hi], length[lo:hi], 1)[0] if hi - lo >= 2 else 0.0
+    return dict(
+        t=t,
+        tips=tips,
+        tip_count=count,
+        length=length,
+        speed=speed,
+        off_crack_length=np.array([s.off_crack_length for s in sets]),
+        process_zone_area=np.array([s.process_zone_area for s in sets]),
+        process_zone_size=np.array([s.process_zone_size.max(initial=0.0) for s in sets]),
+    )
