@@ -8,9 +8,15 @@ from ._chunked import simulate_chunks as simulate_chunks
 from ._compile import compiler_options as compiler_options
 from ._convergence import convergence_study as convergence_study
 from ._convergence import ConvergenceStudy as ConvergenceStudy
+from ._crackfield import crack_path_length as crack_path_length
+from ._crackfield import mode_iii_crack_field as mode_iii_crack_field
 from ._cracks import crack_opening as crack_opening
 from ._cracks import opened_crack_energy as opened_crack_energy
 from ._cracks import periodic_step as periodic_step
+from ._crackset import crack_set as crack_set
+from ._crackset import crack_tips as crack_tips
+from ._crackset import CrackSet as CrackSet
+from ._crackset import track_tips as track_tips
 from ._diagnostics import bond_elongation as bond_elongation
 from ._diagnostics import crack_length as crack_length
 from ._diagnostics import critical_bonds as critical_bonds

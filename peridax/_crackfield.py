@@ -44,7 +44,7 @@ def mode_iii_crack_field(x, *, tip, angle: float = 0.0, radius: float | None = N
     return stress_intensity * np.sqrt(2.0 * r / math.pi) / shear_modulus * np.sin(0.5 * theta)
 
 
-def path_length_inside(box, *, tip, angle: float = 0.0, radius: float | None = None, samples: int = 200_001) -> float:
+def crack_path_length(box, *, tip, angle: float = 0.0, radius: float | None = None, samples: int = 200_001) -> float:
     """Length (m) of the path from ``tip`` back to where it leaves the box ``[0, W] x [0, H]``."""
     W, H = box
     smax = 2.0 * (W + H)

@@ -109,12 +109,13 @@ def crack_set(
     cut = np.asarray(critical_bonds(model, np.zeros(model.grid.shape), **_rest(model)))  # the notch's bonds
     _refuse_loose_collar(model, broken & ~cut, collar)
     crit = opening * float(np.max(np.asarray(critical_stretch(model))))
-    faces = _prune(model, _faces(model, U, exists, crit, cut), min_length)
-    crossing = broken & _crosses(model, faces)
+    interior = _interior_corners(model, body)
+    faces = _pruned(model, _faces(model, U, exists, crit, cut), interior, min_length)
+    crossing = broken & (_crosses(model, faces) | cut)
     c = _crofton_weights(model.offsets, h)
     length = float(c @ crossing.sum(axis=(1, 2)))
     off = broken & ~crossing
-    tips = _tips(model, faces, body)
+    tips = _tips(model, faces, interior)
     pz, spots, size = _process_zone(model, off.any(axis=0), tips, radius)
     return CrackSet(
         faces=faces,
@@ -208,30 +209,77 @@ def _rest(model: Model) -> dict:
     return {"collar": np.zeros(model.padded_shape)} if model.grid.boundary == "dirichlet" else {}
 
 
-def _corner_graph(faces: np.ndarray):
-    """Corner indices of each face's two ends on the ``(px + 1, py + 1)`` corner lattice."""
-    px, py = faces.shape[1:]
+def _corner_graph(faces: np.ndarray, torus: bool = False):
+    """Corner indices of each face's two ends on the ``(px + 1, py + 1)`` corner lattice (``(px, py)``, wrapped, on a torus)."""
+    cx, cy = np.asarray(faces.shape[1:]) + (not torus)
     a, P, Q = np.nonzero(faces)
     start = np.stack([P + (a == 0), Q + (a == 1)], axis=1)
     end = start + np.stack([(a == 1), (a == 0)], axis=1)
-    flat = lambda c: c[:, 0] * (py + 1) + c[:, 1]  # noqa: E731
-    return (a, P, Q), flat(start), flat(end), (px + 1) * (py + 1)
+    flat = lambda c: (c[:, 0] % cx) * cy + c[:, 1] % cy  # noqa: E731
+    return (a, P, Q), flat(start), flat(end), int(cx * cy)
 
 
-def _prune(model: Model, faces: np.ndarray, min_length: float) -> np.ndarray:
-    """Drop the connected pieces of the crack set with fewer than ``min_length / h`` faces inside the body."""
+def _pruned(model: Model, faces: np.ndarray, interior: np.ndarray, min_length: float) -> np.ndarray:
+    """:func:`_prune` on the padded grid, or on the torus (then copied into the padding) for a periodic model."""
+    if model.grid.boundary != "periodic":
+        return _prune(model, faces, interior, min_length)
+    p, (nx, ny) = model.pad, model.grid.shape
+    torus = _prune(model, faces[:, p : p + nx, p : p + ny], interior[p : p + nx, p : p + ny], min_length, torus=True)
+    return np.pad(torus, ((0, 0), (p, p), (p, p)), mode="wrap")
+
+
+def _prune(model: Model, faces: np.ndarray, interior: np.ndarray, min_length: float, torus: bool = False) -> np.ndarray:
+    """Drop the pieces of the crack set with fewer than ``min_length / h`` faces in ``D``, then its spurs.
+
+    A spur is a chain of fewer than ``min_length / h`` faces from a tip to a branch point.
+    """
     if not faces.any() or min_length <= 0:
         return faces
-    (a, P, Q), s, e, n = _corner_graph(faces)
+    (a, P, Q), s, e, n = _corner_graph(faces, torus)
     graph = coo_matrix((np.ones(len(s)), (s, e)), shape=(n, n))
     _, label = connected_components(graph, directed=False)
-    p, (nx, ny) = model.pad, model.grid.shape
+    p, (nx, ny) = (0, faces.shape[1:]) if torus else (model.pad, model.grid.shape)
     inside = (P >= p) & (P < p + nx) & (Q >= p) & (Q < p + ny)
     count = np.bincount(label[s], weights=inside, minlength=n)
     keep = count[label[s]] * model.grid.spacing >= min_length
+    keep &= ~_spurs(s, e, interior.reshape(-1), int(min_length / model.grid.spacing))
     out = np.zeros_like(faces)
     out[a[keep], P[keep], Q[keep]] = True
     return out
+
+
+def _spurs(s: np.ndarray, e: np.ndarray, interior: np.ndarray, longest: int) -> np.ndarray:
+    """Faces on chains of at most ``longest`` faces from an interior end corner to a corner of degree >= 3."""
+    around: dict[int, list[tuple[int, int]]] = {}
+    for f, (c0, c1) in enumerate(zip(s.tolist(), e.tolist())):
+        around.setdefault(c0, []).append((c1, f))
+        around.setdefault(c1, []).append((c0, f))
+    spur = np.zeros(len(s), dtype=bool)
+    for start, links in around.items():
+        if len(links) != 1 or not interior[start]:
+            continue
+        chain, (corner, face) = [], links[0]
+        while len(chain) <= longest:
+            chain.append(face)
+            if len(around[corner]) != 2:
+                break
+            corner, face = next(link for link in around[corner] if link[1] != face)
+        if len(around[corner]) >= 3 and len(chain) <= longest:
+            spur[chain] = True
+    return spur
+
+
+def _interior_corners(model: Model, body: np.ndarray) -> np.ndarray:
+    """``(px + 1, py + 1)``: corners with four body cells around them, each counted once on a torus."""
+    px, py = body.shape
+    cells = np.zeros((px + 2, py + 2), dtype=bool)
+    cells[1:-1, 1:-1] = body
+    around = cells[:-1, :-1] & cells[1:, :-1] & cells[:-1, 1:] & cells[1:, 1:]
+    p, (nx, ny) = model.pad, model.grid.shape
+    periodic = model.grid.boundary == "periodic"
+    own = np.zeros_like(around)
+    own[p : p + nx + (not periodic), p : p + ny + (not periodic)] = True
+    return around & own
 
 
 def _path(o) -> list[tuple[int, tuple[int, int]]]:
@@ -265,22 +313,13 @@ def _crosses(model: Model, faces: np.ndarray) -> np.ndarray:
     return out
 
 
-def _tips(model: Model, faces: np.ndarray, body: np.ndarray) -> np.ndarray:
+def _tips(model: Model, faces: np.ndarray, interior: np.ndarray) -> np.ndarray:
     """Corners (m) where the crack set ends inside the body (degree 1, four body cells around)."""
     if not faces.any():
         return np.zeros((0, 2))
     _, s, e, n = _corner_graph(faces)
-    degree = np.bincount(np.concatenate([s, e]), minlength=n)
-    px, py = body.shape
-    cells = np.zeros((px + 2, py + 2), dtype=bool)
-    cells[1:-1, 1:-1] = body
-    around = cells[:-1, :-1] & cells[1:, :-1] & cells[:-1, 1:] & cells[1:, 1:]  # (px + 1, py + 1)
-    p, (nx, ny) = model.pad, model.grid.shape
-    top = nx if model.grid.boundary == "periodic" else nx + 1
-    own = np.zeros_like(around)
-    own[p : p + top, p : p + (ny if model.grid.boundary == "periodic" else ny + 1)] = True
-    tip = (degree.reshape(px + 1, py + 1) == 1) & around & own
-    return (np.argwhere(tip) - p).astype(float) * model.grid.spacing
+    degree = np.bincount(np.concatenate([s, e]), minlength=n).reshape(interior.shape)
+    return (np.argwhere((degree == 1) & interior) - model.pad).astype(float) * model.grid.spacing
 
 
 def _process_zone(model: Model, off: np.ndarray, tips: np.ndarray, radius: float):

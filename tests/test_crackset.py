@@ -1,0 +1,121 @@
+"""Crack set, length, tips and process zone of running cracks (docs/fracture.md, "Running cracks")."""
+
+import math
+
+import numpy as np
+import pytest
+
+import peridax as pdx
+from peridax._fracture_scenes import _material
+
+N = 32  # nodes across H = 1: m = 3, eps = 3/32
+BOX = (1.5, 1.0)
+
+
+@pytest.fixture(scope="module")
+def model():
+    h = 1.0 / N
+    grid = pdx.Grid((int(BOX[0] * N), N), h, boundary="dirichlet")
+    return pdx.Model(_material(0.01, 3 * h), grid)
+
+
+def running_crack(model, tip, angle=0.0, radius=None, zone=1.0):
+    """Field and collar of a crack from the left edge with the mode III tip field; process zone ~ ``zone * eps``."""
+    G = float(model.shear_modulus)
+    K = G * float(model.material.potential.rbar) * math.sqrt(2.0 * math.pi * zone)
+    kw = dict(tip=tip, angle=angle, radius=radius, stress_intensity=K, shear_modulus=G)
+    u = pdx.mode_iii_crack_field(np.asarray(model.grid.coordinates()), **kw)
+    g = pdx.mode_iii_crack_field(np.asarray(model.collar_coordinates()), **kw)
+    return u, g, pdx.crack_path_length(model.grid.extent, tip=tip, angle=angle, radius=radius)
+
+
+CASES = {"straight": ((1.0, 0.5), 0.0), "inclined 30": ((1.0, 0.6), math.radians(30.0))}
+
+
+@pytest.mark.parametrize("name", CASES)
+def test_running_crack_length_within_3_percent(model, name):
+    tip, angle = CASES[name]
+    u, g, exact = running_crack(model, tip, angle)
+    cs = pdx.crack_set(model, u, collar=g)
+    assert abs(cs.length / exact - 1.0) < 0.03  # measured: -0.6% straight, -1.9% at 30 deg (docs/fracture.md)
+    # the field has a process zone, which the all-broken-bonds measure counts as crack:
+    assert float(pdx.crack_length(model, u, collar=g)) / exact - 1.0 > 0.05
+    assert cs.process_zone_area > 0 and cs.spots_area == 0.0
+    assert len(cs.tips) == 1
+    assert np.hypot(*(cs.tips[0] - np.asarray(tip))) <= 1.5 * model.grid.spacing  # a corner within a cell of the tip
+    assert 0 < cs.process_zone_size[0] <= 2.0 * float(model.material.horizon)
+
+
+def test_length_splits_crack_length_exactly(model):
+    u, g, _ = running_crack(model, (1.0, 0.6), math.radians(30.0))
+    cs = pdx.crack_set(model, u, collar=g)
+    assert cs.length + cs.off_crack_length == pytest.approx(float(pdx.crack_length(model, u, collar=g)), rel=1e-6)
+    assert np.array_equal(cs.crossing, cs.crossing & np.asarray(pdx.critical_bonds(model, u, collar=g)))
+
+
+def test_two_cracks_two_tips(model):
+    u1, g1, l1 = running_crack(model, (0.6, 0.5))
+    u2, g2, _ = running_crack(model, (0.9, 0.5), angle=math.pi)  # from the right edge, towards -x
+    cs = pdx.crack_set(model, u1 + u2, collar=g1 + g2)
+    tips = cs.tips[np.argsort(cs.tips[:, 0])]
+    assert tips.shape == (2, 2)
+    assert np.allclose(tips, [[0.6, 0.5], [0.9, 0.5]], atol=1.5 * model.grid.spacing)
+    assert cs.length / (l1 + 0.6) - 1.0 == pytest.approx(0.0, abs=0.03)  # the two paths: 0.6 m each
+
+
+def test_notch_is_crack_set_and_periodic_step_has_no_tip():
+    h = 1.0 / 24
+    grid = pdx.Grid((48, 24), h, boundary="dirichlet")
+    notched = pdx.Model(_material(0.01, 3 * h), grid, notch=[[-h, 0.5], [0.75, 0.5]])
+    zero = np.zeros(grid.shape)
+    cs = pdx.crack_set(notched, zero)
+    assert cs.off_crack_length == 0.0
+    assert cs.length == pytest.approx(float(pdx.crack_length(notched, zero)), rel=1e-6)
+    assert np.allclose(cs.tips, [[0.75, 0.5]])
+    torus = pdx.Model(_material(0.01, 3 * h), pdx.Grid((24, 24), h))
+    u, length = pdx.periodic_step(torus.grid, (1, 0), 1.0)
+    cs = pdx.crack_set(torus, u)
+    assert cs.tips.shape == (0, 2)
+    assert cs.length == pytest.approx(length, rel=0.01)  # Cauchy-Crofton angular rule at m = 3, 0 deg
+    assert pdx.crack_set(torus, zero[:24]).length == 0.0
+
+
+def test_track_tips_speed(model):
+    """Tip moving at 0.5 m/s: the length's slope over the saves gives the speed."""
+    t = np.linspace(0.0, 0.6, 13)
+    fields = [running_crack(model, (0.5 + 0.5 * ti, 0.5)) for ti in t]
+    u, g = np.stack([f[0] for f in fields]), np.stack([f[1] for f in fields])
+    track = pdx.track_tips(model, u, t, collar=lambda ti, x: g[int(np.argmin(np.abs(t - ti)))])
+    inner = slice(2, -2)
+    assert np.allclose(track["speed"][inner], 0.5, rtol=0.1)  # tip snaps to corners: h = 0.031 m per 0.0625 s steps
+    assert np.all(track["tip_count"] == 1)
+    assert np.allclose(track["tips"][:, 0, 0], 0.5 + 0.5 * t, atol=1.5 * model.grid.spacing)
+    assert np.all(np.isfinite(track["length"])) and np.all(track["process_zone_area"] > 0)
+
+
+def test_bad_input(model):
+    u, g, _ = running_crack(model, (1.0, 0.5))
+    with pytest.raises(ValueError, match="u must have shape"):
+        pdx.crack_set(model, u[:, :-1], collar=g)
+    with pytest.raises(ValueError, match="collar must have shape"):
+        pdx.crack_set(model, u, collar=g[1:])
+    with pytest.raises(ValueError, match="collar is required"):
+        pdx.crack_set(model, u)
+    with pytest.raises(ValueError, match="finite"):
+        pdx.crack_set(model, np.where(u > 0.1, np.nan, u), collar=g)
+    with pytest.raises(ValueError, match="opening must be >= "):
+        pdx.crack_set(model, u, collar=g, opening=0.3)
+    with pytest.raises(ValueError, match="min_length"):
+        pdx.crack_set(model, u, collar=g, min_length=-1.0)
+    with pytest.raises(ValueError, match="min_length"):
+        pdx.crack_set(model, u, collar=g, min_length=10.0)
+    with pytest.raises(ValueError, match="process_radius"):
+        pdx.crack_set(model, u, collar=g, process_radius=0.0)
+    with pytest.raises(TypeError, match="model"):
+        pdx.crack_set("model", u)
+    with pytest.raises(ValueError, match="t must be strictly increasing"):
+        pdx.track_tips(model, np.stack([u, u]), [1.0, 1.0], collar=g)
+    with pytest.raises(ValueError, match="window must be odd"):
+        pdx.track_tips(model, np.stack([u, u]), [0.0, 1.0], collar=g, window=4)
+    # at rest near the collar: collar=None is accepted on a dirichlet model
+    assert pdx.crack_set(model, np.zeros(model.grid.shape)).length == 0.0
