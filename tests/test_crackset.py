@@ -87,7 +87,10 @@ def test_track_tips_speed(model):
     u, g = np.stack([f[0] for f in fields]), np.stack([f[1] for f in fields])
     track = pdx.track_tips(model, u, t, collar=lambda ti, x: g[int(np.argmin(np.abs(t - ti)))])
     inner = slice(2, -2)
-    assert np.allclose(track["speed"][inner], 0.5, rtol=0.1)  # tip snaps to corners: h = 0.031 m per 0.0625 s steps
+    # the crack set grows by whole faces (h = 0.031 m) while the tip moves 0.8 h per save, so single
+    # 5-save slopes scatter by up to ~h / (4 saves * 0.8 h) = 30%; their mean is the speed:
+    assert np.mean(track["speed"][inner]) == pytest.approx(0.5, rel=0.03)
+    assert np.allclose(track["speed"][inner], 0.5, rtol=0.3)
     assert np.all(track["tip_count"] == 1)
     assert np.allclose(track["tips"][:, 0, 0], 0.5 + 0.5 * t, atol=1.5 * model.grid.spacing)
     assert np.all(np.isfinite(track["length"])) and np.all(track["process_zone_area"] > 0)
