@@ -27,10 +27,10 @@ from peridax._fracture_scenes import _material
 
 BOX = (1.5, 1.0)
 CASES = {
-    "straight": dict(tip=(1.0, 0.5), angle=0.0, radius=None),
-    "inclined 30 deg": dict(tip=(1.0, 0.6), angle=math.radians(30.0), radius=None),
-    "inclined 45 deg": dict(tip=(0.9, 0.7), angle=math.radians(45.0), radius=None),
-    "arc (radius 1 m)": dict(tip=(1.1, 0.45), angle=0.0, radius=1.0),
+    "straight": {"tip": (1.0, 0.5), "angle": 0.0, "radius": None},
+    "inclined 30 deg": {"tip": (1.0, 0.6), "angle": math.radians(30.0), "radius": None},
+    "inclined 45 deg": {"tip": (0.9, 0.7), "angle": math.radians(45.0), "radius": None},
+    "arc (radius 1 m)": {"tip": (1.1, 0.45), "angle": 0.0, "radius": 1.0},
 }
 RESULTS = pathlib.Path(__file__).parent / "results"
 
@@ -60,11 +60,11 @@ def synthetic_rows(resolutions, zone):
             seconds = time.perf_counter() - start
             old = float(pdx.crack_length(model, u, collar=g))
             tip_error = float(np.min(np.hypot(*(cs.tips - np.asarray(case["tip"])).T))) if len(cs.tips) else None
-            rows.append(dict(case=name, resolution=n, h=1.0 / n, exact=exact, crack_set=cs.length,
-                             crack_set_error=cs.length / exact - 1.0, crack_length=old,
-                             crack_length_error=old / exact - 1.0, tips=cs.tips.tolist(), tip_error=tip_error,
-                             process_zone_area=cs.process_zone_area, process_zone_size=cs.process_zone_size.tolist(),
-                             spots_area=cs.spots_area, seconds=seconds))
+            rows.append({"case": name, "resolution": n, "h": 1.0 / n, "exact": exact, "crack_set": cs.length,
+                             "crack_set_error": cs.length / exact - 1.0, "crack_length": old,
+                             "crack_length_error": old / exact - 1.0, "tips": cs.tips.tolist(), "tip_error": tip_error,
+                             "process_zone_area": cs.process_zone_area, "process_zone_size": cs.process_zone_size.tolist(),
+                             "spots_area": cs.spots_area, "seconds": seconds})
     return rows
 
 
@@ -87,22 +87,22 @@ def scene(n):
     saves = []
     for i, t in enumerate(np.asarray(sol.t)):
         g = collar(t, xc)
-        saves.append(dict(t=float(t), tip_track=across_line_tip(model, sol.u[i], g, n // 2),
-                          crack_set=float(track["length"][i]), crack_length=float(pdx.crack_length(model, sol.u[i], collar=g)),
-                          tips=track["tips"][i, : track["tip_count"][i]].tolist(), speed=float(track["speed"][i]),
-                          process_zone_area=float(track["process_zone_area"][i])))
+        saves.append({"t": float(t), "tip_track": across_line_tip(model, sol.u[i], g, n // 2),
+                          "crack_set": float(track["length"][i]), "crack_length": float(pdx.crack_length(model, sol.u[i], collar=g)),
+                          "tips": track["tips"][i, : track["tip_count"][i]].tolist(), "speed": float(track["speed"][i]),
+                          "process_zone_area": float(track["process_zone_area"][i])})
     running = [s for s in saves if s["tip_track"] > 0.5 + 2.0 * model.grid.spacing]
-    err = lambda key: np.array([s[key] / s["tip_track"] - 1.0 for s in running])  # noqa: E731
+    err = lambda key: np.array([s[key] / s["tip_track"] - 1.0 for s in running])
     t_run = np.array([s["t"] for s in running])
-    slope = lambda key: float(np.polyfit(t_run, [s[key] for s in running], 1)[0])  # noqa: E731
-    summary = dict(resolution=n, saves=len(saves), running_saves=len(running), simulate_s=simulate_s,
-                   crack_set_error_mean=float(np.mean(err("crack_set"))), crack_set_error_min=float(err("crack_set").min()),
-                   crack_set_error_max=float(err("crack_set").max()),
-                   crack_length_error_mean=float(np.mean(err("crack_length"))),
-                   crack_length_error_max=float(err("crack_length").max()),
-                   speed_tip_track=slope("tip_track"), speed_crack_set=slope("crack_set"),
-                   speed_crack_length=slope("crack_length"))
-    return model, sol, collar, dict(summary=summary, saves=saves)
+    slope = lambda key: float(np.polyfit(t_run, [s[key] for s in running], 1)[0])
+    summary = {"resolution": n, "saves": len(saves), "running_saves": len(running), "simulate_s": simulate_s,
+                   "crack_set_error_mean": float(np.mean(err("crack_set"))), "crack_set_error_min": float(err("crack_set").min()),
+                   "crack_set_error_max": float(err("crack_set").max()),
+                   "crack_length_error_mean": float(np.mean(err("crack_length"))),
+                   "crack_length_error_max": float(err("crack_length").max()),
+                   "speed_tip_track": slope("tip_track"), "speed_crack_set": slope("crack_set"),
+                   "speed_crack_length": slope("crack_length")}
+    return model, sol, collar, {"summary": summary, "saves": saves}
 
 
 def figure(path, resolutions, zone, scene_parts):
@@ -115,11 +115,11 @@ def figure(path, resolutions, zone, scene_parts):
     model = plate(resolutions[1])
     case = CASES["arc (radius 1 m)"]
     u, g = synthetic(model, case, zone)
-    panels = [(axes[0], model, u, g, "arc crack, LEFM tip field, n = %d" % resolutions[1])]
+    panels = [(axes[0], model, u, g, f"arc crack, LEFM tip field, n = {resolutions[1]}")]
     if scene_parts is not None:
         m2, sol, collar = scene_parts
         panels.append((axes[1], m2, np.asarray(sol.u[-1]), collar(sol.t[-1], m2.collar_coordinates()),
-                       "default scene at t = %.2f s" % float(sol.t[-1])))
+                       f"default scene at t = {float(sol.t[-1]):.2f} s"))
     for ax, m, uu, gg, title in panels:
         cs = pdx.crack_set(m, uu, collar=gg)
         x = np.asarray(m.grid.coordinates())
@@ -148,10 +148,10 @@ def markdown(rows, scene_result):
         s = scene_result["summary"]
         lines += ["", "| default scene n | running saves | crack set error mean [min, max] | crack_length error mean [max] | speed: tip track / crack set / crack_length (m/s) |",
                   "|---|---|---|---|---|",
-                  f"| {s['resolution']} | {s['running_saves']} | {100 * s['crack_set_error_mean']:+.1f}% "
+                  (f"| {s['resolution']} | {s['running_saves']} | {100 * s['crack_set_error_mean']:+.1f}% "
                   f"[{100 * s['crack_set_error_min']:+.1f}%, {100 * s['crack_set_error_max']:+.1f}%] | "
                   f"{100 * s['crack_length_error_mean']:+.1f}% [{100 * s['crack_length_error_max']:+.1f}%] | "
-                  f"{s['speed_tip_track']:.3f} / {s['speed_crack_set']:.3f} / {s['speed_crack_length']:.3f} |"]
+                  f"{s['speed_tip_track']:.3f} / {s['speed_crack_set']:.3f} / {s['speed_crack_length']:.3f} |")]
     return "\n".join(lines)
 
 
@@ -169,8 +169,8 @@ def main():
     print(markdown(rows, scene_result))
     RESULTS.mkdir(exist_ok=True)
     figure(RESULTS / "crackset.png", args.resolutions, args.zone, scene_parts)
-    out = dict(machine="shared CPU, 2 cores for ~8 users: times are indicative only", horizon_ratio=3.0, zone=args.zone,
-               box=BOX, synthetic=rows, scene=scene_result, command="PYTHONPATH=$PWD python benchmarks/crackset.py")
+    out = {"machine": "shared CPU, 2 cores for ~8 users: times are indicative only", "horizon_ratio": 3.0, "zone": args.zone,
+               "box": BOX, "synthetic": rows, "scene": scene_result, "command": "PYTHONPATH=$PWD python benchmarks/crackset.py"}
     (RESULTS / "crackset.json").write_text(json.dumps(out, indent=1))
 
 

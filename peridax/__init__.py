@@ -16,7 +16,8 @@ from ._cracks import periodic_step as periodic_step
 from ._crackset import crack_set as crack_set
 from ._crackset import crack_tips as crack_tips
 from ._crackset import CrackSet as CrackSet
-from ._crackset import track_tips as track_tips
+from ._cracktrack import crack_history as crack_history
+from ._cracktrack import track_tips as track_tips
 from ._diagnostics import bond_elongation as bond_elongation
 from ._diagnostics import crack_length as crack_length
 from ._diagnostics import critical_bonds as critical_bonds

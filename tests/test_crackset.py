@@ -23,7 +23,7 @@ def running_crack(model, tip, angle=0.0, radius=None, zone=1.0):
     """Field and collar of a crack from the left edge with the mode III tip field; process zone ~ ``zone * eps``."""
     G = float(model.shear_modulus)
     K = G * float(model.material.potential.rbar) * math.sqrt(2.0 * math.pi * zone)
-    kw = dict(tip=tip, angle=angle, radius=radius, stress_intensity=K, shear_modulus=G)
+    kw = {"tip": tip, "angle": angle, "radius": radius, "stress_intensity": K, "shear_modulus": G}
     u = pdx.mode_iii_crack_field(np.asarray(model.grid.coordinates()), **kw)
     g = pdx.mode_iii_crack_field(np.asarray(model.collar_coordinates()), **kw)
     return u, g, pdx.crack_path_length(model.grid.extent, tip=tip, angle=angle, radius=radius)
@@ -94,6 +94,9 @@ def test_track_tips_speed(model):
     assert np.all(track["tip_count"] == 1)
     assert np.allclose(track["tips"][:, 0, 0], 0.5 + 0.5 * t, atol=1.5 * model.grid.spacing)
     assert np.all(np.isfinite(track["length"])) and np.all(track["process_zone_area"] > 0)
+    history = pdx.crack_history(model, u[:3], t[:3], collar=lambda ti, x: g[int(np.argmin(np.abs(t - ti)))])
+    assert set(history["units"]) == set(history) - {"units"} and history["units"]["speed"] == "m/s"
+    assert np.array_equal(history["length"], track["length"][:3]) and history["tips"].shape == (3, 1, 2)
 
 
 def test_bad_input(model):
