@@ -4,7 +4,8 @@ Synthetic running cracks (straight, 30 deg, 45 deg, circular arc) from the left 
 1.5 x 1 dirichlet plate, faces opened and the tip carrying the mode III LEFM field with
 ``K = G rbar sqrt(2 pi zone)`` (process zone ~ ``zone * eps`` ahead of the tip), at m = 3 and
 three resolutions; and the simulated default scene (``mode_iii_edge_crack``) at a small size,
-where the reference tip is the end of the unbroken run of across-line bonds from the left edge.
+where the reference tip is the far end of the last broken bond across the crack line (saves while
+it runs: from 2 spacings past the notch to 2 eps before the right collar).
 
     PYTHONPATH=$PWD python benchmarks/crackset.py [--resolutions 32 48 64] [--scene 24]
 
@@ -69,10 +70,10 @@ def synthetic_rows(resolutions, zone):
 
 
 def across_line_tip(model, u, g, row):
-    """End (m) of the unbroken run of bonds ``(0, 1)`` across the line between node rows ``row - 1`` and ``row``."""
+    """Tip (m) of a straight crack between node rows ``row - 1`` and ``row``: the far end of the last broken bond ``(0, 1)`` across it."""
     k = int(np.flatnonzero((model.offsets == (0, 1)).all(axis=1))[0])
     across = np.asarray(pdx.critical_bonds(model, u, collar=g))[k, :, row - 1]
-    return model.grid.spacing * (len(across) if across.all() else int(np.argmin(across)))
+    return model.grid.spacing * (int(np.flatnonzero(across).max()) + 1 if across.any() else 0)
 
 
 def scene(n):
@@ -91,7 +92,8 @@ def scene(n):
                           "crack_set": float(track["length"][i]), "crack_length": float(pdx.crack_length(model, sol.u[i], collar=g)),
                           "tips": track["tips"][i, : track["tip_count"][i]].tolist(), "speed": float(track["speed"][i]),
                           "process_zone_area": float(track["process_zone_area"][i])})
-    running = [s for s in saves if s["tip_track"] > 0.5 + 2.0 * model.grid.spacing]
+    far = model.grid.extent[0] - 2.0 * float(model.material.horizon)  # before the tip meets the right collar
+    running = [s for s in saves if 0.5 + 2.0 * model.grid.spacing < s["tip_track"] < far]
     err = lambda key: np.array([s[key] / s["tip_track"] - 1.0 for s in running])
     t_run = np.array([s["t"] for s in running])
     slope = lambda key: float(np.polyfit(t_run, [s[key] for s in running], 1)[0])
