@@ -116,7 +116,7 @@ def crack_set(
     length = float(c @ crossing.sum(axis=(1, 2)))
     off = broken & ~crossing
     tips = _tips(model, faces, interior)
-    pz, spots, size = _process_zone(model, off.any(axis=0), tips, radius)
+    pz, spots, size = _process_zone(model, np.asarray(off.any(axis=0)), tips, radius)
     return CrackSet(
         faces=faces,
         crossing=crossing,
