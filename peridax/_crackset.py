@@ -111,6 +111,8 @@ def crack_set(
     crit = opening * float(np.max(np.asarray(critical_stretch(model))))
     interior = _interior_corners(model, body)
     faces = _pruned(model, _faces(model, U, exists, crit, cut), interior, min_length)
+    weak = _faces(model, U, exists, float(np.min(np.asarray(critical_stretch(model)))), cut)
+    faces = _pruned(model, _extend(faces, weak, interior), interior, min_length)
     crossing = broken & (_crosses(model, faces) | cut)
     c = _crofton_weights(model.offsets, h)
     length = float(c @ crossing.sum(axis=(1, 2)))
@@ -183,6 +185,20 @@ def _refuse_loose_collar(model: Model, broken: np.ndarray, collar) -> None:
             "collar are past their critical stretch, so u is not at rest near the collar; pass "
             "collar=g(t, model.collar_coordinates()) (or zeros of model.padded_shape if the collar is at rest)"
         )
+
+
+def _extend(faces: np.ndarray, weak: np.ndarray, interior: np.ndarray) -> np.ndarray:
+    """Grow the crack set from its tips along ``weak`` faces (nearest-neighbour bond broken) until none touches a tip."""
+    for _ in range(int(weak.sum())):
+        _, s, e, n = _corner_graph(faces)
+        tip = (np.bincount(np.concatenate([s, e]), minlength=n) == 1) & interior.reshape(-1)
+        (a, P, Q), ws, we, _ = _corner_graph(weak & ~faces)
+        grow = tip[ws] | tip[we]
+        if not grow.any():
+            break
+        faces = faces.copy()
+        faces[a[grow], P[grow], Q[grow]] = True
+    return faces
 
 
 def _shifted_stack(model: Model, padded: np.ndarray) -> np.ndarray:
