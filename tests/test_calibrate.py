@@ -449,7 +449,7 @@ _FLOAT32_FITS = textwrap.dedent(
 
 def test_docs_fits_converge_with_x64_off(tmp_path):
     env = {"PYTHONPATH": str(Path(__file__).resolve().parents[1]), "JAX_ENABLE_X64": "0", "JAX_PLATFORMS": "cpu"}
-    out = subprocess.run([sys.executable, "-c", _FLOAT32_FITS], env=env, capture_output=True, text=True, timeout=600)
+    out = subprocess.run([sys.executable, "-c", _FLOAT32_FITS], env=env, capture_output=True, text=True, timeout=600, check=False)
     assert out.returncode == 0, out.stderr
     report = json.loads(out.stdout.splitlines()[-1])
     for name in ("continuum", "discrete", "glass"):
