@@ -80,7 +80,8 @@ def memory_check(batch: int, steps: int, save_every: int, save: str, dt: float):
     stacked = pdx.stack_models(models)
     args = (stacked, jnp.broadcast_to(u0, (batch, N, N)), jnp.broadcast_to(v0, (batch, N, N)), jnp.full((batch,), dt))
     observe = _sweep.observer(save, grid.cell_area)
-    compiled = _sweep._run_batch.lower(*args, steps, save_every, observe, batch, None).compile().compiled
+    run_batch = eqx.filter_jit(_sweep._run_batch.__wrapped__)  # peridax's jit wrapper has no .lower: the plain filter_jit
+    compiled = run_batch.lower(*args, steps, save_every, observe, batch, None).compile().compiled
     mem = compiled.memory_analysis()
     measured = mem.argument_size_in_bytes + mem.output_size_in_bytes + mem.temp_size_in_bytes - mem.alias_size_in_bytes
     est = pdx.sweep_memory(stacked, batch, steps=steps, save_every=save_every, save=save)
