@@ -198,7 +198,8 @@ def localization_study(ks, times, force, irreversible=False):
     for k in ks:
         eps = 2.0**-k
         n = 3 * 2**k
-        model = pdx.Model(scenes._material(0.01, eps), pdx.Grid((n, n), 1.0 / n, boundary="dirichlet"))
+        material = pdx.calibrate(shear_modulus=1.0, wave_speed=1.0, energy_release_rate=0.01, horizon=eps, potential="exponential", influence="linear").material
+        model = pdx.Model(material, pdx.Grid((n, n), 1.0 / n, boundary="dirichlet"))
         x = model.grid.coordinates()
         taper = jnp.clip((0.4 - jnp.max(jnp.abs(x - 0.5), axis=-1)) / 0.1, 0.0, 1.0)
         taper = jnp.sin(0.5 * jnp.pi * taper) ** 2

@@ -1,20 +1,21 @@
-r"""Fracture scenes as pure builders, and the measurements made on their runs.
+r"""Fracture scenes built as :class:`peridax._scene.Scene` data, and the measurements made on their runs.
 
-Each builder takes plain parameters and returns ``(model, u0, v0, run)`` with ``run`` the
-keyword arguments of :func:`peridax.simulate`, so ``simulate(model, u0, v0, **run)``
-runs the scene. Units are scaled: ``G = 1`` Pa, ``rho = 1`` kg/m^2 (so ``c_s = 1`` m/s),
-height ``H = 1`` m; the potential is exponential and ``J`` linear, with ``f'(0)`` and
-``f_inf`` set from ``G`` and ``G_c`` (continuum constants, PHYSICS.md §2).
+Each builder takes plain parameters, makes the scene (the same data a TOML scene file
+holds: :func:`edge_crack_scene`, :func:`nucleation_scene`) and returns
+``(model, u0, v0, run)`` with ``run`` the keyword arguments of :func:`peridax.simulate`, so
+``simulate(model, u0, v0, **run)`` runs the scene. Units are scaled: ``G = 1`` Pa,
+``rho = 1`` kg/m^2 (so ``c_s = 1`` m/s), height ``H = 1`` m; the material comes from the
+``[calibration]`` closed form (``docs/physics.md`` §2): exponential potential, linear ``J``.
 
 * :func:`mode_iii_edge_crack`: a ``W x H`` plate, an edge notch along ``y = H/2`` from the
   left edge, collar displacements ``+U(t)`` above and ``-U(t)`` below (on the faces
   parallel to the crack), ``U`` ramped to ``load`` times the discrete Griffith threshold
   ``U_c = sqrt(G_c,h H / (2 G_h))`` of a strip (release rate ``2 G U^2 / H``). The collar
-  on the left continues the crack (``U sign(y - H/2)``), on the right the uncracked
+  on the left continues the notch (``U sign(y - H/2)``), on the right the uncracked
   shear (``U (2y/H - 1)``).
 * :func:`nucleation_plate`: the same plate without a notch, sheared through its collar,
-  with a clamped circular hole (a rigid inclusion, masked out of ``D``); the inclusion
-  doubles the shear at its top and bottom, where a crack along ``x`` should appear.
+  with a clamped circular hole (a rigid inclusion, a void of the mask: collar held at 0);
+  the inclusion doubles the shear at its top and bottom, where a crack along ``x`` should appear.
 """
 
 from __future__ import annotations
@@ -26,25 +27,10 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array
 
-from . import _checks
+from . import _checks, _scene_fields
 from ._diagnostics import damage
-from ._grid import Grid
-from ._influence import Linear
-from ._material import Material
 from ._model import Model
-from ._potentials import Exponential
-
-
-def _material(energy_release_rate: float, horizon: float) -> Material:
-    influence = Linear()
-    m2 = float(influence.moment(2))
-    pot = Exponential(fp0=1.0 / (2.0 * math.pi * m2), finf=energy_release_rate / (4.0 * m2))
-    return Material(potential=pot, influence=influence, horizon=horizon, density=1.0)
-
-
-def _steps(duration: float, dt: float, saves: int) -> tuple[int, int]:
-    every = max(1, int(math.ceil(duration / dt / saves)))
-    return every * saves, every
+from ._scene import Scene
 
 
 def griffith_displacement(model: Model, height: float = 1.0) -> float:
@@ -52,7 +38,21 @@ def griffith_displacement(model: Model, height: float = 1.0) -> float:
     return math.sqrt(float(model.energy_release_rate) * height / (2.0 * float(model.shear_modulus)))
 
 
-def mode_iii_edge_crack(
+def _plate(name: str, resolution: int, width: float, horizon_ratio: float, energy_release_rate: float, duration: float, saves: int, courant: float) -> dict:
+    """Scene data of a ``W x 1`` m dirichlet plate, ``resolution`` nodes across, scaled calibrated material."""
+    h = 1.0 / resolution
+    nx = int(round(width / h))
+    return {
+        "name": name,
+        "calibration": {"shear_modulus": 1.0, "wave_speed": 1.0, "energy_release_rate": energy_release_rate, "horizon": horizon_ratio * h,
+                        "potential": "exponential", "influence": "linear"},
+        "grid": {"shape": [nx, resolution], "size": [nx * h, 1.0], "boundary": "dirichlet"},
+        "time": {"dt_fraction": courant, "duration": duration},
+        "outputs": {"saves": saves, "figures": False},
+    }
+
+
+def edge_crack_scene(
     *,
     resolution: int = 32,
     width: float = 2.0,
@@ -65,7 +65,26 @@ def mode_iii_edge_crack(
     saves: int = 30,
     courant: float = 0.8,
     irreversible: bool = False,
-):
+) -> Scene:
+    """The :class:`Scene` of :func:`mode_iii_edge_crack` (same arguments)."""
+    n = _checks.integer("resolution", resolution, minimum=8)
+    if n % 2:
+        raise ValueError(f"resolution must be even (the crack line runs between node rows), got {n}")
+    for name, value in (("width", width), ("load", load), ("ramp_time", ramp_time), ("duration", duration)):
+        _checks.positive(name, value)
+    if not 0 < notch_length < width:
+        raise ValueError(f"notch_length must be in (0, width = {width:g}), got {notch_length!r}")
+    if not 0 < courant <= 1:
+        raise ValueError(f"courant must be in (0, 1], got {courant!r}")
+    data = _plate("mode_iii_edge_crack", n, width, horizon_ratio, energy_release_rate, duration, saves, courant)
+    data["notch"], data["irreversible"] = [[[-1.0 / n, 0.5], [notch_length, 0.5]]], bool(irreversible)
+    unloaded = Scene.from_dict(data, "mode_iii_edge_crack")
+    stencil = Model(_scene_fields.material(unloaded.data), _scene_fields.grid(unloaded.data))  # G_h, G_c,h: the stencil's, not the notch's
+    data["loading"] = {"collar": {"amplitude": load * griffith_displacement(stencil), "start": 0.0, "ramp": ramp_time, "faces": "y"}}
+    return Scene.from_dict(data, "mode_iii_edge_crack")
+
+
+def mode_iii_edge_crack(**kwargs):
     """Mode III edge crack: returns ``(model, u0, v0, run)`` (see the module doc).
 
     Args:
@@ -78,38 +97,13 @@ def mode_iii_edge_crack(
         horizon_ratio: ``m = eps / h`` (>= 1).
         energy_release_rate: ``G_c`` in J/m^2 (> 0).
         saves: number of saved states after the initial one.
-        courant: ``dt`` as a fraction of ``model.stable_time_step()`` in ``(0, 1]``.
+        courant: ``dt`` at most this fraction of ``model.stable_time_step()``, in ``(0, 1]``.
         irreversible: carry the bond history (see :func:`peridax.simulate`).
     """
-    n = _checks.integer("resolution", resolution, minimum=8)
-    if n % 2:
-        raise ValueError(f"resolution must be even (the crack line runs between node rows), got {n}")
-    for name, value in (("width", width), ("load", load), ("ramp_time", ramp_time), ("duration", duration)):
-        _checks.positive(name, value)
-    if not 0 < notch_length < width:
-        raise ValueError(f"notch_length must be in (0, width = {width:g}), got {notch_length!r}")
-    if not 0 < courant <= 1:
-        raise ValueError(f"courant must be in (0, 1], got {courant!r}")
-    h = 1.0 / n
-    nx = int(round(width / h))
-    grid = Grid((nx, n), h, boundary="dirichlet")
-    model = Model(_material(energy_release_rate, horizon_ratio * h), grid, notch=[[-h, 0.5], [notch_length, 0.5]])
-    u_max = load * griffith_displacement(model)
-
-    def collar(t, x):
-        y = x[..., 1] - 0.5
-        shape = jnp.where(x[..., 0] < 0, jnp.sign(y), jnp.clip(2.0 * y, -1.0, 1.0))
-        shape = jnp.where(x[..., 1] > 1.0, 1.0, jnp.where(x[..., 1] < 0.0, -1.0, shape))
-        return u_max * jnp.minimum(t / ramp_time, 1.0) * shape
-
-    dt = courant * float(model.stable_time_step())
-    steps, every = _steps(duration, dt, saves)
-    zero = jnp.zeros(grid.shape)
-    run = dict(dt=dt, steps=steps, save_every=every, boundary_displacement=collar, irreversible=irreversible)
-    return model, zero, zero, run
+    return _run_of(edge_crack_scene(**kwargs))
 
 
-def nucleation_plate(
+def nucleation_scene(
     *,
     resolution: int = 24,
     width: float = 2.0,
@@ -120,7 +114,20 @@ def nucleation_plate(
     energy_release_rate: float = 0.01,
     saves: int = 35,
     courant: float = 0.8,
-):
+) -> Scene:
+    """The :class:`Scene` of :func:`nucleation_plate` (same arguments)."""
+    n = _checks.integer("resolution", resolution, minimum=8)
+    for name, value in (("width", width), ("inclusion_radius", inclusion_radius), ("load_rate", load_rate), ("duration", duration)):
+        _checks.positive(name, value)
+    if not inclusion_radius < 0.25:
+        raise ValueError(f"inclusion_radius must be < 0.25 H, got {inclusion_radius!r}")
+    data = _plate("nucleation_plate", n, width, horizon_ratio, energy_release_rate, duration, saves, courant)
+    data["mask"] = {"disks": [[0.5 * data["grid"]["size"][0], 0.5, inclusion_radius]]}
+    data["loading"] = {"collar": {"amplitude": load_rate * duration, "ramp": duration, "faces": "y"}}
+    return Scene.from_dict(data, "nucleation_plate")
+
+
+def nucleation_plate(**kwargs):
     """Nucleation without a notch: a sheared plate with a clamped circular hole; returns ``(model, u0, v0, run)``.
 
     The collar (dirichlet, and the masked-out disk of radius ``inclusion_radius`` at the
@@ -128,30 +135,14 @@ def nucleation_plate(
     ``phi = +-1`` on the faces ``y = H, 0``, ``2y/H - 1`` on the side collars (the uniform
     shear) and 0 in the inclusion. The inclusion doubles the shear strain ``du/dr`` at its
     top and bottom (``u = gamma (r - a^2/r) sin(theta)``), where a crack along ``x`` should
-    appear. ``resolution`` nodes across ``H = 1``.
+    appear. ``resolution`` nodes across ``H = 1``; other arguments as for :func:`nucleation_scene`.
     """
-    n = _checks.integer("resolution", resolution, minimum=8)
-    for name, value in (("width", width), ("inclusion_radius", inclusion_radius), ("load_rate", load_rate), ("duration", duration)):
-        _checks.positive(name, value)
-    if not inclusion_radius < 0.25:
-        raise ValueError(f"inclusion_radius must be < 0.25 H, got {inclusion_radius!r}")
-    h = 1.0 / n
-    nx = int(round(width / h))
-    centre = np.array([0.5 * nx * h, 0.5])
-    X = np.asarray(Grid((nx, n), h).coordinates())
-    mask = np.hypot(X[..., 0] - centre[0], X[..., 1] - centre[1]) > inclusion_radius
-    grid = Grid((nx, n), h, boundary="dirichlet", mask=mask)
-    model = Model(_material(energy_release_rate, horizon_ratio * h), grid)
+    return _run_of(nucleation_scene(**kwargs))
 
-    def collar(t, x):
-        shape = jnp.clip(2.0 * x[..., 1] - 1.0, -1.0, 1.0)
-        inside = jnp.hypot(x[..., 0] - centre[0], x[..., 1] - centre[1]) <= inclusion_radius
-        return load_rate * t * jnp.where(inside, 0.0, shape)
 
-    dt = courant * float(model.stable_time_step())
-    steps, every = _steps(duration, dt, saves)
-    zero = jnp.zeros(grid.shape)
-    return model, zero, zero, dict(dt=dt, steps=steps, save_every=every, boundary_displacement=collar)
+def _run_of(scene: Scene):
+    u0, v0 = scene.initial()
+    return scene.model(), u0, v0, scene.simulate_kwargs()
 
 
 def crack_tip(model: Model, P: Array, *, origin: tuple[float, float], threshold: float = 0.2) -> Array:

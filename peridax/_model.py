@@ -49,8 +49,8 @@ class Model(eqx.Module):
             equals ``material.shear_modulus`` at every ``m`` (see :mod:`peridax._stencil`).
         stencil_radius: optional larger stencil reach (nodes), so that models of
             several horizons share one set of offsets and can be stacked for ``vmap``.
-        notch: optional polyline ``(n, 2)`` (m): a geometric pre-crack; the bonds crossing it
-            are removed (:func:`peridax._cracks.cut_bonds`). Costs nothing when ``None``.
+        notch: optional polyline ``(n, 2)`` (m), or a list of polylines: geometric pre-cracks; the
+            bonds crossing them are removed (:func:`peridax._cracks.cut_bonds`). Costs nothing when ``None``.
     """
 
     material: Material
@@ -92,7 +92,7 @@ class Model(eqx.Module):
         if quadrature.endswith(COMPATIBLE_SUFFIX):  # moment matching: G_h = G at every m
             self.area = self.area * (material.shear_modulus / self.shear_modulus)
         self._body, self._exists, self._collar = _padded_masks(grid, stencil.radius)
-        self._intact = None if notch is None else FrozenArray(~cut_bonds(grid, stencil.offsets, notch))
+        self._intact = None if notch is None else FrozenArray(~np.any([cut_bonds(grid, stencil.offsets, p) for p in _polylines(notch)], axis=0))
         if _checks.is_concrete(material) and not float(jnp.sum(self.weights)) > 0:
             raise ValueError(
                 f"the stencil at m = horizon / spacing = {eps / h:g} sees no bond with J > 0 "
@@ -297,6 +297,13 @@ def _symbol(model: Model, k: Array) -> Array:
     phase = k @ oh.T
     coef = 4.0 * model.weights / jnp.asarray(model.bond_length)
     return jnp.sum(coef * 2.0 * jnp.sin(0.5 * phase) ** 2, axis=-1)
+
+
+def _polylines(notch) -> list:
+    """One polyline ``(n, 2)`` as ``[notch]``; a list of polylines (of any lengths) as it is."""
+    first = notch[0] if len(notch) else None
+    several = isinstance(notch, (list, tuple)) and first is not None and np.ndim(first) == 2
+    return list(notch) if several else [notch]
 
 
 def _padded_masks(grid: Grid, pad: int):

@@ -1,32 +1,34 @@
-r"""Scenes: a validated TOML description of a run, and the model, initial data and loads it builds.
+r"""Scenes: one description of a run (TOML file or Python data), and the model, initial data and loads it builds.
 
-The schema lives in :mod:`peridax._schema`; this module turns a valid scene into
-the arguments of :func:`peridax.simulate`:
+A :class:`Scene` holds validated scene data (the schema of :mod:`peridax._schema`:
+grid, mask, notch, quadrature, material or calibration, initial data, loads,
+irreversible bonds, time, outputs, health limits). It is made from TOML
+(:meth:`Scene.from_toml`, :func:`load` for embedded scenes and files) or from a
+dict (:meth:`Scene.from_dict`), and builds the arguments of :func:`peridax.simulate`:
+:meth:`Scene.model`, :meth:`Scene.initial`, :meth:`Scene.simulate_kwargs`
+(:meth:`Scene.build` gives them all as a :class:`Setup`). The fields themselves are
+described in :mod:`peridax._scene_fields`. The time step is
+``dt = duration / steps <= dt_fraction * model.stable_time_step()``,
+``steps = saves * steps_per_save``.
 
-* material from its parameters, or from measured constants by the continuum
-  relations of PHYSICS.md §2: ``fp0 = G / (2 pi M_2)``, ``finf = G_c / (4 M_2)``,
-  ``rho = G / c_s^2``;
-* initial displacement ``u0 = sum_cracks crack_opening(grid, points, jump) + A sin sin + noise``;
-* a dirichlet collar ``g(t, x) = u_init(x) + U(t) s(x)``: the initial field
-  continued into the collar (so a pre-crack from an edge stays open through it)
-  plus the ramp ``U(t) = U_0 + (U_max - U_0) min(t / ramp, 1)`` times
-  ``s = clip(2 y / L_y - 1, -1, 1)`` (``+U`` on the face ``y = L_y``, ``-U`` on
-  ``y = 0``, linear on the side faces). The pre-load ``U_0 s(x)`` is part of the
-  initial displacement: it keeps a pre-crack open (the model has no memory: a
-  crack whose opening falls below the critical stretch heals);
-* a Gaussian body force ``b = A min(t / ramp, 1) exp(-|x - c|^2 / r^2)``;
-* the time step ``dt = duration / steps <= dt_fraction * model.stable_time_step()``,
-  ``steps = saves * steps_per_save``.
+Values the schema accepts but the run cannot represent are refused before any work
+or file: a step count past ``2**31 - 1`` (the step counter is int32), displacement
+and load values whose squares overflow the run's dtype, material parameters (given,
+or derived by the calibration) outside the dtype's range.
 """
 
 from __future__ import annotations
 
+import copy
 import math
 from dataclasses import dataclass
+from functools import cached_property
+from pathlib import Path
 from typing import Callable
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 from jaxtyping import Array
 
 try:
@@ -34,27 +36,46 @@ try:
 except ModuleNotFoundError:  # Python 3.10
     import tomli as tomllib
 
-from . import _compile, io
-from ._calibrate import calibrate
+from . import _compile, _scene_fields, io
 from ._chunked import stable_time_step
-from ._cracks import crack_opening, subtended_angle
-from ._grid import Grid
-from ._influence import AbstractInfluence, Constant, Linear, Polynomial
 from ._material import Material
 from ._model import Model
-from ._potentials import Arctan, Exponential, Rational
 from ._schema import SceneError, dumps, set_key, validate
 
 DEFAULT = "mode3_edge_crack"
-_POTENTIALS = {"exponential": Exponential, "arctan": Arctan, "rational": Rational}
+STEP_LIMIT = 2**31 - 1  # the integrator's step counter is int32
 
 
 @dataclass(frozen=True)
 class Scene:
-    """A validated scene: ``data`` with defaults filled in, its ``source`` and its TOML ``text``."""
+    """A validated scene: ``data`` with defaults filled in, and its ``source`` (file, embedded name, or caller)."""
 
     data: dict
     source: str
+
+    @classmethod
+    def from_toml(cls, text: str, source: str = "<string>", overrides: tuple[str, ...] = (), base: Path | None = None) -> Scene:
+        """Read TOML ``text``, apply ``key=value`` overrides (TOML values, bare words as strings), validate.
+
+        ``base``: the folder a relative ``mask.file`` is read from.
+        """
+        try:
+            data = tomllib.loads(text)
+        except tomllib.TOMLDecodeError as e:
+            raise SceneError(source, [("(TOML syntax)", str(e))]) from None
+        for item in overrides:
+            key, sep, value = item.partition("=")
+            if not sep or not key.strip():
+                raise SceneError("--set", [(item, "must be key=value, e.g. --set time.duration=1.5")])
+            set_key(data, key.strip(), _toml_value(value.strip()))
+        return cls(validate(data, source, base), source)
+
+    @classmethod
+    def from_dict(cls, data: dict, source: str = "<dict>", base: Path | None = None) -> Scene:
+        """Validate scene data given as nested dicts and lists (the TOML document's structure)."""
+        if not isinstance(data, dict):
+            raise TypeError(f"data must be a dict of scene tables, got {type(data).__name__}")
+        return cls(validate(copy.deepcopy(data), source, base), source)
 
     @property
     def name(self) -> str:
@@ -65,19 +86,29 @@ class Scene:
         """The complete scene as TOML (defaults and ``--set`` overrides included): what a results file stores."""
         return dumps(self.data)
 
+    @cached_property
+    def _setup(self) -> Setup:
+        return _build(self)
 
-def parse(text: str, source: str, overrides: tuple[str, ...] = ()) -> Scene:
-    """Read TOML ``text``, apply ``key=value`` overrides (values in TOML syntax, bare words as strings), validate."""
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as e:
-        raise SceneError(source, [("(TOML syntax)", str(e))]) from None
-    for item in overrides:
-        key, sep, value = item.partition("=")
-        if not sep or not key.strip():
-            raise SceneError("--set", [(item, "must be key=value, e.g. --set time.duration=1.5")])
-        set_key(data, key.strip(), _toml_value(value.strip()))
-    return Scene(validate(data, source), source)
+    def build(self) -> Setup:
+        """Model, initial data, loads and time step (built once per scene; nothing is compiled for the run yet)."""
+        return self._setup
+
+    def model(self) -> Model:
+        return self._setup.model
+
+    def initial(self) -> tuple[Array, Array]:
+        """``(u0, v0)`` (m, m/s) on the grid."""
+        return self._setup.u0, self._setup.v0
+
+    def simulate_kwargs(self) -> dict:
+        """Keyword arguments of :func:`peridax.simulate`: ``simulate(scene.model(), *scene.initial(), **kw)`` runs it."""
+        return self._setup.simulate_kwargs()
+
+
+def parse(text: str, source: str, overrides: tuple[str, ...] = (), base: Path | None = None) -> Scene:
+    """:meth:`Scene.from_toml` (kept as a function)."""
+    return Scene.from_toml(text, source, overrides, base)
 
 
 def load(scene: str | None = None, overrides: tuple[str, ...] = ()) -> Scene:
@@ -85,7 +116,7 @@ def load(scene: str | None = None, overrides: tuple[str, ...] = ()) -> Scene:
     name = DEFAULT if scene is None else scene
     if name in io.embedded_scenes():
         return parse(io.embedded_scene_text(name), f"{name} (embedded)", overrides)
-    return parse(io.read_scene_file(name), name, overrides)
+    return parse(io.read_scene_file(name), name, overrides, base=Path(name).parent)
 
 
 def _toml_value(text: str):
@@ -116,12 +147,28 @@ class Setup:
         return self.saves * self.steps_per_save
 
     @property
+    def irreversible(self) -> bool:
+        return self.scene.data["irreversible"]
+
+    @property
+    def limits(self) -> dict:
+        """The scene's health limits (``max_energy_residual``, ``max_displacement``) that are set."""
+        return dict(self.scene.data.get("health", {}))
+
+    @property
     def fields(self) -> tuple[str, ...]:
         return tuple(self.scene.data["outputs"]["fields"])
 
     @property
     def diagnostics(self) -> tuple[str, ...]:
         return tuple(self.scene.data["outputs"]["diagnostics"])
+
+    def simulate_kwargs(self) -> dict:
+        """``dt``, ``steps``, ``save_every`` (one save per chunk), the loads, ``irreversible`` and the set limits."""
+        run = dict(dt=self.dt, steps=self.steps, save_every=self.steps_per_save, boundary_displacement=self.boundary_displacement, irreversible=self.irreversible)
+        if self.body_force is not None:
+            run["body_force"] = self.body_force
+        return {**run, **self.limits}
 
     def collar_at(self, t: float) -> Array | None:
         """Collar displacement at time ``t`` (what diagnostics see at a save), or ``None``."""
@@ -136,126 +183,102 @@ def _evaluate(g: Callable, t: Array, x: Array) -> Array:
     return g(t, x)
 
 
-
 def build(scene: Scene) -> Setup:
-    """Model, initial data, loads and time step of ``scene`` (host work; nothing is compiled for the run yet)."""
-    s = scene.data
-    (nx, ny), (lx, _) = s["grid"]["shape"], s["grid"]["size"]  # equal spacings are checked by the schema
-    grid = Grid(shape=(nx, ny), spacing=lx / nx, boundary=s["grid"]["boundary"])
+    """Model, initial data, loads and time step of ``scene`` (:meth:`Scene.build`)."""
+    return scene.build()
+
+
+def _build(scene: Scene) -> Setup:
+    s, dtype = scene.data, jnp.result_type(float)
+    _refuse(scene.source, _field_errors(s, dtype) + _calibration_errors(s, dtype))
     try:
-        model = Model(material(s), grid)
+        grid = _scene_fields.grid(s)
+    except ValueError as e:  # a mask that leaves no node
+        raise SceneError(scene.source, [("mask", str(e))]) from None
+    try:
+        mat = _scene_fields.material(s)
+    except ValueError as e:  # a value the material refuses
+        raise SceneError(scene.source, [("material" if "material" in s else "calibration", str(e))]) from None
+    _refuse(scene.source, _material_errors(s, mat, dtype))
+    try:
+        model = Model(mat, grid, s["quadrature"], notch=_notch(s["notch"]))
     except ValueError as e:  # what the schema's cross checks cannot see (a stencil with no bond)
         raise SceneError(scene.source, [("material" if "material" in s else "calibration", str(e))]) from None
-    key = jax.random.PRNGKey(s["seed"])
-    u_init = _initial_field(s.get("initial", {}))
-    u0 = jax.jit(lambda key: _initial_displacement(s, grid, u_init, key))(key)
-    t = s["time"]
     stable = float(stable_time_step(model))
-    dt_max = t["dt_fraction"] * stable
-    saves = s["outputs"]["saves"]
-    per_save = max(1, math.ceil(t["duration"] / (saves * dt_max)))
+    saves, per_save = s["outputs"]["saves"], _steps_per_save(scene, stable, dtype)
+    key = jax.random.PRNGKey(s["seed"])
+    u0 = jax.jit(lambda key: _scene_fields.initial_displacement(s, grid, key))(key)
     return Setup(
-        scene=scene,
-        model=model,
-        u0=u0,
-        v0=jnp.zeros_like(u0),
-        dt=t["duration"] / (saves * per_save),
-        stable_time_step=stable,
-        saves=saves,
-        steps_per_save=per_save,
-        body_force=_body_force(s.get("loading", {}).get("body_force")),
-        boundary_displacement=_collar(s, u_init) if grid.boundary == "dirichlet" else None,
+        scene=scene, model=model, u0=u0, v0=jnp.zeros_like(u0), dt=s["time"]["duration"] / (saves * per_save),
+        stable_time_step=stable, saves=saves, steps_per_save=per_save,
+        body_force=_scene_fields.body_force(s.get("loading", {}).get("body_force")),
+        boundary_displacement=_scene_fields.collar(s, grid) if grid.boundary == "dirichlet" else None,
         key=key,
     )
 
 
-def material(s: dict) -> Material:
-    """The scene's :class:`Material`: from ``[material]``, or by :func:`peridax.calibrate` from ``[calibration]`` (continuum)."""
-    if "material" in s:
-        m = s["material"]
-        J = _influence(m["influence"])
-        return Material(potential=_POTENTIALS[m["potential"]](fp0=m["fp0"], finf=m["finf"]), influence=J, horizon=m["horizon"], density=m["density"])
-    c = s["calibration"]
-    fit = calibrate(
-        shear_modulus=c["shear_modulus"], wave_speed=c["wave_speed"], energy_release_rate=c["energy_release_rate"],
-        horizon=c["horizon"], potential=c["potential"], influence=_influence(c["influence"]),
-    )
-    return fit.material
-
-
-def _influence(spec) -> AbstractInfluence:
-    if spec == "constant":
-        return Constant()
-    if spec == "linear":
-        return Linear()
-    return Polynomial(jnp.asarray(spec, jnp.result_type(float)))
-
-
-def _initial_displacement(s: dict, grid: Grid, u_init: Callable, key: Array) -> Array:
-    """``u0``: standing wave + pre-cracks + collar pre-load + seeded noise, on the body's nodes."""
-    dtype = jnp.result_type(float)
-    u0 = jnp.asarray(u_init(grid, grid.coordinates()), dtype)
-    for crack in s.get("initial", {}).get("cracks", []):
-        u0 = u0 + crack_opening(grid, crack["points"], crack["jump"]).astype(dtype)
-    load = s.get("loading", {}).get("collar")
-    if load is not None:
-        u0 = u0 + load["start"] * _face_profile(load, grid.extent, grid.coordinates()).astype(dtype)
-    noise = s.get("initial", {}).get("noise", 0.0)
-    if noise > 0:
-        u0 = u0 + jax.random.uniform(key, grid.shape, dtype, -noise, noise)
-    return u0
-
-
-def _initial_field(initial: dict) -> Callable:
-    """``u_init(grid, x)`` without the cracks and noise: the standing wave (zero without one)."""
-    wave = initial.get("wave")
-
-    def u_init(grid: Grid, x: Array) -> Array:
-        if wave is None:
-            return jnp.zeros(x.shape[:-1], x.dtype)
-        (lx, ly), (k1, k2) = grid.extent, wave["modes"]
-        return wave["amplitude"] * jnp.sin(2 * jnp.pi * k1 * x[..., 0] / lx) * jnp.sin(2 * jnp.pi * k2 * x[..., 1] / ly)
-
-    return u_init
-
-
-def _ramp(amplitude: float, ramp: float, t: Array, start: float = 0.0) -> Array:
-    return start + (amplitude - start) * (jnp.minimum(t / ramp, 1.0) if ramp > 0 else 1.0)
-
-
-def _face_profile(load: dict, extent: tuple[float, float], x: Array) -> Array:
-    """``s(x) = clip(2 y / L_y - 1, -1, 1)`` (faces ``"y"``; ``x`` for faces ``"x"``)."""
-    axis = 1 if load["faces"] == "y" else 0
-    return jnp.clip(2 * x[..., axis] / extent[axis] - 1, -1.0, 1.0)
-
-
-def _collar(s: dict, u_init: Callable) -> Callable | None:
-    """``g(t, x)``: the initial field (cracks included) continued into the collar, plus the face ramp."""
-    cracks = s.get("initial", {}).get("cracks", [])
-    load = s.get("loading", {}).get("collar")
-    if not cracks and "wave" not in s.get("initial", {}) and load is None:
+def _notch(lines: list) -> list | None:
+    """The Model's ``notch``: ``None``, one polyline, or several."""
+    if not lines:
         return None
-    (nx, ny), (lx, ly) = s["grid"]["shape"], s["grid"]["size"]
-    grid = Grid(shape=(nx, ny), spacing=lx / nx, boundary="dirichlet")
-
-    def collar(t: Array, x: Array) -> Array:
-        g = u_init(grid, x)
-        for crack in cracks:
-            g = g + crack["jump"] * subtended_angle(x, crack["points"]) / (2 * math.pi)
-        if load is not None:
-            g = g + _ramp(load["amplitude"], load["ramp"], t, load["start"]) * _face_profile(load, (lx, ly), x)
-        return g
-
-    return collar
+    return lines[0] if len(lines) == 1 else lines
 
 
-def _body_force(spec: dict | None) -> Callable | None:
-    if spec is None:
-        return None
-    centre = tuple(spec["center"])
+def _refuse(source: str, errors: list) -> None:
+    if errors:
+        raise SceneError(source, errors)
 
-    def body_force(t: Array, x: Array) -> Array:
-        r2 = (x[..., 0] - centre[0]) ** 2 + (x[..., 1] - centre[1]) ** 2
-        return _ramp(spec["amplitude"], spec["ramp"], t) * jnp.exp(-r2 / spec["radius"] ** 2)
 
-    return body_force
+def _steps_per_save(scene: Scene, stable: float, dtype) -> int:
+    """``ceil(duration / (saves dt_max))``, refused when the run's step count or ``dt`` cannot be represented."""
+    t, saves = scene.data["time"], scene.data["outputs"]["saves"]
+    per_save = t["duration"] / (saves * t["dt_fraction"] * stable)
+    if not math.isfinite(per_save) or saves * math.ceil(per_save) > STEP_LIMIT:
+        _refuse(scene.source, [("time.duration", f"gives {saves} saves x {per_save:.4g} steps at dt <= {t['dt_fraction']:g} x the stable step {stable:.4g} s: "
+                                f"more than {STEP_LIMIT} steps (the step counter is int32); got {t['duration']:g} s")])
+    per_save = max(1, math.ceil(per_save))
+    dt = t["duration"] / (saves * per_save)
+    if not _representable(dt, dtype) or dt == 0:
+        _refuse(scene.source, [("time.duration", f"gives dt = {dt:.4g} s, not a positive {np.dtype(dtype).name}; got {t['duration']:g} s")])
+    return per_save
+
+
+def _representable(value: float, dtype, bound: float | None = None) -> bool:
+    """``value`` is finite, and 0 or between the dtype's smallest normal number and ``bound`` (default: its largest)."""
+    f = np.finfo(dtype)
+    top = float(f.max) if bound is None else bound
+    return math.isfinite(value) and (value == 0 or float(f.tiny) <= abs(value) <= top)
+
+
+def _field_errors(s: dict, dtype) -> list:
+    """Displacement and load values whose squares (energies) would overflow the run's dtype."""
+    bound = math.sqrt(float(np.finfo(dtype).max))
+    initial, loading = s.get("initial", {}), s.get("loading", {})
+    values = [(f"initial.cracks[{i}].jump", c["jump"]) for i, c in enumerate(initial.get("cracks", []))]
+    values += [("initial.wave.amplitude", initial["wave"]["amplitude"])] if "wave" in initial else []
+    values += [("initial.noise", initial.get("noise", 0.0))]
+    values += [(f"loading.collar.{k}", loading["collar"][k]) for k in ("amplitude", "start")] if "collar" in loading else []
+    values += [("loading.body_force.amplitude", loading["body_force"]["amplitude"])] if "body_force" in loading else []
+    return [(k, f"must be at most {bound:.4g} in magnitude (its square must be a finite {np.dtype(dtype).name}); got {v:g}")
+            for k, v in values if not _representable(v, dtype, bound)]
+
+
+def _calibration_errors(s: dict, dtype) -> list:
+    """``[calibration]`` targets whose derived density ``G / c_s^2`` is not a positive number of the dtype."""
+    c = s.get("calibration")
+    if c is None:
+        return []
+    speed2 = c["wave_speed"] * c["wave_speed"]
+    density = c["shear_modulus"] / speed2 if speed2 > 0 else math.inf
+    if _representable(density, dtype) and density > 0:
+        return []
+    return [("calibration.wave_speed", f"gives the density G / c_s^2 = {density:.4g} kg/m^2, outside the {np.dtype(dtype).name} range "
+             f"[{float(np.finfo(dtype).tiny):.4g}, {float(np.finfo(dtype).max):.4g}]; got {c['wave_speed']:g} m/s")]
+
+
+def _material_errors(s: dict, m: Material, dtype) -> list:
+    """Material parameters (given, or derived by the calibration) outside the dtype's range."""
+    table = "material" if "material" in s else "calibration"
+    values = {"fp0": float(m.potential.fp0), "finf": float(m.potential.finf), "density": float(m.density)}
+    return [(f"{table}.{k}" if table == "material" else table, f"gives {k} = {v:.4g}, outside the {np.dtype(dtype).name} range "
+             f"[{float(np.finfo(dtype).tiny):.4g}, {float(np.finfo(dtype).max):.4g}]") for k, v in values.items() if not (_representable(v, dtype) and v > 0)]

@@ -13,18 +13,19 @@ from __future__ import annotations
 import difflib
 import math
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any, Callable
 
+import numpy as np
+
+from ._schema_error import SceneError
+from ._stencil import QUADRATURES
+from ._toml import dumps, set_key
+
+__all__ = ["SCHEMA", "SceneError", "dumps", "set_key", "validate"]
+
 REQUIRED = object()
-
-
-class SceneError(ValueError):
-    """A scene file that does not match the schema; ``errors`` lists ``(path, message)`` pairs."""
-
-    def __init__(self, source: str, errors: list[tuple[str, str]]):
-        self.source, self.errors = source, errors
-        lines = "\n".join(f"  {path}: {message}" for path, message in errors)
-        super().__init__(f"{source}: {len(errors)} error{'s' if len(errors) > 1 else ''} in the scene\n{lines}")
+OPTIONAL = None  # a key without a default: absent from the filled scene when not given
 
 
 @dataclass(frozen=True)
@@ -111,6 +112,38 @@ def polyline(v):
     return None
 
 
+def _list_of(item: Callable[[Any], str | None], what: str):
+    def check(v):
+        if not isinstance(v, list):
+            return f"a list of {what}"
+        wrong = next((w for w in map(item, v) if w), None)
+        return None if wrong is None else f"a list of {what} (each {wrong})"
+
+    return check
+
+
+def _rectangle(v):
+    ok = isinstance(v, list) and len(v) == 4 and all(_is_number(c) and math.isfinite(c) for c in v)
+    return None if ok and v[0] < v[2] and v[1] < v[3] else "[x0, y0, x1, y1] (m) with x0 < x1, y0 < y1"
+
+
+def _disk(v):
+    ok = isinstance(v, list) and len(v) == 3 and all(_is_number(c) and math.isfinite(c) for c in v)
+    return None if ok and v[2] > 0 else "[cx, cy, r] (m) with r > 0"
+
+
+def _polygon(v):
+    wrong = polyline(v)
+    return wrong if wrong else (None if len(v) >= 3 else "at least 3 vertices [x, y] (m)")
+
+
+polylines = _list_of(polyline, "polylines [[x, y], ...] (m)")
+
+
+def npy_path(v):
+    return None if isinstance(v, str) and v.endswith(".npy") else "a path to a .npy file (relative to the scene file)"
+
+
 def influence(v):
     if v in ("constant", "linear"):
         return None
@@ -127,6 +160,25 @@ SCHEMA = Table(
         "name": Key(string, "short name of the scene (used for the default output folder)"),
         "description": Key(string, "one line on what the scene shows", ""),
         "seed": Key(integer(0), "seed of the random state (initial noise)", 0),
+        "quadrature": Key(choice(*QUADRATURES), "quadrature of the discrete model (peridax.Model)", "partial_area"),
+        "irreversible": Key(boolean, "bonds past their critical stretch stay softened (a crack cannot heal)", False),
+        "notch": Key(polylines, "geometric pre-cracks: polylines (m) whose crossing bonds are removed", []),
+        "mask": Table(
+            doc="voids cut out of the body D (in a dirichlet grid they belong to the collar, held at u = 0)",
+            keys={
+                "file": Key(npy_path, "boolean (nx, ny) array of D (true in the body), a .npy file", OPTIONAL),
+                "rectangles": Key(_list_of(_rectangle, "rectangles"), "voids [x0, y0, x1, y1] (m)", []),
+                "disks": Key(_list_of(_disk, "disks"), "voids [cx, cy, r] (m)", []),
+                "polygons": Key(_list_of(_polygon, "polygons"), "voids: closed polygons [[x, y], ...] (m)", []),
+            },
+        ),
+        "health": Table(
+            doc="run health limits (peridax.simulate): the run stops with an error naming the step",
+            keys={
+                "max_energy_residual": Key(positive, "bound on |energy residual| (relative to the energy scale)", OPTIONAL),
+                "max_displacement": Key(positive, "bound on max |u| (m)", OPTIONAL),
+            },
+        ),
         "material": Table(
             doc="the peridynamic material by its parameters",
             keys={
@@ -219,12 +271,17 @@ SCHEMA = Table(
 )
 
 
-def validate(scene: dict, source: str) -> dict:
-    """Check ``scene`` against :data:`SCHEMA`; return it with defaults filled in, or raise :class:`SceneError`."""
+def validate(scene: dict, source: str, base: Path | None = None) -> dict:
+    """Check ``scene`` against :data:`SCHEMA`; return it with defaults filled in, or raise :class:`SceneError`.
+
+    ``base`` is the folder that a relative ``mask.file`` is read from (the scene file's);
+    the filled scene holds the absolute path, so that a stored copy reads the same file.
+    """
     errors: list[tuple[str, str]] = []
     filled = _walk(scene, SCHEMA, "", errors)
     if not errors:
         _cross_checks(filled, errors)
+        _check_mask_file(filled, base, errors)
     if errors:
         raise SceneError(source, errors)
     return filled
@@ -268,7 +325,7 @@ def _walk_table(table: dict, spec: Table, path: str, errors: list) -> dict:
                 errors.append((where, f"missing required table [{where}] ({sub.doc})"))
         elif sub.default is REQUIRED:
             errors.append((where, f"missing required key ({sub.doc})"))
-        else:
+        elif sub.default is not OPTIONAL:
             out[name] = list(sub.default) if isinstance(sub.default, list) else sub.default
     if spec.one_of:
         present = [k for k in spec.one_of if k in table]
@@ -293,6 +350,9 @@ def _cross_checks(s: dict, errors: list) -> None:
     for i, crack in enumerate(s.get("initial", {}).get("cracks", [])):
         if not any(0 <= x <= lx and 0 <= y <= ly for x, y in crack["points"]):
             errors.append((f"initial.cracks[{i}].points", f"must put at least one vertex inside the body [0, {lx:g}] x [0, {ly:g}]; got {crack['points']}"))
+    for i, line in enumerate(s["notch"]):
+        if not _crosses_box(line, lx, ly):
+            errors.append((f"notch[{i}]", f"must cross the body [0, {lx:g}] x [0, {ly:g}]; got {line}"))
     loading = s.get("loading", {})
     if "collar" in loading and s["grid"]["boundary"] != "dirichlet":
         errors.append(("loading.collar", f"needs grid.boundary = 'dirichlet'; got {s['grid']['boundary']!r}"))
@@ -303,58 +363,34 @@ def _cross_checks(s: dict, errors: list) -> None:
             break
 
 
+def _check_mask_file(s: dict, base: Path | None, errors: list) -> None:
+    """``mask.file``: made absolute, and a boolean array of the grid's shape (read without pickle)."""
+    name = s.get("mask", {}).get("file")
+    if name is None:
+        return
+    path = Path(name) if Path(name).is_absolute() or base is None else Path(base) / name
+    s["mask"]["file"] = str(path.resolve())
+    try:
+        array = np.load(path, mmap_mode="r", allow_pickle=False)  # header only: no data read yet
+        shape, dtype = array.shape, array.dtype
+    except (OSError, ValueError) as e:
+        errors.append(("mask.file", f"must be a readable .npy file; {path}: {e}"))
+        return
+    if dtype != np.bool_ or tuple(shape) != tuple(s["grid"]["shape"]):
+        errors.append(("mask.file", f"must hold a boolean array of shape grid.shape = {tuple(s['grid']['shape'])}; {path} holds {dtype} {tuple(shape)}"))
+
+
+def _crosses_box(points: list, lx: float, ly: float) -> bool:
+    """Whether a polyline has a point strictly inside ``(0, lx) x (0, ly)`` (65 samples per segment)."""
+    for (ax, ay), (bx, by) in zip(points[:-1], points[1:]):
+        for k in range(65):
+            t = k / 64
+            x, y = ax + t * (bx - ax), ay + t * (by - ay)
+            if 0 < x < lx and 0 < y < ly:
+                return True
+    return False
+
+
 def _show(v: Any) -> str:
     text = repr(v)
     return text if len(text) < 60 else text[:57] + "..."
-
-
-def set_key(scene: dict, dotted: str, value: Any) -> None:
-    """Set ``a.b.c = value`` (``a.list.0.c`` indexes arrays of tables), creating tables on the way."""
-    node: Any = scene
-    parts = dotted.split(".")
-    for i, part in enumerate(parts):
-        if isinstance(node, list) and not _is_value_list(node):
-            if not part.isdigit() or int(part) >= len(node):
-                raise SceneError("--set", [(dotted, f"{part!r} is not an index of the array {'.'.join(parts[:i])} (0 to {len(node) - 1})")])
-            if i == len(parts) - 1:
-                raise SceneError("--set", [(dotted, "cannot replace a whole table in an array; set one of its keys")])
-            node = node[int(part)]
-        elif isinstance(node, dict):
-            if i == len(parts) - 1:
-                node[part] = value
-                return
-            node = node.setdefault(part, {})
-        else:
-            raise SceneError("--set", [(dotted, f"{'.'.join(parts[:i])} is a value, not a table")])
-
-
-def dumps(scene: dict) -> str:
-    """TOML text of a validated scene; ``tomllib.loads(dumps(s)) == s`` (floats by ``repr``, exact)."""
-    lines = [f"{k} = {_value(v)}" for k, v in scene.items() if not isinstance(v, (dict, list)) or _is_value_list(v)]
-    _tables(scene, "", lines)
-    return "\n".join(lines) + "\n"
-
-
-def _tables(table: dict, prefix: str, lines: list) -> None:
-    for k, v in table.items():
-        name = f"{prefix}{k}"
-        if isinstance(v, dict):
-            lines += ["", f"[{name}]"] + [f"{kk} = {_value(vv)}" for kk, vv in v.items() if not isinstance(vv, (dict, list)) or _is_value_list(vv)]
-            _tables(v, name + ".", lines)
-        elif isinstance(v, list) and v and not _is_value_list(v):
-            for item in v:
-                lines += ["", f"[[{name}]]"] + [f"{kk} = {_value(vv)}" for kk, vv in item.items()]
-
-
-def _is_value_list(v) -> bool:
-    return isinstance(v, list) and not any(isinstance(x, dict) for x in v)
-
-
-def _value(v: Any) -> str:
-    if isinstance(v, bool):
-        return "true" if v else "false"
-    if isinstance(v, (int, float)):
-        return repr(v)
-    if isinstance(v, str):
-        return '"' + v.replace("\\", "\\\\").replace('"', '\\"') + '"'
-    return "[" + ", ".join(_value(x) for x in v) + "]"
