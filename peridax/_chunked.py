@@ -41,6 +41,8 @@ def simulate_chunks(
     boundary_displacement: Callable[[Array, Array], Array] | None = None,
     irreversible: bool = False,
     history0: ArrayLike | None = None,
+    max_displacement: float | None = None,
+    max_energy_residual: float | None = None,
 ) -> Iterator[Solution]:
     """Yield one :class:`Solution` per chunk, for chunks ``start_chunk .. chunks - 1``.
 
@@ -54,6 +56,8 @@ def simulate_chunks(
         irreversible: carry the per-bond history across chunks (as for :func:`peridax.simulate`);
             each yielded Solution's ``history`` is the history at its chunk's end.
         history0: the per-bond history at the start of ``start_chunk`` (``None``: no bond broken).
+        max_displacement, max_energy_residual: health limits as for :func:`peridax.simulate`,
+            checked in each chunk (the energy residual against the chunk's first save).
 
     Each yielded Solution holds the save at its chunk's end (the first, when
     ``start_chunk == 0``, also the save at ``t = 0``) with run-wide work
@@ -70,7 +74,7 @@ def simulate_chunks(
         sol = simulate(
             model, u, v, dt=dt, steps=steps_per_chunk, save_every=steps_per_chunk, start_step=c * steps_per_chunk,
             body_force=body_force, boundary_displacement=boundary_displacement, allow_unstable=True,  # checked above
-            irreversible=irreversible, history0=history,
+            irreversible=irreversible, history0=history, max_displacement=max_displacement, max_energy_residual=max_energy_residual,
         )
         keep = slice(0, 2) if c == 0 else slice(1, 2)
         offsets = {"load_work": load_work, "collar_work": collar_work}

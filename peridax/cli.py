@@ -199,6 +199,7 @@ def _execute(setup: _scene.Setup, writer: io.ResultsWriter, checkpoint: io.Check
     chunks = simulate_chunks(
         setup.model, u, v, dt=setup.dt, chunks=setup.saves, steps_per_chunk=S, start_chunk=start, work_so_far=work,
         body_force=setup.body_force, boundary_displacement=setup.boundary_displacement,
+        irreversible=setup.irreversible, history0=checkpoint.history if checkpoint else None, **setup.limits,
     )
     wall = time.perf_counter()
     bar = progress(setup.steps, start * S)
@@ -228,10 +229,12 @@ def _diagnose(setup: _scene.Setup, part) -> tuple[dict, dict]:
 
     names = setup.fields + setup.diagnostics
     values = {n: [] for n in names}
-    for t, u in zip(np.asarray(part.t), part.u):
+    last = len(part.t) - 1
+    for i, (t, u) in enumerate(zip(np.asarray(part.t), part.u)):
         collar = setup.collar_at(float(t))
+        history = part.history if i == last else None  # irreversible runs: the history at the chunk's end (t = 0: none)
         for n in names:
-            values[n].append(np.asarray(DIAGNOSTICS[n](setup.model, u, collar)))
+            values[n].append(np.asarray(DIAGNOSTICS[n](setup.model, u, collar, history)))
     stacked = {n: np.stack(v) for n, v in values.items()}
     return {n: stacked[n] for n in setup.fields}, {n: stacked[n] for n in setup.diagnostics}
 
@@ -240,6 +243,7 @@ def _checkpoint(setup: _scene.Setup, part, chunks_done: int) -> io.Checkpoint:
     return io.Checkpoint(
         u=np.asarray(part.u[-1]), v=np.asarray(part.v[-1]), chunk=chunks_done, step=chunks_done * setup.steps_per_save,
         time=float(part.t[-1]), load_work=float(part.load_work[-1]), collar_work=float(part.collar_work[-1]), key=np.asarray(setup.key),
+        history=None if part.history is None else np.asarray(part.history),
     )
 
 
@@ -249,7 +253,8 @@ def _finish(setup: _scene.Setup, writer: io.ResultsWriter, wall: float, steps_ru
     sol = io.load(writer.path)
     residual = float(np.max(np.abs(np.asarray(sol.energy_residual))))
     t_end = float(sol.t[-1])
-    length = float(crack_length_of(setup.model, sol.u[-1], setup.collar_at(t_end)))
+    history = io.read_checkpoint(writer.directory).history
+    length = float(crack_length_of(setup.model, sol.u[-1], setup.collar_at(t_end), history))
     length0 = float(crack_length_of(setup.model, sol.u[0], setup.collar_at(float(sol.t[0]))))
     writer.set_status("complete", energy_residual=residual, crack_length=length, wall_time=wall)
     figures = _draw(setup, writer.path, np.asarray(sol.t)) if setup.scene.data["outputs"]["figures"] else []
@@ -297,6 +302,11 @@ def _print_header(setup: _scene.Setup, out: Path) -> None:
           f"horizon {d['horizon']:.4g} m (m = {d['horizon'] / grid.spacing:.3g}), density {d['density']:.4g} kg/m^2")
     print(f"  shear modulus G = {d['shear_modulus']:.5g} Pa (discrete {d['discrete_shear_modulus']:.5g}), wave speed c_s = {d['wave_speed']:.5g} m/s, "
           f"G_c = {d['energy_release_rate']:.5g} J/m^2 (discrete {d['discrete_energy_release_rate']:.5g})")
-    print(f"  grid {grid.shape[0]} x {grid.shape[1]}, spacing {grid.spacing:.4g} m, {grid.boundary} boundary")
+    print(f"  grid {grid.shape[0]} x {grid.shape[1]}, spacing {grid.spacing:.4g} m, {grid.boundary} boundary"
+          + (f", {int(np.sum(~grid.mask))} void nodes" if grid.is_masked else ""))
+    data = setup.scene.data
+    limits = ", ".join(f"{k} = {v:g}" for k, v in setup.limits.items()) or "none"
+    print(f"  {data['quadrature']} quadrature, {len(data['notch'])} notch polyline(s), "
+          f"{'irreversible' if setup.irreversible else 'reversible'} bonds; health limits: {limits}")
     print(f"  stable step {d['stable_time_step']:.4g} s; dt = {setup.dt:.4g} s ({setup.dt / d['stable_time_step']:.3f} of it); "
           f"{setup.steps} steps, {setup.saves} saves of {setup.steps_per_save} steps", flush=True)

@@ -9,7 +9,7 @@ One HDF5 file per run, ``DIR/results.h5``::
     /solution/*  every field of :class:`peridax.Solution`: time series (n, ...) appended one save per chunk
     /fields/*    derived fields (damage) over time, (n, nx, ny)
     /diagnostics/*  scalar series (crack length), (n,)
-    /checkpoint  u, v, key (random state), history/ (empty: the model has no memory);
+    /checkpoint  u, v, key (random state), history/ (bonds: the per-bond history of irreversible runs);
                  attrs chunk, step, time, load_work, collar_work
 
 Time series are chunked (one save per HDF5 chunk), shuffled and gzip-compressed.
@@ -89,6 +89,7 @@ class Checkpoint:
     load_work: float
     collar_work: float
     key: np.ndarray
+    history: np.ndarray | None = None  # per-bond history (K, nx, ny) of irreversible runs
 
 
 class ResultsWriter:
@@ -241,7 +242,11 @@ def _write_checkpoint(f: h5py.File, c: Checkpoint) -> None:
     g.create_dataset("u", data=np.asarray(c.u))
     g.create_dataset("v", data=np.asarray(c.v))
     g.create_dataset("key", data=np.asarray(c.key))
-    g.create_group("history").attrs["note"] = "the model has no memory: no history variables"
+    h = g.create_group("history")
+    if c.history is None:
+        h.attrs["note"] = "reversible bonds: no history variables"
+    else:
+        h.create_dataset("bonds", data=np.asarray(c.history))
     g.attrs.update(chunk=c.chunk, step=c.step, time=c.time, load_work=c.load_work, collar_work=c.collar_work)
 
 
@@ -353,7 +358,8 @@ def read_checkpoint(path: str | os.PathLike) -> Checkpoint:
     def read(f):
         g = f["checkpoint"]
         a = g.attrs
-        return Checkpoint(g["u"][()], g["v"][()], int(a["chunk"]), int(a["step"]), float(a["time"]), a["load_work"], a["collar_work"], g["key"][()])
+        history = g["history/bonds"][()] if "history/bonds" in g else None
+        return Checkpoint(g["u"][()], g["v"][()], int(a["chunk"]), int(a["step"]), float(a["time"]), a["load_work"], a["collar_work"], g["key"][()], history)
 
     return _read(path, "/checkpoint", read)
 
