@@ -38,7 +38,6 @@ except ModuleNotFoundError:  # Python 3.10
 
 from . import _compile, _scene_fields, io
 from ._chunked import stable_time_step
-from ._material import Material
 from ._model import Model
 from ._schema import SceneError, dumps, set_key, validate
 
@@ -190,7 +189,8 @@ def build(scene: Scene) -> Setup:
 
 def _build(scene: Scene) -> Setup:
     s, dtype = scene.data, jnp.result_type(float)
-    _refuse(scene.source, _field_errors(s, dtype) + _calibration_errors(s, dtype))
+    given = {k: s["material"][k] for k in ("fp0", "finf", "density", "horizon")} if "material" in s else {}
+    _refuse(scene.source, _field_errors(s, dtype) + _calibration_errors(s, dtype) + _range_errors("material", given, dtype))
     try:
         grid = _scene_fields.grid(s)
     except ValueError as e:  # a mask that leaves no node
@@ -199,7 +199,8 @@ def _build(scene: Scene) -> Setup:
         mat = _scene_fields.material(s)
     except ValueError as e:  # a value the material refuses
         raise SceneError(scene.source, [("material" if "material" in s else "calibration", str(e))]) from None
-    _refuse(scene.source, _material_errors(s, mat, dtype))
+    derived = {"fp0": float(mat.potential.fp0), "finf": float(mat.potential.finf), "density": float(mat.density)}
+    _refuse(scene.source, [] if "material" in s else _range_errors("calibration", derived, dtype))
     try:
         model = Model(mat, grid, s["quadrature"], notch=_notch(s["notch"]))
     except ValueError as e:  # what the schema's cross checks cannot see (a stencil with no bond)
@@ -276,9 +277,8 @@ def _calibration_errors(s: dict, dtype) -> list:
              f"[{float(np.finfo(dtype).tiny):.4g}, {float(np.finfo(dtype).max):.4g}]; got {c['wave_speed']:g} m/s")]
 
 
-def _material_errors(s: dict, m: Material, dtype) -> list:
-    """Material parameters (given, or derived by the calibration) outside the dtype's range."""
-    table = "material" if "material" in s else "calibration"
-    values = {"fp0": float(m.potential.fp0), "finf": float(m.potential.finf), "density": float(m.density)}
-    return [(f"{table}.{k}" if table == "material" else table, f"gives {k} = {v:.4g}, outside the {np.dtype(dtype).name} range "
-             f"[{float(np.finfo(dtype).tiny):.4g}, {float(np.finfo(dtype).max):.4g}]") for k, v in values.items() if not (_representable(v, dtype) and v > 0)]
+def _range_errors(table: str, values: dict, dtype) -> list:
+    """Material parameters (given in ``[material]``, or derived by the calibration) outside the dtype's range."""
+    f = np.finfo(dtype)
+    return [(f"{table}.{k}" if table == "material" else table, f"gives {k} = {v:.4g}, outside the {np.dtype(dtype).name} range [{float(f.tiny):.4g}, {float(f.max):.4g}]")
+            for k, v in values.items() if not (_representable(v, dtype) and v > 0)]

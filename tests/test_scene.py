@@ -1,10 +1,14 @@
 """Scene files: schema validation (table of wrong scenes), overrides, TOML round trip, what a scene builds."""
 
 import math
+import re
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 import peridax as pdx
 from peridax import _scene, io
@@ -75,6 +79,19 @@ BAD = [
     (_with(SMALL, "[[initial.cracks]]", "[initial.cracks]"), "initial.cracks", "array of tables"),
     (_with(SMALL, "ramp = 0.5", "ramp = -0.5"), "loading.collar.ramp", "[0, inf]"),
     (_with(SMALL, "fp0 = 1.0", "fp0 = 1.0 1.0"), "(TOML syntax)", "line"),
+    (_with(SMALL, 'name = "small"', 'name = "small"\nquadrature = "partial"'), "quadrature", "'partial_area_compatible'"),
+    (_with(SMALL, 'name = "small"', 'name = "small"\nirreversible = 1'), "irreversible", "true or false"),
+    (_with(SMALL, 'name = "small"', 'name = "small"\nnotch = [[0.1, 0.5], [0.4, 0.5]]'), "notch", "list of polylines"),
+    (_with(SMALL, 'name = "small"', 'name = "small"\nnotch = [[[2.0, 0.5], [3.0, 0.5]]]'), "notch[0]", "must cross the body"),
+    (_with(SMALL, "[time]", "[mask]\ndisks = [[0.5, 0.5, -0.1]]\n[time]"), "mask.disks", "r > 0"),
+    (_with(SMALL, "[time]", "[mask]\nrectangles = [[0.5, 0.5, 0.4, 0.6]]\n[time]"), "mask.rectangles", "x0 < x1"),
+    (_with(SMALL, "[time]", "[mask]\npolygons = [[[0.1, 0.1], [0.2, 0.2]]]\n[time]"), "mask.polygons", "at least 3 vertices"),
+    (_with(SMALL, "[time]", "[mask]\nfile = \"body.txt\"\n[time]"), "mask.file", ".npy"),
+    (_with(SMALL, "[time]", "[mask]\nfile = \"/nonexistent/body.npy\"\n[time]"), "mask.file", "readable .npy"),
+    (_with(SMALL, "[time]", "[mask]\nhole = [0.5, 0.5]\n[time]"), "mask.hole", "known keys here"),
+    (_with(SMALL, "[time]", "[health]\nmax_energy_residual = 0.0\n[time]"), "health.max_energy_residual", "> 0"),
+    (_with(SMALL, "[time]", "[health]\nmax_displacment = 1.0\n[time]"), "health.max_displacment", "did you mean 'max_displacement'"),
+    (_with(SMALL, "[time]", "[loading.body_force]\namplitude = 1.0\ncenter = [0.5]\nradius = 0.1\n[time]"), "loading.body_force.center", "pair"),
 ]
 
 
@@ -158,3 +175,101 @@ def test_scene_file_not_found_lists_embedded():
 
 def test_public_names():
     assert pdx.load_scene is _scene.load and pdx.build_scene is _scene.build and pdx.SceneError is SceneError
+
+
+NOTCHED = SMALL.replace('name = "small"', 'name = "notched"\nnotch = [[[-0.1, 0.5], [0.4, 0.5]], [[0.6, 0.3], [0.8, 0.3], [0.8, 0.5]]]\nirreversible = true\nquadrature = "full_compatible"')
+
+
+def test_new_keys_reach_the_model_and_the_run():
+    """notch (two polylines), irreversible, quadrature and health limits end up in Model and simulate's arguments."""
+    scene = _scene.Scene.from_toml(_with(NOTCHED, "[time]", "[health]\nmax_displacement = 2.0\n[time]"), "notched.toml")
+    model, run = scene.model(), scene.simulate_kwargs()
+    assert model.quadrature == "full_compatible" and run["irreversible"] is True and run["max_displacement"] == 2.0
+    assert "max_energy_residual" not in run  # a limit not set is not passed
+    one = pdx.Model(model.material, model.grid, "full_compatible", notch=[[-0.1, 0.5], [0.4, 0.5]])
+    other = pdx.Model(model.material, model.grid, "full_compatible", notch=[[0.6, 0.3], [0.8, 0.3], [0.8, 0.5]])
+    cut = ~np.asarray(model._intact.array)
+    assert cut.sum() > 0 and np.array_equal(cut, ~np.asarray(one._intact.array) | ~np.asarray(other._intact.array))
+    assert tomllib.loads(scene.text) == scene.data and _scene.Scene.from_toml(scene.text).data == scene.data
+
+
+def test_from_dict_equals_from_toml_and_does_not_touch_its_input():
+    data = tomllib.loads(NOTCHED)
+    kept = tomllib.loads(NOTCHED)
+    scene = _scene.Scene.from_dict(data, "dict")
+    assert data == kept and scene.data == _scene.Scene.from_toml(NOTCHED).data
+    np.testing.assert_array_equal(scene.initial()[0], _scene.Scene.from_toml(NOTCHED).initial()[0])
+    with pytest.raises(TypeError, match="data must be a dict"):
+        _scene.Scene.from_dict("name = 'x'")
+
+
+def test_mask_shapes_and_file(tmp_path):
+    """Voids from rectangles, disks and polygons; a .npy body read relative to the scene file; voids of a dirichlet grid held at 0."""
+    shapes = _with(SMALL, "[time]", "[mask]\nrectangles = [[0.0, 0.0, 0.25, 0.25]]\ndisks = [[0.75, 0.75, 0.1]]\npolygons = [[[0.6, 0.1], [0.9, 0.1], [0.9, 0.35]]]\n[time]")
+    setup = _scene.Scene.from_toml(shapes, "mask.toml").build()
+    x = np.asarray(setup.model.grid.coordinates())
+    X, Y = x[..., 0], x[..., 1]
+    triangle = (X > 0.6) & (X < 0.9) & (Y > 0.1) & (Y < 0.1 + 5 / 6 * (X - 0.6))  # no node on an edge
+    expected = ~((X <= 0.25) & (Y <= 0.25)) & (np.hypot(X - 0.75, Y - 0.75) > 0.1) & ~triangle
+    np.testing.assert_array_equal(setup.model.grid.mask, expected)
+    g = np.asarray(setup.boundary_displacement(jnp.asarray(0.3), jnp.asarray(x)))
+    assert np.all(g[~expected] == 0) and np.all(g[expected] != 0)  # voids clamped; the body sees the collar's field
+    np.save(tmp_path / "body.npy", expected)
+    (tmp_path / "s.toml").write_text(_with(SMALL, "[time]", '[mask]\nfile = "body.npy"\n[time]'))
+    scene = _scene.load(str(tmp_path / "s.toml"))
+    np.testing.assert_array_equal(scene.model().grid.mask, expected)
+    assert _scene.parse(scene.text, "stored").data == scene.data  # the stored scene holds the absolute path
+    np.save(tmp_path / "wrong.npy", expected[:-1])
+    (tmp_path / "w.toml").write_text(_with(SMALL, "[time]", '[mask]\nfile = "wrong.npy"\n[time]'))
+    with pytest.raises(SceneError, match=r"mask.file: must hold a boolean array of shape grid.shape = \(24, 24\); .*wrong.npy holds bool \(23, 24\)"):
+        _scene.load(str(tmp_path / "w.toml"))
+
+
+HOSTILE = ["two\nlines", "tab\tand\rreturn", "nul\x00 bell\x07 esc\x1b del\x7f", 'quote " and \\ back',
+           "\u00e9t\u00e9 \u2603 \U0001f600", "\\u0041 not an escape", "'''", '"""', "\x85\u2028 separators"]
+
+
+@pytest.mark.parametrize("text", HOSTILE)
+def test_dumps_writes_valid_toml_for_hostile_strings(text):
+    data = {"name": text, "description": text, "t": {"k": [text, 1.5], "s": text}, "a": [{"p": text}]}
+    assert tomllib.loads(dumps(data)) == data
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.text(), st.text(min_size=1))
+def test_dumps_round_trips_any_string(value, key):
+    data = {"name": value, key: value, "t": {key: [value]}}
+    assert tomllib.loads(dumps(data)) == data
+
+
+# -- values the schema accepts that the run cannot represent: refused before any work ----------
+
+
+@pytest.mark.parametrize("duration", ["1e9", "1e308"])
+def test_step_count_past_int32_is_refused(duration):
+    with pytest.raises(SceneError, match=r"time.duration: gives .* more than 2147483647 steps"):
+        _scene.parse(SMALL, "small.toml", (f"time.duration={duration}",)).build()
+
+
+@pytest.mark.parametrize("key", ["initial.cracks.0.jump", "loading.collar.amplitude", "initial.noise"])
+def test_field_values_that_overflow_the_dtype_are_refused(key):
+    """1e30 squared overflows float32 (refused there), not float64; 1e300 squared overflows both."""
+    where = re.escape(key.replace(".0.", "[0]."))
+    with jax.enable_x64(False), pytest.raises(SceneError, match=rf"{where}: must be at most 1.845e\+19"):
+        _scene.parse(SMALL, "small.toml", (f"{key}=1e30",)).build()
+    assert _scene.parse(SMALL, "small.toml", (f"{key}=1e30",)).build().u0.dtype == jnp.float64
+    with pytest.raises(SceneError, match=where):
+        _scene.parse(SMALL, "small.toml", (f"{key}=1e300",)).build()
+
+
+def test_calibration_that_derives_no_density_is_refused():
+    text = _with(_with(SMALL, "[material]\npotential", "[calibration]\npotential"), "fp0 = 1.0\nfinf = 0.05\n", "shear_modulus = 1.0\nwave_speed = 1e-300\nenergy_release_rate = 0.03\n")
+    with pytest.raises(SceneError, match=r"calibration.wave_speed: gives the density G / c_s\^2 = inf"):
+        _scene.parse(text, "cal.toml").build()
+    with jax.enable_x64(False), pytest.raises(SceneError, match="calibration.wave_speed: .* float32"):
+        _scene.parse(text.replace("1e-300", "1e-20"), "cal.toml").build()  # 1e40 kg/m^2: past float32
+
+
+def test_material_outside_the_dtype_is_refused():
+    with jax.enable_x64(False), pytest.raises(SceneError, match=r"material.fp0: gives fp0 = 1e\+300, outside the float32 range"):
+        _scene.parse(SMALL, "small.toml", ("material.fp0=1e300",)).build()
