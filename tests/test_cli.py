@@ -223,3 +223,46 @@ def test_calibrate_command_rejects_bad_input(bad, capsys):
     with pytest.raises(SystemExit) if bad[0] != "--shear-modulus" else contextlib.nullcontext():
         assert cli.main(args + bad) == 2
     assert bad[0].lstrip("-").replace("-", "_") in capsys.readouterr().err.replace("-", "_")
+
+
+NOTCHED = """
+name = "notched"
+quadrature = "partial_area_compatible"
+irreversible = true
+notch = [[[-0.1, 0.5], [0.35, 0.5]]]
+[material]
+potential = "exponential"
+fp0 = 1.0
+finf = 0.05
+horizon = 0.15
+[grid]
+shape = [20, 20]
+boundary = "dirichlet"
+[loading.collar]
+amplitude = 0.3
+ramp = 0.4
+[health]
+max_displacement = 10.0
+[time]
+duration = 1.2
+[outputs]
+saves = 6
+diagnostics = ["crack_length"]
+figures = false
+"""
+
+
+def test_notched_irreversible_scene_from_the_command_line_equals_python(tmp_path, capsys):
+    """A TOML scene with a notch, irreversible bonds and the compatible quadrature: `peridax run` equals simulate (bitwise)."""
+    (tmp_path / "notched.toml").write_text(NOTCHED)
+    assert cli.main(["run", str(tmp_path / "notched.toml"), "--out", str(tmp_path / "run")]) == 0
+    assert "partial_area_compatible quadrature, 1 notch polyline(s), irreversible bonds; health limits: max_displacement = 10" in capsys.readouterr().out
+    ran = io.load(tmp_path / "run")
+    scene = pdx.load_scene(str(tmp_path / "notched.toml"))
+    sol = pdx.simulate(scene.model(), *scene.initial(), **scene.simulate_kwargs())
+    for name in ("t", "u", "v", "kinetic", "potential", "dissipated"):
+        assert np.array_equal(getattr(ran, name), getattr(sol, name)), name
+    assert float(sol.dissipated[-1]) > 0  # bonds broke past the notch
+    np.testing.assert_array_equal(io.read_checkpoint(tmp_path / "run").history, sol.history)
+    lengths = io.read_info(tmp_path / "run").diagnostics["crack_length"]
+    assert np.all(np.diff(lengths) >= 0) and lengths[-1] > lengths[0]  # with the history, broken bonds stay counted
