@@ -152,9 +152,22 @@ def test_three_embedded_scenes_default_first():
 
 def test_collar_continues_the_initial_field():
     """g(0, x) on the body's nodes is u0 (pre-cracks and pre-load): no jump at the collar at t = 0."""
-    setup = _scene.build(_scene.load(None, ("grid.shape=[32,32]", "material.horizon=0.09375")))
+    setup = _scene.build(_scene.parse(SMALL, "small.toml", ("grid.shape=[32,32]",)))
     g0 = setup.boundary_displacement(jnp.asarray(0.0), setup.model.grid.coordinates())
+    assert float(jnp.abs(setup.u0).max()) > 0.01  # pre-crack and pre-load
     np.testing.assert_allclose(g0, setup.u0, rtol=0, atol=1e-12)
+
+
+def test_collar_opens_the_notch_mouth():
+    """A notch through the side face x = 0 at y = 1/2 splits the collar there: U sign(y - 1/2); elsewhere U clip(2y - 1)."""
+    setup = _scene.build(_scene.load(None, ("grid.shape=[32,32]", "material.horizon=0.09375")))
+    x = np.asarray(setup.model.collar_coordinates())
+    g = np.asarray(setup.boundary_displacement(jnp.asarray(0.5), jnp.asarray(x)))
+    U = 0.2 * 0.5  # amplitude 0.2 m, ramp 1 s
+    X, Y = x[..., 0], x[..., 1]
+    expected = U * np.where(X < 0, np.sign(Y - 0.5), np.clip(2 * Y - 1, -1, 1))
+    np.testing.assert_allclose(g, expected, rtol=0, atol=1e-15)
+    assert setup.model.quadrature == "partial_area" and setup.scene.data["irreversible"] and setup.u0.max() == 0
 
 
 def test_calibration_block_hits_the_targets():
