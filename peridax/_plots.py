@@ -24,22 +24,22 @@ import matplotlib.pyplot as plt  # noqa: E402  (after selecting the headless bac
 
 
 @_compile.jit
-def damage_field(model: Model, u: Array, collar: Array | None = None, history: Array | None = None) -> Array:
-    """:func:`peridax.damage` at one save (jitted once per model; ``history`` of irreversible runs)."""
-    return damage(model, u, collar=collar, history=history)
+def damage_field(model: Model, u: Array, collar: Array | None = None) -> Array:
+    """:func:`peridax.damage` at one save (jitted once per model)."""
+    return damage(model, u, collar=collar)
 
 
 @_compile.jit
-def crack_length_of(model: Model, u: Array, collar: Array | None = None, history: Array | None = None) -> Array:
-    """:func:`peridax.crack_length` at one save, in m (jitted once per model; ``history`` of irreversible runs)."""
-    return crack_length(model, u, collar=collar, history=history)
+def crack_length_of(model: Model, u: Array, collar: Array | None = None) -> Array:
+    """:func:`peridax.crack_length` at one save, in m (jitted once per model)."""
+    return crack_length(model, u, collar=collar)
 
 
-def max_damage(model: Model, u: Array, collar: Array | None = None, history: Array | None = None) -> Array:
-    return jnp.max(damage_field(model, u, collar, history))
+def max_damage(model: Model, u: Array, collar: Array | None = None) -> Array:
+    return jnp.max(damage_field(model, u, collar))
 
 
-# name -> f(model, u, collar, history): fields (nx, ny) go to /fields, scalars to /diagnostics
+# name -> f(model, u, collar): fields (nx, ny) go to /fields, scalars to /diagnostics
 DIAGNOSTICS = {"damage": damage_field, "crack_length": crack_length_of, "max_damage": max_damage}
 
 

@@ -8,7 +8,10 @@
     peridax calibrate --shear-modulus G --wave-speed C --energy-release-rate GC --horizon EPS [...]
 
 SCENE is the name of an embedded scene (``peridax scenes``) or a TOML file;
-without one, ``run`` runs the mode III edge crack.
+without one, ``run`` runs the mode III edge crack. The saved damage and crack length
+count the bonds broken at each save (past the critical stretch now, or cut by a notch),
+also in irreversible runs, where counting every bond that ever passed critical would add
+the whole process zone swept by the tip.
 """
 
 from __future__ import annotations
@@ -229,12 +232,10 @@ def _diagnose(setup: _scene.Setup, part) -> tuple[dict, dict]:
 
     names = setup.fields + setup.diagnostics
     values = {n: [] for n in names}
-    last = len(part.t) - 1
-    for i, (t, u) in enumerate(zip(np.asarray(part.t), part.u)):
+    for t, u in zip(np.asarray(part.t), part.u):  # bonds broken now (irreversible runs too: see the module doc)
         collar = setup.collar_at(float(t))
-        history = part.history if i == last else None  # irreversible runs: the history at the chunk's end (t = 0: none)
         for n in names:
-            values[n].append(np.asarray(DIAGNOSTICS[n](setup.model, u, collar, history)))
+            values[n].append(np.asarray(DIAGNOSTICS[n](setup.model, u, collar)))
     stacked = {n: np.stack(v) for n, v in values.items()}
     return {n: stacked[n] for n in setup.fields}, {n: stacked[n] for n in setup.diagnostics}
 
@@ -253,8 +254,7 @@ def _finish(setup: _scene.Setup, writer: io.ResultsWriter, wall: float, steps_ru
     sol = io.load(writer.path)
     residual = float(np.max(np.abs(np.asarray(sol.energy_residual))))
     t_end = float(sol.t[-1])
-    history = io.read_checkpoint(writer.directory).history
-    length = float(crack_length_of(setup.model, sol.u[-1], setup.collar_at(t_end), history))
+    length = float(crack_length_of(setup.model, sol.u[-1], setup.collar_at(t_end)))
     length0 = float(crack_length_of(setup.model, sol.u[0], setup.collar_at(float(sol.t[0]))))
     writer.set_status("complete", energy_residual=residual, crack_length=length, wall_time=wall)
     figures = _draw(setup, writer.path, np.asarray(sol.t)) if setup.scene.data["outputs"]["figures"] else []
