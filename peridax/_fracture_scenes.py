@@ -47,7 +47,7 @@ def _plate(name: str, resolution: int, width: float, horizon_ratio: float, energ
         "calibration": {"shear_modulus": 1.0, "wave_speed": 1.0, "energy_release_rate": energy_release_rate, "horizon": horizon_ratio * h,
                         "potential": "exponential", "influence": "linear"},
         "grid": {"shape": [nx, resolution], "size": [nx * h, 1.0], "boundary": "dirichlet"},
-        "time": {"dt_fraction": courant, "duration": duration},
+        "time": {"dt_fraction": courant, "duration": duration, "fit": "dt"},
         "outputs": {"saves": saves, "figures": False},
     }
 

@@ -9,7 +9,8 @@ dict (:meth:`Scene.from_dict`), and builds the arguments of :func:`peridax.simul
 (:meth:`Scene.build` gives them all as a :class:`Setup`). The fields themselves are
 described in :mod:`peridax._scene_fields`. The time step is
 ``dt = duration / steps <= dt_fraction * model.stable_time_step()``,
-``steps = saves * steps_per_save``.
+``steps = saves * steps_per_save`` (``time.fit = "dt"``: ``dt = dt_fraction *
+model.stable_time_step()`` and the same step count, the run ending at ``steps dt >= duration``).
 
 Values the schema accepts but the run cannot represent are refused before any work
 or file: a step count past ``2**31 - 1`` (the step counter is int32), displacement
@@ -206,11 +207,11 @@ def _build(scene: Scene) -> Setup:
     except ValueError as e:  # what the schema's cross checks cannot see (a stencil with no bond)
         raise SceneError(scene.source, [("material" if "material" in s else "calibration", str(e))]) from None
     stable = float(stable_time_step(model))
-    saves, per_save = s["outputs"]["saves"], _steps_per_save(scene, stable, dtype)
+    saves, (per_save, dt) = s["outputs"]["saves"], _time_steps(scene, stable, dtype)
     key = jax.random.PRNGKey(s["seed"])
     u0 = jax.jit(lambda key: _scene_fields.initial_displacement(s, grid, key))(key)
     return Setup(
-        scene=scene, model=model, u0=u0, v0=jnp.zeros_like(u0), dt=s["time"]["duration"] / (saves * per_save),
+        scene=scene, model=model, u0=u0, v0=jnp.zeros_like(u0), dt=dt,
         stable_time_step=stable, saves=saves, steps_per_save=per_save,
         body_force=_scene_fields.body_force(s.get("loading", {}).get("body_force")),
         boundary_displacement=_scene_fields.collar(s, grid) if grid.boundary == "dirichlet" else None,
@@ -230,18 +231,18 @@ def _refuse(source: str, errors: list) -> None:
         raise SceneError(source, errors)
 
 
-def _steps_per_save(scene: Scene, stable: float, dtype) -> int:
-    """``ceil(duration / (saves dt_max))``, refused when the run's step count or ``dt`` cannot be represented."""
+def _time_steps(scene: Scene, stable: float, dtype) -> tuple[int, float]:
+    """``(steps per save, dt)``: ``ceil(duration / (saves dt_max))`` steps; refused when the step count or ``dt`` cannot be represented."""
     t, saves = scene.data["time"], scene.data["outputs"]["saves"]
     per_save = t["duration"] / (saves * t["dt_fraction"] * stable)
     if not math.isfinite(per_save) or saves * math.ceil(per_save) > STEP_LIMIT:
         _refuse(scene.source, [("time.duration", f"gives {saves} saves x {per_save:.4g} steps at dt <= {t['dt_fraction']:g} x the stable step {stable:.4g} s: "
                                 f"more than {STEP_LIMIT} steps (the step counter is int32); got {t['duration']:g} s")])
     per_save = max(1, math.ceil(per_save))
-    dt = t["duration"] / (saves * per_save)
+    dt = t["duration"] / (saves * per_save) if t["fit"] == "duration" else t["dt_fraction"] * stable
     if not _representable(dt, dtype) or dt == 0:
         _refuse(scene.source, [("time.duration", f"gives dt = {dt:.4g} s, not a positive {np.dtype(dtype).name}; got {t['duration']:g} s")])
-    return per_save
+    return per_save, dt
 
 
 def _representable(value: float, dtype, bound: float | None = None) -> bool:

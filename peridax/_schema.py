@@ -254,6 +254,8 @@ SCHEMA = Table(
             keys={
                 "dt_fraction": Key(number(0.0, 1.0, open_low=True), "dt as a fraction of model.stable_time_step(), in (0, 1]", 0.5),
                 "duration": Key(positive, "simulated time (s)"),
+                "fit": Key(choice("duration", "dt"), "'duration': dt shrinks so that the run ends at duration; "
+                           "'dt': dt = dt_fraction x the stable step, the run rounded up to whole saves", "duration"),
             },
         ),
         "outputs": Table(
