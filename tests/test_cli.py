@@ -266,3 +266,16 @@ def test_notched_irreversible_scene_from_the_command_line_equals_python(tmp_path
     np.testing.assert_array_equal(io.read_checkpoint(tmp_path / "run").history, sol.history)
     lengths = io.read_info(tmp_path / "run").diagnostics["crack_length"]
     assert lengths[-1] > lengths[0] > 0  # the notch counts from the start; the crack grew
+
+
+@pytest.mark.parametrize("override, key", [
+    ("time.duration=1e9", "time.duration"),
+    ("time.duration=1e308", "time.duration"),
+    ("loading.collar.amplitude=1e300", "loading.collar.amplitude"),
+    ("initial.noise=1e300", "initial.noise"),
+])
+def test_values_the_run_cannot_represent_fail_before_any_file(tmp_path, capsys, override, key):
+    out = tmp_path / "out"
+    assert cli.main(["run", "--out", str(out), *SHORT, "--set", override]) == 2
+    err = capsys.readouterr().err
+    assert f"{key}: " in err and "Traceback" not in err and not out.exists()
