@@ -42,6 +42,8 @@ from ._chunked import stable_time_step
 from ._model import Model
 from ._schema import SceneError, dumps, set_key, validate
 
+material = _scene_fields.material  # the scene's Material from its data (used by calibration's tests and tools)
+
 DEFAULT = "mode3_edge_crack"
 STEP_LIMIT = 2**31 - 1  # the integrator's step counter is int32
 
