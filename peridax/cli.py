@@ -7,8 +7,11 @@
     peridax plot DIR [--times T ...]
     peridax calibrate --shear-modulus G --wave-speed C --energy-release-rate GC --horizon EPS [...]
 
-SCENE is the name of an embedded scene (see: peridax scenes) or a TOML file;
-without one, run runs the mode III edge crack.
+SCENE is the name of an embedded scene (``peridax scenes``) or a TOML file;
+without one, ``run`` runs the mode III edge crack. The saved damage and crack length
+count the bonds broken at each save (past the critical stretch now, or cut by a notch),
+also in irreversible runs, where counting every bond that ever passed critical would add
+the whole process zone swept by the tip.
 """
 
 from __future__ import annotations
@@ -230,6 +233,7 @@ def _execute(setup: _scene.Setup, writer: io.ResultsWriter, checkpoint: io.Check
     chunks = simulate_chunks(
         setup.model, u, v, dt=setup.dt, chunks=setup.saves, steps_per_chunk=S, start_chunk=start, work_so_far=work,
         body_force=setup.body_force, boundary_displacement=setup.boundary_displacement,
+        irreversible=setup.irreversible, history0=checkpoint.history if checkpoint else None, **setup.limits,
     )
     wall = time.perf_counter()
     bar = progress(setup.steps, start * S)
@@ -259,7 +263,7 @@ def _diagnose(setup: _scene.Setup, part) -> tuple[dict, dict]:
 
     names = setup.fields + setup.diagnostics
     values = {n: [] for n in names}
-    for t, u in zip(np.asarray(part.t), part.u):
+    for t, u in zip(np.asarray(part.t), part.u):  # bonds broken now (irreversible runs too: see the module doc)
         collar = setup.collar_at(float(t))
         for n in names:
             values[n].append(np.asarray(DIAGNOSTICS[n](setup.model, u, collar)))
@@ -271,6 +275,7 @@ def _checkpoint(setup: _scene.Setup, part, chunks_done: int) -> io.Checkpoint:
     return io.Checkpoint(
         u=np.asarray(part.u[-1]), v=np.asarray(part.v[-1]), chunk=chunks_done, step=chunks_done * setup.steps_per_save,
         time=float(part.t[-1]), load_work=float(part.load_work[-1]), collar_work=float(part.collar_work[-1]), key=np.asarray(setup.key),
+        history=None if part.history is None else np.asarray(part.history),
     )
 
 
@@ -328,6 +333,11 @@ def _print_header(setup: _scene.Setup, out: Path) -> None:
           f"horizon {d['horizon']:.4g} m (m = {d['horizon'] / grid.spacing:.3g}), density {d['density']:.4g} kg/m^2")
     print(f"  shear modulus G = {d['shear_modulus']:.5g} Pa (discrete {d['discrete_shear_modulus']:.5g}), wave speed c_s = {d['wave_speed']:.5g} m/s, "
           f"G_c = {d['energy_release_rate']:.5g} J/m^2 (discrete {d['discrete_energy_release_rate']:.5g})")
-    print(f"  grid {grid.shape[0]} x {grid.shape[1]}, spacing {grid.spacing:.4g} m, {grid.boundary} boundary")
+    print(f"  grid {grid.shape[0]} x {grid.shape[1]}, spacing {grid.spacing:.4g} m, {grid.boundary} boundary"
+          + (f", {int(np.sum(~grid.mask))} void nodes" if grid.is_masked else ""))
+    data = setup.scene.data
+    limits = ", ".join(f"{k} = {v:g}" for k, v in setup.limits.items()) or "none"
+    print(f"  {data['quadrature']} quadrature, {len(data['notch'])} notch polyline(s), "
+          f"{'irreversible' if setup.irreversible else 'reversible'} bonds; health limits: {limits}")
     print(f"  stable step {d['stable_time_step']:.4g} s; dt = {setup.dt:.4g} s ({setup.dt / d['stable_time_step']:.3f} of it); "
           f"{setup.steps} steps, {setup.saves} saves of {setup.steps_per_save} steps", flush=True)

@@ -279,3 +279,64 @@ def test_help_has_no_markup_and_version_prints(capsys):
     with pytest.raises(SystemExit) as exit_:
         cli.main(["--version"])
     assert exit_.value.code == 0 and capsys.readouterr().out.strip() == f"peridax {pdx.__version__}"
+
+
+    with pytest.raises(SystemExit) if bad[0] != "--shear-modulus" else contextlib.nullcontext():
+        assert cli.main(args + bad) == 2
+    assert bad[0].lstrip("-").replace("-", "_") in capsys.readouterr().err.replace("-", "_")
+
+
+NOTCHED = """
+name = "notched"
+quadrature = "partial_area_compatible"
+irreversible = true
+notch = [[[-0.1, 0.5], [0.35, 0.5]]]
+[material]
+potential = "exponential"
+fp0 = 1.0
+finf = 0.05
+horizon = 0.15
+[grid]
+shape = [20, 20]
+boundary = "dirichlet"
+[loading.collar]
+amplitude = 0.3
+ramp = 0.4
+[health]
+max_displacement = 10.0
+[time]
+duration = 1.2
+[outputs]
+saves = 6
+diagnostics = ["crack_length"]
+figures = false
+"""
+
+
+def test_notched_irreversible_scene_from_the_command_line_equals_python(tmp_path, capsys):
+    """A TOML scene with a notch, irreversible bonds and the compatible quadrature: `peridax run` equals simulate (bitwise)."""
+    (tmp_path / "notched.toml").write_text(NOTCHED)
+    assert cli.main(["run", str(tmp_path / "notched.toml"), "--out", str(tmp_path / "run")]) == 0
+    assert "partial_area_compatible quadrature, 1 notch polyline(s), irreversible bonds; health limits: max_displacement = 10" in capsys.readouterr().out
+    ran = io.load(tmp_path / "run")
+    scene = pdx.load_scene(str(tmp_path / "notched.toml"))
+    sol = pdx.simulate(scene.model(), *scene.initial(), **scene.simulate_kwargs())
+    for name in ("t", "u", "v", "kinetic", "potential", "dissipated"):
+        assert np.array_equal(getattr(ran, name), getattr(sol, name)), name
+    assert float(sol.dissipated[-1]) > 0  # bonds broke past the notch
+    np.testing.assert_array_equal(io.read_checkpoint(tmp_path / "run").history, sol.history)
+    lengths = io.read_info(tmp_path / "run").diagnostics["crack_length"]
+    assert lengths[-1] > lengths[0] > 0  # the notch counts from the start; the crack grew
+
+
+@pytest.mark.parametrize("override, key", [
+    ("time.duration=1e9", "time.duration"),
+    ("time.duration=1e308", "time.duration"),
+    ("loading.collar.amplitude=1e300", "loading.collar.amplitude"),
+    ("initial.noise=1e300", "initial.noise"),
+])
+def test_values_the_run_cannot_represent_fail_before_any_file(tmp_path, capsys, override, key):
+    out = tmp_path / "out"
+    assert cli.main(["run", "--out", str(out), *SHORT, "--set", override]) == 2
+    err = capsys.readouterr().err
+    assert f"{key}: " in err and "Traceback" not in err and not out.exists()
