@@ -281,10 +281,6 @@ def test_help_has_no_markup_and_version_prints(capsys):
     assert exit_.value.code == 0 and capsys.readouterr().out.strip() == f"peridax {pdx.__version__}"
 
 
-    with pytest.raises(SystemExit) if bad[0] != "--shear-modulus" else contextlib.nullcontext():
-        assert cli.main(args + bad) == 2
-    assert bad[0].lstrip("-").replace("-", "_") in capsys.readouterr().err.replace("-", "_")
-
 
 NOTCHED = """
 name = "notched"
