@@ -123,8 +123,10 @@ def simulate_decomposed(model: Model, u0, v0, *, dt, steps: int, save_every: int
     slab = _slab_model(model, nx // n)
     mesh = Mesh(np.asarray(devices), ("x",))
     fields = NamedSharding(mesh, PartitionSpec("x", None))
+    rigid = _rigid(model, run.u0, run.v0) if grid.boundary == "periodic" else None  # on the whole fields, as simulate
     u0, v0 = (jax.device_put(a, fields) for a in (run.u0, run.v0))
-    t, u, v, observed, health = _decomposed(slab, u0, v0, run.dt, mesh, p, run.n_saves, run.save_every, save, run.limits, run.n0)
+    t, u, v, observed, health = _decomposed(slab, u0, v0, run.dt, mesh, p, run.n_saves, run.save_every, save, run.limits,
+                                            run.n0, rigid)
     sol = Solution(t=t, dt=run.dt, first_bad_step=health.step, bad_check=health.check, bad_value=health.value,
                    u=u, v=v, observed=observed, kept=save)
     return report(sol, throw)
@@ -173,13 +175,18 @@ def _slab_model(model: Model, rows: int) -> Model:
 
 
 @_compile.jit
-def _decomposed(slab, u0, v0, dt, mesh, p, n_saves, save_every, save, limits, n0):
+def _rigid(model: Model, u0: Array, v0: Array) -> Rigid:
+    """The rigid motion simulate splits off, from the whole (unsharded) fields."""
+    return Rigid.of(jnp.asarray(model.grid.mask), u0, v0)
+
+
+@_compile.jit
+def _decomposed(slab, u0, v0, dt, mesh, p, n_saves, save_every, save, limits, n0, rigid):
     n = mesh.devices.size
     ring = slab.grid.boundary == "periodic"
     to_right = tuple((i, (i + 1) % n) for i in range(n) if ring or i + 1 < n)
     to_left = tuple((i, (i - 1) % n) for i in range(n) if ring or i > 0)
     term = HaloTerm(slab, p, to_right, to_left)
-    rigid = Rigid.of(jnp.ones(u0.shape, bool), u0, v0) if ring else None  # the global means, as simulate's
 
     def run(u, v, rigid):
         sol = solve(term, u, v, dt, n_saves=n_saves, save_every=save_every, save=save, limits=limits, n0=n0, rigid=rigid)
