@@ -176,9 +176,10 @@ def stable_step(dt: Any, stable: Callable[[], Any], path: str, *, what: str = "m
     """
     if not is_concrete(dt):
         return
-    limit = np.asarray(stable())
-    if not is_concrete(limit):
+    limit = stable()
+    if not is_concrete(limit):  # the model is traced (a gradient with respect to the material)
         return
+    limit = np.asarray(limit)
     steps = np.broadcast_to(np.asarray(dt, dtype=float), limit.shape)
     over = np.flatnonzero(~(steps <= limit * (1.0 + 1e-9)))
     if over.size == 0:
