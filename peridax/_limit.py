@@ -19,7 +19,6 @@ import math
 from typing import NamedTuple, Sequence
 
 import equinox as eqx
-import jax
 import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, ArrayLike, Float
