@@ -237,3 +237,20 @@ def test_irreversible_chunked_restart_with_saved_history_is_bitwise():
     reversible = next(pdx.simulate_chunks(model, done.u[-1], done.v[-1], chunks=4, steps_per_chunk=10, start_chunk=2,
                                           work_so_far=work, dt=kw["dt"], boundary_displacement=moving_collar))
     assert reversible.history is None and not np.array_equal(reversible.u, rest[0].u)  # the history matters
+
+
+def test_sweep_takes_simulate_options_and_equals_simulate():
+    """A moving collar and a health bound through a one-member sweep: simulate's saves, energies and work
+    (the same stepper under vmap; equal to round-off, float64)."""
+    model = model_of("dirichlet", n=12)
+    u0 = smooth_field(model, 0.01)
+    dt = 0.5 * float(model.stable_time_step())
+    kw = dict(dt=dt, steps=20, save_every=10, boundary_displacement=moving_collar, max_displacement=1.0)
+    sol = pdx.simulate(model, u0, jnp.zeros_like(u0), **kw)
+    swept = pdx.sweep([model], u0, jnp.zeros_like(u0), save="state", **kw)
+    assert swept.u.shape == (1,) + sol.u.shape and bool(swept.healthy[0])
+    for name in ("u", "v", "kinetic", "potential", "collar_work"):
+        ref = np.asarray(getattr(sol, name))
+        np.testing.assert_allclose(getattr(swept, name)[0], ref, rtol=0, atol=1e-13 * float(np.max(np.abs(ref))), err_msg=name)
+    # the residual is already relative to the energy scale: round-off of the energies is ~1e-16 of it
+    np.testing.assert_allclose(swept.energy_residual[0], sol.energy_residual, rtol=0, atol=1e-13)
