@@ -68,9 +68,8 @@ def _cotangents(model: Model, u, lam, flags):
     def d1(t, s):  # f'(s) with the perturbed parameters t
         return eqx.combine(unravel(t), rest).d1(s)
 
+    bonds = model.bonds
     w = model.weights.astype(dtype)
-    inv_length = jnp.asarray(1.0 / model.bond_length, dtype)
-    masks = () if model._exists is None else (jnp.asarray(model._exists.array, dtype),)
     basis = jnp.eye(theta.size + 1, theta.size, k=-1, dtype=dtype)  # direction 0: s; then theta_1..P
     ds_dir = jnp.eye(theta.size + 1, 1, dtype=dtype)[:, 0]
 
@@ -83,11 +82,10 @@ def _cotangents(model: Model, u, lam, flags):
             c = c * factor
         return (c * (g + 2.0 * s * derivatives[0]) * eta_lam, [c * eta * d for d in derivatives[1:]])
 
-    fields = (model._padded(u, None), model._padded(lam, None))
+    fields = (bonds.padded(u, None), bonds.padded(lam, None))
     init = (jnp.zeros(u.shape, dtype), [jnp.zeros(u.shape, dtype) for _ in range(theta.size)])
-    u_bar, d_theta = model._bond_sum(fields, bond, (w, inv_length) + model._intact_bonds(dtype), masks, init)
-    if model._body is not None:
-        u_bar = jnp.where(model._shifted(model._body.array, (0, 0)), u_bar, 0.0)
+    u_bar, d_theta = bonds.sum(fields, bond, (w,) + bonds.per_offset(dtype), bonds.masks(dtype), init)
+    u_bar = bonds.restrict(u_bar)
     theta_bar = jnp.stack([jnp.sum(lam * d) for d in d_theta]) if d_theta else jnp.zeros((0,), dtype)
     potential = model.material.potential
     return u_bar, jax.tree.map(lambda bar, p: bar.astype(p.dtype), unravel(theta_bar), eqx.filter(potential, flags))

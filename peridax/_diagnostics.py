@@ -27,6 +27,7 @@ import numpy as np
 from jaxtyping import Array, ArrayLike, Bool, Float, Int
 
 from . import _checks
+from ._bonds import unit_index
 from ._model import Model
 
 
@@ -40,21 +41,10 @@ def _check(model: Model, u: ArrayLike, history: ArrayLike | None = None) -> Arra
     return u if jnp.issubdtype(u.dtype, jnp.floating) else u.astype(jnp.result_type(float))
 
 
-def _present(model: Model) -> np.ndarray:
-    """Host ``(K, nx, ny)`` bool: bond ``(i, o)`` exists geometrically (``i`` in ``D``, ``i + o`` in ``D ∪ C``)."""
-    centre = model.grid.mask
-    out = np.empty((len(model.offsets),) + model.grid.shape, dtype=bool)
-    for k, o in enumerate(model.offsets):
-        out[k] = centre if model._exists is None else centre & model._shifted(model._exists.array, o)
-    return out
-
-
 def bond_elongation(model: Model, u: Float[ArrayLike, "nx ny"], *, collar: ArrayLike | None = None) -> Float[Array, "K nx ny"]:
     """Relative displacement ``eta_io = u_{i+o} - u_i`` (m) of every bond, ``(K, nx, ny)``."""
     u = _check(model, u)
-    U = model._padded(u, collar)
-    centre = model._shifted(U, (0, 0))
-    return jnp.stack([model._shifted(U, o) - centre for o in model.offsets])
+    return model.bonds.elongation(model.bonds.padded(u, collar))
 
 
 def critical_stretch(model: Model) -> Float[Array, " K"]:
@@ -69,8 +59,7 @@ def critical_bonds(
     u = _check(model, u, history)
     eta = bond_elongation(model, u, collar=collar)
     crit = critical_stretch(model).astype(eta.dtype)[:, None, None]
-    cut = None if model._intact is None else ~model._intact.array
-    return _broken(eta, crit, history, cut) & _present(model)
+    return _broken(eta, crit, history, model.bonds.cut()) & model.bonds.present()
 
 
 def _broken(eta: Array, crit: Array, history: ArrayLike | None, cut: ArrayLike | None) -> Array:
@@ -110,13 +99,14 @@ def _broken_sum(model: Model, u: ArrayLike, coefficient: Array, collar, history)
     """``sum_o coefficient_o chi_o(x)`` over the bonds of ``x`` in ``D`` (``chi_o``: broken), one fused pass.
 
     The same bonds as :func:`critical_bonds` without its ``(K, nx, ny)`` field, in the force's
-    kernel (``Model._bond_sum``) without an exponential (cost in docs/fracture.md). ``u`` is checked.
+    kernel (the bond layer's fused sum) without an exponential (cost in docs/fracture.md). ``u`` is checked.
     """
     dtype = jnp.result_type(u.dtype, coefficient.dtype, float)
-    per_bond = {"history": history, "cut": None if model._intact is None else ~model._intact.array}
+    bonds = model.bonds
+    per_bond = {"history": history, "cut": bonds.cut()}
     given = [name for name, a in per_bond.items() if a is not None]
     per_offset = [jnp.asarray(coefficient, dtype), critical_stretch(model).astype(u.dtype)] + [jnp.asarray(per_bond[k]) for k in given]
-    masks = () if model._exists is None else (jnp.asarray(model._exists.array),)
+    masks = bonds.masks(jnp.bool_)
 
     def bond(eta, c, crit, *rest):
         fields = dict(zip(given, rest))
@@ -125,8 +115,8 @@ def _broken_sum(model: Model, u: ArrayLike, coefficient: Array, collar, history)
             broken = broken & exists
         return jnp.where(broken, c, 0.0)
 
-    total = model._bond_sum((model._padded(u, collar),), bond, tuple(per_offset), masks, jnp.zeros(u.shape, dtype))
-    return jnp.where(jnp.asarray(model.grid.mask), total, 0.0) if model.grid.is_masked else total
+    total = bonds.sum((bonds.padded(u, collar),), bond, tuple(per_offset), masks, jnp.zeros(u.shape, dtype))
+    return bonds.restrict(total)
 
 
 def unstable_neighborhoods(
@@ -200,20 +190,21 @@ def nucleation(
     u = _check(model, u)
     theta = _angles(directions)
     eps, pot = model.material.horizon, model.material.potential
-    U = model._padded(u, collar)
-    centre = model._shifted(U, (0, 0))
+    bonds = model.bonds
+    U = bonds.padded(u, collar)
+    centre = bonds.centre(U)
     r = jnp.asarray(model.bond_length, u.dtype)
     coef = (model.area * model.grid.cell_area / eps**2 * 2.0 * model.material.influence.extension(r / eps) / (eps * r)).astype(u.dtype)
-    intact = _present(model) if model._intact is None else _present(model) & model._intact.array
+    intact = bonds.present() if bonds.intact is None else bonds.present() & bonds.intact
 
-    def stiffness(k):  # eps^2 W'' of the bonds of offset k: f'(s) and f''(s) from one exponential
-        eta = model._shifted(U, model.offsets[k]) - centre
-        s = eta * eta / r[k]
+    def stiffness(shifted, r_o, c_o, keep):  # eps^2 W'' of the bonds of one offset: f'(s) and f''(s) from one exponential
+        eta = shifted - centre
+        s = eta * eta / r_o
         g, dg_ds = jax.jvp(pot.d1, (s,), (jnp.ones_like(s),))
-        return jnp.where(intact[k], coef[k] * (g + 2.0 * s * dg_ds), 0.0)
+        return jnp.where(keep, c_o * (g + 2.0 * s * dg_ds), 0.0)
 
     half_disks = jnp.asarray(_half_disk_weights(model.offsets, model.bond_length, theta), u.dtype)  # (n, K)
-    stiffness = jnp.stack([stiffness(k) for k in range(len(model.offsets))])
+    stiffness = bonds.per_bond(stiffness, (U,), (r, coef, intact))
     a = jnp.tensordot(half_disks, stiffness, axes=1)  # one matrix product (BLAS), (n, nx, ny)
     a_max = _elementwise_max(list(a))
     return Nucleation(jnp.asarray(theta, u.dtype), a, a_max, _plateau_centre(a, a_max, theta), a_max > 0)
@@ -292,10 +283,6 @@ def crack_length(
     return jnp.sum(_broken_sum(model, u, c, collar, history))
 
 
-def _unit_index(model: Model, o) -> int:
-    return int(np.flatnonzero((model.offsets == np.asarray(o)).all(axis=1))[0])
-
-
 def lefm_energy(
     model: Model, u: Float[ArrayLike, "nx ny"], *, collar: ArrayLike | None = None, history: ArrayLike | None = None
 ) -> Float[Array, ""]:
@@ -307,18 +294,17 @@ def lefm_energy(
     model's discrete modulus and release rate.
     """
     u = _check(model, u, history)
-    U = model._padded(u, collar)
-    centre = model._shifted(U, (0, 0))
+    bonds = model.bonds
+    U = bonds.padded(u, collar)
+    centre = bonds.centre(U)
     crit = critical_stretch(model).astype(u.dtype)
-    wrap = "wrap" if model.grid.boundary == "periodic" else "constant"
-    present, in_body = _present(model), np.pad(model.grid.mask, model.pad, mode=wrap)
+    present, cut = bonds.present(), bonds.cut()
     bulk = jnp.zeros((), u.dtype)
     for o in ((1, 0), (0, 1), (-1, 0), (0, -1)):  # each edge once: the backward ones only into the collar
-        k = _unit_index(model, o)
-        eta = model._shifted(U, o) - centre
-        once = present[k] if o[0] + o[1] > 0 else present[k] & ~model._shifted(in_body, o)
-        broken = _broken(eta, crit[k], None if history is None else jnp.asarray(history)[k],
-                         None if model._intact is None else ~model._intact.array[k])
+        k = unit_index(model.offsets, o)
+        eta = bonds.shifted(U, o) - centre
+        once = present[k] if o[0] + o[1] > 0 else present[k] & ~bonds.shifted(bonds.inside, o)
+        broken = _broken(eta, crit[k], None if history is None else jnp.asarray(history)[k], None if cut is None else cut[k])
         bulk = bulk + jnp.sum(jnp.where(once & ~broken, eta**2, 0.0))
     length = crack_length(model, u, collar=collar, history=history)
     return 0.5 * model.shear_modulus.astype(u.dtype) * bulk + model.energy_release_rate.astype(u.dtype) * length

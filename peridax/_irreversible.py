@@ -19,41 +19,22 @@ from __future__ import annotations
 
 import jax
 import jax.numpy as jnp
-import numpy as np
 from jaxtyping import Array
 
 from ._model import Model, _as_field, _cast
 
 
-def _factors(model: Model, *, energy: bool) -> np.ndarray:
-    """Host ``(K, nx, ny)`` multiplicative masks of the model's kernels (collar factor 2 in the energy)."""
-    out = np.ones((len(model.offsets),) + model.grid.shape)
-    for k, o in enumerate(model.offsets):
-        if energy and model._collar is not None:
-            out[k] += model._shifted(model._collar.array, o)
-        if model._exists is not None:
-            out[k] *= model._shifted(model._exists.array, o)
-        if model._intact is not None:
-            out[k] *= model._intact.array[k]
-    if model._body is not None:
-        out *= model._shifted(model._body.array, (0, 0))
-    return out
-
-
 def _stretches(model: Model, u: Array, collar: Array | None) -> Array:
-    """``s = eta^2 / r`` of every bond, ``(K, nx, ny)``, by a ``lax.scan`` over the stencil (compile time independent of its size)."""
-    U = model._padded(u, collar)
-    p, (nx, ny) = model.pad, model.grid.shape
-    centre = model._shifted(U, (0, 0))
-    offsets = jnp.asarray(model.offsets + p, dtype=jnp.int32)
-    r = jnp.asarray(model.bond_length, u.dtype)
+    """``s = eta^2 / r`` of every bond, ``(K, nx, ny)``, by the bond layer's scan over the stencil."""
+    bonds = model.bonds
+    U = bonds.padded(u, collar)
+    centre = bonds.centre(U)
 
-    def body(carry, xs):
-        o, rk = xs
-        eta = jax.lax.dynamic_slice(U, (o[0], o[1]), (nx, ny)) - centre
-        return carry, eta * eta / rk
+    def stretch(shifted, r):
+        eta = shifted - centre
+        return eta * eta / r
 
-    return jax.lax.scan(body, None, (offsets, r))[1]
+    return bonds.per_bond(stretch, (U,), (jnp.asarray(bonds.length, u.dtype),))
 
 
 def update_history(model: Model, u: Array, collar: Array | None, history: Array) -> Array:
@@ -91,11 +72,20 @@ def force(model: Model, u: Array, collar: Array | None, history: Array) -> Array
 
 
 def _bond_sum(model: Model, u: Array, collar: Array | None, history: Array, bond, *, energy: bool) -> Array:
-    """The core's fused stencil sum (``Model._bond_sum``) with the history and the kernels' masks as per-bond fields."""
+    """The bond layer's fused sum with the history and the kernel's masks (product taken per bond) as per-bond fields."""
+    bonds = model.bonds
     w = _cast(model.weights, u.dtype)
-    inv_length = jnp.asarray(1.0 / model.bond_length, u.dtype)
-    factor = jnp.asarray(_factors(model, energy=energy), u.dtype)
-    return model._bond_sum((model._padded(u, collar),), bond, (w, inv_length, jnp.asarray(history, u.dtype), factor), ())
+    inv_length, *intact = bonds.per_offset(u.dtype)
+
+    def masked(eta, w_o, inv_r, kappa, *factors):
+        factor = 1.0
+        for f in factors:
+            factor = factor * f
+        return bond(eta, w_o, inv_r, kappa, factor)
+
+    per_offset = (w, inv_length, jnp.asarray(history, u.dtype)) + tuple(intact)
+    total = bonds.sum((bonds.padded(u, collar),), masked, per_offset, bonds.masks(u.dtype, energy=energy))
+    return bonds.restrict(total)
 
 
 def _dissipation(pot, kappa: Array) -> Array:
@@ -105,7 +95,7 @@ def _dissipation(pot, kappa: Array) -> Array:
 def dissipated(model: Model, history: Array) -> Array:
     """Energy dissipated by the broken bonds, ``h^2 sum c_io w_o D(kappa_io)`` in J."""
     pot, w = _cast((model.material.potential, model.weights), history.dtype)
-    factor = jnp.asarray(_factors(model, energy=True), history.dtype)
+    factor = model.bonds.factors(history.dtype, energy=True)
     return model.grid.cell_area * jnp.sum(w[:, None, None] * factor * _dissipation(pot, history))
 
 

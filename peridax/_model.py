@@ -15,7 +15,7 @@ pairs with both ends in the collar are left out. The force per unit area is
 for ``i`` in ``D`` (the sum over existing neighbours), so ``F = -grad PD_h / h^2``
 holds to round-off. Both are sums over the static stencil of shifted slices
 of one padded field, one fused pass over the grid per group of offsets
-(``Model._bond_sum``).
+(:meth:`peridax._bonds.Bonds.sum`, reached as ``model.bonds``).
 """
 
 from __future__ import annotations
@@ -29,13 +29,10 @@ import numpy as np
 from jaxtyping import Array, ArrayLike, Float
 
 from . import _checks
-from ._cracks import cut_bonds
-from ._grid import FrozenArray, Grid
+from ._bonds import Bonds
+from ._grid import Grid
 from ._material import Material
 from ._stencil import COMPATIBLE_SUFFIX, QUADRATURES, build_stencil
-
-# Offsets per fused pass of the stencil sums (measured, docs/speed.md: 8 to 24 run alike).
-_GROUP = 16
 
 
 class Model(eqx.Module):
@@ -51,16 +48,14 @@ class Model(eqx.Module):
             several horizons share one set of offsets and can be stacked for ``vmap``.
         notch: optional polyline ``(n, 2)`` (m): a geometric pre-crack; the bonds crossing it
             are removed (:func:`peridax._cracks.cut_bonds`). Costs nothing when ``None``.
+
+    A grid whose working set exceeds the machine's memory is refused before anything is allocated.
     """
 
     material: Material
     grid: Grid = eqx.field(static=True)
     quadrature: str = eqx.field(static=True)
-    _offsets: FrozenArray = eqx.field(static=True)
-    _body: FrozenArray | None = eqx.field(static=True)  # D in padded coordinates (masked grids)
-    _exists: FrozenArray | None = eqx.field(static=True)  # D ∪ C in padded coordinates (where not all)
-    _collar: FrozenArray | None = eqx.field(static=True)  # C in padded coordinates (dirichlet)
-    _intact: FrozenArray | None = eqx.field(static=True)  # (K, nx, ny) bonds not cut by the notch
+    bonds: Bonds  # the bond layer: offsets, padding, masks and the notch's (K, nx, ny) field (an array leaf)
     area: Float[Array, " K"]  # A_o / h^2, differentiable so that horizon sweeps can stack models
 
     def __init__(
@@ -87,12 +82,10 @@ class Model(eqx.Module):
             raise ValueError(f"horizon must be smaller than the body's extent {min(grid.extent):g}; got {eps:g}")
         stencil = build_stencil(eps / h, quadrature, radius=stencil_radius)
         self.material, self.grid, self.quadrature = material, grid, quadrature
-        self._offsets = FrozenArray(stencil.offsets)
+        self.bonds = Bonds(grid, stencil.offsets, () if notch is None else (notch,))
         self.area = jnp.asarray(stencil.area, dtype=jnp.result_type(float))
         if quadrature.endswith(COMPATIBLE_SUFFIX):  # moment matching: G_h = G at every m
             self.area = self.area * (material.shear_modulus / self.shear_modulus)
-        self._body, self._exists, self._collar = _padded_masks(grid, stencil.radius)
-        self._intact = None if notch is None else FrozenArray(~cut_bonds(grid, stencil.offsets, notch))
         if _checks.is_concrete(material) and not float(jnp.sum(self.weights)) > 0:
             raise ValueError(
                 f"the stencil at m = horizon / spacing = {eps / h:g} sees no bond with J > 0 "
@@ -104,23 +97,22 @@ class Model(eqx.Module):
     @property
     def offsets(self) -> np.ndarray:
         """Integer offsets ``(K, 2)`` of the stencil."""
-        return self._offsets.array
+        return self.bonds.offsets
 
     @property
     def pad(self) -> int:
         """Width in nodes of the padding (and of the dirichlet collar)."""
-        return int(np.abs(self.offsets).max())
+        return self.bonds.pad
 
     @property
     def padded_shape(self) -> tuple[int, int]:
         """Shape of the grid with its padding: the shape of a collar displacement."""
-        nx, ny = self.grid.shape
-        return (nx + 2 * self.pad, ny + 2 * self.pad)
+        return self.bonds.padded_shape
 
     @property
     def bond_length(self) -> np.ndarray:
         """Bond lengths ``|o| h`` in m, ``(K,)``."""
-        return np.hypot(self.offsets[:, 0], self.offsets[:, 1]) * self.grid.spacing
+        return self.bonds.length
 
     @property
     def weights(self) -> Float[Array, " K"]:
@@ -135,73 +127,11 @@ class Model(eqx.Module):
 
     # -- the two kernels ------------------------------------------------------
 
-    def _padded(self, u: Array, collar: Array | None) -> Array:
-        p, boundary = self.pad, self.grid.boundary
-        if boundary == "periodic":
-            return jnp.pad(u, p, mode="wrap")
-        if boundary == "free":
-            return jnp.pad(u, p)
-        g = jnp.zeros(self.padded_shape, u.dtype) if collar is None else jnp.asarray(collar, u.dtype)
-        if self._body is None:
-            return g.at[p:-p, p:-p].set(u)
-        return jnp.where(self._body.array, jnp.pad(u, p), g)
-
-    def _shifted(self, field: Array | np.ndarray, o) -> Array:
-        p, (nx, ny) = self.pad, self.grid.shape
-        return field[p + o[0] : p + o[0] + nx, p + o[1] : p + o[1] + ny]
-
-    def _bond_sum(self, fields: tuple, bond, per_offset: tuple, masks: tuple, init=None):
-        """``sum_o bond(*eta_o, *per_offset[o], *masks(x + o))`` on ``D``'s grid, ``eta_o = U(x + o) - U(x)``.
-
-        ``fields`` are padded fields ``U`` (one ``eta_o`` each), ``per_offset`` arrays ``(K, ...)``
-        of per-offset scalars (or per-bond fields ``(K, nx, ny)``), ``masks`` padded arrays;
-        ``bond`` returns a field, or the pytree of fields given by ``init`` (zeros of its
-        structure; one zero field when ``None``). The sum loops over
-        groups of at most ``_GROUP`` offsets, each group one fused pass over the grid
-        (measured, docs/speed.md): one unrolled pass over a few hundred offsets compiles
-        to scalar code (8x slower) and compiles for seconds, and its reverse mode
-        materializes a field per offset (18x the force, against 3x for the loop).
-        Offsets that pad the last group have all scalars zero, so ``bond`` must vanish
-        there (every caller's bond carries a weight factor).
-        """
-        offsets, shape, p = self.offsets, self.grid.shape, self.pad
-        centres = [self._shifted(U, (0, 0)) for U in fields]
-        groups = -(-len(offsets) // _GROUP)
-        size = -(-len(offsets) // groups)  # balanced groups: at most groups - 1 padding offsets
-        extra = groups * size - len(offsets)
-        starts = np.concatenate([offsets, np.zeros((extra, 2), offsets.dtype)]) + p
-        starts = jnp.asarray(starts.reshape(groups, size, 2), jnp.int32)
-        scalars = [
-            jnp.pad(jnp.asarray(a), [(0, extra)] + [(0, 0)] * (jnp.ndim(a) - 1)).reshape((groups, size) + jnp.shape(a)[1:])
-            for a in per_offset
-        ]
-
-        @jax.checkpoint  # reverse mode stores no per-group fields
-        def group(g, total):
-            for j in range(size):
-                corner = (starts[g, j, 0], starts[g, j, 1])
-                etas = (jax.lax.dynamic_slice(U, corner, shape) - c for U, c in zip(fields, centres))
-                shifted = (jax.lax.dynamic_slice(m, corner, shape) for m in masks)
-                total = jax.tree.map(jnp.add, total, bond(*etas, *(a[g, j] for a in scalars), *shifted))
-            return total
-
-        zeros = jnp.zeros(shape, fields[0].dtype) if init is None else init
-        return jax.lax.fori_loop(0, groups, group, zeros)
-
-    def _intact_bonds(self, dtype) -> tuple:
-        """``((K, nx, ny) 0/1 field of bonds the notch leaves,)``, or ``()`` without a notch."""
-        return () if self._intact is None else (jnp.asarray(self._intact.array, dtype),)
-
     def energy(self, u: Float[ArrayLike, "nx ny"], collar: Float[ArrayLike, "px py"] | None = None) -> Float[Array, ""]:
         """Strain energy ``PD_h(u)`` in J (per unit thickness); ``collar`` is the collar's displacement (dirichlet)."""
         u = _as_field(u, self.grid.shape)
         potential, w = _cast((self.material.potential, self.weights), u.dtype)
-        inv_length = jnp.asarray(1.0 / self.bond_length, u.dtype)
-        masks = []
-        if self._collar is not None:
-            masks.append(1.0 + jnp.asarray(self._collar.array, u.dtype))  # 2 from D's end of a D-C pair, 1 for a D-D pair
-        if self._exists is not None:
-            masks.append(jnp.asarray(self._exists.array, u.dtype))
+        bonds = self.bonds
 
         def bond(eta, w_o, inv_r, *factors):
             term = w_o * potential(eta * eta * inv_r)
@@ -209,17 +139,15 @@ class Model(eqx.Module):
                 term = term * factor
             return term
 
-        total = self._bond_sum((self._padded(u, collar),), bond, (w, inv_length) + self._intact_bonds(u.dtype), tuple(masks))
-        if self._body is not None:
-            total = jnp.where(self._shifted(self._body.array, (0, 0)), total, 0.0)
-        return self.grid.cell_area * jnp.sum(total)
+        total = bonds.sum((bonds.padded(u, collar),), bond, (w,) + bonds.per_offset(u.dtype), bonds.masks(u.dtype, energy=True))
+        return self.grid.cell_area * jnp.sum(bonds.restrict(total))
 
     def force(self, u: Float[ArrayLike, "nx ny"], collar: Float[ArrayLike, "px py"] | None = None) -> Float[Array, "nx ny"]:
         """Force per unit area ``F(u) = -grad PD_h(u) / h^2`` in Pa/m; zero off ``D``."""
         u = _as_field(u, self.grid.shape)
         potential, w = _cast((self.material.potential, self.weights), u.dtype)
-        inv_length = jnp.asarray(1.0 / self.bond_length, u.dtype)
-        masks = () if self._exists is None else (jnp.asarray(self._exists.array, u.dtype),)
+        bonds = self.bonds
+        inv_length, *intact = bonds.per_offset(u.dtype)
 
         @jax.checkpoint  # reverse mode recomputes the bonds instead of storing ~4 K fields per call
         def kernel(U, potential, w, *intact):
@@ -229,12 +157,9 @@ class Model(eqx.Module):
                     term = term * factor
                 return term
 
-            return self._bond_sum((U,), bond, (w, inv_length) + intact, masks)
+            return bonds.sum((U,), bond, (w, inv_length) + intact, bonds.masks(u.dtype))
 
-        total = kernel(self._padded(u, collar), potential, w, *self._intact_bonds(u.dtype))
-        if self._body is not None:
-            total = jnp.where(self._shifted(self._body.array, (0, 0)), total, 0.0)
-        return total
+        return bonds.restrict(kernel(bonds.padded(u, collar), potential, w, *intact))
 
     # -- discrete constants ---------------------------------------------------
 
@@ -298,13 +223,3 @@ def _symbol(model: Model, k: Array) -> Array:
     coef = 4.0 * model.weights / jnp.asarray(model.bond_length)
     return jnp.sum(coef * 2.0 * jnp.sin(0.5 * phase) ** 2, axis=-1)
 
-
-def _padded_masks(grid: Grid, pad: int):
-    """Masks in padded coordinates: body ``D``, existing nodes ``D ∪ C`` and collar ``C``."""
-    wrap = "wrap" if grid.boundary == "periodic" else "constant"
-    body = np.pad(grid.mask, pad, mode=wrap)
-    if grid.boundary == "dirichlet":
-        return (FrozenArray(body) if grid.is_masked else None), None, FrozenArray(~body)
-    exists = body
-    need = grid.boundary == "free" or grid.is_masked
-    return (FrozenArray(body) if grid.is_masked else None), (FrozenArray(exists) if need else None), None

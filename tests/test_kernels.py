@@ -1,9 +1,9 @@
 """The force and energy kernels: every layout against a plain reference, and the benchmark's reference kernels against peridax.
 
-``Model`` evaluates its stencil sums in a loop over balanced groups of at most ``_GROUP``
+``Model`` evaluates its stencil sums (through its bond layer) in a loop over balanced groups of at most ``_GROUP``
 offsets, the last padded with zero-weight offsets; every grouping must give the same sums. The reference
 here walks the padded grid with a node kind (body ``D``, collar ``C``, void) and sums
-over offsets with plain numpy, following PHYSICS.md §5 and the collar convention of §1.
+over offsets with plain numpy, following docs/physics.md §5 and the collar convention of §1.
 """
 
 import importlib.util
@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 
 import peridax as pdx
-from peridax import _model
+from peridax import _bonds
 
 N, H = 24, 1.0 / 24
 BENCH = pathlib.Path(__file__).resolve().parent.parent / "benchmarks" / "throughput.py"
@@ -82,7 +82,7 @@ def _data(model, seed=0):
 def layout(request, monkeypatch):
     """The default grouping (44 offsets: 3 groups of 15, one padding offset), or 9 groups of 5 (4 padding)."""
     if request.param == "padded_groups":
-        monkeypatch.setattr(_model, "_GROUP", 5)
+        monkeypatch.setattr(_bonds, "_GROUP", 5)
     return request.param
 
 
@@ -112,7 +112,7 @@ def test_layouts_agree_in_parameter_gradients(monkeypatch):
         return np.array([g.material.potential.fp0, g.material.potential.finf, *np.asarray(g.area)])
 
     whole = grads()
-    monkeypatch.setattr(_model, "_GROUP", 7)
+    monkeypatch.setattr(_bonds, "_GROUP", 7)
     grouped = grads()
     assert np.all(np.isfinite(whole)) and np.max(np.abs(whole)) > 0
     np.testing.assert_allclose(grouped, whole, rtol=1e-11, atol=1e-13 * np.max(np.abs(whole)))
@@ -121,7 +121,7 @@ def test_layouts_agree_in_parameter_gradients(monkeypatch):
 def test_large_stencil():
     """m = 9 (292 offsets, 19 groups of the default size): the force matches the reference."""
     model = _model_of("periodic", False, m=9.0)
-    assert len(model.offsets) > 10 * _model._GROUP
+    assert len(model.offsets) > 10 * _bonds._GROUP
     u, _ = _data(model, seed=5)
     _, f_ref = _reference(model, u, None)
     f = np.asarray(jax.jit(lambda mo, v: mo.force(v))(model, u))

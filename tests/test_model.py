@@ -125,12 +125,12 @@ def test_shear_modulus_is_what_a_linear_field_sees():
     per_node = model.energy(u, collar) / n**2
     # Pairs D-C are counted from the D end with weight 2: the total is sum over D nodes of h^2 sum_o w f
     # plus the same again for the D-C pairs; subtract the latter by brute force.
-    U = model._padded(u, collar)
+    U = model.bonds.padded(u, collar)
     extra = 0.0
     p = model.pad
     for k, o in enumerate(model.offsets):
         eta = U[p + o[0]: p + o[0] + n, p + o[1]: p + o[1] + n] - u
-        in_collar = model._collar.array[p + o[0]: p + o[0] + n, p + o[1]: p + o[1] + n]
+        in_collar = ~model.bonds.inside[p + o[0]: p + o[0] + n, p + o[1]: p + o[1] + n]
         extra += float(jnp.sum(jnp.where(in_collar, model.weights[k] * model.material.potential(eta**2 / (np.hypot(*o) * H)), 0.0)))
     bulk = (per_node - H**2 * extra / n**2) / H**2
     assert float(bulk) == pytest.approx(0.5 * float(model.shear_modulus) * float(g @ g), rel=1e-9)

@@ -1,0 +1,256 @@
+r"""The bond layer: padding, boundary masks, shifted slices, per-bond fields and the fused group sum.
+
+Package-internal interface. A :class:`Bonds` holds a grid's stencil of integer offsets
+``o_k`` (``K`` of them, in nodes), the grid padded by ``p = max |o|`` nodes on each side
+(padded shape ``(px, py) = (nx + 2p, ny + 2p)``), and the notch's per-bond field. It is
+the one place that loops over bonds. Every field is in the caller's units (m for a
+displacement); masks are 0/1 (``bool`` on the host, the caller's dtype in a kernel).
+
+* ``Bonds(grid, offsets, cuts=())``: ``offsets`` ``(K, 2)`` ints; ``cuts`` a sequence of
+  polylines ``(n, 2)`` (m); bonds crossing one are removed (:func:`peridax._cracks.cut_bonds`).
+  Refuses a grid whose working set exceeds the machine's memory (:func:`check_memory`).
+* ``intact``: ``None`` (no cut) or a bool ``(K, nx, ny)`` array, a pytree leaf (passed at
+  run time, stacked by ``vmap``-ped sweeps), not a compile-time constant.
+* ``padded(u, collar)``: ``(nx, ny) -> (px, py)``: periodic wrap, zeros past a free edge, the
+  collar's values ``collar`` ``(px, py)`` (zeros when ``None``) on a dirichlet grid's collar ``C``.
+* ``shifted(field, o)``: the ``(nx, ny)`` slice of a padded field at ``x + o``; ``centre(field)``: ``o = 0``.
+* ``masks(dtype, energy=)``: padded masks a kernel multiplies by, ``()`` where none applies:
+  ``1 + [x + o in C]`` (energy only: 2 from ``D``'s end of a ``D``-``C`` pair) and
+  ``[x + o in D ∪ C]`` (free edges, voids).
+* ``restrict(total)``: ``total`` ``(nx, ny)`` set to 0 off ``D`` (masked grids).
+* ``per_offset(dtype)``: ``(1 / |o| h,)`` and the notch's 0/1 field, the arrays ``(K, ...)``
+  every energy-like kernel reads per offset after its weights.
+* ``sum(fields, bond, per_offset, masks, init)``: ``sum_o bond(*eta_o, *per_offset[o], *masks(x + o))``,
+  ``eta_o = U(x + o) - U(x)`` for each padded field ``U``; fused groups of at most ``_GROUP`` offsets.
+* ``per_bond(fn, fields, per_offset)``: ``(K, nx, ny)`` stack of ``fn(*fields(x + o), *per_offset[o])``
+  (a ``lax.scan`` over the stencil); ``elongation(U)`` is ``eta`` of every bond.
+* ``present()``: bool ``(K, nx, ny)``, ``x`` in ``D`` and ``x + o`` in ``D ∪ C``; ``factors(dtype,
+  energy=)``: ``(K, nx, ny)`` product of the kernel's masks, the notch and ``D``, built on device.
+"""
+
+from __future__ import annotations
+
+import os
+from typing import Sequence
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jaxtyping import Array, ArrayLike, Bool
+
+from ._cracks import cut_bonds
+from ._grid import FrozenArray, Grid
+
+# Offsets per fused pass of the stencil sums (measured, docs/speed.md: 8 to 24 run alike).
+_GROUP = 16
+# float64 fields of the padded grid a run holds at once (u, v, force, padded field, temporaries).
+_FIELDS = 8
+
+
+def machine_memory() -> int | None:
+    """Total physical memory of this machine in bytes (``/proc/meminfo``, else ``os.sysconf``), ``None`` if unknown."""
+    try:
+        with open("/proc/meminfo") as f:
+            for line in f:
+                if line.startswith("MemTotal:"):
+                    return int(line.split()[1]) * 1024
+    except OSError:
+        pass
+    try:
+        return os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
+    except (AttributeError, ValueError, OSError):
+        return None
+
+
+def memory_estimate(grid: Grid, count: int, pad: int, *, cut: bool) -> int:
+    """Bytes a model on ``grid`` needs at least: ``_FIELDS`` float64 padded fields, 3 bool masks,
+    and with a notch its ``(K, nx, ny)`` bool field plus float64 coordinates while cutting."""
+    nx, ny = grid.shape
+    padded = (nx + 2 * pad) * (ny + 2 * pad)
+    return padded * (8 * _FIELDS + 3) + (count * nx * ny + 16 * nx * ny if cut else 0)
+
+
+def check_memory(grid: Grid, count: int, pad: int, *, cut: bool, memory: int | None = None) -> None:
+    """Refuse, before allocating, a grid whose :func:`memory_estimate` exceeds ``memory`` (default: the machine's)."""
+    memory = machine_memory() if memory is None else memory
+    need = memory_estimate(grid, count, pad, cut=cut)
+    if memory is not None and need > memory:
+        raise ValueError(
+            f"grid shape {grid.shape} needs about {need / 2**30:.4g} GiB for a model with {count} offsets "
+            f"(pad {pad}), more than this machine's memory {memory / 2**30:.4g} GiB; use a coarser grid (fewer nodes)"
+        )
+
+
+class Bonds(eqx.Module):
+    """The bonds ``(x, x + o h)`` of a grid's stencil, with boundary masks and the notch's cuts (see the module doc)."""
+
+    grid: Grid = eqx.field(static=True)
+    _offsets: FrozenArray = eqx.field(static=True)
+    _body: FrozenArray = eqx.field(static=True)  # D in padded coordinates
+    _exists: FrozenArray | None = eqx.field(static=True)  # D ∪ C in padded coordinates (where not all)
+    _collar: FrozenArray | None = eqx.field(static=True)  # C in padded coordinates (dirichlet)
+    intact: Bool[Array, "K nx ny"] | None  # bonds no cut crosses; None without cuts
+
+    def __init__(self, grid: Grid, offsets: ArrayLike, cuts: Sequence[ArrayLike] = ()):
+        offsets = np.asarray(offsets)
+        pad = int(np.abs(offsets).max())
+        check_memory(grid, len(offsets), pad, cut=bool(cuts))
+        self.grid, self._offsets = grid, FrozenArray(offsets)
+        wrap = "wrap" if grid.boundary == "periodic" else "constant"
+        body = np.pad(grid.mask, pad, mode=wrap)
+        self._body = FrozenArray(body)
+        need = grid.boundary == "free" or (grid.is_masked and grid.boundary == "periodic")
+        self._exists = FrozenArray(body) if need else None
+        self._collar = FrozenArray(~body) if grid.boundary == "dirichlet" else None
+        cut = np.zeros((len(offsets),) + grid.shape, dtype=bool)
+        for points in cuts:
+            cut |= cut_bonds(grid, offsets, points)
+        self.intact = jnp.asarray(~cut) if cuts else None
+
+    @property
+    def offsets(self) -> np.ndarray:
+        """Integer offsets ``(K, 2)``."""
+        return self._offsets.array
+
+    @property
+    def pad(self) -> int:
+        """Width in nodes of the padding (and of the dirichlet collar)."""
+        return int(np.abs(self.offsets).max())
+
+    @property
+    def padded_shape(self) -> tuple[int, int]:
+        nx, ny = self.grid.shape
+        return (nx + 2 * self.pad, ny + 2 * self.pad)
+
+    @property
+    def length(self) -> np.ndarray:
+        """Bond lengths ``|o| h`` in m, ``(K,)``."""
+        return np.hypot(self.offsets[:, 0], self.offsets[:, 1]) * self.grid.spacing
+
+    @property
+    def inside(self) -> np.ndarray:
+        """Host bool ``(px, py)``: ``D`` in padded coordinates (periodic images included)."""
+        return self._body.array
+
+    def padded(self, u: Array, collar: ArrayLike | None = None) -> Array:
+        """``u`` ``(nx, ny)`` on the padded grid ``(px, py)``; ``collar``: the collar's values (dirichlet)."""
+        p, boundary = self.pad, self.grid.boundary
+        if boundary == "periodic":
+            return jnp.pad(u, p, mode="wrap")
+        if boundary == "free":
+            return jnp.pad(u, p)
+        g = jnp.zeros(self.padded_shape, u.dtype) if collar is None else jnp.asarray(collar, u.dtype)
+        if not self.grid.is_masked:
+            return g.at[p:-p, p:-p].set(u)
+        return jnp.where(self._body.array, jnp.pad(u, p), g)
+
+    def shifted(self, field: Array | np.ndarray, o) -> Array:
+        """The ``(nx, ny)`` slice of the padded ``field`` at ``x + o``."""
+        p, (nx, ny) = self.pad, self.grid.shape
+        return field[p + o[0] : p + o[0] + nx, p + o[1] : p + o[1] + ny]
+
+    def centre(self, field: Array | np.ndarray) -> Array:
+        return self.shifted(field, (0, 0))
+
+    def masks(self, dtype, *, energy: bool = False) -> tuple:
+        """Padded 0/1 (and 2) masks a kernel multiplies each bond by, read at ``x + o``."""
+        out = []
+        if energy and self._collar is not None:
+            out.append(1.0 + jnp.asarray(self._collar.array, dtype))  # 2 from D's end of a D-C pair, 1 for a D-D pair
+        if self._exists is not None:
+            out.append(jnp.asarray(self._exists.array, dtype))
+        return tuple(out)
+
+    def restrict(self, total: Array) -> Array:
+        """``total`` on ``D``, 0 elsewhere (masked grids; unchanged otherwise)."""
+        return jnp.where(self.centre(self._body.array), total, 0.0) if self.grid.is_masked else total
+
+    def per_offset(self, dtype) -> tuple:
+        """``(1 / |o| h,)``, then the notch's ``(K, nx, ny)`` 0/1 field in ``dtype`` when there is one."""
+        inverse = (jnp.asarray(1.0 / self.length, dtype),)
+        return inverse if self.intact is None else inverse + (jnp.asarray(self.intact, dtype),)
+
+    def cut(self) -> Array | None:
+        """Bool ``(K, nx, ny)``: the bonds a cut removed, ``None`` without cuts."""
+        return None if self.intact is None else ~self.intact
+
+    def sum(self, fields: tuple, bond, per_offset: tuple, masks: tuple, init=None):
+        """``sum_o bond(*eta_o, *per_offset[o], *masks(x + o))`` on ``D``'s grid, ``eta_o = U(x + o) - U(x)``.
+
+        ``fields`` are padded fields ``U`` (one ``eta_o`` each), ``per_offset`` arrays ``(K, ...)``
+        of per-offset scalars (or per-bond fields ``(K, nx, ny)``), ``masks`` padded arrays;
+        ``bond`` returns a field, or the pytree of fields given by ``init`` (zeros of its
+        structure; one zero field when ``None``). The sum loops over
+        groups of at most ``_GROUP`` offsets, each group one fused pass over the grid
+        (measured, docs/speed.md): one unrolled pass over a few hundred offsets compiles
+        to scalar code (8x slower) and compiles for seconds, and its reverse mode
+        materializes a field per offset (18x the force, against 3x for the loop).
+        Offsets that pad the last group have all scalars zero, so ``bond`` must vanish
+        there (every caller's bond carries a weight factor).
+        """
+        offsets, shape, p = self.offsets, self.grid.shape, self.pad
+        centres = [self.centre(U) for U in fields]
+        groups = -(-len(offsets) // _GROUP)
+        size = -(-len(offsets) // groups)  # balanced groups: at most groups - 1 padding offsets
+        extra = groups * size - len(offsets)
+        starts = np.concatenate([offsets, np.zeros((extra, 2), offsets.dtype)]) + p
+        starts = jnp.asarray(starts.reshape(groups, size, 2), jnp.int32)
+        scalars = [
+            jnp.pad(jnp.asarray(a), [(0, extra)] + [(0, 0)] * (jnp.ndim(a) - 1)).reshape((groups, size) + jnp.shape(a)[1:])
+            for a in per_offset
+        ]
+
+        @jax.checkpoint  # reverse mode stores no per-group fields
+        def group(g, total):
+            for j in range(size):
+                corner = (starts[g, j, 0], starts[g, j, 1])
+                etas = (jax.lax.dynamic_slice(U, corner, shape) - c for U, c in zip(fields, centres))
+                shifted = (jax.lax.dynamic_slice(m, corner, shape) for m in masks)
+                total = jax.tree.map(jnp.add, total, bond(*etas, *(a[g, j] for a in scalars), *shifted))
+            return total
+
+        zeros = jnp.zeros(shape, fields[0].dtype) if init is None else init
+        return jax.lax.fori_loop(0, groups, group, zeros)
+
+    def per_bond(self, fn, fields: tuple, per_offset: tuple = ()) -> Array:
+        """``(K, nx, ny)`` stack of ``fn(*F(x + o), *per_offset[o])`` for padded fields ``F``, by a ``lax.scan``."""
+        starts = jnp.asarray(self.offsets + self.pad, dtype=jnp.int32)
+        shape = self.grid.shape
+
+        def body(carry, xs):
+            o, rest = xs
+            return carry, fn(*(jax.lax.dynamic_slice(F, (o[0], o[1]), shape) for F in fields), *rest)
+
+        return jax.lax.scan(body, None, (starts, tuple(jnp.asarray(a) for a in per_offset)))[1]
+
+    def elongation(self, U: Array) -> Array:
+        """``eta = U(x + o) - U(x)`` of every bond, ``(K, nx, ny)``, for a padded field ``U``."""
+        centre = self.centre(U)
+        return self.per_bond(lambda shifted: shifted - centre, (U,))
+
+    def present(self) -> Array:
+        """Bool ``(K, nx, ny)``: bond ``(x, o)`` exists (``x`` in ``D``, ``x + o`` in ``D ∪ C``)."""
+        centre = jnp.asarray(self.grid.mask)
+        if self._exists is None:
+            return jnp.broadcast_to(centre, (len(self.offsets),) + self.grid.shape)
+        return self.per_bond(lambda other: centre & other, (jnp.asarray(self._exists.array),))
+
+    def factors(self, dtype, *, energy: bool) -> Array:
+        """``(K, nx, ny)`` product of :meth:`masks`, the notch's field and ``[x in D]``, computed on device."""
+        intact = () if self.intact is None else (jnp.asarray(self.intact, dtype),)
+
+        def product(*factors):
+            out = jnp.ones(self.grid.shape, dtype)
+            for factor in factors:
+                out = out * factor
+            return out
+
+        out = self.per_bond(product, self.masks(dtype, energy=energy), intact)
+        return out * jnp.asarray(self.centre(self._body.array), dtype) if self.grid.is_masked else out
+
+
+def unit_index(offsets: np.ndarray, o) -> int:
+    """Index ``k`` with ``offsets[k] == o``."""
+    return int(np.flatnonzero((np.asarray(offsets) == np.asarray(o)).all(axis=1))[0])
+
