@@ -6,8 +6,9 @@ Package-internal interface. A :class:`Bonds` holds a grid's stencil of integer o
 the one place that loops over bonds. Every field is in the caller's units (m for a
 displacement); masks are 0/1 (``bool`` on the host, the caller's dtype in a kernel).
 
-* ``Bonds(grid, offsets, cuts=())``: ``offsets`` ``(K, 2)`` ints; ``cuts`` a sequence of
-  polylines ``(n, 2)`` (m); bonds crossing one are removed (:func:`peridax._cracks.cut_bonds`).
+* ``Bonds(grid, offsets, cuts=(), name="notch")``: ``offsets`` ``(K, 2)`` ints; ``cuts`` a sequence
+  of polylines ``(n, 2)`` (m); bonds crossing one are removed (:func:`peridax._cracks.cut_bonds`,
+  the one crossing rule; ``name`` is the argument its errors name).
   Refuses a grid whose working set exceeds the machine's memory (:func:`check_memory`).
 * ``intact``: ``None`` (no cut) or a bool ``(K, nx, ny)`` array, a pytree leaf (passed at
   run time, stacked by ``vmap``-ped sweeps), not a compile-time constant.
@@ -92,7 +93,7 @@ class Bonds(eqx.Module):
     _collar: FrozenArray | None = eqx.field(static=True)  # C in padded coordinates (dirichlet)
     intact: Bool[Array, "K nx ny"] | None  # bonds no cut crosses; None without cuts
 
-    def __init__(self, grid: Grid, offsets: ArrayLike, cuts: Sequence[ArrayLike] = ()):
+    def __init__(self, grid: Grid, offsets: ArrayLike, cuts: Sequence[ArrayLike] = (), *, name: str = "notch"):
         offsets = np.asarray(offsets)
         pad = int(np.abs(offsets).max())
         check_memory(grid, len(offsets), pad, cut=bool(cuts))
@@ -105,7 +106,7 @@ class Bonds(eqx.Module):
         self._collar = FrozenArray(~body) if grid.boundary == "dirichlet" else None
         cut = np.zeros((len(offsets),) + grid.shape, dtype=bool)
         for points in cuts:
-            cut |= cut_bonds(grid, offsets, points)
+            cut |= cut_bonds(grid, offsets, points, name)
         self.intact = jnp.asarray(~cut) if cuts else None
 
     @property

@@ -111,16 +111,29 @@ def _side(d: np.ndarray, w: np.ndarray) -> np.ndarray:
     return np.where(np.abs(c) < 1e-9, 0.0, np.sign(c))
 
 
-def cut_bonds(grid: Grid, offsets: np.ndarray, points: ArrayLike) -> np.ndarray:
-    r"""Boolean ``(K, nx, ny)``: which bonds ``(x_i, x_i + o h)`` cross the polyline ``points`` (host numpy).
+def crosses(x: np.ndarray, o: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    r"""The one segment-crossing rule: whether the bonds ``x -> x + o`` cross the segment ``a -> b``.
 
-    A bond is cut when its segment and a notch segment ``A -> B`` straddle each other
-    (``P`` and ``Q`` on opposite sides of ``AB`` and ``A``, ``B`` on opposite sides of ``PQ``).
-    The test runs in node-index units with collinear-to-round-off counted as "on the line"
-    and a point on a line counted on its negative side, with ``PQ`` oriented the same way
-    for ``o`` and ``-o``: bond ``(i, o)`` is cut exactly when its reverse ``(i + o, -o)`` is,
-    so the force stays the gradient of the energy. On a periodic grid the notch's periodic
-    images cut too. At least one vertex must lie in the grid's box.
+    Node-index units (``x`` ``(..., 2)``, offset ``o`` ``(2,)``, points ``a``, ``b`` ``(2,)``). The
+    bond and the segment straddle each other (``x``, ``x + o`` on opposite sides of ``ab``, and
+    ``a``, ``b`` on opposite sides of the bond's line), with collinear-to-round-off (``1e-9``)
+    counted as "on the line" and a point on a line counted on its negative side; the bond's
+    line is oriented the same way for ``o`` and ``-o``, so bond ``(x, o)`` crosses exactly
+    when its reverse ``(x + o, -o)`` does.
+    """
+    sign = 1.0 if (o[0] > 0 or (o[0] == 0 and o[1] > 0)) else -1.0
+    straddle_ab = (_side(b - a, x - a) > 0) != (_side(b - a, x + o - a) > 0)
+    straddle_pq = (sign * _side(o, a - x) > 0) != (sign * _side(o, b - x) > 0)
+    return straddle_ab & straddle_pq
+
+
+def cut_bonds(grid: Grid, offsets: np.ndarray, points: ArrayLike, name: str = "notch") -> np.ndarray:
+    r"""Boolean ``(K, nx, ny)``: which bonds ``(x_i, x_i + o h)`` cross the polyline ``points`` (m) (host numpy).
+
+    A bond is cut when it :func:`crosses` a segment of the polyline, so the force stays the
+    gradient of the energy (a bond and its reverse are cut together). On a periodic grid the
+    notch's periodic images cut too. At least one point of the polyline must lie in the grid's
+    box (``name`` is the argument named when not).
     """
     p = _polyline(points)
     lx, ly = grid.extent
@@ -128,7 +141,7 @@ def cut_bonds(grid: Grid, offsets: np.ndarray, points: ArrayLike) -> np.ndarray:
     samples = (p[:-1] + t * (p[1:] - p[:-1])).reshape(-1, 2)
     inside = (samples[:, 0] > 0) & (samples[:, 0] < lx) & (samples[:, 1] > 0) & (samples[:, 1] < ly)
     if not inside.any():
-        raise ValueError(f"notch must cross the body [0, {lx:g}] x [0, {ly:g}]; got points {p.tolist()} (outside)")
+        raise ValueError(f"{name} must cross the body [0, {lx:g}] x [0, {ly:g}]; got points {p.tolist()} (outside)")
     nx, ny = grid.shape
     x = np.stack(np.meshgrid(np.arange(nx), np.arange(ny), indexing="ij"), axis=-1).astype(np.float64)
     p = p / grid.spacing - 0.5  # node (i, j) sits at index coordinates (i, j)
@@ -137,10 +150,7 @@ def cut_bonds(grid: Grid, offsets: np.ndarray, points: ArrayLike) -> np.ndarray:
         shifts = [(a * nx, b * ny) for a in (-1, 0, 1) for b in (-1, 0, 1)]
     cut = np.zeros((len(offsets),) + grid.shape, dtype=bool)
     for k, o in enumerate(np.asarray(offsets, dtype=np.float64)):
-        sign = 1.0 if (o[0] > 0 or (o[0] == 0 and o[1] > 0)) else -1.0
         for shift in shifts:
             for a, b in zip(p[:-1] + shift, p[1:] + shift):
-                straddle_ab = (_side(b - a, x - a) > 0) != (_side(b - a, x + o - a) > 0)
-                straddle_pq = (sign * _side(o, a - x) > 0) != (sign * _side(o, b - x) > 0)
-                cut[k] |= straddle_ab & straddle_pq
+                cut[k] |= crosses(x, o, a, b)
     return cut

@@ -25,7 +25,8 @@ import numpy as np
 from jaxtyping import Array, ArrayLike, Float
 
 from . import _checks, _compile
-from ._grid import FrozenArray, Grid
+from ._bonds import Bonds
+from ._grid import Grid
 from ._material import Material
 from ._model import Model
 from ._verlet import SweepResult, observer, report, verlet
@@ -39,7 +40,9 @@ class LocalModel(eqx.Module):
     ``F_i = (G / h^2) sum_{j ~ i} (u_j - u_i)`` over the four neighbours ``j`` linked
     to ``i``; ``E_h = (G / 2) sum_links (u_j - u_i)^2`` so ``F = -grad E_h / h^2``.
     Periodic grids wrap, a Dirichlet grid links to a zero collar, a free
-    boundary, a mask's void and a crack cut links (zero normal derivative).
+    boundary, a mask's void and a crack cut links (zero normal derivative); the links are
+    the bond layer's (:class:`peridax._bonds.Bonds`) over the four unit offsets, so a crack
+    cuts them by the same rule as ``Model(..., notch=)`` cuts bonds.
 
     Args:
         material: gives ``G = material.shear_modulus`` (Pa) and ``rho = material.density``.
@@ -50,7 +53,7 @@ class LocalModel(eqx.Module):
     shear_modulus: Float[Array, ""]
     density: Float[Array, ""]
     grid: Grid = eqx.field(static=True)
-    _links: FrozenArray = eqx.field(static=True)  # (4, nx, ny): link to the neighbour in each direction
+    bonds: Bonds  # the links to the four neighbours; the crack's cuts are its (4, nx, ny) array leaf
 
     def __init__(self, material: Material, grid: Grid, *, crack: ArrayLike | Sequence[ArrayLike] | None = None):
         if not isinstance(material, Material):
@@ -58,27 +61,31 @@ class LocalModel(eqx.Module):
         if not isinstance(grid, Grid):
             raise TypeError(f"grid must be a peridax.Grid, got {type(grid).__name__}")
         self.shear_modulus, self.density, self.grid = material.shear_modulus, material.density, grid
-        self._links = FrozenArray(_links(grid, _polylines(crack)))
+        self.bonds = Bonds(grid, np.asarray(_DIRECTIONS), _polylines(crack), name="crack")
 
-    def _neighbours(self, u: Array) -> list[Array]:
-        mode = "wrap" if self.grid.boundary == "periodic" else "constant"
-        U = jnp.pad(u, 1, mode=mode)
-        nx, ny = self.grid.shape
-        return [U[1 + dx : 1 + dx + nx, 1 + dy : 1 + dy + ny] for dx, dy in _DIRECTIONS]
+    def _sum(self, u: Array, link, *, energy: bool) -> Array:
+        """``sum_d link(u_j - u_i) * factors`` over the four links of each node of ``D`` (the bond layer's sum)."""
+        bonds = self.bonds
+
+        def term(eta, *factors):
+            out = link(eta)
+            for factor in factors:
+                out = out * factor
+            return out
+
+        total = bonds.sum((bonds.padded(u),), term, bonds.per_offset(u.dtype)[1:], bonds.masks(u.dtype, energy=energy))
+        return bonds.restrict(total)
 
     def force(self, u: Float[ArrayLike, "nx ny"]) -> Float[Array, "nx ny"]:
         """``G Laplace_h u`` in Pa/m (force per unit area), zero off ``D``."""
         u = jnp.asarray(u)
-        links = jnp.asarray(self._links.array, u.dtype)
-        total = sum(links[d] * (nb - u) for d, nb in enumerate(self._neighbours(u)))
+        total = self._sum(u, lambda eta: eta, energy=False)
         return self.shear_modulus.astype(u.dtype) / self.grid.cell_area * total
 
     def energy(self, u: Float[ArrayLike, "nx ny"]) -> Float[Array, ""]:
         """``E_h = (G / 2) sum_links (u_j - u_i)^2`` in J (a link to the collar counted from ``D``)."""
         u = jnp.asarray(u)
-        links = jnp.asarray(self._links.array, u.dtype)
-        inside = jnp.asarray(_inside(self.grid), u.dtype)
-        total = sum(links[d] * (nb - u) ** 2 * (1.0 - 0.5 * _nb(inside, d, self.grid)) for d, nb in enumerate(self._neighbours(u)))
+        total = self._sum(u, lambda eta: 0.5 * eta * eta, energy=True)  # 1/2 from each end; the collar factor 2
         return 0.5 * self.shear_modulus.astype(u.dtype) * jnp.sum(total)
 
     def dispersion(self, k: Float[ArrayLike, "... 2"]) -> Float[Array, "..."]:
@@ -191,40 +198,3 @@ def _polylines(crack) -> list[np.ndarray]:
             raise ValueError(f"crack[{i}] must be a finite polyline of shape (n >= 2, 2), got shape {p.shape}")
         out.append(p)
     return out
-
-
-def _crosses(a: np.ndarray, b: np.ndarray, c: np.ndarray, d: np.ndarray) -> np.ndarray:
-    """Whether segments ``a -> b`` (arrays ``(..., 2)``) and ``c -> d`` (points) properly intersect."""
-
-    def side(p, q, r):
-        return (q[..., 0] - p[..., 0]) * (r[..., 1] - p[..., 1]) - (q[..., 1] - p[..., 1]) * (r[..., 0] - p[..., 0])
-
-    d1, d2 = side(c, d, a), side(c, d, b)
-    d3, d4 = side(a, b, c), side(a, b, d)
-    return (d1 * d2 < 0) & (d3 * d4 < 0)
-
-
-def _inside(grid: Grid) -> np.ndarray:
-    mode = "wrap" if grid.boundary == "periodic" else "constant"
-    return np.pad(grid.mask, 1, mode=mode)
-
-
-def _nb(padded: Array | np.ndarray, d: int, grid: Grid):
-    (dx, dy), (nx, ny) = _DIRECTIONS[d], grid.shape
-    return padded[1 + dx : 1 + dx + nx, 1 + dy : 1 + dy + ny]
-
-
-def _links(grid: Grid, cracks: list[np.ndarray]) -> np.ndarray:
-    """``(4, nx, ny)`` 0/1 links from each node of ``D`` to its neighbours (see :class:`LocalModel`)."""
-    inside = _inside(grid)
-    exists = np.ones_like(inside) if grid.boundary == "dirichlet" else inside
-    x = np.asarray(grid.coordinates())
-    links = []
-    for d, (dx, dy) in enumerate(_DIRECTIONS):
-        link = grid.mask & _nb(exists, d, grid)
-        y = x + grid.spacing * np.array([dx, dy], dtype=float)
-        for p in cracks:
-            for c, e in zip(p[:-1], p[1:]):
-                link = link & ~_crosses(x, y, c, e)
-        links.append(link)
-    return np.stack(links).astype(np.float64)

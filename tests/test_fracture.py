@@ -127,3 +127,28 @@ def test_scene_bad_input(small):
         scenes.mode_iii_edge_crack(load=0.0)
     with pytest.raises(ValueError, match="inclusion_radius"):
         scenes.nucleation_plate(inclusion_radius=0.4)
+
+
+@pytest.mark.parametrize("boundary", ["periodic", "dirichlet", "free"])
+def test_one_notch_cuts_model_bonds_and_local_links_alike(boundary):
+    """Model(notch=) and LocalModel(crack=) cut by one rule: the model's unit-offset bonds are the local links.
+
+    The polyline passes through nodes' coordinate lines and ends on one (x = 0.5 h, 3.5 h),
+    where a rule with another tolerance would decide differently; a bond and its reverse are
+    cut together (checked on the periodic grid, where every reverse exists).
+    """
+    n = 16
+    h = 1.0 / n
+    grid = pdx.Grid((n, n), h, boundary)
+    notch = [(0.5 * h, 7.5 * h), (3.5 * h, 7.0 * h), (11.0 * h, 9.5 * h)]
+    mat = pdx.Material(potential=pdx.Exponential(fp0=1.0, finf=0.02), influence=pdx.Linear(), horizon=3 * h, density=1.0)
+    model, local = pdx.Model(mat, grid, notch=notch), pdx.LocalModel(mat, grid, crack=notch)
+    model_cut, local_cut = np.asarray(model.bonds.cut()), np.asarray(local.bonds.cut())
+    for d, o in enumerate(local.bonds.offsets):
+        k = int(np.flatnonzero((model.offsets == o).all(axis=1))[0])
+        np.testing.assert_array_equal(model_cut[k], local_cut[d])
+    assert local_cut.sum() >= 2 * 10  # a link per column the notch spans (10 at least), seen from both ends
+    if boundary == "periodic":
+        for k, o in enumerate(model.offsets):
+            reverse = int(np.flatnonzero((model.offsets == -o).all(axis=1))[0])
+            np.testing.assert_array_equal(np.roll(model_cut[k], tuple(o), axis=(0, 1)), model_cut[reverse])

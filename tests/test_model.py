@@ -185,3 +185,40 @@ def test_bad_grid(kwargs, exc, match):
 def test_linear_influence_at_m_equal_one_is_refused():
     with pytest.raises(ValueError, match="no bond"):
         make_model(m=1.0)
+
+
+def test_huge_grid_is_refused_before_allocating():
+    """A 10^6 x 10^6 grid (10^12 nodes) is refused with the estimate, the machine's memory and the shape."""
+    grid = pdx.Grid((10**6,) * 2, 1e-6)
+    mat = pdx.Material(potential=pdx.Exponential(fp0=1.0, finf=0.02), influence=pdx.Linear(), horizon=3e-6, density=1.0)
+    with pytest.raises(ValueError, match=r"grid shape \(1000000, 1000000\) needs about .* GiB .* machine's memory .* GiB"):
+        pdx.Model(mat, grid)
+
+
+def test_memory_check_refuses_exactly_past_the_estimate():
+    """The refusal threshold is the estimate itself: refused at one byte less, accepted at it."""
+    from peridax import _bonds
+
+    grid = pdx.Grid((30, 20), 0.1)
+    need = _bonds.memory_estimate(grid, 28, 3, cut=True)
+    assert need == (36 * 26) * (8 * _bonds._FIELDS + 3) + 28 * 600 + 16 * 600
+    _bonds.check_memory(grid, 28, 3, cut=True, memory=need)
+    with pytest.raises(ValueError, match=r"grid shape \(30, 20\)"):
+        _bonds.check_memory(grid, 28, 3, cut=True, memory=need - 1)
+    assert _bonds.machine_memory() > 0
+
+
+def test_notch_is_an_array_leaf_stacked_by_vmap():
+    """The notch's per-bond field is a pytree leaf (passed at run time), and models with it stack and vmap."""
+    from peridax import _sweep
+
+    mat = pdx.Material(potential=pdx.Exponential(fp0=1.3, finf=0.02), influence=pdx.Linear(), horizon=3 / N, density=1.7)
+    grid = pdx.Grid((N, N), 1.0 / N, boundary="dirichlet")
+    models = [pdx.Model(mat, grid, notch=[(-0.1, y), (0.5, y)]) for y in (0.3, 0.6)]
+    assert any(leaf is models[0].bonds.intact for leaf in jax.tree.leaves(models[0]))
+    u = jax.random.normal(jax.random.key(1), grid.shape) * 1e-3
+    stacked = _sweep.stack_models(models)
+    forces = jax.jit(jax.vmap(lambda m: m.force(u)))(stacked)
+    for model, force in zip(models, forces):
+        np.testing.assert_array_equal(force, jax.jit(lambda m: m.force(u))(model))
+    assert not np.array_equal(forces[0], forces[1])
