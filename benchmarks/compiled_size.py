@@ -66,7 +66,7 @@ def constant_bytes(text: str) -> int:
 def measure(n: int, compile_too: bool) -> dict:
     args = loop_arguments(n)
     start = time.perf_counter()
-    lowered = _integrate._run_jit.for_backend(jax.default_backend()).lower(*args)
+    lowered = _integrate._run_jit.for_backend(jax.default_backend()).lower(*args).lowered  # JAX's Lowered
     text = lowered.as_text()
     entry = {"n": n, "lower_s": round(time.perf_counter() - start, 2), "stablehlo_chars": len(text),
              "constant_bytes": constant_bytes(text)}

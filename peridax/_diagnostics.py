@@ -1,4 +1,4 @@
-r"""Fracture diagnostics of a field ``u`` on a :class:`Model` (PHYSICS.md §3-4).
+r"""Fracture diagnostics of a field ``u`` on a :class:`Model` (docs/physics.md §3-4).
 
 Every function is a pure ``jnp`` function of the model and the field (traceable under
 ``jit``/``vmap``; ``grad`` where the result is differentiable). Per-bond arrays have shape
@@ -177,7 +177,7 @@ def _angles(directions) -> np.ndarray:
 def nucleation(
     model: Model, u: Float[ArrayLike, "nx ny"], *, directions: int | ArrayLike = 36, collar: ArrayLike | None = None
 ) -> Nucleation:
-    r"""The paper's nucleation condition ``A_nu(x)`` (PHYSICS.md §3) for ``directions`` (count over a full turn, or angles).
+    r"""The paper's nucleation condition ``A_nu(x)`` (docs/physics.md §3) for ``directions`` (count over a full turn, or angles).
 
     ``A_nu = -(1/2)[int_{xi.nu_perp > 0} eps^2 W''(u(x + eps xi) - u(x)) dxi
     + int_{xi.nu_perp <= 0} eps^2 W''(u(x) - u(x - eps xi)) dxi]`` with

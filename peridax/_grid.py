@@ -1,4 +1,4 @@
-"""The uniform grid of nodes of the body ``D`` and its boundary kind (PHYSICS.md §1, §5).
+"""The uniform grid of nodes of the body ``D`` and its boundary kind (docs/physics.md §1, §5).
 
 Node ``(i, j)`` sits at the centre of its cell, ``x = ((i + 1/2) h, (j + 1/2) h)``,
 so the bounding box of the grid is ``[0, nx h] x [0, ny h]`` tiled by the

@@ -1,4 +1,4 @@
-r"""The discrete model: energy and force on a uniform grid (PHYSICS.md §5).
+r"""The discrete model: energy and force on a uniform grid (docs/physics.md §5).
 
 With ``w_o = A_o J(|o| h / eps) / eps^3`` (units 1/m) and ``eta_io = u_{i+o} - u_i``,
 
@@ -7,7 +7,7 @@ With ``w_o = A_o J(|o| h / eps) / eps^3`` (units 1/m) and ``eta_io = u_{i+o} - u
 where ``c_io = 1`` for pairs with both ends in ``D``, ``c_io = 2`` from the
 ``D`` end of a pair with its other end in the collar ``C`` (and 0 from the
 collar end), and ``c_io = 0`` for pairs with a void end. This is the
-collar-energy convention of PHYSICS.md §1: ``x`` ranges over ``D ∪ C``,
+collar-energy convention of docs/physics.md §1: ``x`` ranges over ``D ∪ C``,
 pairs with both ends in the collar are left out. The force per unit area is
 
     F_i = -(1/h^2) dPD_h/du_i = 4 sum_o w_o f'(eta_io^2 / (|o| h)) eta_io / (|o| h)

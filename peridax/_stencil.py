@@ -1,4 +1,4 @@
-r"""Offsets in the horizon and their quadrature areas (PHYSICS.md §5), host numpy, once.
+r"""Offsets in the horizon and their quadrature areas (docs/physics.md §5), host numpy, once.
 
 With ``m = eps / h``, an integer offset ``o != 0`` belongs to the stencil when
 its cell ``[o - 1/2, o + 1/2]^2`` (in units of ``h``) meets the disk of radius
@@ -12,7 +12,7 @@ its cell ``[o - 1/2, o + 1/2]^2`` (in units of ``h``) meets the disk of radius
 * ``"partial_area_compatible"``, ``"full_compatible"``: the same areas, scaled
   by the model (which knows ``J``) by one factor ``G / G_h`` so that the
   discrete shear modulus equals the continuum one at every ``m`` (second
-  moment matched; asymptotically compatible at fixed ``m``, PHYSICS.md §5).
+  moment matched; asymptotically compatible at fixed ``m``, docs/physics.md §5).
 """
 
 from __future__ import annotations

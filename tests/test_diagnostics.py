@@ -1,4 +1,4 @@
-"""Fracture diagnostics: damage, nucleation, crack length, LEFM energy, opened-crack energy, notch (PHYSICS.md §3-4)."""
+"""Fracture diagnostics: damage, nucleation, crack length, LEFM energy, opened-crack energy, notch (docs/physics.md §3-4)."""
 
 import math
 
