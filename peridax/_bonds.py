@@ -32,7 +32,7 @@ displacement); masks are 0/1 (``bool`` on the host, the caller's dtype in a kern
 from __future__ import annotations
 
 import os
-from typing import Sequence
+from collections.abc import Sequence
 
 import equinox as eqx
 import jax

@@ -17,7 +17,6 @@ History arrays are ``(K, nx, ny)``, like the diagnostics' per-bond arrays.
 
 from __future__ import annotations
 
-import jax
 import jax.numpy as jnp
 from jaxtyping import Array
 
