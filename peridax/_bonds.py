@@ -19,7 +19,7 @@ displacement); masks are 0/1 (``bool`` on the host, the caller's dtype in a kern
   ``1 + [x + o in C]`` (energy only: 2 from ``D``'s end of a ``D``-``C`` pair) and
   ``[x + o in D ∪ C]`` (free edges, voids).
 * ``restrict(total)``: ``total`` ``(nx, ny)`` set to 0 off ``D`` (masked grids).
-* ``per_offset(dtype)``: ``(1 / |o| h,)`` and the notch's 0/1 field, the arrays ``(K, ...)``
+* ``per_offset(dtype)``: ``(1 / |o| h,)`` and the notch's bool field, the arrays ``(K, ...)``
   every energy-like kernel reads per offset after its weights.
 * ``sum(fields, bond, per_offset, masks, init)``: ``sum_o bond(*eta_o, *per_offset[o], *masks(x + o))``,
   ``eta_o = U(x + o) - U(x)`` for each padded field ``U``; fused groups of at most ``_GROUP`` offsets.
@@ -168,9 +168,13 @@ class Bonds(eqx.Module):
         return jnp.where(self.centre(self._body.array), total, 0.0) if self.grid.is_masked else total
 
     def per_offset(self, dtype) -> tuple:
-        """``(1 / |o| h,)``, then the notch's ``(K, nx, ny)`` 0/1 field in ``dtype`` when there is one."""
+        """``(1 / |o| h,)`` in ``dtype``, then the notch's bool ``(K, nx, ny)`` field when there is one.
+
+        The field stays bool (a bond's term times it is the term or 0 in the term's dtype), so
+        no float copy of it is materialized per call.
+        """
         inverse = (jnp.asarray(1.0 / self.length, dtype),)
-        return inverse if self.intact is None else inverse + (jnp.asarray(self.intact, dtype),)
+        return inverse if self.intact is None else inverse + (self.intact,)
 
     def cut(self) -> Array | None:
         """Bool ``(K, nx, ny)``: the bonds a cut removed, ``None`` without cuts."""

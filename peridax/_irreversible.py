@@ -77,7 +77,7 @@ def _bond_sum(model: Model, u: Array, collar: Array | None, history: Array, bond
     inv_length, *intact = bonds.per_offset(u.dtype)
 
     def masked(eta, w_o, inv_r, kappa, *factors):
-        factor = 1.0
+        factor = jnp.ones((), u.dtype)
         for f in factors:
             factor = factor * f
         return bond(eta, w_o, inv_r, kappa, factor)
