@@ -29,12 +29,17 @@ from ._chunked import simulate_chunks
 from ._integrate import RunError
 from ._schema import SceneError
 
+INTERRUPTED = "peridax: interrupted; every committed chunk is kept (`peridax resume DIR` continues a run that had started)"
+
 
 def main(argv: list[str] | None = None) -> int:
     """Entry point of ``peridax`` and ``python -m peridax``; returns the exit status."""
     args = _parser().parse_args(argv)
     try:
         return args.command(args)
+    except KeyboardInterrupt:
+        print(INTERRUPTED, file=sys.stderr)
+        return 130
     except SceneError as e:
         print(f"peridax: error in the scene: {e}", file=sys.stderr)
         return 2
@@ -86,7 +91,7 @@ def _calibrate_parser(sub) -> None:
     c.add_argument("--wave-speed", type=float, metavar="C", help="shear wave speed c_s (m/s); fixes the density with G")
     c.add_argument("--energy-release-rate", type=float, metavar="GC", help="critical energy release rate G_c (J/m^2)")
     c.add_argument("--horizon", type=float, required=True, metavar="EPS", help="horizon eps (m)")
-    c.add_argument("--density", type=float, metavar="RHO", help="density (kg/m^2), when no wave speed is given")
+    c.add_argument("--density", type=float, metavar="RHO", help="density (kg/m^3), when no wave speed is given")
     c.add_argument("--potential", default="exponential", choices=sorted(POTENTIALS), help="bond potential (default: %(default)s)")
     c.add_argument("--influence", default="linear", choices=["constant", "linear"], help="influence function J (default: %(default)s)")
     c.add_argument("--spacing", type=float, metavar="H", help="calibrate the discrete model on a grid of this spacing (m)")
@@ -145,6 +150,7 @@ def cmd_show(args) -> int:
 
 def cmd_run(args) -> int:
     scene = _scene.load(args.scene, tuple(args.overrides))
+    _check_name(scene)
     setup = _scene.build(scene)
     out = Path(args.out) if args.out else Path("runs") / scene.name
     writer = io.ResultsWriter.create(out, scene_text=scene.text, name=scene.name, info=describe(setup), grid=_grid_record(setup), saves=setup.saves, overwrite=args.overwrite)
@@ -152,17 +158,50 @@ def cmd_run(args) -> int:
     return _execute(setup, writer, checkpoint=None)
 
 
+def _check_name(scene: _scene.Scene) -> None:
+    """The scene name names the default output folder ``runs/<name>``: one plain path component only."""
+    name = scene.name
+    bad = (not name or name in (".", "..") or "/" in name or "\\" in name or os.sep in name
+           or any(ord(c) < 32 or ord(c) == 127 for c in name))
+    if bad:
+        why = f"{name!r} must be a plain folder name (no path separators, '..', absolute paths or control characters): runs/<name> is the default output folder"
+        raise SceneError(scene.source, [("name", why)])
+
+
 def cmd_resume(args) -> int:
     directory = Path(args.directory)
-    info = io.read_info(directory, with_fields=False)
-    if info.status == "complete":
-        print(f"{info.path}: the run is complete ({info.saves_completed} saves); nothing to resume")
-        return 0
-    setup = _scene.build(_scene.parse(info.scene_text, f"{info.path}:/scene"))
-    checkpoint = io.read_checkpoint(directory) if info.saves_completed else None
+    writer = io.ResultsWriter.reopen(directory)  # the folder's lock first: nothing else may write while we read
+    try:
+        info = io.read_info(directory, with_fields=False)
+        if info.status == "complete":
+            print(f"{info.path}: the run is complete ({info.saves_completed} saves); nothing to resume")
+            return 0
+        setup = _scene.build(_scene.parse(info.scene_text, f"{info.path}:/scene"))
+        checkpoint = io.read_checkpoint(directory) if info.saves_completed else None
+        _check_resumable(info, setup, checkpoint)
+    except BaseException:
+        writer.close(xdmf=False)
+        raise
     done = checkpoint.chunk if checkpoint else 0
     print(f"resuming {info.path} at save {done} of {setup.saves} (step {done * setup.steps_per_save} of {setup.steps})")
-    return _execute(setup, io.ResultsWriter.reopen(directory), checkpoint=checkpoint)
+    return _execute(setup, writer, checkpoint=checkpoint)
+
+
+def _check_resumable(info: io.RunInfo, setup: _scene.Setup, checkpoint: io.Checkpoint | None) -> None:
+    """Refuse a stored scene that does not describe the stored run (edited, swapped, or another run's)."""
+    stored = info.attrs.get("scene_sha256")
+    problems = [] if stored == io.scene_hash(info.scene_text) else [f"the scene's hash {io.scene_hash(info.scene_text)[:12]}... is not the {str(stored)[:12]}... stored at `run` time"]
+    expected = {"dt": setup.dt, "steps_per_save": setup.steps_per_save, "steps": setup.steps}
+    problems += [f"{k} = {setup_value!r} from the scene, {info.material.get(k)!r} stored" for k, setup_value in expected.items() if info.material.get(k) != setup_value]
+    if info.saves_planned != setup.saves + 1:
+        problems.append(f"the scene plans {setup.saves + 1} saves, the file {info.saves_planned}")
+    if checkpoint is not None:
+        if np.shape(checkpoint.u) != tuple(setup.model.grid.shape):
+            problems.append(f"the checkpoint's u has shape {np.shape(checkpoint.u)}, the scene's grid {tuple(setup.model.grid.shape)}")
+        if not 0 < checkpoint.chunk <= setup.saves or checkpoint.chunk != info.saves_completed - 1:
+            problems.append(f"the checkpoint is at chunk {checkpoint.chunk} with {info.saves_completed} saves of {setup.saves + 1}")
+    if problems:
+        raise io.ResultsError(f"{info.path}: the stored scene does not match the stored run, refusing to resume: " + "; ".join(problems))
 
 
 def cmd_plot(args) -> int:
@@ -170,6 +209,11 @@ def cmd_plot(args) -> int:
     info = io.read_info(directory, with_fields=False)
     setup = _scene.build(_scene.parse(info.scene_text, f"{info.path}:/scene"))
     sol = io.load(directory)
+    t_end = float(sol.t[-1])
+    bad = [t for t in args.times or [] if not 0.0 <= t <= t_end]
+    if bad:
+        print(f"peridax plot: error: --times {' '.join(map(str, bad))}: each time must lie in [0, {t_end:.6g}] s (the saved run)", file=sys.stderr)
+        return 2
     paths = _draw(setup, info.path, np.asarray(sol.t), args.times)
     print("figures: " + ", ".join(str(p) for p in paths))
     return 0
@@ -193,6 +237,14 @@ def progress(total: int, initial: int = 0, stream: TextIO | None = None) -> tqdm
 
 
 def _execute(setup: _scene.Setup, writer: io.ResultsWriter, checkpoint: io.Checkpoint | None) -> int:
+    """Run the remaining chunks into ``writer``, then finish; the folder's lock is released whatever happens."""
+    try:
+        return _loop(setup, writer, checkpoint)
+    finally:
+        writer.close()
+
+
+def _loop(setup: _scene.Setup, writer: io.ResultsWriter, checkpoint: io.Checkpoint | None) -> int:
     S, start = setup.steps_per_save, (checkpoint.chunk if checkpoint else 0)
     u, v = (checkpoint.u, checkpoint.v) if checkpoint else (setup.u0, setup.v0)
     work = (checkpoint.load_work, checkpoint.collar_work) if checkpoint else (0.0, 0.0)
@@ -205,8 +257,7 @@ def _execute(setup: _scene.Setup, writer: io.ResultsWriter, checkpoint: io.Check
     try:
         for c, part in enumerate(chunks, start=start):
             fields, diagnostics = _diagnose(setup, part)
-            done = c + 1 == setup.saves
-            writer.append(part, fields=fields, diagnostics=diagnostics, checkpoint=_checkpoint(setup, part, c + 1), status="finishing" if done else "running")
+            writer.append(part, fields=fields, diagnostics=diagnostics, checkpoint=_checkpoint(setup, part, c + 1))
             bar.update(S)
             bar.set_postfix_str(f"t = {float(part.t[-1]):.4g} s", refresh=False)
     except RunError as e:
@@ -294,7 +345,7 @@ def _print_header(setup: _scene.Setup, out: Path) -> None:
     d, grid = describe(setup), setup.model.grid
     print(f"peridax run: {setup.scene.source} -> {out}")
     print(f"  material: {d['potential']} potential (f'(0) = {d['fp0']:.4g}, f_inf = {d['finf']:.4g}), {d['influence']} influence, "
-          f"horizon {d['horizon']:.4g} m (m = {d['horizon'] / grid.spacing:.3g}), density {d['density']:.4g} kg/m^2")
+          f"horizon {d['horizon']:.4g} m (m = {d['horizon'] / grid.spacing:.3g}), density {d['density']:.4g} kg/m^3")
     print(f"  shear modulus G = {d['shear_modulus']:.5g} Pa (discrete {d['discrete_shear_modulus']:.5g}), wave speed c_s = {d['wave_speed']:.5g} m/s, "
           f"G_c = {d['energy_release_rate']:.5g} J/m^2 (discrete {d['discrete_energy_release_rate']:.5g})")
     print(f"  grid {grid.shape[0]} x {grid.shape[1]}, spacing {grid.spacing:.4g} m, {grid.boundary} boundary")

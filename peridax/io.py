@@ -1,56 +1,44 @@
 """Files: results (HDF5 + an XDMF sidecar for ParaView), checkpoints, scene files, figures. The only module touching files.
 
-One HDF5 file per run, ``DIR/results.h5``::
-
-    /            attrs: format, format_version, status, saves_planned, saves_completed, versions, scene name
-    /scene       the complete scene as TOML text (defaults and overrides included)
-    /material    attrs: the continuum and discrete constants, stable step, dt
-    /grid        x (nx,), y (ny,), xy (nx ny, 2) node positions in m; mask (nx, ny); attrs shape, spacing, boundary
-    /solution/*  every field of :class:`peridax.Solution`: time series (n, ...) appended one save per chunk
-    /fields/*    derived fields (damage) over time, (n, nx, ny)
-    /diagnostics/*  scalar series (crack length), (n,)
-    /checkpoint  u, v, key (random state), history/ (empty: the model has no memory);
-                 attrs chunk, step, time, load_work, collar_work
-
-Time series are chunked (one save per HDF5 chunk), shuffled and gzip-compressed.
-
-**No loss after SIGKILL: write to a temporary file and swap.** Each chunk is
-committed by copying ``results.h5`` to ``results.h5.tmp``, appending the
-chunk's saves and the new checkpoint there, fsync, and ``os.replace`` over
-``results.h5`` (atomic on POSIX). Whenever the process dies, ``results.h5`` is
-the file as of the last committed chunk: it opens and holds exactly the
-completed chunks, with the checkpoint that continues from the last of them.
-A failed write (disk full) leaves it untouched too. The XDMF sidecar is
-replaced the same way after each commit.
+One HDF5 file per run, ``DIR/results.h5``, written by :class:`ResultsWriter` (``peridax._store``: its
+module doc gives the layout and the commit scheme, O(chunk) per commit and safe against SIGKILL).
+Readers trust only the committed saves: ``saves_completed`` of the valid slot, the initial state
+included, as ``saves_planned`` counts it. A file that links or maps storage outside itself (external
+links, soft links, external or virtual datasets) is refused: a results file is self-contained.
 """
 
 from __future__ import annotations
 
-import errno
 import os
 import platform
-import shutil
 import sys
 from dataclasses import dataclass, fields
 from importlib import resources
 from pathlib import Path
-from typing import Any
 
 import h5py
 import jax
 import jax.numpy as jnp
 import numpy as np
 
+from ._errors import ResultsError
 from ._integrate import Solution
 from ._schema import SceneError
+from ._store import (
+    FIGURES,
+    FORMAT,
+    FORMAT_VERSION,
+    RESULTS,
+    XDMF,
+    Checkpoint,
+    ResultsWriter,
+    checkpoint_from,
+    committed,
+    read_value,
+    scene_hash,
+)
 
-FORMAT, FORMAT_VERSION = "peridax-results", 1
-RESULTS, XDMF = "results.h5", "results.xdmf"
-_COMPRESSION = dict(compression="gzip", compression_opts=4, shuffle=True)
-
-
-class ResultsError(RuntimeError):
-    """A results file or folder that cannot be used; the message names the file and what is wrong."""
+__all__ = ["FIGURES", "FORMAT", "FORMAT_VERSION", "RESULTS", "XDMF", "Checkpoint", "ResultsError", "ResultsWriter", "scene_hash"]
 
 
 # -- scenes -----------------------------------------------------------------------------------------
@@ -74,177 +62,6 @@ def read_scene_file(path: str) -> str:
         raise SceneError(path, [("(file)", f"is neither an embedded scene ({known}) nor a readable TOML file: {e}")]) from None
 
 
-# -- writing ----------------------------------------------------------------------------------------
-
-
-@dataclass
-class Checkpoint:
-    """State at the end of the last completed chunk: what ``resume`` continues from."""
-
-    u: np.ndarray
-    v: np.ndarray
-    chunk: int  # chunks completed
-    step: int
-    time: float
-    load_work: float
-    collar_work: float
-    key: np.ndarray
-
-
-class ResultsWriter:
-    """Appends a run to ``DIR/results.h5`` chunk by chunk, each commit atomic (see the module doc)."""
-
-    def __init__(self, directory: Path):
-        self.directory = Path(directory)
-        self.path = self.directory / RESULTS
-
-    @classmethod
-    def create(cls, directory: str | os.PathLike, *, scene_text: str, name: str, info: dict, grid: dict, saves: int, overwrite: bool = False) -> "ResultsWriter":
-        """Start a new results file (no saves yet); refuse a folder that holds another run unless ``overwrite``."""
-        w = cls(Path(directory))
-        _prepare(w.directory, overwrite)
-        tmp = w.path.with_name(RESULTS + ".tmp")
-        try:
-            with h5py.File(tmp, "w", libver="latest") as f:
-                f.attrs.update(format=FORMAT, format_version=FORMAT_VERSION, status="running", scene_name=name, saves_planned=saves, saves_completed=0)
-                f.attrs.update({f"version_{k}": v for k, v in versions().items()})
-                f.create_dataset("scene", data=scene_text)
-                f.create_group("material").attrs.update(info)
-                g = f.create_group("grid")
-                g.attrs.update(shape=grid["shape"], spacing=grid["spacing"], boundary=grid["boundary"])
-                for key in ("x", "y", "xy", "mask"):
-                    g.create_dataset(key, data=grid[key])
-            w._swap(tmp)
-        except OSError as e:
-            raise ResultsError(_write_failure(w.path, e, 0)) from None
-        return w
-
-    @classmethod
-    def reopen(cls, directory: str | os.PathLike) -> "ResultsWriter":
-        """The writer of an interrupted run (after :func:`read_checkpoint` said it can continue)."""
-        w = cls(Path(directory))
-        w.path.with_name(RESULTS + ".tmp").unlink(missing_ok=True)  # a commit that a kill cut short
-        return w
-
-    def append(self, part: Solution, *, fields: dict[str, Any], diagnostics: dict[str, Any], checkpoint: Checkpoint, status: str = "running") -> None:
-        """Commit one chunk: its saves of every Solution field, derived fields, diagnostics, and the checkpoint."""
-        series = {f"solution/{k}": v for k, v in _solution_series(part).items()}
-        series.update({f"fields/{k}": v for k, v in fields.items()})
-        series.update({f"diagnostics/{k}": v for k, v in diagnostics.items()})
-        n_new = int(np.shape(part.t)[0])
-        tmp = self.path.with_name(RESULTS + ".tmp")
-
-        def write(f: h5py.File) -> None:
-            for name, value in series.items():
-                _append(f, name, np.asarray(value))
-            for name, value in _solution_scalars(part).items():
-                if f"solution/{name}" in f:
-                    del f[f"solution/{name}"]
-                f.create_dataset(f"solution/{name}", data=np.asarray(value))
-            _write_checkpoint(f, checkpoint)
-            f.attrs["saves_completed"] = int(f.attrs["saves_completed"]) + n_new
-            f.attrs["status"] = status
-
-        done = completed_saves(self.path)
-        try:
-            shutil.copyfile(self.path, tmp)
-            with h5py.File(tmp, "a") as f:
-                write(f)
-            self._swap(tmp)
-        except OSError as e:
-            tmp.unlink(missing_ok=True)
-            raise ResultsError(_write_failure(self.path, e, done)) from None
-        write_xdmf(self.path)
-
-    def set_status(self, status: str, **attrs: Any) -> None:
-        """Mark the run ``complete`` / ``failed`` (with a summary) by one more atomic commit."""
-        tmp = self.path.with_name(RESULTS + ".tmp")
-        try:
-            shutil.copyfile(self.path, tmp)
-            with h5py.File(tmp, "a") as f:
-                f.attrs["status"] = status
-                f.attrs.update({f"summary_{k}": v for k, v in attrs.items()})
-            self._swap(tmp)
-        except OSError as e:
-            tmp.unlink(missing_ok=True)
-            raise ResultsError(_write_failure(self.path, e, completed_saves(self.path))) from None
-
-    def _swap(self, tmp: Path) -> None:
-        fd = os.open(tmp, os.O_RDONLY)
-        try:
-            os.fsync(fd)
-        finally:
-            os.close(fd)
-        os.replace(tmp, self.path)
-        dfd = os.open(self.directory, os.O_RDONLY)
-        try:
-            os.fsync(dfd)
-        finally:
-            os.close(dfd)
-
-
-def _prepare(directory: Path, overwrite: bool) -> None:
-    try:
-        directory.mkdir(parents=True, exist_ok=True)
-        probe = directory / ".peridax-write-test"
-        probe.write_bytes(b"")
-        probe.unlink()
-    except OSError as e:
-        raise ResultsError(f"cannot write to the output folder {directory}: {e.strerror or e}") from None
-    existing = directory / RESULTS
-    if existing.exists():
-        if not overwrite:
-            raise ResultsError(
-                f"{directory} already holds a run ({existing}); pass --overwrite to replace it, "
-                f"`peridax resume {directory}` to continue it, or choose another --out"
-            )
-        for name in (RESULTS, RESULTS + ".tmp", XDMF):
-            (directory / name).unlink(missing_ok=True)
-        for png in directory.glob("*.png"):
-            png.unlink()
-
-
-def _write_failure(path: Path, e: OSError, done: int) -> str:
-    what = "the disk is full" if getattr(e, "errno", None) == errno.ENOSPC else (e.strerror or str(e))
-    return (
-        f"could not write to {path}: {what}. The file keeps the {done} saves completed before; "
-        f"free space or fix the folder, then `peridax resume {path.parent}`"
-    )
-
-
-def _append(f: h5py.File, name: str, value: np.ndarray) -> None:
-    if name not in f:
-        f.create_dataset(name, data=value, maxshape=(None,) + value.shape[1:], chunks=(1,) + value.shape[1:], **(_COMPRESSION if value.ndim > 1 else {}))
-        return
-    ds = f[name]
-    n = ds.shape[0]
-    ds.resize(n + value.shape[0], axis=0)
-    ds[n:] = value
-
-
-_NOT_TIME_SERIES = ("dt", "first_bad_step", "bad_check", "bad_value", "history")
-
-
-def _solution_series(sol: Solution) -> dict[str, Any]:
-    """The Solution's fields with a leading time axis (optional fields a run did not set are left out)."""
-    return {f.name: getattr(sol, f.name) for f in fields(Solution) if f.name not in _NOT_TIME_SERIES and getattr(sol, f.name) is not None}
-
-
-def _solution_scalars(sol: Solution) -> dict[str, Any]:
-    return {name: getattr(sol, name) for name in _NOT_TIME_SERIES if getattr(sol, name) is not None}
-
-
-def _write_checkpoint(f: h5py.File, c: Checkpoint) -> None:
-    if "checkpoint" in f:
-        del f["checkpoint"]
-    g = f.create_group("checkpoint")
-    g.create_dataset("u", data=np.asarray(c.u))
-    g.create_dataset("v", data=np.asarray(c.v))
-    g.create_dataset("key", data=np.asarray(c.key))
-    g.create_group("history").attrs["note"] = "the model has no memory: no history variables"
-    g.attrs.update(chunk=c.chunk, step=c.step, time=c.time, load_work=c.load_work, collar_work=c.collar_work)
-
-
 def versions() -> dict[str, str]:
     from . import __version__
 
@@ -259,6 +76,7 @@ def versions() -> dict[str, str]:
 
 
 def _open(path: str | os.PathLike) -> h5py.File:
+    """Open a results file for reading; every failure, damaged metadata included, is a :class:`ResultsError` naming it."""
     path = Path(path)
     if path.is_dir():
         path = path / RESULTS
@@ -268,10 +86,40 @@ def _open(path: str | os.PathLike) -> h5py.File:
         f = h5py.File(path, "r")
     except OSError as e:
         raise ResultsError(f"{path}: cannot be opened as HDF5; the file is truncated or corrupted ({_reason(e)})") from None
-    if f.attrs.get("format") != FORMAT:
+    try:
+        problem = _problem(f)
+    except (KeyError, OSError, ValueError, TypeError, RuntimeError) as e:
+        problem = f"damaged results file: its metadata cannot be read ({_reason(e)})"
+    if problem:
         f.close()
-        raise ResultsError(f"{path}: not a peridax results file (no format={FORMAT!r} attribute)")
+        raise ResultsError(f"{path}: {problem}")
     return f
+
+
+def _problem(f: h5py.File) -> str:
+    """What makes an opened file unusable as a peridax results file ('' when nothing)."""
+    if f.attrs.get("format") != FORMAT:
+        return f"not a peridax results file (no format={FORMAT!r} attribute)"
+    if int(f.attrs["format_version"]) != FORMAT_VERSION:
+        return f"results format version {int(f.attrs['format_version'])}, this peridax reads version {FORMAT_VERSION}"
+    return _outside_links(f)
+
+
+def _outside_links(g: h5py.Group) -> str:
+    """The first link or dataset of ``g`` that reaches outside the file (external/soft link, external/virtual storage)."""
+    for name in g:
+        link = g.get(name, getlink=True)
+        where = f"{g.name.rstrip('/')}/{name}"
+        if not isinstance(link, h5py.HardLink):
+            return f"{where} is a {type(link).__name__}: results files hold only their own objects"
+        obj = g[name]
+        if isinstance(obj, h5py.Group):
+            found = _outside_links(obj)
+            if found:
+                return found
+        elif obj.external or obj.is_virtual:
+            return f"{where} stores its data outside the file ({'external' if obj.external else 'virtual'} dataset): refused"
+    return ""
 
 
 def _reason(e: Exception) -> str:
@@ -284,28 +132,28 @@ def _read(path, what: str, fn):
     with _open(path) as f:
         try:
             return fn(f)
-        except (KeyError, OSError, ValueError, TypeError) as e:
+        except (KeyError, OSError, ValueError, TypeError, RuntimeError) as e:
             raise ResultsError(f"{f.filename}: damaged results file: cannot read {what} ({_reason(e)})") from None
 
 
 def completed_saves(path) -> int:
-    return _read(path, "the save count", lambda f: int(f.attrs["saves_completed"]))
+    """Saves committed in a results file, the initial state included."""
+    return _read(path, "the save count", lambda f: committed(f)[0])
 
 
 def load(path: str | os.PathLike) -> Solution:
-    """The :class:`peridax.Solution` of the saves in a results file (or its folder), as ``simulate`` returns it."""
+    """The :class:`peridax.Solution` of the committed saves of a results file (or its folder), as ``simulate`` returns it."""
 
     def read(f):
-        if int(f.attrs["saves_completed"]) == 0:
+        n, slot = committed(f)
+        if n == 0:
             raise ResultsError(f"{f.filename}: holds no completed save yet (the run stopped before its first chunk); `peridax resume` starts it")
-        g = f["solution"]
         out = {}
-        for field in fields(Solution):
-            if field.name in g:  # optional fields (irreversible runs' history) may be absent
-                out[field.name] = jnp.asarray(g[field.name][()])
-        n = int(f.attrs["saves_completed"])
-        if out["t"].shape[0] != n:
-            raise ValueError(f"it holds {out['t'].shape[0]} saves but records {n} completed")
+        for field in fields(Solution):  # optional fields (irreversible runs' history) may be absent
+            if field.name in f["solution"]:
+                out[field.name] = jnp.asarray(f["solution"][field.name][:n])
+            elif field.name in slot["solution"]:
+                out[field.name] = jnp.asarray(read_value(slot["solution"][field.name]))
         return Solution(**out)
 
     return _read(path, "/solution", read)
@@ -313,7 +161,7 @@ def load(path: str | os.PathLike) -> Solution:
 
 @dataclass
 class RunInfo:
-    """What a results file says about its run."""
+    """What a results file says about its run (``saves_planned`` and ``saves_completed`` count the initial state)."""
 
     path: Path
     scene_text: str
@@ -327,20 +175,26 @@ class RunInfo:
     grid: dict
 
 
+def _text(value) -> str:
+    return value.decode() if isinstance(value, bytes) else str(value)
+
+
 def read_info(path: str | os.PathLike, *, with_fields: bool = True) -> RunInfo:
     """Scene text, status, constants, grid, and (optionally) the derived fields and diagnostics of a results file."""
 
     def read(f):
+        n = committed(f)[0]
+        material = {k: ds[()] for k, ds in f["material"].items()}
         return RunInfo(
             path=Path(f.filename),
-            scene_text=f["scene"][()].decode() if isinstance(f["scene"][()], bytes) else str(f["scene"][()]),
+            scene_text=_text(f["scene"][()]),
             status=str(f.attrs["status"]),
             saves_planned=int(f.attrs["saves_planned"]),
-            saves_completed=int(f.attrs["saves_completed"]),
+            saves_completed=n,
             attrs=dict(f.attrs),
-            material=dict(f["material"].attrs),
-            fields={k: f["fields"][k][()] for k in f.get("fields", {})} if with_fields else {},
-            diagnostics={k: f["diagnostics"][k][()] for k in f.get("diagnostics", {})},
+            material={k: _text(v) if isinstance(v, (bytes, str)) else v for k, v in material.items()},
+            fields={k: f["fields"][k][:n] for k in f.get("fields", {})} if with_fields else {},
+            diagnostics={k: f["diagnostics"][k][:n] for k in f.get("diagnostics", {})},
             grid={k: f["grid"][k][()] for k in ("x", "y", "mask")} | dict(f["grid"].attrs),
         )
 
@@ -348,12 +202,13 @@ def read_info(path: str | os.PathLike, *, with_fields: bool = True) -> RunInfo:
 
 
 def read_checkpoint(path: str | os.PathLike) -> Checkpoint:
-    """The checkpoint of the last completed chunk."""
+    """The checkpoint of the last committed chunk."""
 
     def read(f):
-        g = f["checkpoint"]
-        a = g.attrs
-        return Checkpoint(g["u"][()], g["v"][()], int(a["chunk"]), int(a["step"]), float(a["time"]), a["load_work"], a["collar_work"], g["key"][()])
+        slot = committed(f)[1]
+        if slot is None:
+            raise ResultsError(f"{f.filename}: holds no checkpoint yet (the run stopped before its first chunk)")
+        return checkpoint_from(slot["checkpoint"])
 
     return _read(path, "/checkpoint", read)
 
@@ -367,7 +222,7 @@ def write_xdmf(h5path: str | os.PathLike) -> Path:
 
     def describe(f):
         names = [f"solution/{k}" for k in ("u", "v")] + [f"fields/{k}" for k in f.get("fields", {})]
-        return f["solution/t"][()], f["grid/xy"].shape, f["grid"].attrs["shape"], {n: (f[n].shape, f[n].dtype.itemsize) for n in names}
+        return f["solution/t"][: committed(f)[0]], f["grid/xy"].shape, f["grid"].attrs["shape"], {n: (f[n].shape, f[n].dtype.itemsize) for n in names}
 
     times, xy_shape, (nx, ny), datasets = _read(h5path, "the datasets for XDMF", describe)
     src = h5path.name

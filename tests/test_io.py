@@ -1,8 +1,13 @@
-"""Results files: round trip through peridax.io.load, XDMF, exact restart, damaged files, disk full."""
+"""Results files: round trip through peridax.io.load, XDMF, exact restart, damaged files, disk full, locks, commits."""
 
 import dataclasses
 import errno
+import os
 import shutil
+import signal
+import socket
+import subprocess
+import sys
 import xml.etree.ElementTree as ET
 
 import h5py
@@ -10,7 +15,7 @@ import numpy as np
 import pytest
 
 import peridax as pdx
-from peridax import _scene, cli, io
+from peridax import _lock, _scene, _store, cli, io
 from peridax._chunked import concatenate
 
 # m = horizon / spacing = 1.2: an 8-bond stencil keeps compile times small
@@ -34,10 +39,15 @@ def _write_run(setup, directory, *, stop_after=None, checkpoint=None):
     chunks = pdx.simulate_chunks(setup.model, u, v, dt=setup.dt, chunks=setup.saves, steps_per_chunk=setup.steps_per_save, start_chunk=start, work_so_far=work, boundary_displacement=setup.boundary_displacement)
     for c, part in enumerate(chunks, start=start):
         fields, diagnostics = cli._diagnose(setup, part)
-        writer.append(part, fields=fields, diagnostics=diagnostics, checkpoint=cli._checkpoint(setup, part, c + 1))
+        try:
+            writer.append(part, fields=fields, diagnostics=diagnostics, checkpoint=cli._checkpoint(setup, part, c + 1))
+        except BaseException:
+            writer.close()
+            raise
         parts.append(part)
         if stop_after is not None and c + 1 == stop_after:
             break
+    writer.close()
     return parts
 
 
@@ -74,14 +84,15 @@ def test_file_holds_scene_versions_constants_coordinates(setup, run):
     directory, _ = run
     info = io.read_info(directory)
     assert _scene.parse(info.scene_text, "stored").data == setup.scene.data
-    assert info.status == "running" and info.saves_completed == setup.saves + 1 == info.saves_planned + 1
+    # both counts include the initial state
+    assert info.status == "running" and info.saves_completed == setup.saves + 1 == info.saves_planned
     assert info.attrs["version_peridax"] == pdx.__version__ and "version_jax" in info.attrs
     assert info.material["shear_modulus"] == pytest.approx(float(setup.model.material.shear_modulus), rel=1e-15)
     np.testing.assert_allclose(info.grid["x"], (np.arange(20) + 0.5) * 0.05, rtol=1e-14)
     assert info.fields["damage"].shape == (setup.saves + 1, 20, 20) and info.diagnostics["crack_length"].shape == (setup.saves + 1,)
     with h5py.File(directory / io.RESULTS) as f:
-        u = f["solution/u"]
-        assert u.chunks == (1, 20, 20) and u.compression == "gzip" and u.maxshape[0] is None
+        u = f["solution/u"]  # contiguous, allocated in full by the first commit: later commits write in place
+        assert u.chunks is None and u.shape == (setup.saves + 1, 20, 20) and u.id.get_offset() is not None
 
 
 def test_xdmf_names_existing_datasets_with_their_shapes(setup, run):
@@ -113,16 +124,14 @@ def test_resume_is_bit_for_bit(setup, run, tmp_path):
 
 
 def test_disk_full_stops_with_clear_error_and_keeps_chunks(setup, tmp_path, monkeypatch):
-    calls = {"n": 0}
-    real = shutil.copyfile
+    real = _store.ResultsWriter._pwrite
 
-    def copyfile(src, dst):
-        calls["n"] += 1
-        if calls["n"] == 3:
+    def pwrite(self, name, value, row=None):  # the third chunk (rows 3...) meets a full disk
+        if name == "solution/u" and row == 3:
             raise OSError(errno.ENOSPC, "No space left on device")
-        return real(src, dst)
+        return real(self, name, value, row)
 
-    monkeypatch.setattr(io.shutil, "copyfile", copyfile)
+    monkeypatch.setattr(_store.ResultsWriter, "_pwrite", pwrite)
     with pytest.raises(io.ResultsError, match=r"results.h5: the disk is full\. The file keeps the 3 saves"):
         _write_run(setup, tmp_path)
     assert pdx.io.load(tmp_path).t.shape == (3,)
@@ -167,3 +176,157 @@ def test_missing_dataset_is_a_clear_error(run, tmp_path):
         del f["solution/v"]
     with pytest.raises(io.ResultsError, match=f"{path}: damaged results file: cannot read /solution"):
         pdx.io.load(path)
+
+
+# -- one process per folder -------------------------------------------------------------------------
+
+
+def _holder_process(directory):
+    """A child process that holds the folder's lock until killed."""
+    code = "import sys, time; from peridax import _lock; _lock.acquire(sys.argv[1]); print('locked', flush=True); time.sleep(600)"
+    p = subprocess.Popen([sys.executable, "-c", code, str(directory)], stdout=subprocess.PIPE, text=True, env=dict(os.environ, PYTHONPATH=os.getcwd()))
+    assert p.stdout.readline().strip() == "locked"
+    return p
+
+
+def test_a_folder_held_by_a_live_process_is_refused_naming_it(setup, run, tmp_path):
+    directory, _ = run
+    holder = _holder_process(directory)
+    try:
+        with pytest.raises(io.ResultsError, match=rf"in use by another peridax process \(pid {holder.pid} on host {socket.gethostname()}\)"):
+            io.ResultsWriter.reopen(directory)
+        with pytest.raises(io.ResultsError, match=rf"pid {holder.pid}"):
+            io.ResultsWriter.create(directory, scene_text=setup.scene.text, name="x", info={}, grid=cli._grid_record(setup), saves=4, overwrite=True)
+        assert io.completed_saves(directory) == setup.saves + 1  # --overwrite deleted nothing under a live holder
+    finally:
+        holder.kill()
+        holder.wait()
+
+
+def test_a_killed_holder_leaves_a_stale_lock_that_is_taken_over(run):
+    directory, _ = run
+    holder = _holder_process(directory)
+    holder.send_signal(signal.SIGKILL)
+    holder.wait()
+    assert (directory / _lock.LOCK).read_text().startswith(f"pid {holder.pid} ")  # its record is left behind
+    writer = io.ResultsWriter.reopen(directory)
+    try:
+        assert writer.lock.previous.startswith(f"pid {holder.pid} ")
+        assert (directory / _lock.LOCK).read_text().startswith(f"pid {os.getpid()} ")
+        with pytest.raises(io.ResultsError, match=f"pid {os.getpid()}"):  # and it now holds the folder
+            _lock.acquire(directory)
+    finally:
+        writer.close(xdmf=False)
+
+
+def test_overwrite_deletes_only_the_files_peridax_writes(setup, run, tmp_path):
+    directory = tmp_path / "out"
+    shutil.copytree(run[0], directory)
+    (directory / "energy.png").write_bytes(b"old figure")
+    (directory / "holiday.png").write_bytes(b"not peridax's")
+    with pytest.raises(io.ResultsError, match="already holds a run"):
+        _write_run(setup, directory)
+    writer = io.ResultsWriter.create(directory, scene_text=setup.scene.text, name=setup.scene.name, info=cli.describe(setup), grid=cli._grid_record(setup), saves=setup.saves, overwrite=True)
+    writer.close()
+    assert (directory / "holiday.png").read_bytes() == b"not peridax's" and not (directory / "energy.png").exists()
+    assert io.completed_saves(directory) == 0
+
+
+def test_a_folder_with_figures_but_no_run_is_not_overwritten_silently(setup, tmp_path):
+    (tmp_path / "energy.png").write_bytes(b"someone's figure")
+    with pytest.raises(io.ResultsError, match=r"holds files a run would replace \(energy.png\)"):
+        _write_run(setup, tmp_path)
+    assert (tmp_path / "energy.png").read_bytes() == b"someone's figure"
+
+
+# -- commits: O(chunk), and a crash between the data and the counter loses nothing -------------------
+
+
+def test_a_commit_writes_only_its_chunk(setup, tmp_path, monkeypatch):
+    """After the first commit no file is copied and each commit writes its rows, its slot and the 8-byte counter."""
+    written, copies = [], []
+    real_pwrite, real_copy = os.pwrite, shutil.copyfile
+    monkeypatch.setattr(_store.os, "pwrite", lambda fd, data, at: written.append(len(data)) or real_pwrite(fd, data, at))
+    monkeypatch.setattr(_store.shutil, "copyfile", lambda a, b: copies.append(a) or real_copy(a, b))
+    starts = []
+    real_append = io.ResultsWriter.append
+    monkeypatch.setattr(io.ResultsWriter, "append", lambda self, *a, **k: starts.append(len(written)) or real_append(self, *a, **k))
+    parts = _write_run(setup, tmp_path)
+    assert copies == [tmp_path / io.RESULTS]  # the first commit only (the skeleton is written fresh)
+    per_commit = [b - a for a, b in zip(starts[1:], starts[2:] + [len(written)])]
+    sizes = [sum(written[a:b]) for a, b in zip(starts[1:], starts[2:] + [len(written)])]
+    part = parts[1]
+    row = sum(np.asarray(v)[0].nbytes for v in _store.solution_series(part).values()) + 20 * 20 * 8 + 8  # + damage, crack length
+    slot = 8 + sum(v.nbytes for v in _store.checkpoint_arrays(cli._checkpoint(setup, part, 2)).values()) + sum(np.asarray(v).nbytes for v in _store.solution_scalars(part).values())
+    assert sizes == [row + slot + 8] * (setup.saves - 1) and len(set(per_commit)) == 1
+
+
+def test_a_crash_before_the_counter_keeps_the_last_commit(setup, run, tmp_path, monkeypatch):
+    _, sol = run
+    real = _store.ResultsWriter._pwrite
+
+    def pwrite(self, name, value, row=None):  # the process dies after writing chunk 3's data, before its counter
+        if name == "commits" and int(value) == 3:
+            raise KeyboardInterrupt
+        return real(self, name, value, row)
+
+    monkeypatch.setattr(_store.ResultsWriter, "_pwrite", pwrite)
+    with pytest.raises(KeyboardInterrupt):
+        _write_run(setup, tmp_path)
+    monkeypatch.undo()
+    loaded = pdx.io.load(tmp_path)
+    assert loaded.t.shape == (3,) and io.read_checkpoint(tmp_path).chunk == 2
+    np.testing.assert_array_equal(loaded.u, sol.u[:3])
+    _write_run(setup, tmp_path, checkpoint=io.read_checkpoint(tmp_path))
+    _equal(pdx.io.load(tmp_path), sol)
+
+
+# -- damaged and hostile files --------------------------------------------------------------------
+
+
+def test_damaged_metadata_is_a_clear_error(run, tmp_path):
+    directory, _ = run
+    data = bytearray((directory / io.RESULTS).read_bytes())
+    at = data.find(io.FORMAT.encode()) - 24  # the global heap holding the root's string attributes
+    data[at : at + 4] = bytes(b ^ 0xFF for b in data[at : at + 4])
+    path = tmp_path / io.RESULTS
+    path.write_bytes(bytes(data))
+    for read in (pdx.io.load, io.read_info, io.read_checkpoint):
+        with pytest.raises(io.ResultsError, match=f"{path}: damaged results file"):
+            read(path)
+
+
+@pytest.mark.parametrize("hostile", ["external link", "soft link", "external storage"])
+def test_refuses_files_that_reach_outside_themselves(run, tmp_path, hostile):
+    directory, _ = run
+    secret = tmp_path / "secret.bin"
+    secret.write_bytes(np.arange(5, dtype=np.float64).tobytes())
+    path = tmp_path / io.RESULTS
+    shutil.copyfile(directory / io.RESULTS, path)
+    with h5py.File(path, "a") as f:
+        if hostile == "external link":
+            with h5py.File(tmp_path / "other.h5", "w") as g:
+                g["t"] = np.arange(5.0)
+            del f["solution/t"]
+            f["solution/t"] = h5py.ExternalLink(str(tmp_path / "other.h5"), "/t")
+        elif hostile == "soft link":
+            f["diagnostics/alias"] = h5py.SoftLink("/solution/t")
+        else:
+            f.create_dataset("fields/leak", shape=(5,), dtype=np.float64, external=[(str(secret), 0, 40)])
+    with pytest.raises(io.ResultsError, match=f"{path}: .*(Link|outside the file)"):
+        pdx.io.load(path)
+
+
+# -- self-describing files ------------------------------------------------------------------------
+
+
+def test_every_dataset_has_units_and_a_description(run):
+    directory, _ = run
+    seen = []
+    with h5py.File(directory / io.RESULTS) as f:
+        f.visititems(lambda name, obj: seen.append((name, obj.attrs.get("units"), obj.attrs.get("description"))) if isinstance(obj, h5py.Dataset) else None)
+        assert f["material/density"].attrs["units"] == "kg/m^3" and f["material/shear_modulus"].attrs["units"] == "Pa"
+        assert f["solution/potential"].attrs["units"] == "J/m" and f["solution/u"].attrs["units"] == "m"
+    assert len(seen) > 40
+    for name, unit, description in seen:
+        assert unit is not None and description, name
