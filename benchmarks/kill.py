@@ -1,6 +1,8 @@
 """SIGKILL a running `peridax run` 50 times at random moments, resume it each time, compare with an uninterrupted run.
 
-Every kill: the results file must open, hold exactly the completed chunks (bit-identical to the
+Commits are in place (rows and a checkpoint slot, then an fsync'd counter; see peridax._store), so
+most kills land between or inside in-place commits; the copy-and-swap ones are the first chunk and
+the end of a run. Every kill: the results file must open, hold exactly the completed chunks (bit-identical to the
 uninterrupted run's first saves) and a checkpoint equal to its last save; the final resumed run
 must equal the uninterrupted one bit for bit. Also measures the wall time of the default scene
 through the real entry point (`python -m peridax run`, compile included).
@@ -52,7 +54,7 @@ def kill_experiment(kills: int, env, work: Path, rng: random.Random) -> dict:
     p = peridax(["run", "--out", str(ref_dir), *SCENE], env)
     assert p.wait() == 0, p.stderr.read()
     ref = pdx.io.load(ref_dir)
-    stats = {"kills": 0, "kills_before_file_existed": 0, "kills_before_new_chunk": 0, "kills_during_commit": 0, "file_opened": 0, "only_completed_chunks": 0, "checkpoint_is_last_save": 0}
+    stats = {"kills": 0, "kills_before_file_existed": 0, "kills_before_new_chunk": 0, "kills_during_copy_and_swap": 0, "file_opened": 0, "only_completed_chunks": 0, "checkpoint_is_last_save": 0}
     proc, done = peridax(["run", "--out", str(out), *SCENE], env), 0
     while stats["kills"] < kills:
         early = rng.random() < 0.2  # a fifth of the kills land at a random moment of start-up
@@ -67,7 +69,7 @@ def kill_experiment(kills: int, env, work: Path, rng: random.Random) -> dict:
         proc.send_signal(signal.SIGKILL)
         proc.wait()
         stats["kills"] += 1
-        stats["kills_during_commit"] += (out / (io.RESULTS + ".tmp")).exists()
+        stats["kills_during_copy_and_swap"] += (out / (io.RESULTS + ".tmp")).exists()  # first chunk or end of run
         if not (out / io.RESULTS).exists():  # killed before the file was created: nothing to check yet
             stats["kills_before_file_existed"] += 1
             proc = peridax(["run", "--out", str(out), *SCENE], env)
@@ -114,10 +116,11 @@ def main() -> None:
         if not args.skip_default:
             env.pop("JAX_COMPILATION_CACHE_DIR")  # the default scene as a user runs it: compile included
             result["default_scene"] = default_scene(env, work)
-    result["machine"] = {"cpus": os.cpu_count(), "platform": platform.platform(), "python": platform.python_version(), "load_average_1min_at_end": os.getloadavg()[0]}
+    result["machine"] = {"cpus": os.cpu_count(), "platform": platform.platform(), "python": platform.python_version(), "load_average_1min_at_end": os.getloadavg()[0],
+                         "note": "2 CPU cores shared with other jobs: wall times are indicative only"}
     k = result["kill"]
     print(f"{'SIGKILLs':34s} {k['kills']}")
-    for key in ("kills_before_file_existed", "file_opened", "only_completed_chunks", "checkpoint_is_last_save", "kills_during_commit", "kills_before_new_chunk"):
+    for key in ("kills_before_file_existed", "file_opened", "only_completed_chunks", "checkpoint_is_last_save", "kills_during_copy_and_swap", "kills_before_new_chunk"):
         print(f"{key.replace('_', ' '):34s} {k[key]}")
     print(f"{'final resumed run bit-identical':34s} {k['resumed_identical']}")
     if "default_scene" in result:

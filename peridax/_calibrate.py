@@ -93,7 +93,7 @@ def closed_form(
     """The material (continuum, or discrete on ``grid``) with ``G``, ``G_c`` and ``density`` exactly.
 
     ``fp0 = G / S_G`` and ``finf = G_c / S_c`` (module doc); pure ``jnp``, so it
-    can be ``vmap``-ed over the targets. Units: Pa, J/m^2, m, kg/m^2.
+    can be ``vmap``-ed over the targets. Units: Pa, J/m^2, m, kg/m^3.
     """
     unit = _object(Material(potential(1.0, 1.0), influence, horizon, 1.0), grid, quadrature)
     fp0 = shear_modulus / _forward.shear_modulus(unit)
@@ -235,7 +235,7 @@ def calibrate(
             instance, whose ``fp0``/``finf`` are kept where they are not free.
         influence: ``J`` or its name (``"constant"``, ``"linear"``; default :class:`Linear`); a
             :class:`Bernstein` when ``"influence"`` is free, whose ``weights[0] = J(0)`` is kept as the normalization.
-        density: in kg/m^2; when None it is fitted from ``G`` and ``c_s`` (``"density"`` joins ``free``).
+        density: in kg/m^3; when None it is fitted from ``G`` and ``c_s`` (``"density"`` joins ``free``).
         free: names from ``("fp0", "finf", "density", "horizon", "influence")``.
         grid, quadrature: fit the discrete :class:`Model` on this grid instead of the continuum.
         consistency_rtol: allowed ``|density c_s^2 / G - 1|`` when all three are given.
@@ -261,7 +261,7 @@ def calibrate(
         density = float(density)
         check_consistent(scalars, density, consistency_rtol)
     elif "wave_speed" not in scalars:
-        raise ValueError("density: give a density (kg/m^2), or a wave_speed so that it is fitted from G = density c_s^2")
+        raise ValueError("density: give a density (kg/m^3), or a wave_speed so that it is fitted from G = density c_s^2")
     free = free_names(free, density, influence, grid, given_potential=isinstance(pot, AbstractPotential))
     if grid is not None and not isinstance(grid, Grid):
         raise TypeError(f"grid must be a peridax.Grid, got {type(grid).__name__}")

@@ -2,7 +2,7 @@ r"""Fracture scenes as pure builders, and the measurements made on their runs.
 
 Each builder takes plain parameters and returns ``(model, u0, v0, run)`` with ``run`` the
 keyword arguments of :func:`peridax.simulate`, so ``simulate(model, u0, v0, **run)``
-runs the scene. Units are scaled: ``G = 1`` Pa, ``rho = 1`` kg/m^2 (so ``c_s = 1`` m/s),
+runs the scene. Units are scaled: ``G = 1`` Pa, ``rho = 1`` kg/m^3 (so ``c_s = 1`` m/s),
 height ``H = 1`` m; the potential is exponential and ``J`` linear, with ``f'(0)`` and
 ``f_inf`` set from ``G`` and ``G_c`` (continuum constants, PHYSICS.md §2).
 

@@ -1,7 +1,7 @@
 r"""Continuum constants of the peridynamic material (PHYSICS.md §2).
 
-Units (SI): lengths in m, ``density`` in kg/m^2 (per unit thickness, or kg/m^3
-with energies per unit thickness), ``shear_modulus`` in Pa, ``wave_speed`` in
+Units (SI): lengths in m, ``density`` in kg/m^3 (energies are per unit
+thickness, J/m), ``shear_modulus`` in Pa, ``wave_speed`` in
 m/s, ``energy_release_rate`` in J/m^2.
 
 Relation to the source paper (Lipton, "Dynamic brittle fracture as a small
@@ -48,7 +48,7 @@ class Material(eqx.Module):
         potential: the bond potential ``f`` (:class:`Exponential`, ...).
         influence: the influence function ``J`` (:class:`Constant`, ...).
         horizon: ``eps`` in m, > 0.
-        density: ``rho`` in kg/m^2 (mass per unit area of the 2D body), > 0.
+        density: ``rho`` in kg/m^3 (c_s = sqrt(G / rho) with G in Pa), > 0.
     """
 
     potential: AbstractPotential

@@ -135,7 +135,7 @@ SCHEMA = Table(
                 "finf": Key(positive, "f_inf, limit of f at infinity"),
                 "influence": Key(influence, "influence function J(q)", "linear"),
                 "horizon": Key(positive, "horizon eps (m)"),
-                "density": Key(positive, "density rho (kg/m^2)", 1.0),
+                "density": Key(positive, "density rho (kg/m^3)", 1.0),
             },
         ),
         "calibration": Table(

@@ -257,13 +257,21 @@ def write_text(path: str | os.PathLike, text: str, *, overwrite: bool = True) ->
     if path.exists() and not overwrite:
         raise ResultsError(f"{path}: exists; pass --overwrite to replace it")
     tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(text, encoding="utf-8")
-    os.replace(tmp, path)
+    try:
+        tmp.write_text(text, encoding="utf-8")
+        os.replace(tmp, path)
+    except OSError:
+        tmp.unlink(missing_ok=True)  # a full disk leaves no temporary file behind
+        raise
 
 
 def save_figure(fig, path: Path) -> Path:
     """Save a matplotlib figure to ``path`` (PNG), atomically."""
     tmp = path.with_name(path.stem + ".tmp.png")
-    fig.savefig(tmp, dpi=110)
-    os.replace(tmp, path)
+    try:
+        fig.savefig(tmp, dpi=110)
+        os.replace(tmp, path)
+    except OSError:
+        tmp.unlink(missing_ok=True)
+        raise
     return path

@@ -15,7 +15,7 @@ tens of percent); use your own measurements for real work.
   table says so in each entry's ``mode``.
 
 The 2D antiplane model carries energies per unit thickness: using these 3D
-values means a body of unit thickness (``density`` in kg/m^3 acts as kg/m^2 per
+values means a body of unit thickness (``density`` in kg/m^3, energies in J per
 metre of thickness; every ratio, and every calibrated parameter, is the same).
 """
 

@@ -10,8 +10,11 @@ import fcntl
 import os
 import pty
 import random
+import resource
 import select
+import shutil
 import signal
+import socket
 import struct
 import subprocess
 import sys
@@ -24,6 +27,7 @@ try:
 except ImportError:  # Python 3.10
     import tomli as tomllib
 
+import h5py
 import numpy as np
 import pytest
 
@@ -223,3 +227,104 @@ def test_calibrate_command_rejects_bad_input(bad, capsys):
     with pytest.raises(SystemExit) if bad[0] != "--shear-modulus" else contextlib.nullcontext():
         assert cli.main(args + bad) == 2
     assert bad[0].lstrip("-").replace("-", "_") in capsys.readouterr().err.replace("-", "_")
+
+
+# -- output folders, locks, resume checks, interrupts, full disks -----------------------------------
+
+
+def _interrupted_copy(reference, tmp_path, edit=None):
+    """A copy of the reference run marked as interrupted, its stored scene optionally edited (``edit(text)``, hash kept or not)."""
+    out = tmp_path / "copy"
+    shutil.copytree(reference[0], out)
+    with h5py.File(out / io.RESULTS, "a") as f:
+        f.attrs["status"] = "running"
+        if edit is not None:
+            text, rehash = edit(f["scene"][()].decode())
+            del f["scene"]
+            f["scene"] = text
+            if rehash:
+                f.attrs["scene_sha256"] = io.scene_hash(text)
+    return out
+
+
+@pytest.mark.parametrize("name", ["/tmp/abs", "../../escape", "a/b", "two\nlines", "tab\there", ".."])
+def test_run_refuses_a_scene_name_that_is_a_path(name, tmp_path, capsys, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    value = name.replace("\\", "\\\\").replace("\n", "\\n").replace("\t", "\\t")
+    assert cli.main(["run", *SHORT, "--set", f'name="{value}"']) == 2
+    err = capsys.readouterr().err
+    assert "name: " in err and "plain folder name" in err
+    assert list(tmp_path.iterdir()) == [] and not Path("/tmp/abs").exists()
+
+
+def test_lock_refuses_a_resume_of_a_folder_a_live_process_holds(reference, tmp_path, capsys):
+    out = _interrupted_copy(reference, tmp_path)
+    code = "import sys, time; from peridax import _lock; _lock.acquire(sys.argv[1]); print('locked', flush=True); time.sleep(600)"
+    holder = subprocess.Popen([sys.executable, "-c", code, str(out)], stdout=subprocess.PIPE, text=True, env=dict(os.environ, PYTHONPATH=str(ROOT)))
+    try:
+        assert holder.stdout.readline().strip() == "locked"
+        assert cli.main(["resume", str(out)]) == 1
+        assert f"in use by another peridax process (pid {holder.pid} on host {socket.gethostname()})" in capsys.readouterr().err
+        assert cli.main(["run", "--out", str(out), "--overwrite", *SHORT]) == 1
+        assert f"pid {holder.pid}" in capsys.readouterr().err and (out / "energy.png").exists()
+    finally:
+        holder.kill()
+        holder.wait()
+
+
+@pytest.mark.parametrize("edit, message", [
+    (lambda t: (t.replace("shape = [20, 20]", "shape = [24, 24]"), False), "is not the"),
+    (lambda t: (t.replace("saves = 48", "saves = 5"), True), "the scene plans 6 saves, the file 49"),
+    (lambda t: (t.replace("shape = [20, 20]", "shape = [24, 24]"), True), "the checkpoint's u has shape (20, 20), the scene's grid (24, 24)"),
+])
+def test_resume_refuses_a_stored_scene_that_does_not_match_the_run(reference, tmp_path, capsys, edit, message):
+    out = _interrupted_copy(reference, tmp_path, edit)
+    assert io.read_info(out, with_fields=False).scene_text != io.read_info(reference[0], with_fields=False).scene_text  # the edit took
+    assert cli.main(["resume", str(out)]) == 1
+    err = capsys.readouterr().err
+    assert "does not match the stored run, refusing to resume" in err and message in err
+    assert io.completed_saves(out) == 49
+
+
+def test_plot_refuses_times_outside_the_run_and_nan(reference, capsys):
+    out, _, _ = reference
+    assert cli.main(["plot", str(out), "--times", "-5", "1e9", "nan", "0.75"]) == 2
+    err = capsys.readouterr().err
+    assert "--times -5.0 1000000000.0 nan:" in err and "[0, 1.5] s" in err
+    assert cli.main(["plot", str(out), "--times", "5", "-1"]) == 2
+
+
+@pytest.mark.parametrize("command", ["resume", "plot"])
+def test_resume_and_plot_of_damaged_metadata_name_the_file(reference, tmp_path, capsys, command):
+    out = _interrupted_copy(reference, tmp_path)
+    data = bytearray((out / io.RESULTS).read_bytes())
+    at = data.find(io.FORMAT.encode()) - 24  # the global heap of the root's string attributes
+    data[at : at + 4] = bytes(b ^ 0xFF for b in data[at : at + 4])
+    (out / io.RESULTS).write_bytes(bytes(data))
+    assert cli.main([command, str(out)]) == 1
+    err = capsys.readouterr().err
+    assert f"{out / io.RESULTS}: damaged results file" in err and "Traceback" not in err
+
+
+@pytest.mark.parametrize("delay", [0.3, 1.5, 4.0])  # while the libraries load, while the scene is built, while compiling
+def test_sigint_during_start_up_exits_130_in_one_line(env, tmp_path, delay):
+    proc = _peridax(["run", "--out", str(tmp_path / "run"), *SHORT], env)
+    time.sleep(delay)
+    proc.send_signal(signal.SIGINT)
+    _, stderr = proc.communicate(timeout=120)
+    assert proc.returncode == 130, stderr
+    assert "Traceback" not in stderr and len(stderr.strip().splitlines()) == 1, stderr
+    assert "interrupted" in stderr
+
+
+def test_resume_after_a_full_disk_is_a_clear_error_not_a_crash(env, tmp_path):
+    """A file-size limit below what the run needs: the documented message, exit status 1, no temporary file."""
+    limit = 200 * 1024
+    out = tmp_path / "run"
+    p = subprocess.run([sys.executable, "-m", "peridax", "run", "standing_wave", "--out", str(out), "--set", "grid.shape=[24,24]", "--set", "outputs.saves=60",
+                        "--set", "outputs.figures=false"], check=False, env=env, cwd=ROOT, capture_output=True, text=True, timeout=300,
+                       preexec_fn=lambda: resource.setrlimit(resource.RLIMIT_FSIZE, (limit, limit)))
+    assert p.returncode == 1, p.stderr
+    assert "the file-size limit is reached" in p.stderr and "The file keeps the 0 saves completed before" in p.stderr
+    assert "Traceback" not in p.stderr and not (out / (io.RESULTS + ".tmp")).exists()
+    assert io.completed_saves(out) == 0 and io.read_info(out).status == "running"

@@ -1,0 +1,74 @@
+"""Saves per second over a long run: the commit cost must not grow with the file (in-place commits).
+
+A 32 x 32 standing wave with 10^4 saves of one step each, written by peridax's own run loop
+(simulate_chunks -> diagnostics -> ResultsWriter.append, as `peridax run` does). Reports, for each
+block of 1000 saves, the saves/s of the whole loop and of the commits alone, and the file size.
+
+    python benchmarks/commit_rate.py [--saves 10000] [--block 1000]
+
+Writes benchmarks/results/commit_rate.json.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+import peridax as pdx  # noqa: E402
+from peridax import _scene, cli, io  # noqa: E402
+
+
+def measure(saves: int, block: int, directory: Path) -> list[dict]:
+    scene = _scene.load("standing_wave", ("grid.shape=[32,32]", "material.horizon=0.09375", "time.duration=1.0", f"outputs.saves={saves}", "outputs.figures=false"))
+    setup = _scene.build(scene)
+    assert setup.steps_per_save == 1, setup.steps_per_save
+    writer = io.ResultsWriter.create(directory, scene_text=scene.text, name=scene.name, info=cli.describe(setup), grid=cli._grid_record(setup), saves=setup.saves)
+    chunks = pdx.simulate_chunks(setup.model, setup.u0, setup.v0, dt=setup.dt, chunks=setup.saves, steps_per_chunk=1)
+    rows, commit, start = [], 0.0, time.perf_counter()
+    for c, part in enumerate(chunks):
+        fields, diagnostics = cli._diagnose(setup, part)
+        t0 = time.perf_counter()
+        writer.append(part, fields=fields, diagnostics=diagnostics, checkpoint=cli._checkpoint(setup, part, c + 1))
+        commit += time.perf_counter() - t0
+        if (c + 1) % block == 0:
+            wall = time.perf_counter() - start
+            rows.append({"saves": c + 1, "saves_per_s": round(block / wall, 1), "commits_per_s": round(block / commit, 1),
+                         "file_MB": round(os.path.getsize(writer.path) / 1e6, 1)})
+            print(rows[-1], flush=True)
+            commit, start = 0.0, time.perf_counter()
+    writer.close(xdmf=False)
+    return rows
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--saves", type=int, default=10000)
+    parser.add_argument("--block", type=int, default=1000)
+    args = parser.parse_args()
+    with tempfile.TemporaryDirectory(dir=ROOT / "benchmarks") as tmp:
+        rows = measure(args.saves, args.block, Path(tmp))
+    rates = [r["saves_per_s"] for r in rows[1:]]  # the first block includes compilation
+    commits = [r["commits_per_s"] for r in rows]
+    result = {
+        "blocks": rows,
+        "loop_saves_per_s_min_over_max_after_first_block": round(min(rates) / max(rates), 3),
+        "commits_per_s_min_over_max": round(min(commits) / max(commits), 3),
+        "command": "python benchmarks/commit_rate.py",
+        "machine": {"cpus": os.cpu_count(), "platform": platform.platform(), "python": platform.python_version(),
+                    "load_average_1min_at_end": os.getloadavg()[0], "note": "2 CPU cores shared with other jobs: rates are indicative only"},
+    }
+    path = ROOT / "benchmarks" / "results" / "commit_rate.json"
+    path.write_text(json.dumps(result, indent=2) + "\n")
+    print(f"wrote {path}")
+
+
+if __name__ == "__main__":
+    main()
