@@ -215,6 +215,9 @@ class ResultsWriter:
         except OSError as e:
             tmp.unlink(missing_ok=True)
             raise ResultsError(_write_failure(self.path, e, self.saves)) from None
+        except BaseException:  # Ctrl-C: results.h5 is untouched, and no temporary file is left
+            tmp.unlink(missing_ok=True)
+            raise
         self._attach()
 
     def _attach(self) -> None:
@@ -302,7 +305,7 @@ def scene_hash(text: str) -> str:
 def _make_folder(directory: Path) -> None:
     try:
         directory.mkdir(parents=True, exist_ok=True)
-        probe = directory / ".peridax-write-test"
+        probe = directory / f".peridax-write-test-{os.getpid()}"  # per process: two starting runs do not race
         probe.write_bytes(b"")
         probe.unlink()
     except OSError as e:

@@ -175,6 +175,7 @@ def cmd_resume(args) -> int:
         info = io.read_info(directory, with_fields=False)
         if info.status == "complete":
             print(f"{info.path}: the run is complete ({info.saves_completed} saves); nothing to resume")
+            writer.close(xdmf=False)
             return 0
         setup = _scene.build(_scene.parse(info.scene_text, f"{info.path}:/scene"))
         checkpoint = io.read_checkpoint(directory) if info.saves_completed else None

@@ -317,7 +317,7 @@ def test_sigint_during_start_up_exits_130_in_one_line(env, tmp_path, delay):
     assert "interrupted" in stderr
 
 
-def test_resume_after_a_full_disk_is_a_clear_error_not_a_crash(env, tmp_path):
+def test_run_under_a_file_size_limit_ends_with_a_clear_error(env, tmp_path):
     """A file-size limit below what the run needs: the documented message, exit status 1, no temporary file."""
     limit = 200 * 1024
     out = tmp_path / "run"
