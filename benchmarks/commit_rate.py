@@ -53,7 +53,7 @@ def main() -> None:
     parser.add_argument("--saves", type=int, default=10000)
     parser.add_argument("--block", type=int, default=1000)
     args = parser.parse_args()
-    with tempfile.TemporaryDirectory(dir=ROOT / "benchmarks") as tmp:
+    with tempfile.TemporaryDirectory() as tmp:
         rows = measure(args.saves, args.block, Path(tmp))
     rates = [r["saves_per_s"] for r in rows[1:]]  # the first block includes compilation
     commits = [r["commits_per_s"] for r in rows]
