@@ -166,12 +166,14 @@ class ResultsWriter:
 
     def close(self, *, xdmf: bool = True) -> None:
         """Release the file and the folder's lock (the XDMF sidecar is brought up to the committed saves first)."""
-        if xdmf and self.commits:
-            self._xdmf()
-        if self._fd >= 0:
-            os.close(self._fd)
-            self._fd = -1
-        self.lock.release()
+        try:
+            if xdmf and self.commits:
+                self._xdmf()
+        finally:
+            if self._fd >= 0:
+                os.close(self._fd)
+                self._fd = -1
+            self.lock.release()
 
     # -- internals --------------------------------------------------------------------------------
 
@@ -239,7 +241,10 @@ class ResultsWriter:
     def _xdmf(self) -> None:
         from .io import write_xdmf
 
-        write_xdmf(self.path)
+        try:
+            write_xdmf(self.path)
+        except OSError as e:
+            raise ResultsError(_write_failure(self.path.with_name(XDMF), e, self.saves)) from None
 
 
 def _in_place(name: str, obj) -> bool:

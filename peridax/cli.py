@@ -14,6 +14,7 @@ without one, ``run`` runs the mode III edge crack.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import math
 import os
 import sys
@@ -240,9 +241,13 @@ def progress(total: int, initial: int = 0, stream: TextIO | None = None) -> tqdm
 def _execute(setup: _scene.Setup, writer: io.ResultsWriter, checkpoint: io.Checkpoint | None) -> int:
     """Run the remaining chunks into ``writer``, then finish; the folder's lock is released whatever happens."""
     try:
-        return _loop(setup, writer, checkpoint)
-    finally:
-        writer.close()
+        status = _loop(setup, writer, checkpoint)
+    except BaseException:
+        with contextlib.suppress(io.ResultsError):  # the sidecar is best effort once the run has failed
+            writer.close()
+        raise
+    writer.close()
+    return status
 
 
 def _loop(setup: _scene.Setup, writer: io.ResultsWriter, checkpoint: io.Checkpoint | None) -> int:
