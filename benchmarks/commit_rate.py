@@ -3,8 +3,10 @@
 A 32 x 32 standing wave with 10^4 saves of one step each, written by peridax's own run loop
 (simulate_chunks -> diagnostics -> ResultsWriter.append, as `peridax run` does). Reports, for each
 block of 1000 saves, the saves/s of the whole loop and of the commits alone, and the file size.
+``--commits-only`` commits one computed chunk over and over (no simulation: the writer's own cost,
+free of JAX's asynchronous dispatch, which the loop's commit time partly absorbs).
 
-    python benchmarks/commit_rate.py [--saves 10000] [--block 1000]
+    python benchmarks/commit_rate.py [--saves 10000] [--block 1000] [--commits-only]
 
 Writes benchmarks/results/commit_rate.json.
 """
@@ -26,12 +28,15 @@ import peridax as pdx  # noqa: E402
 from peridax import _scene, cli, io  # noqa: E402
 
 
-def measure(saves: int, block: int, directory: Path) -> list[dict]:
+def measure(saves: int, block: int, directory: Path, commits_only: bool) -> list[dict]:
     scene = _scene.load("standing_wave", ("grid.shape=[32,32]", "material.horizon=0.09375", "time.duration=1.0", f"outputs.saves={saves}", "outputs.figures=false"))
     setup = _scene.build(scene)
     assert setup.steps_per_save == 1, setup.steps_per_save
     writer = io.ResultsWriter.create(directory, scene_text=scene.text, name=scene.name, info=cli.describe(setup), grid=cli._grid_record(setup), saves=setup.saves)
     chunks = pdx.simulate_chunks(setup.model, setup.u0, setup.v0, dt=setup.dt, chunks=setup.saves, steps_per_chunk=1)
+    if commits_only:
+        first, second = next(chunks), next(chunks)
+        chunks = (first if c == 0 else second for c in range(setup.saves))
     rows, commit, start = [], 0.0, time.perf_counter()
     for c, part in enumerate(chunks):
         fields, diagnostics = cli._diagnose(setup, part)
@@ -52,20 +57,25 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--saves", type=int, default=10000)
     parser.add_argument("--block", type=int, default=1000)
+    parser.add_argument("--commits-only", action="store_true", help="commit one computed chunk repeatedly")
     args = parser.parse_args()
     with tempfile.TemporaryDirectory() as tmp:
-        rows = measure(args.saves, args.block, Path(tmp))
+        rows = measure(args.saves, args.block, Path(tmp), args.commits_only)
     rates = [r["saves_per_s"] for r in rows[1:]]  # the first block includes compilation
     commits = [r["commits_per_s"] for r in rows]
-    result = {
-        "blocks": rows,
-        "loop_saves_per_s_min_over_max_after_first_block": round(min(rates) / max(rates), 3),
-        "commits_per_s_min_over_max": round(min(commits) / max(commits), 3),
-        "command": "python benchmarks/commit_rate.py",
-        "machine": {"cpus": os.cpu_count(), "platform": platform.platform(), "python": platform.python_version(),
-                    "load_average_1min_at_end": os.getloadavg()[0], "note": "2 CPU cores shared with other jobs: rates are indicative only"},
-    }
     path = ROOT / "benchmarks" / "results" / "commit_rate.json"
+    result = json.loads(path.read_text()) if path.exists() else {}
+    result["commits_only" if args.commits_only else "run_loop"] = {
+        "blocks": rows,
+        "saves_per_s_min_over_max_after_first_block": round(min(rates) / max(rates), 3),
+        "commits_per_s_min_over_max": round(min(commits) / max(commits), 3),
+        "load_average_1min_at_end": os.getloadavg()[0],
+    }
+    result |= {
+        "command": "python benchmarks/commit_rate.py [--commits-only]",
+        "machine": {"cpus": os.cpu_count(), "platform": platform.platform(), "python": platform.python_version(),
+                    "note": "2 CPU cores shared with other jobs (load average ~20): rates are indicative only"},
+    }
     path.write_text(json.dumps(result, indent=2) + "\n")
     print(f"wrote {path}")
 
