@@ -306,10 +306,21 @@ def test_resume_and_plot_of_damaged_metadata_name_the_file(reference, tmp_path, 
     assert f"{out / io.RESULTS}: damaged results file" in err and "Traceback" not in err
 
 
-@pytest.mark.parametrize("delay", [0.3, 1.5, 4.0])  # while the libraries load, while the scene is built, while compiling
-def test_sigint_during_start_up_exits_130_in_one_line(env, tmp_path, delay):
-    proc = _peridax(["run", "--out", str(tmp_path / "run"), *SHORT], env)
-    time.sleep(delay)
+def _loaded_jax(pid: int) -> bool:
+    try:
+        return "jaxlib" in Path(f"/proc/{pid}/maps").read_text()
+    except OSError:
+        return False
+
+
+@pytest.mark.parametrize("moment", ["loading the libraries", "building the model and compiling"])
+def test_sigint_during_start_up_exits_130_in_one_line(env, tmp_path, moment):
+    out = tmp_path / "run"
+    proc = _peridax(["run", "--out", str(out), *SHORT], env)
+    ready = (lambda: _loaded_jax(proc.pid)) if moment == "loading the libraries" else (lambda: (out / io.RESULTS).exists())
+    end = time.monotonic() + 120
+    while not ready() and proc.poll() is None and time.monotonic() < end:
+        time.sleep(0.005)
     proc.send_signal(signal.SIGINT)
     _, stderr = proc.communicate(timeout=120)
     assert proc.returncode == 130, stderr
