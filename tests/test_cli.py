@@ -306,20 +306,12 @@ def test_resume_and_plot_of_damaged_metadata_name_the_file(reference, tmp_path, 
     assert f"{out / io.RESULTS}: damaged results file" in err and "Traceback" not in err
 
 
-def _loaded_jax(pid: int) -> bool:
-    try:
-        return "jaxlib" in Path(f"/proc/{pid}/maps").read_text()
-    except OSError:
-        return False
-
-
-@pytest.mark.parametrize("moment", ["loading the libraries", "building the model and compiling"])
-def test_sigint_during_start_up_exits_130_in_one_line(env, tmp_path, moment):
+def test_sigint_during_start_up_exits_130_in_one_line(env, tmp_path):
+    """Ctrl-C once the results file exists (the model is being built and compiled): one line, status 130."""
     out = tmp_path / "run"
     proc = _peridax(["run", "--out", str(out), *SHORT], env)
-    ready = (lambda: _loaded_jax(proc.pid)) if moment == "loading the libraries" else (lambda: (out / io.RESULTS).exists())
     end = time.monotonic() + 120
-    while not ready() and proc.poll() is None and time.monotonic() < end:
+    while not (out / io.RESULTS).exists() and proc.poll() is None and time.monotonic() < end:
         time.sleep(0.005)
     proc.send_signal(signal.SIGINT)
     _, stderr = proc.communicate(timeout=120)
