@@ -80,16 +80,20 @@ def main() -> None:
                 d = work / f"{label.replace(' ', '_')}_{i}"
                 shutil.copytree(work / "base", d)
                 rows.append(trial(commands(d), env))
+                shutil.rmtree(d)
                 print(label, i, rows[-1], flush=True)
-            ok = sum(r["refused_first"] and r["other_was_running"] for r in rows)
-            result[label] = {"trials": len(rows), "one_proceeds_other_refused_naming_it": ok, "failures": len(rows) - ok,
-                             "refused_wall_s_max": max(r["refused_wall_s"] for r in rows), "example_message": rows[0]["refused_stderr"], "rows": rows}
+                ok = sum(r["refused_first"] and r["other_was_running"] for r in rows)
+                result[label] = {"trials": len(rows), "one_proceeds_other_refused_naming_it": ok, "failures": len(rows) - ok,
+                                 "refused_wall_s_max": max(r["refused_wall_s"] for r in rows), "example_message": rows[0]["refused_stderr"], "rows": rows}
+                write(result)  # after every trial: a cut-short benchmark keeps what it measured
+
+
+def write(result: dict) -> None:
     result["command"] = "python benchmarks/concurrency.py"
     result["machine"] = {"cpus": os.cpu_count(), "platform": platform.platform(), "python": platform.python_version(),
                          "note": "2 CPU cores shared with other jobs: the refused wall time is mostly Python and JAX start-up"}
     path = ROOT / "benchmarks" / "results" / "concurrency.json"
     path.write_text(json.dumps(result, indent=2) + "\n")
-    print(f"wrote {path}")
 
 
 if __name__ == "__main__":
