@@ -4,7 +4,7 @@ Each builder takes plain parameters, makes the scene (the same data a TOML scene
 holds: :func:`edge_crack_scene`, :func:`nucleation_scene`) and returns
 ``(model, u0, v0, run)`` with ``run`` the keyword arguments of :func:`peridax.simulate`, so
 ``simulate(model, u0, v0, **run)`` runs the scene. Units are scaled: ``G = 1`` Pa,
-``rho = 1`` kg/m^2 (so ``c_s = 1`` m/s), height ``H = 1`` m; the material comes from the
+``rho = 1`` kg/m^3 (so ``c_s = 1`` m/s), height ``H = 1`` m; the material comes from the
 ``[calibration]`` closed form (``docs/physics.md`` §2): exponential potential, linear ``J``.
 
 * :func:`mode_iii_edge_crack`: a ``W x H`` plate, an edge notch along ``y = H/2`` from the

@@ -188,7 +188,7 @@ SCHEMA = Table(
                 "finf": Key(positive, "f_inf, limit of f at infinity"),
                 "influence": Key(influence, "influence function J(q)", "linear"),
                 "horizon": Key(positive, "horizon eps (m)"),
-                "density": Key(positive, "density rho (kg/m^2)", 1.0),
+                "density": Key(positive, "density rho (kg/m^3)", 1.0),
                 "quadrature": Key(
                     choice(*QUADRATURES),
                     "the quadrature the material was calibrated for (peridax calibrate writes it); the model uses it, "
