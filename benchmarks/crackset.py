@@ -24,7 +24,11 @@ import jax
 import numpy as np
 
 import peridax as pdx
-from peridax._fracture_scenes import _material
+
+
+def _material(horizon):
+    """G = 1 Pa, G_c = 0.01 J/m^2, rho = 1 kg/m^3: the continuum closed form of pdx.calibrate."""
+    return pdx.calibrate(shear_modulus=1.0, energy_release_rate=0.01, horizon=horizon, density=1.0).material
 
 BOX = (1.5, 1.0)
 CASES = {
@@ -38,7 +42,7 @@ RESULTS = pathlib.Path(__file__).parent / "results"
 
 def plate(n: int) -> pdx.Model:
     h = 1.0 / n
-    return pdx.Model(_material(0.01, 3.0 * h), pdx.Grid((int(BOX[0] * n), n), h, boundary="dirichlet"))
+    return pdx.Model(_material(3.0 * h), pdx.Grid((int(BOX[0] * n), n), h, boundary="dirichlet"))
 
 
 def synthetic(model, case, zone):

@@ -6,7 +6,12 @@ import numpy as np
 import pytest
 
 import peridax as pdx
-from peridax._fracture_scenes import _material
+
+
+def _material(horizon):
+    """G = 1 Pa, G_c = 0.01 J/m^2, rho = 1 kg/m^3: the continuum closed form of pdx.calibrate."""
+    return pdx.calibrate(shear_modulus=1.0, energy_release_rate=0.01, horizon=horizon, density=1.0).material
+
 
 N = 32  # nodes across H = 1: m = 3, eps = 3/32
 BOX = (1.5, 1.0)
@@ -16,7 +21,7 @@ BOX = (1.5, 1.0)
 def model():
     h = 1.0 / N
     grid = pdx.Grid((int(BOX[0] * N), N), h, boundary="dirichlet")
-    return pdx.Model(_material(0.01, 3 * h), grid)
+    return pdx.Model(_material(3 * h), grid)
 
 
 def running_crack(model, tip, angle=0.0, radius=None, zone=1.0):
@@ -68,13 +73,13 @@ def test_two_cracks_two_tips(model):
 def test_notch_is_crack_set_and_periodic_step_has_no_tip():
     h = 1.0 / 24
     grid = pdx.Grid((48, 24), h, boundary="dirichlet")
-    notched = pdx.Model(_material(0.01, 3 * h), grid, notch=[[-h, 0.5], [0.75, 0.5]])
+    notched = pdx.Model(_material(3 * h), grid, notch=[[-h, 0.5], [0.75, 0.5]])
     zero = np.zeros(grid.shape)
     cs = pdx.crack_set(notched, zero)
     assert cs.off_crack_length == 0.0
     assert cs.length == pytest.approx(float(pdx.crack_length(notched, zero)), rel=1e-6)
     assert np.allclose(cs.tips, [[0.75, 0.5]])
-    torus = pdx.Model(_material(0.01, 3 * h), pdx.Grid((24, 24), h))
+    torus = pdx.Model(_material(3 * h), pdx.Grid((24, 24), h))
     u, length = pdx.periodic_step(torus.grid, (1, 0), 1.0)
     cs = pdx.crack_set(torus, u)
     assert cs.tips.shape == (0, 2)
