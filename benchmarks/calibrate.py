@@ -78,7 +78,7 @@ def gradient_case(n: int, steps: int, mode: str) -> dict:
     import jax.numpy as jnp
 
     import peridax as pdx
-    from peridax import _pulse
+    from peridax.calibration import _pulse as _pulse
 
     h = 1.0 / n
     mat = pdx.Material(pdx.Exponential(1.0, 0.05), pdx.Linear(), horizon=3 * h, density=1.0)

@@ -25,7 +25,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 import peridax as pdx  # noqa: E402
-from peridax import _scene, cli, io  # noqa: E402
+from peridax import scene as _scene, cli, io  # noqa: E402
 
 
 def measure(saves: int, block: int, directory: Path, commits_only: bool) -> list[dict]:
@@ -33,7 +33,7 @@ def measure(saves: int, block: int, directory: Path, commits_only: bool) -> list
     setup = _scene.build(scene)
     assert setup.steps_per_save == 1, setup.steps_per_save
     writer = io.ResultsWriter.create(directory, scene_text=scene.text, name=scene.name, info=cli.describe(setup), grid=cli._grid_record(setup), saves=setup.saves)
-    chunks = pdx.simulate_chunks(setup.model, setup.u0, setup.v0, dt=setup.dt, chunks=setup.saves, steps_per_chunk=1)
+    chunks = pdx.integrate.simulate_chunks(setup.model, setup.u0, setup.v0, dt=setup.dt, chunks=setup.saves, steps_per_chunk=1)
     if commits_only:
         first, second = next(chunks), next(chunks)
         chunks = (first if c == 0 else second for c in range(setup.saves))

@@ -28,7 +28,7 @@ import jax.numpy as jnp
 import numpy as np
 
 import peridax as pdx
-from peridax import _integrate
+from peridax.integrate import _simulate as _integrate
 
 RESULTS = pathlib.Path(__file__).parent / "results" / "compiled_size.json"
 

@@ -29,7 +29,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 import peridax as pdx  # noqa: E402
-from peridax import _scene, cli, io  # noqa: E402
+from peridax import scene as _scene, cli, io  # noqa: E402
 
 SCENE = ("grid.shape=[24,24]", "material.horizon=0.125", "time.duration=2.0", "outputs.saves=2000", "outputs.figures=false")
 
@@ -38,7 +38,7 @@ def interrupted_run(directory: Path) -> None:
     """A run folder holding the first chunk of a long run, as a kill would leave it."""
     setup = _scene.build(_scene.load("standing_wave", SCENE))
     w = io.ResultsWriter.create(directory, scene_text=setup.scene.text, name=setup.scene.name, info=cli.describe(setup), grid=cli._grid_record(setup), saves=setup.saves)
-    part = next(iter(pdx.simulate_chunks(setup.model, setup.u0, setup.v0, dt=setup.dt, chunks=setup.saves, steps_per_chunk=setup.steps_per_save)))
+    part = next(iter(pdx.integrate.simulate_chunks(setup.model, setup.u0, setup.v0, dt=setup.dt, chunks=setup.saves, steps_per_chunk=setup.steps_per_save)))
     fields, diagnostics = cli._diagnose(setup, part)
     w.append(part, fields=fields, diagnostics=diagnostics, checkpoint=cli._checkpoint(setup, part, 1))
     w.close()

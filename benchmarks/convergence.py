@@ -37,7 +37,7 @@ def material(influence):
     return pdx.Material(pdx.Exponential(1.0, 1.0), influence, horizon=0.1)
 
 
-def as_dict(study: pdx.ConvergenceStudy):
+def as_dict(study: pdx.limit.ConvergenceStudy):
     return dict(horizon=study.horizon.tolist(), spacing=study.spacing.tolist(), time=study.time.tolist(),
                 quadratures=list(study.quadratures), error=study.error.tolist(), rate=study.rate.tolist(),
                 modulus_ratio=study.modulus_ratio.tolist(), plateau=study.plateau.tolist())
@@ -49,9 +49,9 @@ def local_study(hs):
     for h in hs:
         n = round(1 / h)
         grid = pdx.Grid((n, n), h)
-        phi = np.asarray(pdx.standing_wave(grid, (1, 1)))
+        phi = np.asarray(pdx.limit.standing_wave(grid, (1, 1)))
         steps = n // 2
-        res = pdx.local_reference(pdx.LocalModel(mat, grid), phi, np.zeros_like(phi), dt=0.25 / c / steps, steps=steps, save_every=steps)
+        res = pdx.limit.local_reference(pdx.limit.LocalModel(mat, grid), phi, np.zeros_like(phi), dt=0.25 / c / steps, steps=steps, save_every=steps)
         exact = math.cos(2 * math.pi * math.sqrt(2) * 0.25) * phi
         errors.append(float(np.linalg.norm(res.saved[-1] - exact) / np.linalg.norm(exact)))
     return dict(spacing=list(hs), error=errors, rate=float(np.polyfit(np.log(hs), np.log(errors), 1)[0]))
@@ -62,7 +62,7 @@ def budget(eps, m, courant=0.5):
     grid = pdx.Grid((round(m / eps),) * 2, eps / m)
     model = pdx.Model(mat, grid, "partial_area_compatible")
     dt = courant * float(model.stable_time_step())
-    f = pdx.mode_frequencies(model, (1, 1), dt)
+    f = pdx.limit.mode_frequencies(model, (1, 1), dt)
     w = {k: float(v) for k, v in f._asdict().items()}
     return dict(horizon=eps, ratio=m, dt=dt, frequencies=w,
                 relative=dict(nonlocal_=w["nonlocal_"] / w["local"] - 1, spatial=w["discrete"] / w["nonlocal_"] - 1,
@@ -89,12 +89,12 @@ def main():
     t0 = time.perf_counter()
     studies = {}
     for name, infl in (("linear", pdx.Linear()), ("constant", pdx.Constant())):
-        studies[f"mode_{name}"] = pdx.convergence_study(material(infl), horizons, data="mode", mode=(1, 1), **STUDY)
+        studies[f"mode_{name}"] = pdx.limit.convergence_study(material(infl), horizons, data="mode", mode=(1, 1), **STUDY)
         table(f"smooth mode (1, 1), J {name}, m = 3: eps -> 0", studies[f"mode_{name}"])
-    studies["precrack_linear"] = pdx.convergence_study(material(pdx.Linear()), horizons, data="precrack", mode=(1, 0), **STUDY)
+    studies["precrack_linear"] = pdx.limit.convergence_study(material(pdx.Linear()), horizons, data="precrack", mode=(1, 0), **STUDY)
     table("pre-cracked (two cracks across the square), J linear, m = 3, error beyond an eps-band", studies["precrack_linear"])
     ms = [2, 3, 4] if args.quick else [2, 3, 4, 6]
-    studies["fixed_eps"] = pdx.convergence_study(material(pdx.Linear()), 1 / 8, spacings=[1 / (8 * m) for m in ms], data="mode", **STUDY)
+    studies["fixed_eps"] = pdx.limit.convergence_study(material(pdx.Linear()), 1 / 8, spacings=[1 / (8 * m) for m in ms], data="mode", **STUDY)
     table("h -> 0 at eps = 1/8 (m = " + ", ".join(map(str, ms)) + "), against the continuum peridynamic mode", studies["fixed_eps"], "h")
     local = local_study([1 / 16, 1 / 32, 1 / 64] if args.quick else [1 / 16, 1 / 32, 1 / 64, 1 / 128])
     print(f"\nlocal reference (5-point + Verlet): errors {', '.join(f'{e:.2e}' for e in local['error'])}, rate {local['rate']:.2f}")

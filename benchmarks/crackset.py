@@ -49,14 +49,14 @@ def synthetic(model, case, zone):
     G = float(model.shear_modulus)
     K = G * float(model.material.potential.rbar) * math.sqrt(2.0 * math.pi * zone)
     kw = dict(case, stress_intensity=K, shear_modulus=G)
-    u = pdx.mode_iii_crack_field(np.asarray(model.grid.coordinates()), **kw)
-    return u, pdx.mode_iii_crack_field(np.asarray(model.collar_coordinates()), **kw)
+    u = pdx.fracture.mode_iii_crack_field(np.asarray(model.grid.coordinates()), **kw)
+    return u, pdx.fracture.mode_iii_crack_field(np.asarray(model.collar_coordinates()), **kw)
 
 
 def synthetic_rows(resolutions, zone):
     rows = []
     for name, case in CASES.items():
-        exact = pdx.crack_path_length(BOX, **case)
+        exact = pdx.fracture.crack_path_length(BOX, **case)
         for n in resolutions:
             model = plate(n)
             u, g = synthetic(model, case, zone)
@@ -76,18 +76,18 @@ def synthetic_rows(resolutions, zone):
 def across_line_tip(model, u, g, row):
     """Tip (m) of a straight crack between node rows ``row - 1`` and ``row``: the far end of the last broken bond ``(0, 1)`` across it."""
     k = int(np.flatnonzero((model.offsets == (0, 1)).all(axis=1))[0])
-    across = np.asarray(pdx.critical_bonds(model, u, collar=g))[k, :, row - 1]
+    across = np.asarray(pdx.fracture.critical_bonds(model, u, collar=g))[k, :, row - 1]
     return model.grid.spacing * (int(np.flatnonzero(across).max()) + 1 if across.any() else 0)
 
 
 def scene(n):
-    model, u0, v0, run = pdx.mode_iii_edge_crack(resolution=n)
+    model, u0, v0, run = pdx.fracture.mode_iii_edge_crack(resolution=n)
     start = time.perf_counter()
     sol = pdx.simulate(model, u0, v0, **run)
     jax.block_until_ready(sol.u)
     simulate_s = time.perf_counter() - start
     collar = run["boundary_displacement"]
-    track = pdx.track_tips(model, sol.u, sol.t, collar=collar)
+    track = pdx.fracture.track_tips(model, sol.u, sol.t, collar=collar)
     xc = model.collar_coordinates()
     saves = []
     for i, t in enumerate(np.asarray(sol.t)):

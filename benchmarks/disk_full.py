@@ -26,7 +26,7 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
-from peridax import io  # noqa: E402
+from peridax import io as io  # noqa: E402
 
 SIZES_KB = [100, 200, 300, 400, 600, 800, 1000, 1200, 1600, 2000]
 RUN = ["run", "standing_wave", "--set", "grid.shape=[24,24]", "--set", "outputs.saves=60", "--set", "outputs.figures=false"]

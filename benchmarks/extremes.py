@@ -138,7 +138,7 @@ def loading_cases(quick):
     crit = float(model.material.critical_stretch(h))
     rate = crit * float(model.material.wave_speed) / (3 * h)  # a bond reaching critical in one horizon's wave transit
     for jump in (1e-8, 1.0, 1e8) if quick else (1e-8, 1e-4, 1.0, 1e4, 1e8):
-        u0 = pdx.crack_opening(model.grid, [[0.3e-3, 0.5e-3], [0.7e-3, 0.5e-3]], jump * crit)
+        u0 = pdx.fracture.crack_opening(model.grid, [[0.3e-3, 0.5e-3], [0.7e-3, 0.5e-3]], jump * crit)
         cases[f"pre-crack jump {jump:g} crit"] = run(lambda u0=u0: (model, u0, jnp.zeros((n, n))))
     for scale in (1e-8, 1.0, 1e6) if quick else (1e-8, 1e-4, 1.0, 1e3, 1e6):
         key_u, key_v = jax.random.split(jax.random.PRNGKey(2))

@@ -20,7 +20,7 @@ import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
 
 import peridax as pdx  # noqa: E402
-from peridax import _fracture_scenes as scenes  # noqa: E402
+from peridax.fracture import _experiments as scenes  # noqa: E402
 import harness  # noqa: E402
 
 RESULTS = os.path.join(os.path.dirname(__file__), "results")
@@ -41,15 +41,15 @@ def _length_errors(model):
     for angle in (0, 30, 45, 60):
         a = math.radians(angle)
         half = 0.25 * np.array([math.cos(a), math.sin(a)])
-        u = pdx.crack_opening(model.grid, [np.array([0.5, 0.5]) - half, np.array([0.5, 0.5]) + half], _open_jump(model))
+        u = pdx.fracture.crack_opening(model.grid, [np.array([0.5, 0.5]) - half, np.array([0.5, 0.5]) + half], _open_jump(model))
         out[f"{angle}deg"] = float(pdx.crack_length(model, u)) / 0.5 - 1
     theta = np.linspace(0.2, 2.6, 97)
     pts = np.stack([0.5 + 0.3 * np.cos(theta), 0.35 + 0.3 * np.sin(theta)], 1)
-    u = pdx.crack_opening(model.grid, pts, _open_jump(model))
+    u = pdx.fracture.crack_opening(model.grid, pts, _open_jump(model))
     out["arc"] = float(pdx.crack_length(model, u)) / (0.3 * 2.4) - 1
     theta = np.linspace(0, 2 * math.pi, 401)
     pts = np.stack([0.5 + 0.3 * np.cos(theta), 0.5 + 0.3 * np.sin(theta)], 1)
-    u = pdx.crack_opening(model.grid, pts, _open_jump(model))  # closed: a pure step, no tips
+    u = pdx.fracture.crack_opening(model.grid, pts, _open_jump(model))  # closed: a pure step, no tips
     out["circle"] = float(pdx.crack_length(model, u)) / (2 * math.pi * 0.3) - 1
     return out
 
@@ -60,7 +60,7 @@ def crack_length_study(quick):
     rule = {}
     for m in (2, 3, 4, 6, 8):
         offsets = _model(64, float(m)).offsets
-        c = pdx._diagnostics._crofton_weights(offsets, 1.0)
+        c = pdx.fracture._diagnostics._crofton_weights(offsets, 1.0)
         phi = np.linspace(0, math.pi, 721)
         rule[m] = float(np.abs(np.abs(offsets @ np.stack([-np.sin(phi), np.cos(phi)])).T @ c - 1).max())
     return {"m3_by_resolution": fixed_m, "eps_1_64_by_m": fixed_eps, "angular_rule_max_error_by_m": rule}
@@ -72,11 +72,11 @@ def crack_energy_study():
         model = _model(96, 3.0, boundary="periodic", influence=influence)
         rows = {}
         for d in ((1, 0), (1, 1), (2, 1), (3, 1)):
-            u, length = pdx.periodic_step(model.grid, d, 1e4)
+            u, length = pdx.fracture.periodic_step(model.grid, d, 1e4)
             measured = float(model.energy(u)) / length
             rows[f"{d[0]},{d[1]}"] = {
                 "energy_per_length": measured,
-                "vs_opened_crack_energy": measured / float(pdx.opened_crack_energy(model, math.atan2(d[1], d[0]), 1e4)) - 1,
+                "vs_opened_crack_energy": measured / float(pdx.fracture.opened_crack_energy(model, math.atan2(d[1], d[0]), 1e4)) - 1,
                 "vs_discrete_Gc": measured / float(model.energy_release_rate) - 1,
                 "vs_continuum_Gc": measured / float(model.material.energy_release_rate) - 1,
             }
@@ -99,7 +99,7 @@ def cost_study(n):
     u = 0.05 * jax.random.normal(jax.random.PRNGKey(0), model.grid.shape)
     fns = {
         "force": jax.jit(lambda v: model.force(v)),
-        "critical_count": jax.jit(lambda v: pdx.critical_count(model, v)),
+        "critical_count": jax.jit(lambda v: pdx.fracture.critical_count(model, v)),
         "damage": jax.jit(lambda v: pdx.damage(model, v)),
         "unstable_neighborhoods": jax.jit(lambda v: pdx.unstable_neighborhoods(model, v, reference_length=1.0)),
         "nucleation_36": jax.jit(lambda v: pdx.nucleation(model, v, directions=36)),
@@ -168,9 +168,9 @@ def nucleation_study(n):
 
 def _griffith_parts(model, u):
     """``(lefm, bulk, crack)``: the Griffith energy, and its two terms' excess over the peridynamic energy of the bonds they stand for."""
-    eta = pdx.bond_elongation(model, u)
+    eta = pdx.fracture.bond_elongation(model, u)
     s = eta**2 / jnp.asarray(model.bond_length)[:, None, None]
-    broken = pdx.critical_bonds(model, u)
+    broken = pdx.fracture.critical_bonds(model, u)
     pd_broken = jnp.sum(jnp.where(broken, model.grid.cell_area * model.weights[:, None, None] * model.material.potential(s), 0.0))
     lefm = pdx.lefm_energy(model, u)
     crack = model.energy_release_rate * pdx.crack_length(model, u)
@@ -202,7 +202,7 @@ def localization_study(ks, times, force, irreversible=False):
         x = model.grid.coordinates()
         taper = jnp.clip((0.4 - jnp.max(jnp.abs(x - 0.5), axis=-1)) / 0.1, 0.0, 1.0)
         taper = jnp.sin(0.5 * jnp.pi * taper) ** 2
-        u0 = taper * pdx.crack_opening(model.grid, [[0.4, 0.5], [0.6, 0.5]], 0.1)
+        u0 = taper * pdx.fracture.crack_opening(model.grid, [[0.4, 0.5], [0.6, 0.5]], 0.1)
 
         body = force * jnp.tanh((x[..., 1] - 0.5) / 0.05) * jnp.exp(-(((x[..., 0] - 0.5) / 0.25) ** 2))
 
@@ -212,11 +212,11 @@ def localization_study(ks, times, force, irreversible=False):
         sol = pdx.simulate(model, u0, jnp.zeros_like(u0), dt=dt, steps=steps, save_every=every, body_force=body, irreversible=irreversible)
         ts = np.asarray(sol.t)
         if irreversible:  # the history is kept for the last save only: the broken set there, and now-critical bonds before
-            hist = pdx.bond_history(sol)
-            area = jax.jit(jax.vmap(lambda v: pdx.unstable_area(model, v, reference_length=1.0)))(sol.u)
-            area = area.at[-1].set(pdx.unstable_area(model, sol.u[-1], reference_length=1.0, history=hist))
+            hist = pdx.fracture.bond_history(sol)
+            area = jax.jit(jax.vmap(lambda v: pdx.fracture.unstable_area(model, v, reference_length=1.0)))(sol.u)
+            area = area.at[-1].set(pdx.fracture.unstable_area(model, sol.u[-1], reference_length=1.0, history=hist))
         else:
-            area = jax.jit(jax.vmap(lambda v: pdx.unstable_area(model, v, reference_length=1.0)))(sol.u)
+            area = jax.jit(jax.vmap(lambda v: pdx.fracture.unstable_area(model, v, reference_length=1.0)))(sol.u)
         lefm, bulk, crack = (np.asarray(a) for a in jax.jit(jax.vmap(lambda v: _griffith_parts(model, v)))(sol.u))
         gf = np.asarray(sol.kinetic) + lefm - np.asarray(sol.work)
         margin = gf[0] - np.asarray(sol.load_work) - gf  # >= 0 when GF(t) <= GF(0) - int b_t u

@@ -7,7 +7,7 @@ standing wave, ``dt = 0.5 stable_time_step()``. Loss: ``sum(u_final^2)``. Parame
 * reverse mode, ``jax.grad`` with respect to ``theta`` (``simulate`` checkpoints each save
   chunk, so ``save_every`` sets the memory: a few chunk carries plus the steps of one chunk),
   with ``adjoint="autodiff"`` (JAX's transpose of the force) and ``adjoint="symmetric"``
-  (the force's cotangent as a forward-mode product, :mod:`peridax._adjoint`);
+  (the force's cotangent as a forward-mode product, :mod:`peridax.integrate._adjoint`);
 * forward mode, ``jax.jacfwd`` (three tangents, one pass, nothing stored).
 
 Memory is XLA's estimate for the compiled function (arguments + outputs + temporaries);
@@ -57,7 +57,7 @@ def kernel_costs(model, u0, repeat: int = 30) -> dict:
     ``vjp_*``: the cotangent for ``(fp0, finf, u)`` by JAX's rule and by ``adjoint="symmetric"``'s;
     ``jvp_P``: forward mode with ``P`` tangents in ``u`` (vmapped, as ``jax.jacfwd`` does).
     """
-    from peridax._adjoint import symmetric_force
+    from peridax.integrate._adjoint import symmetric_force
 
     lam = jnp.asarray(np.random.default_rng(1).normal(size=u0.shape), u0.dtype)
     u = 3 * u0

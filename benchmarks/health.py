@@ -23,7 +23,7 @@ import numpy as np
 
 sys.path.insert(0, os.path.join(os.path.dirname(__file__), ".."))
 import peridax as pdx  # noqa: E402
-from peridax import _integrate  # noqa: E402
+from peridax.integrate import _simulate as _integrate  # noqa: E402
 import harness  # noqa: E402
 
 

@@ -1,6 +1,6 @@
 """SIGKILL a running `peridax run` 50 times at random moments, resume it each time, compare with an uninterrupted run.
 
-Commits are in place (rows and a checkpoint slot, then an fsync'd counter; see peridax._store), so
+Commits are in place (rows and a checkpoint slot, then an fsync'd counter; see peridax.io._store), so
 most kills land between or inside in-place commits; the copy-and-swap ones are the first chunk and
 the end of a run. Every kill: the results file must open, hold exactly the completed chunks (bit-identical to the
 uninterrupted run's first saves) and a checkpoint equal to its last save; the final resumed run
@@ -31,7 +31,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 import peridax as pdx  # noqa: E402
-from peridax import io  # noqa: E402
+from peridax import io as io  # noqa: E402
 
 # the default scene on a 32 x 32 grid (m = 3), 240 saves of 1 step: many chunks to land kills in
 SCENE = ["--set", "grid.shape=[32,32]", "--set", "material.horizon=0.09375", "--set", "time.duration=3.0", "--set", "outputs.saves=240", "--set", "outputs.figures=false"]

@@ -12,7 +12,7 @@ faster and more accurate), draws error against time (log-log) to
 configuration that reaches it. Every quadrature rule the library offers is swept:
 the plain rules and their discretely calibrated (``G_h = G``) compatible twins.
 
-Second scene, the mode III edge crack (``peridax.mode_iii_edge_crack``, irreversible bonds,
+Second scene, the mode III edge crack (``peridax.fracture.mode_iii_edge_crack``, irreversible bonds,
 load 1.4 ``U_c``): resolution ``n`` (nodes across the height), ``m``, ``dt / stable_time_step()``
 and precision are swept, and each run is compared with a converged reference (the finest
 ``n`` at ``m = 3``, ``dt = 0.4`` stable, float64): the tip error is the largest difference of
@@ -118,12 +118,12 @@ def plot(rows: list[dict], path: pathlib.Path) -> None:
 
 def crack_run(n: int, m: int, courant: float, dtype) -> dict:
     """One mode III run: wall time after compile, and the tip and strain energy against time."""
-    model, u0, v0, run = pdx.mode_iii_edge_crack(resolution=n, horizon_ratio=m, courant=courant, irreversible=True, load=1.4)
+    model, u0, v0, run = pdx.fracture.mode_iii_edge_crack(resolution=n, horizon_ratio=m, courant=courant, irreversible=True, load=1.4)
     u0, v0 = jnp.asarray(u0, dtype), jnp.asarray(v0, dtype)
 
     executable, compile_s, memory = compiled(lambda a, b: pdx.simulate(model, a, b, allow_unstable=True, **run), u0, v0)
     sol, wall = timed(executable, u0, v0)
-    track = pdx.track_crack(model, sol, origin=(0.0, 0.5), collar=run["boundary_displacement"])
+    track = pdx.fracture.track_crack(model, sol, origin=(0.0, 0.5), collar=run["boundary_displacement"])
     return {"n": n, "m": m, "dt_fraction": courant, "dtype": np.dtype(dtype).name, "grid": list(model.grid.shape), "steps": run["steps"],
             "K": len(model.offsets), "wall_s": wall, "compile_s": compile_s, "xla_bytes": memory, "t": np.asarray(track["t"]).tolist(),
             "tip_x": np.asarray(track["tip"][:, 0], np.float64).tolist(), "strain_energy": np.asarray(sol.potential, np.float64).tolist()}

@@ -25,7 +25,7 @@ import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
 
 import peridax as pdx  # noqa: E402
-from peridax import _sweep  # noqa: E402
+from peridax.batch import _sweep as _sweep  # noqa: E402
 import harness  # noqa: E402
 
 N, H = 64, 1 / 64
@@ -62,7 +62,7 @@ def vmapped_vs_loop(batch: int, steps: int, dt: float):
     singles = [pdx.Model(eqx.tree_at(lambda m: m.horizon, mat, jnp.asarray(e)), grid) for e in horizons]
     loop_compile, loop_run = 0.0, 0.0
     for m in singles:
-        c, r = timed(lambda m=m: pdx.sweep([m], u0, v0, dt=dt, steps=steps, save_every=steps, save="norm", devices=1).saved)
+        c, r = timed(lambda m=m: pdx.batch.sweep([m], u0, v0, dt=dt, steps=steps, save_every=steps, save="norm", devices=1).saved)
         loop_compile, loop_run = loop_compile + c, loop_run + r
     radius = int(np.ceil(M_MAX + 0.5))
     padded_k = (2 * radius + 1) ** 2 - 1
@@ -77,14 +77,14 @@ def memory_check(batch: int, steps: int, save_every: int, save: str, dt: float):
     grid, mat, horizons, u0, v0 = setup(batch)
     radius = int(np.ceil(M_MAX + 0.5))
     models = [pdx.Model(eqx.tree_at(lambda m: m.horizon, mat, jnp.asarray(e)), grid, stencil_radius=radius) for e in horizons]
-    stacked = pdx.stack_models(models)
+    stacked = pdx.batch.stack_models(models)
     args = (stacked, jnp.broadcast_to(u0, (batch, N, N)), jnp.broadcast_to(v0, (batch, N, N)), jnp.full((batch,), dt))
     observe = _sweep.observer(save, grid.cell_area)
     run_batch = eqx.filter_jit(_sweep._run_batch.__wrapped__)  # peridax's jit wrapper has no .lower: the plain filter_jit
     compiled = run_batch.lower(*args, steps, save_every, observe, batch, None).compile().compiled
     mem = compiled.memory_analysis()
     measured = mem.argument_size_in_bytes + mem.output_size_in_bytes + mem.temp_size_in_bytes - mem.alias_size_in_bytes
-    est = pdx.sweep_memory(stacked, batch, steps=steps, save_every=save_every, save=save)
+    est = pdx.batch.sweep_memory(stacked, batch, steps=steps, save_every=save_every, save=save)
     return dict(batch=batch, steps=steps, save_every=save_every, save=save, estimate_bytes=est.total,
                 measured_bytes=int(measured), temp_bytes=int(mem.temp_size_in_bytes), ratio=est.total / measured)
 

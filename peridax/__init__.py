@@ -1,82 +1,118 @@
-"""peridax: differentiable nonlinear peridynamics for dynamic brittle fracture in antiplane shear."""
+"""peridax: differentiable nonlinear peridynamics for dynamic brittle fracture in antiplane shear.
+
+The top level holds the contract: potentials and influence functions, :class:`Material`,
+:class:`Grid`, :class:`Model` with the pure :func:`energy` and :func:`force`, :func:`simulate`
+and its :class:`Solution`, :func:`calibrate`, the fracture diagnostics users call, and
+:func:`horizon_sweep`. Everything else lives in the subpackages: ``peridax.integrate``,
+``peridax.batch``, ``peridax.fracture``, ``peridax.calibration``, ``peridax.limit``, and the
+application layer ``peridax.scene``, ``peridax.io``, ``peridax.plots``, ``peridax.cli``.
+"""
+
+import importlib as _importlib
+import warnings as _warnings
 
 from . import _compile  # first: asks XLA for wide CPU vectors before a backend starts
+from . import batch as batch
+from . import calibration as calibration
+from . import fracture as fracture
+from . import integrate as integrate
 from . import io as io
+from . import limit as limit
 from . import materials as materials
-from ._calibrate import calibrate as calibrate
-from ._calibrate import Calibration as Calibration
-from ._chunked import simulate_chunks as simulate_chunks
+from . import scene as scene
 from ._compile import compiler_options as compiler_options
-from ._convergence import convergence_study as convergence_study
-from ._convergence import ConvergenceStudy as ConvergenceStudy
-from ._crackfield import crack_path_length as crack_path_length
-from ._crackfield import mode_iii_crack_field as mode_iii_crack_field
-from ._cracks import crack_opening as crack_opening
-from ._cracks import opened_crack_energy as opened_crack_energy
-from ._cracks import periodic_step as periodic_step
-from ._crackset import crack_set as crack_set
-from ._crackset import crack_tips as crack_tips
-from ._crackset import CrackSet as CrackSet
-from ._cracktrack import crack_history as crack_history
-from ._cracktrack import track_tips as track_tips
-from ._diagnostics import bond_elongation as bond_elongation
-from ._diagnostics import crack_length as crack_length
-from ._diagnostics import critical_bonds as critical_bonds
-from ._diagnostics import critical_count as critical_count
-from ._diagnostics import critical_stretch as critical_stretch
-from ._diagnostics import damage as damage
-from ._diagnostics import lefm_energy as lefm_energy
-from ._diagnostics import nucleation as nucleation
-from ._diagnostics import Nucleation as Nucleation
-from ._diagnostics import unstable_area as unstable_area
-from ._diagnostics import unstable_neighborhoods as unstable_neighborhoods
-from ._forward import constants as constants
-from ._forward import Constants as Constants
-from ._forward import shear_strength as shear_strength
-from ._forward import shear_stress as shear_stress
-from ._fracture_scenes import mode_iii_edge_crack as mode_iii_edge_crack
-from ._fracture_scenes import nucleation_plate as nucleation_plate
-from ._fracture_scenes import nucleation_report as nucleation_report
-from ._fracture_scenes import track_crack as track_crack
 from ._grid import Grid as Grid
-from ._identify import Identifiability as Identifiability
 from ._influence import AbstractInfluence as AbstractInfluence
 from ._influence import Bernstein as Bernstein
 from ._influence import Constant as Constant
 from ._influence import Linear as Linear
 from ._influence import Polynomial as Polynomial
-from ._integrate import CHECKS as CHECKS
-from ._integrate import RunError as RunError
-from ._integrate import simulate as simulate
-from ._integrate import Solution as Solution
-from ._irreversible import bond_history as bond_history
-from ._limit import eigenmode_solution as eigenmode_solution
-from ._limit import local_reference as local_reference
-from ._limit import LocalModel as LocalModel
-from ._limit import mode_frequencies as mode_frequencies
-from ._limit import ModeFrequencies as ModeFrequencies
-from ._limit import standing_wave as standing_wave
-from ._limit import verlet_frequency as verlet_frequency
-from ._limit import wave_vector as wave_vector
 from ._material import Material as Material
 from ._model import Model as Model
+from ._model import energy as energy
+from ._model import force as force
 from ._potentials import AbstractPotential as AbstractPotential
 from ._potentials import Arctan as Arctan
 from ._potentials import Exponential as Exponential
 from ._potentials import Rational as Rational
-from ._pulse import arrival_time as arrival_time
-from ._pulse import calibrate_by_arrival as calibrate_by_arrival
-from ._scene import build as build_scene
-from ._scene import load as load_scene
-from ._schema import SceneError as SceneError
-from ._sharding import simulate_decomposed as simulate_decomposed
-from ._sweep import horizon_sweep as horizon_sweep
-from ._sweep import MemoryEstimate as MemoryEstimate
-from ._sweep import pair_sweep as pair_sweep
-from ._sweep import parameter_sweep as parameter_sweep
-from ._sweep import stack_models as stack_models
-from ._sweep import sweep as sweep
-from ._sweep import sweep_memory as sweep_memory
-from ._solution import SweepResult as SweepResult
+from .batch import horizon_sweep as horizon_sweep
+from .calibration import calibrate as calibrate
+from .fracture import crack_length as crack_length
+from .fracture import crack_set as crack_set
+from .fracture import damage as damage
+from .fracture import lefm_energy as lefm_energy
+from .fracture import nucleation as nucleation
+from .fracture import unstable_neighborhoods as unstable_neighborhoods
+from .integrate import RunError as RunError
+from .integrate import Solution as Solution
+from .integrate import simulate as simulate
 
 __version__ = "0.1.0"
+
+# Names that were top level before the subpackages: they resolve, with a DeprecationWarning,
+# for one release ("old name": "module.new_name").
+_MOVED = {
+    "simulate_chunks": "integrate.simulate_chunks",
+    "CHECKS": "integrate.CHECKS",
+    "SweepResult": "integrate.Solution",
+    "simulate_decomposed": "batch.simulate_decomposed",
+    "MemoryEstimate": "batch.MemoryEstimate",
+    "pair_sweep": "batch.pair_sweep",
+    "parameter_sweep": "batch.parameter_sweep",
+    "stack_models": "batch.stack_models",
+    "sweep": "batch.sweep",
+    "sweep_memory": "batch.sweep_memory",
+    "Calibration": "calibration.Calibration",
+    "Constants": "calibration.Constants",
+    "constants": "calibration.constants",
+    "shear_strength": "calibration.shear_strength",
+    "shear_stress": "calibration.shear_stress",
+    "Identifiability": "calibration.Identifiability",
+    "arrival_time": "calibration.arrival_time",
+    "calibrate_by_arrival": "calibration.calibrate_by_arrival",
+    "crack_opening": "fracture.crack_opening",
+    "opened_crack_energy": "fracture.opened_crack_energy",
+    "periodic_step": "fracture.periodic_step",
+    "crack_tips": "fracture.crack_tips",
+    "CrackSet": "fracture.CrackSet",
+    "crack_history": "fracture.crack_history",
+    "track_tips": "fracture.track_tips",
+    "crack_path_length": "fracture.crack_path_length",
+    "mode_iii_crack_field": "fracture.mode_iii_crack_field",
+    "bond_elongation": "fracture.bond_elongation",
+    "critical_bonds": "fracture.critical_bonds",
+    "critical_count": "fracture.critical_count",
+    "critical_stretch": "fracture.bond_critical_stretch",
+    "Nucleation": "fracture.Nucleation",
+    "unstable_area": "fracture.unstable_area",
+    "mode_iii_edge_crack": "fracture.mode_iii_edge_crack",
+    "nucleation_plate": "fracture.nucleation_plate",
+    "nucleation_report": "fracture.nucleation_report",
+    "track_crack": "fracture.track_crack",
+    "bond_history": "fracture.bond_history",
+    "convergence_study": "limit.convergence_study",
+    "ConvergenceStudy": "limit.ConvergenceStudy",
+    "eigenmode_solution": "limit.eigenmode_solution",
+    "local_reference": "limit.local_reference",
+    "LocalModel": "limit.LocalModel",
+    "mode_frequencies": "limit.mode_frequencies",
+    "ModeFrequencies": "limit.ModeFrequencies",
+    "standing_wave": "limit.standing_wave",
+    "verlet_frequency": "limit.verlet_frequency",
+    "wave_vector": "limit.wave_vector",
+    "build_scene": "scene.build",
+    "load_scene": "scene.load",
+    "SceneError": "scene.SceneError",
+}
+
+
+def __getattr__(name: str):
+    if name not in _MOVED:
+        raise AttributeError(f"module 'peridax' has no attribute {name!r}")
+    module, _, attribute = _MOVED[name].rpartition(".")
+    _warnings.warn(
+        f"peridax.{name} moved to peridax.{_MOVED[name]}; the top-level name goes in the next release",
+        DeprecationWarning,
+        stacklevel=2,
+    )
+    return getattr(_importlib.import_module(f"peridax.{module}"), attribute)

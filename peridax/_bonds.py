@@ -7,7 +7,7 @@ the one place that loops over bonds. Every field is in the caller's units (m for
 displacement); masks are 0/1 (``bool`` on the host, the caller's dtype in a kernel).
 
 * ``Bonds(grid, offsets, cuts=(), name="notch")``: ``offsets`` ``(K, 2)`` ints; ``cuts`` a sequence
-  of polylines ``(n, 2)`` (m); bonds crossing one are removed (:func:`peridax._cracks.cut_bonds`,
+  of polylines ``(n, 2)`` (m); bonds crossing one are removed (:func:`peridax._segments.cut_bonds`,
   the one crossing rule; ``name`` is the argument its errors name).
   Refuses a grid whose working set exceeds the machine's memory (:func:`check_memory`).
 * ``intact``: ``None`` (no cut) or a bool ``(K, nx, ny)`` array, a pytree leaf (passed at
@@ -40,8 +40,8 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, ArrayLike, Bool
 
-from ._cracks import cut_bonds
 from ._grid import FrozenArray, Grid
+from ._segments import cut_bonds
 
 # Offsets per fused pass of the stencil sums (measured, docs/speed.md: 8 to 24 run alike).
 _GROUP = 16

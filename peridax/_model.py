@@ -48,7 +48,7 @@ class Model(eqx.Module):
         stencil_radius: optional larger stencil reach (nodes), so that models of
             several horizons share one set of offsets and can be stacked for ``vmap``.
         notch: optional polyline ``(n, 2)`` (m), or a list of polylines: geometric pre-cracks; the
-            bonds crossing them are removed (:func:`peridax._cracks.cut_bonds`). Costs nothing when ``None``.
+            bonds crossing them are removed (:func:`peridax._segments.cut_bonds`). Costs nothing when ``None``.
 
     A grid whose working set exceeds the machine's memory is refused before anything is allocated.
     """
@@ -90,6 +90,15 @@ class Model(eqx.Module):
                 f"the stencil at m = horizon / spacing = {eps / h:g} sees no bond with J > 0 "
                 f"(every bond sits at or past the horizon); use a larger horizon / spacing"
             )
+
+    def __hash__(self) -> int:
+        """Hash of the static structure (grid, quadrature, stencil, families), consistent with ``==``.
+
+        Equinox hashes a module by its fields, and arrays are unhashable; this hash leaves the
+        array leaves out (equal models have equal structure), so a bound method such as
+        ``model.force`` can be passed to ``jax.jit``, which hashes the function it compiles.
+        """
+        return hash(jax.tree.structure(self))
 
     # -- geometry -------------------------------------------------------------
 
@@ -211,6 +220,18 @@ class Model(eqx.Module):
             half = 2.0 * half / (n - 1)
         omega_max = jnp.sqrt(self.material.potential.fp0 * best / self.material.density)
         return 2.0 / omega_max
+
+
+@eqx.filter_jit
+def energy(model: Model, u: Float[ArrayLike, "nx ny"], collar: Float[ArrayLike, "px py"] | None = None) -> Float[Array, ""]:
+    """``PD_h(u)`` in J per unit thickness (:meth:`Model.energy`) as a pure, jitted function of ``(model, u, collar)``."""
+    return model.energy(u, collar)
+
+
+@eqx.filter_jit
+def force(model: Model, u: Float[ArrayLike, "nx ny"], collar: Float[ArrayLike, "px py"] | None = None) -> Float[Array, "nx ny"]:
+    """``F(u) = -grad PD_h(u) / h^2`` in Pa/m (:meth:`Model.force`) as a pure, jitted function of ``(model, u, collar)``."""
+    return model.force(u, collar)
 
 
 def _as_field(u: ArrayLike, shape: tuple[int, ...] | None = None) -> Array:

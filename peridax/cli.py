@@ -29,10 +29,10 @@ from typing import TextIO
 import numpy as np
 from tqdm import tqdm
 
-from . import __version__, _scene, io
-from ._chunked import simulate_chunks
-from ._integrate import RunError
-from ._schema import SceneError
+from . import __version__, scene as _scene, io
+from .integrate._chunks import simulate_chunks
+from .integrate._simulate import RunError
+from .scene._errors import SceneError
 
 INTERRUPTED = "peridax: interrupted; every committed chunk is kept (`peridax resume DIR` continues a run that had started)"
 
@@ -138,8 +138,8 @@ def _positive(text: str) -> float:
 
 
 def cmd_calibrate(args) -> int:
-    from ._calibrate import calibrate
-    from ._calibration_report import calibration_table, fit_to_toml
+    from .calibration._calibrate import calibrate
+    from .calibration._report import calibration_table, fit_to_toml
     from ._grid import Grid
 
     targets = {"shear_modulus": args.shear_modulus, "wave_speed": args.wave_speed, "energy_release_rate": args.energy_release_rate}
@@ -316,7 +316,7 @@ def _loop(setup: _scene.Setup, writer: io.ResultsWriter, checkpoint: io.Checkpoi
 
 def _diagnose(setup: _scene.Setup, part) -> tuple[dict, dict]:
     """Requested derived fields and diagnostics at each save of a chunk."""
-    from ._plots import DIAGNOSTICS
+    from .plots import DIAGNOSTICS
 
     names = setup.fields + setup.diagnostics
     values = {n: [] for n in names}
@@ -337,7 +337,7 @@ def _checkpoint(setup: _scene.Setup, part, chunks_done: int) -> io.Checkpoint:
 
 
 def _finish(setup: _scene.Setup, writer: io.ResultsWriter, wall: float, steps_run: int) -> int:
-    from ._plots import crack_length_of
+    from .plots import crack_length_of
 
     sol = io.load(writer.path)
     residual = float(np.max(np.abs(np.asarray(sol.energy_residual))))
@@ -356,7 +356,7 @@ def _finish(setup: _scene.Setup, writer: io.ResultsWriter, wall: float, steps_ru
 
 
 def _draw(setup: _scene.Setup, results: Path, t: np.ndarray, times=None) -> list[Path]:
-    from ._plots import draw
+    from .plots import draw
 
     collars = [setup.collar_at(float(s)) for s in t]
     return draw(results, setup.model, collars, times or setup.scene.data["outputs"]["figure_times"] or None)

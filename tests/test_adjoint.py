@@ -1,4 +1,4 @@
-"""``adjoint="symmetric"``: reverse mode through the force by forward-mode products (peridax._adjoint).
+"""``adjoint="symmetric"``: reverse mode through the force by forward-mode products (peridax.integrate._adjoint).
 
 The rule rests on an identity, ``(dF/du)^T = dF/du``, so its cotangents must equal JAX's own
 to round-off, for every boundary, mask, notch, potential and parameter path.
@@ -13,8 +13,8 @@ import numpy as np
 import pytest
 
 import peridax as pdx
-from peridax._adjoint import symmetric_force
-from peridax._integrate import ADJOINTS
+from peridax.integrate._adjoint import symmetric_force
+from peridax.integrate._simulate import ADJOINTS
 
 N, H = 14, 1.0 / 14
 HOLE = np.ones((N, N), bool)

@@ -13,10 +13,11 @@ import numpy as np
 import pytest
 
 import peridax as pdx
-from peridax import _forward, _pulse, _scene
-from peridax._calibrate import closed_form
-from peridax._calibration_report import calibration_table, fit_to_toml
-from peridax._scene import material as scene_material
+from peridax import scene as _scene
+from peridax.calibration import _forward, _pulse
+from peridax.calibration._calibrate import closed_form
+from peridax.calibration._report import calibration_table, fit_to_toml
+from peridax.scene import material as scene_material
 from peridax._stencil import QUADRATURES
 
 POTENTIALS = (pdx.Exponential, pdx.Arctan, pdx.Rational)
@@ -149,8 +150,8 @@ def test_strength_scaling_and_small_strain_limit():
     models = [pdx.Model(base, pdx.Grid((48, 48), 0.1 / m), stencil_radius=9) for m in (2, 4, 8)]
     errors = [float(_rel(_forward.shear_strength(model), tau0)) for model in models]
     assert errors[0] > errors[1] > errors[2] and errors[2] < 0.02
-    c = pdx.constants(base)
-    assert _rel(c.critical_stretch, base.potential.rbar / np.sqrt(0.1)) < 1e-14
+    c = pdx.calibration.constants(base)
+    assert _rel(c.critical_strain, base.potential.rbar / np.sqrt(0.1)) < 1e-14
 
 
 @pytest.fixture(scope="module")

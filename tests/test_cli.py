@@ -204,7 +204,7 @@ def test_progress_on_a_terminal_not_in_a_pipe(rows, columns):
 def test_calibrate_command_prints_the_table_and_writes_a_scene_material(tmp_path):
     """`peridax calibrate` hits the discrete targets, and its TOML is a [material] table that scenes read."""
     from peridax import cli
-    from peridax._scene import material
+    from peridax.scene import material
 
     out = tmp_path / "pmma.toml"
     args = ["calibrate", "--shear-modulus", "1.7e9", "--wave-speed", "1300", "--energy-release-rate", "400",
@@ -319,7 +319,7 @@ def test_notched_irreversible_scene_from_the_command_line_equals_python(tmp_path
     assert cli.main(["run", str(tmp_path / "notched.toml"), "--out", str(tmp_path / "run")]) == 0
     assert "partial_area_compatible quadrature, 1 notch polyline(s), irreversible bonds; health limits: max_displacement = 10" in capsys.readouterr().out
     ran = io.load(tmp_path / "run")
-    scene = pdx.load_scene(str(tmp_path / "notched.toml"))
+    scene = pdx.scene.load(str(tmp_path / "notched.toml"))
     sol = pdx.simulate(scene.model(), *scene.initial(), **scene.simulate_kwargs())
     for name in ("t", "u", "v", "kinetic", "potential", "dissipated"):
         assert np.array_equal(getattr(ran, name), getattr(sol, name)), name
@@ -374,7 +374,7 @@ def test_run_refuses_a_scene_name_that_is_a_path(name, tmp_path, capsys, monkeyp
 
 def test_lock_refuses_a_resume_of_a_folder_a_live_process_holds(reference, tmp_path, capsys):
     out = _interrupted_copy(reference, tmp_path)
-    code = "import sys, time; from peridax import _lock; _lock.acquire(sys.argv[1]); print('locked', flush=True); time.sleep(600)"
+    code = "import sys, time; from peridax.io import _lock as _lock; _lock.acquire(sys.argv[1]); print('locked', flush=True); time.sleep(600)"
     holder = subprocess.Popen([sys.executable, "-c", code, str(out)], stdout=subprocess.PIPE, text=True, env=dict(os.environ, PYTHONPATH=str(ROOT)))
     try:
         assert holder.stdout.readline().strip() == "locked"

@@ -29,9 +29,9 @@ def running_crack(model, tip, angle=0.0, radius=None, zone=1.0):
     G = float(model.shear_modulus)
     K = G * float(model.material.potential.rbar) * math.sqrt(2.0 * math.pi * zone)
     kw = {"tip": tip, "angle": angle, "radius": radius, "stress_intensity": K, "shear_modulus": G}
-    u = pdx.mode_iii_crack_field(np.asarray(model.grid.coordinates()), **kw)
-    g = pdx.mode_iii_crack_field(np.asarray(model.collar_coordinates()), **kw)
-    return u, g, pdx.crack_path_length(model.grid.extent, tip=tip, angle=angle, radius=radius)
+    u = pdx.fracture.mode_iii_crack_field(np.asarray(model.grid.coordinates()), **kw)
+    g = pdx.fracture.mode_iii_crack_field(np.asarray(model.collar_coordinates()), **kw)
+    return u, g, pdx.fracture.crack_path_length(model.grid.extent, tip=tip, angle=angle, radius=radius)
 
 
 CASES = {"straight": ((1.0, 0.5), 0.0), "inclined 30": ((1.0, 0.6), math.radians(30.0))}
@@ -57,7 +57,7 @@ def test_length_splits_crack_length_exactly(model):
     u, g, _ = running_crack(model, (1.0, 0.6), math.radians(30.0))
     cs = pdx.crack_set(model, u, collar=g)
     assert cs.length + cs.off_crack_length == pytest.approx(float(pdx.crack_length(model, u, collar=g)), rel=1e-6)
-    assert np.array_equal(cs.crossing, cs.crossing & np.asarray(pdx.critical_bonds(model, u, collar=g)))
+    assert np.array_equal(cs.crossing, cs.crossing & np.asarray(pdx.fracture.critical_bonds(model, u, collar=g)))
 
 
 def test_two_cracks_two_tips(model):
@@ -80,7 +80,7 @@ def test_notch_is_crack_set_and_periodic_step_has_no_tip():
     assert cs.length == pytest.approx(float(pdx.crack_length(notched, zero)), rel=1e-6)
     assert np.allclose(cs.tips, [[0.75, 0.5]])
     torus = pdx.Model(_material(3 * h), pdx.Grid((24, 24), h))
-    u, length = pdx.periodic_step(torus.grid, (1, 0), 1.0)
+    u, length = pdx.fracture.periodic_step(torus.grid, (1, 0), 1.0)
     cs = pdx.crack_set(torus, u)
     assert cs.tips.shape == (0, 2)
     assert cs.length == pytest.approx(length, rel=0.01)  # Cauchy-Crofton angular rule at m = 3, 0 deg
@@ -92,7 +92,7 @@ def test_track_tips_speed(model):
     t = np.linspace(0.0, 0.6, 13)
     fields = [running_crack(model, (0.5 + 0.5 * ti, 0.5)) for ti in t]
     u, g = np.stack([f[0] for f in fields]), np.stack([f[1] for f in fields])
-    track = pdx.track_tips(model, u, t, collar=lambda ti, x: g[int(np.argmin(np.abs(t - ti)))], window=9)
+    track = pdx.fracture.track_tips(model, u, t, collar=lambda ti, x: g[int(np.argmin(np.abs(t - ti)))], window=9)
     inner = slice(4, -4)
     # the crack set grows by whole faces (h = 0.031 m, and up to one more face where nearest-neighbour
     # bonds ahead of the tip are broken) while the tip moves 0.8 h per save, so single 9-save slopes
@@ -102,7 +102,7 @@ def test_track_tips_speed(model):
     assert np.all(track["tip_count"] == 1)
     assert np.allclose(track["tips"][:, 0, 0], 0.5 + 0.5 * t, atol=1.5 * model.grid.spacing)
     assert np.all(np.isfinite(track["length"])) and np.all(track["process_zone_area"] > 0)
-    history = pdx.crack_history(model, u[:3], t[:3], collar=lambda ti, x: g[int(np.argmin(np.abs(t - ti)))])
+    history = pdx.fracture.crack_history(model, u[:3], t[:3], collar=lambda ti, x: g[int(np.argmin(np.abs(t - ti)))])
     assert set(history["units"]) == set(history) - {"units"} and history["units"]["speed"] == "m/s"
     assert np.array_equal(history["length"], track["length"][:3]) and history["tips"].shape == (3, 1, 2)
 
@@ -128,8 +128,8 @@ def test_bad_input(model):
     with pytest.raises(TypeError, match="model"):
         pdx.crack_set("model", u)
     with pytest.raises(ValueError, match="t must be strictly increasing"):
-        pdx.track_tips(model, np.stack([u, u]), [1.0, 1.0], collar=g)
+        pdx.fracture.track_tips(model, np.stack([u, u]), [1.0, 1.0], collar=g)
     with pytest.raises(ValueError, match="window must be odd"):
-        pdx.track_tips(model, np.stack([u, u]), [0.0, 1.0], collar=g, window=4)
+        pdx.fracture.track_tips(model, np.stack([u, u]), [0.0, 1.0], collar=g, window=4)
     # at rest near the collar: collar=None is accepted on a dirichlet model
     assert pdx.crack_set(model, np.zeros(model.grid.shape)).length == 0.0

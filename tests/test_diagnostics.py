@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 import peridax as pdx
-from peridax._diagnostics import _crofton_weights
+from peridax.fracture._diagnostics import _crofton_weights
 
 N = 24
 
@@ -90,18 +90,18 @@ def test_damage_matches_brute_force(which, request):
 def test_damage_zero_below_critical_and_one_when_isolated(periodic):
     model = periodic
     small = _critical_field(model, jax.random.PRNGKey(3), 0.05)
-    assert int(pdx.critical_count(model, small).max()) == 0
+    assert int(pdx.fracture.critical_count(model, small).max()) == 0
     assert float(jnp.max(pdx.damage(model, small))) == 0.0
     spike = jnp.zeros(model.grid.shape).at[5, 7].set(10.0)
     P = pdx.damage(model, spike)
     assert float(P[5, 7]) == pytest.approx(1.0, abs=1e-14)
-    assert int(pdx.critical_count(model, spike)[5, 7]) == len(model.offsets)
+    assert int(pdx.fracture.critical_count(model, spike)[5, 7]) == len(model.offsets)
 
 
 def test_damage_of_opened_crack_both_sides_within_horizon(periodic):
     """A fully opened step: P > 0 exactly at nodes within the stencil's reach of the crack, equal on both sides."""
     model = periodic
-    u, _ = pdx.periodic_step(model.grid, (1, 0), 1e3)  # cracks between rows N/2 - 1, N/2 and N - 1, 0
+    u, _ = pdx.fracture.periodic_step(model.grid, (1, 0), 1e3)  # cracks between rows N/2 - 1, N/2 and N - 1, 0
     P = np.asarray(pdx.damage(model, u))
     reach = int(np.abs(model.offsets[np.asarray(model.weights) > 0, 1]).max())  # bonds with J > 0
     profile = P[0]
@@ -151,7 +151,7 @@ def test_nucleation_matches_brute_force(periodic):
 def test_nucleation_negative_without_critical_bonds(periodic):
     model = periodic
     u = _critical_field(model, jax.random.PRNGKey(5), 0.1)
-    assert int(pdx.critical_count(model, u).max()) == 0
+    assert int(pdx.fracture.critical_count(model, u).max()) == 0
     nuc = pdx.nucleation(model, u, directions=36)
     assert float(jnp.max(nuc.a)) < 0 and not bool(jnp.any(nuc.can_nucleate))
 
@@ -169,7 +169,7 @@ def test_nucleation_is_isotropic_for_a_linear_field(strain):
     nuc = pdx.nucleation(model, u, directions=72, collar=model.collar_coordinates() @ g)
     a = np.asarray(nuc.a)
     np.testing.assert_allclose(a, np.broadcast_to(a[:1], a.shape), rtol=1e-12, atol=1e-12 * np.abs(a).max())
-    assert (int(pdx.critical_count(model, u, collar=model.collar_coordinates() @ g).max()) > 0) == (strain > 1)  # both branches of W''
+    assert (int(pdx.fracture.critical_count(model, u, collar=model.collar_coordinates() @ g).max()) > 0) == (strain > 1)  # both branches of W''
 
 
 @pytest.mark.parametrize("direction", [(1, 0), (0, 1), (1, 1), (-1, 1)])
@@ -178,7 +178,7 @@ def test_nucleation_direction_along_the_critical_line(periodic, direction):
     model = periodic
     rbar = float(model.material.potential.rbar)
     jump = rbar * math.sqrt(2.0 * model.bond_length.max())  # every crossing bond well past its inflection
-    u, _ = pdx.periodic_step(model.grid, direction, jump)
+    u, _ = pdx.fracture.periodic_step(model.grid, direction, jump)
     nuc = pdx.nucleation(model, u, directions=72)
     t = np.array(direction, float) / np.hypot(*direction)
     near = np.asarray(pdx.damage(model, u)) >= 0.9 * float(pdx.damage(model, u).max())  # nodes next to the crack
@@ -203,7 +203,7 @@ def _jump(model):
 def test_crack_length_straight(fine, angle):
     a = math.radians(angle)
     half = 0.25 * np.array([math.cos(a), math.sin(a)])
-    u = pdx.crack_opening(fine.grid, [np.array([0.5, 0.5]) - half, np.array([0.5, 0.5]) + half], _jump(fine))
+    u = pdx.fracture.crack_opening(fine.grid, [np.array([0.5, 0.5]) - half, np.array([0.5, 0.5]) + half], _jump(fine))
     assert float(pdx.crack_length(fine, u)) == pytest.approx(0.5, rel=0.03)
 
 
@@ -211,7 +211,7 @@ def test_crack_length_straight(fine, angle):
 def test_crack_length_arc(fine):
     theta = np.linspace(0.2, 2.6, 97)
     pts = np.stack([0.5 + 0.3 * np.cos(theta), 0.35 + 0.3 * np.sin(theta)], 1)
-    u = pdx.crack_opening(fine.grid, pts, _jump(fine))
+    u = pdx.fracture.crack_opening(fine.grid, pts, _jump(fine))
     assert float(pdx.crack_length(fine, u)) == pytest.approx(0.3 * 2.4, rel=0.03)
 
 
@@ -231,14 +231,14 @@ def test_crofton_rule_integrates_projections():
 @pytest.mark.parametrize("direction", [(1, 0), (1, 1), (2, 1), (-1, 3)])
 @pytest.mark.parametrize("jump", [0.02, 1e4])
 def test_opened_crack_energy_is_exact_for_a_step(periodic, direction, jump):
-    u, length = pdx.periodic_step(periodic.grid, direction, jump)
-    per_length = pdx.opened_crack_energy(periodic, math.atan2(direction[1], direction[0]), jump)
+    u, length = pdx.fracture.periodic_step(periodic.grid, direction, jump)
+    per_length = pdx.fracture.opened_crack_energy(periodic, math.atan2(direction[1], direction[0]), jump)
     assert float(periodic.energy(u)) / length == pytest.approx(float(per_length), rel=1e-12)
 
 
 def test_opened_crack_energy_tends_to_discrete_release_rate(periodic):
-    assert float(pdx.opened_crack_energy(periodic, 0.0, jnp.inf)) == pytest.approx(float(periodic.energy_release_rate), rel=1e-14)
-    g = jax.grad(pdx.opened_crack_energy, argnums=2)(periodic, 0.3, 0.01)
+    assert float(pdx.fracture.opened_crack_energy(periodic, 0.0, jnp.inf)) == pytest.approx(float(periodic.energy_release_rate), rel=1e-14)
+    g = jax.grad(pdx.fracture.opened_crack_energy, argnums=2)(periodic, 0.3, 0.01)
     assert float(g) > 0
 
 
@@ -248,7 +248,7 @@ def test_lefm_energy_of_smooth_field_and_of_opened_crack(periodic):
     u = 1e-3 * jnp.sin(2 * jnp.pi * x[..., 0]) * jnp.cos(2 * jnp.pi * x[..., 1])
     exact = 0.5 * float(model.shear_modulus) * (1e-3 * 2 * math.pi) ** 2 * 0.5  # (G/2) int |grad u|^2
     assert float(pdx.lefm_energy(model, u)) == pytest.approx(exact, rel=3 * (math.pi / N) ** 2)
-    step, length = pdx.periodic_step(model.grid, (1, 0), 1e3)
+    step, length = pdx.fracture.periodic_step(model.grid, (1, 0), 1e3)
     lefm = float(pdx.lefm_energy(model, step))
     assert lefm == pytest.approx(float(model.energy_release_rate * pdx.crack_length(model, step)), rel=1e-12)  # no bulk term
     assert lefm == pytest.approx(float(model.energy_release_rate) * length, rel=0.015)  # Crofton's angular rule
@@ -256,12 +256,12 @@ def test_lefm_energy_of_smooth_field_and_of_opened_crack(periodic):
 
 def test_unstable_neighborhoods_threshold(periodic):
     model = periodic
-    u, _ = pdx.periodic_step(model.grid, (1, 0), 1e3)
+    u, _ = pdx.fracture.periodic_step(model.grid, (1, 0), 1e3)
     P = pdx.damage(model, u)
     L = 1.0
     expected = np.asarray(P) > math.sqrt(float(model.material.horizon) / L)
     np.testing.assert_array_equal(np.asarray(pdx.unstable_neighborhoods(model, u, reference_length=L)), expected)
-    assert float(pdx.unstable_area(model, u, reference_length=L)) == pytest.approx(expected.sum() / N**2)
+    assert float(pdx.fracture.unstable_area(model, u, reference_length=L)) == pytest.approx(expected.sum() / N**2)
     assert expected.sum() > 0
 
 
@@ -317,7 +317,7 @@ def test_bad_input(periodic):
     with pytest.raises(ValueError, match="reference_length"):
         pdx.unstable_neighborhoods(periodic, u, reference_length=0.0)
     with pytest.raises(ValueError, match="reference_length"):
-        pdx.unstable_area(periodic, u, reference_length=-1.0)
+        pdx.fracture.unstable_area(periodic, u, reference_length=-1.0)
     with pytest.raises(ValueError, match="u must have shape"):
         pdx.damage(periodic, jnp.zeros((N, N + 1)))
     with pytest.raises(ValueError, match="history must have shape"):
@@ -330,6 +330,6 @@ def test_bad_input(periodic):
     with pytest.raises(ValueError, match="zero length"):
         pdx.Model(periodic.material, grid, notch=[[0.2, 0.5], [0.2, 0.5]])
     with pytest.raises(ValueError, match="inside the body"):
-        pdx.crack_opening(grid, [[2.0, 2.0], [3.0, 2.0]], 1.0)
+        pdx.fracture.crack_opening(grid, [[2.0, 2.0], [3.0, 2.0]], 1.0)
     with pytest.raises(ValueError, match="coprime"):
-        pdx.periodic_step(grid, (2, 2), 1.0)
+        pdx.fracture.periodic_step(grid, (2, 2), 1.0)

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 import peridax as pdx
-from peridax import _fracture_scenes as scenes
+from peridax.fracture import _experiments as scenes
 from peridax import _irreversible as irr
 
 N = 24
@@ -56,7 +56,7 @@ def test_irreversible_force_is_gradient_and_update_moves_energy_to_dissipation(s
     assert float(r["dissipated"][1]) > float(r["dissipated"][0]) > 0
     assert float(r["after"]) == pytest.approx(float(r["before"]), rel=1e-13)
     # softened bonds stay broken for the diagnostics
-    assert int(pdx.critical_count(small, u, history=r["kappa"]).sum()) > int(pdx.critical_count(small, u).sum())
+    assert int(pdx.fracture.critical_count(small, u, history=r["kappa"]).sum()) > int(pdx.fracture.critical_count(small, u).sum())
 
 
 # -- mode III edge crack --------------------------------------------------------------
@@ -95,11 +95,11 @@ def test_mode_iii_energy_balance_closes_at_second_order(mode_iii):
     assert coarse / fine > 3.0
     if run["irreversible"]:
         assert float(sol.dissipated[-1]) > 0.5 * float(model.energy_release_rate)  # a crack of length >~ 1 m dissipated
-        assert pdx.bond_history(sol).shape == (len(model.offsets),) + model.grid.shape
+        assert pdx.fracture.bond_history(sol).shape == (len(model.offsets),) + model.grid.shape
     else:
         assert sol.dissipated is None and sol.history is None
         with pytest.raises(ValueError, match="no bond history"):
-            pdx.bond_history(sol)
+            pdx.fracture.bond_history(sol)
 
 
 # -- nucleation without a notch -----------------------------------------------------
@@ -142,7 +142,7 @@ def test_one_notch_cuts_model_bonds_and_local_links_alike(boundary):
     grid = pdx.Grid((n, n), h, boundary)
     notch = [(0.5 * h, 7.5 * h), (3.5 * h, 7.0 * h), (11.0 * h, 9.5 * h)]
     mat = pdx.Material(potential=pdx.Exponential(fp0=1.0, finf=0.02), influence=pdx.Linear(), horizon=3 * h, density=1.0)
-    model, local = pdx.Model(mat, grid, notch=notch), pdx.LocalModel(mat, grid, crack=notch)
+    model, local = pdx.Model(mat, grid, notch=notch), pdx.limit.LocalModel(mat, grid, crack=notch)
     model_cut, local_cut = np.asarray(model.bonds.cut()), np.asarray(local.bonds.cut())
     for d, o in enumerate(local.bonds.offsets):
         k = int(np.flatnonzero((model.offsets == o).all(axis=1))[0])

@@ -21,9 +21,11 @@ def u():
 
 
 def test_pure_functions_equal_the_methods(u):
+    """The same arithmetic, fused differently by XLA (model as argument, as constant, op by op): equal to round-off."""
     model = model_of()
-    assert np.array_equal(pdx.force(model, u), model.force(u))
-    assert np.array_equal(pdx.energy(model, u), model.energy(u))
+    np.testing.assert_allclose(pdx.force(model, u), model.force(u), rtol=1e-12, atol=1e-13)
+    np.testing.assert_allclose(pdx.energy(model, u), model.energy(u), rtol=1e-13)
+    np.testing.assert_allclose(pdx.force(model, u), jax.jit(model.force)(u), rtol=1e-12, atol=1e-13)
 
 
 def test_force_under_the_users_jit_takes_the_model_as_an_argument(u):

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 import peridax as pdx
-from peridax import _integrate
+from peridax.integrate import _simulate as _integrate
 
 N, STEPS = 16, 40
 OFF = 1e300  # a bound that never trips: every run below shares one compiled scan with both checks on
@@ -49,7 +49,7 @@ def test_unstable_step_caught_by_displacement_bound_at_the_first_step_past_it(se
     peak = np.max(np.abs(sol.u), axis=(1, 2))
     expected = int(np.argmax(peak > 0.05))
     assert expected > 0 and int(sol.first_bad_step) == expected
-    assert pdx.CHECKS[int(sol.bad_check)] == "max_displacement" and float(sol.bad_value) == peak[expected]
+    assert pdx.integrate.CHECKS[int(sol.bad_check)] == "max_displacement" and float(sol.bad_value) == peak[expected]
 
 
 def test_unstable_step_caught_by_energy_residual_at_the_first_save_past_it(setup):
@@ -59,7 +59,7 @@ def test_unstable_step_caught_by_energy_residual_at_the_first_save_past_it(setup
     residual = (sol.total_energy - sol.total_energy[0] + sol.load_work - sol.collar_work) / scale_so_far
     expected = int(np.argmax(np.abs(residual) > 0.5))
     assert expected > 0 and int(sol.first_bad_step) == expected
-    assert pdx.CHECKS[int(sol.bad_check)] == "max_energy_residual"
+    assert pdx.integrate.CHECKS[int(sol.bad_check)] == "max_energy_residual"
     np.testing.assert_allclose(float(sol.bad_value), residual[expected], rtol=1e-12)
 
 
@@ -70,7 +70,7 @@ def test_non_finite_state_named_at_the_exact_step(setup):
     sol = pdx.simulate(model, u0, jnp.zeros_like(u0), throw=False, **kw)
     finite = np.isfinite(np.asarray(sol.u)).all(axis=(1, 2)) & np.isfinite(np.asarray(sol.v)).all(axis=(1, 2))
     expected = int(np.argmin(finite))
-    assert 0 < expected < STEPS and int(sol.first_bad_step) == expected and pdx.CHECKS[int(sol.bad_check)] == "non-finite state"
+    assert 0 < expected < STEPS and int(sol.first_bad_step) == expected and pdx.integrate.CHECKS[int(sol.bad_check)] == "non-finite state"
     with pytest.raises(pdx.RunError, match=rf"step {expected} \(t = {expected * dt:.6g} s\): the state is not finite"):
         pdx.simulate(model, u0, jnp.zeros_like(u0), **kw)
 
@@ -126,4 +126,4 @@ def test_nan_energy_residual_trips_max_energy_residual():
                        allow_unstable=True, throw=False)
     assert np.isinf(float(sol.kinetic[0])) and np.isnan(float(sol.energy_residual[1]))
     assert np.all(np.isfinite(np.asarray(sol.u))) and np.all(np.isfinite(np.asarray(sol.v)))
-    assert pdx.CHECKS[int(sol.bad_check)] == "max_energy_residual" and int(sol.first_bad_step) == 2
+    assert pdx.integrate.CHECKS[int(sol.bad_check)] == "max_energy_residual" and int(sol.first_bad_step) == 2

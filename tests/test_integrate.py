@@ -195,14 +195,14 @@ def test_bad_simulate_input(bad, exc, match):
 
 def _irreversible_runs(boundary, collar):
     """One irreversible simulate of 40 steps and the same run as 4 chunks of 10 (bonds break: history > 0)."""
-    from peridax._chunked import concatenate
+    from peridax.integrate._chunks import concatenate
 
     model = model_of(boundary, n=16)
     u0 = smooth_field(model, 0.05)
     dt = 0.5 * float(model.stable_time_step())
     kw = dict(dt=dt, irreversible=True, boundary_displacement=collar)
     whole = pdx.simulate(model, u0, jnp.zeros_like(u0), steps=40, save_every=10, **kw)
-    parts = list(pdx.simulate_chunks(model, u0, jnp.zeros_like(u0), chunks=4, steps_per_chunk=10, **kw))
+    parts = list(pdx.integrate.simulate_chunks(model, u0, jnp.zeros_like(u0), chunks=4, steps_per_chunk=10, **kw))
     assert int(jnp.sum(whole.history > 0)) > 0
     return model, u0, kw, whole, parts, concatenate(parts)
 
@@ -229,12 +229,12 @@ def test_irreversible_chunked_restart_with_saved_history_is_bitwise():
     model, _, kw, _, parts, _ = _irreversible_runs("dirichlet", moving_collar)
     done = parts[1]
     work = (done.load_work[-1], done.collar_work[-1])
-    rest = list(pdx.simulate_chunks(model, done.u[-1], done.v[-1], chunks=4, steps_per_chunk=10, start_chunk=2,
+    rest = list(pdx.integrate.simulate_chunks(model, done.u[-1], done.v[-1], chunks=4, steps_per_chunk=10, start_chunk=2,
                                     work_so_far=work, history0=done.history, **kw))
     for new, old in zip(rest, parts[2:]):
         for name in ("t", "u", "v", "potential", "dissipated", "history", "collar_work"):
             np.testing.assert_array_equal(getattr(new, name), getattr(old, name), err_msg=name)
-    reversible = next(pdx.simulate_chunks(model, done.u[-1], done.v[-1], chunks=4, steps_per_chunk=10, start_chunk=2,
+    reversible = next(pdx.integrate.simulate_chunks(model, done.u[-1], done.v[-1], chunks=4, steps_per_chunk=10, start_chunk=2,
                                           work_so_far=work, dt=kw["dt"], boundary_displacement=moving_collar))
     assert reversible.history is None and not np.array_equal(reversible.u, rest[0].u)  # the history matters
 
@@ -247,7 +247,7 @@ def test_sweep_takes_simulate_options_and_equals_simulate():
     dt = 0.5 * float(model.stable_time_step())
     kw = dict(dt=dt, steps=20, save_every=10, boundary_displacement=moving_collar, max_displacement=1.0)
     sol = pdx.simulate(model, u0, jnp.zeros_like(u0), **kw)
-    swept = pdx.sweep([model], u0, jnp.zeros_like(u0), save="state", **kw)
+    swept = pdx.batch.sweep([model], u0, jnp.zeros_like(u0), save="state", **kw)
     assert swept.u.shape == (1,) + sol.u.shape and bool(swept.healthy[0])
     for name in ("u", "v", "kinetic", "potential", "collar_work"):
         ref = np.asarray(getattr(sol, name))

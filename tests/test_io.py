@@ -15,8 +15,10 @@ import numpy as np
 import pytest
 
 import peridax as pdx
-from peridax import _lock, _scene, _store, cli, io
-from peridax._chunked import concatenate
+from peridax import cli, io
+from peridax import scene as _scene
+from peridax.io import _lock, _store
+from peridax.integrate._chunks import concatenate
 
 # m = horizon / spacing = 1.2: an 8-bond stencil keeps compile times small
 TINY = ("grid.shape=[20,20]", "material.horizon=0.06", "time.duration=0.6", "outputs.saves=4", "outputs.figures=false")
@@ -36,7 +38,7 @@ def _write_run(setup, directory, *, stop_after=None, checkpoint=None):
         writer = io.ResultsWriter.reopen(directory)
         u, v, start, work = checkpoint.u, checkpoint.v, checkpoint.chunk, (checkpoint.load_work, checkpoint.collar_work)
     parts = []
-    chunks = pdx.simulate_chunks(setup.model, u, v, dt=setup.dt, chunks=setup.saves, steps_per_chunk=setup.steps_per_save, start_chunk=start, work_so_far=work, boundary_displacement=setup.boundary_displacement)
+    chunks = pdx.integrate.simulate_chunks(setup.model, u, v, dt=setup.dt, chunks=setup.saves, steps_per_chunk=setup.steps_per_save, start_chunk=start, work_so_far=work, boundary_displacement=setup.boundary_displacement)
     for c, part in enumerate(chunks, start=start):
         fields, diagnostics = cli._diagnose(setup, part)
         try:
@@ -183,7 +185,7 @@ def test_missing_dataset_is_a_clear_error(run, tmp_path):
 
 def _holder_process(directory):
     """A child process that holds the folder's lock until killed."""
-    code = "import sys, time; from peridax import _lock; _lock.acquire(sys.argv[1]); print('locked', flush=True); time.sleep(600)"
+    code = "import sys, time; from peridax.io import _lock as _lock; _lock.acquire(sys.argv[1]); print('locked', flush=True); time.sleep(600)"
     p = subprocess.Popen([sys.executable, "-c", code, str(directory)], stdout=subprocess.PIPE, text=True, env=dict(os.environ, PYTHONPATH=os.getcwd()))
     assert p.stdout.readline().strip() == "locked"
     return p

@@ -9,21 +9,13 @@ import peridax as pdx
 
 ROOT = pathlib.Path(pdx.__file__).parent
 LIMIT = 400  # lines (str.splitlines) of any .py file under peridax/
-# modules over the limit today: split by the layout move, then drop the xfail below
-OVER_LIMIT_TODAY = ["_calibrate.py", "_integrate.py", "io.py"]
-# the public top level; to be cut to the contract by the layout move (the rest under pdx.fracture, pdx.calibration, pdx.limit)
+# the public top level: the contract (the rest under pdx.integrate, pdx.batch, pdx.fracture, pdx.calibration, pdx.limit)
 PUBLIC_NAMES = [
-    "AbstractInfluence", "AbstractPotential", "Arctan", "Bernstein", "CHECKS", "Calibration", "Constant", "Constants",
-    "ConvergenceStudy", "Exponential", "Grid", "Identifiability", "Linear", "LocalModel", "Material", "MemoryEstimate",
-    "ModeFrequencies", "Model", "Nucleation", "Polynomial", "Rational", "RunError", "SceneError", "Solution", "SweepResult",
-    "arrival_time", "bond_elongation", "bond_history", "build_scene", "calibrate", "calibrate_by_arrival", "compiler_options",
-    "constants", "convergence_study", "crack_length", "crack_opening", "critical_bonds", "critical_count", "critical_stretch",
-    "damage", "eigenmode_solution", "horizon_sweep", "lefm_energy", "load_scene", "local_reference", "mode_frequencies",
-    "mode_iii_edge_crack", "nucleation", "nucleation_plate", "nucleation_report", "opened_crack_energy", "pair_sweep",
-    "parameter_sweep", "periodic_step", "shear_strength", "shear_stress", "simulate", "simulate_chunks", "simulate_decomposed",
-    "stack_models", "standing_wave", "sweep", "sweep_memory", "track_crack", "unstable_area", "unstable_neighborhoods",
-    "verlet_frequency", "wave_vector",
+    "AbstractInfluence", "AbstractPotential", "Arctan", "Bernstein", "Constant", "Exponential", "Grid", "Linear", "Material",
+    "Model", "Polynomial", "Rational", "RunError", "Solution", "calibrate", "compiler_options", "crack_length", "crack_set",
+    "damage", "energy", "force", "horizon_sweep", "lefm_energy", "nucleation", "simulate", "unstable_neighborhoods",
 ]
+SUBPACKAGES = ["batch", "calibration", "fracture", "integrate", "io", "limit", "materials", "scene"]
 
 
 def _public_names() -> set:
@@ -47,14 +39,24 @@ def test_every_module_is_a_python_file_found():
     assert (ROOT / "__init__.py").is_file() and len(list(ROOT.rglob("*.py"))) > 10
 
 
-@pytest.mark.xfail(bool(OVER_LIMIT_TODAY), reason=f"over {LIMIT} lines before the layout move: {', '.join(OVER_LIMIT_TODAY)}", strict=True)
 def test_no_module_over_400_lines():
     lines = {str(p.relative_to(ROOT)): len(p.read_text().splitlines()) for p in ROOT.rglob("*.py")}
     over = {p: n for p, n in lines.items() if n > LIMIT}
     assert not over, f"modules over {LIMIT} lines: {over}"
 
 
-def test_the_offenders_listed_are_the_offenders():
-    """While the 400-line test is marked xfail, its list names exactly the modules over the limit."""
-    over = sorted(str(p.relative_to(ROOT)) for p in ROOT.rglob("*.py") if len(p.read_text().splitlines()) > LIMIT)
-    assert over == sorted(OVER_LIMIT_TODAY)
+def test_subpackages_are_reachable_from_the_top_level():
+    assert all(isinstance(getattr(pdx, name), types.ModuleType) for name in SUBPACKAGES)
+
+
+@pytest.mark.parametrize("old, new", [("simulate_chunks", "integrate.simulate_chunks"), ("stack_models", "batch.stack_models"),
+                                      ("critical_stretch", "fracture.bond_critical_stretch"), ("build_scene", "scene.build")])
+def test_names_that_moved_resolve_for_one_release_with_a_warning(old, new):
+    module, _, attribute = new.rpartition(".")
+    with pytest.warns(DeprecationWarning, match=f"peridax.{old} moved to peridax.{new}"):
+        assert getattr(pdx, old) is getattr(getattr(pdx, module), attribute)
+
+
+def test_an_unknown_name_is_an_attribute_error():
+    with pytest.raises(AttributeError, match="no attribute 'no_such_name'"):
+        pdx.no_such_name  # noqa: B018

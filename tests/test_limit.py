@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 import peridax as pdx
-from peridax import _sweep
+from peridax.batch import _sweep as _sweep
 
 STEPS, EVERY = 40, 20
 
@@ -76,14 +76,14 @@ def test_parameter_sweep_equals_loop(model16, field16):
     model = pdx.Model(eqx.tree_at(lambda m: m.material.influence, model16, pdx.Polynomial([1.0, 0.0])).material,
                       model16.grid, "partial_area_compatible")
     dt = 0.4 * float(model.stable_time_step()) * math.sqrt(0.7 / 1.3)
-    res = pdx.parameter_sweep(model, *field16, dt=dt, steps=STEPS, save_every=EVERY, fp0=fp0, finf=finf,
+    res = pdx.batch.parameter_sweep(model, *field16, dt=dt, steps=STEPS, save_every=EVERY, fp0=fp0, finf=finf,
                               density=rho, influence_coeffs=coeffs, amplitude=amp, save="uv")
     for i in range(3):
         mat = pdx.Material(pdx.Exponential(fp0[i], finf[i]), pdx.Polynomial(coeffs[i]), model.material.horizon, rho[i])
         one = pdx.Model(mat, model.grid, "partial_area_compatible")
         np.testing.assert_allclose(one.shear_modulus, mat.shear_modulus, rtol=1e-13)
         u0, v0 = (amp[i] * x for x in field16)
-        loop = pdx.sweep([one], u0, v0, dt=dt, steps=STEPS, save_every=EVERY, save="uv")
+        loop = pdx.batch.sweep([one], u0, v0, dt=dt, steps=STEPS, save_every=EVERY, save="uv")
         for a, b in zip(res.saved, loop.saved):
             np.testing.assert_allclose(a[i], b[0], rtol=0, atol=1e-12 * float(jnp.max(jnp.abs(b[0]))))
 
@@ -100,7 +100,7 @@ def test_pair_sweep_compiles_once_per_shape():
     dts = [0.3 * g.spacing for g in grids]
     compiled = _sweep._run_batch.for_backend(jax.default_backend())._cached  # equinox's filter_jit wraps one jax.jit
     before = compiled._cache_size()
-    out = pdx.pair_sweep(mat, grids, horizons, initial, dt=dts, steps=STEPS, save_every=EVERY)
+    out = pdx.batch.pair_sweep(mat, grids, horizons, initial, dt=dts, steps=STEPS, save_every=EVERY)
     assert compiled._cache_size() - before == 2  # shapes (16, 16) and (20, 20)
     direct = pdx.Model(eqx.tree_at(lambda m: m.horizon, mat, jnp.asarray(horizons[2])), grids[2])
     sol = pdx.simulate(direct, *initial(grids[2]), dt=dts[2], steps=STEPS, save_every=EVERY, allow_unstable=True)
@@ -110,10 +110,10 @@ def test_pair_sweep_compiles_once_per_shape():
 
 def test_saves_reduced_to_a_norm(model16, field16):
     dt = 0.5 * float(_sweep.stable_steps(_sweep.stack_models([model16]))[0])
-    full = pdx.sweep([model16], *field16, dt=dt, steps=STEPS, save_every=EVERY)
-    norm = pdx.sweep([model16], *field16, dt=dt, steps=STEPS, save_every=EVERY, save="norm")
+    full = pdx.batch.sweep([model16], *field16, dt=dt, steps=STEPS, save_every=EVERY)
+    norm = pdx.batch.sweep([model16], *field16, dt=dt, steps=STEPS, save_every=EVERY, save="norm")
     np.testing.assert_allclose(norm.saved[0], jnp.sqrt(model16.grid.cell_area * jnp.sum(full.saved[0] ** 2, axis=(1, 2))), rtol=1e-13)
-    est = [pdx.sweep_memory(model16, 4, steps=STEPS, save_every=EVERY, save=s) for s in ("u", "norm")]
+    est = [pdx.batch.sweep_memory(model16, 4, steps=STEPS, save_every=EVERY, save=s) for s in ("u", "norm")]
     assert est[1].saves == 4 * 3 * 8 and est[0].saves == 4 * 3 * 16 * 16 * 8 and est[0].state == est[1].state
     k, padded = len(model16.offsets), (16 + 2 * model16.pad) ** 2
     assert est[0].temporaries == 4 * ((k + 5) * 256 + 2 * padded) * 8
@@ -126,11 +126,11 @@ def test_discrete_eigenmode_is_exact(model16, field16):
     """Verlet on the linearized discrete operator reproduces cos(W t) phi with sin(W dt/2) = w_h dt/2."""
     amp, mode = 1e-8, (1, 2)  # z = fp0 s / finf ~ 1e-14: linear to round-off
     dt = 0.9 * float(_sweep.stable_steps(_sweep.stack_models([model16]))[0])
-    u0 = pdx.standing_wave(model16.grid, mode, amp)
-    res = pdx.sweep([model16], u0, jnp.zeros_like(u0), dt=dt, steps=STEPS, save_every=EVERY)
-    exact = pdx.eigenmode_solution(model16, mode, amp, res.t[0], dt=dt)
+    u0 = pdx.limit.standing_wave(model16.grid, mode, amp)
+    res = pdx.batch.sweep([model16], u0, jnp.zeros_like(u0), dt=dt, steps=STEPS, save_every=EVERY)
+    exact = pdx.limit.eigenmode_solution(model16, mode, amp, res.t[0], dt=dt)
     assert float(jnp.max(jnp.abs(res.saved[0] - exact))) < 1e-12 * amp
-    f = pdx.mode_frequencies(model16, mode, dt)
+    f = pdx.limit.mode_frequencies(model16, mode, dt)
     assert float(f.stepped) > float(f.discrete) and float(f.nonlocal_) < float(f.local)
 
 
@@ -147,11 +147,11 @@ def test_local_reference_order_two_in_h(cracked):
             phi = np.where(inner, 1.0, -1.0) * np.sin(2 * np.pi * x[..., 0]) * np.sin(2 * np.pi * x[..., 1])
             crack = [[(-1.0, 0.25), (2.0, 0.25)], [(-1.0, 0.75), (2.0, 0.75)]]
         else:
-            phi, crack = np.asarray(pdx.standing_wave(grid, (1, 1))), None
-        local = pdx.LocalModel(mat, grid, crack=crack)
+            phi, crack = np.asarray(pdx.limit.standing_wave(grid, (1, 1))), None
+        local = pdx.limit.LocalModel(mat, grid, crack=crack)
         steps = 4 * n // 8
         dt = 0.25 / c / steps
-        res = pdx.local_reference(local, phi, np.zeros_like(phi), dt=dt, steps=steps, save_every=steps)
+        res = pdx.limit.local_reference(local, phi, np.zeros_like(phi), dt=dt, steps=steps, save_every=steps)
         exact = math.cos(c * 2 * np.pi * math.sqrt(2) * 0.25 / c) * phi
         errors.append(float(np.linalg.norm(res.saved[-1] - exact) / np.linalg.norm(exact)))
     rate = np.polyfit(np.log(hs), np.log(errors), 1)[0]
@@ -164,7 +164,7 @@ def test_local_model_force_is_minus_grad_energy():
     mask[4:7, 3:5] = False
     for boundary in ("periodic", "dirichlet", "free"):
         grid = pdx.Grid((12, 10), 0.1, boundary, mask=mask)
-        local = pdx.LocalModel(mat, grid, crack=[(0.05, 0.52), (0.9, 0.52)])
+        local = pdx.limit.LocalModel(mat, grid, crack=[(0.05, 0.52), (0.9, 0.52)])
         u = jax.random.normal(jax.random.PRNGKey(0), grid.shape) * jnp.asarray(mask)
         force, grad = jax.jit(lambda u: (local.force(u), jax.grad(local.energy)(u)))(u)
         np.testing.assert_allclose(force, -grad * jnp.asarray(mask) / grid.cell_area, rtol=1e-12, atol=1e-12)
@@ -195,7 +195,7 @@ def linear_material():
 
 @pytest.fixture(scope="module")
 def smooth_study(linear_material):
-    return pdx.convergence_study(linear_material, HORIZONS, data="mode", mode=(1, 1), **STUDY)
+    return pdx.limit.convergence_study(linear_material, HORIZONS, data="mode", mode=(1, 1), **STUDY)
 
 
 def test_compatible_route_converges_at_order_two(smooth_study):
@@ -214,7 +214,7 @@ def test_plain_rule_plateau_is_predicted_by_its_modulus(smooth_study):
 
 
 def test_precracked_run_approaches_the_cracked_local_solution(linear_material):
-    study = pdx.convergence_study(linear_material, HORIZONS, data="precrack", mode=(1, 0), band=1.0, **STUDY)
+    study = pdx.limit.convergence_study(linear_material, HORIZONS, data="precrack", mode=(1, 0), band=1.0, **STUDY)
     err = study.error[1, :, -1]  # compatible, at the last time, away from the eps-band
     assert np.all(np.diff(err) < 0), err
     print(f"precrack: errors {err}, measured rate {study.rate[1, -1]:.2f}")
@@ -231,35 +231,35 @@ def test_bad_input(grid16, model16, field16):
     with pytest.raises(ValueError, match=r"horizons\[1\] = 1 must lie in \[spacing, body size\)"):
         pdx.horizon_sweep(mat, grid16, [0.1, 1.0], *field16, dt=1e-3, steps=2)
     with pytest.raises(ValueError, match="MiB allowed"):
-        pdx.sweep([model16] * 8, *field16, dt=1e-3, steps=1000, memory_limit=2**20)
+        pdx.batch.sweep([model16] * 8, *field16, dt=1e-3, steps=1000, memory_limit=2**20)
     with pytest.raises(ValueError, match="between 1 and the 1 visible devices"):
-        pdx.sweep([model16], *field16, dt=1e-3, steps=2, devices=2)
+        pdx.batch.sweep([model16], *field16, dt=1e-3, steps=2, devices=2)
     with pytest.raises(ValueError, match="models must be a non-empty"):
-        pdx.sweep([], *field16, dt=1e-3, steps=2)
+        pdx.batch.sweep([], *field16, dt=1e-3, steps=2)
     other = pdx.Model(_material(3 / 16), grid16)
     with pytest.raises(ValueError, match="differs from models\\[0\\] in its static configuration"):
-        pdx.sweep([model16, other], *field16, dt=1e-3, steps=2)
+        pdx.batch.sweep([model16, other], *field16, dt=1e-3, steps=2)
     with pytest.raises(ValueError, match="exceeds its stable_time_step"):
-        pdx.sweep([model16], *field16, dt=1.0, steps=2)
+        pdx.batch.sweep([model16], *field16, dt=1.0, steps=2)
     with pytest.raises(ValueError, match="one length"):
-        pdx.parameter_sweep(model16, *field16, dt=1e-3, steps=2, fp0=[1.0, 2.0], finf=[1.0, 2.0, 3.0])
+        pdx.batch.parameter_sweep(model16, *field16, dt=1e-3, steps=2, fp0=[1.0, 2.0], finf=[1.0, 2.0, 3.0])
     with pytest.raises(ValueError, match="fp0 must be finite and > 0"):
-        pdx.parameter_sweep(model16, *field16, dt=1e-3, steps=2, fp0=[1.0, -2.0])
+        pdx.batch.parameter_sweep(model16, *field16, dt=1e-3, steps=2, fp0=[1.0, -2.0])
     with pytest.raises(ValueError, match="one ratio"):
-        pdx.pair_sweep(mat, [pdx.Grid((16, 16), 1 / 16), pdx.Grid((16, 16), 1 / 20)], [2 / 16, 3 / 20], None, dt=1e-3, steps=2)
+        pdx.batch.pair_sweep(mat, [pdx.Grid((16, 16), 1 / 16), pdx.Grid((16, 16), 1 / 20)], [2 / 16, 3 / 20], None, dt=1e-3, steps=2)
     with pytest.raises(ValueError, match="save must be one of"):
-        pdx.sweep([model16], *field16, dt=1e-3, steps=2, save="everything")
+        pdx.batch.sweep([model16], *field16, dt=1e-3, steps=2, save="everything")
     with pytest.raises(ValueError, match="quadrature must be one of"):
         pdx.Model(mat, grid16, "compatible")
 
 
 def test_sweep_is_differentiable(grid16):
     model = pdx.Model(_material(1.25 / 16), grid16)  # a small stencil: a cheap compile
-    u0 = pdx.standing_wave(grid16, (1, 1), 1e-3)
+    u0 = pdx.limit.standing_wave(grid16, (1, 1), 1e-3)
     direction = jax.random.normal(jax.random.PRNGKey(1), u0.shape)
 
     def final_norm(u0):
-        return pdx.sweep([model], u0, 0 * u0, dt=0.01, steps=STEPS, save_every=EVERY, save="norm").saved[0, -1]
+        return pdx.batch.sweep([model], u0, 0 * u0, dt=0.01, steps=STEPS, save_every=EVERY, save="norm").saved[0, -1]
 
     slope = jnp.sum(jax.grad(final_norm)(u0) * direction)
     # central difference, error ~ step^2: 4e-6 relative at 1e-6, 4e-8 at 1e-7 (measured)

@@ -236,7 +236,7 @@ def test_memory_check_refuses_exactly_past_the_estimate():
 
 def test_notch_is_an_array_leaf_stacked_by_vmap():
     """The notch's per-bond field is a pytree leaf (passed at run time), and models with it stack and vmap."""
-    from peridax import _sweep
+    from peridax.batch import _sweep as _sweep
 
     mat = pdx.Material(potential=pdx.Exponential(fp0=1.3, finf=0.02), influence=pdx.Linear(), horizon=3 / N, density=1.7)
     grid = pdx.Grid((N, N), 1.0 / N, boundary="dirichlet")

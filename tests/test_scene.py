@@ -11,9 +11,9 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import peridax as pdx
-from peridax import _scene, io
-from peridax._scene import tomllib
-from peridax._schema import SceneError, dumps
+from peridax import scene as _scene, io
+from peridax.scene import tomllib
+from peridax.scene import SceneError, dumps
 
 SMALL = """
 name = "small"
@@ -187,7 +187,7 @@ def test_scene_file_not_found_lists_embedded():
 
 
 def test_public_names():
-    assert pdx.load_scene is _scene.load and pdx.build_scene is _scene.build and pdx.SceneError is SceneError
+    assert pdx.scene.load is _scene.load and pdx.scene.build is _scene.build and pdx.scene.SceneError is SceneError
 
 
 NOTCHED = SMALL.replace('name = "small"', 'name = "notched"\nnotch = [[[-0.1, 0.5], [0.4, 0.5]], [[0.6, 0.3], [0.8, 0.3], [0.8, 0.5]]]\nirreversible = true\nquadrature = "full_compatible"')

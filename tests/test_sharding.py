@@ -30,41 +30,41 @@ SCRIPT = textwrap.dedent(
     v0 = jnp.zeros_like(u0)
     mat = pdx.Material(pdx.Exponential(1.0, 5e-3), pdx.Constant(), horizon=2 / 32)
     model = pdx.Model(mat, grid)
-    dt = 0.5 * float(pdx._sweep.stable_steps(pdx.stack_models([model]))[0])
+    dt = 0.5 * float(pdx.batch._sweep.stable_steps(pdx.batch.stack_models([model]))[0])
 
     # batch sharding: 4 members (fp0 swept; the last is `model`) over 4 devices, and 3 members padded to 4
     members = [pdx.Model(pdx.Material(pdx.Exponential(f, 5e-3), pdx.Constant(), horizon=2 / 32), grid)
                for f in (0.6, 0.8, 0.9, 1.0)]
     # chunk=1: every member runs the single-run arithmetic on one device or four (a vmapped chunk
     # may round differently, and this softening field amplifies round-off over 500 steps)
-    one = pdx.sweep(members, u0, v0, dt=dt, steps=500, save_every=250, devices=1, chunk=1)
-    four = pdx.sweep(members, u0, v0, dt=dt, steps=500, save_every=250)
+    one = pdx.batch.sweep(members, u0, v0, dt=dt, steps=500, save_every=250, devices=1, chunk=1)
+    four = pdx.batch.sweep(members, u0, v0, dt=dt, steps=500, save_every=250)
     out["sharded_spec"] = str(four.saved.sharding.spec) if hasattr(four.saved, "sharding") else ""
     out["batch_diff"] = float(jnp.max(jnp.abs(four.saved - one.saved)))
-    padded = pdx.sweep(members[:3], u0, v0, dt=dt, steps=500, save_every=250)
+    padded = pdx.batch.sweep(members[:3], u0, v0, dt=dt, steps=500, save_every=250)
     out["padded_shape"] = list(padded.saved.shape)
     out["padded_diff"] = float(jnp.max(jnp.abs(padded.saved - one.saved[:3])))
     try:
-        pdx.sweep(members[:3], u0, v0, dt=dt, steps=40, save_every=20, uneven="error")
+        pdx.batch.sweep(members[:3], u0, v0, dt=dt, steps=40, save_every=20, uneven="error")
     except ValueError as e:
         out["uneven_error"] = str(e)
 
     # domain decomposition: 500 steps, with bonds past their critical stretch
     single = one.saved[3]
-    split = pdx.simulate_decomposed(model, u0, v0, dt=dt, steps=500, save_every=250)
+    split = pdx.batch.simulate_decomposed(model, u0, v0, dt=dt, steps=500, save_every=250)
     out["scale"] = float(jnp.max(jnp.abs(single)))
     out["split_diff"] = float(jnp.max(jnp.abs(split.saved - single)))
     u = single[-1]
     eta = jnp.abs(jnp.roll(u, -1, axis=0) - u)
     out["softened_fraction"] = float(jnp.mean(eta > mat.critical_stretch(grid.spacing)))
     dirichlet = pdx.Model(mat, pdx.Grid((32, 24), 1 / 32, "dirichlet"))
-    d_single = pdx.sweep([dirichlet], u0[:, :24], v0[:, :24], dt=dt, steps=100, save_every=100, devices=1)
-    d_split = pdx.simulate_decomposed(dirichlet, u0[:, :24], v0[:, :24], dt=dt, steps=100, save_every=100, devices=2)
+    d_single = pdx.batch.sweep([dirichlet], u0[:, :24], v0[:, :24], dt=dt, steps=100, save_every=100, devices=1)
+    d_split = pdx.batch.simulate_decomposed(dirichlet, u0[:, :24], v0[:, :24], dt=dt, steps=100, save_every=100, devices=2)
     out["dirichlet_diff"] = float(jnp.max(jnp.abs(d_split.saved - d_single.saved[0])))
     for name, shape in (("indivisible_error", (30, 32)), ("thin_error", (4, 32))):
         try:
             m = pdx.Model(mat, pdx.Grid(shape, 1 / 32, "periodic"))
-            pdx.simulate_decomposed(m, jnp.zeros(shape), jnp.zeros(shape), dt=dt, steps=2)
+            pdx.batch.simulate_decomposed(m, jnp.zeros(shape), jnp.zeros(shape), dt=dt, steps=2)
         except ValueError as e:
             out[name] = str(e)
     print("RESULT" + json.dumps(out))

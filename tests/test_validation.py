@@ -32,10 +32,10 @@ def chunks(**kw):
     """simulate_chunks with one argument changed; refusals come at the call, before any chunk runs."""
     args = dict(dt=1e-3, chunks=2, steps_per_chunk=2)
     args.update(kw)
-    return pdx.simulate_chunks(MODEL, U, U, **args)
+    return pdx.integrate.simulate_chunks(MODEL, U, U, **args)
 
 
-LOCAL = pdx.LocalModel(MAT, GRID)
+LOCAL = pdx.limit.LocalModel(MAT, GRID)
 
 
 def _potential_rows():
@@ -173,29 +173,29 @@ BAD = _potential_rows() + [
     ("simulate_chunks(dt=nan)", lambda: chunks(dt=np.nan), ValueError, "dt must be finite and > 0, got nan"),
     ("simulate_chunks(dt > stable)", lambda: chunks(dt=10 * float(MODEL.stable_time_step())), ValueError, "simulate_chunks: dt.*stable_time_step"),
     ("simulate_chunks(work_so_far nan)", lambda: chunks(work_so_far=(np.nan, 0.0)), ValueError, "work_so_far"),
-    ("simulate_decomposed(body_force)", lambda: pdx.simulate_decomposed(MODEL, U, U, dt=1e-3, steps=2, body_force=U), ValueError, "simulate_decomposed does not support body_force"),
-    ("simulate_decomposed(irreversible)", lambda: pdx.simulate_decomposed(MODEL, U, U, dt=1e-3, steps=2, irreversible=True), ValueError, "simulate_decomposed does not support irreversible"),
-    ("simulate_decomposed(steps=0)", lambda: pdx.simulate_decomposed(MODEL, U, U, dt=1e-3, steps=0), ValueError, "steps.*>= 1"),
-    ("simulate_decomposed(dt float32 underflow)", lambda: pdx.simulate_decomposed(MODEL, U.astype(jnp.float32), U.astype(jnp.float32), dt=1e-46, steps=2), ValueError, "dt.*float32"),
-    ("local_reference(boundary_displacement)", lambda: pdx.local_reference(LOCAL, U, U, dt=1e-3, steps=2, boundary_displacement=lambda t, x: t), ValueError, "local_reference does not support boundary_displacement"),
-    ("local_reference(u0 float16)", lambda: pdx.local_reference(LOCAL, U.astype(jnp.float16), U, dt=1e-3, steps=2), TypeError, "supported dtypes"),
-    ("local_reference(dt > stable)", lambda: pdx.local_reference(LOCAL, U, U, dt=1.0, steps=2), ValueError, "local_reference: dt.*local.stable_time_step"),
-    ("sweep(steps=0)", lambda: pdx.sweep([MODEL], U, U, dt=1e-3, steps=0), ValueError, "steps.*>= 1"),
-    ("sweep(unknown option)", lambda: pdx.sweep([MODEL], U, U, dt=1e-3, steps=2, bodyforce=U), TypeError, "unknown options.*bodyforce"),
-    ("sweep(body_force shape)", lambda: pdx.sweep([MODEL], U, U, dt=1e-3, steps=2, body_force=jnp.zeros((3, 3))), ValueError, "body_force.*shape"),
-    ("sweep(u0 bfloat16)", lambda: pdx.sweep([MODEL], U.astype(jnp.bfloat16), U, dt=1e-3, steps=2), TypeError, "supported dtypes"),
+    ("simulate_decomposed(body_force)", lambda: pdx.batch.simulate_decomposed(MODEL, U, U, dt=1e-3, steps=2, body_force=U), ValueError, "simulate_decomposed does not support body_force"),
+    ("simulate_decomposed(irreversible)", lambda: pdx.batch.simulate_decomposed(MODEL, U, U, dt=1e-3, steps=2, irreversible=True), ValueError, "simulate_decomposed does not support irreversible"),
+    ("simulate_decomposed(steps=0)", lambda: pdx.batch.simulate_decomposed(MODEL, U, U, dt=1e-3, steps=0), ValueError, "steps.*>= 1"),
+    ("simulate_decomposed(dt float32 underflow)", lambda: pdx.batch.simulate_decomposed(MODEL, U.astype(jnp.float32), U.astype(jnp.float32), dt=1e-46, steps=2), ValueError, "dt.*float32"),
+    ("local_reference(boundary_displacement)", lambda: pdx.limit.local_reference(LOCAL, U, U, dt=1e-3, steps=2, boundary_displacement=lambda t, x: t), ValueError, "local_reference does not support boundary_displacement"),
+    ("local_reference(u0 float16)", lambda: pdx.limit.local_reference(LOCAL, U.astype(jnp.float16), U, dt=1e-3, steps=2), TypeError, "supported dtypes"),
+    ("local_reference(dt > stable)", lambda: pdx.limit.local_reference(LOCAL, U, U, dt=1.0, steps=2), ValueError, "local_reference: dt.*local.stable_time_step"),
+    ("sweep(steps=0)", lambda: pdx.batch.sweep([MODEL], U, U, dt=1e-3, steps=0), ValueError, "steps.*>= 1"),
+    ("sweep(unknown option)", lambda: pdx.batch.sweep([MODEL], U, U, dt=1e-3, steps=2, bodyforce=U), TypeError, "unknown options.*bodyforce"),
+    ("sweep(body_force shape)", lambda: pdx.batch.sweep([MODEL], U, U, dt=1e-3, steps=2, body_force=jnp.zeros((3, 3))), ValueError, "body_force.*shape"),
+    ("sweep(u0 bfloat16)", lambda: pdx.batch.sweep([MODEL], U.astype(jnp.bfloat16), U, dt=1e-3, steps=2), TypeError, "supported dtypes"),
     # -- pre-cracks
-    ("crack_opening(grid=None)", lambda: pdx.crack_opening(None, CRACK, 1.0), TypeError, "grid"),
-    ("crack_opening(grid=model)", lambda: pdx.crack_opening(MODEL, CRACK, 1.0), TypeError, "grid"),
-    ("crack_opening(one point)", lambda: pdx.crack_opening(GRID, [[0.5, 0.5]], 1.0), ValueError, "points"),
-    ("crack_opening(points (2, 3))", lambda: pdx.crack_opening(GRID, np.zeros((2, 3)), 1.0), ValueError, "points"),
-    ("crack_opening(points nan)", lambda: pdx.crack_opening(GRID, [[0.2, np.nan], [0.7, 0.5]], 1.0), ValueError, "points.*finite"),
-    ("crack_opening(repeated point)", lambda: pdx.crack_opening(GRID, [[0.2, 0.5], [0.2, 0.5]], 1.0), ValueError, "points"),
-    ("crack_opening(outside)", lambda: pdx.crack_opening(GRID, [[2.0, 2.0], [3.0, 3.0]], 1.0), ValueError, "points.*inside"),
-    ("crack_opening(jump=nan)", lambda: pdx.crack_opening(GRID, CRACK, np.nan), ValueError, "jump.*finite"),
-    ("crack_opening(jump=inf)", lambda: pdx.crack_opening(GRID, CRACK, np.inf), ValueError, "jump"),
-    ("crack_opening(jump=str)", lambda: pdx.crack_opening(GRID, CRACK, "1"), TypeError, "jump"),
-    ("crack_opening(jump=None)", lambda: pdx.crack_opening(GRID, CRACK, None), TypeError, "jump"),
+    ("crack_opening(grid=None)", lambda: pdx.fracture.crack_opening(None, CRACK, 1.0), TypeError, "grid"),
+    ("crack_opening(grid=model)", lambda: pdx.fracture.crack_opening(MODEL, CRACK, 1.0), TypeError, "grid"),
+    ("crack_opening(one point)", lambda: pdx.fracture.crack_opening(GRID, [[0.5, 0.5]], 1.0), ValueError, "points"),
+    ("crack_opening(points (2, 3))", lambda: pdx.fracture.crack_opening(GRID, np.zeros((2, 3)), 1.0), ValueError, "points"),
+    ("crack_opening(points nan)", lambda: pdx.fracture.crack_opening(GRID, [[0.2, np.nan], [0.7, 0.5]], 1.0), ValueError, "points.*finite"),
+    ("crack_opening(repeated point)", lambda: pdx.fracture.crack_opening(GRID, [[0.2, 0.5], [0.2, 0.5]], 1.0), ValueError, "points"),
+    ("crack_opening(outside)", lambda: pdx.fracture.crack_opening(GRID, [[2.0, 2.0], [3.0, 3.0]], 1.0), ValueError, "points.*inside"),
+    ("crack_opening(jump=nan)", lambda: pdx.fracture.crack_opening(GRID, CRACK, np.nan), ValueError, "jump.*finite"),
+    ("crack_opening(jump=inf)", lambda: pdx.fracture.crack_opening(GRID, CRACK, np.inf), ValueError, "jump"),
+    ("crack_opening(jump=str)", lambda: pdx.fracture.crack_opening(GRID, CRACK, "1"), TypeError, "jump"),
+    ("crack_opening(jump=None)", lambda: pdx.fracture.crack_opening(GRID, CRACK, None), TypeError, "jump"),
 ]
 
 
@@ -251,7 +251,7 @@ VALID = (
         ("mat.dispersion(0 .. 1e30)", lambda: MAT.dispersion(jnp.asarray([0.0, 1e-30, 1.0, 1e3, 1e30]))),
         ("mat.critical_stretch(0 .. 1e30)", lambda: MAT.critical_stretch(jnp.asarray([0.0, 1e-30, 1.0, 1e30]))),
         ("grid.coordinates", lambda: GRID.coordinates(pad=3)),
-        ("crack_opening(1e-8 .. 1e8 crit)", lambda: [pdx.crack_opening(GRID, CRACK, j * CRIT) for j in (1e-8, 1.0, 1e8)]),
+        ("crack_opening(1e-8 .. 1e8 crit)", lambda: [pdx.fracture.crack_opening(GRID, CRACK, j * CRIT) for j in (1e-8, 1.0, 1e8)]),
     ]
     + [
         (f"model[{i}] constants", lambda m=m: (m.stable_time_step(), m.shear_modulus, m.energy_release_rate, m.dispersion(jnp.ones((3, 2)) * 40.0)))
@@ -264,7 +264,7 @@ VALID = (
         for dt in (np.float32, np.float64)
     ]
     + [
-        ("model energy, force across a 1e8 crit pre-crack", lambda: (MODEL.energy(pdx.crack_opening(GRID, CRACK, 1e8 * CRIT)), MODEL.force(pdx.crack_opening(GRID, CRACK, 1e8 * CRIT)))),
+        ("model energy, force across a 1e8 crit pre-crack", lambda: (MODEL.energy(pdx.fracture.crack_opening(GRID, CRACK, 1e8 * CRIT)), MODEL.force(pdx.fracture.crack_opening(GRID, CRACK, 1e8 * CRIT)))),
         (
             "simulate with 1e6 crit velocities, float32",
             lambda: pdx.simulate(MODEL, _field(CRIT, np.float32), _field(1e6 * CRIT, np.float32), dt=0.5 * float(MODEL.stable_time_step()), steps=4),
@@ -289,7 +289,7 @@ def test_numpy_integer_counts_run_like_python_ints():
     a = pdx.simulate(MODEL, u0, U, dt=dt, steps=np.int64(4), save_every=np.int32(2))
     b = pdx.simulate(MODEL, u0, U, dt=dt, steps=4, save_every=2)
     np.testing.assert_array_equal(a.u, b.u)
-    parts = list(pdx.simulate_chunks(MODEL, u0, U, dt=dt, chunks=np.int64(2), steps_per_chunk=np.int64(2), start_chunk=np.int8(0)))
+    parts = list(pdx.integrate.simulate_chunks(MODEL, u0, U, dt=dt, chunks=np.int64(2), steps_per_chunk=np.int64(2), start_chunk=np.int8(0)))
     np.testing.assert_array_equal(parts[-1].t[-1], b.t[-1])
-    swept = pdx.sweep([MODEL], u0, U, dt=dt, steps=np.int64(4), save_every=np.uint8(2))
+    swept = pdx.batch.sweep([MODEL], u0, U, dt=dt, steps=np.int64(4), save_every=np.uint8(2))
     assert swept.saved.shape == (1, 3, 16, 16)

@@ -1,0 +1,68 @@
+"""``pdx.simulate(...)`` against a user's ``jax.jit`` of it: the same program, the same speed.
+
+peridax asks XLA for 512-bit CPU vectors once, for the whole process (``peridax/_compile.py``),
+so a user's own ``jax.jit`` around peridax code compiles with the same width as peridax's
+entry points. This script times, in turns, a whole run (``steps`` steps of a periodic
+standing wave) called three ways: ``pdx.simulate`` itself, ``jax.jit`` of a function of
+``(model, u0, v0)`` that calls it, and ``equinox.filter_jit`` of the same; and reports each
+against the plain call.
+
+    python benchmarks/jit_styles.py      # ~1 min on 2 idle cores; writes benchmarks/results/jit_styles.json
+"""
+
+from __future__ import annotations
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from harness import interleaved, markdown_table, write_json
+from harness import parser as harness_parser
+
+import peridax as pdx
+
+
+def run_styles(n: int, m: int, steps: int, dtype) -> dict:
+    h = 1.0 / n
+    mat = pdx.Material(potential=pdx.Exponential(fp0=1.0, finf=0.05), influence=pdx.Constant(), horizon=m * h, density=1.0)
+    model = pdx.Model(mat, pdx.Grid((n, n), h, boundary="periodic"))
+    x = model.grid.coordinates().astype(dtype)
+    u0 = (1e-3 * jnp.sin(2 * jnp.pi * x[..., 0]) * jnp.sin(2 * jnp.pi * x[..., 1])).astype(dtype)
+    v0 = jnp.zeros_like(u0)
+    dt = 0.5 * float(model.stable_time_step())
+
+    def run(model, u0, v0):
+        return pdx.simulate(model, u0, v0, dt=dt, steps=steps, save_every=steps).u
+
+    user_jit, user_filter_jit = jax.jit(run), eqx.filter_jit(run)
+    calls = {
+        "pdx.simulate": lambda: run(model, u0, v0).block_until_ready(),
+        "jax.jit(run)": lambda: user_jit(model, u0, v0).block_until_ready(),
+        "eqx.filter_jit(run)": lambda: user_filter_jit(model, u0, v0).block_until_ready(),
+    }
+    same = bool(np.array_equal(np.asarray(run(model, u0, v0)), np.asarray(user_jit(model, u0, v0))))
+    best = interleaved(calls, seconds=4.0, min_rounds=5)
+    plain = best["pdx.simulate"]["wall_s"]
+    return {
+        "n": n, "m": m, "steps": steps, "dtype": np.dtype(dtype).name, "bitwise_equal": same,
+        "times": best, "ratio_to_plain": {k: v["wall_s"] / plain for k, v in best.items()},
+    }
+
+
+def main(argv=None) -> dict:
+    parser = harness_parser(__doc__, "jit_styles.json")
+    parser.add_argument("--grids", type=int, nargs="*", default=[256, 512])
+    parser.add_argument("--steps", type=int, default=50)
+    args = parser.parse_args(argv)
+    rows = [run_styles(n, 3, args.steps, d) for n in args.grids for d in (np.float32, np.float64)]
+    print(markdown_table(
+        ["n", "dtype", "pdx.simulate ms", "jax.jit(run) / plain", "eqx.filter_jit(run) / plain", "bitwise equal"],
+        [[r["n"], r["dtype"], f"{1e3 * r['times']['pdx.simulate']['wall_s']:.1f}", f"{r['ratio_to_plain']['jax.jit(run)']:.3f}",
+          f"{r['ratio_to_plain']['eqx.filter_jit(run)']:.3f}", r["bitwise_equal"]] for r in rows],
+    ))
+    return write_json(args.out, {"xla_flags": __import__("os").environ.get("XLA_FLAGS", ""), "rows": rows})
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,199 @@
+r"""Runs across devices: a sweep's batch axis on a ``Mesh``, and one run split into slabs with halo exchange.
+
+**Batch sharding.** A stacked model and its initial data are placed with a
+``NamedSharding(Mesh(devices, ("batch",)), PartitionSpec("batch"))``; the loop
+runs under ``shard_map`` over that mesh, each device on its own members, no communication.
+
+**Domain decomposition.** One run on ``P`` devices: the grid is cut along x
+into ``P`` slabs of ``nx / P`` rows. Each step, every slab receives the
+``pad`` (stencil width) rows on either side from its neighbours
+(``lax.ppermute``, a ring for periodic grids, zeros at the ends for a
+zero Dirichlet collar) and evaluates the model's own force kernel on the
+extended slab; rows whose stencil reaches past the extension are discarded.
+The arithmetic of every kept node is that of the single-device run.
+
+**Several hosts.** JAX's own ``jax.distributed.initialize(coordinator_address,
+num_processes, process_id)`` on every host, before any other JAX call, makes
+``jax.devices()`` list the devices of all hosts; the functions here then use
+them like local ones.
+"""
+
+from __future__ import annotations
+
+import os
+from typing import Any, Sequence
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jax.sharding import Mesh, NamedSharding, PartitionSpec
+from jaxtyping import Array
+
+from .. import _checks, _compile
+from ..integrate import _simulate as _integrate
+from .._grid import Grid
+from .._model import Model
+from ..integrate._solution import Solution, report
+from ..integrate._stepper import Health, Rigid, solve
+from ..integrate._terms import FieldTerm
+
+
+def resolve_devices(devices: int | Sequence[Any] | None) -> list:
+    """The devices to use: ``None`` (all visible), a count (the first ones) or an explicit list."""
+    visible = jax.devices()
+    if devices is None:
+        return list(visible)
+    if isinstance(devices, (int, np.integer)) and not isinstance(devices, bool):
+        if not 1 <= devices <= len(visible):
+            raise ValueError(f"devices must be between 1 and the {len(visible)} visible devices, got {devices}")
+        return list(visible[:devices])
+    devices = list(devices)
+    if not devices:
+        raise ValueError("devices must name at least one device")
+    return devices
+
+
+def batch_mesh(devices: list) -> Mesh | None:
+    """The one-axis ``("batch",)`` mesh over ``devices`` (``None`` for a single device)."""
+    return None if len(devices) == 1 else Mesh(np.asarray(devices), ("batch",))
+
+
+def shard_batch(tree, devices: list):
+    """Place every array leaf of ``tree`` with its leading (batch) axis split over ``devices``."""
+    if len(devices) == 1:
+        return tree
+    sharding = NamedSharding(batch_mesh(devices), PartitionSpec("batch"))
+    return jax.tree.map(lambda x: jax.device_put(x, sharding) if eqx.is_array(x) else x, tree)
+
+
+def available_memory(device) -> int | None:
+    """Bytes a run may use on ``device``: its reported limit, else the host's available memory."""
+    stats = device.memory_stats() if hasattr(device, "memory_stats") else None
+    if stats and "bytes_limit" in stats:
+        return int(stats["bytes_limit"]) - int(stats.get("bytes_in_use", 0))
+    try:
+        with open("/proc/meminfo") as f:
+            for line in f:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except OSError:
+        pass
+    return os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_AVPHYS_PAGES") if hasattr(os, "sysconf") else None
+
+
+DECOMPOSED_SAVES = ("u", "uv", "norm")
+
+
+def simulate_decomposed(model: Model, u0, v0, *, dt, steps: int, save_every: int = 1, save: str = "u",
+                        devices: int | Sequence[Any] | None = None, allow_unstable: bool = False, throw: bool = True,
+                        max_displacement: float | None = None, start_step: int = 0, **unsupported: Any):
+    """One run of ``model`` split across ``devices`` by slabs along x with halo exchange (``shard_map``).
+
+    The stepper of :func:`peridax.simulate` over a halo-exchanged force term; run health is global
+    (``pmax`` over the slabs), as is the rigid-motion split of periodic grids.
+
+    Args:
+        model: a periodic model, or a Dirichlet model without a mask (zero collar).
+        u0, v0, dt, steps, save_every, allow_unstable, throw, max_displacement, start_step: as in
+            :func:`peridax.simulate`.
+        save: ``"u"``, ``"uv"`` or ``"norm"`` (callables and energies cannot be split across devices).
+        devices: ``None`` (all visible), a count, or a list; their number must divide ``nx``
+            and leave at least ``model.pad`` rows per slab.
+        unsupported: the other options of :func:`peridax.simulate` (``body_force``,
+            ``boundary_displacement``, ``irreversible``, ``max_energy_residual``, ``adjoint``,
+            ``history0``) are refused by name.
+    Returns:
+        A :class:`peridax.Solution` (``saved`` as asked), equal to the single-device run to round-off.
+    """
+    _checks.refuse("simulate_decomposed", {k: (None if v == "autodiff" else v) for k, v in unsupported.items()}, (),
+                   "a slab's force is the model's own kernel on a zero-collar or periodic extended slab, with no loads, "
+                   "bond history or energies; use simulate or sweep")
+    grid, p = model.grid, model.pad
+    if grid.boundary not in ("periodic", "dirichlet") or (grid.boundary == "dirichlet" and grid.is_masked):
+        raise ValueError(f"simulate_decomposed supports periodic grids and unmasked dirichlet grids; got {grid.boundary!r}"
+                         + (" with a mask" if grid.is_masked else ""))
+    _checks.choice("save", save, DECOMPOSED_SAVES)
+    devices = resolve_devices(devices)
+    n, nx = len(devices), grid.shape[0]
+    if nx % n or nx // n < p:
+        raise ValueError(f"grid.shape[0] = {nx} must split into {n} slabs of equal height >= the stencil width {p} "
+                         f"(nx divisible by the device count); use {n} devices with nx a multiple of {n}, or fewer devices")
+    run = _integrate.prepare(model, u0, v0, dt=dt, steps=steps, save_every=save_every, allow_unstable=allow_unstable,
+                             throw=throw, max_displacement=max_displacement, start_step=start_step, path="simulate_decomposed")
+    slab = _slab_model(model, nx // n)
+    mesh = Mesh(np.asarray(devices), ("x",))
+    fields = NamedSharding(mesh, PartitionSpec("x", None))
+    rigid = _rigid(model, run.u0, run.v0) if grid.boundary == "periodic" else None  # on the whole fields, as simulate
+    u0, v0 = (jax.device_put(a, fields) for a in (run.u0, run.v0))
+    t, u, v, observed, health = _decomposed(slab, u0, v0, run.dt, mesh, p, run.n_saves, run.save_every, save, run.limits,
+                                            run.n0, rigid)
+    sol = Solution(t=t, dt=run.dt, first_bad_step=health.step, bad_check=health.check, bad_value=health.value,
+                   u=u, v=v, observed=observed, kept=save)
+    return report(sol, throw)
+
+
+class HaloTerm(FieldTerm):
+    """The slab model's force on a slab extended by ``pad`` rows from each neighbour (``ppermute``); global reductions."""
+
+    slab: Model
+    pad: int = eqx.field(static=True)
+    to_right: tuple = eqx.field(static=True)
+    to_left: tuple = eqx.field(static=True)
+    in_body = None
+
+    @property
+    def cell_area(self) -> float:
+        return self.slab.grid.cell_area
+
+    def density(self, dtype) -> Array:
+        return self.slab.material.density.astype(dtype)
+
+    def evaluate(self, u: Array, g: Array | None, history: Array | None) -> tuple[Array, None]:
+        p, rows = self.pad, u.shape[0]
+        below = jax.lax.ppermute(u[-p:], "x", list(self.to_right))  # my last rows are my right neighbour's left halo
+        above = jax.lax.ppermute(u[:p], "x", list(self.to_left))
+        return self.slab.force(jnp.concatenate([below, u, above]))[p : p + rows], None
+
+    def potential(self, u: Array, g: Array | None, history: Array | None) -> Array:
+        raise ValueError("simulate_decomposed saves no energies")
+
+    def total(self, x: Array) -> Array:
+        return jax.lax.psum(jnp.sum(x), "x")
+
+    def peak(self, x: Array) -> Array:
+        return jax.lax.pmax(jnp.max(x), "x")
+
+
+def _slab_model(model: Model, rows: int) -> Model:
+    """The model on one slab extended by ``pad`` rows each side, with the full model's offsets and areas."""
+    g, p = model.grid, model.pad
+    grid = Grid((rows + 2 * p, g.shape[1]), g.spacing, g.boundary)
+    slab = Model(model.material, grid, model.quadrature)
+    if not np.array_equal(slab.offsets, model.offsets):  # the model was built with a larger stencil_radius
+        slab = Model(model.material, grid, model.quadrature, stencil_radius=p)
+    return eqx.tree_at(lambda s: s.area, slab, model.area)
+
+
+@_compile.jit
+def _rigid(model: Model, u0: Array, v0: Array) -> Rigid:
+    """The rigid motion simulate splits off, from the whole (unsharded) fields."""
+    return Rigid.of(jnp.asarray(model.grid.mask), u0, v0)
+
+
+@_compile.jit
+def _decomposed(slab, u0, v0, dt, mesh, p, n_saves, save_every, save, limits, n0, rigid):
+    n = mesh.devices.size
+    ring = slab.grid.boundary == "periodic"
+    to_right = tuple((i, (i + 1) % n) for i in range(n) if ring or i + 1 < n)
+    to_left = tuple((i, (i - 1) % n) for i in range(n) if ring or i > 0)
+    term = HaloTerm(slab, p, to_right, to_left)
+
+    def run(u, v, rigid):
+        sol = solve(term, u, v, dt, n_saves=n_saves, save_every=save_every, save=save, limits=limits, n0=n0, rigid=rigid)
+        return sol.t, sol.u, sol.v, sol.observed, Health(sol.first_bad_step, sol.bad_check, sol.bad_value)
+
+    spec, whole = PartitionSpec(None, "x", None), PartitionSpec()
+    out = (whole, spec, spec if save == "uv" else None, whole if save == "norm" else None, whole)
+    fields = PartitionSpec("x", None)
+    return jax.shard_map(run, mesh=mesh, in_specs=(fields, fields, whole), out_specs=out, check_vma=False)(u0, v0, rigid)

@@ -1,0 +1,31 @@
+"""Fracture: damage, broken bonds, the crack set, its length and tips, nucleation, the LEFM energy, notches and pre-cracks."""
+
+from ._crackfield import crack_path_length as crack_path_length
+from ._crackfield import mode_iii_crack_field as mode_iii_crack_field
+from ._cracks import crack_opening as crack_opening
+from ._cracks import opened_crack_energy as opened_crack_energy
+from ._cracks import periodic_step as periodic_step
+from ._crackset import CrackSet as CrackSet
+from ._crackset import crack_set as crack_set
+from ._crackset import crack_tips as crack_tips
+from ._cracktrack import crack_history as crack_history
+from ._cracktrack import track_tips as track_tips
+from ._diagnostics import Nucleation as Nucleation
+from ._diagnostics import bond_critical_stretch as bond_critical_stretch
+from ._diagnostics import bond_elongation as bond_elongation
+from ._diagnostics import crack_length as crack_length
+from ._diagnostics import critical_bonds as critical_bonds
+from ._diagnostics import critical_count as critical_count
+from ._diagnostics import damage as damage
+from ._diagnostics import lefm_energy as lefm_energy
+from ._diagnostics import nucleation as nucleation
+from ._diagnostics import unstable_area as unstable_area
+from ._diagnostics import unstable_neighborhoods as unstable_neighborhoods
+from ._experiments import edge_crack_scene as edge_crack_scene
+from ._experiments import griffith_displacement as griffith_displacement
+from ._experiments import mode_iii_edge_crack as mode_iii_edge_crack
+from ._experiments import nucleation_plate as nucleation_plate
+from ._experiments import nucleation_report as nucleation_report
+from ._experiments import nucleation_scene as nucleation_scene
+from ._experiments import track_crack as track_crack
+from .._irreversible import bond_history as bond_history

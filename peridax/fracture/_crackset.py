@@ -1,0 +1,353 @@
+r"""The crack set of a field, its length, tips and process zone (docs/physics.md §3, §5).
+
+Host-side diagnostics (numpy on concrete arrays, not traceable), built on the public
+model API (``model.offsets``, ``model.grid``, :func:`peridax.fracture.critical_bonds`).
+
+* A **face** is the unit segment between two neighbouring nodes ``p`` and ``p + e``
+  (``e = (1, 0)`` or ``(0, 1)``), drawn on the dual grid through the cells' corners. It
+  belongs to the **crack set** ``S`` when the jump across it alone is past the critical
+  stretch of the longest bond of the stencil, ``|u_{p+e} - u_p| > opening sqrt(r_max) rbar``
+  (default ``opening = 1``), or when the model's notch cuts it. Such a jump breaks every
+  bond that crosses the face: the finite-eps jump set. In a smooth field a face needs
+  ``|grad u| > m opening rbar / sqrt(eps)``, ``m`` times the strain that breaks the longest
+  bonds, so a process zone or a damage spot is not crack. Pieces of ``S`` shorter than
+  ``min_length`` (default ``eps``) are dropped as spots.
+* A bond **crosses** ``S`` when the cells its segment passes through (from node to node)
+  are separated by a face of ``S``. The **crack length** is the Cauchy-Crofton count of
+  the broken bonds that cross ``S``, ``L = sum_o c_o N_o^cross`` with the weights of
+  :func:`peridax.crack_length`; the broken bonds that do not cross ``S`` give
+  ``off_crack_length``, so ``crack_length = length + off_crack_length`` exactly.
+* **Tips** are the corners where ``S`` ends inside the body (degree 1 in the dual graph,
+  the four cells around the corner in ``D``, or in its periodic copy); a crack's mouth on
+  the boundary is not a tip. Branches give several tips.
+* The **process zone** is the set of nodes with a broken bond that does not cross ``S``
+  within ``process_radius`` (default ``2 eps``) of a tip; its size is the largest distance
+  of its nodes from their tip. The other such nodes are damage **spots**.
+
+Dirichlet models: ``collar=None`` means the collar is at rest. It is accepted only while no
+bond from ``D`` into the collar is past critical with the collar at 0; otherwise the call
+is refused (pass the collar's displacement, or zeros when the collar really is at rest).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import connected_components
+
+from .. import _checks
+from ._diagnostics import _crofton_weights, critical_bonds, bond_critical_stretch
+from .._model import Model
+
+_SHIFT = np.array([0.3183e-3, 0.7071e-3])  # off-lattice shift: no bond passes through a corner
+
+
+@dataclasses.dataclass(frozen=True)
+class CrackSet:
+    """The crack set of one field and its measures (m, m^2); see the module doc.
+
+    ``faces`` is ``(2, px, py)`` bool on the padded grid (the model's collar frame):
+    ``faces[a, P]`` is the face between padded nodes ``P`` and ``P + e_a``. ``crossing`` is
+    ``(K, nx, ny)``: broken bonds crossing the crack set. ``tips`` is ``(n, 2)`` (m);
+    ``process_zone_size`` ``(n,)`` (m), one per tip; ``process_zone``, ``spots`` ``(nx, ny)``
+    node masks.
+    """
+
+    faces: np.ndarray
+    crossing: np.ndarray
+    length: float
+    off_crack_length: float
+    tips: np.ndarray
+    process_zone: np.ndarray
+    process_zone_area: float
+    process_zone_size: np.ndarray
+    spots: np.ndarray
+    spots_area: float
+    spacing: float
+    pad: int
+
+    def segments(self) -> np.ndarray:
+        """Faces of the crack set as ``(M, 2, 2)`` segment endpoints (m), for plotting."""
+        out = []
+        for a in (0, 1):
+            P = np.argwhere(self.faces[a])
+            start = P + np.array([1, 0]) if a == 0 else P + np.array([0, 1])
+            end = start + (np.array([0, 1]) if a == 0 else np.array([1, 0]))
+            out.append(np.stack([start, end], axis=1))
+        return (np.concatenate(out) - self.pad) * self.spacing
+
+
+def crack_set(
+    model: Model,
+    u,
+    *,
+    collar=None,
+    history=None,
+    opening: float = 1.0,
+    min_length: float | None = None,
+    process_radius: float | None = None,
+) -> CrackSet:
+    """The crack set of ``u`` (m) on ``model``, with its length, tips and process zone (module doc).
+
+    Args:
+        u: displacement ``(nx, ny)`` (m), finite.
+        collar: dirichlet collar displacement ``(px, py)`` = ``model.padded_shape`` (m).
+        history: bond history ``(K, nx, ny)`` of an irreversible run.
+        opening: face threshold over ``sqrt(r_max) rbar``, ``>= sqrt(h / r_max)`` (the
+            nearest-neighbour bond's own critical stretch) and finite.
+        min_length: pieces of the crack set shorter than this (m) are spots, in
+            ``[0, diagonal of the box]``; default ``eps``.
+        process_radius: process zone radius around a tip (m), ``> 0``; default ``2 eps``.
+    """
+    U, body, exists = _prepare(model, u, collar)
+    eps, h = float(model.material.horizon), model.grid.spacing
+    opening, min_length, radius = _options(model, opening, min_length, process_radius, eps, h)
+    broken = np.asarray(critical_bonds(model, u, collar=collar, history=history))
+    cut = np.asarray(critical_bonds(model, np.zeros(model.grid.shape), **_rest(model)))  # the notch's bonds
+    _refuse_loose_collar(model, broken & ~cut, collar)
+    crit = opening * float(np.max(np.asarray(bond_critical_stretch(model))))
+    interior = _interior_corners(model, body)
+    faces = _pruned(model, _faces(model, U, exists, crit, cut), interior, min_length)
+    weak = _faces(model, U, exists, float(np.min(np.asarray(bond_critical_stretch(model)))), cut)
+    faces = _pruned(model, _extend(faces, weak, interior), interior, min_length)
+    crossing = broken & (_crosses(model, faces) | cut)
+    c = _crofton_weights(model.offsets, h)
+    length = float(c @ crossing.sum(axis=(1, 2)))
+    off = broken & ~crossing
+    tips = _tips(model, faces, interior)
+    pz, spots, size = _process_zone(model, np.asarray(off.any(axis=0)), tips, radius)
+    return CrackSet(
+        faces=faces,
+        crossing=crossing,
+        length=length,
+        off_crack_length=float(c @ off.sum(axis=(1, 2))),
+        tips=tips,
+        process_zone=pz,
+        process_zone_area=float(pz.sum()) * h * h,
+        process_zone_size=size,
+        spots=spots,
+        spots_area=float(spots.sum()) * h * h,
+        spacing=h,
+        pad=model.pad,
+    )
+
+
+def crack_tips(model: Model, u, **options) -> np.ndarray:
+    """Tips ``(n, 2)`` (m) of the crack set of ``u`` (keywords as :func:`crack_set`)."""
+    return crack_set(model, u, **options).tips
+
+
+def _prepare(model: Model, u, collar):
+    """Padded displacement ``U``, the padded body mask (``D`` and its periodic copies), and the nodes bonds reach."""
+    if not isinstance(model, Model):
+        raise TypeError(f"model must be a peridax.Model, got {type(model).__name__}")
+    _checks.field("u", u, model.grid.shape)
+    p, mask, boundary = model.pad, model.grid.mask, model.grid.boundary
+    if collar is not None:
+        if boundary != "dirichlet":
+            raise ValueError(f"collar is only for a dirichlet model; this one is {boundary!r}")
+        _checks.field("collar", collar, model.padded_shape)
+    u = np.asarray(u, dtype=np.float64)
+    mode = "wrap" if boundary == "periodic" else "constant"
+    body = np.pad(mask, p, mode=mode)
+    U = np.pad(u, p, mode=mode)
+    if boundary == "dirichlet":
+        g = np.zeros(model.padded_shape) if collar is None else np.asarray(collar, dtype=np.float64)
+        U = np.where(body, U, g)
+        return U, body, np.ones_like(body)
+    return U, body, body
+
+
+def _options(model, opening, min_length, radius, eps, h):
+    lowest = math.sqrt(h / float(np.max(model.bond_length)))
+    _checks.finite("opening", opening, minimum=lowest)
+    diagonal = math.hypot(*model.grid.extent)
+    min_length = eps if min_length is None else min_length
+    _checks.finite("min_length", min_length, minimum=0.0)
+    if float(min_length) > diagonal:
+        raise ValueError(f"min_length must be in [0, {diagonal:g}] m (the box's diagonal), got {min_length!r}")
+    radius = 2.0 * eps if radius is None else radius
+    _checks.positive("process_radius", radius)
+    return float(opening), float(min_length), float(radius)
+
+
+def _refuse_loose_collar(model: Model, broken: np.ndarray, collar) -> None:
+    """Refuse ``collar=None`` on a dirichlet model whose bonds into the collar are past critical at rest."""
+    if collar is not None or model.grid.boundary != "dirichlet":
+        return
+    loose = int(np.sum(broken & ~_shifted_stack(model, np.pad(model.grid.mask, model.pad))))
+    if loose:
+        raise ValueError(
+            f"collar is required: with the dirichlet collar at rest (collar=None), {loose} bonds from D into the "
+            "collar are past their critical stretch, so u is not at rest near the collar; pass "
+            "collar=g(t, model.collar_coordinates()) (or zeros of model.padded_shape if the collar is at rest)"
+        )
+
+
+def _extend(faces: np.ndarray, weak: np.ndarray, interior: np.ndarray) -> np.ndarray:
+    """Grow the crack set from its tips along ``weak`` faces (nearest-neighbour bond broken) until none touches a tip."""
+    for _ in range(int(weak.sum())):
+        _, s, e, n = _corner_graph(faces)
+        tip = (np.bincount(np.concatenate([s, e]), minlength=n) == 1) & interior.reshape(-1)
+        (a, P, Q), ws, we, _ = _corner_graph(weak & ~faces)
+        grow = tip[ws] | tip[we]
+        if not grow.any():
+            break
+        faces = faces.copy()
+        faces[a[grow], P[grow], Q[grow]] = True
+    return faces
+
+
+def _shifted_stack(model: Model, padded: np.ndarray) -> np.ndarray:
+    """``(K, nx, ny)``: ``padded`` at the far end ``i + o`` of every bond."""
+    p, (nx, ny) = model.pad, model.grid.shape
+    return np.stack([padded[p + a : p + a + nx, p + b : p + b + ny] for a, b in model.offsets])
+
+
+def _faces(model: Model, U: np.ndarray, exists: np.ndarray, crit: float, cut: np.ndarray) -> np.ndarray:
+    """``(2, px, py)`` faces whose jump exceeds ``crit`` or that the notch cuts (both nodes reached by bonds)."""
+    faces = np.zeros((2,) + U.shape, dtype=bool)
+    faces[0, :-1] = (np.abs(U[1:] - U[:-1]) > crit) & exists[1:] & exists[:-1]
+    faces[1, :, :-1] = (np.abs(U[:, 1:] - U[:, :-1]) > crit) & exists[:, 1:] & exists[:, :-1]
+    p, (nx, ny) = model.pad, model.grid.shape
+    for e in ((1, 0), (0, 1), (-1, 0), (0, -1)):  # the face between i and i + e, indexed at its lower node
+        k = int(np.flatnonzero((model.offsets == e).all(axis=1))[0])
+        a, lo = (0, p + min(e[0], 0)) if e[1] == 0 else (1, p + min(e[1], 0))
+        x0, y0 = (lo, p) if a == 0 else (p, lo)
+        faces[a, x0 : x0 + nx, y0 : y0 + ny] |= cut[k]
+    return faces
+
+
+def _rest(model: Model) -> dict:
+    return {"collar": np.zeros(model.padded_shape)} if model.grid.boundary == "dirichlet" else {}
+
+
+def _corner_graph(faces: np.ndarray, torus: bool = False):
+    """Corner indices of each face's two ends on the ``(px + 1, py + 1)`` corner lattice (``(px, py)``, wrapped, on a torus)."""
+    cx, cy = np.asarray(faces.shape[1:]) + (not torus)
+    a, P, Q = np.nonzero(faces)
+    start = np.stack([P + (a == 0), Q + (a == 1)], axis=1)
+    end = start + np.stack([(a == 1), (a == 0)], axis=1)
+    flat = lambda c: (c[:, 0] % cx) * cy + c[:, 1] % cy
+    return (a, P, Q), flat(start), flat(end), int(cx * cy)
+
+
+def _pruned(model: Model, faces: np.ndarray, interior: np.ndarray, min_length: float) -> np.ndarray:
+    """:func:`_prune` on the padded grid, or on the torus (then copied into the padding) for a periodic model."""
+    if model.grid.boundary != "periodic":
+        return _prune(model, faces, interior, min_length)
+    p, (nx, ny) = model.pad, model.grid.shape
+    torus = _prune(model, faces[:, p : p + nx, p : p + ny], interior[p : p + nx, p : p + ny], min_length, torus=True)
+    return np.pad(torus, ((0, 0), (p, p), (p, p)), mode="wrap")
+
+
+def _prune(model: Model, faces: np.ndarray, interior: np.ndarray, min_length: float, torus: bool = False) -> np.ndarray:
+    """Drop the pieces of the crack set with fewer than ``min_length / h`` faces in ``D``, then its spurs.
+
+    A spur is a chain of fewer than ``min_length / h`` faces from a tip to a branch point.
+    """
+    if not faces.any() or min_length <= 0:
+        return faces
+    (a, P, Q), s, e, n = _corner_graph(faces, torus)
+    graph = coo_matrix((np.ones(len(s)), (s, e)), shape=(n, n))
+    _, label = connected_components(graph, directed=False)
+    p, (nx, ny) = (0, faces.shape[1:]) if torus else (model.pad, model.grid.shape)
+    inside = (P >= p) & (P < p + nx) & (Q >= p) & (Q < p + ny)
+    count = np.bincount(label[s], weights=inside, minlength=n)
+    keep = count[label[s]] * model.grid.spacing >= min_length
+    keep &= ~_spurs(s, e, interior.reshape(-1), int(min_length / model.grid.spacing))
+    out = np.zeros_like(faces)
+    out[a[keep], P[keep], Q[keep]] = True
+    return out
+
+
+def _spurs(s: np.ndarray, e: np.ndarray, interior: np.ndarray, longest: int) -> np.ndarray:
+    """Faces on chains of at most ``longest`` faces from an interior end corner to a corner of degree >= 3."""
+    around: dict[int, list[tuple[int, int]]] = {}
+    for f, (c0, c1) in enumerate(zip(s.tolist(), e.tolist())):
+        around.setdefault(c0, []).append((c1, f))
+        around.setdefault(c1, []).append((c0, f))
+    spur = np.zeros(len(s), dtype=bool)
+    for start, links in around.items():
+        if len(links) != 1 or not interior[start]:
+            continue
+        chain, (corner, face) = [], links[0]
+        while len(chain) <= longest:
+            chain.append(face)
+            if len(around[corner]) != 2:
+                break
+            corner, face = next(link for link in around[corner] if link[1] != face)
+        if len(around[corner]) >= 3 and len(chain) <= longest:
+            spur[chain] = True
+    return spur
+
+
+def _interior_corners(model: Model, body: np.ndarray) -> np.ndarray:
+    """``(px + 1, py + 1)``: corners with four body cells around them, each counted once on a torus."""
+    px, py = body.shape
+    cells = np.zeros((px + 2, py + 2), dtype=bool)
+    cells[1:-1, 1:-1] = body
+    around = cells[:-1, :-1] & cells[1:, :-1] & cells[:-1, 1:] & cells[1:, 1:]
+    p, (nx, ny) = model.pad, model.grid.shape
+    periodic = model.grid.boundary == "periodic"
+    own = np.zeros_like(around)
+    own[p : p + nx + (not periodic), p : p + ny + (not periodic)] = True
+    return around & own
+
+
+def _path(o) -> list[tuple[int, tuple[int, int]]]:
+    """Faces ``(axis, cell)`` crossed by the segment from node 0 to node ``o`` (cells of unit size, shifted off corners)."""
+    o = np.asarray(o, dtype=float)
+    events = []
+    for axis in (0, 1):
+        if o[axis] == 0:
+            continue
+        step = int(np.sign(o[axis]))
+        for k in range(int(abs(o[axis]))):
+            edge = 0.5 + k if step > 0 else -0.5 - k
+            events.append(((edge - _SHIFT[axis]) / o[axis], axis, step))
+    cell, out = np.zeros(2, dtype=int), []
+    for _, axis, step in sorted(events):
+        lower = cell.copy()
+        if step < 0:
+            lower[axis] -= 1
+        out.append((axis, (int(lower[0]), int(lower[1]))))
+        cell[axis] += step
+    return out
+
+
+def _crosses(model: Model, faces: np.ndarray) -> np.ndarray:
+    """``(K, nx, ny)``: the bond ``(i, o)`` passes through a face of the crack set."""
+    p, (nx, ny) = model.pad, model.grid.shape
+    out = np.zeros((len(model.offsets), nx, ny), dtype=bool)
+    for k, o in enumerate(model.offsets):
+        for axis, (qx, qy) in _path(o):
+            out[k] |= faces[axis, p + qx : p + qx + nx, p + qy : p + qy + ny]
+    return out
+
+
+def _tips(model: Model, faces: np.ndarray, interior: np.ndarray) -> np.ndarray:
+    """Corners (m) where the crack set ends inside the body (degree 1, four body cells around)."""
+    if not faces.any():
+        return np.zeros((0, 2))
+    _, s, e, n = _corner_graph(faces)
+    degree = np.bincount(np.concatenate([s, e]), minlength=n).reshape(interior.shape)
+    return (np.argwhere((degree == 1) & interior) - model.pad).astype(float) * model.grid.spacing
+
+
+def _process_zone(model: Model, off: np.ndarray, tips: np.ndarray, radius: float):
+    """Nodes with off-crack broken bonds within ``radius`` of a tip, the others (spots), and each tip's zone size."""
+    x = np.asarray(model.grid.coordinates()).reshape(-1, 2)
+    if len(tips) == 0:
+        return np.zeros_like(off), off.copy(), np.zeros(0)
+    d = np.linalg.norm(x[:, None, :] - tips[None, :, :], axis=-1)  # (N, n)
+    nearest = np.argmin(d, axis=1)
+    close = (d[np.arange(len(x)), nearest] <= radius).reshape(off.shape)
+    pz = off & close
+    dist = np.where(pz.reshape(-1), d[np.arange(len(x)), nearest], 0.0)
+    size = np.array([dist[nearest == k].max(initial=0.0) for k in range(len(tips))])
+    return pz, off & ~close, size
+

@@ -1,0 +1,77 @@
+"""Crack set over the saves of a run: tips, length, speed and process zone per save (docs/fracture.md)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .. import _checks
+from ._crackset import crack_set
+from .._model import Model
+
+
+def track_tips(model: Model, u, t, *, collar=None, history=None, window: int = 5, **options) -> dict:
+    """Crack set over the saves of a run: tips, length (m), its rate (m/s) and the process zone.
+
+    ``u`` is ``(n, nx, ny)`` at times ``t`` ``(n,)`` (s, increasing); ``collar`` the scene's
+    ``boundary_displacement`` ``g(t, x)`` (evaluated at ``model.collar_coordinates()``), an
+    array ``(px, py)`` or ``None``; ``history`` ``(n, K, nx, ny)`` or ``None``. ``speed`` is
+    the slope of a least-squares line through ``length`` over ``window`` saves (odd, >= 3;
+    fewer at the ends): the rate of crack advance, the tip speed of a single running tip.
+    Returns ``t``, ``tips`` ``(n, max_tips, 2)`` (unused rows 0), ``tip_count``, ``length``,
+    ``speed``, ``off_crack_length``, ``process_zone_area``, ``process_zone_size`` (largest
+    over tips) per save. Other keywords as :func:`crack_set`.
+    """
+    u, t = np.asarray(u), np.asarray(t, dtype=np.float64)
+    if u.ndim != 3 or t.shape != u.shape[:1]:
+        raise ValueError(f"u must have shape (n, nx, ny) and t shape (n,); got u {u.shape}, t {t.shape}")
+    _checks.finite("t", t)
+    if np.any(np.diff(t) <= 0):
+        raise ValueError("t must be strictly increasing")
+    window = _checks.integer("window", window, minimum=3)
+    if window % 2 == 0:
+        raise ValueError(f"window must be odd, got {window}")
+    if history is not None and np.shape(history)[:1] != t.shape:
+        raise ValueError(f"history must have shape (n, K, nx, ny) with n = {len(t)}, got {np.shape(history)}")
+    xc = model.collar_coordinates() if callable(collar) else None
+    sets = []
+    for i, ti in enumerate(t):
+        g = collar(ti, xc) if callable(collar) else collar
+        sets.append(crack_set(model, u[i], collar=g, history=None if history is None else history[i], **options))
+    return _history(sets, t, window)
+
+
+def _history(sets, t: np.ndarray, window: int) -> dict:
+    count = np.array([len(s.tips) for s in sets])
+    tips = np.zeros((len(t), max(1, count.max(initial=0)), 2))
+    for i, s in enumerate(sets):
+        tips[i, : len(s.tips)] = s.tips
+    length = np.array([s.length for s in sets])
+    half, speed = window // 2, np.zeros(len(t))
+    for i in range(len(t)):
+        lo, hi = max(0, i - half), min(len(t), i + half + 1)
+        speed[i] = np.polyfit(t[lo:hi], length[lo:hi], 1)[0] if hi - lo >= 2 else 0.0
+    return {
+        "t": t,
+        "tips": tips,
+        "tip_count": count,
+        "length": length,
+        "speed": speed,
+        "off_crack_length": np.array([s.off_crack_length for s in sets]),
+        "process_zone_area": np.array([s.process_zone_area for s in sets]),
+        "process_zone_size": np.array([s.process_zone_size.max(initial=0.0) for s in sets]),
+    }
+
+
+UNITS = {"t": "s", "tips": "m", "tip_count": "1", "length": "m", "speed": "m/s", "off_crack_length": "m",
+         "process_zone_area": "m^2", "process_zone_size": "m"}
+
+
+def crack_history(model: Model, u, t, **options) -> dict:
+    """:func:`track_tips` as ``{name: array}`` plus ``units`` ``{name: unit}``: a results file's ``crack`` group.
+
+    Arrays per save (first axis ``n``): ``t`` (s), ``tips`` ``(n, max_tips, 2)`` (m, rows past
+    ``tip_count`` are 0), ``tip_count``, ``length`` (m), ``speed`` (m/s), ``off_crack_length``
+    (m), ``process_zone_area`` (m^2), ``process_zone_size`` (m). Keywords as :func:`track_tips`.
+    """
+    track = track_tips(model, u, t, **options)
+    return {**{k: np.asarray(v) for k, v in track.items()}, "units": dict(UNITS)}

@@ -1,0 +1,125 @@
+r"""Figures of a run (matplotlib, headless Agg), and the fracture diagnostics a scene can save.
+
+The diagnostics are :func:`peridax.damage` (the weighted fraction of critically
+stretched bonds, docs/physics.md §3) and :func:`peridax.crack_length` (a Cauchy-Crofton
+count of broken bonds over the stencil's directions).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import jax.numpy as jnp
+import matplotlib
+import numpy as np
+from jaxtyping import Array
+
+from . import _compile, io
+from .fracture._diagnostics import crack_length, damage
+from .integrate._simulate import Solution
+from ._model import Model
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402  (after selecting the headless backend)
+
+
+@_compile.jit
+def damage_field(model: Model, u: Array, collar: Array | None = None) -> Array:
+    """:func:`peridax.damage` at one save (jitted once per model)."""
+    return damage(model, u, collar=collar)
+
+
+@_compile.jit
+def crack_length_of(model: Model, u: Array, collar: Array | None = None) -> Array:
+    """:func:`peridax.crack_length` at one save, in m (jitted once per model)."""
+    return crack_length(model, u, collar=collar)
+
+
+def max_damage(model: Model, u: Array, collar: Array | None = None) -> Array:
+    return jnp.max(damage_field(model, u, collar))
+
+
+# name -> f(model, u, collar): fields (nx, ny) go to /fields, scalars to /diagnostics
+DIAGNOSTICS = {"damage": damage_field, "crack_length": crack_length_of, "max_damage": max_damage}
+
+
+def draw(results: str | Path, model: Model, collars: list[Array | None] | None = None, times: list[float] | None = None) -> list[Path]:
+    """Draw ``fields.png``, ``crack.png``, ``energy.png``, ``residual.png`` next to ``results`` (a results.h5)."""
+    results = Path(results)
+    sol, info = io.load(results), io.read_info(results)
+    t = np.asarray(sol.t)
+    picks = _pick_saves(t, times)
+    collars = collars or [None] * len(t)
+    damage = info.fields.get("damage")
+    if damage is None:
+        damage = np.stack([np.asarray(damage_field(model, sol.u[i], collars[i])) for i in range(len(t))])
+    extent = [0, model.grid.extent[0], 0, model.grid.extent[1]]
+    out = results.parent
+    paths = [
+        io.save_figure(_fields_figure(np.asarray(sol.u), damage, t, picks, extent), out / "fields.png"),
+        io.save_figure(_crack_figure(damage, t, info.diagnostics.get("crack_length"), extent), out / "crack.png"),
+        io.save_figure(_energy_figure(sol), out / "energy.png"),
+        io.save_figure(_residual_figure(sol), out / "residual.png"),
+    ]
+    plt.close("all")
+    return paths
+
+
+def _pick_saves(t: np.ndarray, times: list[float] | None) -> list[int]:
+    if times:
+        return sorted({int(np.argmin(np.abs(t - s))) for s in times})
+    return sorted({int(round(i)) for i in np.linspace(0, len(t) - 1, min(4, len(t)))})
+
+
+def _fields_figure(u, damage, t, picks, extent):
+    fig, axes = plt.subplots(2, len(picks), figsize=(3.2 * len(picks), 6.2), squeeze=False, constrained_layout=True)
+    lim = float(np.max(np.abs(u[picks]))) or 1.0
+    for j, i in enumerate(picks):
+        a = axes[0, j].imshow(u[i].T, origin="lower", extent=extent, cmap="RdBu_r", vmin=-lim, vmax=lim)
+        axes[0, j].set_title(f"u at t = {t[i]:.3g} s")
+        b = axes[1, j].imshow(damage[i].T, origin="lower", extent=extent, cmap="inferno", vmin=0, vmax=1)
+        axes[1, j].set_title(f"damage at t = {t[i]:.3g} s")
+    fig.colorbar(a, ax=axes[0, :], label="displacement u (m)", shrink=0.8)
+    fig.colorbar(b, ax=axes[1, :], label="damage P", shrink=0.8)
+    return fig
+
+
+def _crack_figure(damage, t, length, extent):
+    fig, (ax0, ax1) = plt.subplots(1, 2, figsize=(10, 4.2), constrained_layout=True)
+    first_broken = np.where((damage > 0.5).any(axis=0), np.argmax(damage > 0.5, axis=0), -1).astype(float)
+    first_broken = np.where(first_broken >= 0, t[first_broken.astype(int).clip(0)], np.nan)
+    im = ax0.imshow(first_broken.T, origin="lower", extent=extent, cmap="viridis", vmin=t[0], vmax=t[-1])
+    ax0.set_title("crack path: time a node's damage passed 1/2")
+    fig.colorbar(im, ax=ax0, label="t (s)")
+    if length is not None:
+        ax1.plot(t, length, "k-")
+        ax1.set_ylabel("crack length (m)")
+    else:
+        ax1.plot(t, (damage > 0.5).sum(axis=(1, 2)), "k-")
+        ax1.set_ylabel("nodes with damage > 1/2")
+    ax1.set_xlabel("t (s)")
+    ax1.grid(alpha=0.3)
+    return fig
+
+
+def _energy_figure(sol: Solution):
+    t = np.asarray(sol.t)
+    fig, ax = plt.subplots(figsize=(6.4, 4.2), constrained_layout=True)
+    for name, series in [("kinetic", sol.kinetic), ("strain PD_h", sol.potential), ("load potential -int b u", -sol.work),
+                         ("total E", sol.total_energy), ("E(0) + work in (collar, loads)", sol.total_energy[0] + sol.collar_work - sol.load_work)]:
+        ax.plot(t, np.asarray(series), "--" if name.startswith("E(0)") else "-", label=name)
+    ax.set_xlabel("t (s)")
+    ax.set_ylabel("energy (J per unit thickness)")
+    ax.legend()
+    ax.grid(alpha=0.3)
+    return fig
+
+
+def _residual_figure(sol: Solution):
+    fig, ax = plt.subplots(figsize=(6.4, 3.6), constrained_layout=True)
+    ax.plot(np.asarray(sol.t), np.asarray(sol.energy_residual), "k-")
+    ax.set_xlabel("t (s)")
+    ax.set_ylabel("energy-balance residual (relative)")
+    ax.ticklabel_format(axis="y", style="sci", scilimits=(-2, 2))
+    ax.grid(alpha=0.3)
+    return fig

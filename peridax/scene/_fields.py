@@ -1,0 +1,192 @@
+r"""What a scene builds on the grid: the body mask, the material, initial displacement, collar and body force.
+
+* body ``D``: the ``mask.file`` array (all nodes without one) minus the voids
+  (``mask.rectangles``, ``disks``, ``polygons``; a node is void when its centre is inside);
+* material from ``[material]``, or by :func:`peridax.calibrate` (continuum closed form,
+  ``docs/physics.md`` §2) from ``[calibration]``;
+* ``u0 = sum_cracks crack_opening(grid, points, jump) + A sin sin + U_0 s(x) + noise``;
+* a dirichlet collar ``g(t, x) = u_init(x) + U(t) s(x)``: the initial field continued
+  into the collar plus the ramp ``U(t) = U_0 + (U_max - U_0) min(t / ramp, 1)`` times
+  ``s = clip(2 y / L_y - 1, -1, 1)`` (faces ``"y"``; ``x`` for faces ``"x"``). Where a
+  notch crosses a side face (``x = 0`` or ``x = L_x``) at height ``y_c``, the collar
+  beyond that face is split along the notch, ``s = sign(y - y_c)``: the notch's mouth is
+  open. Voids inside the box of a dirichlet grid are collar nodes held at ``g = 0``
+  (rigid inclusions);
+* a Gaussian body force ``b = A min(t / ramp, 1) exp(-|x - c|^2 / r^2)``.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Callable
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jaxtyping import Array
+
+from ..calibration._calibrate import calibrate
+from ..fracture._cracks import crack_opening, subtended_angle
+from .._grid import Grid
+from .._influence import AbstractInfluence, Constant, Linear, Polynomial
+from .._material import Material
+from .._potentials import Arctan, Exponential, Rational
+
+_POTENTIALS = {"exponential": Exponential, "arctan": Arctan, "rational": Rational}
+
+
+def grid(s: dict) -> Grid:
+    """The scene's :class:`Grid`: shape, spacing ``L_x / n_x``, boundary and body mask."""
+    (nx, ny), (lx, _) = s["grid"]["shape"], s["grid"]["size"]
+    box = Grid(shape=(nx, ny), spacing=lx / nx, boundary=s["grid"]["boundary"])
+    body = _body(s.get("mask", {}), np.asarray(box.coordinates(), np.float64))
+    return box if body is None else Grid(shape=(nx, ny), spacing=lx / nx, boundary=box.boundary, mask=body)
+
+
+def _body(mask: dict, x: np.ndarray) -> np.ndarray | None:
+    """Boolean ``(nx, ny)`` body ``D`` from ``[mask]`` at node centres ``x``, or ``None`` without a mask."""
+    if not mask or not (mask.get("file") or mask["rectangles"] or mask["disks"] or mask["polygons"]):
+        return None
+    body = np.load(mask["file"], allow_pickle=False) if mask.get("file") else np.ones(x.shape[:-1], bool)
+    X, Y = x[..., 0], x[..., 1]
+    for x0, y0, x1, y1 in mask["rectangles"]:
+        body &= ~((X >= x0) & (X <= x1) & (Y >= y0) & (Y <= y1))
+    for cx, cy, r in mask["disks"]:
+        body &= np.hypot(X - cx, Y - cy) > r
+    for polygon in mask["polygons"]:
+        body &= ~_inside(np.asarray(polygon, np.float64), X, Y)
+    return body
+
+
+def _inside(p: np.ndarray, X: np.ndarray, Y: np.ndarray) -> np.ndarray:
+    """Even-odd rule: points ``(X, Y)`` inside the closed polygon ``p`` ``(n, 2)``."""
+    inside = np.zeros(X.shape, bool)
+    for (ax, ay), (bx, by) in zip(p, np.roll(p, -1, axis=0)):
+        straddle = (ay > Y) != (by > Y)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            cross = ax + (Y - ay) * (bx - ax) / (by - ay)
+        inside ^= straddle & (X < cross)
+    return inside
+
+
+def material(s: dict) -> Material:
+    """The scene's :class:`Material`: from ``[material]``, or by :func:`peridax.calibrate` from ``[calibration]`` (continuum)."""
+    if "material" in s:
+        m = s["material"]
+        J = influence(m["influence"])
+        return Material(potential=_POTENTIALS[m["potential"]](fp0=m["fp0"], finf=m["finf"]), influence=J, horizon=m["horizon"], density=m["density"])
+    c = s["calibration"]
+    fit = calibrate(
+        shear_modulus=c["shear_modulus"], wave_speed=c["wave_speed"], energy_release_rate=c["energy_release_rate"],
+        horizon=c["horizon"], potential=c["potential"], influence=influence(c["influence"]),
+    )
+    return fit.material
+
+
+def influence(spec) -> AbstractInfluence:
+    """``"constant"``, ``"linear"`` or polynomial coefficients ``[c0, c1, ...]`` of ``J(q)``."""
+    if spec == "constant":
+        return Constant()
+    if spec == "linear":
+        return Linear()
+    return Polynomial(jnp.asarray(spec, jnp.result_type(float)))
+
+
+def initial_displacement(s: dict, grid: Grid, key: Array) -> Array:
+    """``u0``: standing wave + pre-cracks + collar pre-load + seeded noise, on the body's nodes."""
+    dtype = jnp.result_type(float)
+    u0 = jnp.asarray(initial_field(s.get("initial", {}))(grid, grid.coordinates()), dtype)
+    for crack in s.get("initial", {}).get("cracks", []):
+        u0 = u0 + crack_opening(grid, crack["points"], crack["jump"]).astype(dtype)
+    load = s.get("loading", {}).get("collar")
+    if load is not None:
+        u0 = u0 + load["start"] * _face_profile(load, grid.extent, grid.coordinates(), []).astype(dtype)
+    noise = s.get("initial", {}).get("noise", 0.0)
+    if noise > 0:
+        u0 = u0 + jax.random.uniform(key, grid.shape, dtype, -noise, noise)
+    return u0
+
+
+def initial_field(initial: dict) -> Callable:
+    """``u_init(grid, x)`` without the cracks and noise: the standing wave (zero without one)."""
+    wave = initial.get("wave")
+
+    def u_init(grid: Grid, x: Array) -> Array:
+        if wave is None:
+            return jnp.zeros(x.shape[:-1], x.dtype)
+        (lx, ly), (k1, k2) = grid.extent, wave["modes"]
+        return wave["amplitude"] * jnp.sin(2 * jnp.pi * k1 * x[..., 0] / lx) * jnp.sin(2 * jnp.pi * k2 * x[..., 1] / ly)
+
+    return u_init
+
+
+def _ramp(amplitude: float, ramp: float, t: Array, start: float = 0.0) -> Array:
+    return start + (amplitude - start) * (jnp.minimum(t / ramp, 1.0) if ramp > 0 else 1.0)
+
+
+def _face_profile(load: dict, extent: tuple[float, float], x: Array, splits: list) -> Array:
+    """``s(x) = clip(2 y / L_y - 1, -1, 1)`` (``x`` for faces ``"x"``), ``sign(y - y_c)`` beyond a split side face."""
+    axis = 1 if load["faces"] == "y" else 0
+    profile = jnp.clip(2 * x[..., axis] / extent[axis] - 1, -1.0, 1.0)
+    for side, at in splits:  # side: 0 (the face at 0) or 1 (the face at L)
+        beyond = x[..., 1 - axis] < 0 if side == 0 else x[..., 1 - axis] > extent[1 - axis]
+        profile = jnp.where(beyond, jnp.sign(x[..., axis] - at), profile)
+    return profile
+
+
+def notch_splits(notch: list, faces: str, extent: tuple[float, float]) -> list[tuple[int, float]]:
+    """``(side, y_c)`` for the first crossing of each side face (``x = 0``: 0, ``x = L_x``: 1) by a notch, within the face."""
+    axis = 1 if faces == "y" else 0
+    across, length = extent[1 - axis], extent[axis]
+    found: dict[int, float] = {}
+    for line in notch:
+        for a, b in zip(line[:-1], line[1:]):
+            for side, wall in ((0, 0.0), (1, across)):
+                if side in found or (a[1 - axis] - wall) * (b[1 - axis] - wall) > 0 or a[1 - axis] == b[1 - axis]:
+                    continue
+                at = a[axis] + (wall - a[1 - axis]) / (b[1 - axis] - a[1 - axis]) * (b[axis] - a[axis])
+                if 0 < at < length:
+                    found[side] = at
+    return sorted(found.items())
+
+
+def collar(s: dict, grid: Grid) -> Callable | None:
+    """``g(t, x)``: the initial field (cracks included) continued into the collar, the face ramp, 0 in voids."""
+    cracks = s.get("initial", {}).get("cracks", [])
+    load = s.get("loading", {}).get("collar")
+    if not cracks and "wave" not in s.get("initial", {}) and load is None:
+        return None
+    u_init, extent = initial_field(s.get("initial", {})), grid.extent
+    splits = [] if load is None else notch_splits(s["notch"], load["faces"], extent)
+    void = None if not grid.is_masked else jnp.asarray(~grid.mask)
+
+    def g(t: Array, x: Array) -> Array:
+        value = u_init(grid, x)
+        for crack in cracks:
+            value = value + crack["jump"] * subtended_angle(x, crack["points"]) / (2 * math.pi)
+        if load is not None:
+            value = value + _ramp(load["amplitude"], load["ramp"], t, load["start"]) * _face_profile(load, extent, x, splits)
+        return value if void is None else jnp.where(_in_void(void, grid.spacing, x), 0.0, value)
+
+    return g
+
+
+def _in_void(void: Array, h: float, x: Array) -> Array:
+    """Whether ``x`` lies in a node cell of the box that the mask removed."""
+    i, j = jnp.floor(x[..., 0] / h).astype(jnp.int32), jnp.floor(x[..., 1] / h).astype(jnp.int32)
+    nx, ny = void.shape
+    inside = (i >= 0) & (i < nx) & (j >= 0) & (j < ny)
+    return inside & void[jnp.clip(i, 0, nx - 1), jnp.clip(j, 0, ny - 1)]
+
+
+def body_force(spec: dict | None) -> Callable | None:
+    """``b(t, x) = A min(t / ramp, 1) exp(-|x - c|^2 / r^2)`` of ``[loading.body_force]``, or ``None``."""
+    if spec is None:
+        return None
+    centre = tuple(spec["center"])
+
+    def b(t: Array, x: Array) -> Array:
+        r2 = (x[..., 0] - centre[0]) ** 2 + (x[..., 1] - centre[1]) ** 2
+        return _ramp(spec["amplitude"], spec["ramp"], t) * jnp.exp(-r2 / spec["radius"] ** 2)
+
+    return b

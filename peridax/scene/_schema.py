@@ -1,0 +1,398 @@
+"""The scene-file schema: every key, its type, its allowed values and its default, checked before anything runs.
+
+A scene is a TOML document (read with the standard library's ``tomllib``). The
+validator walks it against :data:`SCHEMA`, collects every error with the key's
+dotted path in the file (``time.dt_fraction``, ``initial.cracks[0].points``),
+the value found and what is allowed, suggests the closest known key for an
+unknown one, and raises one :class:`SceneError` listing them all. Nothing is
+compiled or written before a scene passes.
+"""
+
+from __future__ import annotations
+
+import difflib
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable
+
+import numpy as np
+
+from .._grid import MIN_NODES
+from ._errors import SceneError
+from .._stencil import QUADRATURES
+
+REQUIRED = object()
+OPTIONAL = None  # a key without a default: absent from the filled scene when not given
+
+
+@dataclass(frozen=True)
+class Key:
+    """One leaf: ``check(value)`` returns ``None`` when the value is allowed, else what is allowed."""
+
+    check: Callable[[Any], str | None]
+    doc: str
+    default: Any = REQUIRED
+
+
+@dataclass(frozen=True)
+class Table:
+    keys: dict[str, Any]
+    doc: str
+    required: bool = False
+    array: bool = False  # an array of tables ([[name]])
+    one_of: tuple[str, ...] = field(default=())  # exactly one of these sub-tables (material / calibration)
+
+
+# -- leaf checks: each returns the allowed-values text when the value is wrong ------------------------
+
+
+def _is_number(v) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool)
+
+
+def number(low: float = -math.inf, high: float = math.inf, *, open_low: bool = False, open_high: bool = False):
+    lo, hi = ("(" if open_low else "["), (")" if open_high else "]")
+    text = f"a finite number in {lo}{low:g}, {high:g}{hi}"
+
+    def check(v):
+        if not _is_number(v) or not math.isfinite(v):
+            return text
+        if v < low or v > high or (open_low and v == low) or (open_high and v == high):
+            return text
+        return None
+
+    return check
+
+
+def positive(v):
+    return number(0.0, open_low=True)(v) and "a finite number > 0"
+
+
+def integer(low: int, high: int | None = None):
+    text = f"an integer >= {low}" + (f" and <= {high}" if high is not None else "")
+    return lambda v: None if isinstance(v, int) and not isinstance(v, bool) and v >= low and (high is None or v <= high) else text
+
+
+def choice(*allowed: str):
+    return lambda v: None if v in allowed else "one of " + ", ".join(map(repr, allowed))
+
+
+def string(v):
+    return None if isinstance(v, str) else "a string"
+
+
+def boolean(v):
+    return None if isinstance(v, bool) else "true or false"
+
+
+def pair(item: Callable[[Any], str | None], what: str):
+    return lambda v: None if isinstance(v, list) and len(v) == 2 and all(item(x) is None for x in v) else f"a pair [a, b] of {what}"
+
+
+def choices_list(*allowed: str):
+    text = "a list of names from " + ", ".join(map(repr, allowed))
+    return lambda v: None if isinstance(v, list) and all(x in allowed for x in v) and len(set(v)) == len(v) else text
+
+
+def numbers_list(v):
+    return None if isinstance(v, list) and all(_is_number(x) and math.isfinite(x) for x in v) else "a list of finite numbers"
+
+
+def polyline(v):
+    ok = isinstance(v, list) and len(v) >= 2 and all(
+        isinstance(p, list) and len(p) == 2 and all(_is_number(c) and math.isfinite(c) for c in p) for p in v
+    )
+    if not ok:
+        return "a list of at least 2 points [x, y] (m)"
+    if any(a == b for a, b in zip(v[:-1], v[1:])):
+        return "points without repeats (a segment of zero length)"
+    return None
+
+
+def _list_of(item: Callable[[Any], str | None], what: str):
+    def check(v):
+        if not isinstance(v, list):
+            return f"a list of {what}"
+        wrong = next((w for w in map(item, v) if w), None)
+        return None if wrong is None else f"a list of {what} (each {wrong})"
+
+    return check
+
+
+def _rectangle(v):
+    ok = isinstance(v, list) and len(v) == 4 and all(_is_number(c) and math.isfinite(c) for c in v)
+    return None if ok and v[0] < v[2] and v[1] < v[3] else "[x0, y0, x1, y1] (m) with x0 < x1, y0 < y1"
+
+
+def _disk(v):
+    ok = isinstance(v, list) and len(v) == 3 and all(_is_number(c) and math.isfinite(c) for c in v)
+    return None if ok and v[2] > 0 else "[cx, cy, r] (m) with r > 0"
+
+
+def _polygon(v):
+    wrong = polyline(v)
+    return wrong if wrong else (None if len(v) >= 3 else "at least 3 vertices [x, y] (m)")
+
+
+polylines = _list_of(polyline, "polylines [[x, y], ...] (m)")
+
+
+def npy_path(v):
+    return None if isinstance(v, str) and v.endswith(".npy") else "a path to a .npy file (relative to the scene file)"
+
+
+def influence(v):
+    if v in ("constant", "linear"):
+        return None
+    return None if v and numbers_list(v) is None else "'constant', 'linear' or a list of polynomial coefficients [c0, c1, ...] of J(q)"
+
+
+POTENTIALS = ("exponential", "arctan", "rational")
+FIELDS = ("damage",)
+DIAGNOSTICS = ("crack_length", "max_damage")
+
+SCHEMA = Table(
+    doc="a peridax scene",
+    keys={
+        "name": Key(string, "short name of the scene (used for the default output folder)"),
+        "description": Key(string, "one line on what the scene shows", ""),
+        "seed": Key(integer(0), "seed of the random state (initial noise)", 0),
+        "quadrature": Key(choice(*QUADRATURES), "quadrature of the discrete model (peridax.Model)", "partial_area"),
+        "irreversible": Key(boolean, "bonds past their critical stretch stay softened (a crack cannot heal)", False),
+        "notch": Key(polylines, "geometric pre-cracks: polylines (m) whose crossing bonds are removed", []),
+        "mask": Table(
+            doc="voids cut out of the body D (in a dirichlet grid they belong to the collar, held at u = 0)",
+            keys={
+                "file": Key(npy_path, "boolean (nx, ny) array of D (true in the body), a .npy file", OPTIONAL),
+                "rectangles": Key(_list_of(_rectangle, "rectangles"), "voids [x0, y0, x1, y1] (m)", []),
+                "disks": Key(_list_of(_disk, "disks"), "voids [cx, cy, r] (m)", []),
+                "polygons": Key(_list_of(_polygon, "polygons"), "voids: closed polygons [[x, y], ...] (m)", []),
+            },
+        ),
+        "health": Table(
+            doc="run health limits (peridax.simulate): the run stops with an error naming the step",
+            keys={
+                "max_energy_residual": Key(positive, "bound on |energy residual| (relative to the energy scale)", OPTIONAL),
+                "max_displacement": Key(positive, "bound on max |u| (m)", OPTIONAL),
+            },
+        ),
+        "material": Table(
+            doc="the peridynamic material by its parameters",
+            keys={
+                "potential": Key(choice(*POTENTIALS), "bond potential family f"),
+                "fp0": Key(positive, "f'(0), bond stiffness (Pa m^3... see docs/physics.md)"),
+                "finf": Key(positive, "f_inf, limit of f at infinity"),
+                "influence": Key(influence, "influence function J(q)", "linear"),
+                "horizon": Key(positive, "horizon eps (m)"),
+                "density": Key(positive, "density rho (kg/m^3)", 1.0),
+                "quadrature": Key(
+                    choice(*QUADRATURES),
+                    "the quadrature the material was calibrated for (peridax calibrate writes it); the model uses it, "
+                    "and a top-level quadrature must agree",
+                    OPTIONAL,
+                ),
+            },
+        ),
+        "calibration": Table(
+            doc="the material from measured constants (continuum targets, docs/physics.md §2)",
+            keys={
+                "shear_modulus": Key(positive, "G (Pa)"),
+                "wave_speed": Key(positive, "c_s (m/s)"),
+                "energy_release_rate": Key(positive, "G_c (J/m^2)"),
+                "horizon": Key(positive, "horizon eps (m)"),
+                "potential": Key(choice(*POTENTIALS), "bond potential family f", "exponential"),
+                "influence": Key(influence, "influence function J(q)", "linear"),
+            },
+        ),
+        "grid": Table(
+            required=True,
+            doc="the body and its boundary",
+            keys={
+                "shape": Key(pair(integer(MIN_NODES), f"integers >= {MIN_NODES}"), "nodes (nx, ny)"),
+                "size": Key(pair(positive, "numbers > 0"), "side lengths (Lx, Ly) in m; spacing = size / shape", [1.0, 1.0]),
+                "boundary": Key(choice("periodic", "dirichlet", "free"), "boundary kind"),
+            },
+        ),
+        "initial": Table(
+            doc="initial displacement and velocity",
+            keys={
+                "cracks": Table(
+                    array=True,
+                    doc="pre-cracks: a jump across a polyline (peridax.fracture.crack_opening)",
+                    keys={"points": Key(polyline, "vertices (m); at least one inside the body"), "jump": Key(number(), "jump u+ - u- (m)")},
+                ),
+                "wave": Table(
+                    doc="standing wave A sin(2 pi k1 x / Lx) sin(2 pi k2 y / Ly)",
+                    keys={"amplitude": Key(number(), "A (m)"), "modes": Key(pair(integer(1), "integers >= 1"), "(k1, k2)")},
+                ),
+                "noise": Key(number(0.0), "amplitude of uniform random displacement noise (m), from the seed", 0.0),
+            },
+        ),
+        "loading": Table(
+            doc="loads",
+            keys={
+                "collar": Table(
+                    doc="dirichlet collar ramp: +U(t) on one face, -U(t) on the opposite, linear in between",
+                    keys={
+                        "amplitude": Key(number(), "U at the end of the ramp (m)"),
+                        "start": Key(number(), "U at t = 0 (m), in the initial displacement too: a pre-load", 0.0),
+                        "ramp": Key(number(0.0), "ramp time (s); U(t) = start + (amplitude - start) min(t / ramp, 1)", 0.0),
+                        "faces": Key(choice("y", "x"), "'y': the faces y = 0, y = Ly; 'x': x = 0, x = Lx", "y"),
+                    },
+                ),
+                "body_force": Table(
+                    doc="Gaussian body force b = amplitude min(t / ramp, 1) exp(-|x - center|^2 / radius^2)",
+                    keys={
+                        "amplitude": Key(number(), "peak force per unit area (N/m^3)"),
+                        "center": Key(pair(number(), "numbers"), "centre (m)"),
+                        "radius": Key(positive, "radius (m)"),
+                        "ramp": Key(number(0.0), "ramp time (s)", 0.0),
+                    },
+                ),
+            },
+        ),
+        "time": Table(
+            required=True,
+            doc="time stepping",
+            keys={
+                "dt_fraction": Key(number(0.0, 1.0, open_low=True), "dt as a fraction of model.stable_time_step(), in (0, 1]", 0.5),
+                "duration": Key(positive, "simulated time (s)"),
+                "fit": Key(choice("duration", "dt"), "'duration': dt shrinks so that the run ends at duration; "
+                           "'dt': dt = dt_fraction x the stable step, the run rounded up to whole saves", "duration"),
+            },
+        ),
+        "outputs": Table(
+            doc="what is saved",
+            keys={
+                "saves": Key(integer(1, 100000), "number of saves after t = 0 (one chunk of the run each)", 20),
+                "fields": Key(choices_list(*FIELDS), "derived fields saved besides u and v", []),
+                "diagnostics": Key(choices_list(*DIAGNOSTICS), "scalar time series saved", []),
+                "figures": Key(boolean, "draw the figures at the end", True),
+                "figure_times": Key(numbers_list, "times (s) of the field snapshots; default: 4 evenly spaced", []),
+            },
+        ),
+    },
+    one_of=("material", "calibration"),
+)
+
+
+def validate(scene: dict, source: str, base: Path | None = None) -> dict:
+    """Check ``scene`` against :data:`SCHEMA`; return it with defaults filled in, or raise :class:`SceneError`.
+
+    ``base`` is the folder that a relative ``mask.file`` is read from (the scene file's);
+    the filled scene holds the absolute path, so that a stored copy reads the same file.
+    """
+    errors: list[tuple[str, str]] = []
+    filled = _walk(scene, SCHEMA, "", errors)
+    if not errors:
+        _cross_checks(filled, errors)
+        _check_mask_file(filled, base, errors)
+    if errors:
+        raise SceneError(source, errors)
+    return filled
+
+
+def _walk(value: Any, spec: Table, path: str, errors: list) -> Any:
+    if spec.array:
+        if not isinstance(value, list) or not all(isinstance(v, dict) for v in value):
+            errors.append((path, f"must be an array of tables ([[{path}]]), got {_show(value)}"))
+            return []
+        return [_walk_table(v, spec, f"{path}[{i}]", errors) for i, v in enumerate(value)]
+    if not isinstance(value, dict):
+        errors.append((path or "(top level)", f"must be a table ([{path}]), got {_show(value)}"))
+        return {}
+    return _walk_table(value, spec, path, errors)
+
+
+def _walk_table(table: dict, spec: Table, path: str, errors: list) -> dict:
+    out = {}
+    for name, value in table.items():
+        where = f"{path}.{name}" if path else name
+        if name not in spec.keys:
+            near = difflib.get_close_matches(name, list(spec.keys), n=1, cutoff=0.6)
+            hint = f"; did you mean {near[0]!r}?" if near else f"; known keys here: {', '.join(spec.keys)}"
+            errors.append((where, f"unknown key{hint}"))
+            continue
+        sub = spec.keys[name]
+        if isinstance(sub, Table):
+            out[name] = _walk(value, sub, where, errors)
+            continue
+        wrong = sub.check(value)
+        if wrong:
+            errors.append((where, f"must be {wrong}; got {_show(value)}"))
+        out[name] = value
+    for name, sub in spec.keys.items():
+        where = f"{path}.{name}" if path else name
+        if name in out or name in table:
+            continue
+        if isinstance(sub, Table):
+            if sub.required:
+                errors.append((where, f"missing required table [{where}] ({sub.doc})"))
+        elif sub.default is REQUIRED:
+            errors.append((where, f"missing required key ({sub.doc})"))
+        elif sub.default is not OPTIONAL:
+            out[name] = list(sub.default) if isinstance(sub.default, list) else sub.default
+    if spec.one_of:
+        present = [k for k in spec.one_of if k in table]
+        if len(present) != 1:
+            errors.append((" / ".join(spec.one_of), f"exactly one of the tables {', '.join(f'[{k}]' for k in spec.one_of)} is required; got {len(present)}"))
+    return out
+
+
+def _cross_checks(s: dict, errors: list) -> None:
+    """Rules that tie keys together (geometry, boundary, time); each names the key it blames."""
+    (nx, ny), (lx, ly) = s["grid"]["shape"], s["grid"]["size"]
+    hx, hy = lx / nx, ly / ny
+    if not math.isclose(hx, hy, rel_tol=1e-9):
+        errors.append(("grid.size", f"must give equal spacing in x and y (size / shape); got {hx:g} and {hy:g} m"))
+    material = s.get("material") or s.get("calibration")
+    eps = material["horizon"]
+    where = "material.horizon" if "material" in s else "calibration.horizon"
+    if eps < hx:
+        errors.append((where, f"must be >= the grid spacing {hx:g} m (m = horizon / spacing >= 1); got {eps:g}"))
+    if eps >= min(lx, ly):
+        errors.append((where, f"must be smaller than the body's size {min(lx, ly):g} m; got {eps:g}"))
+    for i, crack in enumerate(s.get("initial", {}).get("cracks", [])):
+        if not any(0 <= x <= lx and 0 <= y <= ly for x, y in crack["points"]):
+            errors.append((f"initial.cracks[{i}].points", f"must put at least one vertex inside the body [0, {lx:g}] x [0, {ly:g}]; got {crack['points']}"))
+    for i, line in enumerate(s["notch"]):
+        if not _crosses_box(line, lx, ly):
+            errors.append((f"notch[{i}]", f"must cross the body [0, {lx:g}] x [0, {ly:g}]; got {line}"))
+    loading = s.get("loading", {})
+    if "collar" in loading and s["grid"]["boundary"] != "dirichlet":
+        errors.append(("loading.collar", f"needs grid.boundary = 'dirichlet'; got {s['grid']['boundary']!r}"))
+    duration = s["time"]["duration"]
+    for t in s.get("outputs", {}).get("figure_times", []):
+        if not 0 <= t <= duration:
+            errors.append(("outputs.figure_times", f"must lie in [0, time.duration = {duration:g}] s; got {t:g}"))
+            break
+
+
+def _check_mask_file(s: dict, base: Path | None, errors: list) -> None:
+    """``mask.file``: made absolute, and a boolean array of the grid's shape (read without pickle)."""
+    name = s.get("mask", {}).get("file")
+    if name is None:
+        return
+    path = Path(name) if Path(name).is_absolute() or base is None else Path(base) / name
+    s["mask"]["file"] = str(path.resolve())
+    try:
+        array = np.load(path, mmap_mode="r", allow_pickle=False)  # header only: no data read yet
+        shape, dtype = array.shape, array.dtype
+    except (OSError, ValueError) as e:
+        errors.append(("mask.file", f"must be a readable .npy file; {path}: {e}"))
+        return
+    if dtype != np.bool_ or tuple(shape) != tuple(s["grid"]["shape"]):
+        errors.append(("mask.file", f"must hold a boolean array of shape grid.shape = {tuple(s['grid']['shape'])}; {path} holds {dtype} {tuple(shape)}"))
+
+
+def _crosses_box(points: list, lx: float, ly: float) -> bool:
+    """Whether a polyline has a point strictly inside ``(0, lx) x (0, ly)`` (65 samples per segment)."""
+    p, t = np.asarray(points, dtype=float), np.linspace(0.0, 1.0, 65)[:, None, None]
+    x, y = np.moveaxis(p[:-1] + t * (p[1:] - p[:-1]), -1, 0)
+    return bool(np.any((0 < x) & (x < lx) & (0 < y) & (y < ly)))
+
+
+def _show(v: Any) -> str:
+    text = repr(v)
+    return text if len(text) < 60 else text[:57] + "..."
