@@ -1,18 +1,17 @@
-"""``pdx.simulate(...)`` against a user's ``jax.jit`` of it: the same program, the same speed.
+"""``pdx.simulate(...)`` against a user's ``jax.jit`` of it, with and without peridax's compile options.
 
-peridax asks XLA for 512-bit CPU vectors once, for the whole process (``peridax/_compile.py``),
-so a user's own ``jax.jit`` around peridax code compiles with the same width as peridax's
-entry points. This script times, in turns, a whole run (``steps`` steps of a periodic
-standing wave) called three ways: ``pdx.simulate`` itself, ``jax.jit`` of a function of
-``(model, u0, v0)`` that calls it, and ``equinox.filter_jit`` of the same; and reports each
-against the plain call.
+At top level peridax's entry points compile for 512-bit CPU vectors (``peridax/_compile.py``);
+inside a user's ``jax.jit`` they compile with the user's options (and peridax warns). This
+script times, in turns, a whole run (``steps`` steps of a periodic standing wave) called
+three ways: ``pdx.simulate`` itself, ``jax.jit`` of a function of ``(model, u0, v0)`` that
+calls it, and the same ``jax.jit`` with ``compiler_options=pdx.compiler_options()``; and
+reports each against the plain call.
 
     python benchmarks/jit_styles.py      # ~1 min on 2 idle cores; writes benchmarks/results/jit_styles.json
 """
 
 from __future__ import annotations
 
-import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -35,11 +34,11 @@ def run_styles(n: int, m: int, steps: int, dtype) -> dict:
     def run(model, u0, v0):
         return pdx.simulate(model, u0, v0, dt=dt, steps=steps, save_every=steps).u
 
-    user_jit, user_filter_jit = jax.jit(run), eqx.filter_jit(run)
+    user_jit, user_wide = jax.jit(run), jax.jit(run, compiler_options=pdx.compiler_options())
     calls = {
         "pdx.simulate": lambda: run(model, u0, v0).block_until_ready(),
         "jax.jit(run)": lambda: user_jit(model, u0, v0).block_until_ready(),
-        "eqx.filter_jit(run)": lambda: user_filter_jit(model, u0, v0).block_until_ready(),
+        "jax.jit(run, compiler_options)": lambda: user_wide(model, u0, v0).block_until_ready(),
     }
     same = bool(np.array_equal(np.asarray(run(model, u0, v0)), np.asarray(user_jit(model, u0, v0))))
     best = interleaved(calls, seconds=4.0, min_rounds=5)
@@ -57,11 +56,11 @@ def main(argv=None) -> dict:
     args = parser.parse_args(argv)
     rows = [run_styles(n, 3, args.steps, d) for n in args.grids for d in (np.float32, np.float64)]
     print(markdown_table(
-        ["n", "dtype", "pdx.simulate ms", "jax.jit(run) / plain", "eqx.filter_jit(run) / plain", "bitwise equal"],
+        ["n", "dtype", "pdx.simulate ms", "jax.jit(run) / plain", "jax.jit(run, compiler_options) / plain", "jax.jit(run) bitwise equal"],
         [[r["n"], r["dtype"], f"{1e3 * r['times']['pdx.simulate']['wall_s']:.1f}", f"{r['ratio_to_plain']['jax.jit(run)']:.3f}",
-          f"{r['ratio_to_plain']['eqx.filter_jit(run)']:.3f}", r["bitwise_equal"]] for r in rows],
+          f"{r['ratio_to_plain']['jax.jit(run, compiler_options)']:.3f}", r["bitwise_equal"]] for r in rows],
     ))
-    return write_json(args.out, {"xla_flags": __import__("os").environ.get("XLA_FLAGS", ""), "rows": rows})
+    return write_json(args.out, {"compiler_options": pdx.compiler_options(), "rows": rows})
 
 
 if __name__ == "__main__":

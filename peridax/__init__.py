@@ -11,7 +11,6 @@ application layer ``peridax.scene``, ``peridax.io``, ``peridax.plots``, ``perida
 import importlib as _importlib
 import warnings as _warnings
 
-from . import _compile  # first: asks XLA for wide CPU vectors before a backend starts
 from . import batch as batch
 from . import calibration as calibration
 from . import fracture as fracture

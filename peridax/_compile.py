@@ -1,71 +1,80 @@
-"""How peridax compiles: plain ``eqx.filter_jit``, with 512-bit CPU vectors asked for once, per process.
+"""How peridax compiles its entry points: ``eqx.filter_jit``, with 512-bit CPU vectors at top level.
 
 On CPUs, XLA's LLVM backend prefers 256-bit vectors even where the hardware has 512-bit
 ones. The stencil sums are bound by the arithmetic of one exponential per bond, so wider
-vectors pay (about 1.2x for the force at 512², ``benchmarks/throughput.py`` times both
-widths), with the same result to round-off. XLA reads that preference from ``XLA_FLAGS``
-when its CPU client starts, so peridax adds ``--xla_cpu_prefer_vector_width=512`` to
-``XLA_FLAGS`` when it is imported, unless
+vectors pay (1.2x for the force at 512², ``benchmarks/throughput.py`` times both widths),
+with the same result to round-off. peridax asks for them per compilation, for its own
+entry points only (``simulate``, the sweeps, the fits, scenes, plots), and not for the
+rest of the process: XLA's CPU ``atan``/``atan2`` compiled for 512-bit vectors return
+wrong values (zeros: ``jax.jit(jnp.arctan, compiler_options=...)`` on jax 0.10), so a process-wide setting would
+change the results of a user's unrelated code. peridax's kernels use no ``atan``
+(:class:`peridax.Arctan` evaluates it through ``asin``, which is right at both widths;
+``tests/test_potentials.py::test_arctan_potential_is_right_at_both_cpu_vector_widths``).
 
-* ``XLA_FLAGS`` already sets the vector width (the user's choice wins),
-* ``PERIDAX_CPU_VECTOR_WIDTH=default`` is set in the environment (opt out), or
-* JAX's backends have already started (the flag can no longer take effect; peridax
-  then warns once, and :func:`compiler_options` returns the per-compilation option
-  for the user's own ``jax.jit``).
-
-The preference holds for every CPU compilation of the process, so ``pdx.simulate(...)``
-and ``jax.jit(pdx.simulate)(...)`` (or any ``jax.jit`` of the user's around peridax code)
-compile to the same program. Other backends ignore the flag.
+Called at top level (no transformation is tracing: ``jax._src.core.trace_state_clean()``),
+an entry point compiles with :func:`compiler_options`. Called inside a caller's ``jit``,
+``grad``, ``vmap`` or ``scan``, it is the plain ``eqx.filter_jit`` and the caller's options
+apply (JAX refuses compile options on a nested ``jit``); on CPU peridax then warns (once per call site) that
+``compiler_options=peridax.compiler_options()`` on the caller's ``jax.jit`` gives its kernels
+the wide vectors back. An ``XLA_FLAGS`` that sets ``--xla_cpu_prefer_vector_width`` wins.
 """
 
 from __future__ import annotations
 
+import functools
 import os
 import warnings
 
 import equinox as eqx
 import jax
+from jax._src import core as _core  # trace_state_clean: no public query for "is anything tracing"
 
 FLAG = "xla_cpu_prefer_vector_width"
-OPT_OUT = "PERIDAX_CPU_VECTOR_WIDTH"
-
-jit = eqx.filter_jit
-
-
-def _backends_started() -> bool:
-    from jax._src import xla_bridge  # no public query for "has a backend been created"
-
-    return bool(xla_bridge.backends_are_initialized())
-
-
-def request_wide_vectors() -> bool:
-    """Add ``--xla_cpu_prefer_vector_width=512`` to ``XLA_FLAGS`` if it can still take effect; True if it did."""
-    flags = os.environ.get("XLA_FLAGS", "")
-    if FLAG in flags or os.environ.get(OPT_OUT, "").lower() == "default":
-        return False
-    if _backends_started():
-        warnings.warn(
-            "peridax was imported after JAX's backends started, so its CPU kernels compile with XLA's "
-            f"default vector width (about 1.2x slower). Import peridax before running JAX code, set "
-            f"XLA_FLAGS=--{FLAG}=512, or pass compiler_options=peridax.compiler_options() to jax.jit; "
-            f"{OPT_OUT}=default silences this.",
-            stacklevel=3,
-        )
-        return False
-    os.environ["XLA_FLAGS"] = f"{flags} --{FLAG}=512".strip()
-    return True
 
 
 def compiler_options(backend: str | None = None) -> dict:
-    """Per-compilation XLA options that give a ``jax.jit`` peridax's vector width on ``backend``.
+    """XLA compile options for peridax's kernels on ``backend`` (default: JAX's default backend).
 
-    ``{}`` when the process-wide flag is in ``XLA_FLAGS`` (every compilation has it already), on
-    other backends than CPU, and under the opt-out; else ``{"xla_cpu_prefer_vector_width": 512}``.
+    ``{"xla_cpu_prefer_vector_width": 512}`` on CPU, unless ``XLA_FLAGS`` already sets the
+    vector width; ``{}`` on other backends.
     """
     backend = jax.default_backend() if backend is None else backend
-    if backend != "cpu" or FLAG in os.environ.get("XLA_FLAGS", "") or os.environ.get(OPT_OUT, "").lower() == "default":
+    if backend != "cpu" or FLAG in os.environ.get("XLA_FLAGS", ""):
         return {}
     return {FLAG: 512}
 
 
-WIDE_VECTORS = request_wide_vectors()  # at import, before any array exists: see the module docstring
+def _warn_nested() -> None:
+    """Say once per call site (Python's default warning filter) that a nested entry point loses the wide vectors."""
+    if not compiler_options():
+        return
+    warnings.warn(
+        "peridax: a peridax entry point (simulate, a sweep, a fit) is traced inside a transformation, so it compiles "
+        "with the caller's XLA options "
+        "(256-bit CPU vectors, about 1.2x slower than a top-level call); pass "
+        "compiler_options=peridax.compiler_options() to your jax.jit to give its kernels 512-bit vectors",
+        RuntimeWarning,
+        stacklevel=3,
+    )
+
+
+def jit(fun):
+    """``eqx.filter_jit(fun)``, compiled with :func:`compiler_options` when nothing is tracing (see the module doc)."""
+    plain, wide = eqx.filter_jit(fun), {}
+
+    def for_backend(backend: str):
+        """The jitted function for ``backend`` (one ``eqx.filter_jit``, and its cache, per backend)."""
+        if backend not in wide:
+            options = compiler_options(backend)
+            wide[backend] = eqx.filter_jit(fun, compiler_options=options) if options else plain
+        return wide[backend]
+
+    @functools.wraps(fun)
+    def call(*args, **kwargs):
+        if not _core.trace_state_clean():
+            _warn_nested()
+            return plain(*args, **kwargs)
+        return for_backend(jax.default_backend())(*args, **kwargs)
+
+    call.for_backend = for_backend
+    return call

@@ -86,7 +86,7 @@ class Arctan(AbstractPotential):
         return (0.5 * math.pi) * self._z(s)
 
     def __call__(self, s):
-        return (2.0 / math.pi) * self.finf * jnp.arctan(self._x(s))
+        return (2.0 / math.pi) * self.finf * _atan(self._x(s))
 
     def _branches(self, s):
         """``1 / (1 + x^2)`` and ``x / (1 + x^2)``, written so that ``x^2`` never overflows."""
@@ -126,6 +126,18 @@ class Rational(AbstractPotential):
     @property
     def rbar(self):
         return jnp.sqrt(self.finf / (3.0 * self.fp0))
+
+
+def _atan(x: Array) -> Array:
+    """``atan(x)`` through ``asin``: XLA's CPU ``atan`` is wrong when compiled for 512-bit vectors, ``asin`` is right.
+
+    ``atan(t) = asin(t / sqrt(1 + t^2))`` for ``|t| <= 1`` (an argument of at most ``1/sqrt(2)``,
+    where ``asin`` is well conditioned), and ``atan(x) = sign(x) pi/2 - atan(1/x)`` beyond.
+    """
+    big = jnp.abs(x) > 1.0
+    t = jnp.where(big, 1.0 / jnp.where(big, x, 1.0), x)  # no 1/0 in the branch not taken (its gradient would be NaN)
+    a = jnp.arcsin(t / jnp.sqrt(1.0 + t * t))
+    return jnp.where(big, jnp.sign(x) * (0.5 * math.pi) - a, a)
 
 
 POTENTIALS = {"exponential": Exponential, "arctan": Arctan, "rational": Rational}

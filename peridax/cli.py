@@ -7,8 +7,8 @@
     peridax plot DIR [--times T ...]
     peridax calibrate --shear-modulus G --wave-speed C --energy-release-rate GC --horizon EPS [...]
 
-SCENE is the name of an embedded scene (``peridax scenes``) or a TOML file;
-without one, ``run`` runs the mode III edge crack. The saved damage and crack length
+SCENE is the name of an embedded scene (see: peridax scenes) or a TOML file;
+without one, run runs the mode III edge crack. The saved damage and crack length
 count the bonds broken at each save (past the critical stretch now, or cut by a notch),
 also in irreversible runs, where counting every bond that ever passed critical would add
 the whole process zone swept by the tip.

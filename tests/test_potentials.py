@@ -59,3 +59,17 @@ def test_bad_parameters(family, bad):
         family(fp0=bad, finf=1.0)
     with pytest.raises(ValueError, match="finf"):
         family(fp0=1.0, finf=bad)
+
+
+@pytest.mark.parametrize("dtype", ["float32", "float64"])
+@pytest.mark.parametrize("width", [256, 512])
+def test_arctan_potential_is_right_at_both_cpu_vector_widths(dtype, width):
+    """peridax's entry points compile for 512-bit CPU vectors, where XLA's own atan is wrong: f must not use it."""
+    pot = pdx.Arctan(fp0=1.3, finf=0.04)
+    s = jnp.asarray(np.concatenate([[0.0], np.logspace(-9, 9, 2000)]), dtype)
+    options = {"xla_cpu_prefer_vector_width": width} if jax.default_backend() == "cpu" else {}
+    f = jax.jit(lambda p, s: p(s), compiler_options=options)(pot, s)
+    x = np.pi * 1.3 * np.asarray(s, np.float64) / (2 * 0.04)
+    exact = 2 * 0.04 / np.pi * np.arctan(x)
+    eps = np.finfo(dtype).eps
+    np.testing.assert_allclose(np.asarray(f, np.float64), exact, rtol=8 * eps, atol=0)

@@ -201,8 +201,8 @@ def test_new_keys_reach_the_model_and_the_run():
     assert "max_energy_residual" not in run  # a limit not set is not passed
     one = pdx.Model(model.material, model.grid, "full_compatible", notch=[[-0.1, 0.5], [0.4, 0.5]])
     other = pdx.Model(model.material, model.grid, "full_compatible", notch=[[0.6, 0.3], [0.8, 0.3], [0.8, 0.5]])
-    cut = ~np.asarray(model._intact.array)
-    assert cut.sum() > 0 and np.array_equal(cut, ~np.asarray(one._intact.array) | ~np.asarray(other._intact.array))
+    cut = ~np.asarray(model.bonds.intact)
+    assert cut.sum() > 0 and np.array_equal(cut, ~np.asarray(one.bonds.intact) | ~np.asarray(other.bonds.intact))
     assert tomllib.loads(scene.text) == scene.data and _scene.Scene.from_toml(scene.text).data == scene.data
 
 

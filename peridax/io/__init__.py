@@ -129,6 +129,11 @@ def completed_saves(path) -> int:
     return _read(path, "the save count", lambda f: committed(f)[0])
 
 
+# what a chunked run writes of every Solution (time series, then per-run scalars); the rest is optional
+_SERIES = ("t", "u", "v", "kinetic", "potential", "work", "load_work", "collar_work")
+_ALWAYS_WRITTEN = (*_SERIES, "dt", "first_bad_step")
+
+
 def load(path: str | os.PathLike) -> Solution:
     """The :class:`peridax.Solution` of the committed saves of a results file (or its folder), as ``simulate`` returns it."""
 
@@ -137,6 +142,8 @@ def load(path: str | os.PathLike) -> Solution:
         if n == 0:
             raise ResultsError(f"{f.filename}: holds no completed save yet (the run stopped before its first chunk); `peridax resume` starts it")
         out = {}
+        for name in _ALWAYS_WRITTEN:  # a missing one is a damaged file (KeyError: reported by _read)
+            f["solution"][name] if name in _SERIES else slot["solution"][name]
         for field in fields(Solution):  # optional fields (irreversible runs' history) may be absent
             if field.name in f["solution"]:
                 out[field.name] = jnp.asarray(f["solution"][field.name][:n])

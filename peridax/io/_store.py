@@ -47,6 +47,7 @@ RESULTS, XDMF = "results.h5", "results.xdmf"
 FIGURES = ("fields.png", "crack.png", "energy.png", "residual.png")
 WRITTEN = (RESULTS, RESULTS + ".tmp", XDMF, XDMF + ".tmp", *FIGURES, *(f[:-4] + ".tmp.png" for f in FIGURES))
 _NOT_TIME_SERIES = ("dt", "first_bad_step", "bad_check", "bad_value", "history")
+_NOT_STORED = ("observed", "kept")  # reduced saves and the save request: a chunked run keeps the full state
 _MARGIN = 64 * 1024  # HDF5 metadata beyond the raw data, plus room for the status commit
 
 
@@ -78,7 +79,8 @@ def checkpoint_from(g) -> Checkpoint:
 
 def solution_series(sol: Solution) -> dict[str, Any]:
     """The Solution's fields with a leading time axis (optional fields a run did not set are left out)."""
-    return {f.name: getattr(sol, f.name) for f in fields(Solution) if f.name not in _NOT_TIME_SERIES and getattr(sol, f.name) is not None}
+    skip = _NOT_TIME_SERIES + _NOT_STORED
+    return {f.name: getattr(sol, f.name) for f in fields(Solution) if f.name not in skip and getattr(sol, f.name) is not None}
 
 
 def solution_scalars(sol: Solution) -> dict[str, Any]:
