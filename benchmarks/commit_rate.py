@@ -25,7 +25,8 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 import peridax as pdx  # noqa: E402
-from peridax import scene as _scene, cli, io  # noqa: E402
+from peridax import cli, io  # noqa: E402
+from peridax import scene as _scene  # noqa: E402
 
 
 def measure(saves: int, block: int, directory: Path, commits_only: bool) -> list[dict]:

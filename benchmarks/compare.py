@@ -88,8 +88,9 @@ def worker(root: str) -> None:
     """The child's loop: ``hello``, ``prepare`` (a scene's calls), ``call`` (one, timed here), ``result`` (rates from best times)."""
     import time
 
-    import peridax
     import throughput
+
+    import peridax
 
     if not pathlib.Path(peridax.__file__).resolve().is_relative_to(pathlib.Path(root).resolve()):
         raise RuntimeError(f"imported peridax from {peridax.__file__}, not from {root}")

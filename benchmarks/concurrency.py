@@ -29,7 +29,8 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 import peridax as pdx  # noqa: E402
-from peridax import scene as _scene, cli, io  # noqa: E402
+from peridax import cli, io  # noqa: E402
+from peridax import scene as _scene  # noqa: E402
 
 SCENE = ("grid.shape=[24,24]", "material.horizon=0.125", "time.duration=2.0", "outputs.saves=2000", "outputs.figures=false")
 

@@ -24,11 +24,11 @@ jax.config.update("jax_enable_x64", True)
 import matplotlib  # noqa: E402
 
 matplotlib.use("Agg")
+import harness  # noqa: E402
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 import peridax as pdx  # noqa: E402
-import harness  # noqa: E402
 
 STUDY = dict(time=0.3, saves=3, quadratures=("partial_area", "partial_area_compatible"))
 

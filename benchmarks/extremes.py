@@ -32,8 +32,9 @@ import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
 
 sys.path.insert(0, os.path.join(os.path.dirname(__file__), ".."))
-import peridax as pdx  # noqa: E402
 import harness  # noqa: E402
+
+import peridax as pdx  # noqa: E402
 
 G, GC, RHO = 3e10, 10.0, 2500.0  # glass-like defaults: Pa, J/m^2, kg/m^3
 M2 = 1.0 / 12.0  # second moment of the linear influence function

@@ -13,7 +13,6 @@ temporaries) of each compiled function, and the process's peak resident memory.
 from __future__ import annotations
 
 import numpy as np
-
 from harness import parser as harness_parser
 from harness import peak_rss_bytes, write_json
 from throughput import field, measure, periodic_model, prepare_force, prepare_step

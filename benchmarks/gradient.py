@@ -23,13 +23,13 @@ from __future__ import annotations
 import pathlib
 
 import equinox as eqx
+import harness
 import jax
 import jax.numpy as jnp
 import numpy as np
+from harness import compiled, interleaved
 
 import peridax as pdx
-import harness
-from harness import compiled, interleaved
 
 
 def scene(n: int = 256):

@@ -22,9 +22,10 @@ import jax.numpy as jnp
 import numpy as np
 
 sys.path.insert(0, os.path.join(os.path.dirname(__file__), ".."))
+import harness  # noqa: E402
+
 import peridax as pdx  # noqa: E402
 from peridax.integrate import _simulate as _integrate  # noqa: E402
-import harness  # noqa: E402
 
 
 def main():

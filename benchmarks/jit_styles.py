@@ -15,7 +15,6 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 import numpy as np
-
 from harness import interleaved, markdown_table, write_json
 from harness import parser as harness_parser
 

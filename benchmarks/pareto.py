@@ -36,10 +36,11 @@ import numpy as np
 
 jax.config.update("jax_enable_x64", True)
 
-import peridax as pdx  # noqa: E402
-from peridax._stencil import QUADRATURES  # noqa: E402
 import harness  # noqa: E402
 from harness import compiled, interleaved  # noqa: E402  (compiles with peridax.compiler_options(); XLA's memory estimate)
+
+import peridax as pdx  # noqa: E402
+from peridax._stencil import QUADRATURES  # noqa: E402
 
 AMPLITUDE, PERIODS = 1e-3, 1.17
 TARGETS = (1e-1, 1e-2, 1e-3)

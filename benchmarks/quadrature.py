@@ -10,12 +10,11 @@ from __future__ import annotations
 
 import math
 
+import harness
 import numpy as np
 
 import peridax as pdx
 from peridax._stencil import QUADRATURES, build_stencil
-
-import harness
 
 RATIOS = (1, 2, 3, 4, 6, 8, 12)
 INFLUENCES = {"constant": pdx.Constant(), "linear": pdx.Linear()}

@@ -21,12 +21,12 @@ import jax
 
 jax.config.update("jax_enable_x64", True)
 import equinox as eqx  # noqa: E402
+import harness  # noqa: E402
 import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
 
 import peridax as pdx  # noqa: E402
 from peridax.batch import _sweep as _sweep  # noqa: E402
-import harness  # noqa: E402
 
 N, H = 64, 1 / 64
 M_MIN, M_MAX = 1.5, 3.0

@@ -31,10 +31,11 @@ import numpy as np  # noqa: E402
 
 jax.config.update("jax_enable_x64", True)
 
-import peridax as pdx  # noqa: E402
-from harness import compiled, interleaved, peak_rss_bytes, rates, read_json, write_json
+from harness import compiled, interleaved, peak_rss_bytes, rates, read_json, write_json  # noqa: E402
 from harness import parser as harness_parser  # noqa: E402
 from reference import GCC_FLAGS, REFERENCES, WIDE_FLAGS, Unavailable, compute_ceiling, field, stencil_of  # noqa: E402
+
+import peridax as pdx  # noqa: E402
 
 # peridax's force as XLA compiles it by default, timed beside it: what the wider vectors buy
 NARROW_OPTIONS = {"xla_cpu_prefer_vector_width": 256}

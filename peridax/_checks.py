@@ -8,7 +8,8 @@ values instead, see :mod:`peridax._integrate`).
 from __future__ import annotations
 
 import math
-from typing import Any, Callable
+from collections.abc import Callable
+from typing import Any
 
 import jax
 import jax.numpy as jnp

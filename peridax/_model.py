@@ -193,7 +193,7 @@ class Model(eqx.Module):
         oy = np.abs(self.offsets[:, 1]) * self.grid.spacing
         return self.material.potential.finf * jnp.sum(self.weights * jnp.asarray(oy))
 
-    def dispersion(self, k: Float[ArrayLike, "... 2"]) -> Float[Array, "..."]:
+    def dispersion(self, k: Float[ArrayLike, "... 2"]) -> Float[Array, "..."]:  # noqa: UP037 (a jaxtyping shape string, not a quoted annotation)
         """Angular frequency of the discrete linearized model for wave vectors ``k`` (rad/m), shape ``(..., 2)``.
 
         ``rho w_h(k)^2 = 4 f'(0) sum_o (w_o / (|o| h)) (1 - cos(k . o h))``.

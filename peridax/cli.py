@@ -29,7 +29,8 @@ from typing import TextIO
 import numpy as np
 from tqdm import tqdm
 
-from . import __version__, scene as _scene, io
+from . import __version__, io
+from . import scene as _scene
 from .integrate._chunks import simulate_chunks
 from .integrate._simulate import RunError
 from .scene._errors import SceneError
@@ -138,9 +139,9 @@ def _positive(text: str) -> float:
 
 
 def cmd_calibrate(args) -> int:
+    from ._grid import Grid
     from .calibration._calibrate import calibrate
     from .calibration._report import calibration_table, fit_to_toml
-    from ._grid import Grid
 
     targets = {"shear_modulus": args.shear_modulus, "wave_speed": args.wave_speed, "energy_release_rate": args.energy_release_rate}
     if all(v is None for v in targets.values()):

@@ -15,9 +15,9 @@ import numpy as np
 from jaxtyping import Array
 
 from . import _compile, io
+from ._model import Model
 from .fracture._diagnostics import crack_length, damage
 from .integrate._simulate import Solution
-from ._model import Model
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402  (after selecting the headless backend)

@@ -14,11 +14,11 @@ import pytest
 
 import peridax as pdx
 from peridax import scene as _scene
+from peridax._stencil import QUADRATURES
 from peridax.calibration import _forward, _pulse
 from peridax.calibration._calibrate import closed_form
 from peridax.calibration._report import calibration_table, fit_to_toml
 from peridax.scene import material as scene_material
-from peridax._stencil import QUADRATURES
 
 POTENTIALS = (pdx.Exponential, pdx.Arctan, pdx.Rational)
 INFLUENCES = (pdx.Constant(), pdx.Linear(), pdx.Polynomial([1.0, 0.0, -0.5]), pdx.Bernstein([1.0, 0.4, 0.2]))

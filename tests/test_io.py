@@ -17,8 +17,8 @@ import pytest
 import peridax as pdx
 from peridax import cli, io
 from peridax import scene as _scene
-from peridax.io import _lock, _store
 from peridax.integrate._chunks import concatenate
+from peridax.io import _lock, _store
 
 # m = horizon / spacing = 1.2: an 8-bond stencil keeps compile times small
 TINY = ("grid.shape=[20,20]", "material.horizon=0.06", "time.duration=0.6", "outputs.saves=4", "outputs.figures=false")

@@ -11,9 +11,9 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import peridax as pdx
-from peridax import scene as _scene, io
-from peridax.scene import tomllib
-from peridax.scene import SceneError, dumps
+from peridax import io
+from peridax import scene as _scene
+from peridax.scene import SceneError, dumps, tomllib
 
 SMALL = """
 name = "small"

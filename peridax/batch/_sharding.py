@@ -21,7 +21,8 @@ them like local ones.
 from __future__ import annotations
 
 import os
-from typing import Any, Sequence
+from collections.abc import Sequence
+from typing import Any
 
 import equinox as eqx
 import jax
@@ -31,9 +32,9 @@ from jax.sharding import Mesh, NamedSharding, PartitionSpec
 from jaxtyping import Array
 
 from .. import _checks, _compile
-from ..integrate import _simulate as _integrate
 from .._grid import Grid
 from .._model import Model
+from ..integrate import _simulate as _integrate
 from ..integrate._solution import Solution, report
 from ..integrate._stepper import Health, Rigid, solve
 from ..integrate._terms import FieldTerm

@@ -22,7 +22,8 @@ or any callable ``observe(u, v) -> pytree``.
 from __future__ import annotations
 
 import math
-from typing import Any, NamedTuple, Sequence
+from collections.abc import Sequence
+from typing import Any, NamedTuple
 
 import equinox as eqx
 import jax
@@ -31,14 +32,14 @@ import numpy as np
 from jaxtyping import ArrayLike, Float
 
 from .. import _checks, _compile
-from ..integrate import _simulate as _integrate
-from . import _sharding
 from .._grid import Grid
 from .._influence import Polynomial
 from .._material import Material
 from .._model import Model
+from ..integrate import _simulate as _integrate
 from ..integrate._solution import Solution, report
 from ..integrate._stepper import Limits, Save, check_save
+from . import _sharding
 
 
 def stack_models(models: Sequence[Model]) -> Model:

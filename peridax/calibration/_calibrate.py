@@ -39,14 +39,14 @@ import numpy as np
 import optax
 
 from .. import _checks, _compile
-from . import _forward
 from .._grid import Grid
-from ._identify import Identifiability, analyse, rank_of
 from .._influence import AbstractInfluence
 from .._material import Material
 from .._potentials import AbstractPotential
-from ._problem import _object, _predict, _Problem
 from .._stencil import QUADRATURES
+from . import _forward
+from ._identify import Identifiability, analyse, rank_of
+from ._problem import _object, _predict, _Problem
 from ._targets import check_consistent, dispersion_data, free_names, influence_of, potential_class
 
 _SCALARS = ("shear_modulus", "wave_speed", "energy_release_rate", "shear_strength")

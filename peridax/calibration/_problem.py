@@ -17,11 +17,11 @@ import jax.numpy as jnp
 import numpy as np
 
 from .. import _compile
-from . import _forward
 from .._grid import Grid
 from .._influence import AbstractInfluence, Bernstein
 from .._material import Material
 from .._model import Model
+from . import _forward
 
 
 def _object(mat: Material, grid: Grid | None, quadrature: str) -> Material | Model:

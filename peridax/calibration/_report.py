@@ -5,9 +5,9 @@ from __future__ import annotations
 import jax
 import numpy as np
 
-from ._calibrate import Calibration
 from .._influence import AbstractInfluence, Bernstein, Constant, Linear
 from .._model import Model
+from ._calibrate import Calibration
 
 
 def _influence_name(j: AbstractInfluence) -> tuple[str, list[float]]:

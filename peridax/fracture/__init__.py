@@ -1,5 +1,6 @@
 """Fracture: damage, broken bonds, the crack set, its length and tips, nucleation, the LEFM energy, notches and pre-cracks."""
 
+from .._irreversible import bond_history as bond_history
 from ._crackfield import crack_path_length as crack_path_length
 from ._crackfield import mode_iii_crack_field as mode_iii_crack_field
 from ._cracks import crack_opening as crack_opening
@@ -28,4 +29,3 @@ from ._experiments import nucleation_plate as nucleation_plate
 from ._experiments import nucleation_report as nucleation_report
 from ._experiments import nucleation_scene as nucleation_scene
 from ._experiments import track_crack as track_crack
-from .._irreversible import bond_history as bond_history

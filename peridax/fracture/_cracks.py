@@ -23,7 +23,7 @@ from .._grid import Grid
 from .._segments import polyline as _polyline
 
 
-def subtended_angle(x: Float[ArrayLike, "... 2"], points: ArrayLike) -> Float[Array, "..."]:
+def subtended_angle(x: Float[ArrayLike, "... 2"], points: ArrayLike) -> Float[Array, "..."]:  # noqa: UP037 (a jaxtyping shape string, not a quoted annotation)
     """Sum over the polyline's segments of the signed angle each subtends from ``x`` (rad)."""
     p = _polyline(points)
     x = jnp.asarray(x)

@@ -39,8 +39,8 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 
 from .. import _checks
-from ._diagnostics import _crofton_weights, critical_bonds, bond_critical_stretch
 from .._model import Model
+from ._diagnostics import _crofton_weights, bond_critical_stretch, critical_bonds
 
 _SHIFT = np.array([0.3183e-3, 0.7071e-3])  # off-lattice shift: no bond passes through a corner
 

@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 
 from .. import _checks
-from ._crackset import crack_set
 from .._model import Model
+from ._crackset import crack_set
 
 
 def track_tips(model: Model, u, t, *, collar=None, history=None, window: int = 5, **options) -> dict:

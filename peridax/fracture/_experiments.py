@@ -28,10 +28,10 @@ import numpy as np
 from jaxtyping import Array
 
 from .. import _checks
-from ..scene import _fields as _scene_fields
-from ._diagnostics import damage
 from .._model import Model
 from ..scene import Scene
+from ..scene import _fields as _scene_fields
+from ._diagnostics import damage
 
 
 def griffith_displacement(model: Model, height: float = 1.0) -> float:

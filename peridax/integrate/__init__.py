@@ -4,8 +4,8 @@
 line's kill-safe runs); the sweeps of :mod:`peridax.batch` are a ``vmap`` of the same solve.
 """
 
-from ._simulate import ADJOINTS as ADJOINTS
 from ._chunks import simulate_chunks as simulate_chunks
+from ._simulate import ADJOINTS as ADJOINTS
 from ._simulate import simulate as simulate
 from ._solution import CHECKS as CHECKS
 from ._solution import RunError as RunError

@@ -14,7 +14,7 @@ run's, from ``t = 0``.
 from __future__ import annotations
 
 import dataclasses
-from typing import Callable, Iterator
+from collections.abc import Callable, Iterator
 
 import jax
 import jax.numpy as jnp
@@ -22,9 +22,9 @@ import numpy as np
 from jaxtyping import Array, ArrayLike
 
 from .. import _checks
+from .._model import Model
 from . import _simulate as _integrate
 from ._simulate import Solution, simulate, stable_time_step  # noqa: F401  (stable_time_step: _scene uses it from here)
-from .._model import Model
 
 
 def simulate_chunks(

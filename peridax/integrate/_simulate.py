@@ -9,7 +9,8 @@ bookkeeping and run health.
 
 from __future__ import annotations
 
-from typing import Any, Callable, Union
+from collections.abc import Callable
+from typing import Any, Union
 
 import equinox as eqx
 import jax.numpy as jnp

@@ -31,7 +31,8 @@ initial mean displacement and velocity over ``D`` (``c'' = 0``).
 
 from __future__ import annotations
 
-from typing import Any, Callable, Union
+from collections.abc import Callable
+from typing import Any, Union
 
 import equinox as eqx
 import jax

@@ -10,16 +10,17 @@ energies ``potential`` and ``dissipated`` (J), ``density`` (kg/m^3), ``cell_area
 
 from __future__ import annotations
 
-from typing import Any, Callable
+from collections.abc import Callable
+from typing import Any
 
 import equinox as eqx
 import jax
 import jax.numpy as jnp
 from jaxtyping import Array
 
-from . import _adjoint
 from .. import _irreversible
 from .._model import Model
+from . import _adjoint
 
 
 class FieldTerm(eqx.Module):

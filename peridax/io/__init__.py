@@ -21,10 +21,22 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ._errors import ResultsError
 from ..integrate._simulate import Solution
 from ..scene._errors import SceneError
-from ._store import FIGURES, FORMAT, FORMAT_VERSION, RESULTS, XDMF, Checkpoint, ResultsWriter, checkpoint_from, committed, read_value, scene_hash
+from ._errors import ResultsError
+from ._store import (
+    FIGURES,
+    FORMAT,
+    FORMAT_VERSION,
+    RESULTS,
+    XDMF,
+    Checkpoint,
+    ResultsWriter,
+    checkpoint_from,
+    committed,
+    read_value,
+    scene_hash,
+)
 
 __all__ = ["FIGURES", "FORMAT", "FORMAT_VERSION", "RESULTS", "XDMF", "Checkpoint", "ResultsError", "ResultsWriter", "scene_hash"]
 

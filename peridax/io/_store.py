@@ -37,10 +37,10 @@ from typing import Any
 import h5py
 import numpy as np
 
-from ._errors import ResultsError
-from ..integrate._simulate import Solution
-from ._lock import FolderLock, acquire
 from .._units import units
+from ..integrate._simulate import Solution
+from ._errors import ResultsError
+from ._lock import FolderLock, acquire
 
 FORMAT, FORMAT_VERSION = "peridax-results", 2
 RESULTS, XDMF = "results.h5", "results.xdmf"

@@ -21,7 +21,8 @@ wrong frequency ``sqrt(G_h / G) c_s |k|``: its predicted plateau is
 from __future__ import annotations
 
 import math
-from typing import NamedTuple, Sequence
+from collections.abc import Sequence
+from typing import NamedTuple
 
 import equinox as eqx
 import jax.numpy as jnp
@@ -29,10 +30,10 @@ import numpy as np
 
 from .. import _checks
 from .._grid import Grid
-from ._local import standing_wave, wave_vector
 from .._material import Material
 from .._model import Model
 from ..batch._sweep import run_stacked, stable_steps, stack_models
+from ._local import standing_wave, wave_vector
 
 DATA = ("mode", "precrack")
 

@@ -16,7 +16,8 @@ for the discrete-in-time run).
 from __future__ import annotations
 
 import math
-from typing import NamedTuple, Sequence
+from collections.abc import Sequence
+from typing import NamedTuple
 
 import equinox as eqx
 import jax.numpy as jnp
@@ -89,7 +90,7 @@ class LocalModel(eqx.Module):
         total = self._sum(u, lambda eta: 0.5 * eta * eta, energy=True)  # 1/2 from each end; the collar factor 2
         return 0.5 * self.shear_modulus.astype(u.dtype) * jnp.sum(total)
 
-    def dispersion(self, k: Float[ArrayLike, "... 2"]) -> Float[Array, "..."]:
+    def dispersion(self, k: Float[ArrayLike, "... 2"]) -> Float[Array, "..."]:  # noqa: UP037 (a jaxtyping shape string, not a quoted annotation)
         """``w(k) = c_s (2 / h) (sin^2(k_x h / 2) + sin^2(k_y h / 2))^(1/2)`` (rad/s), periodic grids."""
         k, h = jnp.asarray(k), self.grid.spacing
         s = jnp.sum(jnp.sin(0.5 * k * h) ** 2, axis=-1)

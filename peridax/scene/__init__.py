@@ -22,10 +22,10 @@ from __future__ import annotations
 
 import copy
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 from functools import cached_property
 from pathlib import Path
-from typing import Callable
 
 import jax
 import jax.numpy as jnp
@@ -38,9 +38,9 @@ except ModuleNotFoundError:  # Python 3.10
     import tomli as tomllib
 
 from .. import _compile, io
-from . import _fields as _scene_fields
-from ..integrate._chunks import stable_time_step
 from .._model import Model
+from ..integrate._chunks import stable_time_step
+from . import _fields as _scene_fields
 from ._errors import SceneError
 from ._schema import validate
 from ._toml import dumps, set_key

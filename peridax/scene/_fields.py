@@ -18,19 +18,19 @@ r"""What a scene builds on the grid: the body mask, the material, initial displa
 from __future__ import annotations
 
 import math
-from typing import Callable
+from collections.abc import Callable
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array
 
-from ..calibration._calibrate import calibrate
-from ..fracture._cracks import crack_opening, subtended_angle
 from .._grid import Grid
 from .._influence import AbstractInfluence, Constant, Linear, Polynomial
 from .._material import Material
 from .._potentials import Arctan, Exponential, Rational
+from ..calibration._calibrate import calibrate
+from ..fracture._cracks import crack_opening, subtended_angle
 
 _POTENTIALS = {"exponential": Exponential, "arctan": Arctan, "rational": Rational}
 

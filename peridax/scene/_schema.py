@@ -12,15 +12,16 @@ from __future__ import annotations
 
 import difflib
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 import numpy as np
 
 from .._grid import MIN_NODES
-from ._errors import SceneError
 from .._stencil import QUADRATURES
+from ._errors import SceneError
 
 REQUIRED = object()
 OPTIONAL = None  # a key without a default: absent from the filled scene when not given
