@@ -213,11 +213,11 @@ def localization_study(ks, times, force, irreversible=False):
         ts = np.asarray(sol.t)
         if irreversible:  # the history is kept for the last save only: the broken set there, and now-critical bonds before
             hist = pdx.fracture.bond_history(sol)
-            area = jax.jit(jax.vmap(lambda v: pdx.fracture.unstable_area(model, v, reference_length=1.0)))(sol.u)
+            area = jax.jit(jax.vmap(lambda v: pdx.fracture.unstable_area(model, v, reference_length=1.0)))(sol.u)  # noqa: B023 (called within this iteration)
             area = area.at[-1].set(pdx.fracture.unstable_area(model, sol.u[-1], reference_length=1.0, history=hist))
         else:
-            area = jax.jit(jax.vmap(lambda v: pdx.fracture.unstable_area(model, v, reference_length=1.0)))(sol.u)
-        lefm, bulk, crack = (np.asarray(a) for a in jax.jit(jax.vmap(lambda v: _griffith_parts(model, v)))(sol.u))
+            area = jax.jit(jax.vmap(lambda v: pdx.fracture.unstable_area(model, v, reference_length=1.0)))(sol.u)  # noqa: B023 (called within this iteration)
+        lefm, bulk, crack = (np.asarray(a) for a in jax.jit(jax.vmap(lambda v: _griffith_parts(model, v)))(sol.u))  # noqa: B023 (called within this iteration)
         gf = np.asarray(sol.kinetic) + lefm - np.asarray(sol.work)
         margin = gf[0] - np.asarray(sol.load_work) - gf  # >= 0 when GF(t) <= GF(0) - int b_t u
         scale = max(float(np.max(np.asarray(sol.kinetic) + np.abs(lefm) + np.abs(np.asarray(sol.work)))), 1e-300)

@@ -100,7 +100,7 @@ def main(argv=None) -> dict:
             base = None
             for mode, fn in modes:
                 executable, compile_s, memory = compiled(fn, theta)
-                t = interleaved({"run": lambda: jax.block_until_ready(executable(theta))}, seconds=0.0, min_rounds=3 if steps <= 1000 else 1)["run"]
+                t = interleaved({"run": lambda: jax.block_until_ready(executable(theta))}, seconds=0.0, min_rounds=3 if steps <= 1000 else 1)["run"]  # noqa: B023 (called within this iteration)
                 base = base or t
                 row = {"n": args.n, "steps": steps, "save_every": save_every, "mode": mode, "compile_s": compile_s, "xla_bytes": memory, **t,
                        "over_forward_wall": t["wall_s"] / base["wall_s"], "over_forward_cpu": t["cpu_s"] / base["cpu_s"]}

@@ -267,7 +267,7 @@ def test_calibrate_refuses_an_existing_out_before_printing(tmp_path, capsys):
 def test_readme_calibrate_example_is_pmma():
     """The README's command line uses PMMA's constants from pdx.materials (so its density is PMMA's)."""
     readme = (ROOT / "README.md").read_text()
-    line = next(l for l in readme.splitlines() if l.startswith("peridax calibrate"))
+    line = next(row for row in readme.splitlines() if row.startswith("peridax calibrate"))
     words = line.split()
     g, c = float(words[words.index("--shear-modulus") + 1]), float(words[words.index("--wave-speed") + 1])
     pmma = pdx.materials.get("pmma")

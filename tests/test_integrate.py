@@ -10,7 +10,7 @@ import peridax as pdx
 N = 24
 
 
-def model_of(boundary="periodic", influence=pdx.Linear(), fp0=1.0, finf=0.05, n=N, dtype=None):
+def model_of(boundary="periodic", influence=pdx.Linear(), fp0=1.0, finf=0.05, n=N, dtype=None):  # noqa: B008 (an immutable eqx.Module, safe to share)
     mat = pdx.Material(potential=pdx.Exponential(fp0=fp0, finf=finf), influence=influence, horizon=3.0 / n, density=1.0)
     return pdx.Model(mat, pdx.Grid((n, n), 1.0 / n, boundary=boundary))
 

@@ -166,7 +166,7 @@ def test_local_model_force_is_minus_grad_energy():
         grid = pdx.Grid((12, 10), 0.1, boundary, mask=mask)
         local = pdx.limit.LocalModel(mat, grid, crack=[(0.05, 0.52), (0.9, 0.52)])
         u = jax.random.normal(jax.random.PRNGKey(0), grid.shape) * jnp.asarray(mask)
-        force, grad = jax.jit(lambda u: (local.force(u), jax.grad(local.energy)(u)))(u)
+        force, grad = jax.jit(lambda u: (local.force(u), jax.grad(local.energy)(u)))(u)  # noqa: B023 (called within this iteration)
         np.testing.assert_allclose(force, -grad * jnp.asarray(mask) / grid.cell_area, rtol=1e-12, atol=1e-12)
 
 

@@ -31,7 +31,7 @@ def test_bad_polynomial(coeffs):
         pdx.Polynomial(np.array(coeffs))
 
 
-def material(influence=pdx.Linear(), horizon=0.05, density=2.0):
+def material(influence=pdx.Linear(), horizon=0.05, density=2.0):  # noqa: B008 (an immutable eqx.Module, safe to share)
     return pdx.Material(potential=pdx.Exponential(fp0=3.0, finf=0.2), influence=influence, horizon=horizon, density=density)
 
 

@@ -19,7 +19,7 @@ def disk_mask(n):
     return np.hypot(*np.meshgrid(x, x, indexing="ij")) < 0.42
 
 
-def make_model(potential=pdx.Exponential, boundary="periodic", mask=None, influence=pdx.Linear(), m=3.0, n=N, quadrature="partial_area"):
+def make_model(potential=pdx.Exponential, boundary="periodic", mask=None, influence=pdx.Linear(), m=3.0, n=N, quadrature="partial_area"):  # noqa: B008 (an immutable eqx.Module, safe to share)
     mat = pdx.Material(potential=potential(fp0=1.3, finf=0.02), influence=influence, horizon=m / n, density=1.7)
     return pdx.Model(mat, pdx.Grid((n, n), 1.0 / n, boundary=boundary, mask=mask), quadrature=quadrature)
 

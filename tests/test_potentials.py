@@ -37,7 +37,7 @@ def test_rbar_is_the_inflection_of_f_of_q_squared(family):
         s = pot.rbar**2
         # f'(rbar^2) + 2 rbar^2 f''(rbar^2) = 0, relative to f'(rbar^2)
         assert abs(float((pot.d1(s) + 2 * s * pot.d2(s)) / pot.d1(s))) < 1e-13
-        q2 = jax.grad(jax.grad(lambda q: pot(q * q)))
+        q2 = jax.grad(jax.grad(lambda q: pot(q * q)))  # noqa: B023 (called within this iteration)
         assert float(q2(0.99 * pot.rbar)) > 0 > float(q2(1.01 * pot.rbar))
 
 

@@ -304,7 +304,7 @@ def pair_sweep(material: Material, grids: Sequence[Grid], horizons: Sequence[flo
         u0, v0 = (jnp.stack([jnp.asarray(d[j]) for d in data]) for j in (0, 1))
         out = sweep(members, u0, v0, dt=dts[group], steps=steps, **options)
         for b, i in enumerate(group):
-            results[i] = jax.tree.map(lambda x: x[b], out)
+            results[i] = jax.tree.map(lambda x: x[b], out)  # noqa: B023 (called within this iteration)
     return results
 
 

@@ -10,7 +10,7 @@ bookkeeping and run health.
 from __future__ import annotations
 
 from collections.abc import Callable
-from typing import Any, Union
+from typing import Any
 
 import equinox as eqx
 import jax.numpy as jnp
@@ -24,7 +24,7 @@ from ._terms import ModelTerm
 
 __all__ = ["CHECKS", "RunError", "Solution", "simulate"]
 
-BodyForce = Union[None, ArrayLike, Callable[[Array, Array], Array]]
+BodyForce = None | ArrayLike | Callable[[Array, Array], Array]
 
 # how reverse mode goes through the force (peridax._adjoint)
 ADJOINTS = ("autodiff", "symmetric")

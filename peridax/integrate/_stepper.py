@@ -32,7 +32,7 @@ initial mean displacement and velocity over ``D`` (``c'' = 0``).
 from __future__ import annotations
 
 from collections.abc import Callable
-from typing import Any, Union
+from typing import Any
 
 import equinox as eqx
 import jax
@@ -43,7 +43,7 @@ from .. import _checks
 from ._solution import Solution, energy_scale
 
 SAVES = ("state", "energies", "u", "uv", "norm")
-Save = Union[str, Callable[[Array, Array], Any]]
+Save = str | Callable[[Array, Array], Any]
 
 
 def check_save(save: Save) -> Save:
