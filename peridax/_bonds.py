@@ -33,6 +33,7 @@ from __future__ import annotations
 
 import os
 from collections.abc import Sequence
+from typing import Literal
 
 import equinox as eqx
 import jax
@@ -98,7 +99,7 @@ class Bonds(eqx.Module):
         pad = int(np.abs(offsets).max())
         check_memory(grid, len(offsets), pad, cut=bool(cuts))
         self.grid, self._offsets = grid, FrozenArray(offsets)
-        wrap = "wrap" if grid.boundary == "periodic" else "constant"
+        wrap: Literal["wrap", "constant"] = "wrap" if grid.boundary == "periodic" else "constant"
         body = np.pad(grid.mask, pad, mode=wrap)
         self._body = FrozenArray(body)
         need = grid.boundary == "free" or (grid.is_masked and grid.boundary == "periodic")
@@ -199,8 +200,7 @@ class Bonds(eqx.Module):
         groups = -(-len(offsets) // _GROUP)
         size = -(-len(offsets) // groups)  # balanced groups: at most groups - 1 padding offsets
         extra = groups * size - len(offsets)
-        starts = np.concatenate([offsets, np.zeros((extra, 2), offsets.dtype)]) + p
-        starts = jnp.asarray(starts.reshape(groups, size, 2), jnp.int32)
+        starts = jnp.asarray((np.concatenate([offsets, np.zeros((extra, 2), offsets.dtype)]) + p).reshape(groups, size, 2), jnp.int32)
         scalars = [
             jnp.pad(jnp.asarray(a), [(0, extra)] + [(0, 0)] * (jnp.ndim(a) - 1)).reshape((groups, size) + jnp.shape(a)[1:])
             for a in per_offset

@@ -66,7 +66,7 @@ def jit(fun):
         """The jitted function for ``backend`` (one ``eqx.filter_jit``, and its cache, per backend)."""
         if backend not in wide:
             options = compiler_options(backend)
-            wide[backend] = eqx.filter_jit(fun, compiler_options=options) if options else plain
+            wide[backend] = eqx.filter_jit(fun, compiler_options=options) if options else plain  # type: ignore[call-overload]  # filter_jit's stubs omit the **jitkwargs it passes to jax.jit
         return wide[backend]
 
     @functools.wraps(fun)

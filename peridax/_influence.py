@@ -74,7 +74,7 @@ class Polynomial(AbstractInfluence):
     _coeffs: Float[Array, " n"] = eqx.field(converter=_checks.as_array("coeffs"))
 
     def __init__(self, coeffs: ArrayLike):
-        self._coeffs = coeffs
+        self._coeffs = coeffs  # type: ignore[assignment]  # the field's converter makes it an Array
 
     @property
     def coeffs(self):

@@ -78,6 +78,7 @@ def _stress(obj: Material | Model, g: Array, direction: float) -> tuple[Array, A
     With ``s = g^2 a`` for a bond of weight ``a``: ``tau = 2 g sum a f'(s)`` and
     ``dtau/dg = 2 sum a (f'(s) + 2 s f''(s))`` (the inflection quantity of PHYSICS §3).
     """
+    axes: tuple[int, ...]
     if isinstance(obj, Model):
         e = np.array([math.cos(direction), math.sin(direction)])
         proj = jnp.asarray(obj.offsets @ e * obj.grid.spacing)  # e . o h

@@ -33,6 +33,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from typing import Literal
 
 import numpy as np
 from scipy.sparse import coo_matrix
@@ -151,7 +152,7 @@ def _prepare(model: Model, u, collar):
             raise ValueError(f"collar is only for a dirichlet model; this one is {boundary!r}")
         _checks.field("collar", collar, model.padded_shape)
     u = np.asarray(u, dtype=np.float64)
-    mode = "wrap" if boundary == "periodic" else "constant"
+    mode: Literal["wrap", "constant"] = "wrap" if boundary == "periodic" else "constant"
     body = np.pad(mask, p, mode=mode)
     U = np.pad(u, p, mode=mode)
     if boundary == "dirichlet":
@@ -274,7 +275,8 @@ def _spurs(s: np.ndarray, e: np.ndarray, interior: np.ndarray, longest: int) -> 
     for start, links in around.items():
         if len(links) != 1 or not interior[start]:
             continue
-        chain, (corner, face) = [], links[0]
+        chain: list[int] = []
+        corner, face = links[0]
         while len(chain) <= longest:
             chain.append(face)
             if len(around[corner]) != 2:

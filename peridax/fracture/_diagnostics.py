@@ -95,7 +95,7 @@ def damage(
     return _broken_sum(model, u, c, collar, history) / jnp.sum(c)
 
 
-def _broken_sum(model: Model, u: ArrayLike, coefficient: Array, collar, history) -> Array:
+def _broken_sum(model: Model, u: Array, coefficient: Array, collar, history) -> Array:
     """``sum_o coefficient_o chi_o(x)`` over the bonds of ``x`` in ``D`` (``chi_o``: broken), one fused pass.
 
     The same bonds as :func:`critical_bonds` without its ``(K, nx, ny)`` field, in the force's
@@ -197,14 +197,14 @@ def nucleation(
     coef = (2.0 * model.weights / r).astype(u.dtype)  # A_o h^2 J / eps^2 * 2 / (eps r), compatible factor included
     intact = bonds.present() if bonds.intact is None else bonds.present() & bonds.intact
 
-    def stiffness(shifted, r_o, c_o, keep):  # eps^2 W'' of the bonds of one offset: f'(s) and f''(s) from one exponential
+    def bond_stiffness(shifted, r_o, c_o, keep):  # eps^2 W'' of the bonds of one offset: f'(s) and f''(s) from one exponential
         eta = shifted - centre
         s = eta * eta / r_o
         g, dg_ds = jax.jvp(pot.d1, (s,), (jnp.ones_like(s),))
         return jnp.where(keep, c_o * (g + 2.0 * s * dg_ds), 0.0)
 
     half_disks = jnp.asarray(_half_disk_weights(model.offsets, model.bond_length, theta), u.dtype)  # (n, K)
-    stiffness = bonds.per_bond(stiffness, (U,), (r, coef, intact))
+    stiffness = bonds.per_bond(bond_stiffness, (U,), (r, coef, intact))
     a = jnp.tensordot(half_disks, stiffness, axes=1)  # one matrix product (BLAS), (n, nx, ny)
     a_max = _elementwise_max(list(a))
     return Nucleation(jnp.asarray(theta, u.dtype), a, a_max, _plateau_centre(a, a_max, theta), a_max > 0)

@@ -60,6 +60,7 @@ class Solution(eqx.Module):
     def total_energy(self) -> Float[Array, " n"]:
         """``E(t) = kinetic + potential - work`` (``+ dissipated`` for irreversible runs)."""
         self._need_energies("total_energy")
+        assert self.kinetic is not None and self.potential is not None and self.work is not None  # checked above; saved together
         total = self.kinetic + self.potential - self.work
         return total if self.dissipated is None else total + self.dissipated
 
@@ -72,7 +73,9 @@ class Solution(eqx.Module):
     @property
     def energy_residual(self) -> Float[Array, " n"]:
         """``(E(t) - E(0) + int_0^t int b_t u - W_collar(t)) / energy_scale``: zero for exact dynamics."""
-        balance = self.total_energy - self.total_energy[..., :1] + self.load_work - self.collar_work
+        total = self.total_energy  # checks the energies were saved
+        assert self.load_work is not None and self.collar_work is not None  # saved with the other energies
+        balance = total - total[..., :1] + self.load_work - self.collar_work
         return balance / self.energy_scale
 
     @property

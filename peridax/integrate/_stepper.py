@@ -68,7 +68,8 @@ class Limits(eqx.Module):
             if bound is not None:
                 _checks.positive(name, bound)
                 _checks.scalar(name, bound)
-        return Limits(*(None if b is None else jnp.asarray(b, dtype) for b in (max_displacement, max_energy_residual)))
+        displacement, energy = (None if b is None else jnp.asarray(b, dtype) for b in (max_displacement, max_energy_residual))
+        return Limits(displacement, energy)
 
 
 class Health(eqx.Module):

@@ -26,7 +26,9 @@ from . import _adjoint
 class FieldTerm(eqx.Module):
     """The common part of every term: no loads, no collar, no history; sums and maxima over the local field."""
 
-    moving_load = False
+    @property
+    def moving_load(self) -> bool:
+        return False
 
     def load(self, t: Array) -> Array | None:
         return None
