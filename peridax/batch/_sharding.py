@@ -49,7 +49,7 @@ def resolve_devices(devices: int | Sequence[Any] | None) -> list:
         if not 1 <= devices <= len(visible):
             raise ValueError(f"devices must be between 1 and the {len(visible)} visible devices, got {devices}")
         return list(visible[:devices])
-    devices = list(devices)
+    devices = list(devices)  # type: ignore[arg-type]  # a bool is no count: list(True) raises TypeError
     if not devices:
         raise ValueError("devices must name at least one device")
     return devices
@@ -64,7 +64,9 @@ def shard_batch(tree, devices: list):
     """Place every array leaf of ``tree`` with its leading (batch) axis split over ``devices``."""
     if len(devices) == 1:
         return tree
-    sharding = NamedSharding(batch_mesh(devices), PartitionSpec("batch"))
+    mesh = batch_mesh(devices)
+    assert mesh is not None  # more than one device
+    sharding = NamedSharding(mesh, PartitionSpec("batch"))
     return jax.tree.map(lambda x: jax.device_put(x, sharding) if eqx.is_array(x) else x, tree)
 
 

@@ -103,10 +103,10 @@ def closed_form(
     ``fp0 = G / S_G`` and ``finf = G_c / S_c`` (module doc); pure ``jnp``, so it
     can be ``vmap``-ed over the targets. Units: Pa, J/m^2, m, kg/m^3.
     """
-    unit = _object(Material(potential(1.0, 1.0), influence, horizon, 1.0), grid, quadrature)
+    unit = _object(Material(potential(1.0, 1.0), influence, horizon, 1.0), grid, quadrature)  # type: ignore[arg-type]  # the fields' converters take floats
     fp0 = shear_modulus / _forward.shear_modulus(unit)
     finf = energy_release_rate / _forward.energy_release_rate(unit)
-    return Material(potential(fp0, finf), influence, horizon, density)
+    return Material(potential(fp0, finf), influence, horizon, density)  # type: ignore[arg-type]  # the fields' converters take floats
 
 
 def _float64(fn):
@@ -167,8 +167,8 @@ def calibrate(
     pot = _to_float64(potential) if isinstance(potential, AbstractPotential) else potential_class(potential)
     influence = _to_float64(influence_of(influence))
     _checks.positive("horizon", horizon)
-    scalars = {"shear_modulus": shear_modulus, "wave_speed": wave_speed, "energy_release_rate": energy_release_rate, "shear_strength": shear_strength}
-    scalars = {n: v for n, v in scalars.items() if v is not None}
+    given = {"shear_modulus": shear_modulus, "wave_speed": wave_speed, "energy_release_rate": energy_release_rate, "shear_strength": shear_strength}
+    scalars = {n: v for n, v in given.items() if v is not None}
     for n, v in scalars.items():
         _checks.positive(n, v)
     scalars = {n: float(v) for n, v in scalars.items()}
@@ -262,7 +262,7 @@ def _start(problem: _Problem, scalars: dict) -> Material:
     """Closed-form start: ``fp0``, ``finf``, density (and ``eps`` from a strength) with ``J`` as given."""
     eps0 = float(problem.horizon)
     rho = None if problem.density is None else float(problem.density)
-    unit = problem.discrete(Material(problem.potential(1.0, 1.0), problem.influence, eps0, 1.0))
+    unit = problem.discrete(Material(problem.potential(1.0, 1.0), problem.influence, eps0, 1.0))  # type: ignore[arg-type]  # the fields' converters take floats
     g = scalars.get("shear_modulus")
     c = scalars.get("wave_speed")
     if g is None and c is not None and rho is not None:
@@ -281,8 +281,9 @@ def _start(problem: _Problem, scalars: dict) -> Material:
     fp0 = fp0 if problem.fp0 is None else float(problem.fp0)
     finf = finf if problem.finf is None else float(problem.finf)
     if rho is None:
+        assert c is not None  # no density: calibrate requires a wave_speed
         rho = 1.0 if g is None else g / (c * c)
-    return Material(problem.potential(fp0, finf), problem.influence, eps, rho)
+    return Material(problem.potential(fp0, finf), problem.influence, eps, rho)  # type: ignore[arg-type]  # the fields' converters take floats
 
 
 def _suggestions(problem: _Problem, theta, jac) -> dict:

@@ -74,6 +74,7 @@ class _Problem(eqx.Module):
         scalar = {p: value.get(p, fixed[p]) for p in fixed}
         influence = self.influence
         if "influence" in self.free:
+            assert isinstance(influence, Bernstein)  # a free influence is a Bernstein (checked by free_names)
             w = influence.weights
             influence = Bernstein(jnp.concatenate([w[:1], jnp.stack([value[f"J w{i}"] for i in range(1, w.shape[0])])]))
         return Material(self.potential(scalar["fp0"], scalar["finf"]), influence, scalar["horizon"], scalar["density"])
@@ -81,6 +82,7 @@ class _Problem(eqx.Module):
     def theta(self, mat: Material) -> jax.Array:
         known = {"fp0": mat.potential.fp0, "finf": mat.potential.finf, "density": mat.density, "horizon": mat.horizon}
         if "influence" in self.free:
+            assert isinstance(mat.influence, Bernstein)  # a free influence is a Bernstein (checked by free_names)
             known.update({f"J w{i}": w for i, w in enumerate(mat.influence.weights) if i > 0})
         return jnp.log(jnp.stack([jnp.asarray(known[n], jnp.result_type(float)) for n in self.names]))
 

@@ -53,6 +53,7 @@ def arrival_time(model: Model, *, source: float, sensor: float, width: float, dt
     sol = simulate(model, u0, v0, dt=dt, steps=steps, save_every=save_every, allow_unstable=True)
     x = model.grid.coordinates()[:, 0, 0]
     i = jnp.argmin(jnp.abs(x - sensor))
+    assert sol.u is not None  # the default save, "state", keeps u
     s2 = jnp.mean(sol.u[:, i, :], axis=-1) ** 2
     return jnp.sum(sol.t * s2) / jnp.sum(s2)
 

@@ -95,6 +95,7 @@ def _chunks(model: Model, run, chunks: int, start: int, work_so_far, options: di
         keep = slice(0, 2) if c == 0 else slice(1, 2)
         offsets = {"load_work": load_work, "collar_work": collar_work}
         sol = _map_saves(sol, lambda name, a: (a + jnp.asarray(offsets[name], a.dtype) if name in offsets else a)[keep])  # noqa: B023 (called within this iteration)
+        assert sol.load_work is not None and sol.collar_work is not None and sol.u is not None and sol.v is not None  # save="state" keeps them
         load_work, collar_work = sol.load_work[-1], sol.collar_work[-1]
         u, v, history = sol.u[-1], sol.v[-1], sol.history
         yield sol

@@ -360,7 +360,8 @@ def _reserve_and_swap(tmp: Path, path: Path) -> None:
 
 
 def _write_failure(path: Path, e: OSError, done: int) -> str:
-    what = {errno.ENOSPC: "the disk is full", errno.EFBIG: "the file-size limit is reached"}.get(getattr(e, "errno", None), e.strerror or str(e))
+    reasons: dict[int | None, str] = {errno.ENOSPC: "the disk is full", errno.EFBIG: "the file-size limit is reached"}
+    what = reasons.get(getattr(e, "errno", None), e.strerror or str(e))
     detail = f" ({e.strerror})" if getattr(e, "errno", None) in (errno.ENOSPC, errno.EFBIG) and e.strerror and "needs" in e.strerror else ""
     return (
         f"could not write to {path}: {what}{detail}. The file keeps the {done} saves completed before; "

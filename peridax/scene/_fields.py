@@ -28,11 +28,11 @@ from jaxtyping import Array
 from .._grid import Grid
 from .._influence import AbstractInfluence, Constant, Linear, Polynomial
 from .._material import Material
-from .._potentials import Arctan, Exponential, Rational
+from .._potentials import AbstractPotential, Arctan, Exponential, Rational
 from ..calibration._calibrate import calibrate
 from ..fracture._cracks import crack_opening, subtended_angle
 
-_POTENTIALS = {"exponential": Exponential, "arctan": Arctan, "rational": Rational}
+_POTENTIALS: dict[str, Callable[..., AbstractPotential]] = {"exponential": Exponential, "arctan": Arctan, "rational": Rational}
 
 
 def grid(s: dict) -> Grid:
@@ -120,7 +120,7 @@ def initial_field(initial: dict) -> Callable:
     return u_init
 
 
-def _ramp(amplitude: float, ramp: float, t: Array, start: float = 0.0) -> Array:
+def _ramp(amplitude: float, ramp: float, t: Array, start: float = 0.0) -> Array | float:
     return start + (amplitude - start) * (jnp.minimum(t / ramp, 1.0) if ramp > 0 else 1.0)
 
 
