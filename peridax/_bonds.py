@@ -33,7 +33,7 @@ from __future__ import annotations
 
 import os
 from collections.abc import Sequence
-from typing import Literal
+from typing import Literal, TypeVar
 
 import equinox as eqx
 import jax
@@ -43,6 +43,8 @@ from jaxtyping import Array, ArrayLike, Bool
 
 from ._grid import FrozenArray, Grid
 from ._segments import cut_bonds
+
+_Field = TypeVar("_Field", Array, np.ndarray)  # a padded field, jax or numpy: its slices are the same kind
 
 # Offsets per fused pass of the stencil sums (measured, docs/speed.md: 8 to 24 run alike).
 _GROUP = 16
@@ -147,12 +149,12 @@ class Bonds(eqx.Module):
             return g.at[p:-p, p:-p].set(u)
         return jnp.where(self._body.array, jnp.pad(u, p), g)
 
-    def shifted(self, field: Array | np.ndarray, o) -> Array:
+    def shifted(self, field: _Field, o) -> _Field:
         """The ``(nx, ny)`` slice of the padded ``field`` at ``x + o``."""
         p, (nx, ny) = self.pad, self.grid.shape
         return field[p + o[0] : p + o[0] + nx, p + o[1] : p + o[1] + ny]
 
-    def centre(self, field: Array | np.ndarray) -> Array:
+    def centre(self, field: _Field) -> _Field:
         return self.shifted(field, (0, 0))
 
     def masks(self, dtype, *, energy: bool = False) -> tuple:

@@ -21,6 +21,7 @@ of one padded field, one fused pass over the grid per group of offsets
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 
 import equinox as eqx
 import jax
@@ -66,7 +67,7 @@ class Model(eqx.Module):
         quadrature: str = "partial_area",
         *,
         stencil_radius: int | None = None,
-        notch: ArrayLike | None = None,
+        notch: ArrayLike | Sequence[ArrayLike] | None = None,
     ):
         if not isinstance(material, Material):
             raise TypeError(f"material must be a peridax.Material, got {type(material).__name__}")

@@ -320,7 +320,7 @@ def _diagnose(setup: _scene.Setup, part) -> tuple[dict, dict]:
     from .plots import DIAGNOSTICS
 
     names = setup.fields + setup.diagnostics
-    values = {n: [] for n in names}
+    values: dict[str, list] = {n: [] for n in names}
     for t, u in zip(np.asarray(part.t), part.u):  # bonds broken now (irreversible runs too: see the module doc)
         collar = setup.collar_at(float(t))
         for n in names:
@@ -343,6 +343,7 @@ def _finish(setup: _scene.Setup, writer: io.ResultsWriter, wall: float, steps_ru
     sol = io.load(writer.path)
     residual = float(np.max(np.abs(np.asarray(sol.energy_residual))))
     t_end = float(sol.t[-1])
+    assert sol.u is not None  # a results file holds u
     length = float(crack_length_of(setup.model, sol.u[-1], setup.collar_at(t_end)))
     length0 = float(crack_length_of(setup.model, sol.u[0], setup.collar_at(float(sol.t[0]))))
     writer.set_status("complete", energy_residual=residual, crack_length=length, wall_time=wall)

@@ -50,6 +50,7 @@ def draw(results: str | Path, model: Model, collars: list[Array | None] | None =
     t = np.asarray(sol.t)
     picks = _pick_saves(t, times)
     collars = collars or [None] * len(t)
+    assert sol.u is not None  # a results file holds u, v and the energies
     damage = info.fields.get("damage")
     if damage is None:
         damage = np.stack([np.asarray(damage_field(model, sol.u[i], collars[i])) for i in range(len(t))])
@@ -104,6 +105,7 @@ def _crack_figure(damage, t, length, extent):
 
 def _energy_figure(sol: Solution):
     t = np.asarray(sol.t)
+    assert sol.work is not None and sol.collar_work is not None and sol.load_work is not None  # a results file holds the energies
     fig, ax = plt.subplots(figsize=(6.4, 4.2), constrained_layout=True)
     for name, series in [("kinetic", sol.kinetic), ("strain PD_h", sol.potential), ("load potential -int b u", -sol.work),
                          ("total E", sol.total_energy), ("E(0) + work in (collar, loads)", sol.total_energy[0] + sol.collar_work - sol.load_work)]:

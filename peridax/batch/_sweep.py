@@ -52,7 +52,7 @@ def stack_models(models: Sequence[Model]) -> Model:
             raise TypeError(f"models[{i}] must be a peridax.Model, got {type(m).__name__}")
     first, shapes = jax.tree.structure(models[0]), [np.shape(x) for x in jax.tree.leaves(models[0])]
     for i, m in enumerate(models[1:], 1):
-        if jax.tree.structure(m) != first or [np.shape(x) for x in jax.tree.leaves(m)] != shapes:
+        if jax.tree.structure(m) != first or [np.shape(x) for x in jax.tree.leaves(m)] != shapes:  # type: ignore[operator]  # PyTreeDef has __ne__; jax's stub lacks it
             raise ValueError(
                 f"models[{i}] differs from models[0] in its static configuration (grid, quadrature, stencil "
                 "offsets, potential or influence family); build every member on one grid with one stencil_radius"
@@ -216,8 +216,8 @@ def sweep_memory(model: Model, batch: int = 1, *, steps: int, save_every: int = 
     temporaries = ((k + 5) * n + 2 * (nx + 2 * p) * (ny + 2 * p)) * b
     saves = (steps // save_every + 1) * per_save
     live = batch if chunk is None else min(chunk, batch)
-    parts = [batch * state, live * temporaries, batch * saves]
-    return MemoryEstimate(*parts, sum(parts))
+    parts = (batch * state, live * temporaries, batch * saves)
+    return MemoryEstimate(parts[0], parts[1], parts[2], sum(parts))
 
 
 def _save_bytes(save: Save, field: jax.ShapeDtypeStruct) -> int:
@@ -296,7 +296,7 @@ def pair_sweep(material: Material, grids: Sequence[Grid], horizons: Sequence[flo
         if abs(eps / g.spacing - m) > 1e-9 * m:
             raise ValueError(f"horizons[{i}] / grids[{i}].spacing = {eps / g.spacing:g} differs from m = {m:g}: pairs need one ratio")
     dts = np.broadcast_to(np.asarray(dt, dtype=float), (len(grids),))
-    results: list[Solution | None] = [None] * len(grids)
+    results: dict[int, Solution] = {}
     for key in dict.fromkeys((g.shape, g.boundary, g._mask) for g in grids):
         group = [i for i, g in enumerate(grids) if (g.shape, g.boundary, g._mask) == key]
         members = [_unit_model(material, grids[i], m, quadrature) for i in group]
@@ -305,7 +305,7 @@ def pair_sweep(material: Material, grids: Sequence[Grid], horizons: Sequence[flo
         out = sweep(members, u0, v0, dt=dts[group], steps=steps, **options)
         for b, i in enumerate(group):
             results[i] = jax.tree.map(lambda x: x[b], out)  # noqa: B023 (called within this iteration)
-    return results
+    return [results[i] for i in range(len(grids))]
 
 
 def _unit_model(material: Material, grid: Grid, m: float, quadrature: str) -> Model:

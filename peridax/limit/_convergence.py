@@ -182,10 +182,10 @@ def _run(models: list[Model], u0, time, saves, courant, dt_max) -> tuple[list[np
     stable = min(float(np.min(stable_steps(st))) for st in stacks.values())
     sub = int(math.ceil(time / saves / min(courant * stable, dt_max)))
     u0 = jnp.asarray(u0)
-    out: list[np.ndarray | None] = [None] * len(models)
+    out: dict[int, np.ndarray] = {}
     for base, stacked in stacks.items():
         group = [i for i, b in enumerate(bases) if b == base]
         res = run_stacked(stacked, len(group), u0, jnp.zeros_like(u0), dt=time / (saves * sub), steps=saves * sub, save_every=sub)
         for b, i in enumerate(group):
             out[i] = np.asarray(res.saved[b])
-    return out, time / (saves * sub)
+    return [out[i] for i in range(len(models))], time / (saves * sub)

@@ -348,6 +348,7 @@ def _cross_checks(s: dict, errors: list) -> None:
     if not math.isclose(hx, hy, rel_tol=1e-9):
         errors.append(("grid.size", f"must give equal spacing in x and y (size / shape); got {hx:g} and {hy:g} m"))
     material = s.get("material") or s.get("calibration")
+    assert material is not None  # the schema's one_of: validate runs this only when one is given
     eps = material["horizon"]
     where = "material.horizon" if "material" in s else "calibration.horizon"
     if eps < hx:
