@@ -33,6 +33,7 @@ from __future__ import annotations
 
 import os
 from collections.abc import Sequence
+from typing import Literal, TypeVar
 
 import equinox as eqx
 import jax
@@ -42,6 +43,8 @@ from jaxtyping import Array, ArrayLike, Bool
 
 from ._grid import FrozenArray, Grid
 from ._segments import cut_bonds
+
+_Field = TypeVar("_Field", Array, np.ndarray)  # a padded field, jax or numpy: its slices are the same kind
 
 # Offsets per fused pass of the stencil sums (measured, docs/speed.md: 8 to 24 run alike).
 _GROUP = 16
@@ -98,7 +101,7 @@ class Bonds(eqx.Module):
         pad = int(np.abs(offsets).max())
         check_memory(grid, len(offsets), pad, cut=bool(cuts))
         self.grid, self._offsets = grid, FrozenArray(offsets)
-        wrap = "wrap" if grid.boundary == "periodic" else "constant"
+        wrap: Literal["wrap", "constant"] = "wrap" if grid.boundary == "periodic" else "constant"
         body = np.pad(grid.mask, pad, mode=wrap)
         self._body = FrozenArray(body)
         need = grid.boundary == "free" or (grid.is_masked and grid.boundary == "periodic")
@@ -146,12 +149,12 @@ class Bonds(eqx.Module):
             return g.at[p:-p, p:-p].set(u)
         return jnp.where(self._body.array, jnp.pad(u, p), g)
 
-    def shifted(self, field: Array | np.ndarray, o) -> Array:
+    def shifted(self, field: _Field, o) -> _Field:
         """The ``(nx, ny)`` slice of the padded ``field`` at ``x + o``."""
         p, (nx, ny) = self.pad, self.grid.shape
         return field[p + o[0] : p + o[0] + nx, p + o[1] : p + o[1] + ny]
 
-    def centre(self, field: Array | np.ndarray) -> Array:
+    def centre(self, field: _Field) -> _Field:
         return self.shifted(field, (0, 0))
 
     def masks(self, dtype, *, energy: bool = False) -> tuple:
@@ -199,8 +202,7 @@ class Bonds(eqx.Module):
         groups = -(-len(offsets) // _GROUP)
         size = -(-len(offsets) // groups)  # balanced groups: at most groups - 1 padding offsets
         extra = groups * size - len(offsets)
-        starts = np.concatenate([offsets, np.zeros((extra, 2), offsets.dtype)]) + p
-        starts = jnp.asarray(starts.reshape(groups, size, 2), jnp.int32)
+        starts = jnp.asarray((np.concatenate([offsets, np.zeros((extra, 2), offsets.dtype)]) + p).reshape(groups, size, 2), jnp.int32)
         scalars = [
             jnp.pad(jnp.asarray(a), [(0, extra)] + [(0, 0)] * (jnp.ndim(a) - 1)).reshape((groups, size) + jnp.shape(a)[1:])
             for a in per_offset

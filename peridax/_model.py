@@ -21,6 +21,7 @@ of one padded field, one fused pass over the grid per group of offsets
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 
 import equinox as eqx
 import jax
@@ -66,7 +67,7 @@ class Model(eqx.Module):
         quadrature: str = "partial_area",
         *,
         stencil_radius: int | None = None,
-        notch: ArrayLike | None = None,
+        notch: ArrayLike | Sequence[ArrayLike] | None = None,
     ):
         if not isinstance(material, Material):
             raise TypeError(f"material must be a peridax.Material, got {type(material).__name__}")
@@ -193,7 +194,7 @@ class Model(eqx.Module):
         oy = np.abs(self.offsets[:, 1]) * self.grid.spacing
         return self.material.potential.finf * jnp.sum(self.weights * jnp.asarray(oy))
 
-    def dispersion(self, k: Float[ArrayLike, "... 2"]) -> Float[Array, "..."]:
+    def dispersion(self, k: Float[ArrayLike, "... 2"]) -> Float[Array, "..."]:  # noqa: UP037 (a jaxtyping shape string, not a quoted annotation)
         """Angular frequency of the discrete linearized model for wave vectors ``k`` (rad/m), shape ``(..., 2)``.
 
         ``rho w_h(k)^2 = 4 f'(0) sum_o (w_o / (|o| h)) (1 - cos(k . o h))``.

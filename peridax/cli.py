@@ -29,7 +29,8 @@ from typing import TextIO
 import numpy as np
 from tqdm import tqdm
 
-from . import __version__, scene as _scene, io
+from . import __version__, io
+from . import scene as _scene
 from .integrate._chunks import simulate_chunks
 from .integrate._simulate import RunError
 from .scene._errors import SceneError
@@ -138,9 +139,9 @@ def _positive(text: str) -> float:
 
 
 def cmd_calibrate(args) -> int:
+    from ._grid import Grid
     from .calibration._calibrate import calibrate
     from .calibration._report import calibration_table, fit_to_toml
-    from ._grid import Grid
 
     targets = {"shear_modulus": args.shear_modulus, "wave_speed": args.wave_speed, "energy_release_rate": args.energy_release_rate}
     if all(v is None for v in targets.values()):
@@ -319,7 +320,7 @@ def _diagnose(setup: _scene.Setup, part) -> tuple[dict, dict]:
     from .plots import DIAGNOSTICS
 
     names = setup.fields + setup.diagnostics
-    values = {n: [] for n in names}
+    values: dict[str, list] = {n: [] for n in names}
     for t, u in zip(np.asarray(part.t), part.u):  # bonds broken now (irreversible runs too: see the module doc)
         collar = setup.collar_at(float(t))
         for n in names:
@@ -342,6 +343,7 @@ def _finish(setup: _scene.Setup, writer: io.ResultsWriter, wall: float, steps_ru
     sol = io.load(writer.path)
     residual = float(np.max(np.abs(np.asarray(sol.energy_residual))))
     t_end = float(sol.t[-1])
+    assert sol.u is not None  # a results file holds u
     length = float(crack_length_of(setup.model, sol.u[-1], setup.collar_at(t_end)))
     length0 = float(crack_length_of(setup.model, sol.u[0], setup.collar_at(float(sol.t[0]))))
     writer.set_status("complete", energy_residual=residual, crack_length=length, wall_time=wall)

@@ -14,7 +14,7 @@ run's, from ``t = 0``.
 from __future__ import annotations
 
 import dataclasses
-from typing import Callable, Iterator
+from collections.abc import Callable, Iterator
 
 import jax
 import jax.numpy as jnp
@@ -22,9 +22,9 @@ import numpy as np
 from jaxtyping import Array, ArrayLike
 
 from .. import _checks
+from .._model import Model
 from . import _simulate as _integrate
 from ._simulate import Solution, simulate, stable_time_step  # noqa: F401  (stable_time_step: _scene uses it from here)
-from .._model import Model
 
 
 def simulate_chunks(
@@ -94,7 +94,8 @@ def _chunks(model: Model, run, chunks: int, start: int, work_so_far, options: di
                        history0=history, **options)
         keep = slice(0, 2) if c == 0 else slice(1, 2)
         offsets = {"load_work": load_work, "collar_work": collar_work}
-        sol = _map_saves(sol, lambda name, a: (a + jnp.asarray(offsets[name], a.dtype) if name in offsets else a)[keep])
+        sol = _map_saves(sol, lambda name, a: (a + jnp.asarray(offsets[name], a.dtype) if name in offsets else a)[keep])  # noqa: B023 (called within this iteration)
+        assert sol.load_work is not None and sol.collar_work is not None and sol.u is not None and sol.v is not None  # save="state" keeps them
         load_work, collar_work = sol.load_work[-1], sol.collar_work[-1]
         u, v, history = sol.u[-1], sol.v[-1], sol.history
         yield sol

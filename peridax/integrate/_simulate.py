@@ -9,7 +9,8 @@ bookkeeping and run health.
 
 from __future__ import annotations
 
-from typing import Any, Callable, Union
+from collections.abc import Callable
+from typing import Any
 
 import equinox as eqx
 import jax.numpy as jnp
@@ -23,7 +24,7 @@ from ._terms import ModelTerm
 
 __all__ = ["CHECKS", "RunError", "Solution", "simulate"]
 
-BodyForce = Union[None, ArrayLike, Callable[[Array, Array], Array]]
+BodyForce = None | ArrayLike | Callable[[Array, Array], Array]
 
 # how reverse mode goes through the force (peridax._adjoint)
 ADJOINTS = ("autodiff", "symmetric")

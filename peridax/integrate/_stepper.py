@@ -31,7 +31,8 @@ initial mean displacement and velocity over ``D`` (``c'' = 0``).
 
 from __future__ import annotations
 
-from typing import Any, Callable, Union
+from collections.abc import Callable
+from typing import Any
 
 import equinox as eqx
 import jax
@@ -42,7 +43,7 @@ from .. import _checks
 from ._solution import Solution, energy_scale
 
 SAVES = ("state", "energies", "u", "uv", "norm")
-Save = Union[str, Callable[[Array, Array], Any]]
+Save = str | Callable[[Array, Array], Any]
 
 
 def check_save(save: Save) -> Save:
@@ -67,7 +68,8 @@ class Limits(eqx.Module):
             if bound is not None:
                 _checks.positive(name, bound)
                 _checks.scalar(name, bound)
-        return Limits(*(None if b is None else jnp.asarray(b, dtype) for b in (max_displacement, max_energy_residual)))
+        displacement, energy = (None if b is None else jnp.asarray(b, dtype) for b in (max_displacement, max_energy_residual))
+        return Limits(displacement, energy)
 
 
 class Health(eqx.Module):

@@ -12,15 +12,16 @@ from __future__ import annotations
 
 import difflib
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 import numpy as np
 
 from .._grid import MIN_NODES
-from ._errors import SceneError
 from .._stencil import QUADRATURES
+from ._errors import SceneError
 
 REQUIRED = object()
 OPTIONAL = None  # a key without a default: absent from the filled scene when not given
@@ -347,6 +348,7 @@ def _cross_checks(s: dict, errors: list) -> None:
     if not math.isclose(hx, hy, rel_tol=1e-9):
         errors.append(("grid.size", f"must give equal spacing in x and y (size / shape); got {hx:g} and {hy:g} m"))
     material = s.get("material") or s.get("calibration")
+    assert material is not None  # the schema's one_of: validate runs this only when one is given
     eps = material["horizon"]
     where = "material.horizon" if "material" in s else "calibration.horizon"
     if eps < hx:
