@@ -51,11 +51,19 @@ def calibration_timings() -> list[dict]:
 
     eps = 2e-3
     true = pdx.Material(pdx.Arctan(3e10, 50.0), pdx.Bernstein([1.0, 0.6, 0.3]), horizon=eps, density=2500.0)
-    classic = dict(shear_modulus=float(true.shear_modulus), wave_speed=float(true.wave_speed), energy_release_rate=float(true.energy_release_rate))
+    classic = dict(
+        shear_modulus=float(true.shear_modulus),
+        wave_speed=float(true.wave_speed),
+        energy_release_rate=float(true.energy_release_rate),
+    )
     k = np.linspace(0.5, 8.0, 8) / eps
     grid = pdx.Grid((128, 128), eps / 3)
     disc_true = pdx.Model(true, grid)
-    disc_classic = dict(shear_modulus=float(disc_true.shear_modulus), wave_speed=float((disc_true.shear_modulus / 2500.0) ** 0.5), energy_release_rate=float(disc_true.energy_release_rate))
+    disc_classic = dict(
+        shear_modulus=float(disc_true.shear_modulus),
+        wave_speed=float((disc_true.shear_modulus / 2500.0) ** 0.5),
+        energy_release_rate=float(disc_true.energy_release_rate),
+    )
     w_cont = np.asarray(true.dispersion(k))
     w_disc = np.asarray(disc_true.dispersion(np.stack([k, 0 * k], -1)))
     shape = dict(potential="arctan", influence=pdx.Bernstein([1.0, 1.0, 1.0]), free=("fp0", "finf", "influence"))
@@ -63,12 +71,24 @@ def calibration_timings() -> list[dict]:
         "continuum, closed form": lambda: pdx.calibrate(**classic, horizon=eps, potential="arctan"),
         "continuum, L-BFGS (dispersion, free J)": lambda: pdx.calibrate(**classic, dispersion=(k, w_cont), horizon=eps, **shape),
         "discrete 128^2 m=3, closed form": lambda: pdx.calibrate(**classic, horizon=eps, potential="arctan", grid=grid),
-        "discrete 128^2 m=3, L-BFGS (dispersion, free J)": lambda: pdx.calibrate(**disc_classic, dispersion=(k, w_disc), horizon=eps, grid=grid, **shape),
+        "discrete 128^2 m=3, L-BFGS (dispersion, free J)": lambda: pdx.calibrate(
+            **disc_classic, dispersion=(k, w_disc), horizon=eps, grid=grid, **shape
+        ),
     }
     rows = []
     for name, fn in cases.items():
         fit, first, warm = _timed(fn)
-        rows.append(dict(case=name, converged=fit.converged, iterations=fit.iterations, max_residual=fit.max_residual, first_call_s=first, warm_call_s=warm, rank=fit.identifiability.rank))
+        rows.append(
+            dict(
+                case=name,
+                converged=fit.converged,
+                iterations=fit.iterations,
+                max_residual=fit.max_residual,
+                first_call_s=first,
+                warm_call_s=warm,
+                rank=fit.identifiability.rank,
+            )
+        )
     return rows
 
 
@@ -90,7 +110,11 @@ def gradient_case(n: int, steps: int, mode: str) -> dict:
         m = _pulse._with_fp0(model, log_fp0)
         return _pulse.arrival_time(m, **setup)
 
-    fns = {"simulate": arrival, "forward (jvp)": lambda p: jax.jvp(arrival, (p,), (jnp.ones_like(p),)), "reverse (grad)": jax.grad(arrival)}
+    fns = {
+        "simulate": arrival,
+        "forward (jvp)": lambda p: jax.jvp(arrival, (p,), (jnp.ones_like(p),)),
+        "reverse (grad)": jax.grad(arrival),
+    }
     p = jnp.asarray(0.0, jnp.float32)
     start = time.perf_counter()
     compiled = jax.jit(fns[mode]).lower(p).compile()
@@ -106,7 +130,9 @@ def gradient_case(n: int, steps: int, mode: str) -> dict:
 
 def _case(n, steps, mode) -> dict:
     cmd = [sys.executable, __file__, "--gradient-case", str(n), str(steps), mode]
-    row = json.loads(subprocess.run(cmd, capture_output=True, text=True, check=True, env=os.environ).stdout.strip().splitlines()[-1])
+    row = json.loads(
+        subprocess.run(cmd, capture_output=True, text=True, check=True, env=os.environ).stdout.strip().splitlines()[-1]
+    )
     print(f"  {n}^2 {steps} steps {mode}: {row['run_s']:.1f} s", flush=True)
     return row
 
@@ -142,10 +168,14 @@ def main():
         print(f"{r['case']:<48}{r['iterations']:>6}{r['max_residual']:>11.1e}{r['first_call_s']:>11.2f}{r['warm_call_s']:>10.3f}")
     print(f"gradient of a pulse arrival time through simulate, {args.steps} steps (float32):")
     grads = gradient_costs(args.sizes, args.steps, args.reverse_steps or args.steps)
-    print(f"{'grid':>6} {'steps':>6} {'mode':<16}{'compile (s)':>12}{'run (s)':>10}{'x simulate':>11}{'XLA temp (MB)':>14}{'peak RSS (MB)':>14}")
+    print(
+        f"{'grid':>6} {'steps':>6} {'mode':<16}{'compile (s)':>12}{'run (s)':>10}{'x simulate':>11}{'XLA temp (MB)':>14}{'peak RSS (MB)':>14}"
+    )
     for r in grads:
         temp = float("nan") if r["xla_temp_bytes"] is None else r["xla_temp_bytes"] / 2**20
-        print(f"{r['n']:>4}^2 {r['steps']:>6} {r['mode']:<16}{r['compile_s']:>12.1f}{r['run_s']:>10.1f}{r['run_vs_simulate']:>11.2f}{temp:>14.1f}{r['peak_rss_bytes'] / 2**20:>14.0f}")
+        print(
+            f"{r['n']:>4}^2 {r['steps']:>6} {r['mode']:<16}{r['compile_s']:>12.1f}{r['run_s']:>10.1f}{r['run_vs_simulate']:>11.2f}{temp:>14.1f}{r['peak_rss_bytes'] / 2**20:>14.0f}"
+        )
     out = harness.RESULTS / "calibrate.json"
     harness.write_json(out, dict(calibration=calib, gradient=grads), indent=2)
     print(f"wrote {out}")

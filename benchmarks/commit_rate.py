@@ -30,10 +30,26 @@ from peridax import scene as _scene  # noqa: E402
 
 
 def measure(saves: int, block: int, directory: Path, commits_only: bool) -> list[dict]:
-    scene = _scene.load("standing_wave", ("grid.shape=[32,32]", "material.horizon=0.09375", "time.duration=1.0", f"outputs.saves={saves}", "outputs.figures=false"))
+    scene = _scene.load(
+        "standing_wave",
+        (
+            "grid.shape=[32,32]",
+            "material.horizon=0.09375",
+            "time.duration=1.0",
+            f"outputs.saves={saves}",
+            "outputs.figures=false",
+        ),
+    )
     setup = _scene.build(scene)
     assert setup.steps_per_save == 1, setup.steps_per_save
-    writer = io.ResultsWriter.create(directory, scene_text=scene.text, name=scene.name, info=cli.describe(setup), grid=cli._grid_record(setup), saves=setup.saves)
+    writer = io.ResultsWriter.create(
+        directory,
+        scene_text=scene.text,
+        name=scene.name,
+        info=cli.describe(setup),
+        grid=cli._grid_record(setup),
+        saves=setup.saves,
+    )
     chunks = pdx.integrate.simulate_chunks(setup.model, setup.u0, setup.v0, dt=setup.dt, chunks=setup.saves, steps_per_chunk=1)
     if commits_only:
         first, second = next(chunks), next(chunks)
@@ -46,8 +62,14 @@ def measure(saves: int, block: int, directory: Path, commits_only: bool) -> list
         commit += time.perf_counter() - t0
         if (c + 1) % block == 0:
             wall = time.perf_counter() - start
-            rows.append({"saves": c + 1, "saves_per_s": round(block / wall, 1), "commits_per_s": round(block / commit, 1),
-                         "file_MB": round(os.path.getsize(writer.path) / 1e6, 1)})
+            rows.append(
+                {
+                    "saves": c + 1,
+                    "saves_per_s": round(block / wall, 1),
+                    "commits_per_s": round(block / commit, 1),
+                    "file_MB": round(os.path.getsize(writer.path) / 1e6, 1),
+                }
+            )
             print(rows[-1], flush=True)
             commit, start = 0.0, time.perf_counter()
     writer.close(xdmf=False)
@@ -74,8 +96,12 @@ def main() -> None:
     }
     result |= {
         "command": "python benchmarks/commit_rate.py [--commits-only]",
-        "machine": {"cpus": os.cpu_count(), "platform": platform.platform(), "python": platform.python_version(),
-                    "note": "2 CPU cores shared with other jobs (load average ~20): rates are indicative only"},
+        "machine": {
+            "cpus": os.cpu_count(),
+            "platform": platform.platform(),
+            "python": platform.python_version(),
+            "note": "2 CPU cores shared with other jobs (load average ~20): rates are indicative only",
+        },
     }
     path.write_text(json.dumps(result, indent=2) + "\n")
     print(f"wrote {path}")

@@ -41,9 +41,13 @@ def source(spec: str, scratch: pathlib.Path) -> tuple[pathlib.Path, str]:
     folder = pathlib.Path(spec)
     if (folder / "peridax" / "__init__.py").is_file():
         return folder.resolve(), f"{folder.resolve()} at {_describe(folder)}"
-    commit = subprocess.run(["git", "-C", str(REPO), "rev-parse", "--verify", f"{spec}^{{commit}}"], capture_output=True, text=True, check=False)
+    commit = subprocess.run(
+        ["git", "-C", str(REPO), "rev-parse", "--verify", f"{spec}^{{commit}}"], capture_output=True, text=True, check=False
+    )
     if commit.returncode:
-        raise ValueError(f"--before/--after must be a folder holding peridax/ or a git revision of {REPO}, got {spec!r}: {commit.stderr.strip()}")
+        raise ValueError(
+            f"--before/--after must be a folder holding peridax/ or a git revision of {REPO}, got {spec!r}: {commit.stderr.strip()}"
+        )
     sha = commit.stdout.strip()
     target = scratch / sha[:12]
     target.mkdir(parents=True, exist_ok=True)
@@ -53,7 +57,9 @@ def source(spec: str, scratch: pathlib.Path) -> tuple[pathlib.Path, str]:
 
 
 def _describe(folder: pathlib.Path) -> str:
-    run = subprocess.run(["git", "-C", str(folder), "describe", "--always", "--dirty"], capture_output=True, text=True, check=False)
+    run = subprocess.run(
+        ["git", "-C", str(folder), "describe", "--always", "--dirty"], capture_output=True, text=True, check=False
+    )
     return run.stdout.strip() or "(not a git checkout)"
 
 
@@ -63,8 +69,13 @@ class Version:
     def __init__(self, label: str, root: pathlib.Path):
         env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(root), str(HERE)])}
         self.label = label
-        self.child = subprocess.Popen([sys.executable, str(HERE / "compare.py"), "--worker", str(root)], stdin=subprocess.PIPE,
-                                      stdout=subprocess.PIPE, text=True, env=env)
+        self.child = subprocess.Popen(
+            [sys.executable, str(HERE / "compare.py"), "--worker", str(root)],
+            stdin=subprocess.PIPE,
+            stdout=subprocess.PIPE,
+            text=True,
+            env=env,
+        )
         self.peridax = self.ask(op="hello")["peridax"]
 
     def ask(self, **request):
@@ -73,7 +84,7 @@ class Version:
         self.child.stdin.flush()
         for line in self.child.stdout:
             if line.startswith(PREFIX):
-                answer = json.loads(line[len(PREFIX):])
+                answer = json.loads(line[len(PREFIX) :])
                 if "error" in answer:
                     raise RuntimeError(f"{self.label} version: {answer['error']}")
                 return answer
@@ -107,7 +118,10 @@ def worker(root: str) -> None:
             elif request["op"] == "prepare":
                 model = throughput.periodic_model(request["n"], request["m"])
                 u = throughput.field(request["n"], request["dtype"])
-                prepared = {"force": throughput.prepare_force(model, u), "step": throughput.prepare_step(model, u, request["steps"])}
+                prepared = {
+                    "force": throughput.prepare_force(model, u),
+                    "step": throughput.prepare_step(model, u, request["steps"]),
+                }
                 calls = {name: call for group, _ in prepared.values() for name, call in group.items()}
                 answer(calls=list(calls), K=len(model.offsets))
             elif request["op"] == "call":  # repeated for BURST_S: idle threads wake up once per turn, not once per call
@@ -126,22 +140,33 @@ def worker(root: str) -> None:
 def compare_row(versions: dict, n: int, m: int, dtype: str, steps: int | None, seconds: float) -> dict:
     """One scene timed in both versions, in turns: each version's rates and after / before."""
     names = {label: v.ask(op="prepare", n=n, m=m, dtype=dtype, steps=steps) for label, v in versions.items()}
-    calls = {f"{label}:{name}": (lambda v=v, name=name: tuple(v.ask(op="call", name=name).values()))
-             for label, v in versions.items() for name in names[label]["calls"]}
+    calls = {
+        f"{label}:{name}": (lambda v=v, name=name: tuple(v.ask(op="call", name=name).values()))
+        for label, v in versions.items()
+        for name in names[label]["calls"]
+    }
     times = harness.interleaved(calls, seconds, self_timed=True)
     row = {"n": n, "m": m, "dtype": dtype, "K": names["after"]["K"]}
     for label, v in versions.items():
         row[label] = v.ask(op="result", times={name: times[f"{label}:{name}"] for name in names[label]["calls"]})
-    row["after_over_before"] = {f"{kind} ({clock})": row["after"][kind][rate] / row["before"][kind][rate]
-                                for kind in ("force", "step") for clock, rate in (("wall", "bond_updates_per_s"), ("cpu", "cpu_bond_updates_per_core_s"))}
+    row["after_over_before"] = {
+        f"{kind} ({clock})": row["after"][kind][rate] / row["before"][kind][rate]
+        for kind in ("force", "step")
+        for clock, rate in (("wall", "bond_updates_per_s"), ("cpu", "cpu_bond_updates_per_core_s"))
+    }
     return row
 
 
 def print_row(row: dict) -> None:
-    g = {label: {kind: row[label][kind]["bond_updates_per_s"] / 1e9 for kind in ("force", "step")} for label in ("before", "after")}
+    g = {
+        label: {kind: row[label][kind]["bond_updates_per_s"] / 1e9 for kind in ("force", "step")} for label in ("before", "after")
+    }
     r = row["after_over_before"]
-    print(f"{row['n']:5d} {row['m']:3d} {row['K']:4d} {row['dtype']:>8} | {g['before']['force']:7.3f} {g['after']['force']:7.3f} {r['force (wall)']:6.3f}"
-          f" {r['force (cpu)']:6.3f} | {g['before']['step']:7.3f} {g['after']['step']:7.3f} {r['step (wall)']:6.3f} {r['step (cpu)']:6.3f}", flush=True)
+    print(
+        f"{row['n']:5d} {row['m']:3d} {row['K']:4d} {row['dtype']:>8} | {g['before']['force']:7.3f} {g['after']['force']:7.3f} {r['force (wall)']:6.3f}"
+        f" {r['force (cpu)']:6.3f} | {g['before']['step']:7.3f} {g['after']['step']:7.3f} {r['step (wall)']:6.3f} {r['step (cpu)']:6.3f}",
+        flush=True,
+    )
 
 
 def main(argv=None) -> dict:
@@ -151,7 +176,9 @@ def main(argv=None) -> dict:
     parser.add_argument("--grids", type=int, nargs="+", default=[512, 2048])
     parser.add_argument("--ratios", type=int, nargs="+", default=[3, 12])
     parser.add_argument("--dtypes", nargs="+", choices=("float32", "float64"), default=["float32", "float64"])
-    parser.add_argument("--steps", type=int, default=None, help="steps S of the step timing (S and 2S per call; default: automatic)")
+    parser.add_argument(
+        "--steps", type=int, default=None, help="steps S of the step timing (S and 2S per call; default: automatic)"
+    )
     parser.add_argument("--seconds", type=float, default=3.0, help="wall time of the interleaved rounds per scene")
     parser.add_argument("--worker", help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
@@ -166,7 +193,11 @@ def main(argv=None) -> dict:
         roots = {label: source(spec, pathlib.Path(scratch)) for label, spec in (("before", args.before), ("after", args.after))}
         versions = {label: Version(label, root) for label, (root, _) in roots.items()}
         try:
-            return _run(args, versions, {label: {"source": text, "peridax": versions[label].peridax} for label, (_, text) in roots.items()})
+            return _run(
+                args,
+                versions,
+                {label: {"source": text, "peridax": versions[label].peridax} for label, (_, text) in roots.items()},
+            )
         finally:
             for v in versions.values():
                 v.close()
@@ -174,14 +205,18 @@ def main(argv=None) -> dict:
 
 def _run(args, versions: dict, described: dict) -> dict:
     print(f"before: {described['before']['source']}\nafter:  {described['after']['source']}")
-    print(f"{'n':>5} {'m':>3} {'K':>4} {'dtype':>8} | force G/s: before   after  ×wall   ×cpu | step G/s: before   after  ×wall   ×cpu")
+    print(
+        f"{'n':>5} {'m':>3} {'K':>4} {'dtype':>8} | force G/s: before   after  ×wall   ×cpu | step G/s: before   after  ×wall   ×cpu"
+    )
     rows, out = [], {}
     for n in args.grids:
         for m in args.ratios:
             for dtype in args.dtypes:
                 rows.append(compare_row(versions, n, m, dtype, args.steps, args.seconds))
                 print_row(rows[-1])
-                out = harness.write_json(args.out, {"versions": described, "steps": args.steps, "seconds": args.seconds, "rows": rows})
+                out = harness.write_json(
+                    args.out, {"versions": described, "steps": args.steps, "seconds": args.seconds, "rows": rows}
+                )
     return out
 
 

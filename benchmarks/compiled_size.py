@@ -68,8 +68,12 @@ def measure(n: int, compile_too: bool) -> dict:
     start = time.perf_counter()
     lowered = _integrate._run_jit.for_backend(jax.default_backend()).lower(*args).lowered  # JAX's Lowered
     text = lowered.as_text()
-    entry = {"n": n, "lower_s": round(time.perf_counter() - start, 2), "stablehlo_chars": len(text),
-             "constant_bytes": constant_bytes(text)}
+    entry = {
+        "n": n,
+        "lower_s": round(time.perf_counter() - start, 2),
+        "stablehlo_chars": len(text),
+        "constant_bytes": constant_bytes(text),
+    }
     if compile_too:
         start = time.perf_counter()
         memory = lowered.compile().memory_analysis()
@@ -86,8 +90,12 @@ def main():
     parser.add_argument("--compile", action="store_true", help="also compile and record XLA's memory analysis")
     opts = parser.parse_args()
     entry = measure(opts.n, opts.compile)
-    entry.update(jax=jax.__version__, backend=jax.default_backend(), machine=platform.machine(),
-                 note="shared machine (2 cores, ~8 users): lower_s/compile_s are indicative only")
+    entry.update(
+        jax=jax.__version__,
+        backend=jax.default_backend(),
+        machine=platform.machine(),
+        note="shared machine (2 cores, ~8 users): lower_s/compile_s are indicative only",
+    )
     results = json.loads(RESULTS.read_text()) if RESULTS.exists() else {}
     results.setdefault(opts.label, {})[str(opts.n)] = entry
     RESULTS.parent.mkdir(exist_ok=True)

@@ -38,8 +38,21 @@ SCENE = ("grid.shape=[24,24]", "material.horizon=0.125", "time.duration=2.0", "o
 def interrupted_run(directory: Path) -> None:
     """A run folder holding the first chunk of a long run, as a kill would leave it."""
     setup = _scene.build(_scene.load("standing_wave", SCENE))
-    w = io.ResultsWriter.create(directory, scene_text=setup.scene.text, name=setup.scene.name, info=cli.describe(setup), grid=cli._grid_record(setup), saves=setup.saves)
-    part = next(iter(pdx.integrate.simulate_chunks(setup.model, setup.u0, setup.v0, dt=setup.dt, chunks=setup.saves, steps_per_chunk=setup.steps_per_save)))
+    w = io.ResultsWriter.create(
+        directory,
+        scene_text=setup.scene.text,
+        name=setup.scene.name,
+        info=cli.describe(setup),
+        grid=cli._grid_record(setup),
+        saves=setup.saves,
+    )
+    part = next(
+        iter(
+            pdx.integrate.simulate_chunks(
+                setup.model, setup.u0, setup.v0, dt=setup.dt, chunks=setup.saves, steps_per_chunk=setup.steps_per_save
+            )
+        )
+    )
     fields, diagnostics = cli._diagnose(setup, part)
     w.append(part, fields=fields, diagnostics=diagnostics, checkpoint=cli._checkpoint(setup, part, 1))
     w.close()
@@ -47,7 +60,12 @@ def interrupted_run(directory: Path) -> None:
 
 def trial(commands: list[list[str]], env: dict) -> dict:
     start = time.perf_counter()
-    procs = [subprocess.Popen([sys.executable, "-m", "peridax", *c], env=env, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True) for c in commands]
+    procs = [
+        subprocess.Popen(
+            [sys.executable, "-m", "peridax", *c], env=env, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
+        )
+        for c in commands
+    ]
     while all(p.poll() is None for p in procs):
         time.sleep(0.01)
     first = next(p for p in procs if p.poll() is not None)
@@ -58,8 +76,12 @@ def trial(commands: list[list[str]], env: dict) -> dict:
     other.wait()
     err = first.stderr.read()
     named = f"in use by another peridax process (pid {other.pid} on host {socket.gethostname()})" in err
-    return {"refused_first": first.returncode == 1 and named, "other_was_running": still_running, "refused_wall_s": round(refused_s, 2),
-            "refused_stderr": err.strip().splitlines()[-1] if err.strip() else ""}
+    return {
+        "refused_first": first.returncode == 1 and named,
+        "other_was_running": still_running,
+        "refused_wall_s": round(refused_s, 2),
+        "refused_stderr": err.strip().splitlines()[-1] if err.strip() else "",
+    }
 
 
 def main() -> None:
@@ -73,8 +95,13 @@ def main() -> None:
         env["JAX_COMPILATION_CACHE_DIR"], env["JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS"] = str(work / "cache"), "0"
         interrupted_run(work / "base")
         scene_args = [a for s in SCENE for a in ("--set", s)]
-        pairs = {"two resumes": lambda d: [["resume", str(d)], ["resume", str(d)]],
-                 "run --overwrite and resume": lambda d: [["run", "standing_wave", "--out", str(d), "--overwrite", *scene_args], ["resume", str(d)]]}
+        pairs = {
+            "two resumes": lambda d: [["resume", str(d)], ["resume", str(d)]],
+            "run --overwrite and resume": lambda d: [
+                ["run", "standing_wave", "--out", str(d), "--overwrite", *scene_args],
+                ["resume", str(d)],
+            ],
+        }
         for label, commands in pairs.items():
             rows = []
             for i in range(args.trials):
@@ -84,15 +111,25 @@ def main() -> None:
                 shutil.rmtree(d)
                 print(label, i, rows[-1], flush=True)
                 ok = sum(r["refused_first"] and r["other_was_running"] for r in rows)
-                result[label] = {"trials": len(rows), "one_proceeds_other_refused_naming_it": ok, "failures": len(rows) - ok,
-                                 "refused_wall_s_max": max(r["refused_wall_s"] for r in rows), "example_message": rows[0]["refused_stderr"], "rows": rows}
+                result[label] = {
+                    "trials": len(rows),
+                    "one_proceeds_other_refused_naming_it": ok,
+                    "failures": len(rows) - ok,
+                    "refused_wall_s_max": max(r["refused_wall_s"] for r in rows),
+                    "example_message": rows[0]["refused_stderr"],
+                    "rows": rows,
+                }
                 write(result)  # after every trial: a cut-short benchmark keeps what it measured
 
 
 def write(result: dict) -> None:
     result["command"] = "python benchmarks/concurrency.py"
-    result["machine"] = {"cpus": os.cpu_count(), "platform": platform.platform(), "python": platform.python_version(),
-                         "note": "2 CPU cores shared with other jobs: the refused wall time is mostly Python and JAX start-up"}
+    result["machine"] = {
+        "cpus": os.cpu_count(),
+        "platform": platform.platform(),
+        "python": platform.python_version(),
+        "note": "2 CPU cores shared with other jobs: the refused wall time is mostly Python and JAX start-up",
+    }
     path = ROOT / "benchmarks" / "results" / "concurrency.json"
     path.write_text(json.dumps(result, indent=2) + "\n")
 

@@ -38,9 +38,16 @@ def material(influence):
 
 
 def as_dict(study: pdx.limit.ConvergenceStudy):
-    return dict(horizon=study.horizon.tolist(), spacing=study.spacing.tolist(), time=study.time.tolist(),
-                quadratures=list(study.quadratures), error=study.error.tolist(), rate=study.rate.tolist(),
-                modulus_ratio=study.modulus_ratio.tolist(), plateau=study.plateau.tolist())
+    return dict(
+        horizon=study.horizon.tolist(),
+        spacing=study.spacing.tolist(),
+        time=study.time.tolist(),
+        quadratures=list(study.quadratures),
+        error=study.error.tolist(),
+        rate=study.rate.tolist(),
+        modulus_ratio=study.modulus_ratio.tolist(),
+        plateau=study.plateau.tolist(),
+    )
 
 
 def local_study(hs):
@@ -51,7 +58,9 @@ def local_study(hs):
         grid = pdx.Grid((n, n), h)
         phi = np.asarray(pdx.limit.standing_wave(grid, (1, 1)))
         steps = n // 2
-        res = pdx.limit.local_reference(pdx.limit.LocalModel(mat, grid), phi, np.zeros_like(phi), dt=0.25 / c / steps, steps=steps, save_every=steps)
+        res = pdx.limit.local_reference(
+            pdx.limit.LocalModel(mat, grid), phi, np.zeros_like(phi), dt=0.25 / c / steps, steps=steps, save_every=steps
+        )
         exact = math.cos(2 * math.pi * math.sqrt(2) * 0.25) * phi
         errors.append(float(np.linalg.norm(res.saved[-1] - exact) / np.linalg.norm(exact)))
     return dict(spacing=list(hs), error=errors, rate=float(np.polyfit(np.log(hs), np.log(errors), 1)[0]))
@@ -64,21 +73,38 @@ def budget(eps, m, courant=0.5):
     dt = courant * float(model.stable_time_step())
     f = pdx.limit.mode_frequencies(model, (1, 1), dt)
     w = {k: float(v) for k, v in f._asdict().items()}
-    return dict(horizon=eps, ratio=m, dt=dt, frequencies=w,
-                relative=dict(nonlocal_=w["nonlocal_"] / w["local"] - 1, spatial=w["discrete"] / w["nonlocal_"] - 1,
-                              temporal=w["stepped"] / w["discrete"] - 1))
+    return dict(
+        horizon=eps,
+        ratio=m,
+        dt=dt,
+        frequencies=w,
+        relative=dict(
+            nonlocal_=w["nonlocal_"] / w["local"] - 1,
+            spatial=w["discrete"] / w["nonlocal_"] - 1,
+            temporal=w["stepped"] / w["discrete"] - 1,
+        ),
+    )
 
 
 def table(title, study, x_name="eps"):
     print(f"\n{title}")
     x = study.spacing if x_name == "h" else study.horizon
-    print(f"{x_name:>8} " + " ".join(f"{q[:22]:>24}" for q in study.quadratures) + "   (error at t = " + ", ".join(f"{t:g}" for t in study.time) + ")")
+    print(
+        f"{x_name:>8} "
+        + " ".join(f"{q[:22]:>24}" for q in study.quadratures)
+        + "   (error at t = "
+        + ", ".join(f"{t:g}" for t in study.time)
+        + ")"
+    )
     for r in range(len(x)):
         print(f"{x[r]:8.5f} " + " ".join(" ".join(f"{e:7.1e}" for e in study.error[q, r]) for q in range(len(study.quadratures))))
     print("    rate " + " ".join(" ".join(f"{v:7.2f}" for v in study.rate[q]) for q in range(len(study.quadratures))))
     if np.all(np.isfinite(study.plateau)):
-        print(" plateau " + " ".join(" ".join(f"{v:7.1e}" for v in study.plateau[q]) for q in range(len(study.quadratures)))
-              + f"   (predicted from G_h/G = {', '.join(f'{r:.4f}' for r in study.modulus_ratio[:, -1])})")
+        print(
+            " plateau "
+            + " ".join(" ".join(f"{v:7.1e}" for v in study.plateau[q]) for q in range(len(study.quadratures)))
+            + f"   (predicted from G_h/G = {', '.join(f'{r:.4f}' for r in study.modulus_ratio[:, -1])})"
+        )
 
 
 def main():
@@ -91,22 +117,37 @@ def main():
     for name, infl in (("linear", pdx.Linear()), ("constant", pdx.Constant())):
         studies[f"mode_{name}"] = pdx.limit.convergence_study(material(infl), horizons, data="mode", mode=(1, 1), **STUDY)
         table(f"smooth mode (1, 1), J {name}, m = 3: eps -> 0", studies[f"mode_{name}"])
-    studies["precrack_linear"] = pdx.limit.convergence_study(material(pdx.Linear()), horizons, data="precrack", mode=(1, 0), **STUDY)
+    studies["precrack_linear"] = pdx.limit.convergence_study(
+        material(pdx.Linear()), horizons, data="precrack", mode=(1, 0), **STUDY
+    )
     table("pre-cracked (two cracks across the square), J linear, m = 3, error beyond an eps-band", studies["precrack_linear"])
     ms = [2, 3, 4] if args.quick else [2, 3, 4, 6]
-    studies["fixed_eps"] = pdx.limit.convergence_study(material(pdx.Linear()), 1 / 8, spacings=[1 / (8 * m) for m in ms], data="mode", **STUDY)
-    table("h -> 0 at eps = 1/8 (m = " + ", ".join(map(str, ms)) + "), against the continuum peridynamic mode", studies["fixed_eps"], "h")
+    studies["fixed_eps"] = pdx.limit.convergence_study(
+        material(pdx.Linear()), 1 / 8, spacings=[1 / (8 * m) for m in ms], data="mode", **STUDY
+    )
+    table(
+        "h -> 0 at eps = 1/8 (m = " + ", ".join(map(str, ms)) + "), against the continuum peridynamic mode",
+        studies["fixed_eps"],
+        "h",
+    )
     local = local_study([1 / 16, 1 / 32, 1 / 64] if args.quick else [1 / 16, 1 / 32, 1 / 64, 1 / 128])
-    print(f"\nlocal reference (5-point + Verlet): errors {', '.join(f'{e:.2e}' for e in local['error'])}, rate {local['rate']:.2f}")
+    print(
+        f"\nlocal reference (5-point + Verlet): errors {', '.join(f'{e:.2e}' for e in local['error'])}, rate {local['rate']:.2f}"
+    )
     split = budget(1 / 32, 3)
-    print("error budget at eps = 1/32, m = 3 (relative frequency errors): "
-          + ", ".join(f"{k} {v:+.2e}" for k, v in split["relative"].items()))
+    print(
+        "error budget at eps = 1/32, m = 3 (relative frequency errors): "
+        + ", ".join(f"{k} {v:+.2e}" for k, v in split["relative"].items())
+    )
     elapsed = time.perf_counter() - t0
 
     fig, axes = plt.subplots(1, 2, figsize=(11, 4.2))
     ax = axes[0]
-    for key, label, marker in (("mode_linear", "mode, J linear", "o"), ("mode_constant", "mode, J constant", "s"),
-                               ("precrack_linear", "pre-crack, J linear", "^")):
+    for key, label, marker in (
+        ("mode_linear", "mode, J linear", "o"),
+        ("mode_constant", "mode, J constant", "s"),
+        ("precrack_linear", "pre-crack, J linear", "^"),
+    ):
         s = studies[key]
         for q, style in ((0, "--"), (1, "-")):
             ax.loglog(s.horizon, s.error[q, :, -1], style, marker=marker, label=f"{label}, {s.quadratures[q]}")

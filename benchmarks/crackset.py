@@ -30,6 +30,7 @@ def _material(horizon):
     """G = 1 Pa, G_c = 0.01 J/m^2, rho = 1 kg/m^3: the continuum closed form of pdx.calibrate."""
     return pdx.calibrate(shear_modulus=1.0, energy_release_rate=0.01, horizon=horizon, density=1.0).material
 
+
 BOX = (1.5, 1.0)
 CASES = {
     "straight": {"tip": (1.0, 0.5), "angle": 0.0, "radius": None},
@@ -65,11 +66,24 @@ def synthetic_rows(resolutions, zone):
             seconds = time.perf_counter() - start
             old = float(pdx.crack_length(model, u, collar=g))
             tip_error = float(np.min(np.hypot(*(cs.tips - np.asarray(case["tip"])).T))) if len(cs.tips) else None
-            rows.append({"case": name, "resolution": n, "h": 1.0 / n, "exact": exact, "crack_set": cs.length,
-                             "crack_set_error": cs.length / exact - 1.0, "crack_length": old,
-                             "crack_length_error": old / exact - 1.0, "tips": cs.tips.tolist(), "tip_error": tip_error,
-                             "process_zone_area": cs.process_zone_area, "process_zone_size": cs.process_zone_size.tolist(),
-                             "spots_area": cs.spots_area, "seconds": seconds})
+            rows.append(
+                {
+                    "case": name,
+                    "resolution": n,
+                    "h": 1.0 / n,
+                    "exact": exact,
+                    "crack_set": cs.length,
+                    "crack_set_error": cs.length / exact - 1.0,
+                    "crack_length": old,
+                    "crack_length_error": old / exact - 1.0,
+                    "tips": cs.tips.tolist(),
+                    "tip_error": tip_error,
+                    "process_zone_area": cs.process_zone_area,
+                    "process_zone_size": cs.process_zone_size.tolist(),
+                    "spots_area": cs.spots_area,
+                    "seconds": seconds,
+                }
+            )
     return rows
 
 
@@ -92,22 +106,36 @@ def scene(n):
     saves = []
     for i, t in enumerate(np.asarray(sol.t)):
         g = collar(t, xc)
-        saves.append({"t": float(t), "tip_track": across_line_tip(model, sol.u[i], g, n // 2),
-                          "crack_set": float(track["length"][i]), "crack_length": float(pdx.crack_length(model, sol.u[i], collar=g)),
-                          "tips": track["tips"][i, : track["tip_count"][i]].tolist(), "speed": float(track["speed"][i]),
-                          "process_zone_area": float(track["process_zone_area"][i])})
+        saves.append(
+            {
+                "t": float(t),
+                "tip_track": across_line_tip(model, sol.u[i], g, n // 2),
+                "crack_set": float(track["length"][i]),
+                "crack_length": float(pdx.crack_length(model, sol.u[i], collar=g)),
+                "tips": track["tips"][i, : track["tip_count"][i]].tolist(),
+                "speed": float(track["speed"][i]),
+                "process_zone_area": float(track["process_zone_area"][i]),
+            }
+        )
     far = model.grid.extent[0] - 2.0 * float(model.material.horizon)  # before the tip meets the right collar
     running = [s for s in saves if 0.5 + 2.0 * model.grid.spacing < s["tip_track"] < far]
     err = lambda key: np.array([s[key] / s["tip_track"] - 1.0 for s in running])
     t_run = np.array([s["t"] for s in running])
     slope = lambda key: float(np.polyfit(t_run, [s[key] for s in running], 1)[0])
-    summary = {"resolution": n, "saves": len(saves), "running_saves": len(running), "simulate_s": simulate_s,
-                   "crack_set_error_mean": float(np.mean(err("crack_set"))), "crack_set_error_min": float(err("crack_set").min()),
-                   "crack_set_error_max": float(err("crack_set").max()),
-                   "crack_length_error_mean": float(np.mean(err("crack_length"))),
-                   "crack_length_error_max": float(err("crack_length").max()),
-                   "speed_tip_track": slope("tip_track"), "speed_crack_set": slope("crack_set"),
-                   "speed_crack_length": slope("crack_length")}
+    summary = {
+        "resolution": n,
+        "saves": len(saves),
+        "running_saves": len(running),
+        "simulate_s": simulate_s,
+        "crack_set_error_mean": float(np.mean(err("crack_set"))),
+        "crack_set_error_min": float(err("crack_set").min()),
+        "crack_set_error_max": float(err("crack_set").max()),
+        "crack_length_error_mean": float(np.mean(err("crack_length"))),
+        "crack_length_error_max": float(err("crack_length").max()),
+        "speed_tip_track": slope("tip_track"),
+        "speed_crack_set": slope("crack_set"),
+        "speed_crack_length": slope("crack_length"),
+    }
     return model, sol, collar, {"summary": summary, "saves": saves}
 
 
@@ -124,8 +152,15 @@ def figure(path, resolutions, zone, scene_parts):
     panels = [(axes[0], model, u, g, f"arc crack, LEFM tip field, n = {resolutions[1]}")]
     if scene_parts is not None:
         m2, sol, collar = scene_parts
-        panels.append((axes[1], m2, np.asarray(sol.u[-1]), collar(sol.t[-1], m2.collar_coordinates()),
-                       f"default scene at t = {float(sol.t[-1]):.2f} s"))
+        panels.append(
+            (
+                axes[1],
+                m2,
+                np.asarray(sol.u[-1]),
+                collar(sol.t[-1], m2.collar_coordinates()),
+                f"default scene at t = {float(sol.t[-1]):.2f} s",
+            )
+        )
     for ax, m, uu, gg, title in panels:
         cs = pdx.crack_set(m, uu, collar=gg)
         x = np.asarray(m.grid.coordinates())
@@ -148,16 +183,23 @@ def figure(path, resolutions, zone, scene_parts):
 def markdown(rows, scene_result):
     lines = ["| crack | n | exact (m) | crack set (m) | error | crack_length (m) | error |", "|---|---|---|---|---|---|---|"]
     for r in rows:
-        lines.append(f"| {r['case']} | {r['resolution']} | {r['exact']:.4f} | {r['crack_set']:.4f} | "
-                     f"{100 * r['crack_set_error']:+.2f}% | {r['crack_length']:.4f} | {100 * r['crack_length_error']:+.2f}% |")
+        lines.append(
+            f"| {r['case']} | {r['resolution']} | {r['exact']:.4f} | {r['crack_set']:.4f} | "
+            f"{100 * r['crack_set_error']:+.2f}% | {r['crack_length']:.4f} | {100 * r['crack_length_error']:+.2f}% |"
+        )
     if scene_result is not None:
         s = scene_result["summary"]
-        lines += ["", "| default scene n | running saves | crack set error mean [min, max] | crack_length error mean [max] | speed: tip track / crack set / crack_length (m/s) |",
-                  "|---|---|---|---|---|",
-                  (f"| {s['resolution']} | {s['running_saves']} | {100 * s['crack_set_error_mean']:+.1f}% "
-                  f"[{100 * s['crack_set_error_min']:+.1f}%, {100 * s['crack_set_error_max']:+.1f}%] | "
-                  f"{100 * s['crack_length_error_mean']:+.1f}% [{100 * s['crack_length_error_max']:+.1f}%] | "
-                  f"{s['speed_tip_track']:.3f} / {s['speed_crack_set']:.3f} / {s['speed_crack_length']:.3f} |")]
+        lines += [
+            "",
+            "| default scene n | running saves | crack set error mean [min, max] | crack_length error mean [max] | speed: tip track / crack set / crack_length (m/s) |",
+            "|---|---|---|---|---|",
+            (
+                f"| {s['resolution']} | {s['running_saves']} | {100 * s['crack_set_error_mean']:+.1f}% "
+                f"[{100 * s['crack_set_error_min']:+.1f}%, {100 * s['crack_set_error_max']:+.1f}%] | "
+                f"{100 * s['crack_length_error_mean']:+.1f}% [{100 * s['crack_length_error_max']:+.1f}%] | "
+                f"{s['speed_tip_track']:.3f} / {s['speed_crack_set']:.3f} / {s['speed_crack_length']:.3f} |"
+            ),
+        ]
     return "\n".join(lines)
 
 
@@ -175,8 +217,15 @@ def main():
     print(markdown(rows, scene_result))
     RESULTS.mkdir(exist_ok=True)
     figure(RESULTS / "crackset.png", args.resolutions, args.zone, scene_parts)
-    out = {"machine": "shared CPU, 2 cores for ~8 users: times are indicative only", "horizon_ratio": 3.0, "zone": args.zone,
-               "box": BOX, "synthetic": rows, "scene": scene_result, "command": "PYTHONPATH=$PWD python benchmarks/crackset.py"}
+    out = {
+        "machine": "shared CPU, 2 cores for ~8 users: times are indicative only",
+        "horizon_ratio": 3.0,
+        "zone": args.zone,
+        "box": BOX,
+        "synthetic": rows,
+        "scene": scene_result,
+        "command": "PYTHONPATH=$PWD python benchmarks/crackset.py",
+    }
     (RESULTS / "crackset.json").write_text(json.dumps(out, indent=1))
 
 

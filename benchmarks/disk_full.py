@@ -40,8 +40,15 @@ def one(size_kb: int, work: Path, env: dict, ulimit: bool) -> dict:
         subprocess.run(["mount", "-t", "tmpfs", "-o", f"size={size_kb}k", "tmpfs", str(mount)], check=True)
     try:
         out = mount / "run"
-        p = subprocess.run([sys.executable, "-m", "peridax", *RUN, "--out", str(out)], env=env, cwd=ROOT, capture_output=True, text=True, check=False,
-                           preexec_fn=(lambda: resource.setrlimit(resource.RLIMIT_FSIZE, (limit, limit))) if ulimit else None)
+        p = subprocess.run(
+            [sys.executable, "-m", "peridax", *RUN, "--out", str(out)],
+            env=env,
+            cwd=ROOT,
+            capture_output=True,
+            text=True,
+            check=False,
+            preexec_fn=(lambda: resource.setrlimit(resource.RLIMIT_FSIZE, (limit, limit))) if ulimit else None,
+        )
         left = sorted(q.name for q in out.glob("*.tmp*")) if out.exists() else []
         try:
             saves, status = io.completed_saves(out), io.read_info(out, with_fields=False).status
@@ -49,9 +56,17 @@ def one(size_kb: int, work: Path, env: dict, ulimit: bool) -> dict:
         except io.ResultsError as e:
             saves, status, readable = None, None, f"unreadable: {e}"
         message = p.stderr.strip().splitlines()[-1] if p.stderr.strip() else ""
-        return {"size_kB": size_kb, "exit_status": p.returncode, "documented_message": p.returncode == 0 or "could not write to" in message,
-                "message": message[:300], "leftover_temporary_files": left, "saves_kept": saves, "status": status, "saves_readable": readable,
-                "file_bytes": (out / io.RESULTS).stat().st_size if (out / io.RESULTS).exists() else 0}
+        return {
+            "size_kB": size_kb,
+            "exit_status": p.returncode,
+            "documented_message": p.returncode == 0 or "could not write to" in message,
+            "message": message[:300],
+            "leftover_temporary_files": left,
+            "saves_kept": saves,
+            "status": status,
+            "saves_readable": readable,
+            "file_bytes": (out / io.RESULTS).stat().st_size if (out / io.RESULTS).exists() else 0,
+        }
     finally:
         if not ulimit:
             subprocess.run(["umount", str(mount)], check=True)
@@ -71,7 +86,16 @@ def main() -> None:
     mode = "ulimit -f" if args.ulimit else "tmpfs"
     path = ROOT / "benchmarks" / "results" / "disk_full.json"
     result = json.loads(path.read_text()) if path.exists() else {}
-    result[mode] = {"rows": rows, "all_clean": all(r["exit_status"] in (0, 1) and r["documented_message"] and not r["leftover_temporary_files"] and r["saves_readable"] is True for r in rows)}
+    result[mode] = {
+        "rows": rows,
+        "all_clean": all(
+            r["exit_status"] in (0, 1)
+            and r["documented_message"]
+            and not r["leftover_temporary_files"]
+            and r["saves_readable"] is True
+            for r in rows
+        ),
+    }
     result["command"] = "python benchmarks/disk_full.py [--ulimit]"
     result["machine"] = {"cpus": os.cpu_count(), "platform": platform.platform(), "note": "2 CPU cores shared with other jobs"}
     path.write_text(json.dumps(result, indent=2) + "\n")

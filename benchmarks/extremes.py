@@ -92,7 +92,7 @@ def periodic(n, h, horizon, **kw):
 def horizon_cases(quick):
     cases = {}
     for body, unit in ((1e-3, "1 mm"), (1e3, "1 km")):
-        for ratio in ((1e-4, 1e-2, 1.0) if quick else (1e-4, 1e-3, 1e-2, 1e-1, 0.3, 1.0)):
+        for ratio in (1e-4, 1e-2, 1.0) if quick else (1e-4, 1e-3, 1e-2, 1e-1, 0.3, 1.0):
             eps = ratio * body
             h = eps / 3
             n = int(min(32, round(body / h)))  # a periodic patch of the body when it has more nodes than that
@@ -124,7 +124,9 @@ def time_step_cases(quick):
     model = periodic(n, 1e-3 / n, 3e-3 / n)
     noise = jax.random.normal(jax.random.PRNGKey(1), (n, n)) * 0.01 * float(model.material.critical_stretch(1e-3 / n))
     for factor in (0.5, 1.0) if quick else (0.5, 0.9, 0.99, 1.0):
-        cases[f"dt = {factor:g} stable, broadband"] = run(lambda: (model, noise, jnp.zeros((n, n))), steps=4000, saves=40, dt_factor=factor)
+        cases[f"dt = {factor:g} stable, broadband"] = run(
+            lambda: (model, noise, jnp.zeros((n, n))), steps=4000, saves=40, dt_factor=factor
+        )
     try:
         pdx.simulate(model, noise, 0 * noise, dt=1.01 * float(model.stable_time_step()), steps=1)
     except ValueError as error:
@@ -166,19 +168,36 @@ def long_run(steps, dt_factor):
     """Energy residual drift over ``steps`` steps on a 16^2 periodic grid: float64, float32, float32 compensated."""
     n, h = 16, 1e-3 / 16
     model = periodic(n, h, 3 * h)
-    u0 = standing_wave(model, amplitude=0.3) + 0.01 * jax.random.normal(jax.random.PRNGKey(3), (n, n)) * float(model.material.critical_stretch(h))
+    u0 = standing_wave(model, amplitude=0.3) + 0.01 * jax.random.normal(jax.random.PRNGKey(3), (n, n)) * float(
+        model.material.critical_stretch(h)
+    )
     dt = dt_factor * float(model.stable_time_step())
     saves = 100
     out = {}
     for name, dtype in (("float64", jnp.float64), ("float32", jnp.float32)):
         start = time.perf_counter()
-        sol = pdx.simulate(model, u0.astype(dtype), jnp.zeros((n, n), dtype), dt=dt, steps=steps, save_every=steps // saves, throw=False)
+        sol = pdx.simulate(
+            model, u0.astype(dtype), jnp.zeros((n, n), dtype), dt=dt, steps=steps, save_every=steps // saves, throw=False
+        )
         res = np.abs(np.asarray(exact_residual(model, sol.u, sol.v)))
-        out[name] = {"finite": bool(sol.healthy), "residual_end": float(res[-1]), "residual_max": float(res.max()), "residual_library": float(np.max(np.abs(sol.energy_residual))), "wall_s": time.perf_counter() - start}
+        out[name] = {
+            "finite": bool(sol.healthy),
+            "residual_end": float(res[-1]),
+            "residual_max": float(res.max()),
+            "residual_library": float(np.max(np.abs(sol.energy_residual))),
+            "wall_s": time.perf_counter() - start,
+        }
     start = time.perf_counter()
-    us, vs = compensated_verlet(model, u0.astype(jnp.float32), jnp.zeros((n, n), jnp.float32), jnp.float32(dt), steps // saves, saves)
+    us, vs = compensated_verlet(
+        model, u0.astype(jnp.float32), jnp.zeros((n, n), jnp.float32), jnp.float32(dt), steps // saves, saves
+    )
     res = np.abs(np.asarray(exact_residual(model, us, vs)))
-    out["float32 compensated"] = {"finite": bool(np.all(np.isfinite(us))), "residual_end": float(res[-1]), "residual_max": float(res.max()), "wall_s": time.perf_counter() - start}
+    out["float32 compensated"] = {
+        "finite": bool(np.all(np.isfinite(us))),
+        "residual_end": float(res[-1]),
+        "residual_max": float(res.max()),
+        "wall_s": time.perf_counter() - start,
+    }
     return {"steps": steps, "grid": f"{n}^2", "dt_over_stable": dt_factor, **out}
 
 
@@ -222,7 +241,9 @@ def summation():
     """float32 energy of a 512^2 field (XLA's reductions): relative error against the float64 energy."""
     n = 512
     model = periodic(n, 1e-3 / n, 3e-3 / n)
-    u = standing_wave(model, amplitude=0.5) + 0.05 * jax.random.normal(jax.random.PRNGKey(4), (n, n)) * float(model.material.critical_stretch(1e-3 / n))
+    u = standing_wave(model, amplitude=0.5) + 0.05 * jax.random.normal(jax.random.PRNGKey(4), (n, n)) * float(
+        model.material.critical_stretch(1e-3 / n)
+    )
     energy = jax.jit(lambda u: model.energy(u))
     e32, e64 = float(energy(u.astype(jnp.float32))), float(energy(u))
     return {"grid": f"{n}^2", "float32_energy_rel_error": abs(e32 - e64) / abs(e64)}
@@ -251,7 +272,9 @@ def _cells(name, c, f64, f32, growth, markdown: bool) -> list:
 
 
 def table(results):
-    lines = [f"{'case':46s} {'outcome':8s} {'f64 resid':>10s} {'f32 resid':>10s} {'growth':>7s} {'f32 error':>10s} {'wall s':>7s}"]
+    lines = [
+        f"{'case':46s} {'outcome':8s} {'f64 resid':>10s} {'f32 resid':>10s} {'growth':>7s} {'f32 error':>10s} {'wall s':>7s}"
+    ]
     for case in _cases(results):
         cells = _cells(*case, markdown=False)
         if len(cells) == 2:
@@ -275,7 +298,9 @@ def main():
     parser.add_argument("--only", default=None, help="comma-separated groups")
     parser.add_argument("--markdown", action="store_true", help="print the table of results/extremes.json as markdown and exit")
     parser.add_argument("--merge", action="store_true", help="merge the part files written by parallel --only runs")
-    parser.add_argument("--m", default=None, help="comma-separated m values: rerun only these ratio cases, merged into extremes.json")
+    parser.add_argument(
+        "--m", default=None, help="comma-separated m values: rerun only these ratio cases, merged into extremes.json"
+    )
     args = parser.parse_args()
     if args.markdown:
         with open(os.path.join(os.path.dirname(__file__), "results", "extremes.json")) as f:

@@ -24,7 +24,9 @@ def main(argv=None) -> dict:
     parser.add_argument("--ratios", type=int, nargs="*", default=[3, 6])
     args = parser.parse_args(argv)
     rows = []
-    print(f"{'n':>5} {'m':>2} {'K':>4} {'dtype':>8} | force G/s wall  cpu/core | step G/s wall  cpu/core | compile force step s | XLA MB force step")
+    print(
+        f"{'n':>5} {'m':>2} {'K':>4} {'dtype':>8} | force G/s wall  cpu/core | step G/s wall  cpu/core | compile force step s | XLA MB force step"
+    )
     for n in args.grids:
         for m in args.ratios:
             model = periodic_model(n, m)

@@ -76,7 +76,8 @@ def crack_energy_study():
             measured = float(model.energy(u)) / length
             rows[f"{d[0]},{d[1]}"] = {
                 "energy_per_length": measured,
-                "vs_opened_crack_energy": measured / float(pdx.fracture.opened_crack_energy(model, math.atan2(d[1], d[0]), 1e4)) - 1,
+                "vs_opened_crack_energy": measured / float(pdx.fracture.opened_crack_energy(model, math.atan2(d[1], d[0]), 1e4))
+                - 1,
                 "vs_discrete_Gc": measured / float(model.energy_release_rate) - 1,
                 "vs_continuum_Gc": measured / float(model.material.energy_release_rate) - 1,
             }
@@ -109,10 +110,17 @@ def cost_study(n):
     times = {k: _time(f, u) for k, f in fns.items()}
     # why nucleation reduces over its 36 directions by a chain of maximum (XLA's CPU reduce over a leading axis)
     a = jax.random.normal(jax.random.PRNGKey(1), (36,) + model.grid.shape)
-    reduction = {"max_over_axis0": _time(jax.jit(lambda a: jnp.max(a, axis=0)), a),
-                 "chain_of_maximum": _time(jax.jit(lambda a: functools.reduce(jnp.maximum, list(a))), a)}
-    return {"grid": n, "bonds_per_node": len(model.offsets), "seconds": times, "ratio_to_force": {k: t / times["force"] for k, t in times.items()},
-            "max_over_36_directions_seconds": reduction}
+    reduction = {
+        "max_over_axis0": _time(jax.jit(lambda a: jnp.max(a, axis=0)), a),
+        "chain_of_maximum": _time(jax.jit(lambda a: functools.reduce(jnp.maximum, list(a))), a),
+    }
+    return {
+        "grid": n,
+        "bonds_per_node": len(model.offsets),
+        "seconds": times,
+        "ratio_to_force": {k: t / times["force"] for k, t in times.items()},
+        "max_over_36_directions_seconds": reduction,
+    }
 
 
 def mode_iii_study(resolutions, load):
@@ -186,18 +194,35 @@ def localization_study(ks, times, force, irreversible=False):
     ``irreversible`` the bonds past critical stay softened (the pre-crack cannot heal) and the
     dissipated energy joins the peridynamic energy.
     """
-    out = {"eps": [], "unstable_area": {str(t): [] for t in times}, "max_pd_energy": [], "lefm_margin_min": [], "gf0": [],
-           "bulk_excess_change": [], "crack_excess_change": []}
-    out["excess_note"] = ("at the save of the smallest margin, change since t = 0 (over the energy scale) of the Griffith terms' excess "
-                          "over the peridynamic energy of the same bonds: bulk = (G_h/2) int |grad u|^2 - PD(unbroken bonds), "
-                          "crack = G_c,h length - PD(broken bonds); margin = -(sum of the two) up to the integrator's residual")
-    out["area_note"] = ("unstable area from the current stretches; for irreversible runs the last save uses the "
-                        "bond history (kept for the last save only)") if irreversible else "unstable area from the current stretches"
+    out = {
+        "eps": [],
+        "unstable_area": {str(t): [] for t in times},
+        "max_pd_energy": [],
+        "lefm_margin_min": [],
+        "gf0": [],
+        "bulk_excess_change": [],
+        "crack_excess_change": [],
+    }
+    out["excess_note"] = (
+        "at the save of the smallest margin, change since t = 0 (over the energy scale) of the Griffith terms' excess "
+        "over the peridynamic energy of the same bonds: bulk = (G_h/2) int |grad u|^2 - PD(unbroken bonds), "
+        "crack = G_c,h length - PD(broken bonds); margin = -(sum of the two) up to the integrator's residual"
+    )
+    out["area_note"] = (
+        (
+            "unstable area from the current stretches; for irreversible runs the last save uses the "
+            "bond history (kept for the last save only)"
+        )
+        if irreversible
+        else "unstable area from the current stretches"
+    )
     out["margin_note"] = "min over saves of GF(0) - int b_t u - GF(t), over max_t (kinetic + |LEFM| + |work|)"
     for k in ks:
         eps = 2.0**-k
         n = 3 * 2**k
-        material = pdx.calibrate(shear_modulus=1.0, wave_speed=1.0, energy_release_rate=0.01, horizon=eps, potential="exponential", influence="linear").material
+        material = pdx.calibrate(
+            shear_modulus=1.0, wave_speed=1.0, energy_release_rate=0.01, horizon=eps, potential="exponential", influence="linear"
+        ).material
         model = pdx.Model(material, pdx.Grid((n, n), 1.0 / n, boundary="dirichlet"))
         x = model.grid.coordinates()
         taper = jnp.clip((0.4 - jnp.max(jnp.abs(x - 0.5), axis=-1)) / 0.1, 0.0, 1.0)
@@ -209,7 +234,9 @@ def localization_study(ks, times, force, irreversible=False):
         dt = 0.8 * float(model.stable_time_step())
         every = int(math.ceil(min(np.diff([0.0] + list(times))) / dt))
         steps = every * int(round(max(times) / (every * dt)))
-        sol = pdx.simulate(model, u0, jnp.zeros_like(u0), dt=dt, steps=steps, save_every=every, body_force=body, irreversible=irreversible)
+        sol = pdx.simulate(
+            model, u0, jnp.zeros_like(u0), dt=dt, steps=steps, save_every=every, body_force=body, irreversible=irreversible
+        )
         ts = np.asarray(sol.t)
         if irreversible:  # the history is kept for the last save only: the broken set there, and now-critical bonds before
             hist = pdx.fracture.bond_history(sol)
@@ -282,8 +309,10 @@ def main():
     save()
     result["localization_irreversible"] = localization_study(ks, (0.25, 0.5, 0.75, 1.0), force=2.0, irreversible=True)
     save()
-    plot({"mode III edge crack (final damage)": mode_damage, "nucleation at a clamped inclusion (final damage)": nuc_damage},
-         os.path.join(RESULTS, "fracture_damage.png"))
+    plot(
+        {"mode III edge crack (final damage)": mode_damage, "nucleation at a clamped inclusion (final damage)": nuc_damage},
+        os.path.join(RESULTS, "fracture_damage.png"),
+    )
     _print(result)
 
 
@@ -299,7 +328,9 @@ def _print(r):
     print(f"diagnostic cost on {c['grid']}^2 ({c['bonds_per_node']} bonds/node), relative to one force evaluation:")
     for k, v in c["ratio_to_force"].items():
         print(f"  {k:24s} {v:6.2f}x  ({c['seconds'][k] * 1e3:.2f} ms)")
-    print("  max over 36 directions: " + ", ".join(f"{k} {v * 1e3:.2f} ms" for k, v in c["max_over_36_directions_seconds"].items()))
+    print(
+        "  max over 36 directions: " + ", ".join(f"{k} {v * 1e3:.2f} ms" for k, v in c["max_over_36_directions_seconds"].items())
+    )
     print("mode III edge crack:")
     for k, v in r["mode_iii"].items():
         print(
@@ -307,7 +338,9 @@ def _print(r):
             f"  v_max/c_s {v['max_speed_over_cs']:.2f} (LEFM {v['lefm_steady_speed_over_cs']:.2f})  |residual| {v['max_abs_energy_residual']:.1e}"
         )
     nuc = r["nucleation"]
-    print(f"nucleation: onset t = {nuc['onset_time']:.2f} s, A_nu argmax {nuc['distance']:.3f} m from the first critical bond (eps = {nuc['horizon']:.3f}), direction off by {nuc['angle_deg']:.1f} deg")
+    print(
+        f"nucleation: onset t = {nuc['onset_time']:.2f} s, A_nu argmax {nuc['distance']:.3f} m from the first critical bond (eps = {nuc['horizon']:.3f}), direction off by {nuc['angle_deg']:.1f} deg"
+    )
     for key in ("localization", "localization_irreversible"):
         loc = r[key]
         print(f"{key}: eps = " + ", ".join(f"{e:.4f}" for e in loc["eps"]))
@@ -315,8 +348,12 @@ def _print(r):
             print(f"  t = {t}: area " + ", ".join(f"{x:.2e}" for x in a) + f"   slope {loc['fitted_slope'][t]}")
         print("  max PD energy " + ", ".join(f"{x:.3e}" for x in loc["max_pd_energy"]))
         print("  min LEFM margin / energy scale " + ", ".join(f"{x:+.2e}" for x in loc["lefm_margin_min"]))
-        print("  its parts: bulk excess change " + ", ".join(f"{x:+.2e}" for x in loc["bulk_excess_change"])
-              + "; crack excess change " + ", ".join(f"{x:+.2e}" for x in loc["crack_excess_change"]))
+        print(
+            "  its parts: bulk excess change "
+            + ", ".join(f"{x:+.2e}" for x in loc["bulk_excess_change"])
+            + "; crack excess change "
+            + ", ".join(f"{x:+.2e}" for x in loc["crack_excess_change"])
+        )
     print(f"total {r['total_wall_s']:.0f} s")
 
 

@@ -44,8 +44,17 @@ def scene(n: int = 256):
 def loss_fn(model, u0, dt, steps, save_every, adjoint="autodiff"):
     def loss(theta):
         mo = eqx.tree_at(lambda m: (m.material.potential.fp0, m.material.potential.finf, m.material.density), model, tuple(theta))
-        sol = pdx.simulate(mo, u0, jnp.zeros_like(u0), dt=dt, steps=steps, save_every=save_every, allow_unstable=True, throw=False,
-                           adjoint=adjoint)
+        sol = pdx.simulate(
+            mo,
+            u0,
+            jnp.zeros_like(u0),
+            dt=dt,
+            steps=steps,
+            save_every=save_every,
+            allow_unstable=True,
+            throw=False,
+            adjoint=adjoint,
+        )
         return jnp.sum(sol.u[-1] ** 2)
 
     return loss
@@ -64,11 +73,15 @@ def kernel_costs(model, u0, repeat: int = 30) -> dict:
     path = lambda m: (m.material.potential.fp0, m.material.potential.finf)  # noqa: E731
     p0 = path(model)
     force = lambda p, u: eqx.tree_at(path, model, p).force(u)  # noqa: E731
-    fns = {"force": force,
-           "vjp_autodiff": lambda p, u: jax.vjp(force, p, u)[1](lam),
-           "vjp_symmetric": lambda p, u: jax.vjp(lambda p, u: symmetric_force((eqx.tree_at(path, model, p), u)), p, u)[1](lam)}
+    fns = {
+        "force": force,
+        "vjp_autodiff": lambda p, u: jax.vjp(force, p, u)[1](lam),
+        "vjp_symmetric": lambda p, u: jax.vjp(lambda p, u: symmetric_force((eqx.tree_at(path, model, p), u)), p, u)[1](lam),
+    }
     for tangents in (1, 2, 3):
-        fns[f"jvp_{tangents}"] = lambda p, u, P=tangents: jax.vmap(lambda d: jax.jvp(lambda u: force(p, u), (u,), (d,))[1])(jnp.stack([lam] * P))
+        fns[f"jvp_{tangents}"] = lambda p, u, P=tangents: jax.vmap(lambda d: jax.jvp(lambda u: force(p, u), (u,), (d,))[1])(
+            jnp.stack([lam] * P)
+        )
     fns = {k: jax.jit(f, compiler_options=pdx.compiler_options()) for k, f in fns.items()}
     times = interleaved({k: lambda f=f: jax.block_until_ready(f(p0, u)) for k, f in fns.items()}, seconds=0.0, min_rounds=repeat)
     best = {k: t["wall_s"] for k, t in times.items()}
@@ -79,7 +92,9 @@ def main(argv=None) -> dict:
     parser = harness.parser(__doc__, "gradient.json", markdown=True)
     parser.add_argument("--steps", type=int, nargs="*", default=[1000])
     parser.add_argument("--n", type=int, default=256)
-    parser.add_argument("--kernels-only", action="store_true", help="measure the force's derivatives only (kept beside the stored rows)")
+    parser.add_argument(
+        "--kernels-only", action="store_true", help="measure the force's derivatives only (kept beside the stored rows)"
+    )
     args = parser.parse_args(argv)
     if args.markdown:
         print(markdown(harness.read_json(args.out)))
@@ -95,27 +110,69 @@ def main(argv=None) -> dict:
     for steps in args.steps:
         for save_every in sorted({min(100, steps), steps}) if steps <= 1000 else [100]:  # one 10^4-step chunk: > 2 GB
             loss = loss_fn(model, u0, dt, steps, save_every)
-            modes = (("forward", loss), ("grad", jax.grad(loss)),
-                     ("grad_symmetric", jax.grad(loss_fn(model, u0, dt, steps, save_every, "symmetric"))), ("jacfwd", jax.jacfwd(loss)))
+            modes = (
+                ("forward", loss),
+                ("grad", jax.grad(loss)),
+                ("grad_symmetric", jax.grad(loss_fn(model, u0, dt, steps, save_every, "symmetric"))),
+                ("jacfwd", jax.jacfwd(loss)),
+            )
             base = None
             for mode, fn in modes:
                 executable, compile_s, memory = compiled(fn, theta)
-                t = interleaved({"run": lambda: jax.block_until_ready(executable(theta))}, seconds=0.0, min_rounds=3 if steps <= 1000 else 1)["run"]  # noqa: B023 (called within this iteration)
+                t = interleaved(
+                    {"run": lambda: jax.block_until_ready(executable(theta))},  # noqa: B023 (called within this iteration)
+                    seconds=0.0,
+                    min_rounds=3 if steps <= 1000 else 1,
+                )["run"]
                 base = base or t
-                row = {"n": args.n, "steps": steps, "save_every": save_every, "mode": mode, "compile_s": compile_s, "xla_bytes": memory, **t,
-                       "over_forward_wall": t["wall_s"] / base["wall_s"], "over_forward_cpu": t["cpu_s"] / base["cpu_s"]}
+                row = {
+                    "n": args.n,
+                    "steps": steps,
+                    "save_every": save_every,
+                    "mode": mode,
+                    "compile_s": compile_s,
+                    "xla_bytes": memory,
+                    **t,
+                    "over_forward_wall": t["wall_s"] / base["wall_s"],
+                    "over_forward_cpu": t["cpu_s"] / base["cpu_s"],
+                }
                 rows.append(row)
                 _write(args.out, rows, kernels)
-                print(f"{steps:6d} {save_every:10d} {mode:>14} | {t['wall_s']:6.2f} {t['cpu_s']:7.2f}  {row['over_forward_wall']:6.2f} {row['over_forward_cpu']:6.2f}"
-                      f"          | {(memory or 0) / 2**20:6.0f} | {compile_s:6.1f}", flush=True)
+                print(
+                    f"{steps:6d} {save_every:10d} {mode:>14} | {t['wall_s']:6.2f} {t['cpu_s']:7.2f}  {row['over_forward_wall']:6.2f} {row['over_forward_cpu']:6.2f}"
+                    f"          | {(memory or 0) / 2**20:6.0f} | {compile_s:6.1f}",
+                    flush=True,
+                )
     return _write(args.out, rows, kernels)
 
 
 def markdown(out: dict) -> str:
     """docs/speed.md's table of a results file."""
-    header = ["steps", "save_every", "mode", "wall s", "CPU s", "× forward (CPU)", "× forward (wall)", "XLA memory MB", "compile s"]
-    rows = [[r["steps"], r["save_every"], r["mode"], f"{r['wall_s']:.2f}", f"{r['cpu_s']:.2f}", f"{r['over_forward_cpu']:.2f}",
-             f"{r['over_forward_wall']:.2f}", f"{(r['xla_bytes'] or 0) / 2**20:.0f}", f"{r['compile_s']:.1f}"] for r in out["rows"]]
+    header = [
+        "steps",
+        "save_every",
+        "mode",
+        "wall s",
+        "CPU s",
+        "× forward (CPU)",
+        "× forward (wall)",
+        "XLA memory MB",
+        "compile s",
+    ]
+    rows = [
+        [
+            r["steps"],
+            r["save_every"],
+            r["mode"],
+            f"{r['wall_s']:.2f}",
+            f"{r['cpu_s']:.2f}",
+            f"{r['over_forward_cpu']:.2f}",
+            f"{r['over_forward_wall']:.2f}",
+            f"{(r['xla_bytes'] or 0) / 2**20:.0f}",
+            f"{r['compile_s']:.1f}",
+        ]
+        for r in out["rows"]
+    ]
     kernels = ", ".join(f"{k} {v:.2f}" for k, v in out["kernels"]["over_force"].items())
     return harness.markdown_table(header, rows) + f"\n\nOne force call and its derivatives, relative to the force: {kernels}."
 

@@ -83,8 +83,14 @@ def machine(**extra) -> dict:
             cpu = next((line.split(":", 1)[1].strip() for line in f if line.startswith("model name")), cpu)
     except OSError:
         pass
-    out = {"cpu": cpu, "cores": os.cpu_count(), "platform": platform.platform(), "python": platform.python_version(),
-           "load_average_1min": os.getloadavg()[0], "shared": "a machine shared with other jobs: compare ratios of one run, not absolute rates"}
+    out = {
+        "cpu": cpu,
+        "cores": os.cpu_count(),
+        "platform": platform.platform(),
+        "python": platform.python_version(),
+        "load_average_1min": os.getloadavg()[0],
+        "shared": "a machine shared with other jobs: compare ratios of one run, not absolute rates",
+    }
     if "jax" in sys.modules:
         jax = sys.modules["jax"]
         out.update(jax=jax.__version__, backend=jax.default_backend(), device=str(jax.devices()[0]))
@@ -117,7 +123,9 @@ def parser(doc: str, out: str, markdown: bool = False) -> argparse.ArgumentParse
     p = argparse.ArgumentParser(description=doc.splitlines()[0])
     p.add_argument("--out", default=str(RESULTS / out), help="the JSON results file")
     if markdown:
-        p.add_argument("--markdown", action="store_true", help="print the tables of the --out file as markdown (docs/speed.md) and exit")
+        p.add_argument(
+            "--markdown", action="store_true", help="print the tables of the --out file as markdown (docs/speed.md) and exit"
+        )
     return p
 
 

@@ -67,10 +67,17 @@ def main():
             assert int(sol.first_bad_step) == -1
     best = {name: min(w) for name, w in walls.items()}
     rows = {
-        name: {"min_s": best[name], "median_s": float(np.median(w)), "per_step_ms": 1e3 * best[name] / args.steps, "overhead_vs_off": best[name] / best["off"] - 1}
+        name: {
+            "min_s": best[name],
+            "median_s": float(np.median(w)),
+            "per_step_ms": 1e3 * best[name] / args.steps,
+            "overhead_vs_off": best[name] / best["off"] - 1,
+        }
         for name, w in walls.items()
     }
-    print(f"run health overhead, {n}^2 periodic, m = 3 ({len(model.offsets)} bonds per node), {args.dtype}, {args.steps} steps, min of {args.repeats}")
+    print(
+        f"run health overhead, {n}^2 periodic, m = 3 ({len(model.offsets)} bonds per node), {args.dtype}, {args.steps} steps, min of {args.repeats}"
+    )
     print(f"{'variant':10s} {'min cpu s':>9s} {'median':>9s} {'ms/step':>9s} {'overhead':>9s}")
     for name, r in rows.items():
         print(f"{name:10s} {r['min_s']:9.3f} {r['median_s']:9.3f} {r['per_step_ms']:9.2f} {100 * r['overhead_vs_off']:+8.2f}%")

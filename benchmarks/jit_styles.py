@@ -43,8 +43,13 @@ def run_styles(n: int, m: int, steps: int, dtype) -> dict:
     best = interleaved(calls, seconds=4.0, min_rounds=5)
     plain = best["pdx.simulate"]["wall_s"]
     return {
-        "n": n, "m": m, "steps": steps, "dtype": np.dtype(dtype).name, "bitwise_equal": same,
-        "times": best, "ratio_to_plain": {k: v["wall_s"] / plain for k, v in best.items()},
+        "n": n,
+        "m": m,
+        "steps": steps,
+        "dtype": np.dtype(dtype).name,
+        "bitwise_equal": same,
+        "times": best,
+        "ratio_to_plain": {k: v["wall_s"] / plain for k, v in best.items()},
     }
 
 
@@ -54,11 +59,29 @@ def main(argv=None) -> dict:
     parser.add_argument("--steps", type=int, default=50)
     args = parser.parse_args(argv)
     rows = [run_styles(n, 3, args.steps, d) for n in args.grids for d in (np.float32, np.float64)]
-    print(markdown_table(
-        ["n", "dtype", "pdx.simulate ms", "jax.jit(run) / plain", "jax.jit(run, compiler_options) / plain", "jax.jit(run) bitwise equal"],
-        [[r["n"], r["dtype"], f"{1e3 * r['times']['pdx.simulate']['wall_s']:.1f}", f"{r['ratio_to_plain']['jax.jit(run)']:.3f}",
-          f"{r['ratio_to_plain']['jax.jit(run, compiler_options)']:.3f}", r["bitwise_equal"]] for r in rows],
-    ))
+    print(
+        markdown_table(
+            [
+                "n",
+                "dtype",
+                "pdx.simulate ms",
+                "jax.jit(run) / plain",
+                "jax.jit(run, compiler_options) / plain",
+                "jax.jit(run) bitwise equal",
+            ],
+            [
+                [
+                    r["n"],
+                    r["dtype"],
+                    f"{1e3 * r['times']['pdx.simulate']['wall_s']:.1f}",
+                    f"{r['ratio_to_plain']['jax.jit(run)']:.3f}",
+                    f"{r['ratio_to_plain']['jax.jit(run, compiler_options)']:.3f}",
+                    r["bitwise_equal"],
+                ]
+                for r in rows
+            ],
+        )
+    )
     return write_json(args.out, {"compiler_options": pdx.compiler_options(), "rows": rows})
 
 

@@ -34,12 +34,25 @@ import peridax as pdx  # noqa: E402
 from peridax import io as io  # noqa: E402
 
 # the default scene on a 32 x 32 grid (m = 3), 240 saves of 1 step: many chunks to land kills in
-SCENE = ["--set", "grid.shape=[32,32]", "--set", "material.horizon=0.09375", "--set", "time.duration=3.0", "--set", "outputs.saves=240", "--set", "outputs.figures=false"]
+SCENE = [
+    "--set",
+    "grid.shape=[32,32]",
+    "--set",
+    "material.horizon=0.09375",
+    "--set",
+    "time.duration=3.0",
+    "--set",
+    "outputs.saves=240",
+    "--set",
+    "outputs.figures=false",
+]
 FIELDS = ("t", "u", "v", "kinetic", "potential", "work", "load_work", "collar_work")
 
 
 def peridax(args, env):
-    return subprocess.Popen([sys.executable, "-m", "peridax", *args], env=env, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    return subprocess.Popen(
+        [sys.executable, "-m", "peridax", *args], env=env, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
+    )
 
 
 def saves(path: Path) -> int:
@@ -54,7 +67,15 @@ def kill_experiment(kills: int, env, work: Path, rng: random.Random) -> dict:
     p = peridax(["run", "--out", str(ref_dir), *SCENE], env)
     assert p.wait() == 0, p.stderr.read()
     ref = pdx.io.load(ref_dir)
-    stats = {"kills": 0, "kills_before_file_existed": 0, "kills_before_new_chunk": 0, "kills_during_copy_and_swap": 0, "file_opened": 0, "only_completed_chunks": 0, "checkpoint_is_last_save": 0}
+    stats = {
+        "kills": 0,
+        "kills_before_file_existed": 0,
+        "kills_before_new_chunk": 0,
+        "kills_during_copy_and_swap": 0,
+        "file_opened": 0,
+        "only_completed_chunks": 0,
+        "checkpoint_is_last_save": 0,
+    }
     proc, done = peridax(["run", "--out", str(out), *SCENE], env), 0
     while stats["kills"] < kills:
         early = rng.random() < 0.2  # a fifth of the kills land at a random moment of start-up
@@ -82,7 +103,9 @@ def kill_experiment(kills: int, env, work: Path, rng: random.Random) -> dict:
         sol = pdx.io.load(out)
         n = sol.t.shape[0]
         stats["kills_before_new_chunk"] += n == done
-        stats["only_completed_chunks"] += n == io.completed_saves(out) and all(np.array_equal(getattr(sol, f), getattr(ref, f)[:n]) for f in FIELDS)
+        stats["only_completed_chunks"] += n == io.completed_saves(out) and all(
+            np.array_equal(getattr(sol, f), getattr(ref, f)[:n]) for f in FIELDS
+        )
         stats["checkpoint_is_last_save"] += np.array_equal(io.read_checkpoint(out).u, ref.u[n - 1])
         done = n
         proc = peridax(["resume", str(out)], env)
@@ -95,12 +118,24 @@ def kill_experiment(kills: int, env, work: Path, rng: random.Random) -> dict:
 
 def default_scene(env, work: Path) -> dict:
     start = time.perf_counter()
-    p = subprocess.run([sys.executable, "-m", "peridax", "run", "--out", str(work / "default")], env=env, cwd=ROOT, capture_output=True, text=True)
+    p = subprocess.run(
+        [sys.executable, "-m", "peridax", "run", "--out", str(work / "default")],
+        env=env,
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+    )
     wall = time.perf_counter() - start
     assert p.returncode == 0, p.stderr
     info = io.read_info(work / "default", with_fields=False)
-    return {"wall_s": round(wall, 1), "command": "python -m peridax run", "grid": info.grid["shape"].tolist(), "steps": int(info.material["steps"]),
-            "crack_length_m": round(float(info.attrs["summary_crack_length"]), 3), "energy_residual": float(info.attrs["summary_energy_residual"])}
+    return {
+        "wall_s": round(wall, 1),
+        "command": "python -m peridax run",
+        "grid": info.grid["shape"].tolist(),
+        "steps": int(info.material["steps"]),
+        "crack_length_m": round(float(info.attrs["summary_crack_length"]), 3),
+        "energy_residual": float(info.attrs["summary_energy_residual"]),
+    }
 
 
 def main() -> None:
@@ -116,16 +151,30 @@ def main() -> None:
         if not args.skip_default:
             env.pop("JAX_COMPILATION_CACHE_DIR")  # the default scene as a user runs it: compile included
             result["default_scene"] = default_scene(env, work)
-    result["machine"] = {"cpus": os.cpu_count(), "platform": platform.platform(), "python": platform.python_version(), "load_average_1min_at_end": os.getloadavg()[0],
-                         "note": "2 CPU cores shared with other jobs: wall times are indicative only"}
+    result["machine"] = {
+        "cpus": os.cpu_count(),
+        "platform": platform.platform(),
+        "python": platform.python_version(),
+        "load_average_1min_at_end": os.getloadavg()[0],
+        "note": "2 CPU cores shared with other jobs: wall times are indicative only",
+    }
     k = result["kill"]
     print(f"{'SIGKILLs':34s} {k['kills']}")
-    for key in ("kills_before_file_existed", "file_opened", "only_completed_chunks", "checkpoint_is_last_save", "kills_during_copy_and_swap", "kills_before_new_chunk"):
+    for key in (
+        "kills_before_file_existed",
+        "file_opened",
+        "only_completed_chunks",
+        "checkpoint_is_last_save",
+        "kills_during_copy_and_swap",
+        "kills_before_new_chunk",
+    ):
         print(f"{key.replace('_', ' '):34s} {k[key]}")
     print(f"{'final resumed run bit-identical':34s} {k['resumed_identical']}")
     if "default_scene" in result:
         d = result["default_scene"]
-        print(f"{'default scene wall time (s)':34s} {d['wall_s']}  ({d['grid'][0]}x{d['grid'][1]}, {d['steps']} steps, compile included)")
+        print(
+            f"{'default scene wall time (s)':34s} {d['wall_s']}  ({d['grid'][0]}x{d['grid'][1]}, {d['steps']} steps, compile included)"
+        )
     path = ROOT / "benchmarks" / "results" / "kill.json"
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(json.dumps(result, indent=2) + "\n")

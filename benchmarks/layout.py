@@ -43,11 +43,23 @@ def main(argv=None) -> dict:
     longest = next(iter(lines.items()))
     over = {p: n for p, n in lines.items() if n > LIMIT}
     print(f"public top-level names of peridax: {len(names)}")
-    print(f"longest module: {longest[0]} ({longest[1]} lines); over {LIMIT} lines: " + (", ".join(f"{p} ({n})" for p, n in over.items()) or "none"))
+    print(
+        f"longest module: {longest[0]} ({longest[1]} lines); over {LIMIT} lines: "
+        + (", ".join(f"{p} ({n})" for p, n in over.items()) or "none")
+    )
     print("modules per (sub)package: " + ", ".join(f"{p} {n}" for p, n in sorted(per_package.items())))
-    return harness.write_json(args.out, {"top_level_names": len(names), "names": names, "longest_module": {"path": longest[0], "lines": longest[1]},
-                                         "limit_lines": LIMIT, "modules_over_limit": over, "modules_per_package": dict(sorted(per_package.items())),
-                                         "module_lines": lines})
+    return harness.write_json(
+        args.out,
+        {
+            "top_level_names": len(names),
+            "names": names,
+            "longest_module": {"path": longest[0], "lines": longest[1]},
+            "limit_lines": LIMIT,
+            "modules_over_limit": over,
+            "modules_per_package": dict(sorted(per_package.items())),
+            "module_lines": lines,
+        },
+    )
 
 
 if __name__ == "__main__":

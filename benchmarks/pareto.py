@@ -67,21 +67,36 @@ def run(eps: float, m: int, quadrature: str, fraction: float, dtype) -> dict:
     u, wall = timed(executable, u0j)
     exact = math.cos(omega * T) * u0
     error = float(np.linalg.norm(np.asarray(u, np.float64) - exact) / np.linalg.norm(u0))
-    return {"eps": eps, "m": m, "n": n, "quadrature": quadrature, "dt_fraction": fraction, "dtype": np.dtype(dtype).name,
-            "steps": steps, "K": len(model.offsets), "wall_s": wall, "compile_s": compile_s, "xla_bytes": memory, "error": error}
+    return {
+        "eps": eps,
+        "m": m,
+        "n": n,
+        "quadrature": quadrature,
+        "dt_fraction": fraction,
+        "dtype": np.dtype(dtype).name,
+        "steps": steps,
+        "K": len(model.offsets),
+        "wall_s": wall,
+        "compile_s": compile_s,
+        "xla_bytes": memory,
+        "error": error,
+    }
 
 
 def timed(executable, *args):
     """The result (its call is the warm-up) and the best wall time of at least 5 more calls and 0.2 s."""
     out = jax.block_until_ready(executable(*args))
-    return out, interleaved({"run": lambda: jax.block_until_ready(executable(*args))}, seconds=0.2, min_rounds=5, warm_up=False)["run"]["wall_s"]
+    return out, interleaved({"run": lambda: jax.block_until_ready(executable(*args))}, seconds=0.2, min_rounds=5, warm_up=False)[
+        "run"
+    ]["wall_s"]
 
 
 def pareto_front(rows: list[dict], error: str = "error", flag: str = "on_front") -> None:
     """Mark ``flag``: no other row is at least as fast and at least as accurate in ``error``, and better in one."""
     for r in rows:
         r[flag] = not any(
-            (o["wall_s"] <= r["wall_s"] and o[error] <= r[error]) and (o["wall_s"] < r["wall_s"] or o[error] < r[error]) for o in rows
+            (o["wall_s"] <= r["wall_s"] and o[error] <= r[error]) and (o["wall_s"] < r["wall_s"] or o[error] < r[error])
+            for o in rows
         )
 
 
@@ -105,13 +120,20 @@ def plot(rows: list[dict], path: pathlib.Path) -> None:
     markers = {q: mk for q, mk in zip(sorted({r["quadrature"] for r in rows}), "osD^v")}
     for (q, dt), colour in zip(itertools.product(sorted(markers), ("float32", "float64")), plt.cm.tab10.colors):
         sel = [r for r in rows if r["quadrature"] == q and r["dtype"] == dt]
-        ax.scatter([r["wall_s"] for r in sel], [r["error"] for r in sel], marker=markers[q], color=colour, alpha=0.6, label=f"{q}, {dt}")
+        ax.scatter(
+            [r["wall_s"] for r in sel], [r["error"] for r in sel], marker=markers[q], color=colour, alpha=0.6, label=f"{q}, {dt}"
+        )
     front = sorted((r for r in rows if r["on_front"]), key=lambda r: r["wall_s"])
     ax.plot([r["wall_s"] for r in front], [r["error"] for r in front], "k-", lw=1.5, label="Pareto front")
     for r in front:
         ax.annotate(f"eps={r['eps']:g} m={r['m']} dt={r['dt_fraction']}", (r["wall_s"], r["error"]), fontsize=6)
-    ax.set(xscale="log", yscale="log", xlabel="wall time after compile (s)", ylabel="relative L2 error of u(T)",
-           title="Standing wave, continuum PD exact solution: error vs cost")
+    ax.set(
+        xscale="log",
+        yscale="log",
+        xlabel="wall time after compile (s)",
+        ylabel="relative L2 error of u(T)",
+        title="Standing wave, continuum PD exact solution: error vs cost",
+    )
     ax.legend(fontsize=7)
     fig.tight_layout()
     fig.savefig(path, dpi=120)
@@ -119,15 +141,29 @@ def plot(rows: list[dict], path: pathlib.Path) -> None:
 
 def crack_run(n: int, m: int, courant: float, dtype) -> dict:
     """One mode III run: wall time after compile, and the tip and strain energy against time."""
-    model, u0, v0, run = pdx.fracture.mode_iii_edge_crack(resolution=n, horizon_ratio=m, courant=courant, irreversible=True, load=1.4)
+    model, u0, v0, run = pdx.fracture.mode_iii_edge_crack(
+        resolution=n, horizon_ratio=m, courant=courant, irreversible=True, load=1.4
+    )
     u0, v0 = jnp.asarray(u0, dtype), jnp.asarray(v0, dtype)
 
     executable, compile_s, memory = compiled(lambda a, b: pdx.simulate(model, a, b, allow_unstable=True, **run), u0, v0)
     sol, wall = timed(executable, u0, v0)
     track = pdx.fracture.track_crack(model, sol, origin=(0.0, 0.5), collar=run["boundary_displacement"])
-    return {"n": n, "m": m, "dt_fraction": courant, "dtype": np.dtype(dtype).name, "grid": list(model.grid.shape), "steps": run["steps"],
-            "K": len(model.offsets), "wall_s": wall, "compile_s": compile_s, "xla_bytes": memory, "t": np.asarray(track["t"]).tolist(),
-            "tip_x": np.asarray(track["tip"][:, 0], np.float64).tolist(), "strain_energy": np.asarray(sol.potential, np.float64).tolist()}
+    return {
+        "n": n,
+        "m": m,
+        "dt_fraction": courant,
+        "dtype": np.dtype(dtype).name,
+        "grid": list(model.grid.shape),
+        "steps": run["steps"],
+        "K": len(model.offsets),
+        "wall_s": wall,
+        "compile_s": compile_s,
+        "xla_bytes": memory,
+        "t": np.asarray(track["t"]).tolist(),
+        "tip_x": np.asarray(track["tip"][:, 0], np.float64).tolist(),
+        "strain_energy": np.asarray(sol.potential, np.float64).tolist(),
+    }
 
 
 def crack_errors(row: dict, ref: dict, run_length: float) -> None:
@@ -143,12 +179,17 @@ def crack_study(resolutions, ratios, fractions, reference_n) -> dict:
     print(f"mode III crack: reference n = {reference_n}, m = 3, dt = 0.4 stable, float64")
     ref = crack_run(reference_n, 3, 0.4, np.float64)
     rows = []
-    print(f"{'n':>4} {'m':>2} {'dt/dt_s':>7} {'dtype':>8} | {'tip err':>8} {'energy err':>10} {'wall s':>7} {'compile s':>9} {'XLA MB':>6}")
+    print(
+        f"{'n':>4} {'m':>2} {'dt/dt_s':>7} {'dtype':>8} | {'tip err':>8} {'energy err':>10} {'wall s':>7} {'compile s':>9} {'XLA MB':>6}"
+    )
     for n, m, fr, dt in itertools.product(resolutions, ratios, fractions, (np.float32, np.float64)):
         r = crack_run(n, m, fr, dt)
         crack_errors(r, ref, 2.0 - 0.5)
         rows.append(r)
-        print(f"{n:4d} {m:2d} {fr:7.2f} {r['dtype']:>8} | {r['tip_error']:8.2e} {r['energy_error']:10.2e} {r['wall_s']:7.3f} {r['compile_s']:9.2f} {(r['xla_bytes'] or 0) / 2**20:6.1f}", flush=True)
+        print(
+            f"{n:4d} {m:2d} {fr:7.2f} {r['dtype']:>8} | {r['tip_error']:8.2e} {r['energy_error']:10.2e} {r['wall_s']:7.3f} {r['compile_s']:9.2f} {(r['xla_bytes'] or 0) / 2**20:6.1f}",
+            flush=True,
+        )
     pareto_front(rows, "tip_error")
     pareto_front(rows, "energy_error", "on_energy_front")
     best = {}
@@ -157,7 +198,11 @@ def crack_study(resolutions, ratios, fractions, reference_n) -> dict:
         if ok:
             r = min(ok, key=lambda r: r["wall_s"])
             best[f"{target:g}"] = {k: r[k] for k in ("n", "m", "dt_fraction", "dtype", "tip_error", "energy_error", "wall_s")}
-    return {"reference": {k: ref[k] for k in ("n", "m", "dt_fraction", "dtype", "grid", "steps", "wall_s", "compile_s")}, "rows": rows, "recommendations": best}
+    return {
+        "reference": {k: ref[k] for k in ("n", "m", "dt_fraction", "dtype", "grid", "steps", "wall_s", "compile_s")},
+        "rows": rows,
+        "recommendations": best,
+    }
 
 
 def plot_crack(study: dict, path: pathlib.Path) -> None:
@@ -169,9 +214,13 @@ def plot_crack(study: dict, path: pathlib.Path) -> None:
     rows = study["rows"]
     fig, axes = plt.subplots(1, 2, figsize=(11, 4.5))
     for ax, key, front in ((axes[0], "tip_error", "on_front"), (axes[1], "energy_error", "on_energy_front")):
-        for (m, dt), colour in zip(itertools.product(sorted({r["m"] for r in rows}), ("float32", "float64")), plt.cm.tab10.colors):
+        for (m, dt), colour in zip(
+            itertools.product(sorted({r["m"] for r in rows}), ("float32", "float64")), plt.cm.tab10.colors
+        ):
             sel = [r for r in rows if r["m"] == m and r["dtype"] == dt]
-            ax.scatter([r["wall_s"] for r in sel], [max(r[key], 1e-6) for r in sel], color=colour, alpha=0.7, label=f"m={m}, {dt}")
+            ax.scatter(
+                [r["wall_s"] for r in sel], [max(r[key], 1e-6) for r in sel], color=colour, alpha=0.7, label=f"m={m}, {dt}"
+            )
         line = sorted((r for r in rows if r[front]), key=lambda r: r["wall_s"])
         ax.plot([r["wall_s"] for r in line], [max(r[key], 1e-6) for r in line], "k-", lw=1.5, label="Pareto front")
         for r in line:
@@ -201,8 +250,10 @@ def main(argv=None) -> dict:
         out = harness.write_json(path, out)
         plot_crack(out["crack"], path.with_name("pareto_crack.png"))
         for target, r in out["crack"]["recommendations"].items():
-            print(f"crack, tip and energy error <= {target}: n={r['n']}, m={r['m']}, dt = {r['dt_fraction']} stable, {r['dtype']}"
-                  f" -> tip {r['tip_error']:.2e}, energy {r['energy_error']:.2e} in {r['wall_s']:.3f} s")
+            print(
+                f"crack, tip and energy error <= {target}: n={r['n']}, m={r['m']}, dt = {r['dt_fraction']} stable, {r['dtype']}"
+                f" -> tip {r['tip_error']:.2e}, energy {r['energy_error']:.2e} in {r['wall_s']:.3f} s"
+            )
     if "wave" in args.scenes:
         out.update(wave_study(args))
         out = harness.write_json(path, out)
@@ -212,19 +263,28 @@ def main(argv=None) -> dict:
 
 def wave_study(args) -> dict:
     rows = []
-    print(f"{'eps':>7} {'m':>2} {'n':>4} {'quadrature':>24} {'dt/dt_s':>7} {'dtype':>8} | {'error':>9} {'wall s':>7} {'compile s':>9} {'XLA MB':>6}")
+    print(
+        f"{'eps':>7} {'m':>2} {'n':>4} {'quadrature':>24} {'dt/dt_s':>7} {'dtype':>8} | {'error':>9} {'wall s':>7} {'compile s':>9} {'XLA MB':>6}"
+    )
     for eps, m, q, fr, dt in itertools.product(args.horizons, args.ratios, QUADRATURES, args.fractions, (np.float32, np.float64)):
         r = run(eps, m, q, fr, dt)
         rows.append(r)
-        print(f"{eps:7.4f} {m:2d} {r['n']:4d} {q:>24} {fr:7.2f} {r['dtype']:>8} | {r['error']:9.2e} {r['wall_s']:7.3f} {r['compile_s']:9.2f} {(r['xla_bytes'] or 0) / 2**20:6.1f}", flush=True)
+        print(
+            f"{eps:7.4f} {m:2d} {r['n']:4d} {q:>24} {fr:7.2f} {r['dtype']:>8} | {r['error']:9.2e} {r['wall_s']:7.3f} {r['compile_s']:9.2f} {(r['xla_bytes'] or 0) / 2**20:6.1f}",
+            flush=True,
+        )
     pareto_front(rows)
     out = {"scene": {"amplitude": AMPLITUDE, "periods": PERIODS, "k": [1, 1]}, "rows": rows, "recommendations": recommend(rows)}
     print("Pareto front:")
     for r in sorted((r for r in rows if r["on_front"]), key=lambda r: r["wall_s"]):
-        print(f"  error {r['error']:.2e} in {r['wall_s']:.3f} s: eps={r['eps']:g} m={r['m']} {r['quadrature']} dt={r['dt_fraction']} {r['dtype']}")
+        print(
+            f"  error {r['error']:.2e} in {r['wall_s']:.3f} s: eps={r['eps']:g} m={r['m']} {r['quadrature']} dt={r['dt_fraction']} {r['dtype']}"
+        )
     for target, r in out["recommendations"].items():
-        print(f"for error <= {target}: eps={r['eps']:g}, m={r['m']} (n={r['n']}), {r['quadrature']}, dt = {r['dt_fraction']} stable, {r['dtype']}"
-              f" -> {r['error']:.2e} in {r['wall_s']:.3f} s")
+        print(
+            f"for error <= {target}: eps={r['eps']:g}, m={r['m']} (n={r['n']}), {r['quadrature']}, dt = {r['dt_fraction']} stable, {r['dtype']}"
+            f" -> {r['error']:.2e} in {r['wall_s']:.3f} s"
+        )
     return out
 
 

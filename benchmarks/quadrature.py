@@ -28,7 +28,9 @@ def shear_modulus_ratio(m: float, quadrature: str, influence) -> float:
 
 
 def main() -> None:
-    rows = {f"{q}/{name}": {m: shear_modulus_ratio(m, q, J) for m in RATIOS} for q in QUADRATURES for name, J in INFLUENCES.items()}
+    rows = {
+        f"{q}/{name}": {m: shear_modulus_ratio(m, q, J) for m in RATIOS} for q in QUADRATURES for name, J in INFLUENCES.items()
+    }
     print("G_h / G".ljust(22) + "".join(f"m={m:<7}" for m in RATIOS))
     for key, row in rows.items():
         print(key.ljust(22) + "".join(f"{row[m]:<9.4f}" for m in RATIOS))

@@ -195,8 +195,10 @@ def c_library(flags=tuple(GCC_FLAGS)):
         source.write_text("#include <omp.h>\n" + C_SOURCE)
         # compile with -ffast-math, but link without it: linking with it adds crtfastmath.o, whose
         # constructor sets flush-to-zero for the whole process once the library is loaded
-        for command in ([gcc, *flags, "-fPIC", "-c", str(source), "-o", str(objects)],
-                        [gcc, "-shared", "-fopenmp", str(objects), "-o", str(library), "-lm"]):
+        for command in (
+            [gcc, *flags, "-fPIC", "-c", str(source), "-o", str(objects)],
+            [gcc, "-shared", "-fopenmp", str(objects), "-o", str(library), "-lm"],
+        ):
             run = subprocess.run(command, capture_output=True, text=True)
             if run.returncode:
                 raise Unavailable(f"{' '.join(command[:6])} ... failed: {run.stderr.strip()[:300]}")
@@ -221,7 +223,15 @@ def c_openmp(st: dict, shape, dtype, flags=GCC_FLAGS):
         U = np.ascontiguousarray(np.pad(u, p, mode="wrap"))
         F = np.empty(shape, dtype)
         longs = [ctypes.c_long(v) for v in (ny + 2 * p, nx, ny, p, len(ox))]
-        kernel(U.ctypes.data_as(ptr), *longs, ox.ctypes.data_as(ptr), oy.ctypes.data_as(ptr), c.ctypes.data_as(ptr), a.ctypes.data_as(ptr), F.ctypes.data_as(ptr))
+        kernel(
+            U.ctypes.data_as(ptr),
+            *longs,
+            ox.ctypes.data_as(ptr),
+            oy.ctypes.data_as(ptr),
+            c.ctypes.data_as(ptr),
+            a.ctypes.data_as(ptr),
+            F.ctypes.data_as(ptr),
+        )
         return F
 
     return force

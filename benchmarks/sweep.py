@@ -55,10 +55,16 @@ def timed(fn, repeat=3):
 
 def vmapped_vs_loop(batch: int, steps: int, dt: float):
     grid, mat, horizons, u0, v0 = setup(batch)
-    compile_s, run_s = timed(lambda: pdx.horizon_sweep(mat, grid, horizons, u0, v0, dt=dt, steps=steps,
-                                                       save_every=steps, save="norm", devices=1).saved)
-    map_compile, map_s = timed(lambda: pdx.horizon_sweep(mat, grid, horizons, u0, v0, dt=dt, steps=steps, chunk=1,
-                                                         save_every=steps, save="norm", devices=1).saved)
+    compile_s, run_s = timed(
+        lambda: pdx.horizon_sweep(mat, grid, horizons, u0, v0, dt=dt, steps=steps, save_every=steps, save="norm", devices=1).saved
+    )
+    map_compile, map_s = timed(
+        lambda: (
+            pdx.horizon_sweep(
+                mat, grid, horizons, u0, v0, dt=dt, steps=steps, chunk=1, save_every=steps, save="norm", devices=1
+            ).saved
+        )
+    )
     singles = [pdx.Model(eqx.tree_at(lambda m: m.horizon, mat, jnp.asarray(e)), grid) for e in horizons]
     loop_compile, loop_run = 0.0, 0.0
     for m in singles:
@@ -67,10 +73,22 @@ def vmapped_vs_loop(batch: int, steps: int, dt: float):
     radius = int(np.ceil(M_MAX + 0.5))
     padded_k = (2 * radius + 1) ** 2 - 1
     own_k = [len(m.offsets) for m in singles]
-    return dict(batch=batch, steps=steps, vmapped_s=run_s, vmapped_compile_s=compile_s, chunk1_s=map_s,
-                chunk1_compile_s=map_compile, chunk1_throughput=batch * steps / map_s, loop_s=loop_run,
-                loop_compile_s=loop_compile, vmapped_throughput=batch * steps / run_s, loop_throughput=batch * steps / loop_run,
-                padded_offsets=padded_k, own_offsets=own_k, padding_factor=batch * padded_k / sum(own_k))
+    return dict(
+        batch=batch,
+        steps=steps,
+        vmapped_s=run_s,
+        vmapped_compile_s=compile_s,
+        chunk1_s=map_s,
+        chunk1_compile_s=map_compile,
+        chunk1_throughput=batch * steps / map_s,
+        loop_s=loop_run,
+        loop_compile_s=loop_compile,
+        vmapped_throughput=batch * steps / run_s,
+        loop_throughput=batch * steps / loop_run,
+        padded_offsets=padded_k,
+        own_offsets=own_k,
+        padding_factor=batch * padded_k / sum(own_k),
+    )
 
 
 def memory_check(batch: int, steps: int, save_every: int, save: str, dt: float):
@@ -85,8 +103,16 @@ def memory_check(batch: int, steps: int, save_every: int, save: str, dt: float):
     mem = compiled.memory_analysis()
     measured = mem.argument_size_in_bytes + mem.output_size_in_bytes + mem.temp_size_in_bytes - mem.alias_size_in_bytes
     est = pdx.batch.sweep_memory(stacked, batch, steps=steps, save_every=save_every, save=save)
-    return dict(batch=batch, steps=steps, save_every=save_every, save=save, estimate_bytes=est.total,
-                measured_bytes=int(measured), temp_bytes=int(mem.temp_size_in_bytes), ratio=est.total / measured)
+    return dict(
+        batch=batch,
+        steps=steps,
+        save_every=save_every,
+        save=save,
+        estimate_bytes=est.total,
+        measured_bytes=int(measured),
+        temp_bytes=int(mem.temp_size_in_bytes),
+        ratio=est.total / measured,
+    )
 
 
 SHARDED = """
@@ -114,8 +140,12 @@ print("RESULT" + json.dumps(out))
 
 def sharded(steps: int, dt: float):
     code = SHARDED.format(args=json.dumps(dict(steps=steps, dt=dt)), n=N, h=H, mmin=M_MIN, mmax=M_MAX)
-    env = dict(os.environ, XLA_FLAGS="--xla_force_host_platform_device_count=4", JAX_PLATFORMS="cpu",
-               PYTHONPATH=str(Path(__file__).resolve().parents[1]))
+    env = dict(
+        os.environ,
+        XLA_FLAGS="--xla_force_host_platform_device_count=4",
+        JAX_PLATFORMS="cpu",
+        PYTHONPATH=str(Path(__file__).resolve().parents[1]),
+    )
     proc = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True)
     times = json.loads([s for s in proc.stdout.splitlines() if s.startswith("RESULT")][-1][6:])
     return {d: dict(seconds=t, throughput=16 * steps / t, speedup=times["1"] / t) for d, t in times.items()}
@@ -130,18 +160,26 @@ def main():
     dt = 0.5 * float(pdx.Model(eqx.tree_at(lambda m: m.horizon, mat, jnp.asarray(M_MIN * H)), grid).stable_time_step())
     sweeps = [vmapped_vs_loop(b, steps, dt) for b in ((1, 4) if args.quick else (1, 4, 16))]
     print("runs x steps / s (compile s)")
-    print(f"{'batch':>5} {'vmap (chunk=all)':>18} {'chunk=1 (lax.map)':>18} {'loop of own-stencil runs':>25} "
-          f"{'vmap/loop':>9} {'padding x':>9}")
+    print(
+        f"{'batch':>5} {'vmap (chunk=all)':>18} {'chunk=1 (lax.map)':>18} {'loop of own-stencil runs':>25} "
+        f"{'vmap/loop':>9} {'padding x':>9}"
+    )
     for r in sweeps:
-        print(f"{r['batch']:5d} {r['vmapped_throughput']:9.1f} ({r['vmapped_compile_s']:4.1f}s) "
-              f"{r['chunk1_throughput']:9.1f} ({r['chunk1_compile_s']:4.1f}s) {r['loop_throughput']:15.1f} ({r['loop_compile_s']:4.1f}s) "
-              f"{r['vmapped_throughput'] / r['loop_throughput']:9.2f} {r['padding_factor']:9.2f}")
-    memory = [memory_check(b, steps, every, save, dt) for b, every, save in ((4, steps // 10, "u"), (16, steps // 10, "u"),
-                                                                             (16, 1, "norm"), (16, steps // 10, "uv"))]
+        print(
+            f"{r['batch']:5d} {r['vmapped_throughput']:9.1f} ({r['vmapped_compile_s']:4.1f}s) "
+            f"{r['chunk1_throughput']:9.1f} ({r['chunk1_compile_s']:4.1f}s) {r['loop_throughput']:15.1f} ({r['loop_compile_s']:4.1f}s) "
+            f"{r['vmapped_throughput'] / r['loop_throughput']:9.2f} {r['padding_factor']:9.2f}"
+        )
+    memory = [
+        memory_check(b, steps, every, save, dt)
+        for b, every, save in ((4, steps // 10, "u"), (16, steps // 10, "u"), (16, 1, "norm"), (16, steps // 10, "uv"))
+    ]
     print(f"\n{'batch':>5} {'save':>5} {'saves':>5} {'estimate MiB':>12} {'XLA buffers MiB':>15} {'est/XLA':>7}")
     for r in memory:
-        print(f"{r['batch']:5d} {r['save']:>5} {r['steps'] // r['save_every'] + 1:5d} {r['estimate_bytes'] / 2**20:12.2f} "
-              f"{r['measured_bytes'] / 2**20:15.2f} {r['ratio']:7.2f}")
+        print(
+            f"{r['batch']:5d} {r['save']:>5} {r['steps'] // r['save_every'] + 1:5d} {r['estimate_bytes'] / 2**20:12.2f} "
+            f"{r['measured_bytes'] / 2**20:15.2f} {r['ratio']:7.2f}"
+        )
     shard = sharded(steps, dt)
     print(f"\n{'host devices':>12} {'runs*steps/s':>13} {'speedup':>8}   (16 horizons, chunk=1)")
     for d, r in shard.items():

@@ -61,8 +61,10 @@ def prepare_force(model: pdx.Model, u: np.ndarray, name: str = "force", options:
     bonds = len(model.offsets) * u.size
     uj = jnp.asarray(u)
     executable, compile_s, memory = compiled(lambda mo, v: mo.force(v), model, uj, options=options)
-    return ({name: lambda: executable(model, uj).block_until_ready()},
-            lambda t: {**rates(bonds, t[name]), "compile_s": compile_s, "xla_bytes": memory, **t[name]})
+    return (
+        {name: lambda: executable(model, uj).block_until_ready()},
+        lambda t: {**rates(bonds, t[name]), "compile_s": compile_s, "xla_bytes": memory, **t[name]},
+    )
 
 
 def prepare_step(model: pdx.Model, u: np.ndarray, steps: int | None = None):
@@ -81,6 +83,7 @@ def prepare_step(model: pdx.Model, u: np.ndarray, steps: int | None = None):
     dt = 0.5 * float(model.stable_time_step())
     calls, compile_s, memory = {}, 0.0, None
     for n_steps in (steps, 2 * steps):
+
         def run(mo, a, b, n_steps=n_steps):
             return pdx.simulate(mo, a, b, dt=dt, steps=n_steps, save_every=n_steps, allow_unstable=True, throw=False).u
 
@@ -150,8 +153,14 @@ def main(argv=None) -> dict:
                 row.update(measure(prepared, seconds=3.0 if slow_refs else 1.5))
                 rows.append(row)
                 _print_row(row)
-    out = {"gcc_flags": GCC_FLAGS, "wide_gcc_flags": WIDE_FLAGS, "compiler_options": pdx.compiler_options(), "ceiling": ceiling, "rows": rows,
-           "peak_rss_bytes": peak_rss_bytes()}
+    out = {
+        "gcc_flags": GCC_FLAGS,
+        "wide_gcc_flags": WIDE_FLAGS,
+        "compiler_options": pdx.compiler_options(),
+        "ceiling": ceiling,
+        "rows": rows,
+        "peak_rss_bytes": peak_rss_bytes(),
+    }
     out = write_json(args.out, {**out, "summary": summary(out)})
     print(json.dumps(out["summary"], indent=1))
     return out
@@ -164,7 +173,9 @@ def _rate(entry) -> str:
 def _print_row(row: dict) -> None:
     if not hasattr(_print_row, "header"):
         _print_row.header = True
-        print(f"{'n':>5} {'m':>3} {'K':>4} {'dtype':>8} | G bond-updates/s: {'force':>6} {'f256':>6} {'step':>6} {'C':>6} {'C512':>6} {'numba':>6} {'np.sl':>6} {'np.nl':>6} | compile force/step s | XLA MB")
+        print(
+            f"{'n':>5} {'m':>3} {'K':>4} {'dtype':>8} | G bond-updates/s: {'force':>6} {'f256':>6} {'step':>6} {'C':>6} {'C512':>6} {'numba':>6} {'np.sl':>6} {'np.nl':>6} | compile force/step s | XLA MB"
+        )
     f, s = row["force"], row["step"]
     print(
         f"{row['n']:5d} {row['m']:3d} {row['K']:4d} {row['dtype']:>8} |                   {_rate(f)} {_rate(row.get('force_256'))} {_rate(s)} {_rate(row.get('c_openmp'))} {_rate(row.get('c_openmp_512'))}"
@@ -177,18 +188,33 @@ def _print_row(row: dict) -> None:
 def markdown(out: dict) -> str:
     """docs/speed.md's tables from a results file: every row (CPU time per core), then all references at 512^2, m = 3."""
     g = lambda e, rate="cpu_bond_updates_per_core_s": e[rate] / 1e9 if e and rate in e else float("nan")  # noqa: E731
-    lines = ["| n² | m | K | dtype | force G/core-s | force 256-bit G/core-s | step / force | C G/core-s | force / C | C 512-bit G/core-s"
-             " | force / C 512-bit | compile force s | compile step s | XLA MB (force) |", "|" + "---|" * 14]
+    lines = [
+        "| n² | m | K | dtype | force G/core-s | force 256-bit G/core-s | step / force | C G/core-s | force / C | C 512-bit G/core-s"
+        " | force / C 512-bit | compile force s | compile step s | XLA MB (force) |",
+        "|" + "---|" * 14,
+    ]
     for r in out["rows"]:
         f, c, w = r["force"], r.get("c_openmp"), r.get("c_openmp_512")
-        lines.append(f"| {r['n']}² | {r['m']} | {r['K']} | {r['dtype']} | {g(f):.2f} | {g(r.get('force_256')):.2f} | {g(r['step']) / g(f):.2f}"
-                     f" | {g(c):.2f} | {g(f) / g(c):.2f} | {g(w):.2f} | {g(f) / g(w):.2f} | {f['compile_s']:.1f} | {r['step']['compile_s']:.1f}"
-                     f" | {(f['xla_bytes'] or 0) / 2**20:.1f} |")
-    heads = {"c_openmp": "C/OpenMP", "c_openmp_512": "C/OpenMP 512-bit", "numba": "Numba parallel", "numpy_slices": "NumPy slices",
-             "numpy_list": "NumPy neighbour list"}
+        lines.append(
+            f"| {r['n']}² | {r['m']} | {r['K']} | {r['dtype']} | {g(f):.2f} | {g(r.get('force_256')):.2f} | {g(r['step']) / g(f):.2f}"
+            f" | {g(c):.2f} | {g(f) / g(c):.2f} | {g(w):.2f} | {g(f) / g(w):.2f} | {f['compile_s']:.1f} | {r['step']['compile_s']:.1f}"
+            f" | {(f['xla_bytes'] or 0) / 2**20:.1f} |"
+        )
+    heads = {
+        "c_openmp": "C/OpenMP",
+        "c_openmp_512": "C/OpenMP 512-bit",
+        "numba": "Numba parallel",
+        "numpy_slices": "NumPy slices",
+        "numpy_list": "NumPy neighbour list",
+    }
     for rate, title in (("cpu_bond_updates_per_core_s", "per core-second"), ("bond_updates_per_s", "per second of wall time")):
-        lines += ["", f"512², m = 3, bond-updates {title} (G), and peridax's force over each:", "",
-                  "| dtype | peridax force | " + " | ".join(heads.values()) + " |", "|" + "---|" * (len(heads) + 2)]
+        lines += [
+            "",
+            f"512², m = 3, bond-updates {title} (G), and peridax's force over each:",
+            "",
+            "| dtype | peridax force | " + " | ".join(heads.values()) + " |",
+            "|" + "---|" * (len(heads) + 2),
+        ]
         for r in out["rows"]:
             if r["n"] == 512 and r["m"] == 3:
                 f = g(r["force"], rate)
@@ -222,7 +248,9 @@ def summary(out: dict) -> dict:
             by_m = {r["m"]: r["force"] for r in out["rows"] if r["dtype"] == dtype and r["n"] == n}
             if 3 in by_m and 12 in by_m:
                 res[f"{dtype} n={n} m12_over_m3 (wall)"] = by_m[12]["bond_updates_per_s"] / by_m[3]["bond_updates_per_s"]
-                res[f"{dtype} n={n} m12_over_m3 (cpu)"] = by_m[12]["cpu_bond_updates_per_core_s"] / by_m[3]["cpu_bond_updates_per_core_s"]
+                res[f"{dtype} n={n} m12_over_m3 (cpu)"] = (
+                    by_m[12]["cpu_bond_updates_per_core_s"] / by_m[3]["cpu_bond_updates_per_core_s"]
+                )
                 res[f"{dtype} n={n} m12_compile_s"] = by_m[12]["compile_s"]
     return res
 

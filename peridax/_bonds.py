@@ -202,7 +202,9 @@ class Bonds(eqx.Module):
         groups = -(-len(offsets) // _GROUP)
         size = -(-len(offsets) // groups)  # balanced groups: at most groups - 1 padding offsets
         extra = groups * size - len(offsets)
-        starts = jnp.asarray((np.concatenate([offsets, np.zeros((extra, 2), offsets.dtype)]) + p).reshape(groups, size, 2), jnp.int32)
+        starts = jnp.asarray(
+            (np.concatenate([offsets, np.zeros((extra, 2), offsets.dtype)]) + p).reshape(groups, size, 2), jnp.int32
+        )
         scalars = [
             jnp.pad(jnp.asarray(a), [(0, extra)] + [(0, 0)] * (jnp.ndim(a) - 1)).reshape((groups, size) + jnp.shape(a)[1:])
             for a in per_offset
@@ -260,4 +262,3 @@ class Bonds(eqx.Module):
 def unit_index(offsets: np.ndarray, o) -> int:
     """Index ``k`` with ``offsets[k] == o``."""
     return int(np.flatnonzero((np.asarray(offsets) == np.asarray(o)).all(axis=1))[0])
-

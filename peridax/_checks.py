@@ -73,7 +73,12 @@ def scalar(name: str, value: Any) -> None:
 
 def integer(name: str, value: Any, *, minimum: int) -> int:
     """Return ``value`` as a Python int (also for ``np.int64`` and 0-d integer arrays), raising unless an integer >= ``minimum``."""
-    if isinstance(value, (np.ndarray, jax.Array)) and value.ndim == 0 and is_concrete(value) and np.issubdtype(value.dtype, np.integer):
+    if (
+        isinstance(value, (np.ndarray, jax.Array))
+        and value.ndim == 0
+        and is_concrete(value)
+        and np.issubdtype(value.dtype, np.integer)
+    ):
         value = int(value)
     if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer)):
         raise TypeError(f"{name} must be an integer >= {minimum}, got {value!r}")
@@ -129,14 +134,17 @@ def run_dtype(fields: dict[str, Any]) -> np.dtype:
             try:
                 dtype = np.asarray(value).dtype
             except (TypeError, ValueError) as error:
-                raise TypeError(f"{name} must be a real array, got a {type(value).__name__} that is not one "
-                                "(a ragged or non-numeric list?)") from error
+                raise TypeError(
+                    f"{name} must be a real array, got a {type(value).__name__} that is not one (a ragged or non-numeric list?)"
+                ) from error
         low = dtype.name in ("float16", "bfloat16") or (np.issubdtype(dtype, np.floating) and dtype.name not in SUPPORTED_DTYPES)
         if not low and (dtype == np.bool_ or not (np.issubdtype(dtype, np.floating) or np.issubdtype(dtype, np.integer))):
             raise TypeError(f"{name} must be a real array, got dtype {dtype}")
         if low:
-            raise TypeError(f"{name} has dtype {dtype.name}, which peridax does not support (too few bits for the "
-                            f"energy balance); supported dtypes: {', '.join(SUPPORTED_DTYPES)}")
+            raise TypeError(
+                f"{name} has dtype {dtype.name}, which peridax does not support (too few bits for the "
+                f"energy balance); supported dtypes: {', '.join(SUPPORTED_DTYPES)}"
+            )
         dtypes.append(dtype)
     return np.dtype(jnp.result_type(*dtypes, float))
 
@@ -164,8 +172,10 @@ def time_step(dt: Any, dtype: Any, *, per_member: int | None = None) -> Any:
         rounded = np.asarray(dt).astype(dtype)
         if np.any(rounded <= 0) or np.any(~np.isfinite(rounded)):
             info = np.finfo(dtype)
-            raise ValueError(f"dt = {_show(_real('dt', dt))} s is not a positive normal number in the run's dtype "
-                             f"{np.dtype(dtype).name} (smallest {info.tiny:.3g}, largest {info.max:.3g})")
+            raise ValueError(
+                f"dt = {_show(_real('dt', dt))} s is not a positive normal number in the run's dtype "
+                f"{np.dtype(dtype).name} (smallest {info.tiny:.3g}, largest {info.max:.3g})"
+            )
     return dt
 
 
@@ -188,8 +198,10 @@ def stable_step(dt: Any, stable: Callable[[], Any], path: str, *, what: str = "m
     i = int(over[0])
     member = f" of member {i}" if limit.ndim else ""
     its = "its stable_time_step()" if limit.ndim else what
-    raise ValueError(f"{path}: dt = {float(steps.flat[i]):.6g} s{member} exceeds {its} = {float(limit.flat[i]):.6g} s; "
-                     f"use dt <= {float(limit.flat[i]):.6g} or pass allow_unstable=True")
+    raise ValueError(
+        f"{path}: dt = {float(steps.flat[i]):.6g} s{member} exceeds {its} = {float(limit.flat[i]):.6g} s; "
+        f"use dt <= {float(limit.flat[i]):.6g} or pass allow_unstable=True"
+    )
 
 
 def returns_shape(name: str, fn: Callable, shape: tuple[int, ...], args: tuple, signature: str) -> None:
@@ -197,12 +209,16 @@ def returns_shape(name: str, fn: Callable, shape: tuple[int, ...], args: tuple, 
     try:
         out = jax.eval_shape(fn, *args)
     except Exception as error:  # the user's callable failed on inputs of the documented shapes
-        raise TypeError(f"{name} must be a callable {signature}; calling it on inputs of those shapes failed: "
-                        f"{type(error).__name__}: {str(error).splitlines()[0] if str(error) else ''}") from error
+        raise TypeError(
+            f"{name} must be a callable {signature}; calling it on inputs of those shapes failed: "
+            f"{type(error).__name__}: {str(error).splitlines()[0] if str(error) else ''}"
+        ) from error
     got = getattr(out, "shape", None)
     if got is None or tuple(got) != tuple(shape):
-        raise ValueError(f"{name} must return an array of shape {tuple(shape)} ({signature}), got "
-                         + (f"shape {tuple(got)}" if got is not None else f"a {type(out).__name__}"))
+        raise ValueError(
+            f"{name} must return an array of shape {tuple(shape)} ({signature}), got "
+            + (f"shape {tuple(got)}" if got is not None else f"a {type(out).__name__}")
+        )
 
 
 def refuse(path: str, options: dict[str, Any], supported: tuple[str, ...], why: str) -> None:

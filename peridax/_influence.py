@@ -91,9 +91,7 @@ class Polynomial(AbstractInfluence):
         q = np.linspace(0.0, 1.0, 1025)
         values = np.polynomial.polynomial.polyval(q, a)
         if np.any(values < -1e-12 * np.max(np.abs(a))):
-            raise ValueError(
-                f"coeffs must give J(q) >= 0 on [0, 1]; J({q[np.argmin(values)]:.3f}) = {values.min():.3g}"
-            )
+            raise ValueError(f"coeffs must give J(q) >= 0 on [0, 1]; J({q[np.argmin(values)]:.3f}) = {values.min():.3g}")
         if np.max(values) <= 0:
             raise ValueError("coeffs must give a J that is positive somewhere on [0, 1]")
 
@@ -129,4 +127,6 @@ class Bernstein(AbstractInfluence):
 
 def _bernstein_to_monomial(n: int) -> np.ndarray:
     """Matrix ``T`` with ``B_{k,n}(q) = sum_j T[k, j] q^j``: ``T[k, j] = C(n, j) C(j, k) (-1)^(j - k)``."""
-    return np.array([[comb(n, j) * comb(j, k) * (-1) ** (j - k) if j >= k else 0 for j in range(n + 1)] for k in range(n + 1)], float)
+    return np.array(
+        [[comb(n, j) * comb(j, k) * (-1) ** (j - k) if j >= k else 0 for j in range(n + 1)] for k in range(n + 1)], float
+    )

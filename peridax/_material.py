@@ -60,7 +60,9 @@ class Material(eqx.Module):
         if not isinstance(self.potential, AbstractPotential):
             raise TypeError(f"potential must be a peridax potential (Exponential, Arctan, Rational), got {self.potential!r}")
         if not isinstance(self.influence, AbstractInfluence):
-            raise TypeError(f"influence must be a peridax influence function (Constant, Linear, Polynomial), got {self.influence!r}")
+            raise TypeError(
+                f"influence must be a peridax influence function (Constant, Linear, Polynomial), got {self.influence!r}"
+            )
         _checks.positive("horizon", self.horizon)
         _checks.positive("density", self.density)
 

@@ -261,4 +261,3 @@ def _polylines(notch) -> list:
     first = notch[0] if len(notch) else None
     several = isinstance(notch, (list, tuple)) and first is not None and np.ndim(first) == 2
     return list(notch) if several else [notch]
-

@@ -67,9 +67,7 @@ def cell_disk_area(offsets: np.ndarray, m: float) -> np.ndarray:
     total = np.zeros(len(offsets))
     for x0, x1 in _first_quadrant_pieces(offsets[:, 0]):
         for y0, y1 in _first_quadrant_pieces(offsets[:, 1]):
-            total += (
-                _quadrant_area(x0, y0, m) - _quadrant_area(x1, y0, m) - _quadrant_area(x0, y1, m) + _quadrant_area(x1, y1, m)
-            )
+            total += _quadrant_area(x0, y0, m) - _quadrant_area(x1, y0, m) - _quadrant_area(x0, y1, m) + _quadrant_area(x1, y1, m)
     return np.clip(total, 0.0, 1.0)
 
 

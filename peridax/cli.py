@@ -61,21 +61,50 @@ def _parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="peridax", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--version", action="version", version=f"peridax {__version__}")
     sub = p.add_subparsers(title="commands", metavar="COMMAND", required=True)
-    run = sub.add_parser("run", help="run a scene (default: the mode III edge crack)", description="Run a scene and write results.h5, results.xdmf and figures into DIR.")
-    run.add_argument("scene", nargs="?", default=None, metavar="SCENE", help="embedded scene name or TOML file (default: %(default)s -> mode3_edge_crack)")
+    run = sub.add_parser(
+        "run",
+        help="run a scene (default: the mode III edge crack)",
+        description="Run a scene and write results.h5, results.xdmf and figures into DIR.",
+    )
+    run.add_argument(
+        "scene",
+        nargs="?",
+        default=None,
+        metavar="SCENE",
+        help="embedded scene name or TOML file (default: %(default)s -> mode3_edge_crack)",
+    )
     run.add_argument("--out", metavar="DIR", help="output folder (default: runs/<scene name>)")
-    run.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE", help="override a scene key, e.g. --set grid.shape=[64,64] (TOML value syntax)")
+    run.add_argument(
+        "--set",
+        dest="overrides",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="override a scene key, e.g. --set grid.shape=[64,64] (TOML value syntax)",
+    )
     run.add_argument("--overwrite", action="store_true", help="replace a run already in DIR")
     run.set_defaults(command=cmd_run)
     scenes = sub.add_parser("scenes", help="list the embedded scenes", description="List the embedded scenes.")
     scenes.set_defaults(command=cmd_scenes)
-    show = sub.add_parser("show", help="print a scene's TOML (to copy and edit)", description="Print an embedded scene, a scene file, or the scene stored in a results folder.")
+    show = sub.add_parser(
+        "show",
+        help="print a scene's TOML (to copy and edit)",
+        description="Print an embedded scene, a scene file, or the scene stored in a results folder.",
+    )
     show.add_argument("scene", metavar="SCENE", help="embedded scene name, TOML file, or results folder")
     show.set_defaults(command=cmd_show)
-    resume = sub.add_parser("resume", help="continue an interrupted run", description="Continue the run in DIR from its last completed chunk (bit for bit what the uninterrupted run computes).")
+    resume = sub.add_parser(
+        "resume",
+        help="continue an interrupted run",
+        description="Continue the run in DIR from its last completed chunk (bit for bit what the uninterrupted run computes).",
+    )
     resume.add_argument("directory", metavar="DIR", help="folder holding results.h5")
     resume.set_defaults(command=cmd_resume)
-    plot = sub.add_parser("plot", help="redraw the figures of a run", description="Redraw fields.png, crack.png, energy.png and residual.png from DIR/results.h5.")
+    plot = sub.add_parser(
+        "plot",
+        help="redraw the figures of a run",
+        description="Redraw fields.png, crack.png, energy.png and residual.png from DIR/results.h5.",
+    )
     plot.add_argument("directory", metavar="DIR", help="folder holding results.h5")
     plot.add_argument("--times", type=float, nargs="+", metavar="T", help="times (s) of the field snapshots")
     plot.set_defaults(command=cmd_plot)
@@ -100,9 +129,16 @@ def _calibrate_parser(sub) -> None:
     c.add_argument("--horizon", type=_positive, required=True, metavar="EPS", help="horizon eps (m)")
     c.add_argument("--density", type=_positive, metavar="RHO", help="density (kg/m^3), when no wave speed is given")
     c.add_argument("--potential", default="exponential", choices=sorted(POTENTIALS), help="bond potential (default: %(default)s)")
-    c.add_argument("--influence", default="linear", choices=["constant", "linear"], help="influence function J (default: %(default)s)")
+    c.add_argument(
+        "--influence", default="linear", choices=["constant", "linear"], help="influence function J (default: %(default)s)"
+    )
     c.add_argument("--spacing", type=_positive, metavar="H", help="calibrate the discrete model on a grid of this spacing (m)")
-    c.add_argument("--quadrature", default="partial_area", choices=QUADRATURES, help="quadrature of the discrete model (default: %(default)s)")
+    c.add_argument(
+        "--quadrature",
+        default="partial_area",
+        choices=QUADRATURES,
+        help="quadrature of the discrete model (default: %(default)s)",
+    )
     c.add_argument("--out", metavar="FILE", help="write the fitted [material] table (TOML) to FILE")
     c.add_argument("--overwrite", action="store_true", help="replace FILE if it exists")
     c.set_defaults(command=cmd_calibrate)
@@ -143,7 +179,11 @@ def cmd_calibrate(args) -> int:
     from .calibration._calibrate import calibrate
     from .calibration._report import calibration_table, fit_to_toml
 
-    targets = {"shear_modulus": args.shear_modulus, "wave_speed": args.wave_speed, "energy_release_rate": args.energy_release_rate}
+    targets = {
+        "shear_modulus": args.shear_modulus,
+        "wave_speed": args.wave_speed,
+        "energy_release_rate": args.energy_release_rate,
+    }
     if all(v is None for v in targets.values()):
         print(f"peridax calibrate: error: give at least one target: {', '.join(_TARGETS)}", file=sys.stderr)
         return 2
@@ -155,8 +195,15 @@ def cmd_calibrate(args) -> int:
             # G_h and G_c,h depend on m = eps / h alone: a grid a few horizons wide suffices
             n = max(8, int(math.ceil(4 * args.horizon / args.spacing)))
             grid = Grid((n, n), args.spacing, boundary="periodic")
-        fit = calibrate(**targets, horizon=args.horizon, density=args.density, potential=args.potential,
-                        influence=args.influence, grid=grid, quadrature=args.quadrature)
+        fit = calibrate(
+            **targets,
+            horizon=args.horizon,
+            density=args.density,
+            potential=args.potential,
+            influence=args.influence,
+            grid=grid,
+            quadrature=args.quadrature,
+        )
     except (ValueError, TypeError) as e:
         print(f"peridax calibrate: error: {e}", file=sys.stderr)
         return 2
@@ -189,7 +236,15 @@ def cmd_run(args) -> int:
     _check_name(scene)
     setup = _scene.build(scene)
     out = Path(args.out) if args.out else Path("runs") / scene.name
-    writer = io.ResultsWriter.create(out, scene_text=scene.text, name=scene.name, info=describe(setup), grid=_grid_record(setup), saves=setup.saves, overwrite=args.overwrite)
+    writer = io.ResultsWriter.create(
+        out,
+        scene_text=scene.text,
+        name=scene.name,
+        info=describe(setup),
+        grid=_grid_record(setup),
+        saves=setup.saves,
+        overwrite=args.overwrite,
+    )
     _print_header(setup, out)
     return _execute(setup, writer, checkpoint=None)
 
@@ -197,8 +252,14 @@ def cmd_run(args) -> int:
 def _check_name(scene: _scene.Scene) -> None:
     """The scene name names the default output folder ``runs/<name>``: one plain path component only."""
     name = scene.name
-    bad = (not name or name in (".", "..") or "/" in name or "\\" in name or os.sep in name
-           or any(ord(c) < 32 or ord(c) == 127 for c in name))
+    bad = (
+        not name
+        or name in (".", "..")
+        or "/" in name
+        or "\\" in name
+        or os.sep in name
+        or any(ord(c) < 32 or ord(c) == 127 for c in name)
+    )
     if bad:
         why = f"{name!r} must be a plain folder name (no path separators, '..', absolute paths or control characters): runs/<name> is the default output folder"
         raise SceneError(scene.source, [("name", why)])
@@ -227,18 +288,32 @@ def cmd_resume(args) -> int:
 def _check_resumable(info: io.RunInfo, setup: _scene.Setup, checkpoint: io.Checkpoint | None) -> None:
     """Refuse a stored scene that does not describe the stored run (edited, swapped, or another run's)."""
     stored = info.attrs.get("scene_sha256")
-    problems = [] if stored == io.scene_hash(info.scene_text) else [f"the scene's hash {io.scene_hash(info.scene_text)[:12]}... is not the {str(stored)[:12]}... stored at `run` time"]
+    problems = (
+        []
+        if stored == io.scene_hash(info.scene_text)
+        else [f"the scene's hash {io.scene_hash(info.scene_text)[:12]}... is not the {str(stored)[:12]}... stored at `run` time"]
+    )
     expected = {"dt": setup.dt, "steps_per_save": setup.steps_per_save, "steps": setup.steps}
-    problems += [f"{k} = {setup_value!r} from the scene, {info.material.get(k)!r} stored" for k, setup_value in expected.items() if info.material.get(k) != setup_value]
+    problems += [
+        f"{k} = {setup_value!r} from the scene, {info.material.get(k)!r} stored"
+        for k, setup_value in expected.items()
+        if info.material.get(k) != setup_value
+    ]
     if info.saves_planned != setup.saves + 1:
         problems.append(f"the scene plans {setup.saves + 1} saves, the file {info.saves_planned}")
     if checkpoint is not None:
         if np.shape(checkpoint.u) != tuple(setup.model.grid.shape):
-            problems.append(f"the checkpoint's u has shape {np.shape(checkpoint.u)}, the scene's grid {tuple(setup.model.grid.shape)}")
+            problems.append(
+                f"the checkpoint's u has shape {np.shape(checkpoint.u)}, the scene's grid {tuple(setup.model.grid.shape)}"
+            )
         if not 0 < checkpoint.chunk <= setup.saves or checkpoint.chunk != info.saves_completed - 1:
-            problems.append(f"the checkpoint is at chunk {checkpoint.chunk} with {info.saves_completed} saves of {setup.saves + 1}")
+            problems.append(
+                f"the checkpoint is at chunk {checkpoint.chunk} with {info.saves_completed} saves of {setup.saves + 1}"
+            )
     if problems:
-        raise io.ResultsError(f"{info.path}: the stored scene does not match the stored run, refusing to resume: " + "; ".join(problems))
+        raise io.ResultsError(
+            f"{info.path}: the stored scene does not match the stored run, refusing to resume: " + "; ".join(problems)
+        )
 
 
 def cmd_plot(args) -> int:
@@ -249,7 +324,10 @@ def cmd_plot(args) -> int:
     t_end = float(sol.t[-1])
     bad = [t for t in args.times or [] if not 0.0 <= t <= t_end]
     if bad:
-        print(f"peridax plot: error: --times {' '.join(map(str, bad))}: each time must lie in [0, {t_end:.6g}] s (the saved run)", file=sys.stderr)
+        print(
+            f"peridax plot: error: --times {' '.join(map(str, bad))}: each time must lie in [0, {t_end:.6g}] s (the saved run)",
+            file=sys.stderr,
+        )
         return 2
     paths = _draw(setup, info.path, np.asarray(sol.t), args.times)
     print("figures: " + ", ".join(str(p) for p in paths))
@@ -268,8 +346,15 @@ def progress(total: int, initial: int = 0, stream: TextIO | None = None) -> tqdm
         size = os.terminal_size((0, 0))
     sized = min(size) > 0  # some ptys report 0 x 0, which tqdm would take as "no room for a bar"
     return tqdm(
-        total=total, initial=initial, unit="step", file=stream, disable=not stream.isatty(), leave=True,
-        dynamic_ncols=sized, ncols=None if sized else 80, nrows=None if sized else 24,
+        total=total,
+        initial=initial,
+        unit="step",
+        file=stream,
+        disable=not stream.isatty(),
+        leave=True,
+        dynamic_ncols=sized,
+        ncols=None if sized else 80,
+        nrows=None if sized else 24,
     )
 
 
@@ -290,9 +375,19 @@ def _loop(setup: _scene.Setup, writer: io.ResultsWriter, checkpoint: io.Checkpoi
     u, v = (checkpoint.u, checkpoint.v) if checkpoint else (setup.u0, setup.v0)
     work = (checkpoint.load_work, checkpoint.collar_work) if checkpoint else (0.0, 0.0)
     chunks = simulate_chunks(
-        setup.model, u, v, dt=setup.dt, chunks=setup.saves, steps_per_chunk=S, start_chunk=start, work_so_far=work,
-        body_force=setup.body_force, boundary_displacement=setup.boundary_displacement,
-        irreversible=setup.irreversible, history0=checkpoint.history if checkpoint else None, **setup.limits,
+        setup.model,
+        u,
+        v,
+        dt=setup.dt,
+        chunks=setup.saves,
+        steps_per_chunk=S,
+        start_chunk=start,
+        work_so_far=work,
+        body_force=setup.body_force,
+        boundary_displacement=setup.boundary_displacement,
+        irreversible=setup.irreversible,
+        history0=checkpoint.history if checkpoint else None,
+        **setup.limits,
     )
     wall = time.perf_counter()
     bar = progress(setup.steps, start * S)
@@ -308,7 +403,9 @@ def _loop(setup: _scene.Setup, writer: io.ResultsWriter, checkpoint: io.Checkpoi
         raise
     except KeyboardInterrupt:
         bar.close()
-        print(f"\ninterrupted; the completed chunks are saved: continue with `peridax resume {writer.directory}`", file=sys.stderr)
+        print(
+            f"\ninterrupted; the completed chunks are saved: continue with `peridax resume {writer.directory}`", file=sys.stderr
+        )
         return 130
     bar.close()
     wall = time.perf_counter() - wall
@@ -331,8 +428,14 @@ def _diagnose(setup: _scene.Setup, part) -> tuple[dict, dict]:
 
 def _checkpoint(setup: _scene.Setup, part, chunks_done: int) -> io.Checkpoint:
     return io.Checkpoint(
-        u=np.asarray(part.u[-1]), v=np.asarray(part.v[-1]), chunk=chunks_done, step=chunks_done * setup.steps_per_save,
-        time=float(part.t[-1]), load_work=float(part.load_work[-1]), collar_work=float(part.collar_work[-1]), key=np.asarray(setup.key),
+        u=np.asarray(part.u[-1]),
+        v=np.asarray(part.v[-1]),
+        chunk=chunks_done,
+        step=chunks_done * setup.steps_per_save,
+        time=float(part.t[-1]),
+        load_work=float(part.load_work[-1]),
+        collar_work=float(part.collar_work[-1]),
+        key=np.asarray(setup.key),
         history=None if part.history is None else np.asarray(part.history),
     )
 
@@ -348,7 +451,9 @@ def _finish(setup: _scene.Setup, writer: io.ResultsWriter, wall: float, steps_ru
     length0 = float(crack_length_of(setup.model, sol.u[0], setup.collar_at(float(sol.t[0]))))
     writer.set_status("complete", energy_residual=residual, crack_length=length, wall_time=wall)
     figures = _draw(setup, writer.path, np.asarray(sol.t)) if setup.scene.data["outputs"]["figures"] else []
-    print(f"done: {steps_run} steps in {wall:.1f} s ({steps_run / max(wall, 1e-9):.0f} steps/s, compile included), t = {t_end:.4g} s")
+    print(
+        f"done: {steps_run} steps in {wall:.1f} s ({steps_run / max(wall, 1e-9):.0f} steps/s, compile included), t = {t_end:.4g} s"
+    )
     print(f"  energy balance: max |residual| = {residual:.2e} of the energy scale")
     print(f"  crack length: {length0:.4g} m at t = 0 -> {length:.4g} m at t = {t_end:.4g} s")
     print(f"  results: {writer.path}, {writer.path.with_name(io.XDMF)} (ParaView)")
@@ -371,32 +476,61 @@ def describe(setup: _scene.Setup) -> dict:
     """Material constants, discrete constants and time stepping of a setup (stored in /material)."""
     m, model = setup.model.material, setup.model
     return {
-        "potential": type(m.potential).__name__, "influence": type(m.influence).__name__,
-        "fp0": float(m.potential.fp0), "finf": float(m.potential.finf), "horizon": float(m.horizon), "density": float(m.density),
-        "shear_modulus": float(m.shear_modulus), "wave_speed": float(m.wave_speed), "energy_release_rate": float(m.energy_release_rate),
-        "discrete_shear_modulus": float(model.shear_modulus), "discrete_energy_release_rate": float(model.energy_release_rate),
-        "stable_time_step": setup.stable_time_step, "dt": setup.dt, "steps": setup.steps, "steps_per_save": setup.steps_per_save,
+        "potential": type(m.potential).__name__,
+        "influence": type(m.influence).__name__,
+        "fp0": float(m.potential.fp0),
+        "finf": float(m.potential.finf),
+        "horizon": float(m.horizon),
+        "density": float(m.density),
+        "shear_modulus": float(m.shear_modulus),
+        "wave_speed": float(m.wave_speed),
+        "energy_release_rate": float(m.energy_release_rate),
+        "discrete_shear_modulus": float(model.shear_modulus),
+        "discrete_energy_release_rate": float(model.energy_release_rate),
+        "stable_time_step": setup.stable_time_step,
+        "dt": setup.dt,
+        "steps": setup.steps,
+        "steps_per_save": setup.steps_per_save,
     }
 
 
 def _grid_record(setup: _scene.Setup) -> dict:
     grid = setup.model.grid
     x = np.asarray(grid.coordinates(), np.float64)
-    return {"shape": grid.shape, "spacing": grid.spacing, "boundary": grid.boundary, "x": x[:, 0, 0], "y": x[0, :, 1], "xy": x.reshape(-1, 2), "mask": grid.mask.astype(np.uint8)}
+    return {
+        "shape": grid.shape,
+        "spacing": grid.spacing,
+        "boundary": grid.boundary,
+        "x": x[:, 0, 0],
+        "y": x[0, :, 1],
+        "xy": x.reshape(-1, 2),
+        "mask": grid.mask.astype(np.uint8),
+    }
 
 
 def _print_header(setup: _scene.Setup, out: Path) -> None:
     d, grid = describe(setup), setup.model.grid
     print(f"peridax run: {setup.scene.source} -> {out}")
-    print(f"  material: {d['potential']} potential (f'(0) = {d['fp0']:.4g}, f_inf = {d['finf']:.4g}), {d['influence']} influence, "
-          f"horizon {d['horizon']:.4g} m (m = {d['horizon'] / grid.spacing:.3g}), density {d['density']:.4g} kg/m^3")
-    print(f"  shear modulus G = {d['shear_modulus']:.5g} Pa (discrete {d['discrete_shear_modulus']:.5g}), wave speed c_s = {d['wave_speed']:.5g} m/s, "
-          f"G_c = {d['energy_release_rate']:.5g} J/m^2 (discrete {d['discrete_energy_release_rate']:.5g})")
-    print(f"  grid {grid.shape[0]} x {grid.shape[1]}, spacing {grid.spacing:.4g} m, {grid.boundary} boundary"
-          + (f", {int(np.sum(~grid.mask))} void nodes" if grid.is_masked else ""))
+    print(
+        f"  material: {d['potential']} potential (f'(0) = {d['fp0']:.4g}, f_inf = {d['finf']:.4g}), {d['influence']} influence, "
+        f"horizon {d['horizon']:.4g} m (m = {d['horizon'] / grid.spacing:.3g}), density {d['density']:.4g} kg/m^3"
+    )
+    print(
+        f"  shear modulus G = {d['shear_modulus']:.5g} Pa (discrete {d['discrete_shear_modulus']:.5g}), wave speed c_s = {d['wave_speed']:.5g} m/s, "
+        f"G_c = {d['energy_release_rate']:.5g} J/m^2 (discrete {d['discrete_energy_release_rate']:.5g})"
+    )
+    print(
+        f"  grid {grid.shape[0]} x {grid.shape[1]}, spacing {grid.spacing:.4g} m, {grid.boundary} boundary"
+        + (f", {int(np.sum(~grid.mask))} void nodes" if grid.is_masked else "")
+    )
     data = setup.scene.data
     limits = ", ".join(f"{k} = {v:g}" for k, v in setup.limits.items()) or "none"
-    print(f"  {data['quadrature']} quadrature, {len(data['notch'])} notch polyline(s), "
-          f"{'irreversible' if setup.irreversible else 'reversible'} bonds; health limits: {limits}")
-    print(f"  stable step {d['stable_time_step']:.4g} s; dt = {setup.dt:.4g} s ({setup.dt / d['stable_time_step']:.3f} of it); "
-          f"{setup.steps} steps, {setup.saves} saves of {setup.steps_per_save} steps", flush=True)
+    print(
+        f"  {data['quadrature']} quadrature, {len(data['notch'])} notch polyline(s), "
+        f"{'irreversible' if setup.irreversible else 'reversible'} bonds; health limits: {limits}"
+    )
+    print(
+        f"  stable step {d['stable_time_step']:.4g} s; dt = {setup.dt:.4g} s ({setup.dt / d['stable_time_step']:.3f} of it); "
+        f"{setup.steps} steps, {setup.saves} saves of {setup.steps_per_save} steps",
+        flush=True,
+    )

@@ -43,7 +43,9 @@ def max_damage(model: Model, u: Array, collar: Array | None = None) -> Array:
 DIAGNOSTICS = {"damage": damage_field, "crack_length": crack_length_of, "max_damage": max_damage}
 
 
-def draw(results: str | Path, model: Model, collars: list[Array | None] | None = None, times: list[float] | None = None) -> list[Path]:
+def draw(
+    results: str | Path, model: Model, collars: list[Array | None] | None = None, times: list[float] | None = None
+) -> list[Path]:
     """Draw ``fields.png``, ``crack.png``, ``energy.png``, ``residual.png`` next to ``results`` (a results.h5)."""
     results = Path(results)
     sol, info = io.load(results), io.read_info(results)
@@ -107,8 +109,13 @@ def _energy_figure(sol: Solution):
     t = np.asarray(sol.t)
     assert sol.work is not None and sol.collar_work is not None and sol.load_work is not None  # a results file holds the energies
     fig, ax = plt.subplots(figsize=(6.4, 4.2), constrained_layout=True)
-    for name, series in [("kinetic", sol.kinetic), ("strain PD_h", sol.potential), ("load potential -int b u", -sol.work),
-                         ("total E", sol.total_energy), ("E(0) + work in (collar, loads)", sol.total_energy[0] + sol.collar_work - sol.load_work)]:
+    for name, series in [
+        ("kinetic", sol.kinetic),
+        ("strain PD_h", sol.potential),
+        ("load potential -int b u", -sol.work),
+        ("total E", sol.total_energy),
+        ("E(0) + work in (collar, loads)", sol.total_energy[0] + sol.collar_work - sol.load_work),
+    ]:
         ax.plot(t, np.asarray(series), "--" if name.startswith("E(0)") else "-", label=name)
     ax.set_xlabel("t (s)")
     ax.set_ylabel("energy (J per unit thickness)")

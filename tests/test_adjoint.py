@@ -21,15 +21,25 @@ HOLE = np.ones((N, N), bool)
 HOLE[5:9, 6:9] = False
 
 MODELS = {
-    "periodic": lambda: pdx.Model(pdx.Material(pdx.Exponential(1.0, 0.05), pdx.Linear(), horizon=3 * H), pdx.Grid((N, N), H, "periodic")),
-    "dirichlet+hole": lambda: pdx.Model(pdx.Material(pdx.Exponential(1.0, 0.05), pdx.Linear(), horizon=3 * H),
-                                        pdx.Grid((N, N), H, "dirichlet", mask=HOLE)),
-    "free+hole, arctan": lambda: pdx.Model(pdx.Material(pdx.Arctan(1.0, 0.05), pdx.Constant(), horizon=2.5 * H),
-                                           pdx.Grid((N, N), H, "free", mask=HOLE)),
-    "notch": lambda: pdx.Model(pdx.Material(pdx.Exponential(1.0, 0.05), pdx.Linear(), horizon=3 * H), pdx.Grid((N, N), H, "dirichlet"),
-                               notch=[[0.0, 0.5], [0.45, 0.5]]),
-    "rational, compatible": lambda: pdx.Model(pdx.Material(pdx.Rational(1.0, 0.05), pdx.Linear(), horizon=3 * H),
-                                              pdx.Grid((N, N), H, "periodic"), quadrature="partial_area_compatible"),
+    "periodic": lambda: pdx.Model(
+        pdx.Material(pdx.Exponential(1.0, 0.05), pdx.Linear(), horizon=3 * H), pdx.Grid((N, N), H, "periodic")
+    ),
+    "dirichlet+hole": lambda: pdx.Model(
+        pdx.Material(pdx.Exponential(1.0, 0.05), pdx.Linear(), horizon=3 * H), pdx.Grid((N, N), H, "dirichlet", mask=HOLE)
+    ),
+    "free+hole, arctan": lambda: pdx.Model(
+        pdx.Material(pdx.Arctan(1.0, 0.05), pdx.Constant(), horizon=2.5 * H), pdx.Grid((N, N), H, "free", mask=HOLE)
+    ),
+    "notch": lambda: pdx.Model(
+        pdx.Material(pdx.Exponential(1.0, 0.05), pdx.Linear(), horizon=3 * H),
+        pdx.Grid((N, N), H, "dirichlet"),
+        notch=[[0.0, 0.5], [0.45, 0.5]],
+    ),
+    "rational, compatible": lambda: pdx.Model(
+        pdx.Material(pdx.Rational(1.0, 0.05), pdx.Linear(), horizon=3 * H),
+        pdx.Grid((N, N), H, "periodic"),
+        quadrature="partial_area_compatible",
+    ),
 }
 PATHS = {  # the fused pass alone (the density is not read: zero cotangent), and mixed with the weights' path
     "potential and density": lambda m: (m.material.potential.fp0, m.material.potential.finf, m.material.density),
@@ -58,8 +68,16 @@ def test_force_cotangents_equal_jax_reverse_mode_to_round_off(name):
 
 def _final(adjoint, fp0, finf, u0, model):
     mo = eqx.tree_at(lambda m: (m.material.potential.fp0, m.material.potential.finf), model, (fp0, finf))
-    sol = pdx.simulate(mo, u0, jnp.zeros_like(u0), dt=0.01, steps=20, save_every=5, adjoint=adjoint,
-                       body_force=lambda t, x: 0.05 * jnp.cos(2.0 * t) * jnp.sin(2 * math.pi * x[..., 1]))
+    sol = pdx.simulate(
+        mo,
+        u0,
+        jnp.zeros_like(u0),
+        dt=0.01,
+        steps=20,
+        save_every=5,
+        adjoint=adjoint,
+        body_force=lambda t, x: 0.05 * jnp.cos(2.0 * t) * jnp.sin(2 * math.pi * x[..., 1]),
+    )
     return jnp.sum(sol.u[-1] ** 3) + sol.potential[-1] + jnp.sum(sol.v[2] ** 2)
 
 

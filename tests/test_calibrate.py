@@ -47,7 +47,9 @@ def test_round_trip_closed_form_50_sets(targets, potential, influence):
     g, c, gc = targets
 
     def fit(g, c, gc):
-        mat = closed_form(shear_modulus=g, energy_release_rate=gc, density=g / c**2, horizon=1e-3, potential=potential, influence=influence)
+        mat = closed_form(
+            shear_modulus=g, energy_release_rate=gc, density=g / c**2, horizon=1e-3, potential=potential, influence=influence
+        )
         return mat.shear_modulus, mat.wave_speed, mat.energy_release_rate
 
     got = jax.vmap(fit)(jnp.asarray(g), jnp.asarray(c), jnp.asarray(gc))
@@ -98,13 +100,18 @@ def test_discrete_calibration_matrix(quadrature, potential, free):
     """
     true = pdx.Material(potential(3e9, 40.0), pdx.Bernstein([1.0, 0.6, 0.3]), horizon=1e-3, density=2500.0)
     reference = pdx.Model(true, MATRIX_GRID, quadrature)
-    data = dict(shear_modulus=float(reference.shear_modulus), wave_speed=float(reference.wave_speed),
-                energy_release_rate=float(reference.energy_release_rate))
+    data = dict(
+        shear_modulus=float(reference.shear_modulus),
+        wave_speed=float(reference.wave_speed),
+        energy_release_rate=float(reference.energy_release_rate),
+    )
     extra = {}
     if free == "free J":
         k = np.linspace(0.5, 6.0, 5) / 1e-3
         extra = dict(dispersion=(k, np.asarray(_forward.dispersion(reference, k))), influence=pdx.Bernstein([1.0, 1.0, 1.0]))
-    fit = pdx.calibrate(**data, **extra, horizon=1e-3, potential=potential, free=FREE_SETS[free], grid=MATRIX_GRID, quadrature=quadrature)
+    fit = pdx.calibrate(
+        **data, **extra, horizon=1e-3, potential=potential, free=FREE_SETS[free], grid=MATRIX_GRID, quadrature=quadrature
+    )
     assert fit.converged, fit.message
     model = pdx.Model(fit.material, MATRIX_GRID, quadrature=quadrature)
     for name, value in data.items():
@@ -167,11 +174,20 @@ def parameter_map():
 
     def continuum(p):
         mat = material(p)
-        return jnp.concatenate([jnp.stack([mat.shear_modulus, mat.energy_release_rate, _forward.shear_strength(mat)]), mat.dispersion(k)])
+        return jnp.concatenate(
+            [jnp.stack([mat.shear_modulus, mat.energy_release_rate, _forward.shear_strength(mat)]), mat.dispersion(k)]
+        )
 
     def discrete(p):
-        model = eqx_tree_at_material(model0, material(jnp.concatenate([p, jnp.log(jnp.array([0.1]))])[jnp.array([0, 1, 2, 3, 5, 4])]))
-        return jnp.concatenate([jnp.stack([model.shear_modulus, model.energy_release_rate, _forward.shear_strength(model)]), _forward.dispersion(model, k)])
+        model = eqx_tree_at_material(
+            model0, material(jnp.concatenate([p, jnp.log(jnp.array([0.1]))])[jnp.array([0, 1, 2, 3, 5, 4])])
+        )
+        return jnp.concatenate(
+            [
+                jnp.stack([model.shear_modulus, model.energy_release_rate, _forward.shear_strength(model)]),
+                _forward.dispersion(model, k),
+            ]
+        )
 
     return continuum, discrete
 
@@ -320,13 +336,19 @@ def shaped():
     """A known material with a curved J and its dispersion curve at k eps from 0.5 to 8."""
     true = pdx.Material(pdx.Arctan(3e10, 50.0), pdx.Bernstein([1.0, 0.6, 0.3]), horizon=2e-3, density=2500.0)
     k = np.linspace(0.5, 8.0, 8) / 2e-3
-    data = dict(shear_modulus=float(true.shear_modulus), wave_speed=float(true.wave_speed), energy_release_rate=float(true.energy_release_rate))
+    data = dict(
+        shear_modulus=float(true.shear_modulus),
+        wave_speed=float(true.wave_speed),
+        energy_release_rate=float(true.energy_release_rate),
+    )
     return true, k, np.asarray(true.dispersion(k)), data
 
 
 def test_classic_targets_do_not_fix_the_shape_of_j(shaped):
     _, _, _, data = shaped
-    fit = pdx.calibrate(**data, horizon=2e-3, potential="arctan", influence=pdx.Bernstein([1.0, 1.0, 1.0]), free=("fp0", "finf", "influence"))
+    fit = pdx.calibrate(
+        **data, horizon=2e-3, potential="arctan", influence=pdx.Bernstein([1.0, 1.0, 1.0]), free=("fp0", "finf", "influence")
+    )
     ident = fit.identifiability
     assert not fit.converged and ident.rank == 3 and len(ident.parameters) == 5
     assert ident.identified == ("density",) and ident.condition_number == math.inf
@@ -337,7 +359,14 @@ def test_classic_targets_do_not_fix_the_shape_of_j(shaped):
 
 def test_dispersion_recovers_the_shape_of_j(shaped):
     true, k, w, data = shaped
-    fit = pdx.calibrate(**data, dispersion=(k, w), horizon=2e-3, potential="arctan", influence=pdx.Bernstein([1.0, 1.0, 1.0]), free=("fp0", "finf", "influence"))
+    fit = pdx.calibrate(
+        **data,
+        dispersion=(k, w),
+        horizon=2e-3,
+        potential="arctan",
+        influence=pdx.Bernstein([1.0, 1.0, 1.0]),
+        free=("fp0", "finf", "influence"),
+    )
     assert fit.converged and fit.identifiability.rank == 5
     assert np.max(np.abs(np.asarray(fit.material.influence.weights) - np.array([1.0, 0.6, 0.3]))) < 1e-4
     assert _rel(fit.material.potential.fp0, true.potential.fp0) < 1e-4
@@ -346,13 +375,22 @@ def test_dispersion_recovers_the_shape_of_j(shaped):
 def test_phase_speeds_are_dispersion_data(shaped):
     true, k, w, data = shaped
     wavelength, speed = 2 * np.pi / k, w / k
-    fit = pdx.calibrate(**data, phase_speed=(wavelength, speed), horizon=2e-3, potential="arctan", influence=pdx.Bernstein([1.0, 1.0, 1.0]), free=("fp0", "finf", "influence"))
+    fit = pdx.calibrate(
+        **data,
+        phase_speed=(wavelength, speed),
+        horizon=2e-3,
+        potential="arctan",
+        influence=pdx.Bernstein([1.0, 1.0, 1.0]),
+        free=("fp0", "finf", "influence"),
+    )
     assert fit.converged and np.max(np.abs(np.asarray(fit.material.influence.weights) - np.array([1.0, 0.6, 0.3]))) < 1e-4
 
 
 def test_fixed_parameters_come_from_a_potential_instance():
     pot = pdx.Rational(fp0=3e9, finf=1.0)
-    fit = pdx.calibrate(energy_release_rate=40.0, density=1000.0, horizon=1e-3, potential=pot, influence="constant", free=("finf",))
+    fit = pdx.calibrate(
+        energy_release_rate=40.0, density=1000.0, horizon=1e-3, potential=pot, influence="constant", free=("finf",)
+    )
     assert fit.converged and fit.identifiability.parameters == ("finf",)
     assert float(fit.material.potential.fp0) == 3e9 and _rel(fit.material.energy_release_rate, 40.0) < 1e-12
     assert isinstance(fit.material.potential, pdx.Rational) and isinstance(fit.material.influence, pdx.Constant)
@@ -360,8 +398,14 @@ def test_fixed_parameters_come_from_a_potential_instance():
 
 def test_strength_fixes_the_horizon():
     true = pdx.Material(pdx.Exponential(4e9, 30.0), pdx.Linear(), horizon=5e-4, density=1200.0)
-    data = dict(shear_modulus=float(true.shear_modulus), wave_speed=float(true.wave_speed), energy_release_rate=float(true.energy_release_rate))
-    fit = pdx.calibrate(**data, shear_strength=float(_forward.shear_strength(true)), horizon=1e-3, free=("fp0", "finf", "horizon"))
+    data = dict(
+        shear_modulus=float(true.shear_modulus),
+        wave_speed=float(true.wave_speed),
+        energy_release_rate=float(true.energy_release_rate),
+    )
+    fit = pdx.calibrate(
+        **data, shear_strength=float(_forward.shear_strength(true)), horizon=1e-3, free=("fp0", "finf", "horizon")
+    )
     assert fit.converged and fit.identifiability.rank == 4
     assert _rel(fit.material.horizon, 5e-4) < 1e-8
     without = pdx.calibrate(**data, horizon=1e-3, free=("fp0", "finf", "horizon"))
@@ -380,7 +424,10 @@ def test_real_materials_calibrate(name):
         fit = data.calibrate(eps, grid=grid)
         obj = fit.material if grid is None else pdx.Model(fit.material, grid)
         assert fit.converged
-        assert _rel(obj.shear_modulus, data.shear_modulus) < 1e-10 and _rel(obj.energy_release_rate, data.energy_release_rate) < 1e-10
+        assert (
+            _rel(obj.shear_modulus, data.shear_modulus) < 1e-10
+            and _rel(obj.energy_release_rate, data.energy_release_rate) < 1e-10
+        )
         assert _rel(fit.material.density, data.density) < 1e-10
     assert 500 < data.wave_speed < 4000 and 1 < data.energy_release_rate < 1e5
 
@@ -389,13 +436,23 @@ def test_toml_block_round_trips_and_table_prints(shaped):
     tomllib = pytest.importorskip("tomllib")  # Python >= 3.11
     _, k, w, data = shaped
     for influence, free in ((pdx.Linear(), ("fp0", "finf")), (pdx.Bernstein([1.0, 1.0, 1.0]), ("fp0", "finf", "influence"))):
-        fit = pdx.calibrate(**data, dispersion=(k, w) if free[-1] == "influence" else None, horizon=2e-3, potential="arctan", influence=influence, free=free)
+        fit = pdx.calibrate(
+            **data,
+            dispersion=(k, w) if free[-1] == "influence" else None,
+            horizon=2e-3,
+            potential="arctan",
+            influence=influence,
+            free=free,
+        )
         text = fit_to_toml(fit)
         assert text.endswith("\n") and not text.endswith("\n\n")  # one final newline
         table = tomllib.loads(text)["material"]
         assert set(table) == {"potential", "influence", "fp0", "finf", "horizon", "density", "quadrature"}
         mat = scene_material({"material": table})
-        assert _rel(mat.shear_modulus, data["shear_modulus"]) < 1e-12 and _rel(mat.energy_release_rate, data["energy_release_rate"]) < 1e-12
+        assert (
+            _rel(mat.shear_modulus, data["shear_modulus"]) < 1e-12
+            and _rel(mat.energy_release_rate, data["energy_release_rate"]) < 1e-12
+        )
         text = calibration_table(fit)
         assert "shear_modulus" in text and "identifiability" in text and "wave speed, continuum" in text
         assert f"rank {len(fit.identifiability.parameters)} of {len(fit.identifiability.parameters)}" in text
@@ -405,12 +462,19 @@ def test_table_shows_both_wave_speeds_and_the_scene_runs_the_fitted_quadrature()
     """A grid fit prints the continuum sqrt(G / rho) and the discrete sqrt(G_h / rho); its TOML builds that model."""
     tomllib = pytest.importorskip("tomllib")
     grid = pdx.Grid((8, 8), 1e-3 / 3)
-    fit = pdx.calibrate(shear_modulus=1e9, wave_speed=1200.0, energy_release_rate=100.0, horizon=1e-3, grid=grid, quadrature="full")
-    speeds = {line.split()[2]: float(line.split()[3]) for line in calibration_table(fit).splitlines() if line.startswith("wave speed,")}
+    fit = pdx.calibrate(
+        shear_modulus=1e9, wave_speed=1200.0, energy_release_rate=100.0, horizon=1e-3, grid=grid, quadrature="full"
+    )
+    speeds = {
+        line.split()[2]: float(line.split()[3]) for line in calibration_table(fit).splitlines() if line.startswith("wave speed,")
+    }
     assert set(speeds) == {"continuum", "discrete"}
     assert _rel(speeds["discrete"], 1200.0) < 1e-7  # printed to 8 digits
     assert _rel(speeds["continuum"], float(fit.material.wave_speed)) < 1e-7 and _rel(speeds["continuum"], 1200.0) > 1e-3
-    text = fit_to_toml(fit) + "[grid]\nshape = [8, 8]\nsize = [0.00266666666666666667, 0.00266666666666666667]\nboundary = \"periodic\"\n"
+    text = (
+        fit_to_toml(fit)
+        + '[grid]\nshape = [8, 8]\nsize = [0.00266666666666666667, 0.00266666666666666667]\nboundary = "periodic"\n'
+    )
     text = 'name = "fitted"\n' + text + "[time]\nduration = 1e-6\n[outputs]\nsaves = 1\n"
     assert tomllib.loads(text)["material"]["quadrature"] == "full"
     model = _scene.build(_scene.parse(text, "fitted")).model
@@ -488,14 +552,29 @@ def test_too_few_targets_answered_with_the_report():
 def test_contradictory_dispersion_is_not_a_success(shaped):
     true, k, w, data = shaped
     wiggly = w * (1 + 0.02 * np.sin(np.arange(k.size)))  # no J of degree 1 fits this curve
-    fit = pdx.calibrate(**data, dispersion=(k, wiggly), horizon=2e-3, potential="arctan", influence=pdx.Bernstein([1.0, 1.0]), free=("fp0", "finf", "influence"))
+    fit = pdx.calibrate(
+        **data,
+        dispersion=(k, wiggly),
+        horizon=2e-3,
+        potential="arctan",
+        influence=pdx.Bernstein([1.0, 1.0]),
+        free=("fp0", "finf", "influence"),
+    )
     assert not fit.converged and "no material of this family" in fit.message
     assert fit.max_residual > 1e-3 and np.max(np.abs(fit.residuals["dispersion"])) == pytest.approx(fit.max_residual)
 
 
 def test_iteration_cap_reports_not_converged(shaped):
     _, k, w, data = shaped
-    fit = pdx.calibrate(**data, dispersion=(k, w), horizon=2e-3, potential="arctan", influence=pdx.Bernstein([1.0, 1.0, 1.0]), free=("fp0", "finf", "influence"), max_iter=2)
+    fit = pdx.calibrate(
+        **data,
+        dispersion=(k, w),
+        horizon=2e-3,
+        potential="arctan",
+        influence=pdx.Bernstein([1.0, 1.0, 1.0]),
+        free=("fp0", "finf", "influence"),
+        max_iter=2,
+    )
     assert not fit.converged and "max_iter=2" in fit.message and fit.iterations == 2
 
 

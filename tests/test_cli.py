@@ -35,7 +35,16 @@ from peridax import cli, io
 
 ROOT = Path(__file__).resolve().parents[1]
 # the default scene, shortened: 20 x 20 nodes, an 8-bond stencil, 48 saves of 2 steps
-SHORT = ["--set", "grid.shape=[20,20]", "--set", "material.horizon=0.06", "--set", "time.duration=1.5", "--set", "outputs.saves=48"]
+SHORT = [
+    "--set",
+    "grid.shape=[20,20]",
+    "--set",
+    "material.horizon=0.06",
+    "--set",
+    "time.duration=1.5",
+    "--set",
+    "outputs.saves=48",
+]
 
 
 @pytest.fixture(scope="module")
@@ -48,7 +57,15 @@ def env(tmp_path_factory):
 
 
 def _peridax(args, env, **kw):
-    return subprocess.Popen([sys.executable, "-m", "peridax", *args], env=env, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, **kw)
+    return subprocess.Popen(
+        [sys.executable, "-m", "peridax", *args],
+        env=env,
+        cwd=ROOT,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        **kw,
+    )
 
 
 @pytest.fixture(scope="module")
@@ -65,7 +82,14 @@ def test_run_through_the_entry_point_writes_everything(reference):
     out, stdout, stderr = reference
     for name in ("results.h5", "results.xdmf", "fields.png", "crack.png", "energy.png", "residual.png"):
         assert (out / name).stat().st_size > 0, name
-    for words in ("shear modulus G = 0.5236 Pa", "stable step", "48 saves", "energy balance: max |residual|", "crack length", "steps/s"):
+    for words in (
+        "shear modulus G = 0.5236 Pa",
+        "stable step",
+        "48 saves",
+        "energy balance: max |residual|",
+        "crack length",
+        "steps/s",
+    ):
         assert words in stdout, words
     assert stderr == ""  # not a terminal: no progress bar
     info = io.read_info(out, with_fields=False)
@@ -207,8 +231,21 @@ def test_calibrate_command_prints_the_table_and_writes_a_scene_material(tmp_path
     from peridax.scene import material
 
     out = tmp_path / "pmma.toml"
-    args = ["calibrate", "--shear-modulus", "1.7e9", "--wave-speed", "1300", "--energy-release-rate", "400",
-            "--horizon", "1e-3", "--spacing", "3.3333333333e-4", "--out", str(out)]
+    args = [
+        "calibrate",
+        "--shear-modulus",
+        "1.7e9",
+        "--wave-speed",
+        "1300",
+        "--energy-release-rate",
+        "400",
+        "--horizon",
+        "1e-3",
+        "--spacing",
+        "3.3333333333e-4",
+        "--out",
+        str(out),
+    ]
     assert cli.main(args) == 0
     assert out.read_text().endswith("\n")
     mat = material(tomllib.loads(out.read_text()))
@@ -233,7 +270,9 @@ def test_calibrate_command_rejects_bad_input(bad, capsys):
 CALIBRATE = ["calibrate", "--shear-modulus", "1.11e9", "--wave-speed", "966", "--energy-release-rate", "292", "--horizon", "1e-3"]
 
 
-@pytest.mark.parametrize("option", ["--shear-modulus", "--wave-speed", "--energy-release-rate", "--horizon", "--density", "--spacing"])
+@pytest.mark.parametrize(
+    "option", ["--shear-modulus", "--wave-speed", "--energy-release-rate", "--horizon", "--density", "--spacing"]
+)
 @pytest.mark.parametrize("value", ["-1.7e9", "-1e-3", "-.5", "0", "nan", "-inf", "inf", "ten"])
 def test_calibrate_refuses_non_positive_numbers_naming_the_option_and_range(option, value, tmp_path, capsys):
     """Scientific negatives are values, not options; every bad number is refused before FILE is written."""
@@ -285,7 +324,6 @@ def test_help_has_no_markup_and_version_prints(capsys):
     assert exit_.value.code == 0 and capsys.readouterr().out.strip() == f"peridax {pdx.__version__}"
 
 
-
 NOTCHED = """
 name = "notched"
 quadrature = "partial_area_compatible"
@@ -317,7 +355,10 @@ def test_notched_irreversible_scene_from_the_command_line_equals_python(tmp_path
     """A TOML scene with a notch, irreversible bonds and the compatible quadrature: `peridax run` equals simulate (bitwise)."""
     (tmp_path / "notched.toml").write_text(NOTCHED)
     assert cli.main(["run", str(tmp_path / "notched.toml"), "--out", str(tmp_path / "run")]) == 0
-    assert "partial_area_compatible quadrature, 1 notch polyline(s), irreversible bonds; health limits: max_displacement = 10" in capsys.readouterr().out
+    assert (
+        "partial_area_compatible quadrature, 1 notch polyline(s), irreversible bonds; health limits: max_displacement = 10"
+        in capsys.readouterr().out
+    )
     ran = io.load(tmp_path / "run")
     scene = pdx.scene.load(str(tmp_path / "notched.toml"))
     sol = pdx.simulate(scene.model(), *scene.initial(), **scene.simulate_kwargs())
@@ -329,19 +370,20 @@ def test_notched_irreversible_scene_from_the_command_line_equals_python(tmp_path
     assert lengths[-1] > lengths[0] > 0  # the notch counts from the start; the crack grew
 
 
-@pytest.mark.parametrize("override, key", [
-    ("time.duration=1e9", "time.duration"),
-    ("time.duration=1e308", "time.duration"),
-    ("loading.collar.amplitude=1e300", "loading.collar.amplitude"),
-    ("initial.noise=1e300", "initial.noise"),
-])
+@pytest.mark.parametrize(
+    "override, key",
+    [
+        ("time.duration=1e9", "time.duration"),
+        ("time.duration=1e308", "time.duration"),
+        ("loading.collar.amplitude=1e300", "loading.collar.amplitude"),
+        ("initial.noise=1e300", "initial.noise"),
+    ],
+)
 def test_values_the_run_cannot_represent_fail_before_any_file(tmp_path, capsys, override, key):
     out = tmp_path / "out"
     assert cli.main(["run", "--out", str(out), *SHORT, "--set", override]) == 2
     err = capsys.readouterr().err
     assert f"{key}: " in err and "Traceback" not in err and not out.exists()
-
-
 
 
 # -- output folders, locks, resume checks, interrupts, full disks -----------------------------------
@@ -375,7 +417,9 @@ def test_run_refuses_a_scene_name_that_is_a_path(name, tmp_path, capsys, monkeyp
 def test_lock_refuses_a_resume_of_a_folder_a_live_process_holds(reference, tmp_path, capsys):
     out = _interrupted_copy(reference, tmp_path)
     code = "import sys, time; from peridax.io import _lock as _lock; _lock.acquire(sys.argv[1]); print('locked', flush=True); time.sleep(600)"
-    holder = subprocess.Popen([sys.executable, "-c", code, str(out)], stdout=subprocess.PIPE, text=True, env=dict(os.environ, PYTHONPATH=str(ROOT)))
+    holder = subprocess.Popen(
+        [sys.executable, "-c", code, str(out)], stdout=subprocess.PIPE, text=True, env=dict(os.environ, PYTHONPATH=str(ROOT))
+    )
     try:
         assert holder.stdout.readline().strip() == "locked"
         assert cli.main(["resume", str(out)]) == 1
@@ -387,14 +431,22 @@ def test_lock_refuses_a_resume_of_a_folder_a_live_process_holds(reference, tmp_p
         holder.wait()
 
 
-@pytest.mark.parametrize("edit, message", [
-    (lambda t: (t.replace("shape = [20, 20]", "shape = [24, 24]"), False), "is not the"),
-    (lambda t: (t.replace("saves = 48", "saves = 5"), True), "the scene plans 6 saves, the file 49"),
-    (lambda t: (t.replace("shape = [20, 20]", "shape = [24, 24]"), True), "the checkpoint's u has shape (20, 20), the scene's grid (24, 24)"),
-])
+@pytest.mark.parametrize(
+    "edit, message",
+    [
+        (lambda t: (t.replace("shape = [20, 20]", "shape = [24, 24]"), False), "is not the"),
+        (lambda t: (t.replace("saves = 48", "saves = 5"), True), "the scene plans 6 saves, the file 49"),
+        (
+            lambda t: (t.replace("shape = [20, 20]", "shape = [24, 24]"), True),
+            "the checkpoint's u has shape (20, 20), the scene's grid (24, 24)",
+        ),
+    ],
+)
 def test_resume_refuses_a_stored_scene_that_does_not_match_the_run(reference, tmp_path, capsys, edit, message):
     out = _interrupted_copy(reference, tmp_path, edit)
-    assert io.read_info(out, with_fields=False).scene_text != io.read_info(reference[0], with_fields=False).scene_text  # the edit took
+    assert (
+        io.read_info(out, with_fields=False).scene_text != io.read_info(reference[0], with_fields=False).scene_text
+    )  # the edit took
     assert cli.main(["resume", str(out)]) == 1
     err = capsys.readouterr().err
     assert "does not match the stored run, refusing to resume" in err and message in err
@@ -439,9 +491,30 @@ def test_run_under_a_file_size_limit_ends_with_a_clear_error(env, tmp_path):
     """A file-size limit below what the run needs: the documented message, exit status 1, no temporary file."""
     limit = 200 * 1024
     out = tmp_path / "run"
-    p = subprocess.run([sys.executable, "-m", "peridax", "run", "standing_wave", "--out", str(out), "--set", "grid.shape=[24,24]", "--set", "outputs.saves=60",
-                        "--set", "outputs.figures=false"], check=False, env=env, cwd=ROOT, capture_output=True, text=True, timeout=300,
-                       preexec_fn=lambda: resource.setrlimit(resource.RLIMIT_FSIZE, (limit, limit)))
+    p = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "peridax",
+            "run",
+            "standing_wave",
+            "--out",
+            str(out),
+            "--set",
+            "grid.shape=[24,24]",
+            "--set",
+            "outputs.saves=60",
+            "--set",
+            "outputs.figures=false",
+        ],
+        check=False,
+        env=env,
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=300,
+        preexec_fn=lambda: resource.setrlimit(resource.RLIMIT_FSIZE, (limit, limit)),
+    )
     assert p.returncode == 1, p.stderr
     assert "the file-size limit is reached" in p.stderr and "The file keeps the 0 saves completed before" in p.stderr
     assert "Traceback" not in p.stderr and not (out / (io.RESULTS + ".tmp")).exists()

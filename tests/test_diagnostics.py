@@ -61,7 +61,11 @@ def _critical_field(model, key, scale):
 def _brute_damage(model, u, collar):
     eps, rbar, h = float(model.material.horizon), float(model.material.potential.rbar), model.grid.spacing
     U = np.asarray(u)
-    c = np.asarray(model.area) * (model.bond_length / eps) * np.asarray(model.material.influence.extension(model.bond_length / eps))
+    c = (
+        np.asarray(model.area)
+        * (model.bond_length / eps)
+        * np.asarray(model.material.influence.extension(model.bond_length / eps))
+    )
     P = np.zeros(model.grid.shape)
     for i in range(model.grid.shape[0]):
         for j in range(model.grid.shape[1]):
@@ -80,7 +84,11 @@ def test_damage_matches_brute_force(which, request):
     u = _critical_field(model, jax.random.PRNGKey(1), 0.6)
     collar = None
     if model.grid.boundary == "dirichlet":
-        collar = 0.3 * float(model.material.potential.rbar) * np.sin(np.arange(np.prod(model.padded_shape))).reshape(model.padded_shape)
+        collar = (
+            0.3
+            * float(model.material.potential.rbar)
+            * np.sin(np.arange(np.prod(model.padded_shape))).reshape(model.padded_shape)
+        )
     P = pdx.damage(model, u, collar=collar)
     expected = _brute_damage(model, u, collar if collar is not None else np.zeros(model.padded_shape))
     assert 0.05 < P.max() < 1 and P.min() == 0
@@ -141,7 +149,9 @@ def test_nucleation_matches_brute_force(periodic):
     u = _critical_field(model, jax.random.PRNGKey(4), 0.7)
     angles = np.array([0.0, 0.4, math.pi / 2, 2.0, math.pi, 4.1])
     nuc = pdx.nucleation(model, u, directions=angles)
-    np.testing.assert_allclose(np.asarray(nuc.a), _brute_nucleation(model, u, angles), rtol=1e-12, atol=1e-12 * float(jnp.abs(nuc.a).max()))
+    np.testing.assert_allclose(
+        np.asarray(nuc.a), _brute_nucleation(model, u, angles), rtol=1e-12, atol=1e-12 * float(jnp.abs(nuc.a).max())
+    )
     best = np.argmax(np.asarray(nuc.a), axis=0)
     np.testing.assert_allclose(np.asarray(nuc.direction), np.stack([np.cos(angles[best]), np.sin(angles[best])], -1))
     assert bool(jnp.any(nuc.can_nucleate)) and not bool(jnp.all(nuc.can_nucleate))
@@ -169,7 +179,9 @@ def test_nucleation_is_isotropic_for_a_linear_field(strain):
     nuc = pdx.nucleation(model, u, directions=72, collar=model.collar_coordinates() @ g)
     a = np.asarray(nuc.a)
     np.testing.assert_allclose(a, np.broadcast_to(a[:1], a.shape), rtol=1e-12, atol=1e-12 * np.abs(a).max())
-    assert (int(pdx.fracture.critical_count(model, u, collar=model.collar_coordinates() @ g).max()) > 0) == (strain > 1)  # both branches of W''
+    assert (int(pdx.fracture.critical_count(model, u, collar=model.collar_coordinates() @ g).max()) > 0) == (
+        strain > 1
+    )  # both branches of W''
 
 
 @pytest.mark.parametrize("direction", [(1, 0), (0, 1), (1, 1), (-1, 1)])
@@ -237,7 +249,9 @@ def test_opened_crack_energy_is_exact_for_a_step(periodic, direction, jump):
 
 
 def test_opened_crack_energy_tends_to_discrete_release_rate(periodic):
-    assert float(pdx.fracture.opened_crack_energy(periodic, 0.0, jnp.inf)) == pytest.approx(float(periodic.energy_release_rate), rel=1e-14)
+    assert float(pdx.fracture.opened_crack_energy(periodic, 0.0, jnp.inf)) == pytest.approx(
+        float(periodic.energy_release_rate), rel=1e-14
+    )
     g = jax.grad(pdx.fracture.opened_crack_energy, argnums=2)(periodic, 0.3, 0.01)
     assert float(g) > 0
 
@@ -291,7 +305,9 @@ def test_notch_cuts_symmetric_and_keeps_force_a_gradient(boundary):
     assert float(jnp.abs(f - plain.force(u)).max()) > 0
     # cut bonds count as broken: a field below critical shows the notch
     P = pdx.damage(model, 1e-3 * u)
-    assert float(P[N // 4, N // 2]) > 0.3 and float(P[N // 4, N // 2 - 5]) == 0 and float(jnp.max(pdx.damage(plain, 1e-3 * u))) == 0
+    assert (
+        float(P[N // 4, N // 2]) > 0.3 and float(P[N // 4, N // 2 - 5]) == 0 and float(jnp.max(pdx.damage(plain, 1e-3 * u))) == 0
+    )
 
 
 def test_notch_along_x_costs_the_discrete_release_rate():

@@ -40,8 +40,14 @@ def blocks(path: Path) -> list[dict]:
                 raise ValueError(f"{path.name}:{i + 1}: ```python block never closed")
             before = next((lines[j].strip() for j in range(i - 1, -1, -1) if lines[j].strip()), "")
             mark = RAISES.match(before)
-            found.append({"line": i + 1, "code": "\n".join(lines[i + 1 : end]),
-                          "raises": mark and mark.group(1), "match": mark and (mark.group(2) or "")})
+            found.append(
+                {
+                    "line": i + 1,
+                    "code": "\n".join(lines[i + 1 : end]),
+                    "raises": mark and mark.group(1),
+                    "match": mark and (mark.group(2) or ""),
+                }
+            )
             i = end
         i += 1
     return found
@@ -67,15 +73,24 @@ def run_page(path: Path) -> list[dict]:
                 error = traceback.format_exc(limit=-3)
             elif b["raises"] not in names or b["match"] not in str(e):
                 error = f"expected {b['raises']}: {b['match']!r}, got {type(e).__name__}: {e}"
-        outcomes.append({"line": b["line"], "ok": error is None, "error": error, "stdout": out.getvalue(),
-                         "seconds": round(time.perf_counter() - start, 2)})
+        outcomes.append(
+            {
+                "line": b["line"],
+                "ok": error is None,
+                "error": error,
+                "stdout": out.getvalue(),
+                "seconds": round(time.perf_counter() - start, 2),
+            }
+        )
     return outcomes
 
 
 def test_marks_are_read(tmp_path):
     page = tmp_path / "probe.md"
-    page.write_text("a\n<!-- raises: ValueError: bad -->\n\n```python\nx = 1\nraise ValueError('bad x')\n```\n"
-                    "```python\nprint(x + 1)  # prints: 2\n```\n```python\nprint(x)  # prints: 3\n```\n")
+    page.write_text(
+        "a\n<!-- raises: ValueError: bad -->\n\n```python\nx = 1\nraise ValueError('bad x')\n```\n"
+        "```python\nprint(x + 1)  # prints: 2\n```\n```python\nprint(x)  # prints: 3\n```\n"
+    )
     got = blocks(page)
     assert [(b["line"], b["raises"], b["match"]) for b in got] == [(4, "ValueError", "bad"), (8, None, None), (11, None, None)]
     assert [o["ok"] for o in run_page(page)] == [True, True, False]
@@ -84,11 +99,11 @@ def test_marks_are_read(tmp_path):
 @pytest.mark.slow
 @pytest.mark.parametrize("page", [p for p in PAGES if blocks(p)], ids=lambda p: p.name)
 def test_page_runs(page, tmp_path):
-    env = dict(os.environ, MPLBACKEND="Agg",
-               PYTHONPATH=os.pathsep.join(filter(None, [str(ROOT), os.environ.get("PYTHONPATH")])))
+    env = dict(os.environ, MPLBACKEND="Agg", PYTHONPATH=os.pathsep.join(filter(None, [str(ROOT), os.environ.get("PYTHONPATH")])))
     env.pop("JAX_ENABLE_X64", None)
-    done = subprocess.run([sys.executable, __file__, str(page)], check=False, cwd=tmp_path, env=env,
-                          capture_output=True, text=True, timeout=600)
+    done = subprocess.run(
+        [sys.executable, __file__, str(page)], check=False, cwd=tmp_path, env=env, capture_output=True, text=True, timeout=600
+    )
     assert done.returncode == 0, done.stderr[-3000:]
     outcomes = json.loads(done.stdout.splitlines()[-1])
     assert len(outcomes) == len(blocks(page))

@@ -15,7 +15,9 @@ OFF = 1e300  # a bound that never trips: every run below shares one compiled sca
 
 @pytest.fixture(scope="module")
 def setup():
-    material = pdx.Material(potential=pdx.Exponential(fp0=1.0, finf=0.05), influence=pdx.Linear(), horizon=1.5 / N)  # m = 1.5: a small stencil compiles fast
+    material = pdx.Material(
+        potential=pdx.Exponential(fp0=1.0, finf=0.05), influence=pdx.Linear(), horizon=1.5 / N
+    )  # m = 1.5: a small stencil compiles fast
     model = pdx.Model(material, pdx.Grid((N, N), 1.0 / N))
     x = model.grid.coordinates()
     noise = 1e-9 * jax.random.normal(jax.random.PRNGKey(0), (N, N))
@@ -26,15 +28,24 @@ def setup():
 def run(setup, factor, *, max_displacement=OFF, max_energy_residual=OFF, **kw):
     model, u0, dt = setup
     return pdx.simulate(
-        model, u0, jnp.zeros_like(u0), dt=factor * dt, steps=STEPS, allow_unstable=True,
-        max_displacement=max_displacement, max_energy_residual=max_energy_residual, **kw,
+        model,
+        u0,
+        jnp.zeros_like(u0),
+        dt=factor * dt,
+        steps=STEPS,
+        allow_unstable=True,
+        max_displacement=max_displacement,
+        max_energy_residual=max_energy_residual,
+        **kw,
     )
 
 
 def test_checks_do_not_change_a_healthy_run(setup):
     model, u0, dt = setup
     limits = _integrate._Limits(None, None, enabled=False)
-    plain = _integrate._run(model, u0, jnp.zeros_like(u0), jnp.asarray(0.9 * dt), None, None, STEPS, 1, limits, False, jnp.asarray(0), "autodiff")
+    plain = _integrate._run(
+        model, u0, jnp.zeros_like(u0), jnp.asarray(0.9 * dt), None, None, STEPS, 1, limits, False, jnp.asarray(0), "autodiff"
+    )
     checked = run(setup, 0.9, max_displacement=1.0, max_energy_residual=0.5)
     assert int(checked.first_bad_step) == -1 and int(checked.bad_check) == 0 and bool(checked.healthy)
     assert int(plain.first_bad_step) == -1
@@ -70,7 +81,11 @@ def test_non_finite_state_named_at_the_exact_step(setup):
     sol = pdx.simulate(model, u0, jnp.zeros_like(u0), throw=False, **kw)
     finite = np.isfinite(np.asarray(sol.u)).all(axis=(1, 2)) & np.isfinite(np.asarray(sol.v)).all(axis=(1, 2))
     expected = int(np.argmin(finite))
-    assert 0 < expected < STEPS and int(sol.first_bad_step) == expected and pdx.integrate.CHECKS[int(sol.bad_check)] == "non-finite state"
+    assert (
+        0 < expected < STEPS
+        and int(sol.first_bad_step) == expected
+        and pdx.integrate.CHECKS[int(sol.bad_check)] == "non-finite state"
+    )
     with pytest.raises(pdx.RunError, match=rf"step {expected} \(t = {expected * dt:.6g} s\): the state is not finite"):
         pdx.simulate(model, u0, jnp.zeros_like(u0), **kw)
 
@@ -122,8 +137,9 @@ def test_nan_energy_residual_trips_max_energy_residual():
     while the state stays finite; ``not |r| <= bound`` flags it at the first save (``|r| > bound`` would not)."""
     model = pdx.Model(pdx.Material(pdx.Exponential(1.0, 0.05), pdx.Linear(), horizon=3 / 16), pdx.Grid((16, 16), 1 / 16))
     v0 = jnp.asarray(1e20 * np.random.default_rng(1).uniform(-1, 1, (16, 16)), jnp.float32)
-    sol = pdx.simulate(model, jnp.zeros_like(v0), v0, dt=1e-25, steps=4, save_every=2, max_energy_residual=0.5,
-                       allow_unstable=True, throw=False)
+    sol = pdx.simulate(
+        model, jnp.zeros_like(v0), v0, dt=1e-25, steps=4, save_every=2, max_energy_residual=0.5, allow_unstable=True, throw=False
+    )
     assert np.isinf(float(sol.kinetic[0])) and np.isnan(float(sol.energy_residual[1]))
     assert np.all(np.isfinite(np.asarray(sol.u))) and np.all(np.isfinite(np.asarray(sol.v)))
     assert pdx.integrate.CHECKS[int(sol.bad_check)] == "max_energy_residual" and int(sol.first_bad_step) == 2

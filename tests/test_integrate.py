@@ -41,8 +41,16 @@ def residual_order(boundary, collar):
     fractions = [0.4, 0.2, 0.1, 0.05]
     sizes = []
     for f in fractions:
-        sol = pdx.simulate(model, u0, jnp.zeros_like(u0), dt=f * dt0, steps=2000, save_every=50,
-                           body_force=body_force, boundary_displacement=collar)
+        sol = pdx.simulate(
+            model,
+            u0,
+            jnp.zeros_like(u0),
+            dt=f * dt0,
+            steps=2000,
+            save_every=50,
+            body_force=body_force,
+            boundary_displacement=collar,
+        )
         sizes.append(float(jnp.max(jnp.abs(sol.energy_residual))))
     order = np.polyfit(np.log(fractions), np.log(sizes), 1)[0]
     print(f"\n{boundary}: max |energy residual| over 2000 steps at dt/dt_stable = {fractions}: {sizes}; order {order:.3f}")
@@ -62,8 +70,16 @@ def test_energy_balance_closes_with_a_moving_collar():
 def test_no_energy_drift_over_long_runs(boundary, collar):
     model = model_of(boundary, n=16)
     u0 = smooth_field(model, 0.01)
-    sol = pdx.simulate(model, u0, jnp.zeros_like(u0), dt=0.5 * model.stable_time_step(), steps=20000, save_every=20,
-                       body_force=body_force, boundary_displacement=collar)
+    sol = pdx.simulate(
+        model,
+        u0,
+        jnp.zeros_like(u0),
+        dt=0.5 * model.stable_time_step(),
+        steps=20000,
+        save_every=20,
+        body_force=body_force,
+        boundary_displacement=collar,
+    )
     r = np.abs(np.asarray(sol.energy_residual))
     half = len(r) // 2
     print(f"\n{boundary}: max residual first half {r[:half].max():.3e}, second half {r[half:].max():.3e}")
@@ -102,7 +118,8 @@ def test_gradients_match_finite_differences():
     assert float(g_finf) == pytest.approx(float(fd(lambda d: final_scalar(1.0, 0.05 + d, u0), 1e-7)), rel=1e-6)
     direction = jax.random.normal(jax.random.key(1), u0.shape)
     assert float(jnp.vdot(g_u0, direction)) == pytest.approx(
-        float(fd(lambda d: final_scalar(1.0, 0.05, u0 + d * direction), 1e-6)), rel=1e-6)
+        float(fd(lambda d: final_scalar(1.0, 0.05, u0 + d * direction), 1e-6)), rel=1e-6
+    )
 
 
 def test_vmap_over_fp0_equals_a_loop_and_no_retrace():
@@ -136,7 +153,10 @@ def test_float32_agrees_with_float64():
     model = model_of(n=16)
     u0 = smooth_field(model, 0.05 * float(model.material.critical_stretch(model.grid.spacing)) * 16 / (2 * math.pi))
     dt = 0.5 * float(model.stable_time_step())
-    runs = [pdx.simulate(model, u0.astype(d), jnp.zeros_like(u0, d), dt=dt, steps=1000, save_every=1000) for d in (jnp.float32, jnp.float64)]
+    runs = [
+        pdx.simulate(model, u0.astype(d), jnp.zeros_like(u0, d), dt=dt, steps=1000, save_every=1000)
+        for d in (jnp.float32, jnp.float64)
+    ]
     assert runs[0].u.dtype == jnp.float32 and runs[1].u.dtype == jnp.float64
     err = float(jnp.max(jnp.abs(runs[0].u[-1] - runs[1].u[-1])) / jnp.max(jnp.abs(runs[1].u[-1])))
     print(f"\nfloat32 vs float64 after 1000 steps: max relative difference {err:.2e}")
@@ -229,13 +249,35 @@ def test_irreversible_chunked_restart_with_saved_history_is_bitwise():
     model, _, kw, _, parts, _ = _irreversible_runs("dirichlet", moving_collar)
     done = parts[1]
     work = (done.load_work[-1], done.collar_work[-1])
-    rest = list(pdx.integrate.simulate_chunks(model, done.u[-1], done.v[-1], chunks=4, steps_per_chunk=10, start_chunk=2,
-                                    work_so_far=work, history0=done.history, **kw))
+    rest = list(
+        pdx.integrate.simulate_chunks(
+            model,
+            done.u[-1],
+            done.v[-1],
+            chunks=4,
+            steps_per_chunk=10,
+            start_chunk=2,
+            work_so_far=work,
+            history0=done.history,
+            **kw,
+        )
+    )
     for new, old in zip(rest, parts[2:]):
         for name in ("t", "u", "v", "potential", "dissipated", "history", "collar_work"):
             np.testing.assert_array_equal(getattr(new, name), getattr(old, name), err_msg=name)
-    reversible = next(pdx.integrate.simulate_chunks(model, done.u[-1], done.v[-1], chunks=4, steps_per_chunk=10, start_chunk=2,
-                                          work_so_far=work, dt=kw["dt"], boundary_displacement=moving_collar))
+    reversible = next(
+        pdx.integrate.simulate_chunks(
+            model,
+            done.u[-1],
+            done.v[-1],
+            chunks=4,
+            steps_per_chunk=10,
+            start_chunk=2,
+            work_so_far=work,
+            dt=kw["dt"],
+            boundary_displacement=moving_collar,
+        )
+    )
     assert reversible.history is None and not np.array_equal(reversible.u, rest[0].u)  # the history matters
 
 

@@ -32,13 +32,30 @@ def setup():
 def _write_run(setup, directory, *, stop_after=None, checkpoint=None):
     """The CLI's loop without the terminal: chunks -> writer. Returns the in-memory chunks it wrote."""
     if checkpoint is None:
-        writer = io.ResultsWriter.create(directory, scene_text=setup.scene.text, name=setup.scene.name, info=cli.describe(setup), grid=cli._grid_record(setup), saves=setup.saves)
+        writer = io.ResultsWriter.create(
+            directory,
+            scene_text=setup.scene.text,
+            name=setup.scene.name,
+            info=cli.describe(setup),
+            grid=cli._grid_record(setup),
+            saves=setup.saves,
+        )
         u, v, start, work = setup.u0, setup.v0, 0, (0.0, 0.0)
     else:
         writer = io.ResultsWriter.reopen(directory)
         u, v, start, work = checkpoint.u, checkpoint.v, checkpoint.chunk, (checkpoint.load_work, checkpoint.collar_work)
     parts = []
-    chunks = pdx.integrate.simulate_chunks(setup.model, u, v, dt=setup.dt, chunks=setup.saves, steps_per_chunk=setup.steps_per_save, start_chunk=start, work_so_far=work, boundary_displacement=setup.boundary_displacement)
+    chunks = pdx.integrate.simulate_chunks(
+        setup.model,
+        u,
+        v,
+        dt=setup.dt,
+        chunks=setup.saves,
+        steps_per_chunk=setup.steps_per_save,
+        start_chunk=start,
+        work_so_far=work,
+        boundary_displacement=setup.boundary_displacement,
+    )
     for c, part in enumerate(chunks, start=start):
         fields, diagnostics = cli._diagnose(setup, part)
         try:
@@ -77,7 +94,15 @@ def test_round_trip_to_equality(run):
 def test_chunked_run_is_simulate(setup, run):
     """The chunked run computes what one simulate call computes (to round-off: accelerations are re-derived per chunk)."""
     _, sol = run
-    whole = pdx.simulate(setup.model, setup.u0, setup.v0, dt=setup.dt, steps=setup.steps, save_every=setup.steps_per_save, boundary_displacement=setup.boundary_displacement)
+    whole = pdx.simulate(
+        setup.model,
+        setup.u0,
+        setup.v0,
+        dt=setup.dt,
+        steps=setup.steps,
+        save_every=setup.steps_per_save,
+        boundary_displacement=setup.boundary_displacement,
+    )
     for name in ("t", "u", "v", "kinetic", "potential", "collar_work"):
         np.testing.assert_allclose(getattr(sol, name), getattr(whole, name), rtol=1e-11, atol=1e-13, err_msg=name)
 
@@ -91,7 +116,9 @@ def test_file_holds_scene_versions_constants_coordinates(setup, run):
     assert info.attrs["version_peridax"] == pdx.__version__ and "version_jax" in info.attrs
     assert info.material["shear_modulus"] == pytest.approx(float(setup.model.material.shear_modulus), rel=1e-15)
     np.testing.assert_allclose(info.grid["x"], (np.arange(20) + 0.5) * 0.05, rtol=1e-14)
-    assert info.fields["damage"].shape == (setup.saves + 1, 20, 20) and info.diagnostics["crack_length"].shape == (setup.saves + 1,)
+    assert info.fields["damage"].shape == (setup.saves + 1, 20, 20) and info.diagnostics["crack_length"].shape == (
+        setup.saves + 1,
+    )
     with h5py.File(directory / io.RESULTS) as f:
         u = f["solution/u"]  # contiguous, allocated in full by the first commit: later commits write in place
         assert u.chunks is None and u.shape == (setup.saves + 1, 20, 20) and u.id.get_offset() is not None
@@ -167,7 +194,12 @@ def test_damaged_files_give_clear_errors(run, tmp_path, damage):
     with pytest.raises(io.ResultsError) as info:
         pdx.io.load(path)
     assert str(path) in str(info.value)
-    assert {"garbage": "truncated or corrupted", "truncated": "truncated or corrupted", "foreign": "not a peridax results file", "missing": "no such results file"}[damage] in str(info.value)
+    assert {
+        "garbage": "truncated or corrupted",
+        "truncated": "truncated or corrupted",
+        "foreign": "not a peridax results file",
+        "missing": "no such results file",
+    }[damage] in str(info.value)
 
 
 def test_missing_dataset_is_a_clear_error(run, tmp_path):
@@ -186,7 +218,12 @@ def test_missing_dataset_is_a_clear_error(run, tmp_path):
 def _holder_process(directory):
     """A child process that holds the folder's lock until killed."""
     code = "import sys, time; from peridax.io import _lock as _lock; _lock.acquire(sys.argv[1]); print('locked', flush=True); time.sleep(600)"
-    p = subprocess.Popen([sys.executable, "-c", code, str(directory)], stdout=subprocess.PIPE, text=True, env=dict(os.environ, PYTHONPATH=os.getcwd()))
+    p = subprocess.Popen(
+        [sys.executable, "-c", code, str(directory)],
+        stdout=subprocess.PIPE,
+        text=True,
+        env=dict(os.environ, PYTHONPATH=os.getcwd()),
+    )
     assert p.stdout.readline().strip() == "locked"
     return p
 
@@ -195,10 +232,14 @@ def test_a_folder_held_by_a_live_process_is_refused_naming_it(setup, run, tmp_pa
     directory, _ = run
     holder = _holder_process(directory)
     try:
-        with pytest.raises(io.ResultsError, match=rf"in use by another peridax process \(pid {holder.pid} on host {socket.gethostname()}\)"):
+        with pytest.raises(
+            io.ResultsError, match=rf"in use by another peridax process \(pid {holder.pid} on host {socket.gethostname()}\)"
+        ):
             io.ResultsWriter.reopen(directory)
         with pytest.raises(io.ResultsError, match=rf"pid {holder.pid}"):
-            io.ResultsWriter.create(directory, scene_text=setup.scene.text, name="x", info={}, grid=cli._grid_record(setup), saves=4, overwrite=True)
+            io.ResultsWriter.create(
+                directory, scene_text=setup.scene.text, name="x", info={}, grid=cli._grid_record(setup), saves=4, overwrite=True
+            )
         assert io.completed_saves(directory) == setup.saves + 1  # --overwrite deleted nothing under a live holder
     finally:
         holder.kill()
@@ -228,7 +269,15 @@ def test_overwrite_deletes_only_the_files_peridax_writes(setup, run, tmp_path):
     (directory / "holiday.png").write_bytes(b"not peridax's")
     with pytest.raises(io.ResultsError, match="already holds a run"):
         _write_run(setup, directory)
-    writer = io.ResultsWriter.create(directory, scene_text=setup.scene.text, name=setup.scene.name, info=cli.describe(setup), grid=cli._grid_record(setup), saves=setup.saves, overwrite=True)
+    writer = io.ResultsWriter.create(
+        directory,
+        scene_text=setup.scene.text,
+        name=setup.scene.name,
+        info=cli.describe(setup),
+        grid=cli._grid_record(setup),
+        saves=setup.saves,
+        overwrite=True,
+    )
     writer.close()
     assert (directory / "holiday.png").read_bytes() == b"not peridax's" and not (directory / "energy.png").exists()
     assert io.completed_saves(directory) == 0
@@ -252,14 +301,20 @@ def test_a_commit_writes_only_its_chunk(setup, tmp_path, monkeypatch):
     monkeypatch.setattr(_store.shutil, "copyfile", lambda a, b: copies.append(a) or real_copy(a, b))
     starts = []
     real_append = io.ResultsWriter.append
-    monkeypatch.setattr(io.ResultsWriter, "append", lambda self, *a, **k: starts.append(len(written)) or real_append(self, *a, **k))
+    monkeypatch.setattr(
+        io.ResultsWriter, "append", lambda self, *a, **k: starts.append(len(written)) or real_append(self, *a, **k)
+    )
     parts = _write_run(setup, tmp_path)
     assert copies == [tmp_path / io.RESULTS]  # the first commit only (the skeleton is written fresh)
     per_commit = [b - a for a, b in zip(starts[1:], starts[2:] + [len(written)])]
     sizes = [sum(written[a:b]) for a, b in zip(starts[1:], starts[2:] + [len(written)])]
     part = parts[1]
     row = sum(np.asarray(v)[0].nbytes for v in _store.solution_series(part).values()) + 20 * 20 * 8 + 8  # + damage, crack length
-    slot = 8 + sum(v.nbytes for v in _store.checkpoint_arrays(cli._checkpoint(setup, part, 2)).values()) + sum(np.asarray(v).nbytes for v in _store.solution_scalars(part).values())
+    slot = (
+        8
+        + sum(v.nbytes for v in _store.checkpoint_arrays(cli._checkpoint(setup, part, 2)).values())
+        + sum(np.asarray(v).nbytes for v in _store.solution_scalars(part).values())
+    )
     assert sizes == [row + slot + 8] * (setup.saves - 1) and len(set(per_commit)) == 1
 
 
@@ -326,7 +381,13 @@ def test_every_dataset_has_units_and_a_description(run):
     directory, _ = run
     seen = []
     with h5py.File(directory / io.RESULTS) as f:
-        f.visititems(lambda name, obj: seen.append((name, obj.attrs.get("units"), obj.attrs.get("description"))) if isinstance(obj, h5py.Dataset) else None)
+        f.visititems(
+            lambda name, obj: (
+                seen.append((name, obj.attrs.get("units"), obj.attrs.get("description")))
+                if isinstance(obj, h5py.Dataset)
+                else None
+            )
+        )
         assert f["material/density"].attrs["units"] == "kg/m^3" and f["material/shear_modulus"].attrs["units"] == "Pa"
         assert f["solution/potential"].attrs["units"] == "J/m" and f["solution/u"].attrs["units"] == "m"
     assert len(seen) > 40

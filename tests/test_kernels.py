@@ -54,10 +54,30 @@ def references(tmp_path_factory):
     mat = pdx.Material(pdx.Exponential(1.0, 0.05), pdx.Constant(), horizon=3.0 / n)
     model = pdx.Model(mat, pdx.Grid((n, n), 1.0 / n, "periodic"))
     folder = tmp_path_factory.mktemp("references")
-    np.savez(folder / "in.npz", offsets=np.asarray(model.offsets), weights=np.asarray(model.weights, np.float64),
-             bond_length=np.asarray(model.bond_length, np.float64), fp0=1.0, finf=0.05, n=n)
-    run = subprocess.run([sys.executable, "-c", _CHILD, str(BENCHMARKS), str(folder / "in.npz"), str(folder / "out.npz"), json.dumps(REFERENCE_NAMES)],
-                         capture_output=True, text=True, timeout=600, check=False)
+    np.savez(
+        folder / "in.npz",
+        offsets=np.asarray(model.offsets),
+        weights=np.asarray(model.weights, np.float64),
+        bond_length=np.asarray(model.bond_length, np.float64),
+        fp0=1.0,
+        finf=0.05,
+        n=n,
+    )
+    run = subprocess.run(
+        [
+            sys.executable,
+            "-c",
+            _CHILD,
+            str(BENCHMARKS),
+            str(folder / "in.npz"),
+            str(folder / "out.npz"),
+            json.dumps(REFERENCE_NAMES),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=600,
+        check=False,
+    )
     assert run.returncode == 0, run.stderr[-2000:]
     return model, dict(np.load(folder / "out.npz")), json.loads(run.stdout.strip().splitlines()[-1])
 
@@ -191,7 +211,9 @@ def test_compiler_options_ask_for_wide_vectors_on_cpu_only(monkeypatch):
 def test_wide_vectors_compute_the_same_force(dtype):
     """The vector width changes how lanes are packed, not the arithmetic of a node's sum: the same force
     to a few ulps (the offsets are summed in the same order either way)."""
-    model = pdx.Model(pdx.Material(pdx.Exponential(1.0, 0.05), pdx.Constant(), horizon=3 / 32), pdx.Grid((32, 32), 1 / 32, "periodic"))
+    model = pdx.Model(
+        pdx.Material(pdx.Exponential(1.0, 0.05), pdx.Constant(), horizon=3 / 32), pdx.Grid((32, 32), 1 / 32, "periodic")
+    )
     u = jnp.asarray(np.random.default_rng(3).normal(scale=0.02, size=(32, 32)), dtype)
     plain = jax.jit(lambda mo, v: mo.force(v))(model, u)
     wide = jax.jit(lambda mo, v: mo.force(v), compiler_options=pdx.compiler_options("cpu"))(model, u)
@@ -202,7 +224,9 @@ def test_wide_vectors_compute_the_same_force(dtype):
 def test_entry_points_run_nested_in_the_callers_jit():
     """``simulate`` compiles with the wide-vector options at top level and without them inside a
     caller's ``jit`` (traced arguments, or constants through a closure) or ``grad``: same result."""
-    model = pdx.Model(pdx.Material(pdx.Exponential(1.0, 0.05), pdx.Constant(), horizon=2 / 16), pdx.Grid((16, 16), 1 / 16, "periodic"))
+    model = pdx.Model(
+        pdx.Material(pdx.Exponential(1.0, 0.05), pdx.Constant(), horizon=2 / 16), pdx.Grid((16, 16), 1 / 16, "periodic")
+    )
     u0 = jnp.asarray(np.random.default_rng(4).normal(scale=0.01, size=(16, 16)))
     dt = 0.5 * float(model.stable_time_step())
 

@@ -11,9 +11,32 @@ ROOT = pathlib.Path(pdx.__file__).parent
 LIMIT = 400  # lines (str.splitlines) of any .py file under peridax/
 # the public top level: the contract (the rest under pdx.integrate, pdx.batch, pdx.fracture, pdx.calibration, pdx.limit)
 PUBLIC_NAMES = [
-    "AbstractInfluence", "AbstractPotential", "Arctan", "Bernstein", "Constant", "Exponential", "Grid", "Linear", "Material",
-    "Model", "Polynomial", "Rational", "RunError", "Solution", "calibrate", "compiler_options", "crack_length", "crack_set",
-    "damage", "energy", "force", "horizon_sweep", "lefm_energy", "nucleation", "simulate", "unstable_neighborhoods",
+    "AbstractInfluence",
+    "AbstractPotential",
+    "Arctan",
+    "Bernstein",
+    "Constant",
+    "Exponential",
+    "Grid",
+    "Linear",
+    "Material",
+    "Model",
+    "Polynomial",
+    "Rational",
+    "RunError",
+    "Solution",
+    "calibrate",
+    "compiler_options",
+    "crack_length",
+    "crack_set",
+    "damage",
+    "energy",
+    "force",
+    "horizon_sweep",
+    "lefm_energy",
+    "nucleation",
+    "simulate",
+    "unstable_neighborhoods",
 ]
 SUBPACKAGES = ["batch", "calibration", "fracture", "integrate", "io", "limit", "materials", "scene"]
 
@@ -49,8 +72,15 @@ def test_subpackages_are_reachable_from_the_top_level():
     assert all(isinstance(getattr(pdx, name), types.ModuleType) for name in SUBPACKAGES)
 
 
-@pytest.mark.parametrize("old, new", [("simulate_chunks", "integrate.simulate_chunks"), ("stack_models", "batch.stack_models"),
-                                      ("critical_stretch", "fracture.bond_critical_stretch"), ("build_scene", "scene.build")])
+@pytest.mark.parametrize(
+    "old, new",
+    [
+        ("simulate_chunks", "integrate.simulate_chunks"),
+        ("stack_models", "batch.stack_models"),
+        ("critical_stretch", "fracture.bond_critical_stretch"),
+        ("build_scene", "scene.build"),
+    ],
+)
 def test_names_that_moved_resolve_for_one_release_with_a_warning(old, new):
     module, _, attribute = new.rpartition(".")
     with pytest.warns(DeprecationWarning, match=f"peridax.{old} moved to peridax.{new}"):

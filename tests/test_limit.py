@@ -60,24 +60,42 @@ def test_irreversible_horizon_sweep_equals_separate_simulate_runs(grid16, field1
     horizons = [1.5 / 16, 2.0 / 16]
     singles = [pdx.Model(eqx.tree_at(lambda m: m.horizon, mat, jnp.asarray(e)), grid16) for e in horizons]
     dt = 0.5 * min(float(m.stable_time_step()) for m in singles)
-    res = pdx.horizon_sweep(mat, grid16, horizons, *field16, dt=dt, steps=STEPS, save_every=EVERY, save="state", irreversible=True)
+    res = pdx.horizon_sweep(
+        mat, grid16, horizons, *field16, dt=dt, steps=STEPS, save_every=EVERY, save="state", irreversible=True
+    )
     assert res.u.shape == (2, STEPS // EVERY + 1, 16, 16) and res.history.shape[0] == 2
     for i, m in enumerate(singles):
         sol = pdx.simulate(m, *field16, dt=dt, steps=STEPS, save_every=EVERY, irreversible=True)
         assert float(sol.dissipated[-1]) > 0  # bonds broke
         for name in ("u", "v", "kinetic", "potential", "dissipated"):
             ref = getattr(sol, name)
-            np.testing.assert_allclose(getattr(res, name)[i], ref, rtol=0, atol=1e-12 * float(jnp.max(jnp.abs(ref))), err_msg=name)
+            np.testing.assert_allclose(
+                getattr(res, name)[i], ref, rtol=0, atol=1e-12 * float(jnp.max(jnp.abs(ref))), err_msg=name
+            )
 
 
 def test_parameter_sweep_equals_loop(model16, field16):
     fp0, finf, rho, amp = [1.0, 1.3, 0.8], [0.02, 0.05, 1.0], [1.0, 1.5, 0.7], [1.0, 0.5, 2.0]
     coeffs = [[1.0, 0.0], [1.0, -1.0], [0.5, 0.5]]
-    model = pdx.Model(eqx.tree_at(lambda m: m.material.influence, model16, pdx.Polynomial([1.0, 0.0])).material,
-                      model16.grid, "partial_area_compatible")
+    model = pdx.Model(
+        eqx.tree_at(lambda m: m.material.influence, model16, pdx.Polynomial([1.0, 0.0])).material,
+        model16.grid,
+        "partial_area_compatible",
+    )
     dt = 0.4 * float(model.stable_time_step()) * math.sqrt(0.7 / 1.3)
-    res = pdx.batch.parameter_sweep(model, *field16, dt=dt, steps=STEPS, save_every=EVERY, fp0=fp0, finf=finf,
-                              density=rho, influence_coeffs=coeffs, amplitude=amp, save="uv")
+    res = pdx.batch.parameter_sweep(
+        model,
+        *field16,
+        dt=dt,
+        steps=STEPS,
+        save_every=EVERY,
+        fp0=fp0,
+        finf=finf,
+        density=rho,
+        influence_coeffs=coeffs,
+        amplitude=amp,
+        save="uv",
+    )
     for i in range(3):
         mat = pdx.Material(pdx.Exponential(fp0[i], finf[i]), pdx.Polynomial(coeffs[i]), model.material.horizon, rho[i])
         one = pdx.Model(mat, model.grid, "partial_area_compatible")
@@ -112,7 +130,9 @@ def test_saves_reduced_to_a_norm(model16, field16):
     dt = 0.5 * float(_sweep.stable_steps(_sweep.stack_models([model16]))[0])
     full = pdx.batch.sweep([model16], *field16, dt=dt, steps=STEPS, save_every=EVERY)
     norm = pdx.batch.sweep([model16], *field16, dt=dt, steps=STEPS, save_every=EVERY, save="norm")
-    np.testing.assert_allclose(norm.saved[0], jnp.sqrt(model16.grid.cell_area * jnp.sum(full.saved[0] ** 2, axis=(1, 2))), rtol=1e-13)
+    np.testing.assert_allclose(
+        norm.saved[0], jnp.sqrt(model16.grid.cell_area * jnp.sum(full.saved[0] ** 2, axis=(1, 2))), rtol=1e-13
+    )
     est = [pdx.batch.sweep_memory(model16, 4, steps=STEPS, save_every=EVERY, save=s) for s in ("u", "norm")]
     assert est[1].saves == 4 * 3 * 8 and est[0].saves == 4 * 3 * 16 * 16 * 8 and est[0].state == est[1].state
     k, padded = len(model16.offsets), (16 + 2 * model16.pad) ** 2
@@ -246,7 +266,9 @@ def test_bad_input(grid16, model16, field16):
     with pytest.raises(ValueError, match="fp0 must be finite and > 0"):
         pdx.batch.parameter_sweep(model16, *field16, dt=1e-3, steps=2, fp0=[1.0, -2.0])
     with pytest.raises(ValueError, match="one ratio"):
-        pdx.batch.pair_sweep(mat, [pdx.Grid((16, 16), 1 / 16), pdx.Grid((16, 16), 1 / 20)], [2 / 16, 3 / 20], None, dt=1e-3, steps=2)
+        pdx.batch.pair_sweep(
+            mat, [pdx.Grid((16, 16), 1 / 16), pdx.Grid((16, 16), 1 / 20)], [2 / 16, 3 / 20], None, dt=1e-3, steps=2
+        )
     with pytest.raises(ValueError, match="save must be one of"):
         pdx.batch.sweep([model16], *field16, dt=1e-3, steps=2, save="everything")
     with pytest.raises(ValueError, match="quadrature must be one of"):

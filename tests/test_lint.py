@@ -14,8 +14,11 @@ def _run(*args: str) -> subprocess.CompletedProcess:
     return subprocess.run([sys.executable, "-m", *args], cwd=ROOT, capture_output=True, text=True, timeout=600, check=False)
 
 
-@pytest.mark.parametrize("command", [("ruff", "check", "peridax", "tests", "benchmarks"), ("ruff", "format", "--check", "peridax", "tests", "benchmarks")],
-                         ids=["ruff check", "ruff format"])
+@pytest.mark.parametrize(
+    "command",
+    [("ruff", "check", "peridax", "tests", "benchmarks"), ("ruff", "format", "--check", "peridax", "tests", "benchmarks")],
+    ids=["ruff check", "ruff format"],
+)
 def test_ruff(command):
     if shutil.which("ruff") is None and _run("ruff", "--version").returncode != 0:
         pytest.fail("ruff is not installed: pip install -e '.[test]'")

@@ -48,7 +48,9 @@ def test_continuum_constants():
 def _reference_dispersion(mat, k):
     """``rho w^2 = (8 pi f'(0) / eps^2) int_0^1 J(q) (1 - J0(k eps q)) dq`` by adaptive quadrature and scipy's J0."""
     eps, fp0, rho = float(mat.horizon), float(mat.potential.fp0), float(mat.density)
-    val, _ = integrate.quad(lambda q: float(mat.influence(q)) * (1 - special.j0(k * eps * q)), 0, 1, limit=400, epsabs=0, epsrel=1e-13)
+    val, _ = integrate.quad(
+        lambda q: float(mat.influence(q)) * (1 - special.j0(k * eps * q)), 0, 1, limit=400, epsabs=0, epsrel=1e-13
+    )
     return math.sqrt(8 * math.pi * fp0 * val / (eps**2 * rho))
 
 
@@ -83,10 +85,16 @@ def test_gradients_flow_through_constants():
     assert float(d[1]) == pytest.approx(float(fd1), rel=1e-6)
 
 
-@pytest.mark.parametrize("name,kwargs", [
-    ("horizon", dict(horizon=0.0)), ("horizon", dict(horizon=-1.0)), ("horizon", dict(horizon=float("nan"))),
-    ("density", dict(density=0.0)), ("density", dict(density=-2.0)),
-])
+@pytest.mark.parametrize(
+    "name,kwargs",
+    [
+        ("horizon", dict(horizon=0.0)),
+        ("horizon", dict(horizon=-1.0)),
+        ("horizon", dict(horizon=float("nan"))),
+        ("density", dict(density=0.0)),
+        ("density", dict(density=-2.0)),
+    ],
+)
 def test_bad_material(name, kwargs):
     with pytest.raises(ValueError, match=name):
         material(**{"horizon": 0.05, "density": 1.0, **kwargs})

@@ -19,7 +19,12 @@ def disk_mask(n):
     return np.hypot(*np.meshgrid(x, x, indexing="ij")) < 0.42
 
 
-def make_model(potential=pdx.Exponential, boundary="periodic", mask=None, influence=pdx.Linear(), m=3.0, n=N, quadrature="partial_area"):  # noqa: B008 (an immutable eqx.Module, safe to share)
+LINEAR = pdx.Linear()  # an immutable eqx.Module, safe to share as a default
+
+
+def make_model(
+    potential=pdx.Exponential, boundary="periodic", mask=None, influence=LINEAR, m=3.0, n=N, quadrature="partial_area"
+):
     mat = pdx.Material(potential=potential(fp0=1.3, finf=0.02), influence=influence, horizon=m / n, density=1.7)
     return pdx.Model(mat, pdx.Grid((n, n), 1.0 / n, boundary=boundary, mask=mask), quadrature=quadrature)
 
@@ -130,9 +135,11 @@ def test_shear_modulus_is_what_a_linear_field_sees():
     extra = 0.0
     p = model.pad
     for k, o in enumerate(model.offsets):
-        eta = U[p + o[0]: p + o[0] + n, p + o[1]: p + o[1] + n] - u
-        in_collar = ~model.bonds.inside[p + o[0]: p + o[0] + n, p + o[1]: p + o[1] + n]
-        extra += float(jnp.sum(jnp.where(in_collar, model.weights[k] * model.material.potential(eta**2 / (np.hypot(*o) * H)), 0.0)))
+        eta = U[p + o[0] : p + o[0] + n, p + o[1] : p + o[1] + n] - u
+        in_collar = ~model.bonds.inside[p + o[0] : p + o[0] + n, p + o[1] : p + o[1] + n]
+        extra += float(
+            jnp.sum(jnp.where(in_collar, model.weights[k] * model.material.potential(eta**2 / (np.hypot(*o) * H)), 0.0))
+        )
     bulk = (per_node - H**2 * extra / n**2) / H**2
     assert float(bulk) == pytest.approx(0.5 * float(model.shear_modulus) * float(g @ g), rel=1e-9)
 
@@ -147,7 +154,10 @@ def test_stable_time_step_is_the_linear_bound():
     assert float(jnp.max(w)) <= 2 / dt * (1 + 1e-12)
     assert float(jnp.max(w)) >= 2 / dt * (1 - 1e-3)
     # stiffer material, smaller step
-    stiffer = pdx.Model(pdx.Material(potential=pdx.Exponential(fp0=5.2, finf=0.02), influence=pdx.Linear(), horizon=3 / N, density=1.7), model.grid)
+    stiffer = pdx.Model(
+        pdx.Material(potential=pdx.Exponential(fp0=5.2, finf=0.02), influence=pdx.Linear(), horizon=3 / N, density=1.7),
+        model.grid,
+    )
     assert float(stiffer.stable_time_step()) == pytest.approx(dt / 2, rel=1e-12)
 
 
@@ -170,7 +180,9 @@ def _partial_area_ratio_by_subsampling(m: float, J, sub: int = 400) -> float:
     return total / (2 * math.pi * m**3 * m2)
 
 
-@pytest.mark.parametrize("influence,J,readme", [(pdx.Constant(), lambda q: 1.0, 1.0139), (pdx.Linear(), lambda q: max(1.0 - q, 0.0), 0.9427)])
+@pytest.mark.parametrize(
+    "influence,J,readme", [(pdx.Constant(), lambda q: 1.0, 1.0139), (pdx.Linear(), lambda q: max(1.0 - q, 0.0), 0.9427)]
+)
 def test_quadrature_table_of_the_readme(influence, J, readme):
     """Partial area, m = 3: the Model's G_h over a direct quadrature of G = 2 pi f'(0) M_2 is the sub-sampled
     cell-area rule's ratio, and the README's figure."""
@@ -183,26 +195,32 @@ def test_quadrature_table_of_the_readme(influence, J, readme):
     assert ratio == pytest.approx(readme, abs=1e-4)
 
 
-@pytest.mark.parametrize("kwargs,match", [
-    (dict(boundary="neumann"), "boundary"),
-    (dict(quadrature="gauss"), "quadrature"),
-    (dict(m=0.5), "horizon must be >= spacing"),
-    (dict(m=30.0), "horizon must be smaller"),
-])
+@pytest.mark.parametrize(
+    "kwargs,match",
+    [
+        (dict(boundary="neumann"), "boundary"),
+        (dict(quadrature="gauss"), "quadrature"),
+        (dict(m=0.5), "horizon must be >= spacing"),
+        (dict(m=30.0), "horizon must be smaller"),
+    ],
+)
 def test_bad_model(kwargs, match):
     with pytest.raises(ValueError, match=match):
         make_model(**kwargs)
 
 
-@pytest.mark.parametrize("kwargs,exc,match", [
-    (dict(shape=(1, 10), spacing=0.1), ValueError, r"shape\[0\]"),
-    (dict(shape=(10,), spacing=0.1), ValueError, "shape"),
-    (dict(shape=(10, 10), spacing=0.0), ValueError, "spacing"),
-    (dict(shape=(10, 10), spacing=-1.0), ValueError, "spacing"),
-    (dict(shape=(10, 10), spacing=0.1, mask=np.zeros((10, 10), bool)), ValueError, "mask"),
-    (dict(shape=(10, 10), spacing=0.1, mask=np.ones((9, 10), bool)), ValueError, "mask"),
-    (dict(shape=(10, 10), spacing=0.1, mask=np.ones((10, 10))), TypeError, "mask"),
-])
+@pytest.mark.parametrize(
+    "kwargs,exc,match",
+    [
+        (dict(shape=(1, 10), spacing=0.1), ValueError, r"shape\[0\]"),
+        (dict(shape=(10,), spacing=0.1), ValueError, "shape"),
+        (dict(shape=(10, 10), spacing=0.0), ValueError, "spacing"),
+        (dict(shape=(10, 10), spacing=-1.0), ValueError, "spacing"),
+        (dict(shape=(10, 10), spacing=0.1, mask=np.zeros((10, 10), bool)), ValueError, "mask"),
+        (dict(shape=(10, 10), spacing=0.1, mask=np.ones((9, 10), bool)), ValueError, "mask"),
+        (dict(shape=(10, 10), spacing=0.1, mask=np.ones((10, 10))), TypeError, "mask"),
+    ],
+)
 def test_bad_grid(kwargs, exc, match):
     with pytest.raises(exc, match=match):
         pdx.Grid(**kwargs)

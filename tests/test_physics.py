@@ -21,7 +21,9 @@ INFLUENCES = [pdx.Constant(), pdx.Linear(), pdx.Polynomial([1.0, 0.0, -0.5])]
 def test_every_test_named_on_the_physics_page_exists():
     named = set(re.findall(r"`tests/(\w+\.py)::(\w+)`", (ROOT / "docs" / "physics.md").read_text()))
     assert len(named) > 30
-    missing = [f"{f}::{t}" for f, t in sorted(named) if not re.search(rf"^def {t}\(", (ROOT / "tests" / f).read_text(), re.MULTILINE)]
+    missing = [
+        f"{f}::{t}" for f, t in sorted(named) if not re.search(rf"^def {t}\(", (ROOT / "tests" / f).read_text(), re.MULTILINE)
+    ]
     assert not missing, missing
 
 
@@ -100,8 +102,9 @@ def test_discrete_modulus_ratio_depends_on_m_alone(influence):
     for eps in (1.0, 1e-2, 1e-4):
         mat = pdx.Material(pdx.Exponential(1.7, 0.3), influence, horizon=eps, density=1.0)
         model = pdx.Model(mat, pdx.Grid((16, 16), eps / 3, "periodic"))
-        ratios.append([float(model.shear_modulus / mat.shear_modulus),
-                       float(model.energy_release_rate / mat.energy_release_rate)])
+        ratios.append(
+            [float(model.shear_modulus / mat.shear_modulus), float(model.energy_release_rate / mat.energy_release_rate)]
+        )
     np.testing.assert_allclose(ratios, [ratios[0]] * 3, rtol=1e-13)
     assert abs(ratios[0][0] - 1) > 1e-3  # at fixed m the plain rule does not hit G: what compatibility fixes
 

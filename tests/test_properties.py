@@ -19,7 +19,9 @@ from hypothesis import strategies as st
 
 import peridax as pdx
 
-settings.register_profile("peridax", max_examples=6, deadline=None, derandomize=True, suppress_health_check=[HealthCheck.too_slow])
+settings.register_profile(
+    "peridax", max_examples=6, deadline=None, derandomize=True, suppress_health_check=[HealthCheck.too_slow]
+)
 settings.register_profile("thorough", max_examples=200, deadline=None)
 settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "peridax"))
 
@@ -46,7 +48,9 @@ def models(draw, boundaries=tuple(BOUNDARIES)):
     c0 = draw(st.floats(0.1, 2.0))
     coeffs = [c0, draw(st.floats(-c0, 1.0)), draw(st.floats(0.0, 1.0))]  # >= c0 (1 - q) >= 0 on [0, 1]
     m = draw(st.floats(1.0, 1.45))
-    material = pdx.Material(potential=family(fp0=fp0, finf=finf), influence=pdx.Polynomial(coeffs), horizon=m * h, density=draw(st.floats(0.1, 10.0)))
+    material = pdx.Material(
+        potential=family(fp0=fp0, finf=finf), influence=pdx.Polynomial(coeffs), horizon=m * h, density=draw(st.floats(0.1, 10.0))
+    )
     return pdx.Model(material, grid, stencil_radius=RADIUS)
 
 
@@ -104,7 +108,12 @@ def test_force_below_critical_is_linear_up_to_the_curvature_bound(data):
     model = data.draw(models(boundaries=("periodic",)))
     seed = data.draw(st.integers(0, 2**31 - 1))
     fraction = 10.0 ** data.draw(st.floats(-4, 0))  # of the critical stretch of the shortest bond
-    u = fraction * float(model.material.critical_stretch(model.grid.spacing)) / 2.0 * np.asarray(jax.random.uniform(jax.random.PRNGKey(seed), (N, N), minval=-1, maxval=1))
+    u = (
+        fraction
+        * float(model.material.critical_stretch(model.grid.spacing))
+        / 2.0
+        * np.asarray(jax.random.uniform(jax.random.PRNGKey(seed), (N, N), minval=-1, maxval=1))
+    )
     force = np.asarray(model.force(jnp.asarray(u)))
     pot = model.material.potential
     linear, bound = np.zeros_like(u), np.zeros_like(u)
@@ -129,7 +138,11 @@ def test_stable_time_step_decreases_with_stiffness(model, factors):
 
 @given(model=models(), seed=st.integers(0, 2**31 - 1))
 def test_damage_is_in_the_unit_interval(model, seed):
-    u = 10.0 * float(model.material.critical_stretch(model.grid.spacing)) * jax.random.normal(jax.random.PRNGKey(seed), model.grid.shape)
+    u = (
+        10.0
+        * float(model.material.critical_stretch(model.grid.spacing))
+        * jax.random.normal(jax.random.PRNGKey(seed), model.grid.shape)
+    )
     d = np.asarray(pdx.damage(model, u))
     assert np.all((d >= 0) & (d <= 1))
 
@@ -171,18 +184,31 @@ def test_potentials_are_accurate_from_tiny_to_huge_arguments(family, dtype):
             assert np.max(err) < 16 * ulp, (name, fp0, finf, float(np.max(err)), z[normal][np.argmax(err)])
 
 
-@given(family=st.sampled_from(FAMILIES), lf=st.floats(-3, 12), lg=st.floats(-3, 6), dtype=st.sampled_from([np.float32, np.float64]))
+@given(
+    family=st.sampled_from(FAMILIES), lf=st.floats(-3, 12), lg=st.floats(-3, 6), dtype=st.sampled_from([np.float32, np.float64])
+)
 def test_rbar_is_the_inflection_and_exact_at_every_scale(family, lf, lg, dtype):
     pot = family(fp0=np.asarray(10.0**lf, dtype), finf=np.asarray(10.0**lg, dtype))
     rbar = np.asarray(pot.rbar, np.longdouble)
     fp0, finf = np.longdouble(pot.fp0), np.longdouble(pot.finf)
-    closed = {pdx.Exponential: finf / (2 * fp0), pdx.Arctan: 2 * finf / (np.sqrt(np.longdouble(3)) * np.pi * fp0), pdx.Rational: finf / (3 * fp0)}
+    closed = {
+        pdx.Exponential: finf / (2 * fp0),
+        pdx.Arctan: 2 * finf / (np.sqrt(np.longdouble(3)) * np.pi * fp0),
+        pdx.Rational: finf / (3 * fp0),
+    }
     assert abs(rbar / np.sqrt(closed[family]) - 1) < 4 * np.finfo(dtype).eps
     _, d1, d2 = exact(family, fp0, finf, rbar * rbar)
     assert abs(d1 + 2 * rbar * rbar * d2) < 16 * np.finfo(dtype).eps * d1  # f'(rbar^2) + 2 rbar^2 f''(rbar^2) = 0
     material = pdx.Material(potential=pot, influence=pdx.Linear(), horizon=np.asarray(1.0, dtype))
     for r in (1e-12, 1.0, 1e12):
-        assert abs(np.longdouble(material.critical_stretch(np.asarray(r, dtype))) / (np.sqrt(np.longdouble(np.asarray(r, dtype))) * rbar) - 1) < 4 * np.finfo(dtype).eps
+        assert (
+            abs(
+                np.longdouble(material.critical_stretch(np.asarray(r, dtype)))
+                / (np.sqrt(np.longdouble(np.asarray(r, dtype))) * rbar)
+                - 1
+            )
+            < 4 * np.finfo(dtype).eps
+        )
 
 
 @given(family=st.sampled_from(FAMILIES), lf=st.floats(-3, 12), lg=st.floats(-3, 6), ls=st.floats(-40, 40))

@@ -62,11 +62,35 @@ BAD = [
     (SMALL.replace('[grid]\nshape = [24, 24]\nboundary = "dirichlet"\n', ""), "grid", "missing required table"),
     (_with(SMALL, "shape = [24, 24]", "shap = [24, 24]"), "grid.shap", "did you mean 'shape'"),
     (_with(SMALL, "[outputs]", "[outptus]"), "outptus", "did you mean 'outputs'"),
-    (_with(SMALL, "[grid]", "[calibration]\nshear_modulus = 1.0\nwave_speed = 1.0\nenergy_release_rate = 0.1\nhorizon = 0.125\n[grid]"), "material / calibration", "exactly one"),
-    (_with(SMALL, 'potential = "exponential"\nfp0 = 1.0\nfinf = 0.05\nhorizon = 0.125\n', "").replace("[material]\n", ""), "material / calibration", "exactly one"),
-    (_with(SMALL, "points = [[-0.1, 0.5], [0.4, 0.5]]", "points = [[1.5, 0.5], [2.0, 0.5]]"), "initial.cracks[0].points", "inside the body"),
-    (_with(SMALL, "points = [[-0.1, 0.5], [0.4, 0.5]]", "points = [[0.1, 0.5]]"), "initial.cracks[0].points", "at least 2 points"),
-    (_with(SMALL, "points = [[-0.1, 0.5], [0.4, 0.5]]", "points = [[0.1, 0.5], [0.1, 0.5]]"), "initial.cracks[0].points", "zero length"),
+    (
+        _with(
+            SMALL,
+            "[grid]",
+            "[calibration]\nshear_modulus = 1.0\nwave_speed = 1.0\nenergy_release_rate = 0.1\nhorizon = 0.125\n[grid]",
+        ),
+        "material / calibration",
+        "exactly one",
+    ),
+    (
+        _with(SMALL, 'potential = "exponential"\nfp0 = 1.0\nfinf = 0.05\nhorizon = 0.125\n', "").replace("[material]\n", ""),
+        "material / calibration",
+        "exactly one",
+    ),
+    (
+        _with(SMALL, "points = [[-0.1, 0.5], [0.4, 0.5]]", "points = [[1.5, 0.5], [2.0, 0.5]]"),
+        "initial.cracks[0].points",
+        "inside the body",
+    ),
+    (
+        _with(SMALL, "points = [[-0.1, 0.5], [0.4, 0.5]]", "points = [[0.1, 0.5]]"),
+        "initial.cracks[0].points",
+        "at least 2 points",
+    ),
+    (
+        _with(SMALL, "points = [[-0.1, 0.5], [0.4, 0.5]]", "points = [[0.1, 0.5], [0.1, 0.5]]"),
+        "initial.cracks[0].points",
+        "zero length",
+    ),
     (_with(SMALL, "jump = 0.1", "jump = 0.1\nopening = 0.1"), "initial.cracks[0].opening", "unknown key"),
     (_with(SMALL, 'boundary = "dirichlet"', 'boundary = "periodic"'), "loading.collar", "needs grid.boundary = 'dirichlet'"),
     (_with(SMALL, "saves = 4", 'saves = 4\nfields = ["stress"]'), "outputs.fields", "'damage'"),
@@ -75,7 +99,11 @@ BAD = [
     (_with(SMALL, "saves = 4", "saves = 4\nfigure_times = [0.5, 3.0]"), "outputs.figure_times", "[0, time.duration"),
     (_with(SMALL, 'name = "small"', 'name = "small"\nseed = -1'), "seed", "integer >= 0"),
     (_with(SMALL, "shape = [24, 24]", "shape = [24, 24]\nsize = [1.0, 2.0]"), "grid.size", "equal spacing"),
-    (_with(SMALL, "[time]", "[loading.body_force]\namplitude = 1.0\ncenter = [0.5, 0.5]\n[time]"), "loading.body_force.radius", "missing required key"),
+    (
+        _with(SMALL, "[time]", "[loading.body_force]\namplitude = 1.0\ncenter = [0.5, 0.5]\n[time]"),
+        "loading.body_force.radius",
+        "missing required key",
+    ),
     (_with(SMALL, "[[initial.cracks]]", "[initial.cracks]"), "initial.cracks", "array of tables"),
     (_with(SMALL, "ramp = 0.5", "ramp = -0.5"), "loading.collar.ramp", "[0, inf]"),
     (_with(SMALL, "fp0 = 1.0", "fp0 = 1.0 1.0"), "(TOML syntax)", "line"),
@@ -86,12 +114,20 @@ BAD = [
     (_with(SMALL, "[time]", "[mask]\ndisks = [[0.5, 0.5, -0.1]]\n[time]"), "mask.disks", "r > 0"),
     (_with(SMALL, "[time]", "[mask]\nrectangles = [[0.5, 0.5, 0.4, 0.6]]\n[time]"), "mask.rectangles", "x0 < x1"),
     (_with(SMALL, "[time]", "[mask]\npolygons = [[[0.1, 0.1], [0.2, 0.2]]]\n[time]"), "mask.polygons", "at least 3 vertices"),
-    (_with(SMALL, "[time]", "[mask]\nfile = \"body.txt\"\n[time]"), "mask.file", ".npy"),
-    (_with(SMALL, "[time]", "[mask]\nfile = \"/nonexistent/body.npy\"\n[time]"), "mask.file", "readable .npy"),
+    (_with(SMALL, "[time]", '[mask]\nfile = "body.txt"\n[time]'), "mask.file", ".npy"),
+    (_with(SMALL, "[time]", '[mask]\nfile = "/nonexistent/body.npy"\n[time]'), "mask.file", "readable .npy"),
     (_with(SMALL, "[time]", "[mask]\nhole = [0.5, 0.5]\n[time]"), "mask.hole", "known keys here"),
     (_with(SMALL, "[time]", "[health]\nmax_energy_residual = 0.0\n[time]"), "health.max_energy_residual", "> 0"),
-    (_with(SMALL, "[time]", "[health]\nmax_displacment = 1.0\n[time]"), "health.max_displacment", "did you mean 'max_displacement'"),
-    (_with(SMALL, "[time]", "[loading.body_force]\namplitude = 1.0\ncenter = [0.5]\nradius = 0.1\n[time]"), "loading.body_force.center", "pair"),
+    (
+        _with(SMALL, "[time]", "[health]\nmax_displacment = 1.0\n[time]"),
+        "health.max_displacment",
+        "did you mean 'max_displacement'",
+    ),
+    (
+        _with(SMALL, "[time]", "[loading.body_force]\namplitude = 1.0\ncenter = [0.5]\nradius = 0.1\n[time]"),
+        "loading.body_force.center",
+        "pair",
+    ),
 ]
 
 
@@ -118,7 +154,11 @@ def test_all_errors_reported_at_once():
 
 @pytest.mark.parametrize(
     "override, key, words",
-    [("grid.shape.x=3", "grid.shape.x", "is a value"), ("time.durationn=2", "time.durationn", "did you mean 'duration'"), ("nonsense", "nonsense", "key=value")],
+    [
+        ("grid.shape.x=3", "grid.shape.x", "is a value"),
+        ("time.durationn=2", "time.durationn", "did you mean 'duration'"),
+        ("nonsense", "nonsense", "key=value"),
+    ],
 )
 def test_bad_overrides(override, key, words):
     with pytest.raises(SceneError) as info:
@@ -127,7 +167,11 @@ def test_bad_overrides(override, key, words):
 
 
 def test_overrides_parse_toml_values_and_bare_words():
-    s = _scene.parse(SMALL, "small.toml", ("grid.shape=[32, 32]", "material.potential=arctan", "initial.cracks.0.jump=0.2", "outputs.figures=false"))
+    s = _scene.parse(
+        SMALL,
+        "small.toml",
+        ("grid.shape=[32, 32]", "material.potential=arctan", "initial.cracks.0.jump=0.2", "outputs.figures=false"),
+    )
     assert s.data["grid"]["shape"] == [32, 32] and s.data["material"]["potential"] == "arctan"
     assert s.data["initial"]["cracks"][0]["jump"] == 0.2 and s.data["outputs"]["figures"] is False
 
@@ -171,7 +215,11 @@ def test_collar_opens_the_notch_mouth():
 
 
 def test_calibration_block_hits_the_targets():
-    text = _with(_with(SMALL, "[material]\npotential", "[calibration]\npotential"), "fp0 = 1.0\nfinf = 0.05\n", "shear_modulus = 2.5\nwave_speed = 0.5\nenergy_release_rate = 0.03\n")
+    text = _with(
+        _with(SMALL, "[material]\npotential", "[calibration]\npotential"),
+        "fp0 = 1.0\nfinf = 0.05\n",
+        "shear_modulus = 2.5\nwave_speed = 0.5\nenergy_release_rate = 0.03\n",
+    )
     m = _scene.build(_scene.parse(text, "cal.toml")).model.material
     np.testing.assert_allclose([m.shear_modulus, m.wave_speed, m.energy_release_rate], [2.5, 0.5, 0.03], rtol=1e-14)
 
@@ -190,7 +238,10 @@ def test_public_names():
     assert pdx.scene.load is _scene.load and pdx.scene.build is _scene.build and pdx.scene.SceneError is SceneError
 
 
-NOTCHED = SMALL.replace('name = "small"', 'name = "notched"\nnotch = [[[-0.1, 0.5], [0.4, 0.5]], [[0.6, 0.3], [0.8, 0.3], [0.8, 0.5]]]\nirreversible = true\nquadrature = "full_compatible"')
+NOTCHED = SMALL.replace(
+    'name = "small"',
+    'name = "notched"\nnotch = [[[-0.1, 0.5], [0.4, 0.5]], [[0.6, 0.3], [0.8, 0.3], [0.8, 0.5]]]\nirreversible = true\nquadrature = "full_compatible"',
+)
 
 
 def test_new_keys_reach_the_model_and_the_run():
@@ -218,7 +269,11 @@ def test_from_dict_equals_from_toml_and_does_not_touch_its_input():
 
 def test_mask_shapes_and_file(tmp_path):
     """Voids from rectangles, disks and polygons; a .npy body read relative to the scene file; voids of a dirichlet grid held at 0."""
-    shapes = _with(SMALL, "[time]", "[mask]\nrectangles = [[0.0, 0.0, 0.25, 0.25]]\ndisks = [[0.75, 0.75, 0.1]]\npolygons = [[[0.6, 0.1], [0.9, 0.1], [0.9, 0.35]]]\n[time]")
+    shapes = _with(
+        SMALL,
+        "[time]",
+        "[mask]\nrectangles = [[0.0, 0.0, 0.25, 0.25]]\ndisks = [[0.75, 0.75, 0.1]]\npolygons = [[[0.6, 0.1], [0.9, 0.1], [0.9, 0.35]]]\n[time]",
+    )
     setup = _scene.Scene.from_toml(shapes, "mask.toml").build()
     x = np.asarray(setup.model.grid.coordinates())
     X, Y = x[..., 0], x[..., 1]
@@ -234,12 +289,24 @@ def test_mask_shapes_and_file(tmp_path):
     assert _scene.parse(scene.text, "stored").data == scene.data  # the stored scene holds the absolute path
     np.save(tmp_path / "wrong.npy", expected[:-1])
     (tmp_path / "w.toml").write_text(_with(SMALL, "[time]", '[mask]\nfile = "wrong.npy"\n[time]'))
-    with pytest.raises(SceneError, match=r"mask.file: must hold a boolean array of shape grid.shape = \(24, 24\); .*wrong.npy holds bool \(23, 24\)"):
+    with pytest.raises(
+        SceneError,
+        match=r"mask.file: must hold a boolean array of shape grid.shape = \(24, 24\); .*wrong.npy holds bool \(23, 24\)",
+    ):
         _scene.load(str(tmp_path / "w.toml"))
 
 
-HOSTILE = ["two\nlines", "tab\tand\rreturn", "nul\x00 bell\x07 esc\x1b del\x7f", 'quote " and \\ back',
-           "\u00e9t\u00e9 \u2603 \U0001f600", "\\u0041 not an escape", "'''", '"""', "\x85\u2028 separators"]
+HOSTILE = [
+    "two\nlines",
+    "tab\tand\rreturn",
+    "nul\x00 bell\x07 esc\x1b del\x7f",
+    'quote " and \\ back',
+    "\u00e9t\u00e9 \u2603 \U0001f600",
+    "\\u0041 not an escape",
+    "'''",
+    '"""',
+    "\x85\u2028 separators",
+]
 
 
 @pytest.mark.parametrize("text", HOSTILE)
@@ -276,7 +343,11 @@ def test_field_values_that_overflow_the_dtype_are_refused(key):
 
 
 def test_calibration_that_derives_no_density_is_refused():
-    text = _with(_with(SMALL, "[material]\npotential", "[calibration]\npotential"), "fp0 = 1.0\nfinf = 0.05\n", "shear_modulus = 1.0\nwave_speed = 1e-300\nenergy_release_rate = 0.03\n")
+    text = _with(
+        _with(SMALL, "[material]\npotential", "[calibration]\npotential"),
+        "fp0 = 1.0\nfinf = 0.05\n",
+        "shear_modulus = 1.0\nwave_speed = 1e-300\nenergy_release_rate = 0.03\n",
+    )
     with pytest.raises(SceneError, match=r"calibration.wave_speed: gives the density G / c_s\^2 = inf"):
         _scene.parse(text, "cal.toml").build()
     with jax.enable_x64(False), pytest.raises(SceneError, match="calibration.wave_speed: .* float32"):

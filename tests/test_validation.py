@@ -43,9 +43,18 @@ def _potential_rows():
     for cls in (pdx.Exponential, pdx.Arctan, pdx.Rational):
         for name, other in (("fp0", "finf"), ("finf", "fp0")):
             for bad in (0.0, -1.0, np.nan, np.inf, [1.0, -1.0]):
-                rows.append((f"{cls.__name__}({name}={bad})", lambda c=cls, n=name, o=other, b=bad: c(**{n: b, o: 1.0}), ValueError, name))
+                rows.append(
+                    (f"{cls.__name__}({name}={bad})", lambda c=cls, n=name, o=other, b=bad: c(**{n: b, o: 1.0}), ValueError, name)
+                )
             for bad in NOT_A_NUMBER:
-                rows.append((f"{cls.__name__}({name}={bad!r})", lambda c=cls, n=name, o=other, b=bad: c(**{n: b, o: 1.0}), TypeError, name))
+                rows.append(
+                    (
+                        f"{cls.__name__}({name}={bad!r})",
+                        lambda c=cls, n=name, o=other, b=bad: c(**{n: b, o: 1.0}),
+                        TypeError,
+                        name,
+                    )
+                )
     return rows
 
 
@@ -64,8 +73,18 @@ BAD = _potential_rows() + [
     ("J.moment(p=nan)", lambda: pdx.Constant().moment(np.nan), ValueError, "p"),
     ("J.moment(p=str)", lambda: pdx.Constant().moment("2"), TypeError, "p"),
     # -- material
-    ("Material(potential=None)", lambda: pdx.Material(potential=None, influence=pdx.Linear(), horizon=0.1), TypeError, "potential"),
-    ("Material(potential=J)", lambda: pdx.Material(potential=pdx.Linear(), influence=pdx.Linear(), horizon=0.1), TypeError, "potential"),
+    (
+        "Material(potential=None)",
+        lambda: pdx.Material(potential=None, influence=pdx.Linear(), horizon=0.1),
+        TypeError,
+        "potential",
+    ),
+    (
+        "Material(potential=J)",
+        lambda: pdx.Material(potential=pdx.Linear(), influence=pdx.Linear(), horizon=0.1),
+        TypeError,
+        "potential",
+    ),
     ("Material(influence=f)", lambda: pdx.Material(potential=POT, influence=POT, horizon=0.1), TypeError, "influence"),
     ("Material(horizon=0)", lambda: pdx.Material(potential=POT, influence=pdx.Linear(), horizon=0.0), ValueError, "horizon.*> 0"),
     ("Material(horizon=-1)", lambda: pdx.Material(potential=POT, influence=pdx.Linear(), horizon=-1.0), ValueError, "horizon"),
@@ -73,9 +92,24 @@ BAD = _potential_rows() + [
     ("Material(horizon=inf)", lambda: pdx.Material(potential=POT, influence=pdx.Linear(), horizon=np.inf), ValueError, "horizon"),
     ("Material(horizon=str)", lambda: pdx.Material(potential=POT, influence=pdx.Linear(), horizon="0.1"), TypeError, "horizon"),
     ("Material(horizon=None)", lambda: pdx.Material(potential=POT, influence=pdx.Linear(), horizon=None), TypeError, "horizon"),
-    ("Material(density=0)", lambda: pdx.Material(potential=POT, influence=pdx.Linear(), horizon=0.1, density=0.0), ValueError, "density"),
-    ("Material(density=nan)", lambda: pdx.Material(potential=POT, influence=pdx.Linear(), horizon=0.1, density=np.nan), ValueError, "density"),
-    ("Material(density=bool)", lambda: pdx.Material(potential=POT, influence=pdx.Linear(), horizon=0.1, density=True), TypeError, "density"),
+    (
+        "Material(density=0)",
+        lambda: pdx.Material(potential=POT, influence=pdx.Linear(), horizon=0.1, density=0.0),
+        ValueError,
+        "density",
+    ),
+    (
+        "Material(density=nan)",
+        lambda: pdx.Material(potential=POT, influence=pdx.Linear(), horizon=0.1, density=np.nan),
+        ValueError,
+        "density",
+    ),
+    (
+        "Material(density=bool)",
+        lambda: pdx.Material(potential=POT, influence=pdx.Linear(), horizon=0.1, density=True),
+        TypeError,
+        "density",
+    ),
     ("mat.dispersion(nan)", lambda: MAT.dispersion(np.nan), ValueError, "k"),
     ("mat.dispersion(inf)", lambda: MAT.dispersion([1.0, np.inf]), ValueError, "k"),
     ("mat.dispersion(complex)", lambda: MAT.dispersion(1j), TypeError, "k"),
@@ -109,7 +143,12 @@ BAD = _potential_rows() + [
     ("Model(quadrature='gauss')", lambda: pdx.Model(MAT, GRID, quadrature="gauss"), ValueError, "quadrature"),
     ("Model(horizon < spacing)", lambda: pdx.Model(MAT, pdx.Grid((16, 16), 0.2)), ValueError, "horizon.*spacing"),
     ("Model(horizon >= extent)", lambda: pdx.Model(MAT, pdx.Grid((2, 2), 0.04)), ValueError, "horizon.*extent"),
-    ("Model(horizon array)", lambda: pdx.Model(pdx.Material(potential=POT, influence=pdx.Linear(), horizon=[0.1, 0.2]), GRID), TypeError, "horizon.*scalar"),
+    (
+        "Model(horizon array)",
+        lambda: pdx.Model(pdx.Material(potential=POT, influence=pdx.Linear(), horizon=[0.1, 0.2]), GRID),
+        TypeError,
+        "horizon.*scalar",
+    ),
     ("Model(stencil_radius=0)", lambda: pdx.Model(MAT, GRID, stencil_radius=0), ValueError, "stencil_radius"),
     ("Model(stencil_radius=1.5)", lambda: pdx.Model(MAT, GRID, stencil_radius=1.5), TypeError, "stencil_radius"),
     # -- simulate
@@ -142,8 +181,18 @@ BAD = _potential_rows() + [
     ("simulate(body_force shape)", lambda: sim(body_force=jnp.zeros((4, 4))), ValueError, "body_force.*shape"),
     ("simulate(body_force nan)", lambda: sim(body_force=U.at[1, 1].set(jnp.nan)), ValueError, "body_force.*finite"),
     ("simulate(body_force str)", lambda: sim(body_force="gravity"), ValueError, "body_force"),
-    ("simulate(collar on periodic)", lambda: sim(boundary_displacement=lambda t, x: 0 * x[..., 0]), ValueError, "boundary_displacement.*dirichlet"),
-    ("simulate(collar not callable)", lambda: sim(model=DIRICHLET, boundary_displacement=jnp.zeros(3)), TypeError, "boundary_displacement"),
+    (
+        "simulate(collar on periodic)",
+        lambda: sim(boundary_displacement=lambda t, x: 0 * x[..., 0]),
+        ValueError,
+        "boundary_displacement.*dirichlet",
+    ),
+    (
+        "simulate(collar not callable)",
+        lambda: sim(model=DIRICHLET, boundary_displacement=jnp.zeros(3)),
+        TypeError,
+        "boundary_displacement",
+    ),
     ("simulate(allow_unstable=str)", lambda: sim(allow_unstable="yes"), TypeError, "allow_unstable"),
     ("simulate(throw=None)", lambda: sim(throw=None), TypeError, "throw"),
     ("simulate(max_displacement=0)", lambda: sim(max_displacement=0.0), ValueError, "max_displacement"),
@@ -153,45 +202,165 @@ BAD = _potential_rows() + [
     ("simulate(max_energy_residual=inf)", lambda: sim(max_energy_residual=np.inf), ValueError, "max_energy_residual"),
     # -- the integrator's one validator, on every path
     ("simulate(u0 float16)", lambda: sim(u0=U.astype(jnp.float16)), TypeError, "u0.*float16.*supported dtypes: float32, float64"),
-    ("simulate(v0 bfloat16)", lambda: sim(v0=U.astype(jnp.bfloat16)), TypeError, "v0.*bfloat16.*supported dtypes: float32, float64"),
-    ("simulate(dt underflows float32)", lambda: sim(u0=U.astype(jnp.float32), v0=U.astype(jnp.float32), dt=1e-46), ValueError, "dt.*float32"),
-    ("simulate(u0 list of wrong shape)", lambda: sim(u0=[[0.0] * 15] * 16), ValueError, r"u0 must have shape \(16, 16\), got \(16, 15\)$"),
+    (
+        "simulate(v0 bfloat16)",
+        lambda: sim(v0=U.astype(jnp.bfloat16)),
+        TypeError,
+        "v0.*bfloat16.*supported dtypes: float32, float64",
+    ),
+    (
+        "simulate(dt underflows float32)",
+        lambda: sim(u0=U.astype(jnp.float32), v0=U.astype(jnp.float32), dt=1e-46),
+        ValueError,
+        "dt.*float32",
+    ),
+    (
+        "simulate(u0 list of wrong shape)",
+        lambda: sim(u0=[[0.0] * 15] * 16),
+        ValueError,
+        r"u0 must have shape \(16, 16\), got \(16, 15\)$",
+    ),
     ("simulate(u0 ragged list)", lambda: sim(u0=[[0.0] * 16] * 15 + [[0.0]]), TypeError, "u0 must be a real array"),
-    ("simulate(body_force callable shape)", lambda: sim(body_force=lambda t, x: jnp.zeros((3, 3))), ValueError, r"body_force must return an array of shape \(16, 16\)"),
-    ("simulate(body_force callable fails)", lambda: sim(body_force=lambda t: t), TypeError, "body_force must be a callable b\\(t, x\\)"),
-    ("simulate(collar callable shape)", lambda: sim(model=DIRICHLET, boundary_displacement=lambda t, x: x), ValueError, "boundary_displacement must return an array of shape"),
-    ("simulate(collar callable scalar)", lambda: sim(model=DIRICHLET, boundary_displacement=lambda t, x: t), ValueError, "boundary_displacement must return an array of shape .*got shape \\(\\)"),
-    ("simulate(history0 without irreversible)", lambda: sim(history0=jnp.zeros((len(MODEL.offsets), 16, 16))), ValueError, "history0.*irreversible=True"),
+    (
+        "simulate(body_force callable shape)",
+        lambda: sim(body_force=lambda t, x: jnp.zeros((3, 3))),
+        ValueError,
+        r"body_force must return an array of shape \(16, 16\)",
+    ),
+    (
+        "simulate(body_force callable fails)",
+        lambda: sim(body_force=lambda t: t),
+        TypeError,
+        "body_force must be a callable b\\(t, x\\)",
+    ),
+    (
+        "simulate(collar callable shape)",
+        lambda: sim(model=DIRICHLET, boundary_displacement=lambda t, x: x),
+        ValueError,
+        "boundary_displacement must return an array of shape",
+    ),
+    (
+        "simulate(collar callable scalar)",
+        lambda: sim(model=DIRICHLET, boundary_displacement=lambda t, x: t),
+        ValueError,
+        "boundary_displacement must return an array of shape .*got shape \\(\\)",
+    ),
+    (
+        "simulate(history0 without irreversible)",
+        lambda: sim(history0=jnp.zeros((len(MODEL.offsets), 16, 16))),
+        ValueError,
+        "history0.*irreversible=True",
+    ),
     ("simulate(history0 shape)", lambda: sim(irreversible=True, history0=jnp.zeros((2, 16, 16))), ValueError, "history0.*shape"),
-    ("simulate(history0 negative)", lambda: sim(irreversible=True, history0=-jnp.ones((len(MODEL.offsets), 16, 16))), ValueError, "history0.*>= 0"),
+    (
+        "simulate(history0 negative)",
+        lambda: sim(irreversible=True, history0=-jnp.ones((len(MODEL.offsets), 16, 16))),
+        ValueError,
+        "history0.*>= 0",
+    ),
     ("simulate_chunks(chunks=-1)", lambda: chunks(chunks=-1), ValueError, "chunks must be an integer >= 1"),
     ("simulate_chunks(chunks=0)", lambda: chunks(chunks=0), ValueError, "chunks must be an integer >= 1"),
     ("simulate_chunks(chunks=1.5)", lambda: chunks(chunks=1.5), TypeError, "chunks"),
     ("simulate_chunks(steps_per_chunk=0)", lambda: chunks(steps_per_chunk=0), ValueError, "steps_per_chunk"),
-    ("simulate_chunks(start_chunk > chunks)", lambda: chunks(start_chunk=5), ValueError, r"start_chunk must lie in \[0, chunks\]"),
+    (
+        "simulate_chunks(start_chunk > chunks)",
+        lambda: chunks(start_chunk=5),
+        ValueError,
+        r"start_chunk must lie in \[0, chunks\]",
+    ),
     ("simulate_chunks(dt array)", lambda: chunks(dt=jnp.array([1e-3, 2e-3])), TypeError, "dt must be a scalar"),
     ("simulate_chunks(dt=nan)", lambda: chunks(dt=np.nan), ValueError, "dt must be finite and > 0, got nan"),
-    ("simulate_chunks(dt > stable)", lambda: chunks(dt=10 * float(MODEL.stable_time_step())), ValueError, "simulate_chunks: dt.*stable_time_step"),
+    (
+        "simulate_chunks(dt > stable)",
+        lambda: chunks(dt=10 * float(MODEL.stable_time_step())),
+        ValueError,
+        "simulate_chunks: dt.*stable_time_step",
+    ),
     ("simulate_chunks(work_so_far nan)", lambda: chunks(work_so_far=(np.nan, 0.0)), ValueError, "work_so_far"),
-    ("simulate_decomposed(body_force)", lambda: pdx.batch.simulate_decomposed(MODEL, U, U, dt=1e-3, steps=2, body_force=U), ValueError, "simulate_decomposed does not support body_force"),
-    ("simulate_decomposed(irreversible)", lambda: pdx.batch.simulate_decomposed(MODEL, U, U, dt=1e-3, steps=2, irreversible=True), ValueError, "simulate_decomposed does not support irreversible"),
-    ("simulate_decomposed(steps=0)", lambda: pdx.batch.simulate_decomposed(MODEL, U, U, dt=1e-3, steps=0), ValueError, "steps.*>= 1"),
-    ("simulate_decomposed(dt float32 underflow)", lambda: pdx.batch.simulate_decomposed(MODEL, U.astype(jnp.float32), U.astype(jnp.float32), dt=1e-46, steps=2), ValueError, "dt.*float32"),
-    ("local_reference(boundary_displacement)", lambda: pdx.limit.local_reference(LOCAL, U, U, dt=1e-3, steps=2, boundary_displacement=lambda t, x: t), ValueError, "local_reference does not support boundary_displacement"),
-    ("local_reference(u0 float16)", lambda: pdx.limit.local_reference(LOCAL, U.astype(jnp.float16), U, dt=1e-3, steps=2), TypeError, "supported dtypes"),
-    ("local_reference(dt > stable)", lambda: pdx.limit.local_reference(LOCAL, U, U, dt=1.0, steps=2), ValueError, "local_reference: dt.*local.stable_time_step"),
+    (
+        "simulate_decomposed(body_force)",
+        lambda: pdx.batch.simulate_decomposed(MODEL, U, U, dt=1e-3, steps=2, body_force=U),
+        ValueError,
+        "simulate_decomposed does not support body_force",
+    ),
+    (
+        "simulate_decomposed(irreversible)",
+        lambda: pdx.batch.simulate_decomposed(MODEL, U, U, dt=1e-3, steps=2, irreversible=True),
+        ValueError,
+        "simulate_decomposed does not support irreversible",
+    ),
+    (
+        "simulate_decomposed(steps=0)",
+        lambda: pdx.batch.simulate_decomposed(MODEL, U, U, dt=1e-3, steps=0),
+        ValueError,
+        "steps.*>= 1",
+    ),
+    (
+        "simulate_decomposed(dt float32 underflow)",
+        lambda: pdx.batch.simulate_decomposed(MODEL, U.astype(jnp.float32), U.astype(jnp.float32), dt=1e-46, steps=2),
+        ValueError,
+        "dt.*float32",
+    ),
+    (
+        "local_reference(boundary_displacement)",
+        lambda: pdx.limit.local_reference(LOCAL, U, U, dt=1e-3, steps=2, boundary_displacement=lambda t, x: t),
+        ValueError,
+        "local_reference does not support boundary_displacement",
+    ),
+    (
+        "local_reference(u0 float16)",
+        lambda: pdx.limit.local_reference(LOCAL, U.astype(jnp.float16), U, dt=1e-3, steps=2),
+        TypeError,
+        "supported dtypes",
+    ),
+    (
+        "local_reference(dt > stable)",
+        lambda: pdx.limit.local_reference(LOCAL, U, U, dt=1.0, steps=2),
+        ValueError,
+        "local_reference: dt.*local.stable_time_step",
+    ),
     ("sweep(steps=0)", lambda: pdx.batch.sweep([MODEL], U, U, dt=1e-3, steps=0), ValueError, "steps.*>= 1"),
-    ("sweep(unknown option)", lambda: pdx.batch.sweep([MODEL], U, U, dt=1e-3, steps=2, bodyforce=U), TypeError, "unknown options.*bodyforce"),
-    ("sweep(body_force shape)", lambda: pdx.batch.sweep([MODEL], U, U, dt=1e-3, steps=2, body_force=jnp.zeros((3, 3))), ValueError, "body_force.*shape"),
-    ("sweep(u0 bfloat16)", lambda: pdx.batch.sweep([MODEL], U.astype(jnp.bfloat16), U, dt=1e-3, steps=2), TypeError, "supported dtypes"),
+    (
+        "sweep(unknown option)",
+        lambda: pdx.batch.sweep([MODEL], U, U, dt=1e-3, steps=2, bodyforce=U),
+        TypeError,
+        "unknown options.*bodyforce",
+    ),
+    (
+        "sweep(body_force shape)",
+        lambda: pdx.batch.sweep([MODEL], U, U, dt=1e-3, steps=2, body_force=jnp.zeros((3, 3))),
+        ValueError,
+        "body_force.*shape",
+    ),
+    (
+        "sweep(u0 bfloat16)",
+        lambda: pdx.batch.sweep([MODEL], U.astype(jnp.bfloat16), U, dt=1e-3, steps=2),
+        TypeError,
+        "supported dtypes",
+    ),
     # -- pre-cracks
     ("crack_opening(grid=None)", lambda: pdx.fracture.crack_opening(None, CRACK, 1.0), TypeError, "grid"),
     ("crack_opening(grid=model)", lambda: pdx.fracture.crack_opening(MODEL, CRACK, 1.0), TypeError, "grid"),
     ("crack_opening(one point)", lambda: pdx.fracture.crack_opening(GRID, [[0.5, 0.5]], 1.0), ValueError, "points"),
     ("crack_opening(points (2, 3))", lambda: pdx.fracture.crack_opening(GRID, np.zeros((2, 3)), 1.0), ValueError, "points"),
-    ("crack_opening(points nan)", lambda: pdx.fracture.crack_opening(GRID, [[0.2, np.nan], [0.7, 0.5]], 1.0), ValueError, "points.*finite"),
-    ("crack_opening(repeated point)", lambda: pdx.fracture.crack_opening(GRID, [[0.2, 0.5], [0.2, 0.5]], 1.0), ValueError, "points"),
-    ("crack_opening(outside)", lambda: pdx.fracture.crack_opening(GRID, [[2.0, 2.0], [3.0, 3.0]], 1.0), ValueError, "points.*inside"),
+    (
+        "crack_opening(points nan)",
+        lambda: pdx.fracture.crack_opening(GRID, [[0.2, np.nan], [0.7, 0.5]], 1.0),
+        ValueError,
+        "points.*finite",
+    ),
+    (
+        "crack_opening(repeated point)",
+        lambda: pdx.fracture.crack_opening(GRID, [[0.2, 0.5], [0.2, 0.5]], 1.0),
+        ValueError,
+        "points",
+    ),
+    (
+        "crack_opening(outside)",
+        lambda: pdx.fracture.crack_opening(GRID, [[2.0, 2.0], [3.0, 3.0]], 1.0),
+        ValueError,
+        "points.*inside",
+    ),
     ("crack_opening(jump=nan)", lambda: pdx.fracture.crack_opening(GRID, CRACK, np.nan), ValueError, "jump.*finite"),
     ("crack_opening(jump=inf)", lambda: pdx.fracture.crack_opening(GRID, CRACK, np.inf), ValueError, "jump"),
     ("crack_opening(jump=str)", lambda: pdx.fracture.crack_opening(GRID, CRACK, "1"), TypeError, "jump"),
@@ -237,13 +406,19 @@ def _models():
 
 VALID = (
     [
-        (f"{cls.__name__}(fp0={a:g}, finf={b:g}) {np.dtype(dt).name}", lambda c=cls, a=a, b=b, dt=dt, s=s: _potential_values(c, a, b, dt, s))
+        (
+            f"{cls.__name__}(fp0={a:g}, finf={b:g}) {np.dtype(dt).name}",
+            lambda c=cls, a=a, b=b, dt=dt, s=s: _potential_values(c, a, b, dt, s),
+        )
         for cls in (pdx.Exponential, pdx.Arctan, pdx.Rational)
         for a, b in SCALES
         for dt, s in ((np.float32, S32), (np.float64, S64))
     ]
     + [
-        (f"{J!r}(q), moments", lambda J=J: (J(jnp.asarray([-1e30, -1.0, 0.0, 0.5, 1.0, 2.0, 1e30])), [J.moment(p) for p in (-0.5, 0, 2, 50)]))
+        (
+            f"{J!r}(q), moments",
+            lambda J=J: (J(jnp.asarray([-1e30, -1.0, 0.0, 0.5, 1.0, 2.0, 1e30])), [J.moment(p) for p in (-0.5, 0, 2, 50)]),
+        )
         for J in (pdx.Constant(), pdx.Linear(), pdx.Polynomial([1.0, 0.0, -1.0]))
     ]
     + [
@@ -251,23 +426,40 @@ VALID = (
         ("mat.dispersion(0 .. 1e30)", lambda: MAT.dispersion(jnp.asarray([0.0, 1e-30, 1.0, 1e3, 1e30]))),
         ("mat.critical_stretch(0 .. 1e30)", lambda: MAT.critical_stretch(jnp.asarray([0.0, 1e-30, 1.0, 1e30]))),
         ("grid.coordinates", lambda: GRID.coordinates(pad=3)),
-        ("crack_opening(1e-8 .. 1e8 crit)", lambda: [pdx.fracture.crack_opening(GRID, CRACK, j * CRIT) for j in (1e-8, 1.0, 1e8)]),
+        (
+            "crack_opening(1e-8 .. 1e8 crit)",
+            lambda: [pdx.fracture.crack_opening(GRID, CRACK, j * CRIT) for j in (1e-8, 1.0, 1e8)],
+        ),
     ]
     + [
-        (f"model[{i}] constants", lambda m=m: (m.stable_time_step(), m.shear_modulus, m.energy_release_rate, m.dispersion(jnp.ones((3, 2)) * 40.0)))
+        (
+            f"model[{i}] constants",
+            lambda m=m: (m.stable_time_step(), m.shear_modulus, m.energy_release_rate, m.dispersion(jnp.ones((3, 2)) * 40.0)),
+        )
         for i, m in enumerate(_models())
     ]
     + [
-        (f"model[{i}] energy, force at {scale:g} crit {np.dtype(dt).name}", lambda m=m, a=scale * CRIT, dt=dt: (m.energy(_field(a, dt)), m.force(_field(a, dt))))
+        (
+            f"model[{i}] energy, force at {scale:g} crit {np.dtype(dt).name}",
+            lambda m=m, a=scale * CRIT, dt=dt: (m.energy(_field(a, dt)), m.force(_field(a, dt))),
+        )
         for i, m in enumerate(_models())
         for scale in (0.0, 1e-8, 1.0, 1e6, 1e15)
         for dt in (np.float32, np.float64)
     ]
     + [
-        ("model energy, force across a 1e8 crit pre-crack", lambda: (MODEL.energy(pdx.fracture.crack_opening(GRID, CRACK, 1e8 * CRIT)), MODEL.force(pdx.fracture.crack_opening(GRID, CRACK, 1e8 * CRIT)))),
+        (
+            "model energy, force across a 1e8 crit pre-crack",
+            lambda: (
+                MODEL.energy(pdx.fracture.crack_opening(GRID, CRACK, 1e8 * CRIT)),
+                MODEL.force(pdx.fracture.crack_opening(GRID, CRACK, 1e8 * CRIT)),
+            ),
+        ),
         (
             "simulate with 1e6 crit velocities, float32",
-            lambda: pdx.simulate(MODEL, _field(CRIT, np.float32), _field(1e6 * CRIT, np.float32), dt=0.5 * float(MODEL.stable_time_step()), steps=4),
+            lambda: pdx.simulate(
+                MODEL, _field(CRIT, np.float32), _field(1e6 * CRIT, np.float32), dt=0.5 * float(MODEL.stable_time_step()), steps=4
+            ),
         ),
     ]
 )
@@ -289,7 +481,11 @@ def test_numpy_integer_counts_run_like_python_ints():
     a = pdx.simulate(MODEL, u0, U, dt=dt, steps=np.int64(4), save_every=np.int32(2))
     b = pdx.simulate(MODEL, u0, U, dt=dt, steps=4, save_every=2)
     np.testing.assert_array_equal(a.u, b.u)
-    parts = list(pdx.integrate.simulate_chunks(MODEL, u0, U, dt=dt, chunks=np.int64(2), steps_per_chunk=np.int64(2), start_chunk=np.int8(0)))
+    parts = list(
+        pdx.integrate.simulate_chunks(
+            MODEL, u0, U, dt=dt, chunks=np.int64(2), steps_per_chunk=np.int64(2), start_chunk=np.int8(0)
+        )
+    )
     np.testing.assert_array_equal(parts[-1].t[-1], b.t[-1])
     swept = pdx.batch.sweep([MODEL], u0, U, dt=dt, steps=np.int64(4), save_every=np.uint8(2))
     assert swept.saved.shape == (1, 3, 16, 16)

@@ -88,9 +88,22 @@ def available_memory(device) -> int | None:
 DECOMPOSED_SAVES = ("u", "uv", "norm")
 
 
-def simulate_decomposed(model: Model, u0, v0, *, dt, steps: int, save_every: int = 1, save: str = "u",
-                        devices: int | Sequence[Any] | None = None, allow_unstable: bool = False, throw: bool = True,
-                        max_displacement: float | None = None, start_step: int = 0, **unsupported: Any):
+def simulate_decomposed(
+    model: Model,
+    u0,
+    v0,
+    *,
+    dt,
+    steps: int,
+    save_every: int = 1,
+    save: str = "u",
+    devices: int | Sequence[Any] | None = None,
+    allow_unstable: bool = False,
+    throw: bool = True,
+    max_displacement: float | None = None,
+    start_step: int = 0,
+    **unsupported: Any,
+):
     """One run of ``model`` split across ``devices`` by slabs along x with halo exchange (``shard_map``).
 
     The stepper of :func:`peridax.simulate` over a halo-exchanged force term; run health is global
@@ -109,30 +122,59 @@ def simulate_decomposed(model: Model, u0, v0, *, dt, steps: int, save_every: int
     Returns:
         A :class:`peridax.Solution` (``saved`` as asked), equal to the single-device run to round-off.
     """
-    _checks.refuse("simulate_decomposed", {k: (None if v == "autodiff" else v) for k, v in unsupported.items()}, (),
-                   "a slab's force is the model's own kernel on a zero-collar or periodic extended slab, with no loads, "
-                   "bond history or energies; use simulate or sweep")
+    _checks.refuse(
+        "simulate_decomposed",
+        {k: (None if v == "autodiff" else v) for k, v in unsupported.items()},
+        (),
+        "a slab's force is the model's own kernel on a zero-collar or periodic extended slab, with no loads, "
+        "bond history or energies; use simulate or sweep",
+    )
     grid, p = model.grid, model.pad
     if grid.boundary not in ("periodic", "dirichlet") or (grid.boundary == "dirichlet" and grid.is_masked):
-        raise ValueError(f"simulate_decomposed supports periodic grids and unmasked dirichlet grids; got {grid.boundary!r}"
-                         + (" with a mask" if grid.is_masked else ""))
+        raise ValueError(
+            f"simulate_decomposed supports periodic grids and unmasked dirichlet grids; got {grid.boundary!r}"
+            + (" with a mask" if grid.is_masked else "")
+        )
     _checks.choice("save", save, DECOMPOSED_SAVES)
     devices = resolve_devices(devices)
     n, nx = len(devices), grid.shape[0]
     if nx % n or nx // n < p:
-        raise ValueError(f"grid.shape[0] = {nx} must split into {n} slabs of equal height >= the stencil width {p} "
-                         f"(nx divisible by the device count); use {n} devices with nx a multiple of {n}, or fewer devices")
-    run = _integrate.prepare(model, u0, v0, dt=dt, steps=steps, save_every=save_every, allow_unstable=allow_unstable,
-                             throw=throw, max_displacement=max_displacement, start_step=start_step, path="simulate_decomposed")
+        raise ValueError(
+            f"grid.shape[0] = {nx} must split into {n} slabs of equal height >= the stencil width {p} "
+            f"(nx divisible by the device count); use {n} devices with nx a multiple of {n}, or fewer devices"
+        )
+    run = _integrate.prepare(
+        model,
+        u0,
+        v0,
+        dt=dt,
+        steps=steps,
+        save_every=save_every,
+        allow_unstable=allow_unstable,
+        throw=throw,
+        max_displacement=max_displacement,
+        start_step=start_step,
+        path="simulate_decomposed",
+    )
     slab = _slab_model(model, nx // n)
     mesh = Mesh(np.asarray(devices), ("x",))
     fields = NamedSharding(mesh, PartitionSpec("x", None))
     rigid = _rigid(model, run.u0, run.v0) if grid.boundary == "periodic" else None  # on the whole fields, as simulate
     u0, v0 = (jax.device_put(a, fields) for a in (run.u0, run.v0))
-    t, u, v, observed, health = _decomposed(slab, u0, v0, run.dt, mesh, p, run.n_saves, run.save_every, save, run.limits,
-                                            run.n0, rigid)
-    sol = Solution(t=t, dt=run.dt, first_bad_step=health.step, bad_check=health.check, bad_value=health.value,
-                   u=u, v=v, observed=observed, kept=save)
+    t, u, v, observed, health = _decomposed(
+        slab, u0, v0, run.dt, mesh, p, run.n_saves, run.save_every, save, run.limits, run.n0, rigid
+    )
+    sol = Solution(
+        t=t,
+        dt=run.dt,
+        first_bad_step=health.step,
+        bad_check=health.check,
+        bad_value=health.value,
+        u=u,
+        v=v,
+        observed=observed,
+        kept=save,
+    )
     return report(sol, throw)
 
 

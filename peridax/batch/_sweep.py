@@ -104,13 +104,34 @@ def sweep(
         A :class:`peridax.Solution` with a leading batch axis (``Solution.saved`` is what ``save`` kept).
     """
     models = list(models)
-    return run_stacked(stack_models(models), len(models), u0, v0, dt=dt, steps=steps, save_every=save_every, save=save,
-                       devices=devices, uneven=uneven, chunk=chunk, memory_limit=memory_limit,
-                       allow_unstable=allow_unstable, throw=throw, **options)
+    return run_stacked(
+        stack_models(models),
+        len(models),
+        u0,
+        v0,
+        dt=dt,
+        steps=steps,
+        save_every=save_every,
+        save=save,
+        devices=devices,
+        uneven=uneven,
+        chunk=chunk,
+        memory_limit=memory_limit,
+        allow_unstable=allow_unstable,
+        throw=throw,
+        **options,
+    )
 
 
-RUN_OPTIONS = ("body_force", "boundary_displacement", "irreversible", "max_displacement", "max_energy_residual",
-               "adjoint", "start_step")
+RUN_OPTIONS = (
+    "body_force",
+    "boundary_displacement",
+    "irreversible",
+    "max_displacement",
+    "max_energy_residual",
+    "adjoint",
+    "start_step",
+)
 
 
 class _Shared(eqx.Module):
@@ -123,8 +144,24 @@ class _Shared(eqx.Module):
     adjoint: str = eqx.field(static=True)
 
 
-def run_stacked(stacked: Model, batch: int, u0, v0, *, dt, steps, save_every=1, save="u", devices=None,
-                uneven="pad", chunk=None, memory_limit=None, allow_unstable=False, throw=True, **options) -> Solution:
+def run_stacked(
+    stacked: Model,
+    batch: int,
+    u0,
+    v0,
+    *,
+    dt,
+    steps,
+    save_every=1,
+    save="u",
+    devices=None,
+    uneven="pad",
+    chunk=None,
+    memory_limit=None,
+    allow_unstable=False,
+    throw=True,
+    **options,
+) -> Solution:
     """:func:`sweep` for a model already stacked along a batch axis of length ``batch``."""
     unknown = sorted(set(options) - set(RUN_OPTIONS))
     if unknown:
@@ -138,13 +175,24 @@ def run_stacked(stacked: Model, batch: int, u0, v0, *, dt, steps, save_every=1, 
     dtype = _checks.run_dtype({"u0": u0, "v0": v0})
     dt = _checks.time_step(dt, dtype, per_member=batch)
     first = jax.tree.map(lambda x: x[0] if eqx.is_array(x) else x, stacked)
-    run = _integrate.prepare(first, jnp.zeros(grid.shape, dtype), jnp.zeros(grid.shape, dtype), dt=jnp.max(jnp.asarray(dt)),
-                             steps=steps, save_every=save_every, allow_unstable=True, path="sweep", **options)
+    run = _integrate.prepare(
+        first,
+        jnp.zeros(grid.shape, dtype),
+        jnp.zeros(grid.shape, dtype),
+        dt=jnp.max(jnp.asarray(dt)),
+        steps=steps,
+        save_every=save_every,
+        allow_unstable=True,
+        path="sweep",
+        **options,
+    )
     devices = _sharding.resolve_devices(devices)
     extra = (-batch) % len(devices)
     if extra and uneven == "error":
-        raise ValueError(f"the batch of {batch} runs does not divide across {len(devices)} devices; "
-                         f"pass uneven='pad' (adds {extra} runs) or a batch that is a multiple of {len(devices)}")
+        raise ValueError(
+            f"the batch of {batch} runs does not divide across {len(devices)} devices; "
+            f"pass uneven='pad' (adds {extra} runs) or a batch that is a multiple of {len(devices)}"
+        )
     per_device = (batch + extra) // len(devices)
     chunk = per_device if chunk is None else min(_checks.integer("chunk", chunk, minimum=1), per_device)
     need = sweep_memory(stacked, per_device, steps=steps, save_every=save_every, save=save, dtype=dtype, chunk=chunk)
@@ -174,8 +222,21 @@ def _run_batch(models, u0, v0, dt, steps, save_every, save, chunk, mesh, shared=
 
     def one(args):
         model, u0, v0, dt, hist = args
-        return _integrate.solve_model(model, u0, v0, dt, shared.body, shared.collar_fn, steps // save_every, save_every,
-                                      shared.limits, hist, shared.n0, shared.adjoint, save)
+        return _integrate.solve_model(
+            model,
+            u0,
+            v0,
+            dt,
+            shared.body,
+            shared.collar_fn,
+            steps // save_every,
+            save_every,
+            shared.limits,
+            hist,
+            shared.n0,
+            shared.adjoint,
+            save,
+        )
 
     def local(models, u0, v0, dt, hist):  # this device's members: chunks of `chunk` vmapped, the chunks looped
         return jax.lax.map(one, (models, u0, v0, dt, hist), batch_size=chunk)
@@ -195,8 +256,16 @@ class MemoryEstimate(NamedTuple):
     total: int
 
 
-def sweep_memory(model: Model, batch: int = 1, *, steps: int, save_every: int = 1, save: Save = "u",
-                 dtype: Any = None, chunk: int | None = None) -> MemoryEstimate:
+def sweep_memory(
+    model: Model,
+    batch: int = 1,
+    *,
+    steps: int,
+    save_every: int = 1,
+    save: Save = "u",
+    dtype: Any = None,
+    chunk: int | None = None,
+) -> MemoryEstimate:
     """Predicted device memory (bytes) of ``batch`` runs of ``model`` (a single or a stacked model).
 
     Per member, with ``N = nx ny`` nodes, ``P = (nx + 2 pad)(ny + 2 pad)`` padded nodes,
@@ -230,8 +299,9 @@ def _save_bytes(save: Save, field: jax.ShapeDtypeStruct) -> int:
     return scalar * (1 if save == "norm" else 0) + fields + energies
 
 
-def horizon_sweep(material: Material, grid: Grid, horizons: Sequence[float], u0, v0, *, dt, steps,
-                  quadrature: str = "partial_area", **options) -> Solution:
+def horizon_sweep(
+    material: Material, grid: Grid, horizons: Sequence[float], u0, v0, *, dt, steps, quadrature: str = "partial_area", **options
+) -> Solution:
     """Runs of ``material`` at each of ``horizons`` (m) on one ``grid``, ``vmap``-ped over one shared stencil.
 
     Every member uses the offsets of the largest horizon (``stencil_radius``), with
@@ -240,13 +310,16 @@ def horizon_sweep(material: Material, grid: Grid, horizons: Sequence[float], u0,
     """
     horizons = _horizons(horizons, grid)
     radius = max(int(math.ceil(eps / grid.spacing + 0.5)) for eps in horizons) if len(horizons) > 1 else None
-    models = [Model(eqx.tree_at(lambda m: m.horizon, material, jnp.asarray(eps)), grid, quadrature, stencil_radius=radius)
-              for eps in horizons]
+    models = [
+        Model(eqx.tree_at(lambda m: m.horizon, material, jnp.asarray(eps)), grid, quadrature, stencil_radius=radius)
+        for eps in horizons
+    ]
     return sweep(models, u0, v0, dt=dt, steps=steps, **options)
 
 
-def parameter_sweep(model: Model, u0, v0, *, dt, steps, fp0=None, finf=None, density=None,
-                    influence_coeffs=None, amplitude=None, **options) -> Solution:
+def parameter_sweep(
+    model: Model, u0, v0, *, dt, steps, fp0=None, finf=None, density=None, influence_coeffs=None, amplitude=None, **options
+) -> Solution:
     """Runs of ``model`` with its parameters replaced member by member, ``vmap``-ped on one grid.
 
     Args:
@@ -256,8 +329,11 @@ def parameter_sweep(model: Model, u0, v0, *, dt, steps, fp0=None, finf=None, den
         options: those of :func:`sweep`.
     A compatible quadrature re-matches ``G_h = G`` for each member's ``J``.
     """
-    given = {k: v for k, v in dict(fp0=fp0, finf=finf, density=density, influence_coeffs=influence_coeffs,
-                                   amplitude=amplitude).items() if v is not None}
+    given = {
+        k: v
+        for k, v in dict(fp0=fp0, finf=finf, density=density, influence_coeffs=influence_coeffs, amplitude=amplitude).items()
+        if v is not None
+    }
     if not given:
         raise ValueError("parameter_sweep needs at least one of fp0, finf, density, influence_coeffs, amplitude")
     sizes = {k: len(np.atleast_1d(np.asarray(v)) if k != "influence_coeffs" else np.atleast_2d(v)) for k, v in given.items()}
@@ -270,8 +346,17 @@ def parameter_sweep(model: Model, u0, v0, *, dt, steps, fp0=None, finf=None, den
     return sweep(members, u0, v0, dt=dt, steps=steps, **options)
 
 
-def pair_sweep(material: Material, grids: Sequence[Grid], horizons: Sequence[float], initial, *, dt, steps,
-               quadrature: str = "partial_area", **options) -> list[Solution]:
+def pair_sweep(
+    material: Material,
+    grids: Sequence[Grid],
+    horizons: Sequence[float],
+    initial,
+    *,
+    dt,
+    steps,
+    quadrature: str = "partial_area",
+    **options,
+) -> list[Solution]:
     r"""Runs at pairs ``(horizons[i], grids[i])`` of one ratio ``m = eps / h``; compiles once per grid shape.
 
     At fixed ``m`` the model is scale-invariant: with ``x = h x'``,
@@ -294,7 +379,9 @@ def pair_sweep(material: Material, grids: Sequence[Grid], horizons: Sequence[flo
     for i, (g, eps) in enumerate(zip(grids, horizons)):
         _horizons([eps], g)
         if abs(eps / g.spacing - m) > 1e-9 * m:
-            raise ValueError(f"horizons[{i}] / grids[{i}].spacing = {eps / g.spacing:g} differs from m = {m:g}: pairs need one ratio")
+            raise ValueError(
+                f"horizons[{i}] / grids[{i}].spacing = {eps / g.spacing:g} differs from m = {m:g}: pairs need one ratio"
+            )
     dts = np.broadcast_to(np.asarray(dt, dtype=float), (len(grids),))
     results: dict[int, Solution] = {}
     for key in dict.fromkeys((g.shape, g.boundary, g._mask) for g in grids):
@@ -310,8 +397,11 @@ def pair_sweep(material: Material, grids: Sequence[Grid], horizons: Sequence[flo
 
 def _unit_model(material: Material, grid: Grid, m: float, quadrature: str) -> Model:
     h = grid.spacing
-    scaled = eqx.tree_at(lambda mat: (mat.horizon, mat.density, mat.potential.finf), material,
-                         (jnp.asarray(m), material.density * h * h, material.potential.finf * h))
+    scaled = eqx.tree_at(
+        lambda mat: (mat.horizon, mat.density, mat.potential.finf),
+        material,
+        (jnp.asarray(m), material.density * h * h, material.potential.finf * h),
+    )
     unit = Grid(grid.shape, 1.0, grid.boundary, None if grid._mask is None else grid.mask)
     return Model(scaled, unit, quadrature)
 

@@ -167,7 +167,12 @@ def calibrate(
     pot = _to_float64(potential) if isinstance(potential, AbstractPotential) else potential_class(potential)
     influence = _to_float64(influence_of(influence))
     _checks.positive("horizon", horizon)
-    given = {"shear_modulus": shear_modulus, "wave_speed": wave_speed, "energy_release_rate": energy_release_rate, "shear_strength": shear_strength}
+    given = {
+        "shear_modulus": shear_modulus,
+        "wave_speed": wave_speed,
+        "energy_release_rate": energy_release_rate,
+        "shear_strength": shear_strength,
+    }
     scalars = {n: v for n, v in given.items() if v is not None}
     for n, v in scalars.items():
         _checks.positive(n, v)
@@ -197,7 +202,10 @@ def _solve(problem: _Problem, start: Material, targets, residual_tol, tol, max_i
     jac0 = problem.jacobian(theta0)
     if rank_of(jac0) < len(problem.names):
         report = analyse(jac0, problem.names, problem.labels, _suggestions(problem, theta0, jac0))
-        message = "not identifiable: the targets do not fix the free parameters; material is the closed-form start point\n" + report.statement
+        message = (
+            "not identifiable: the targets do not fix the free parameters; material is the closed-form start point\n"
+            + report.statement
+        )
         return _result(problem, theta0, targets, False, message, 0, report)
     if float(jnp.max(jnp.abs(problem.residual(theta0)))) <= 1e-13:
         theta, iterations, message, converged = theta0, 0, "closed form (0 iterations)", True
@@ -313,5 +321,15 @@ def _result(problem, theta, targets, converged, message, iterations, report) -> 
         residuals[kind] = rel[i : i + n] if kind == "dispersion" else float(rel[i])
         i += n
     return Calibration(
-        jax.tree.map(np.asarray, mat), targets, predicted, residuals, bool(converged), message, iterations, report, problem.free, problem.grid, problem.quadrature
+        jax.tree.map(np.asarray, mat),
+        targets,
+        predicted,
+        residuals,
+        bool(converged),
+        message,
+        iterations,
+        report,
+        problem.free,
+        problem.grid,
+        problem.quadrature,
     )

@@ -66,7 +66,9 @@ def rank_of(jacobian: np.ndarray) -> int:
     return int(np.sum(s > RANK_RTOL * s.max())) if s.size and s.max() > 0 else 0
 
 
-def analyse(jacobian: np.ndarray, parameters: tuple[str, ...], targets: tuple[str, ...], suggestions: dict | None = None) -> Identifiability:
+def analyse(
+    jacobian: np.ndarray, parameters: tuple[str, ...], targets: tuple[str, ...], suggestions: dict | None = None
+) -> Identifiability:
     """Build the :class:`Identifiability` report of a Jacobian ``d log targets / d log parameters``."""
     jac = np.atleast_2d(np.asarray(jacobian, dtype=np.float64))
     n = len(parameters)

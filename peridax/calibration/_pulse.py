@@ -41,7 +41,9 @@ def pulse(model: Model, *, source: float, width: float, amplitude: float = 1e-6)
     return u0, v0
 
 
-def arrival_time(model: Model, *, source: float, sensor: float, width: float, dt: float, steps: int, save_every: int = 1) -> Array:
+def arrival_time(
+    model: Model, *, source: float, sensor: float, width: float, dt: float, steps: int, save_every: int = 1
+) -> Array:
     """Arrival time (s) at the sensor line ``x = sensor`` of the pulse of :func:`pulse`: the centroid of ``s(t)^2``.
 
     The grid must be periodic; ``steps * dt`` must cover the passage of the
@@ -58,11 +60,15 @@ def arrival_time(model: Model, *, source: float, sensor: float, width: float, dt
     return jnp.sum(sol.t * s2) / jnp.sum(s2)
 
 
-def measured_wave_speed(model: Model, *, source: float, sensor: float, width: float, dt: float, steps: int, save_every: int = 1) -> Array:
+def measured_wave_speed(
+    model: Model, *, source: float, sensor: float, width: float, dt: float, steps: int, save_every: int = 1
+) -> Array:
     """``(x_sensor - source) / t_a`` in m/s, with ``x_sensor`` the sensor node's position."""
     x = model.grid.coordinates()[:, 0, 0]
     xs = x[jnp.argmin(jnp.abs(x - sensor))]
-    return (xs - source) / arrival_time(model, source=source, sensor=sensor, width=width, dt=dt, steps=steps, save_every=save_every)
+    return (xs - source) / arrival_time(
+        model, source=source, sensor=sensor, width=width, dt=dt, steps=steps, save_every=save_every
+    )
 
 
 def _with_fp0(model: Model, log_fp0: Array) -> Model:
@@ -72,13 +78,24 @@ def _with_fp0(model: Model, log_fp0: Array) -> Model:
 @_compile.jit
 def _arrival_and_slope(model: Model, log_fp0: Array, source, sensor, width, dt, steps, save_every):
     def t_a(log_fp0):
-        return arrival_time(_with_fp0(model, log_fp0), source=source, sensor=sensor, width=width, dt=dt, steps=steps, save_every=save_every)
+        return arrival_time(
+            _with_fp0(model, log_fp0), source=source, sensor=sensor, width=width, dt=dt, steps=steps, save_every=save_every
+        )
 
     return jax.jvp(t_a, (log_fp0,), (jnp.ones_like(log_fp0),))
 
 
 def calibrate_by_arrival(
-    model: Model, *, wave_speed: float, source: float, sensor: float, width: float, dt: float, steps: int, save_every: int = 1, iterations: int = 4
+    model: Model,
+    *,
+    wave_speed: float,
+    source: float,
+    sensor: float,
+    width: float,
+    dt: float,
+    steps: int,
+    save_every: int = 1,
+    iterations: int = 4,
 ) -> tuple[Model, list[float]]:
     """Fit ``fp0`` so that the simulated pulse arrives at ``(x_s - source) / wave_speed``.
 

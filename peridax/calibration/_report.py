@@ -59,7 +59,9 @@ def fit_to_toml(fit: Calibration) -> str:
     quadrature the material was calibrated for.
     """
     mat = fit.material
-    header = "continuum" if fit.grid is None else f"discrete model, spacing = {fit.grid.spacing!r} m, quadrature = {fit.quadrature}"
+    header = (
+        "continuum" if fit.grid is None else f"discrete model, spacing = {fit.grid.spacing!r} m, quadrature = {fit.quadrature}"
+    )
     res = ", ".join(f"{n} {float(np.max(np.abs(r))):.2e}" for n, r in fit.residuals.items())
     return "\n".join(
         [

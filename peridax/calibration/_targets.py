@@ -62,7 +62,9 @@ def influence_of(influence) -> AbstractInfluence:
     if isinstance(influence, str):
         return INFLUENCES[_checks.choice("influence", influence.lower(), tuple(INFLUENCES))]()
     if not isinstance(influence, AbstractInfluence):
-        raise TypeError(f"influence must be a peridax influence function (Constant, Linear, Polynomial, Bernstein) or its name, got {influence!r}")
+        raise TypeError(
+            f"influence must be a peridax influence function (Constant, Linear, Polynomial, Bernstein) or its name, got {influence!r}"
+        )
     return influence
 
 
@@ -76,14 +78,22 @@ def free_names(free, density, influence, grid, *, given_potential: bool) -> tupl
         names = names + ("density",)
     for p in ("fp0", "finf"):
         if p not in names and not given_potential:
-            raise ValueError(f"free: {p!r} is not free, so potential must be an instance (e.g. Exponential(fp0=..., finf=...)) that gives its value")
+            raise ValueError(
+                f"free: {p!r} is not free, so potential must be an instance (e.g. Exponential(fp0=..., finf=...)) that gives its value"
+            )
     if density is not None and "density" in names:
         raise ValueError("free: 'density' is free but a density was given; drop one")
     if "horizon" in names and grid is not None:
-        raise ValueError("free: 'horizon' cannot be free in a discrete calibration (the stencil changes with eps / h); fix it or fit the continuum")
+        raise ValueError(
+            "free: 'horizon' cannot be free in a discrete calibration (the stencil changes with eps / h); fix it or fit the continuum"
+        )
     if "influence" in names:
         if not isinstance(influence, Bernstein) or influence.weights.shape[0] < 2:
-            raise ValueError("free: 'influence' needs influence=peridax.Bernstein(weights) of degree >= 1 (its weights are the free coefficients)")
+            raise ValueError(
+                "free: 'influence' needs influence=peridax.Bernstein(weights) of degree >= 1 (its weights are the free coefficients)"
+            )
         if _checks.is_concrete(influence.weights) and np.any(np.asarray(influence.weights) <= 0):
-            raise ValueError(f"influence: a free Bernstein J needs weights > 0 (they are fitted as logs), got {np.asarray(influence.weights)}")
+            raise ValueError(
+                f"influence: a free Bernstein J needs weights > 0 (they are fitted as logs), got {np.asarray(influence.weights)}"
+            )
     return names

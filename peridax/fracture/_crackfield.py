@@ -30,7 +30,9 @@ def _path_coordinates(x: np.ndarray, tip, angle: float, radius: float | None):
     return radius * phi, math.copysign(1.0, radius) * (abs(radius) - np.linalg.norm(a, axis=-1))
 
 
-def mode_iii_crack_field(x, *, tip, angle: float = 0.0, radius: float | None = None, stress_intensity: float, shear_modulus: float):
+def mode_iii_crack_field(
+    x, *, tip, angle: float = 0.0, radius: float | None = None, stress_intensity: float, shear_modulus: float
+):
     """``u = K sqrt(2 r / pi) / G sin(theta / 2)`` (m) at points ``x`` ``(..., 2)`` (m) in path coordinates (module doc).
 
     Args:

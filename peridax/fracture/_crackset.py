@@ -352,4 +352,3 @@ def _process_zone(model: Model, off: np.ndarray, tips: np.ndarray, radius: float
     dist = np.where(pz.reshape(-1), d[np.arange(len(x)), nearest], 0.0)
     size = np.array([dist[nearest == k].max(initial=0.0) for k in range(len(tips))])
     return pz, off & ~close, size
-

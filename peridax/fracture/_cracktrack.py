@@ -62,8 +62,16 @@ def _history(sets, t: np.ndarray, window: int) -> dict:
     }
 
 
-UNITS = {"t": "s", "tips": "m", "tip_count": "1", "length": "m", "speed": "m/s", "off_crack_length": "m",
-         "process_zone_area": "m^2", "process_zone_size": "m"}
+UNITS = {
+    "t": "s",
+    "tips": "m",
+    "tip_count": "1",
+    "length": "m",
+    "speed": "m/s",
+    "off_crack_length": "m",
+    "process_zone_area": "m^2",
+    "process_zone_size": "m",
+}
 
 
 def crack_history(model: Model, u, t, **options) -> dict:

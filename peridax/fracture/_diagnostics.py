@@ -105,13 +105,15 @@ def _broken_sum(model: Model, u: Array, coefficient: Array, collar, history) -> 
     bonds = model.bonds
     per_bond = {"history": history, "cut": bonds.cut()}
     given = [name for name, a in per_bond.items() if a is not None]
-    per_offset = [jnp.asarray(coefficient, dtype), bond_critical_stretch(model).astype(u.dtype)] + [jnp.asarray(per_bond[k]) for k in given]
+    per_offset = [jnp.asarray(coefficient, dtype), bond_critical_stretch(model).astype(u.dtype)] + [
+        jnp.asarray(per_bond[k]) for k in given
+    ]
     masks = bonds.masks(jnp.bool_)
 
     def bond(eta, c, crit, *rest):
         fields = dict(zip(given, rest))
         broken = _broken(eta, crit, fields.get("history"), fields.get("cut"))
-        for exists in rest[len(given):]:  # the bond's other end exists
+        for exists in rest[len(given) :]:  # the bond's other end exists
             broken = broken & exists
         return jnp.where(broken, c, 0.0)
 

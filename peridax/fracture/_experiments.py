@@ -39,14 +39,29 @@ def griffith_displacement(model: Model, height: float = 1.0) -> float:
     return math.sqrt(float(model.energy_release_rate) * height / (2.0 * float(model.shear_modulus)))
 
 
-def _plate(name: str, resolution: int, width: float, horizon_ratio: float, energy_release_rate: float, duration: float, saves: int, courant: float) -> dict:
+def _plate(
+    name: str,
+    resolution: int,
+    width: float,
+    horizon_ratio: float,
+    energy_release_rate: float,
+    duration: float,
+    saves: int,
+    courant: float,
+) -> dict:
     """Scene data of a ``W x 1`` m dirichlet plate, ``resolution`` nodes across, scaled calibrated material."""
     h = 1.0 / resolution
     nx = int(round(width / h))
     return {
         "name": name,
-        "calibration": {"shear_modulus": 1.0, "wave_speed": 1.0, "energy_release_rate": energy_release_rate, "horizon": horizon_ratio * h,
-                        "potential": "exponential", "influence": "linear"},
+        "calibration": {
+            "shear_modulus": 1.0,
+            "wave_speed": 1.0,
+            "energy_release_rate": energy_release_rate,
+            "horizon": horizon_ratio * h,
+            "potential": "exponential",
+            "influence": "linear",
+        },
         "grid": {"shape": [nx, resolution], "size": [nx * h, 1.0], "boundary": "dirichlet"},
         "time": {"dt_fraction": courant, "duration": duration, "fit": "dt"},
         "outputs": {"saves": saves, "figures": False},
@@ -80,8 +95,12 @@ def edge_crack_scene(
     data = _plate("mode_iii_edge_crack", n, width, horizon_ratio, energy_release_rate, duration, saves, courant)
     data["notch"], data["irreversible"] = [[[-1.0 / n, 0.5], [notch_length, 0.5]]], bool(irreversible)
     unloaded = Scene.from_dict(data, "mode_iii_edge_crack")
-    stencil = Model(_scene_fields.material(unloaded.data), _scene_fields.grid(unloaded.data))  # G_h, G_c,h: the stencil's, not the notch's
-    data["loading"] = {"collar": {"amplitude": load * griffith_displacement(stencil), "start": 0.0, "ramp": ramp_time, "faces": "y"}}
+    stencil = Model(
+        _scene_fields.material(unloaded.data), _scene_fields.grid(unloaded.data)
+    )  # G_h, G_c,h: the stencil's, not the notch's
+    data["loading"] = {
+        "collar": {"amplitude": load * griffith_displacement(stencil), "start": 0.0, "ramp": ramp_time, "faces": "y"}
+    }
     return Scene.from_dict(data, "mode_iii_edge_crack")
 
 
@@ -118,7 +137,12 @@ def nucleation_scene(
 ) -> Scene:
     """The :class:`Scene` of :func:`nucleation_plate` (same arguments)."""
     n = _checks.integer("resolution", resolution, minimum=8)
-    for name, value in (("width", width), ("inclusion_radius", inclusion_radius), ("load_rate", load_rate), ("duration", duration)):
+    for name, value in (
+        ("width", width),
+        ("inclusion_radius", inclusion_radius),
+        ("load_rate", load_rate),
+        ("duration", duration),
+    ):
         _checks.positive(name, value)
     if not inclusion_radius < 0.25:
         raise ValueError(f"inclusion_radius must be < 0.25 H, got {inclusion_radius!r}")

@@ -51,7 +51,9 @@ def _bwd(residuals, lam, perturbed, primals):
     nothing = jax.tree.map(lambda _: False, flags)
     weight_spec = eqx.tree_at(lambda m: (m.material.potential, m.material.density), flags, (nothing.material.potential, False))
     u_bar, potential_bar = _cotangents(model, u, lam, flags.material.potential)
-    model_bar = eqx.tree_at(lambda m: m.material.potential, eqx.filter(model, nothing), potential_bar, is_leaf=lambda x: x is None)
+    model_bar = eqx.tree_at(
+        lambda m: m.material.potential, eqx.filter(model, nothing), potential_bar, is_leaf=lambda x: x is None
+    )
     if any(jax.tree.leaves(weight_spec)):  # w_o (areas, influence, horizon): JAX's reverse mode for that path
         weights, rest = eqx.partition(model, weight_spec)
         (weights_bar,) = jax.vjp(lambda w: eqx.combine(w, rest).force(u), weights)[1](lam)
@@ -76,7 +78,9 @@ def _cotangents(model: Model, u, lam, flags):
     def bond(eta, eta_lam, w_o, inv_r, *factors):
         s = eta * eta * inv_r
         # g = f'(s) and its derivatives in s and in each theta_k: one primal, P + 1 tangents
-        g, derivatives = jax.vmap(lambda dt, ds: jax.jvp(d1, (theta, s), (dt, ds * jnp.ones_like(s))), out_axes=(None, 0))(basis, ds_dir)
+        g, derivatives = jax.vmap(lambda dt, ds: jax.jvp(d1, (theta, s), (dt, ds * jnp.ones_like(s))), out_axes=(None, 0))(
+            basis, ds_dir
+        )
         c = 4.0 * w_o * inv_r
         for factor in factors:
             c = c * factor

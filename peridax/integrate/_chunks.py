@@ -77,10 +77,27 @@ def simulate_chunks(
     if np.shape(work_so_far) != (2,):
         raise ValueError(f"work_so_far must be a pair (load_work, collar_work) in J, got shape {np.shape(work_so_far)}")
     _checks.finite("work_so_far", np.asarray(work_so_far, dtype=float))
-    options = dict(body_force=body_force, boundary_displacement=boundary_displacement, irreversible=irreversible,
-                   throw=throw, max_displacement=max_displacement, max_energy_residual=max_energy_residual, adjoint=adjoint)
-    run = _integrate.prepare(model, u0, v0, dt=dt, steps=steps_per_chunk, save_every=steps_per_chunk, history0=history0,
-                             allow_unstable=allow_unstable, path="simulate_chunks", **options)
+    options = dict(
+        body_force=body_force,
+        boundary_displacement=boundary_displacement,
+        irreversible=irreversible,
+        throw=throw,
+        max_displacement=max_displacement,
+        max_energy_residual=max_energy_residual,
+        adjoint=adjoint,
+    )
+    run = _integrate.prepare(
+        model,
+        u0,
+        v0,
+        dt=dt,
+        steps=steps_per_chunk,
+        save_every=steps_per_chunk,
+        history0=history0,
+        allow_unstable=allow_unstable,
+        path="simulate_chunks",
+        **options,
+    )
     return _chunks(model, run, chunks, start_chunk, work_so_far, options)
 
 
@@ -90,12 +107,24 @@ def _chunks(model: Model, run, chunks: int, start: int, work_so_far, options: di
     u, v, history = run.u0, run.v0, run.history0
     load_work, collar_work = work_so_far
     for c in range(start, chunks):
-        sol = simulate(model, u, v, dt=run.dt, steps=S, save_every=S, start_step=c * S, allow_unstable=True,  # checked
-                       history0=history, **options)
+        sol = simulate(
+            model,
+            u,
+            v,
+            dt=run.dt,
+            steps=S,
+            save_every=S,
+            start_step=c * S,
+            allow_unstable=True,  # checked
+            history0=history,
+            **options,
+        )
         keep = slice(0, 2) if c == 0 else slice(1, 2)
         offsets = {"load_work": load_work, "collar_work": collar_work}
         sol = _map_saves(sol, lambda name, a: (a + jnp.asarray(offsets[name], a.dtype) if name in offsets else a)[keep])  # noqa: B023 (called within this iteration)
-        assert sol.load_work is not None and sol.collar_work is not None and sol.u is not None and sol.v is not None  # save="state" keeps them
+        assert (
+            sol.load_work is not None and sol.collar_work is not None and sol.u is not None and sol.v is not None
+        )  # save="state" keeps them
         load_work, collar_work = sol.load_work[-1], sol.collar_work[-1]
         u, v, history = sol.u[-1], sol.v[-1], sol.history
         yield sol
@@ -120,5 +149,7 @@ def _is_series(a, n_saves: int) -> bool:
 
 def _map_saves(sol: Solution, fn: Callable[[str, Array], Array]) -> Solution:
     n = sol.t.shape[0]
-    changes = {f.name: fn(f.name, getattr(sol, f.name)) for f in dataclasses.fields(Solution) if _is_series(getattr(sol, f.name), n)}
+    changes = {
+        f.name: fn(f.name, getattr(sol, f.name)) for f in dataclasses.fields(Solution) if _is_series(getattr(sol, f.name), n)
+    }
     return dataclasses.replace(sol, **changes)

@@ -89,12 +89,39 @@ def simulate(
     Returns:
         A :class:`Solution` with saves at steps ``0, save_every, ..., steps``.
     """
-    run = prepare(model, u0, v0, dt=dt, steps=steps, save_every=save_every, body_force=body_force,
-                  boundary_displacement=boundary_displacement, allow_unstable=allow_unstable, throw=throw,
-                  max_displacement=max_displacement, max_energy_residual=max_energy_residual,
-                  irreversible=irreversible, start_step=start_step, adjoint=adjoint, history0=history0)
-    sol = _solve_jit(model, run.u0, run.v0, run.dt, run.body, boundary_displacement, run.n_saves, run.save_every,
-                     run.limits, run.history0, run.n0, adjoint, "state")
+    run = prepare(
+        model,
+        u0,
+        v0,
+        dt=dt,
+        steps=steps,
+        save_every=save_every,
+        body_force=body_force,
+        boundary_displacement=boundary_displacement,
+        allow_unstable=allow_unstable,
+        throw=throw,
+        max_displacement=max_displacement,
+        max_energy_residual=max_energy_residual,
+        irreversible=irreversible,
+        start_step=start_step,
+        adjoint=adjoint,
+        history0=history0,
+    )
+    sol = _solve_jit(
+        model,
+        run.u0,
+        run.v0,
+        run.dt,
+        run.body,
+        boundary_displacement,
+        run.n_saves,
+        run.save_every,
+        run.limits,
+        run.history0,
+        run.n0,
+        adjoint,
+        "state",
+    )
     return report(sol, throw)
 
 
@@ -112,9 +139,26 @@ class Run(eqx.Module):
     save_every: int = eqx.field(static=True)
 
 
-def prepare(model, u0, v0, *, dt, steps, save_every=1, body_force=None, boundary_displacement=None, allow_unstable=False,
-            throw=True, max_displacement=None, max_energy_residual=None, irreversible=False, start_step=0,
-            adjoint="autodiff", history0=None, path="simulate") -> Run:
+def prepare(
+    model,
+    u0,
+    v0,
+    *,
+    dt,
+    steps,
+    save_every=1,
+    body_force=None,
+    boundary_displacement=None,
+    allow_unstable=False,
+    throw=True,
+    max_displacement=None,
+    max_energy_residual=None,
+    irreversible=False,
+    start_step=0,
+    adjoint="autodiff",
+    history0=None,
+    path="simulate",
+) -> Run:
     """Every check of a run of ``model``, in one place, before any work; the inputs in the run's dtype."""
     if not isinstance(model, Model):
         raise TypeError(f"model must be a peridax.Model, got {type(model).__name__}")
@@ -144,8 +188,13 @@ def _body(model: Model, body_force, dtype):
     if body_force is None:
         return None
     if callable(body_force):
-        _checks.returns_shape("body_force", body_force, shape, (jnp.zeros((), dtype), jnp.zeros(shape + (2,), dtype)),
-                              "b(t, x) with x the node positions (nx, ny, 2)")
+        _checks.returns_shape(
+            "body_force",
+            body_force,
+            shape,
+            (jnp.zeros((), dtype), jnp.zeros(shape + (2,), dtype)),
+            "b(t, x) with x the node positions (nx, ny, 2)",
+        )
         return body_force
     _checks.field("body_force", body_force, shape)
     return jnp.asarray(body_force, dtype)
@@ -159,8 +208,13 @@ def _collar(model: Model, boundary_displacement, dtype) -> None:
     if not callable(boundary_displacement):
         raise TypeError("boundary_displacement must be a callable g(t, x) returning the collar's displacement")
     xc = model.collar_coordinates()
-    _checks.returns_shape("boundary_displacement", boundary_displacement, xc.shape[:-1],
-                          (jnp.zeros((), dtype), jnp.zeros(xc.shape, dtype)), "g(t, x) with x = model.collar_coordinates()")
+    _checks.returns_shape(
+        "boundary_displacement",
+        boundary_displacement,
+        xc.shape[:-1],
+        (jnp.zeros((), dtype), jnp.zeros(xc.shape, dtype)),
+        "g(t, x) with x = model.collar_coordinates()",
+    )
 
 
 def _initial_history(model: Model, history0, irreversible, dtype) -> Array | None:
@@ -172,7 +226,6 @@ def _initial_history(model: Model, history0, irreversible, dtype) -> Array | Non
     _checks.field("history0", history0, (len(model.offsets),) + model.grid.shape)
     _checks.finite("history0", history0, minimum=0.0)
     return jnp.asarray(history0, dtype)
-
 
 
 @_compile.jit
@@ -191,8 +244,19 @@ def solve_model(model, u0, v0, dt, body, collar_fn, n_saves, save_every, limits,
     """:func:`peridax._stepper.solve` for ``model`` (traceable: the sweeps ``vmap`` it)."""
     term = ModelTerm(model, body, collar_fn, adjoint, u0.dtype)
     rigid = None if model.grid.boundary == "dirichlet" else Rigid.of(jnp.asarray(model.grid.mask), u0, v0)
-    return solve(term, u0, v0, dt, n_saves=n_saves, save_every=save_every, save=check_save(save), limits=limits,
-                 history0=history0, n0=n0, rigid=rigid)
+    return solve(
+        term,
+        u0,
+        v0,
+        dt,
+        n_saves=n_saves,
+        save_every=save_every,
+        save=check_save(save),
+        limits=limits,
+        history0=history0,
+        n0=n0,
+        rigid=rigid,
+    )
 
 
 def _run(model, u0, v0, dt, body, collar_fn, n_saves, save_every, limits, irreversible, n0, adjoint) -> Solution:

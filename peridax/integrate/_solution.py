@@ -85,8 +85,10 @@ class Solution(eqx.Module):
 
     def _need_energies(self, name: str) -> None:
         if self.kinetic is None:
-            raise ValueError(f"Solution.{name} needs the energies, which this run did not save (save={self.kept!r}); "
-                             "run with save='state' or save='energies'")
+            raise ValueError(
+                f"Solution.{name} needs the energies, which this run did not save (save={self.kept!r}); "
+                "run with save='state' or save='energies'"
+            )
 
     def raise_if_bad(self) -> Solution:
         """Raise :class:`RunError` naming each bad member's first bad step, time and quantity; else return self."""

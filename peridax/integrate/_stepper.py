@@ -180,7 +180,9 @@ class Stepper(eqx.Module):
         load_work, collar_work = state.load_work, state.collar_work
         h2 = term.cell_area
         if b1 is not None:
-            load_work = load_work + 0.5 * h2 * term.total(on_body(b1 - state.b, term.in_body) * (self.full(state.u, n) + self.full(u1, n + 1)))
+            load_work = load_work + 0.5 * h2 * term.total(
+                on_body(b1 - state.b, term.in_body) * (self.full(state.u, n) + self.full(u1, n + 1))
+            )
         if g1 is not None:
             collar_work = collar_work + 0.5 * jnp.sum((state.reaction + reaction) * (g1 - state.g))
         health = state.health.after_step(self.limits, term, u1, v1, self.n0 + n + 1, lambda u: self.full(u, n + 1))
@@ -215,8 +217,20 @@ def _total(energies: tuple) -> Array:
     return kinetic + potential - work + (0.0 if dissipated is None else dissipated)
 
 
-def solve(term, u0: Array, v0: Array, dt: Array, *, n_saves: int, save_every: int, save: Save = "state",
-          limits: Limits, history0: Array | None = None, n0: Array | None = None, rigid: Rigid | None = None) -> Solution:
+def solve(
+    term,
+    u0: Array,
+    v0: Array,
+    dt: Array,
+    *,
+    n_saves: int,
+    save_every: int,
+    save: Save = "state",
+    limits: Limits,
+    history0: Array | None = None,
+    n0: Array | None = None,
+    rigid: Rigid | None = None,
+) -> Solution:
     """Run ``n_saves * save_every`` steps from ``(u0, v0)`` at step ``n0``; saves at steps ``n0 + k save_every``.
 
     Traceable (``jit``, ``vmap``, ``grad``, ``shard_map``); validation is the wrappers' job.
@@ -232,7 +246,9 @@ def solve(term, u0: Array, v0: Array, dt: Array, *, n_saves: int, save_every: in
             energies = saved[3]
             scale = jnp.maximum(scale, energy_scale(*energies))
             residual = (_total(energies) - energy0 + energies[3] - energies[4]) / scale
-            state = eqx.tree_at(lambda s: s.health, state, state.health.after_save(limits, residual, stepper.n0 + (c + 1) * save_every))
+            state = eqx.tree_at(
+                lambda s: s.health, state, state.health.after_save(limits, residual, stepper.n0 + (c + 1) * save_every)
+            )
         return (state, (energy0, scale)), saved
 
     state = stepper.init(u0, v0, history0)
@@ -240,7 +256,22 @@ def solve(term, u0: Array, v0: Array, dt: Array, *, n_saves: int, save_every: in
     energy0 = (None, None) if first[3] is None else (_total(first[3]), energy_scale(*first[3]))
     (state, _), rest = jax.lax.scan(chunk, (state, energy0), jnp.arange(n_saves))
     t, u, v, energies, observed = jax.tree.map(lambda a, b: jnp.concatenate([a[None], b]), first, rest)
-    kept = dict(zip(("kinetic", "potential", "work", "load_work", "collar_work", "dissipated"), energies)) if keeps_energies(save) else {}
+    kept = (
+        dict(zip(("kinetic", "potential", "work", "load_work", "collar_work", "dissipated"), energies))
+        if keeps_energies(save)
+        else {}
+    )
     h = state.health
-    return Solution(t=t, dt=dt, first_bad_step=h.step, bad_check=h.check, bad_value=h.value, u=u, v=v,
-                    history=state.history, observed=observed, kept=save, **kept)
+    return Solution(
+        t=t,
+        dt=dt,
+        first_bad_step=h.step,
+        bad_check=h.check,
+        bad_value=h.value,
+        u=u,
+        v=v,
+        history=state.history,
+        observed=observed,
+        kept=save,
+        **kept,
+    )

@@ -66,8 +66,13 @@ def versions() -> dict[str, str]:
     from .. import __version__
 
     return {
-        "peridax": __version__, "jax": jax.__version__, "numpy": np.__version__, "h5py": h5py.__version__,
-        "hdf5": h5py.version.hdf5_version, "python": sys.version.split()[0], "platform": platform.platform(),
+        "peridax": __version__,
+        "jax": jax.__version__,
+        "numpy": np.__version__,
+        "h5py": h5py.__version__,
+        "hdf5": h5py.version.hdf5_version,
+        "python": sys.version.split()[0],
+        "platform": platform.platform(),
         "device": str(jax.devices()[0]),
     }
 
@@ -152,7 +157,9 @@ def load(path: str | os.PathLike) -> Solution:
     def read(f):
         n, slot = committed(f)
         if n == 0:
-            raise ResultsError(f"{f.filename}: holds no completed save yet (the run stopped before its first chunk); `peridax resume` starts it")
+            raise ResultsError(
+                f"{f.filename}: holds no completed save yet (the run stopped before its first chunk); `peridax resume` starts it"
+            )
         out = {}
         for name in _ALWAYS_WRITTEN:  # a missing one is a damaged file (KeyError: reported by _read)
             f["solution"][name] if name in _SERIES else slot["solution"][name]
@@ -229,7 +236,12 @@ def write_xdmf(h5path: str | os.PathLike) -> Path:
 
     def describe(f):
         names = [f"solution/{k}" for k in ("u", "v")] + [f"fields/{k}" for k in f.get("fields", {})]
-        return f["solution/t"][: committed(f)[0]], f["grid/xy"].shape, f["grid"].attrs["shape"], {n: (f[n].shape, f[n].dtype.itemsize) for n in names}
+        return (
+            f["solution/t"][: committed(f)[0]],
+            f["grid/xy"].shape,
+            f["grid"].attrs["shape"],
+            {n: (f[n].shape, f[n].dtype.itemsize) for n in names},
+        )
 
     times, xy_shape, (nx, ny), datasets = _read(h5path, "the datasets for XDMF", describe)
     src = h5path.name

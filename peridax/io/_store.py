@@ -114,7 +114,17 @@ class ResultsWriter:
         self._fd = -1
 
     @classmethod
-    def create(cls, directory: str | os.PathLike, *, scene_text: str, name: str, info: dict, grid: dict, saves: int, overwrite: bool = False) -> ResultsWriter:
+    def create(
+        cls,
+        directory: str | os.PathLike,
+        *,
+        scene_text: str,
+        name: str,
+        info: dict,
+        grid: dict,
+        saves: int,
+        overwrite: bool = False,
+    ) -> ResultsWriter:
         """Start a new results file for ``saves`` saves after the initial state; refuse a folder holding another run unless ``overwrite``."""
         directory = Path(directory)
         _make_folder(directory)
@@ -155,7 +165,12 @@ class ResultsWriter:
         slot.update({f"checkpoint/{k}": v for k, v in checkpoint_arrays(checkpoint).items()})
         slot.update({f"solution/{k}": np.asarray(v) for k, v in solution_scalars(part).items()})
         if self.commits == 0:
-            size = os.path.getsize(self.path) + _MARGIN + sum(self.planned * v[0].nbytes for v in series.values()) + 2 * sum(v.nbytes for v in slot.values())
+            size = (
+                os.path.getsize(self.path)
+                + _MARGIN
+                + sum(self.planned * v[0].nbytes for v in series.values())
+                + 2 * sum(v.nbytes for v in slot.values())
+            )
             self._rewrite(lambda f: _first_commit(f, series, slot, self.planned), size)
             self._xdmf()
         else:
@@ -199,8 +214,10 @@ class ResultsWriter:
             raise ValueError(f"{name}: not in the results file's layout (every chunk must carry the fields of the first)")
         offset, dtype, shape = self._layout[name]
         inner = shape[1:] if row is not None else shape
-        if value.dtype != dtype or value.shape[row is not None:] != inner:
-            raise ValueError(f"{name}: a chunk of dtype {value.dtype} and shape {value.shape} does not fit the stored {dtype} {shape}")
+        if value.dtype != dtype or value.shape[row is not None :] != inner:
+            raise ValueError(
+                f"{name}: a chunk of dtype {value.dtype} and shape {value.shape} does not fit the stored {dtype} {shape}"
+            )
         data = np.ascontiguousarray(value).tobytes()
         at = offset + (row or 0) * int(np.prod(inner, dtype=np.int64)) * dtype.itemsize
         while data:
@@ -231,9 +248,15 @@ class ResultsWriter:
 
         def layout(f):
             if int(f.attrs.get("format_version", 0)) != FORMAT_VERSION:
-                raise ResultsError(f"{f.filename}: format version {f.attrs.get('format_version')} (this peridax writes {FORMAT_VERSION}); rerun it")
+                raise ResultsError(
+                    f"{f.filename}: format version {f.attrs.get('format_version')} (this peridax writes {FORMAT_VERSION}); rerun it"
+                )
             out = {}
-            f.visititems(lambda name, obj: out.__setitem__(name, (obj.id.get_offset(), obj.dtype, _shape(obj))) if _in_place(name, obj) else None)
+            f.visititems(
+                lambda name, obj: (
+                    out.__setitem__(name, (obj.id.get_offset(), obj.dtype, _shape(obj))) if _in_place(name, obj) else None
+                )
+            )
             return int(read_value(f["commits"])), committed(f)[0], int(f.attrs["saves_planned"]), out
 
         self.commits, self.saves, self.planned, self._layout = _read(self.path, "the commit state", layout)
@@ -251,7 +274,9 @@ class ResultsWriter:
 
 
 def _in_place(name: str, obj) -> bool:
-    return isinstance(obj, h5py.Dataset) and (name == "commits" or name.split("/")[0] in ("solution", "fields", "diagnostics", "slots"))
+    return isinstance(obj, h5py.Dataset) and (
+        name == "commits" or name.split("/")[0] in ("solution", "fields", "diagnostics", "slots")
+    )
 
 
 def _dataset(f: h5py.File, name: str, shape: tuple, dtype) -> h5py.Dataset:
@@ -282,8 +307,14 @@ def _shape(ds: h5py.Dataset) -> tuple:
 def _skeleton(f: h5py.File, scene_text: str, name: str, info: dict, grid: dict, planned: int) -> None:
     from . import versions
 
-    f.attrs.update(format=FORMAT, format_version=FORMAT_VERSION, status="running", scene_name=name, saves_planned=planned,
-                   scene_sha256=scene_hash(scene_text))
+    f.attrs.update(
+        format=FORMAT,
+        format_version=FORMAT_VERSION,
+        status="running",
+        scene_name=name,
+        saves_planned=planned,
+        scene_sha256=scene_hash(scene_text),
+    )
     f.attrs.update({f"version_{k}": v for k, v in versions().items()})
     describe_dataset(f.create_dataset("scene", data=scene_text))
     for key, value in info.items():
@@ -329,7 +360,9 @@ def _prepare(directory: Path, overwrite: bool) -> None:
                 f"{directory} already holds a run ({directory / RESULTS}); pass --overwrite to replace it, "
                 f"`peridax resume {directory}` to continue it, or choose another --out"
             )
-        raise ResultsError(f"{directory} holds files a run would replace ({', '.join(existing)}); pass --overwrite or choose another --out")
+        raise ResultsError(
+            f"{directory} holds files a run would replace ({', '.join(existing)}); pass --overwrite or choose another --out"
+        )
     for name in existing:
         (directory / name).unlink()
 
@@ -362,7 +395,11 @@ def _reserve_and_swap(tmp: Path, path: Path) -> None:
 def _write_failure(path: Path, e: OSError, done: int) -> str:
     reasons: dict[int | None, str] = {errno.ENOSPC: "the disk is full", errno.EFBIG: "the file-size limit is reached"}
     what = reasons.get(getattr(e, "errno", None), e.strerror or str(e))
-    detail = f" ({e.strerror})" if getattr(e, "errno", None) in (errno.ENOSPC, errno.EFBIG) and e.strerror and "needs" in e.strerror else ""
+    detail = (
+        f" ({e.strerror})"
+        if getattr(e, "errno", None) in (errno.ENOSPC, errno.EFBIG) and e.strerror and "needs" in e.strerror
+        else ""
+    )
     return (
         f"could not write to {path}: {what}{detail}. The file keeps the {done} saves completed before; "
         f"free space or fix the folder, then `peridax resume {path.parent}`"

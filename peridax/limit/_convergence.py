@@ -104,7 +104,9 @@ def convergence_study(
             raise ValueError(f"side / spacing must be an integer; got {side:g} / {hh:g} = {side / hh:g}")
         mat = eqx.tree_at(lambda m: m.horizon, material, jnp.asarray(e))
         grid = Grid((n, n), hh, "periodic")
-        u0, reference, region = _data(data, grid, mat, mode, amplitude, jump or 50 * math.sqrt(max(eps)) * float(mat.potential.rbar), band, fixed_eps)
+        u0, reference, region = _data(
+            data, grid, mat, mode, amplitude, jump or 50 * math.sqrt(max(eps)) * float(mat.potential.rbar), band, fixed_eps
+        )
         models = [Model(mat, grid, q) for q in quadratures]
         ratios[:, r] = [float(m.shear_modulus / mat.shear_modulus) for m in models]
         u, dt = _run(models, u0, time, saves, courant, per_spacing * hh)
@@ -115,8 +117,12 @@ def convergence_study(
             diff = (u[q][1:] - ref)[:, region]
             error[q, r] = np.linalg.norm(diff, axis=1) / np.linalg.norm((ref - static)[:, region], axis=1)
     x = h if fixed_eps else eps
-    rate = np.array([[np.polyfit(np.log(x), np.log(error[q, :, j]), 1)[0] if len(x) > 1 else np.nan
-                      for j in range(saves)] for q in range(len(quadratures))])
+    rate = np.array(
+        [
+            [np.polyfit(np.log(x), np.log(error[q, :, j]), 1)[0] if len(x) > 1 else np.nan for j in range(saves)]
+            for q in range(len(quadratures))
+        ]
+    )
     w = float(material.wave_speed) * _frequency_factor(data, mode, side)
     plateau = np.full((len(quadratures), saves), np.nan)
     if not fixed_eps:
@@ -168,7 +174,9 @@ def _data(data, grid: Grid, mat: Material, mode, amplitude, jump, band, fixed_ep
     dist = np.minimum(np.abs(y - 0.25), np.abs(y - 0.75)) * side
     region = dist > band * float(mat.horizon)
     if not region.any():
-        raise ValueError(f"band = {band:g} horizons leaves no node to measure at eps = {float(mat.horizon):g}; use a smaller band")
+        raise ValueError(
+            f"band = {band:g} horizons leaves no node to measure at eps = {float(mat.horizon):g}; use a smaller band"
+        )
     return static + phi, lambda t: static if t is None else static + math.cos(w * t) * phi, region
 
 
@@ -177,8 +185,16 @@ def _run(models: list[Model], u0, time, saves, courant, dt_max) -> tuple[list[np
     bases = [m.quadrature.removesuffix("_compatible") for m in models]
     # the quadratures of one base rule differ only by the factor G_h / G_h(raw areas): stack them on the plain model
     plain = {base: Model(models[bases.index(base)].material, models[0].grid, base) for base in dict.fromkeys(bases)}
-    stacks = {base: stack_models([eqx.tree_at(lambda m: m.area, p, p.area * (models[i].shear_modulus / p.shear_modulus))
-                                  for i, b in enumerate(bases) if b == base]) for base, p in plain.items()}
+    stacks = {
+        base: stack_models(
+            [
+                eqx.tree_at(lambda m: m.area, p, p.area * (models[i].shear_modulus / p.shear_modulus))
+                for i, b in enumerate(bases)
+                if b == base
+            ]
+        )
+        for base, p in plain.items()
+    }
     stable = min(float(np.min(stable_steps(st))) for st in stacks.values())
     sub = int(math.ceil(time / saves / min(courant * stable, dt_max)))
     u0 = jnp.asarray(u0)

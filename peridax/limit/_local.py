@@ -101,9 +101,22 @@ class LocalModel(eqx.Module):
         return self.grid.spacing / (math.sqrt(2.0) * jnp.sqrt(self.shear_modulus / self.density))
 
 
-def local_reference(local: LocalModel, u0, v0, *, dt, steps: int, save_every: int = 1, save="u", throw: bool = True,
-                    allow_unstable: bool = False, max_displacement: float | None = None,
-                    max_energy_residual: float | None = None, start_step: int = 0, **unsupported) -> Solution:
+def local_reference(
+    local: LocalModel,
+    u0,
+    v0,
+    *,
+    dt,
+    steps: int,
+    save_every: int = 1,
+    save="u",
+    throw: bool = True,
+    allow_unstable: bool = False,
+    max_displacement: float | None = None,
+    max_energy_residual: float | None = None,
+    start_step: int = 0,
+    **unsupported,
+) -> Solution:
     """Run the :class:`LocalModel` with the velocity-Verlet stepper of :func:`peridax.simulate`.
 
     Args:
@@ -119,8 +132,12 @@ def local_reference(local: LocalModel, u0, v0, *, dt, steps: int, save_every: in
     """
     if not isinstance(local, LocalModel):
         raise TypeError(f"local must be a peridax.limit.LocalModel, got {type(local).__name__}")
-    _checks.refuse("local_reference", {k: (None if v == "autodiff" else v) for k, v in unsupported.items()}, (),
-                   "the local wave equation has no loads, collar motion or bond history")
+    _checks.refuse(
+        "local_reference",
+        {k: (None if v == "autodiff" else v) for k, v in unsupported.items()},
+        (),
+        "the local wave equation has no loads, collar motion or bond history",
+    )
     for name, value in (("throw", throw), ("allow_unstable", allow_unstable)):
         _checks.flag(name, value)
     dtype = _checks.run_dtype({"u0": u0, "v0": v0})
@@ -133,8 +150,17 @@ def local_reference(local: LocalModel, u0, v0, *, dt, steps: int, save_every: in
     if not allow_unstable:
         _checks.stable_step(dt, local.stable_time_step, "local_reference", what="local.stable_time_step()")
     limits = Limits.make(max_displacement, max_energy_residual, dtype)
-    sol = _run_local(local, jnp.asarray(u0, dtype), jnp.asarray(v0, dtype), jnp.asarray(dt, dtype),
-                     steps // save_every, save_every, save, limits, jnp.asarray(start_step))
+    sol = _run_local(
+        local,
+        jnp.asarray(u0, dtype),
+        jnp.asarray(v0, dtype),
+        jnp.asarray(dt, dtype),
+        steps // save_every,
+        save_every,
+        save,
+        limits,
+        jnp.asarray(start_step),
+    )
     return report(sol, throw)
 
 
@@ -202,12 +228,14 @@ def mode_frequencies(model: Model, mode: tuple[int, int], dt: ArrayLike) -> Mode
     k = wave_vector(model.grid, mode)
     mat = model.material
     discrete = model.dispersion(k)
-    return ModeFrequencies(mat.wave_speed * jnp.linalg.norm(k), mat.dispersion(jnp.linalg.norm(k)), discrete,
-                           verlet_frequency(discrete, dt))
+    return ModeFrequencies(
+        mat.wave_speed * jnp.linalg.norm(k), mat.dispersion(jnp.linalg.norm(k)), discrete, verlet_frequency(discrete, dt)
+    )
 
 
-def eigenmode_solution(model: Model | LocalModel, mode: tuple[int, int], amplitude: float, t: ArrayLike,
-                       *, dt: ArrayLike | None = None) -> Float[Array, "... nx ny"]:
+def eigenmode_solution(
+    model: Model | LocalModel, mode: tuple[int, int], amplitude: float, t: ArrayLike, *, dt: ArrayLike | None = None
+) -> Float[Array, "... nx ny"]:
     """Exact linearized solution from ``u0 = standing_wave(mode, amplitude)``, ``v0 = 0``: ``cos(w t) u0``.
 
     ``w = model.dispersion(k)`` (periodic grids); with ``dt``, the Verlet frequency, so that the

@@ -166,7 +166,13 @@ class Setup:
 
     def simulate_kwargs(self) -> dict:
         """``dt``, ``steps``, ``save_every`` (one save per chunk), the loads, ``irreversible`` and the set limits."""
-        run = dict(dt=self.dt, steps=self.steps, save_every=self.steps_per_save, boundary_displacement=self.boundary_displacement, irreversible=self.irreversible)
+        run = dict(
+            dt=self.dt,
+            steps=self.steps,
+            save_every=self.steps_per_save,
+            boundary_displacement=self.boundary_displacement,
+            irreversible=self.irreversible,
+        )
         if self.body_force is not None:
             run["body_force"] = self.body_force
         return {**run, **self.limits}
@@ -175,7 +181,9 @@ class Setup:
         """Collar displacement at time ``t`` (what diagnostics see at a save), or ``None``."""
         if self.boundary_displacement is None:
             return None
-        return _evaluate(self.boundary_displacement, jnp.asarray(t, self.u0.dtype), self.model.collar_coordinates().astype(self.u0.dtype))
+        return _evaluate(
+            self.boundary_displacement, jnp.asarray(t, self.u0.dtype), self.model.collar_coordinates().astype(self.u0.dtype)
+        )
 
 
 @_compile.jit
@@ -194,8 +202,16 @@ def _quadrature(scene: Scene) -> str:
     s = scene.data
     fitted = s.get("material", {}).get("quadrature")
     if fitted is not None and s["quadrature"] not in ("partial_area", fitted):  # "partial_area": the default
-        raise SceneError(scene.source, [("quadrature", f"{s['quadrature']!r} differs from material.quadrature = {fitted!r}, "
-                                         "the rule the material was calibrated for")])
+        raise SceneError(
+            scene.source,
+            [
+                (
+                    "quadrature",
+                    f"{s['quadrature']!r} differs from material.quadrature = {fitted!r}, "
+                    "the rule the material was calibrated for",
+                )
+            ],
+        )
     return s["quadrature"] if fitted is None else fitted
 
 
@@ -222,8 +238,14 @@ def _build(scene: Scene) -> Setup:
     key = jax.random.PRNGKey(s["seed"])
     u0 = jax.jit(lambda key: _scene_fields.initial_displacement(s, grid, key))(key)
     return Setup(
-        scene=scene, model=model, u0=u0, v0=jnp.zeros_like(u0), dt=dt,
-        stable_time_step=stable, saves=saves, steps_per_save=per_save,
+        scene=scene,
+        model=model,
+        u0=u0,
+        v0=jnp.zeros_like(u0),
+        dt=dt,
+        stable_time_step=stable,
+        saves=saves,
+        steps_per_save=per_save,
         body_force=_scene_fields.body_force(s.get("loading", {}).get("body_force")),
         boundary_displacement=_scene_fields.collar(s, grid) if grid.boundary == "dirichlet" else None,
         key=key,
@@ -247,12 +269,23 @@ def _time_steps(scene: Scene, stable: float, dtype) -> tuple[int, float]:
     t, saves = scene.data["time"], scene.data["outputs"]["saves"]
     per_save = t["duration"] / (saves * t["dt_fraction"] * stable)
     if not math.isfinite(per_save) or saves * math.ceil(per_save) > STEP_LIMIT:
-        _refuse(scene.source, [("time.duration", f"gives {saves} saves x {per_save:.4g} steps at dt <= {t['dt_fraction']:g} x the stable step {stable:.4g} s: "
-                                f"more than {STEP_LIMIT} steps (the step counter is int32); got {t['duration']:g} s")])
+        _refuse(
+            scene.source,
+            [
+                (
+                    "time.duration",
+                    f"gives {saves} saves x {per_save:.4g} steps at dt <= {t['dt_fraction']:g} x the stable step {stable:.4g} s: "
+                    f"more than {STEP_LIMIT} steps (the step counter is int32); got {t['duration']:g} s",
+                )
+            ],
+        )
     per_save = max(1, math.ceil(per_save))
     dt = t["duration"] / (saves * per_save) if t["fit"] == "duration" else t["dt_fraction"] * stable
     if not _representable(dt, dtype) or dt == 0:
-        _refuse(scene.source, [("time.duration", f"gives dt = {dt:.4g} s, not a positive {np.dtype(dtype).name}; got {t['duration']:g} s")])
+        _refuse(
+            scene.source,
+            [("time.duration", f"gives dt = {dt:.4g} s, not a positive {np.dtype(dtype).name}; got {t['duration']:g} s")],
+        )
     return per_save, dt
 
 
@@ -272,8 +305,11 @@ def _field_errors(s: dict, dtype) -> list:
     values += [("initial.noise", initial.get("noise", 0.0))]
     values += [(f"loading.collar.{k}", loading["collar"][k]) for k in ("amplitude", "start")] if "collar" in loading else []
     values += [("loading.body_force.amplitude", loading["body_force"]["amplitude"])] if "body_force" in loading else []
-    return [(k, f"must be at most {bound:.4g} in magnitude (its square must be a finite {np.dtype(dtype).name}); got {v:g}")
-            for k, v in values if not _representable(v, dtype, bound)]
+    return [
+        (k, f"must be at most {bound:.4g} in magnitude (its square must be a finite {np.dtype(dtype).name}); got {v:g}")
+        for k, v in values
+        if not _representable(v, dtype, bound)
+    ]
 
 
 def _calibration_errors(s: dict, dtype) -> list:
@@ -285,12 +321,23 @@ def _calibration_errors(s: dict, dtype) -> list:
     density = c["shear_modulus"] / speed2 if speed2 > 0 else math.inf
     if _representable(density, dtype) and density > 0:
         return []
-    return [("calibration.wave_speed", f"gives the density G / c_s^2 = {density:.4g} kg/m^2, outside the {np.dtype(dtype).name} range "
-             f"[{float(np.finfo(dtype).tiny):.4g}, {float(np.finfo(dtype).max):.4g}]; got {c['wave_speed']:g} m/s")]
+    return [
+        (
+            "calibration.wave_speed",
+            f"gives the density G / c_s^2 = {density:.4g} kg/m^2, outside the {np.dtype(dtype).name} range "
+            f"[{float(np.finfo(dtype).tiny):.4g}, {float(np.finfo(dtype).max):.4g}]; got {c['wave_speed']:g} m/s",
+        )
+    ]
 
 
 def _range_errors(table: str, values: dict, dtype) -> list:
     """Material parameters (given in ``[material]``, or derived by the calibration) outside the dtype's range."""
     f = np.finfo(dtype)
-    return [(f"{table}.{k}" if table == "material" else table, f"gives {k} = {v:.4g}, outside the {np.dtype(dtype).name} range [{float(f.tiny):.4g}, {float(f.max):.4g}]")
-            for k, v in values.items() if not (_representable(v, dtype) and v > 0)]
+    return [
+        (
+            f"{table}.{k}" if table == "material" else table,
+            f"gives {k} = {v:.4g}, outside the {np.dtype(dtype).name} range [{float(f.tiny):.4g}, {float(f.max):.4g}]",
+        )
+        for k, v in values.items()
+        if not (_representable(v, dtype) and v > 0)
+    ]

@@ -74,11 +74,20 @@ def material(s: dict) -> Material:
     if "material" in s:
         m = s["material"]
         J = influence(m["influence"])
-        return Material(potential=_POTENTIALS[m["potential"]](fp0=m["fp0"], finf=m["finf"]), influence=J, horizon=m["horizon"], density=m["density"])
+        return Material(
+            potential=_POTENTIALS[m["potential"]](fp0=m["fp0"], finf=m["finf"]),
+            influence=J,
+            horizon=m["horizon"],
+            density=m["density"],
+        )
     c = s["calibration"]
     fit = calibrate(
-        shear_modulus=c["shear_modulus"], wave_speed=c["wave_speed"], energy_release_rate=c["energy_release_rate"],
-        horizon=c["horizon"], potential=c["potential"], influence=influence(c["influence"]),
+        shear_modulus=c["shear_modulus"],
+        wave_speed=c["wave_speed"],
+        energy_release_rate=c["energy_release_rate"],
+        horizon=c["horizon"],
+        potential=c["potential"],
+        influence=influence(c["influence"]),
     )
     return fit.material
 

@@ -88,7 +88,9 @@ def boolean(v):
 
 
 def pair(item: Callable[[Any], str | None], what: str):
-    return lambda v: None if isinstance(v, list) and len(v) == 2 and all(item(x) is None for x in v) else f"a pair [a, b] of {what}"
+    return lambda v: (
+        None if isinstance(v, list) and len(v) == 2 and all(item(x) is None for x in v) else f"a pair [a, b] of {what}"
+    )
 
 
 def choices_list(*allowed: str):
@@ -101,8 +103,10 @@ def numbers_list(v):
 
 
 def polyline(v):
-    ok = isinstance(v, list) and len(v) >= 2 and all(
-        isinstance(p, list) and len(p) == 2 and all(_is_number(c) and math.isfinite(c) for c in p) for p in v
+    ok = (
+        isinstance(v, list)
+        and len(v) >= 2
+        and all(isinstance(p, list) and len(p) == 2 and all(_is_number(c) and math.isfinite(c) for c in p) for p in v)
     )
     if not ok:
         return "a list of at least 2 points [x, y] (m)"
@@ -146,7 +150,11 @@ def npy_path(v):
 def influence(v):
     if v in ("constant", "linear"):
         return None
-    return None if v and numbers_list(v) is None else "'constant', 'linear' or a list of polynomial coefficients [c0, c1, ...] of J(q)"
+    return (
+        None
+        if v and numbers_list(v) is None
+        else "'constant', 'linear' or a list of polynomial coefficients [c0, c1, ...] of J(q)"
+    )
 
 
 POTENTIALS = ("exponential", "arctan", "rational")
@@ -221,7 +229,10 @@ SCHEMA = Table(
                 "cracks": Table(
                     array=True,
                     doc="pre-cracks: a jump across a polyline (peridax.fracture.crack_opening)",
-                    keys={"points": Key(polyline, "vertices (m); at least one inside the body"), "jump": Key(number(), "jump u+ - u- (m)")},
+                    keys={
+                        "points": Key(polyline, "vertices (m); at least one inside the body"),
+                        "jump": Key(number(), "jump u+ - u- (m)"),
+                    },
                 ),
                 "wave": Table(
                     doc="standing wave A sin(2 pi k1 x / Lx) sin(2 pi k2 y / Ly)",
@@ -257,10 +268,16 @@ SCHEMA = Table(
             required=True,
             doc="time stepping",
             keys={
-                "dt_fraction": Key(number(0.0, 1.0, open_low=True), "dt as a fraction of model.stable_time_step(), in (0, 1]", 0.5),
+                "dt_fraction": Key(
+                    number(0.0, 1.0, open_low=True), "dt as a fraction of model.stable_time_step(), in (0, 1]", 0.5
+                ),
                 "duration": Key(positive, "simulated time (s)"),
-                "fit": Key(choice("duration", "dt"), "'duration': dt shrinks so that the run ends at duration; "
-                           "'dt': dt = dt_fraction x the stable step, the run rounded up to whole saves", "duration"),
+                "fit": Key(
+                    choice("duration", "dt"),
+                    "'duration': dt shrinks so that the run ends at duration; "
+                    "'dt': dt = dt_fraction x the stable step, the run rounded up to whole saves",
+                    "duration",
+                ),
             },
         ),
         "outputs": Table(
@@ -337,7 +354,12 @@ def _walk_table(table: dict, spec: Table, path: str, errors: list) -> dict:
     if spec.one_of:
         present = [k for k in spec.one_of if k in table]
         if len(present) != 1:
-            errors.append((" / ".join(spec.one_of), f"exactly one of the tables {', '.join(f'[{k}]' for k in spec.one_of)} is required; got {len(present)}"))
+            errors.append(
+                (
+                    " / ".join(spec.one_of),
+                    f"exactly one of the tables {', '.join(f'[{k}]' for k in spec.one_of)} is required; got {len(present)}",
+                )
+            )
     return out
 
 
@@ -357,7 +379,12 @@ def _cross_checks(s: dict, errors: list) -> None:
         errors.append((where, f"must be smaller than the body's size {min(lx, ly):g} m; got {eps:g}"))
     for i, crack in enumerate(s.get("initial", {}).get("cracks", [])):
         if not any(0 <= x <= lx and 0 <= y <= ly for x, y in crack["points"]):
-            errors.append((f"initial.cracks[{i}].points", f"must put at least one vertex inside the body [0, {lx:g}] x [0, {ly:g}]; got {crack['points']}"))
+            errors.append(
+                (
+                    f"initial.cracks[{i}].points",
+                    f"must put at least one vertex inside the body [0, {lx:g}] x [0, {ly:g}]; got {crack['points']}",
+                )
+            )
     for i, line in enumerate(s["notch"]):
         if not _crosses_box(line, lx, ly):
             errors.append((f"notch[{i}]", f"must cross the body [0, {lx:g}] x [0, {ly:g}]; got {line}"))
@@ -385,7 +412,12 @@ def _check_mask_file(s: dict, base: Path | None, errors: list) -> None:
         errors.append(("mask.file", f"must be a readable .npy file; {path}: {e}"))
         return
     if dtype != np.bool_ or tuple(shape) != tuple(s["grid"]["shape"]):
-        errors.append(("mask.file", f"must hold a boolean array of shape grid.shape = {tuple(s['grid']['shape'])}; {path} holds {dtype} {tuple(shape)}"))
+        errors.append(
+            (
+                "mask.file",
+                f"must hold a boolean array of shape grid.shape = {tuple(s['grid']['shape'])}; {path} holds {dtype} {tuple(shape)}",
+            )
+        )
 
 
 def _crosses_box(points: list, lx: float, ly: float) -> bool:

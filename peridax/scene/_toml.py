@@ -69,7 +69,9 @@ def set_key(scene: dict, dotted: str, value: Any) -> None:
     for i, part in enumerate(parts):
         if isinstance(node, list) and not _is_value_list(node):
             if not part.isdigit() or int(part) >= len(node):
-                raise SceneError("--set", [(dotted, f"{part!r} is not an index of the array {'.'.join(parts[:i])} (0 to {len(node) - 1})")])
+                raise SceneError(
+                    "--set", [(dotted, f"{part!r} is not an index of the array {'.'.join(parts[:i])} (0 to {len(node) - 1})")]
+                )
             if i == len(parts) - 1:
                 raise SceneError("--set", [(dotted, "cannot replace a whole table in an array; set one of its keys")])
             node = node[int(part)]
