@@ -58,6 +58,7 @@ def main(argv=None) -> dict:
     parser.add_argument("--grids", type=int, nargs="*", default=[256, 512])
     parser.add_argument("--steps", type=int, default=50)
     args = parser.parse_args(argv)
+    jax.config.update("jax_enable_x64", True)  # the float64 rows are float64; float32 arrays stay float32
     rows = [run_styles(n, 3, args.steps, d) for n in args.grids for d in (np.float32, np.float64)]
     print(
         markdown_table(
