@@ -52,19 +52,28 @@ _GROUP = 16
 _FIELDS = 8
 
 
-def machine_memory() -> int | None:
-    """Total physical memory of this machine in bytes (``/proc/meminfo``, else ``os.sysconf``), ``None`` if unknown."""
+def host_memory(kind: str = "MemTotal") -> int | None:
+    """The host's ``kind`` memory in bytes: ``"MemTotal"`` (physical) or ``"MemAvailable"``.
+
+    From ``/proc/meminfo``, else ``os.sysconf`` (``SC_PHYS_PAGES`` / ``SC_AVPHYS_PAGES``); ``None`` if unknown.
+    """
     try:
         with open("/proc/meminfo") as f:
             for line in f:
-                if line.startswith("MemTotal:"):
+                if line.startswith(f"{kind}:"):
                     return int(line.split()[1]) * 1024
     except OSError:
         pass
     try:
-        return os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
+        pages = "SC_PHYS_PAGES" if kind == "MemTotal" else "SC_AVPHYS_PAGES"
+        return os.sysconf("SC_PAGE_SIZE") * os.sysconf(pages)
     except (AttributeError, ValueError, OSError):
         return None
+
+
+def machine_memory() -> int | None:
+    """Total physical memory of this machine in bytes, ``None`` if unknown."""
+    return host_memory("MemTotal")
 
 
 def memory_estimate(grid: Grid, count: int, pad: int, *, cut: bool) -> int:

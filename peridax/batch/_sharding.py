@@ -20,7 +20,6 @@ them like local ones.
 
 from __future__ import annotations
 
-import os
 from collections.abc import Sequence
 from typing import Any
 
@@ -32,6 +31,7 @@ from jax.sharding import Mesh, NamedSharding, PartitionSpec
 from jaxtyping import Array
 
 from .. import _checks, _compile
+from .._bonds import host_memory
 from .._grid import Grid
 from .._model import Model
 from ..integrate import _simulate as _integrate
@@ -75,14 +75,7 @@ def available_memory(device) -> int | None:
     stats = device.memory_stats() if hasattr(device, "memory_stats") else None
     if stats and "bytes_limit" in stats:
         return int(stats["bytes_limit"]) - int(stats.get("bytes_in_use", 0))
-    try:
-        with open("/proc/meminfo") as f:
-            for line in f:
-                if line.startswith("MemAvailable:"):
-                    return int(line.split()[1]) * 1024
-    except OSError:
-        pass
-    return os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_AVPHYS_PAGES") if hasattr(os, "sysconf") else None
+    return host_memory("MemAvailable")
 
 
 DECOMPOSED_SAVES = ("u", "uv", "norm")
