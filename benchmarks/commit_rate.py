@@ -27,6 +27,7 @@ sys.path.insert(0, str(ROOT))
 import peridax as pdx  # noqa: E402
 from peridax import cli, io  # noqa: E402
 from peridax import scene as _scene  # noqa: E402
+from peridax.cli import _execute  # noqa: E402
 
 
 def measure(saves: int, block: int, directory: Path, commits_only: bool) -> list[dict]:
@@ -47,7 +48,7 @@ def measure(saves: int, block: int, directory: Path, commits_only: bool) -> list
         scene_text=scene.text,
         name=scene.name,
         info=cli.describe(setup),
-        grid=cli._grid_record(setup),
+        grid=_execute.grid_record(setup),
         saves=setup.saves,
     )
     chunks = pdx.integrate.simulate_chunks(setup.model, setup.u0, setup.v0, dt=setup.dt, chunks=setup.saves, steps_per_chunk=1)
@@ -56,9 +57,9 @@ def measure(saves: int, block: int, directory: Path, commits_only: bool) -> list
         chunks = (first if c == 0 else second for c in range(setup.saves))
     rows, commit, start = [], 0.0, time.perf_counter()
     for c, part in enumerate(chunks):
-        fields, diagnostics = cli._diagnose(setup, part)
+        fields, diagnostics = _execute._diagnose(setup, part)
         t0 = time.perf_counter()
-        writer.append(part, fields=fields, diagnostics=diagnostics, checkpoint=cli._checkpoint(setup, part, c + 1))
+        writer.append(part, fields=fields, diagnostics=diagnostics, checkpoint=_execute._checkpoint(setup, part, c + 1))
         commit += time.perf_counter() - t0
         if (c + 1) % block == 0:
             wall = time.perf_counter() - start

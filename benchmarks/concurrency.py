@@ -31,6 +31,7 @@ sys.path.insert(0, str(ROOT))
 import peridax as pdx  # noqa: E402
 from peridax import cli, io  # noqa: E402
 from peridax import scene as _scene  # noqa: E402
+from peridax.cli import _execute  # noqa: E402
 
 SCENE = ("grid.shape=[24,24]", "material.horizon=0.125", "time.duration=2.0", "outputs.saves=2000", "outputs.figures=false")
 
@@ -43,7 +44,7 @@ def interrupted_run(directory: Path) -> None:
         scene_text=setup.scene.text,
         name=setup.scene.name,
         info=cli.describe(setup),
-        grid=cli._grid_record(setup),
+        grid=_execute.grid_record(setup),
         saves=setup.saves,
     )
     part = next(
@@ -53,8 +54,8 @@ def interrupted_run(directory: Path) -> None:
             )
         )
     )
-    fields, diagnostics = cli._diagnose(setup, part)
-    w.append(part, fields=fields, diagnostics=diagnostics, checkpoint=cli._checkpoint(setup, part, 1))
+    fields, diagnostics = _execute._diagnose(setup, part)
+    w.append(part, fields=fields, diagnostics=diagnostics, checkpoint=_execute._checkpoint(setup, part, 1))
     w.close()
 
 

@@ -17,6 +17,7 @@ import pytest
 import peridax as pdx
 from peridax import cli, io
 from peridax import scene as _scene
+from peridax.cli import _execute
 from peridax.integrate._chunks import concatenate
 from peridax.io import _lock, _store
 
@@ -37,7 +38,7 @@ def _write_run(setup, directory, *, stop_after=None, checkpoint=None):
             scene_text=setup.scene.text,
             name=setup.scene.name,
             info=cli.describe(setup),
-            grid=cli._grid_record(setup),
+            grid=_execute.grid_record(setup),
             saves=setup.saves,
         )
         u, v, start, work = setup.u0, setup.v0, 0, (0.0, 0.0)
@@ -57,9 +58,9 @@ def _write_run(setup, directory, *, stop_after=None, checkpoint=None):
         boundary_displacement=setup.boundary_displacement,
     )
     for c, part in enumerate(chunks, start=start):
-        fields, diagnostics = cli._diagnose(setup, part)
+        fields, diagnostics = _execute._diagnose(setup, part)
         try:
-            writer.append(part, fields=fields, diagnostics=diagnostics, checkpoint=cli._checkpoint(setup, part, c + 1))
+            writer.append(part, fields=fields, diagnostics=diagnostics, checkpoint=_execute._checkpoint(setup, part, c + 1))
         except BaseException:
             writer.close()
             raise
@@ -238,7 +239,7 @@ def test_a_folder_held_by_a_live_process_is_refused_naming_it(setup, run, tmp_pa
             io.ResultsWriter.reopen(directory)
         with pytest.raises(io.ResultsError, match=rf"pid {holder.pid}"):
             io.ResultsWriter.create(
-                directory, scene_text=setup.scene.text, name="x", info={}, grid=cli._grid_record(setup), saves=4, overwrite=True
+                directory, scene_text=setup.scene.text, name="x", info={}, grid=_execute.grid_record(setup), saves=4, overwrite=True
             )
         assert io.completed_saves(directory) == setup.saves + 1  # --overwrite deleted nothing under a live holder
     finally:
@@ -274,7 +275,7 @@ def test_overwrite_deletes_only_the_files_peridax_writes(setup, run, tmp_path):
         scene_text=setup.scene.text,
         name=setup.scene.name,
         info=cli.describe(setup),
-        grid=cli._grid_record(setup),
+        grid=_execute.grid_record(setup),
         saves=setup.saves,
         overwrite=True,
     )
@@ -312,7 +313,7 @@ def test_a_commit_writes_only_its_chunk(setup, tmp_path, monkeypatch):
     row = sum(np.asarray(v)[0].nbytes for v in _store.solution_series(part).values()) + 20 * 20 * 8 + 8  # + damage, crack length
     slot = (
         8
-        + sum(v.nbytes for v in _store.checkpoint_arrays(cli._checkpoint(setup, part, 2)).values())
+        + sum(v.nbytes for v in _store.checkpoint_arrays(_execute._checkpoint(setup, part, 2)).values())
         + sum(np.asarray(v).nbytes for v in _store.solution_scalars(part).values())
     )
     assert sizes == [row + slot + 8] * (setup.saves - 1) and len(set(per_commit)) == 1

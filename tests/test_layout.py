@@ -62,22 +62,12 @@ def test_every_module_is_a_python_file_found():
     assert (ROOT / "__init__.py").is_file() and len(list(ROOT.rglob("*.py"))) > 10
 
 
-# over the limit since ruff format exploded their long calls; to be split along their seams
-OVER_LIMIT_TODAY = ["batch/_sweep.py", "cli.py", "io/_store.py", "scene/_schema.py"]
-
-
 def _over_limit() -> list[str]:
     return sorted(str(p.relative_to(ROOT)) for p in ROOT.rglob("*.py") if len(p.read_text().splitlines()) > LIMIT)
 
 
-@pytest.mark.xfail(bool(OVER_LIMIT_TODAY), reason=f"over {LIMIT} lines: {', '.join(OVER_LIMIT_TODAY)}", strict=True)
 def test_no_module_over_400_lines():
     assert not _over_limit(), f"modules over {LIMIT} lines: {_over_limit()}"
-
-
-def test_the_offenders_listed_are_the_offenders():
-    """While the 400-line test is marked xfail, its list names exactly the modules over the limit."""
-    assert _over_limit() == sorted(OVER_LIMIT_TODAY)
 
 
 def test_subpackages_are_reachable_from_the_top_level():

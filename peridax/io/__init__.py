@@ -24,12 +24,10 @@ import numpy as np
 from ..integrate._simulate import Solution
 from ..scene._errors import SceneError
 from ._errors import ResultsError
+from ._files import FIGURES, RESULTS, XDMF
 from ._store import (
-    FIGURES,
     FORMAT,
     FORMAT_VERSION,
-    RESULTS,
-    XDMF,
     Checkpoint,
     ResultsWriter,
     checkpoint_from,

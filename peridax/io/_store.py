@@ -24,10 +24,8 @@ full disk or a file-size limit is met there, with a clear error, not inside HDF5
 
 from __future__ import annotations
 
-import errno
 import hashlib
 import os
-import resource
 import shutil
 from collections.abc import Callable
 from dataclasses import dataclass, fields
@@ -40,12 +38,10 @@ import numpy as np
 from .._units import units
 from ..integrate._simulate import Solution
 from ._errors import ResultsError
+from ._files import RESULTS, XDMF, check_room, make_folder, prepare, reserve_and_swap, write_failure
 from ._lock import FolderLock, acquire
 
 FORMAT, FORMAT_VERSION = "peridax-results", 2
-RESULTS, XDMF = "results.h5", "results.xdmf"
-FIGURES = ("fields.png", "crack.png", "energy.png", "residual.png")
-WRITTEN = (RESULTS, RESULTS + ".tmp", XDMF, XDMF + ".tmp", *FIGURES, *(f[:-4] + ".tmp.png" for f in FIGURES))
 _NOT_TIME_SERIES = ("dt", "first_bad_step", "bad_check", "bad_value", "history")
 _NOT_STORED = ("observed", "kept")  # reduced saves and the save request: a chunked run keeps the full state
 _MARGIN = 64 * 1024  # HDF5 metadata beyond the raw data, plus room for the status commit
@@ -127,10 +123,10 @@ class ResultsWriter:
     ) -> ResultsWriter:
         """Start a new results file for ``saves`` saves after the initial state; refuse a folder holding another run unless ``overwrite``."""
         directory = Path(directory)
-        _make_folder(directory)
+        make_folder(directory)
         w = cls(directory, acquire(directory))
         try:
-            _prepare(directory, overwrite)
+            prepare(directory, overwrite)
             size = sum(np.asarray(grid[k]).nbytes for k in ("x", "y", "xy", "mask")) + len(scene_text.encode()) + _MARGIN
             w._rewrite(lambda f: _skeleton(f, scene_text, name, info, grid, saves + 1), size, fresh=True)
         except BaseException:
@@ -206,7 +202,7 @@ class ResultsWriter:
             self._pwrite("commits", np.asarray(self.commits + 1, np.int64))
             os.fsync(self._fd)
         except OSError as e:
-            raise ResultsError(_write_failure(self.path, e, self.saves)) from None
+            raise ResultsError(write_failure(self.path, e, self.saves)) from None
         self.commits, self.saves = self.commits + 1, int(slot["saves_completed"])
 
     def _pwrite(self, name: str, value: np.ndarray, row: int | None = None) -> None:
@@ -228,15 +224,15 @@ class ResultsWriter:
         """Copy and swap: ``write`` into a copy of the file (or a fresh one), reserve its space, fsync, replace."""
         tmp = self.path.with_name(RESULTS + ".tmp")
         try:
-            _check_room(self.path, size)
+            check_room(self.path, size)
             if not fresh:
                 shutil.copyfile(self.path, tmp)
             with h5py.File(tmp, "w" if fresh else "r+", libver="latest") as f:
                 write(f)
-            _reserve_and_swap(tmp, self.path)
+            reserve_and_swap(tmp, self.path)
         except OSError as e:
             tmp.unlink(missing_ok=True)
-            raise ResultsError(_write_failure(self.path, e, self.saves)) from None
+            raise ResultsError(write_failure(self.path, e, self.saves)) from None
         except BaseException:  # Ctrl-C: results.h5 is untouched, and no temporary file is left
             tmp.unlink(missing_ok=True)
             raise
@@ -270,7 +266,7 @@ class ResultsWriter:
         try:
             write_xdmf(self.path)
         except OSError as e:
-            raise ResultsError(_write_failure(self.path.with_name(XDMF), e, self.saves)) from None
+            raise ResultsError(write_failure(self.path.with_name(XDMF), e, self.saves)) from None
 
 
 def _in_place(name: str, obj) -> bool:
@@ -339,68 +335,3 @@ def _first_commit(f: h5py.File, series: dict, slot: dict, planned: int) -> None:
 
 def scene_hash(text: str) -> str:
     return hashlib.sha256(text.encode("utf-8")).hexdigest()
-
-
-def _make_folder(directory: Path) -> None:
-    try:
-        directory.mkdir(parents=True, exist_ok=True)
-        probe = directory / f".peridax-write-test-{os.getpid()}"  # per process: two starting runs do not race
-        probe.write_bytes(b"")
-        probe.unlink()
-    except OSError as e:
-        raise ResultsError(f"cannot write to the output folder {directory}: {e.strerror or e}") from None
-
-
-def _prepare(directory: Path, overwrite: bool) -> None:
-    """Refuse a folder holding files a run writes unless ``overwrite``; then delete only those files."""
-    existing = [n for n in WRITTEN if (directory / n).exists()]
-    if existing and not overwrite:
-        if RESULTS in existing:
-            raise ResultsError(
-                f"{directory} already holds a run ({directory / RESULTS}); pass --overwrite to replace it, "
-                f"`peridax resume {directory}` to continue it, or choose another --out"
-            )
-        raise ResultsError(
-            f"{directory} holds files a run would replace ({', '.join(existing)}); pass --overwrite or choose another --out"
-        )
-    for name in existing:
-        (directory / name).unlink()
-
-
-def _check_room(path: Path, size: int) -> None:
-    """Raise ENOSPC / EFBIG before HDF5 starts writing a file of about ``size`` bytes that cannot fit."""
-    limit = resource.getrlimit(resource.RLIMIT_FSIZE)[0]
-    if limit != resource.RLIM_INFINITY and size > limit:
-        raise OSError(errno.EFBIG, f"the file needs about {size} bytes, over the file-size limit of {limit} bytes (ulimit -f)")
-    st = os.statvfs(path.parent)
-    if size > st.f_bavail * st.f_frsize:
-        raise OSError(errno.ENOSPC, f"the file needs about {size} bytes, {st.f_bavail * st.f_frsize} are free")
-
-
-def _reserve_and_swap(tmp: Path, path: Path) -> None:
-    fd = os.open(tmp, os.O_RDWR)
-    try:
-        os.posix_fallocate(fd, 0, os.fstat(fd).st_size)
-        os.fsync(fd)
-    finally:
-        os.close(fd)
-    os.replace(tmp, path)
-    dfd = os.open(path.parent, os.O_RDONLY)
-    try:
-        os.fsync(dfd)
-    finally:
-        os.close(dfd)
-
-
-def _write_failure(path: Path, e: OSError, done: int) -> str:
-    reasons: dict[int | None, str] = {errno.ENOSPC: "the disk is full", errno.EFBIG: "the file-size limit is reached"}
-    what = reasons.get(getattr(e, "errno", None), e.strerror or str(e))
-    detail = (
-        f" ({e.strerror})"
-        if getattr(e, "errno", None) in (errno.ENOSPC, errno.EFBIG) and e.strerror and "needs" in e.strerror
-        else ""
-    )
-    return (
-        f"could not write to {path}: {what}{detail}. The file keeps the {done} saves completed before; "
-        f"free space or fix the folder, then `peridax resume {path.parent}`"
-    )
