@@ -81,13 +81,10 @@ class Polynomial(AbstractInfluence):
         return self._coeffs
 
     def __check_init__(self):
-        c = self._coeffs
-        if c.ndim != 1 or c.shape[0] < 1:
-            raise ValueError(f"coeffs must be a non-empty 1-D array, got shape {c.shape}")
-        if not _checks.is_concrete(c):
+        a = _concrete_vector("coeffs", self._coeffs)
+        if a is None:
             return
-        _checks.finite("coeffs", c)
-        a = np.asarray(c, dtype=np.float64)
+        _checks.finite("coeffs", a)
         q = np.linspace(0.0, 1.0, 1025)
         values = np.polynomial.polynomial.polyval(q, a)
         if np.any(values < -1e-12 * np.max(np.abs(a))):
@@ -111,18 +108,22 @@ class Bernstein(AbstractInfluence):
     weights: Float[Array, " n"] = eqx.field(converter=jnp.asarray)
 
     def __check_init__(self):
-        w = self.weights
-        if w.ndim != 1 or w.shape[0] < 1:
-            raise ValueError(f"weights must be a non-empty 1-D array, got shape {w.shape}")
-        if not _checks.is_concrete(w):
+        a = _concrete_vector("weights", self.weights)
+        if a is None:
             return
-        a = np.asarray(w, dtype=np.float64)
         if not np.all(np.isfinite(a)) or np.any(a < 0) or not np.any(a > 0):
             raise ValueError(f"weights must be finite, >= 0 and not all 0 (so that J >= 0 on [0, 1]), got {a}")
 
     @property
     def coeffs(self):
         return self.weights @ jnp.asarray(_bernstein_to_monomial(self.weights.shape[0] - 1), self.weights.dtype)
+
+
+def _concrete_vector(name: str, x: Array) -> np.ndarray | None:
+    """``x`` as a float64 vector once it is known (``None`` while traced); refuse anything but a non-empty 1-D array."""
+    if x.ndim != 1 or x.shape[0] < 1:
+        raise ValueError(f"{name} must be a non-empty 1-D array, got shape {x.shape}")
+    return np.asarray(x, dtype=np.float64) if _checks.is_concrete(x) else None
 
 
 def _bernstein_to_monomial(n: int) -> np.ndarray:

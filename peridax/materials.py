@@ -67,37 +67,42 @@ class MaterialData:
 
 _MODE = "I (plane strain, from K_IC); mode III toughness is not tabulated for this material"
 
-TABLE: dict[str, MaterialData] = {
-    "pmma": MaterialData(
-        name="PMMA (cast acrylic)",
-        young_modulus=3.0e9,
-        poisson_ratio=0.35,
-        density=1190.0,
-        fracture_toughness=1.0e6,
-        mode=_MODE,
-        source="typical handbook values: E about 3 GPa, nu about 0.35, density 1190 kg/m^3, K_IC about 1 MPa m^1/2 "
+_ROWS = (  # key, name, E (Pa), nu, density (kg/m^3), K_IC (Pa m^1/2), source
+    (
+        "pmma",
+        "PMMA (cast acrylic)",
+        3.0e9,
+        0.35,
+        1190.0,
+        1.0e6,
+        "typical handbook values: E about 3 GPa, nu about 0.35, density 1190 kg/m^3, K_IC about 1 MPa m^1/2 "
         "(range roughly 0.7-1.6). Quasi-static modulus: ultrasonic shear waves in PMMA run faster (about 1.3-1.4 km/s), "
         "because the polymer is viscoelastic",
     ),
-    "soda_lime_glass": MaterialData(
-        name="soda-lime glass",
-        young_modulus=72.0e9,
-        poisson_ratio=0.22,
-        density=2500.0,
-        fracture_toughness=0.75e6,
-        mode=_MODE,
-        source="typical handbook values: E about 70-72 GPa, nu about 0.22, density about 2500 kg/m^3, K_IC about 0.75 MPa m^1/2",
+    (
+        "soda_lime_glass",
+        "soda-lime glass",
+        72.0e9,
+        0.22,
+        2500.0,
+        0.75e6,
+        "typical handbook values: E about 70-72 GPa, nu about 0.22, density about 2500 kg/m^3, K_IC about 0.75 MPa m^1/2",
     ),
-    "aluminium_7075_t6": MaterialData(
-        name="aluminium alloy 7075-T6",
-        young_modulus=71.7e9,
-        poisson_ratio=0.33,
-        density=2810.0,
-        fracture_toughness=25.0e6,
-        mode=_MODE,
-        source="typical handbook values: E 71.7 GPa, nu 0.33, density 2810 kg/m^3; K_IC about 25 MPa m^1/2 "
+    (
+        "aluminium_7075_t6",
+        "aluminium alloy 7075-T6",
+        71.7e9,
+        0.33,
+        2810.0,
+        25.0e6,
+        "typical handbook values: E 71.7 GPa, nu 0.33, density 2810 kg/m^3; K_IC about 25 MPa m^1/2 "
         "(tabulated between about 20 and 29 depending on product form and crack orientation)",
     ),
+)
+
+TABLE: dict[str, MaterialData] = {
+    key: MaterialData(name, young, nu, density, toughness, _MODE, source)
+    for key, name, young, nu, density, toughness, source in _ROWS
 }
 
 

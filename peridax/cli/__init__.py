@@ -54,61 +54,6 @@ def main(argv: list[str] | None = None) -> int:
         return 1
 
 
-def _parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="peridax", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--version", action="version", version=f"peridax {__version__}")
-    sub = p.add_subparsers(title="commands", metavar="COMMAND", required=True)
-    run = sub.add_parser(
-        "run",
-        help="run a scene (default: the mode III edge crack)",
-        description="Run a scene and write results.h5, results.xdmf and figures into DIR.",
-    )
-    run.add_argument(
-        "scene",
-        nargs="?",
-        default=None,
-        metavar="SCENE",
-        help="embedded scene name or TOML file (default: %(default)s -> mode3_edge_crack)",
-    )
-    run.add_argument("--out", metavar="DIR", help="output folder (default: runs/<scene name>)")
-    run.add_argument(
-        "--set",
-        dest="overrides",
-        action="append",
-        default=[],
-        metavar="KEY=VALUE",
-        help="override a scene key, e.g. --set grid.shape=[64,64] (TOML value syntax)",
-    )
-    run.add_argument("--overwrite", action="store_true", help="replace a run already in DIR")
-    run.set_defaults(command=cmd_run)
-    scenes = sub.add_parser("scenes", help="list the embedded scenes", description="List the embedded scenes.")
-    scenes.set_defaults(command=cmd_scenes)
-    show = sub.add_parser(
-        "show",
-        help="print a scene's TOML (to copy and edit)",
-        description="Print an embedded scene, a scene file, or the scene stored in a results folder.",
-    )
-    show.add_argument("scene", metavar="SCENE", help="embedded scene name, TOML file, or results folder")
-    show.set_defaults(command=cmd_show)
-    resume = sub.add_parser(
-        "resume",
-        help="continue an interrupted run",
-        description="Continue the run in DIR from its last completed chunk (bit for bit what the uninterrupted run computes).",
-    )
-    resume.add_argument("directory", metavar="DIR", help="folder holding results.h5")
-    resume.set_defaults(command=cmd_resume)
-    plot = sub.add_parser(
-        "plot",
-        help="redraw the figures of a run",
-        description="Redraw fields.png, crack.png, energy.png and residual.png from DIR/results.h5.",
-    )
-    plot.add_argument("directory", metavar="DIR", help="folder holding results.h5")
-    plot.add_argument("--times", type=float, nargs="+", metavar="T", help="times (s) of the field snapshots")
-    plot.set_defaults(command=cmd_plot)
-    add_calibrate(sub)
-    return p
-
-
 # -- commands ---------------------------------------------------------------------------------------
 
 
@@ -230,3 +175,67 @@ def cmd_plot(args) -> int:
     paths = redraw(setup, info.path, np.asarray(sol.t), args.times)
     print("figures: " + ", ".join(str(p) for p in paths))
     return 0
+
+
+# -- the parser -------------------------------------------------------------------------------------
+
+_COMMANDS = (  # name, handler, help, description, positional (name, metavar, help) or None
+    (
+        "run",
+        cmd_run,
+        "run a scene (default: the mode III edge crack)",
+        "Run a scene and write results.h5, results.xdmf and figures into DIR.",
+        None,
+    ),
+    ("scenes", cmd_scenes, "list the embedded scenes", "List the embedded scenes.", None),
+    (
+        "show",
+        cmd_show,
+        "print a scene's TOML (to copy and edit)",
+        "Print an embedded scene, a scene file, or the scene stored in a results folder.",
+        ("scene", "SCENE", "embedded scene name, TOML file, or results folder"),
+    ),
+    (
+        "resume",
+        cmd_resume,
+        "continue an interrupted run",
+        "Continue the run in DIR from its last completed chunk (bit for bit what the uninterrupted run computes).",
+        ("directory", "DIR", "folder holding results.h5"),
+    ),
+    (
+        "plot",
+        cmd_plot,
+        "redraw the figures of a run",
+        "Redraw fields.png, crack.png, energy.png and residual.png from DIR/results.h5.",
+        ("directory", "DIR", "folder holding results.h5"),
+    ),
+)
+
+
+def _parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="peridax", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--version", action="version", version=f"peridax {__version__}")
+    sub = p.add_subparsers(title="commands", metavar="COMMAND", required=True)
+    commands = {}
+    for name, handler, help, description, positional in _COMMANDS:
+        commands[name] = sub.add_parser(name, help=help, description=description)
+        commands[name].set_defaults(command=handler)
+        if positional:
+            commands[name].add_argument(positional[0], metavar=positional[1], help=positional[2])
+    run = commands["run"]
+    run.add_argument(
+        "scene", nargs="?", default=None, metavar="SCENE", help="embedded scene name or TOML file (default: mode3_edge_crack)"
+    )
+    run.add_argument("--out", metavar="DIR", help="output folder (default: runs/<scene name>)")
+    run.add_argument(
+        "--set",
+        dest="overrides",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="override a scene key, e.g. --set grid.shape=[64,64] (TOML value syntax)",
+    )
+    run.add_argument("--overwrite", action="store_true", help="replace a run already in DIR")
+    commands["plot"].add_argument("--times", type=float, nargs="+", metavar="T", help="times (s) of the field snapshots")
+    add_calibrate(sub)
+    return p
