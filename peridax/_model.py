@@ -35,6 +35,8 @@ from ._grid import Grid
 from ._material import Material
 from ._stencil import COMPATIBLE_SUFFIX, QUADRATURES, build_stencil
 
+Polyline = ArrayLike | Sequence[Sequence[float]]  # points (x, y) in m: an (n, 2) array or nested lists
+
 
 class Model(eqx.Module):
     """Material + grid + quadrature: the discrete peridynamic model.
@@ -67,7 +69,7 @@ class Model(eqx.Module):
         quadrature: str = "partial_area",
         *,
         stencil_radius: int | None = None,
-        notch: ArrayLike | Sequence[ArrayLike] | None = None,
+        notch: Polyline | Sequence[Polyline] | None = None,
     ):
         if not isinstance(material, Material):
             raise TypeError(f"material must be a peridax.Material, got {type(material).__name__}")
@@ -256,8 +258,8 @@ def _symbol(model: Model, k: Array) -> Array:
     return jnp.sum(coef * 2.0 * jnp.sin(0.5 * phase) ** 2, axis=-1)
 
 
-def _polylines(notch) -> list:
-    """One polyline ``(n, 2)`` as ``[notch]``; a list of polylines (of any lengths) as it is."""
+def _polylines(notch) -> list[np.ndarray]:
+    """One polyline ``(n, 2)`` as ``[notch]``; a list of polylines (of any lengths) as a list; points as float arrays."""
     first = notch[0] if len(notch) else None
     several = isinstance(notch, (list, tuple)) and first is not None and np.ndim(first) == 2
-    return list(notch) if several else [notch]
+    return [np.asarray(p, dtype=np.float64) for p in (notch if several else [notch])]
