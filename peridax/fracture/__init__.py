@@ -1,4 +1,4 @@
-"""Fracture: damage, broken bonds, the crack set, its length and tips, nucleation, the LEFM energy, notches and pre-cracks."""
+"""Fracture: damage, broken bonds, the crack set, its length and tips, nucleation, the LEFM energy, notches and pre-cracks, the strip's Griffith threshold."""
 
 from .._irreversible import bond_history as bond_history
 from ._crackfield import crack_path_length as crack_path_length
@@ -29,3 +29,6 @@ from ._experiments import nucleation_plate as nucleation_plate
 from ._experiments import nucleation_report as nucleation_report
 from ._experiments import nucleation_scene as nucleation_scene
 from ._experiments import track_crack as track_crack
+from ._strip import notched_strip as notched_strip
+from ._strip import strip_energy as strip_energy
+from ._strip import strip_threshold as strip_threshold
