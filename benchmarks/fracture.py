@@ -185,8 +185,8 @@ def _griffith_parts(model, u):
     return lefm, (lefm - crack) - (model.energy(u) - pd_broken), crack - pd_broken
 
 
-def localization_study(ks, times, force, irreversible=False):
-    """eps_k = 2^-k at m = 3 on the unit square (zero collar): same pre-crack, same body force.
+def localization_study(ks, times, force, irreversible=False, *, m=3, quadrature="partial_area"):
+    """eps_k = 2^-k at ``m`` (default 3) on the unit square (zero collar): same pre-crack, same body force.
 
     ``u0`` is a tapered pre-crack ``(0.4, 0.5) -> (0.6, 0.5)`` with jump 0.1 m (past critical
     for every horizon here); the body force ``b = force tanh((y - 1/2) / 0.05) exp(-((x - 1/2)/0.25)^2)``
@@ -219,11 +219,11 @@ def localization_study(ks, times, force, irreversible=False):
     out["margin_note"] = "min over saves of GF(0) - int b_t u - GF(t), over max_t (kinetic + |LEFM| + |work|)"
     for k in ks:
         eps = 2.0**-k
-        n = 3 * 2**k
+        n = m * 2**k
         material = pdx.calibrate(
             shear_modulus=1.0, wave_speed=1.0, energy_release_rate=0.01, horizon=eps, potential="exponential", influence="linear"
         ).material
-        model = pdx.Model(material, pdx.Grid((n, n), 1.0 / n, boundary="dirichlet"))
+        model = pdx.Model(material, pdx.Grid((n, n), 1.0 / n, boundary="dirichlet"), quadrature)
         x = model.grid.coordinates()
         taper = jnp.clip((0.4 - jnp.max(jnp.abs(x - 0.5), axis=-1)) / 0.1, 0.0, 1.0)
         taper = jnp.sin(0.5 * jnp.pi * taper) ** 2

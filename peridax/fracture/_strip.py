@@ -109,11 +109,14 @@ class _Branch:
         u = self.shape * load if self.u is None else self.u * (load / self.load)
         for _ in range(_ITERATIONS):
             value, slope, gradient, hessian = _at(self.model, load, u)
-            step = np.linalg.solve(hessian, gradient)
+            try:
+                step = np.linalg.solve(hessian, gradient)
+            except np.linalg.LinAlgError:
+                break
             u = u - step
             if np.max(np.abs(step)) <= _TOL * abs(load):
                 break
-        if not np.linalg.eigvalsh(hessian).min() > 0:
+        if not (np.all(np.isfinite(u)) and np.linalg.eigvalsh(hessian).min() > 0):
             raise ValueError(
                 f"the strip has no stable equilibrium on the branch from {np.round(self.shape[:2], 3).tolist()}... at U = {load:g} m: "
                 "the horizon is too large for the height (use more nodes across, model.grid.shape[1])"
