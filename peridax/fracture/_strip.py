@@ -102,11 +102,13 @@ class _Branch:
     """Newton on the column for one equilibrium branch, warm-started from the last solution."""
 
     def __init__(self, model: Model, start: np.ndarray):
-        self.model, self.shape, self.load, self.u = model, start, None, None
+        self.model, self.shape = model, start
+        self.load: float | None = None
+        self.u: np.ndarray | None = None
 
     def solve(self, load: float) -> tuple[np.ndarray, float, float]:
         """Equilibrium column ``u`` (m) at ``load`` (m), its ``e`` and ``de/dU``; refuses a branch that is not a strict minimum."""
-        u = self.shape * load if self.u is None else self.u * (load / self.load)
+        u = self.shape * load if self.u is None or self.load is None else self.u * (load / self.load)
         for _ in range(_ITERATIONS):
             value, slope, gradient, hessian = _at(self.model, load, u)
             try:
@@ -155,12 +157,14 @@ def _threshold(model: Model) -> dict:
     opened = _Branch(column, np.sign(y - 0.5 * H))
     lefm = math.sqrt(G_c_h * H / (2.0 * G_h))
     U = lefm
-    for iterations in range(1, _ITERATIONS + 1):
+    for iterations in range(1, _ITERATIONS + 1):  # noqa: B007 (the count is reported)
         (u0, E0, slope0), (uc, Ec, slopec) = intact.solve(U), opened.solve(U)
         step = (E0 - Ec) / (slope0 - slopec)
         U -= step
         if abs(step) <= _TOL * U:
             break
+    else:
+        raise ValueError(f"the strip's threshold did not converge in {_ITERATIONS} Newton steps (last step {step:g} m)")
     (u0, E0, _), (uc, Ec, _) = intact.solve(U), opened.solve(U)
     material = column.material
     return dict(
@@ -224,7 +228,7 @@ def notched_strip(
     h = height / n
     grid = Grid((int(round(length / h)), n), h, "dirichlet")
     plain = Model(material, grid, quadrature)
-    notch = [[-(plain.pad + 1) * h, 0.5 * height], [notch_length, 0.5 * height]]
+    notch = np.array([[-(plain.pad + 1) * h, 0.5 * height], [notch_length, 0.5 * height]])
     model = Model(material, grid, quadrature, notch=notch)
     threshold = strip_threshold(plain)
     x = np.asarray(model.collar_coordinates())
