@@ -8,7 +8,11 @@ from ``|o_x|`` columns whatever ``n_x``, so the side collars add a constant. The
 length is then the model's own energy, its collar convention included (``c_io = 2`` from the
 body's end of a body-collar pair, pairs inside the collar left out):
 
-    e(u; U) = (PD_h[p + 2 columns] - PD_h[p + 1 columns]) / h      (J/m^2, per unit thickness).
+    e(u; U) = (PD_h[n_x + 1 columns] - PD_h[n_x columns]) / h
+            = h sum_j sum_o c_jo w_o f((u_{j+o_y} - u_j)^2 / (|o| h))      (J/m^2, per unit thickness),
+
+with ``u_{j+o_y} = +-U`` past the faces and ``c_jo = 2`` there (:func:`strip_energy`; the
+grid has one boundary kind, so the strip cannot be periodic in x and dirichlet in y).
 
 Two equilibria of ``e`` over the column ``u_j`` (Newton in float64):
 
