@@ -29,3 +29,9 @@ from ._experiments import nucleation_plate as nucleation_plate
 from ._experiments import nucleation_report as nucleation_report
 from ._experiments import nucleation_scene as nucleation_scene
 from ._experiments import track_crack as track_crack
+from ._steady import energy_partition as energy_partition
+from ._steady import energy_per_advance as energy_per_advance
+from ._steady import line_bonds as line_bonds
+from ._steady import line_tip as line_tip
+from ._steady import steady_crack as steady_crack
+from ._steady import tip_speed_fit as tip_speed_fit
