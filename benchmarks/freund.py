@@ -20,6 +20,11 @@ irreversible bonds, float32.
 
     PYTHONPATH=$PWD python benchmarks/freund.py [--scales 10 20]
 
+Where ``benchmarks/results/crack_speed.json`` exists (run it first), the same comparison is
+made with the fracture energy the strip measured for a crack running at ``v``,
+``Gamma(v) = line + off_line`` per unit advance, in place of ``G_c,h``:
+``(t / t_f) g(v) = Gamma(v) / G_c,h``. ``--reuse`` redoes only the comparisons.
+
 Writes ``benchmarks/results/freund.json`` and ``freund.png``.
 """
 
@@ -134,6 +139,65 @@ def _first_advance(t_f, c, d):
     return 0.5 * (lo + hi)
 
 
+def toughness_curve(strip_json):
+    """``(v / c_s, Gamma / G_c,h)`` from the finest resolution of ``crack_speed.json``: energy into the crack per advance.
+
+    ``Gamma = line + off_line`` per unit advance, the strip's measured fracture energy of a
+    crack running at ``v``; ``(0, 1)`` (a crack at rest needs ``G_c,h``) is added.
+    """
+    data = json.loads(pathlib.Path(strip_json).read_text())
+    finest = max(r["n"] for r in data["runs"])
+    pts = [
+        (r["speed_over_cs"], r["load"] * (r["per_advance_over_G0"]["line"] + r["per_advance_over_G0"]["off_line"]))
+        for r in data["runs"]
+        if r["n"] == finest and r["steady"]
+    ]
+    v, gamma = (np.array(a) for a in zip(*sorted([(0.0, 1.0), *pts])))
+    return finest, v, gamma
+
+
+def speed_with_toughness(t, t_f, v_pts, gamma_pts):
+    """``v(t) / c`` solving ``(t / t_f) g(v) = Gamma(v) / G_c,h`` (Gamma interpolated; 0 before it has a root)."""
+    out = []
+    for s in np.asarray(t, dtype=np.float64) / t_f:
+
+        def excess(v, s=s):
+            return s * math.sqrt((1 - v) / (1 + v)) - float(np.interp(v, v_pts, gamma_pts))
+
+        if excess(0.0) <= 0:
+            out.append(0.0)
+            continue
+        lo, hi = 0.0, float(v_pts[-1])
+        if excess(hi) > 0:  # beyond the measured curve: held at its end (flagged by the caller)
+            out.append(hi)
+            continue
+        for _ in range(60):
+            mid = 0.5 * (lo + hi)
+            lo, hi = (mid, hi) if excess(mid) > 0 else (lo, mid)
+        out.append(0.5 * (lo + hi))
+    return np.array(out)
+
+
+def with_toughness(row, curve):
+    """Add the comparison with Freund's equation using the strip's ``Gamma(v)`` instead of ``G_c,h``."""
+    finest, v_pts, gamma_pts = curve
+    t, v = np.asarray(row["t"]), np.asarray(row["speed_over_c"])
+    vp = speed_with_toughness(t, row["t_f"], v_pts, gamma_pts)
+    advance = np.asarray(row["advance"])
+    compare = (t > 1.5 * row["t_f"]) & (advance > 2 * row["horizon"])
+    moving = vp > 0
+    integrated = np.concatenate([[0.0], np.cumsum(0.5 * (vp[1:] + vp[:-1]) * np.diff(t))]) * row["c_s"]
+    return {
+        **row,
+        "toughness_from": f"benchmarks/results/crack_speed.json, n = {finest}",
+        "toughness_curve": {"v_over_cs": v_pts.tolist(), "gamma_over_G_ch": gamma_pts.tolist()},
+        "predicted_speed_with_toughness": vp.tolist(),
+        "speed_rms_error_with_toughness": float(np.sqrt(np.mean((v[compare] - vp[compare]) ** 2))) if compare.any() else None,
+        "advance_at_reflection_with_toughness": float(integrated[-1]),
+        "toughness_prediction_capped": bool(np.any(vp[moving] >= v_pts[-1])),
+    }
+
+
 def figure(rows, path):
     import matplotlib
 
@@ -146,7 +210,10 @@ def figure(rows, path):
         a.plot(s, r["speed_over_c"], "o-", ms=3, label=f"c t_f = {r['scale_ct_f_over_eps']:g} eps")
         b.plot(s, np.asarray(r["advance"]) / (r["c_s"] * r["t_f"]), "o-", ms=3, label=f"c t_f = {r['scale_ct_f_over_eps']:g} eps")
     s = np.linspace(0, 3.5, 200)
-    a.plot(s, predicted_speed(s, 1.0), "k--", label="Freund: (t^2 - t_f^2)/(t^2 + t_f^2)")
+    a.plot(s, predicted_speed(s, 1.0), "k--", label="Freund with G_c,h: (t^2 - t_f^2)/(t^2 + t_f^2)")
+    if "predicted_speed_with_toughness" in rows[-1]:
+        r = rows[-1]
+        a.plot(np.asarray(r["t"]) / r["t_f"], r["predicted_speed_with_toughness"], "k:", label="Freund with the strip's Gamma(v)")
     b.plot(s, predicted_advance(s, 1.0, 1.0), "k--", label="Freund")
     a.set_xlabel("t / t_f")
     a.set_ylabel("v / c_s")
@@ -162,15 +229,21 @@ def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--scales", type=float, nargs="+", default=[10.0, 20.0])
     ap.add_argument("--saves", type=int, default=84)
+    ap.add_argument("--reuse", action="store_true", help="reuse the runs in freund.json (only redo the comparisons)")
     args = ap.parse_args()
     start, rows = time.time(), []
+    strip = RESULTS / "crack_speed.json"
+    curve = toughness_curve(strip) if strip.exists() else None
+    old = json.loads((RESULTS / "freund.json").read_text())["runs"] if args.reuse else []
     for scale in args.scales:
-        rows.append(run(scale, args.saves))
+        r = next((o for o in old if o["scale_ct_f_over_eps"] == scale), None) or run(scale, args.saves)
+        rows.append(r if curve is None else with_toughness(r, curve))
         r = rows[-1]
         print(
             f"c t_f = {scale:g} eps, grid {r['grid']}: onset {r['onset_measured']} (LEFM 2-eps advance at {r['first_advance_2eps_predicted']:.4g}), "
             f"v rms err {r['speed_rms_error_over_c']}, max err {r['speed_max_error_over_c']}, advance {r['advance_at_reflection_measured']:.4g} vs "
-            f"{r['advance_at_reflection_predicted']:.4g} m ({r['run_seconds']:.0f} s)",
+            f"{r['advance_at_reflection_predicted']:.4g} m ({r['run_seconds']:.0f} s); with Gamma(v): "
+            f"v rms err {r.get('speed_rms_error_with_toughness')}, advance {r.get('advance_at_reflection_with_toughness')}",
             flush=True,
         )
     out = {

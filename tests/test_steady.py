@@ -36,7 +36,7 @@ def test_speed_fit_residual_is_the_rms_of_the_deviation():
 def strip():
     """A small notched strip, irreversible bonds, collar ramped to twice the Griffith load, run in chunks."""
     scene = pdx.fracture.edge_crack_scene(
-        resolution=12, width=2.0, notch_length=0.5, load=math.sqrt(2.0), ramp_time=0.5, duration=2.0, saves=8, irreversible=True
+        resolution=12, width=2.0, notch_length=0.5, load=math.sqrt(2.0), ramp_time=0.5, duration=1.5, saves=6, irreversible=True
     )
     model, (u0, v0), kw = scene.model(), scene.initial(), scene.simulate_kwargs()
     parts, history = [], []
@@ -60,14 +60,18 @@ def test_energy_parts_sum_to_the_run_energy(strip):
     """line + off_line + wake + ahead = kinetic + stored + dissipated at every save (an identity: round-off)."""
     model, sol, history, collar = strip
     xc = model.collar_coordinates()
+    crosses, where = pdx.fracture.line_bonds(model, line_y=0.5)
     for i in range(len(sol.t)):
         g = collar(sol.t[i], xc)
         tip = pdx.fracture.line_tip(model, sol.u[i], collar=g, line_y=0.5)
-        parts = pdx.fracture.energy_partition(model, sol.u[i], sol.v[i], collar=g, history=history[i], tip=tip)
+        line = crosses & (where < tip)
+        parts = pdx.fracture.energy_partition(model, sol.u[i], sol.v[i], collar=g, history=history[i], tip=tip, line=line)
         total = float(sol.kinetic[i] + sol.potential[i] + sol.dissipated[i])
         assert parts["total"] == pytest.approx(total, rel=1e-9, abs=1e-15)
         assert parts["line"] >= 0 and parts["off_line"] >= 0
     assert float(sol.dissipated[-1]) > 0  # bonds did break: the history and line parts were exercised
+    by_crack_set = pdx.fracture.energy_partition(model, sol.u[-1], sol.v[-1], collar=g, history=history[-1], tip=tip)
+    assert by_crack_set["total"] == pytest.approx(total, rel=1e-9)
 
 
 def test_steady_crack_per_advance_closes_on_the_released_energy(strip):

@@ -31,7 +31,7 @@ from .._bonds import unit_index
 from .._irreversible import _dissipation, _stretches
 from .._model import Model, _cast
 from ._crackset import crack_set
-from ._diagnostics import bond_critical_stretch, critical_bonds
+from ._diagnostics import _broken, bond_critical_stretch
 
 PARTS = ("line", "off_line", "wake", "ahead")
 
@@ -76,7 +76,10 @@ def tip_speed_fit(t, tip, *, x_from: float, x_to: float) -> dict:
 
 @jax.jit
 def _bond_energies(model: Model, u, v, collar, history):
-    """Per-bond stored and dissipated energy ``(K, nx, ny)`` (J) and per-node kinetic energy ``(nx, ny)`` (J)."""
+    """Per-bond stored and dissipated energy ``(K, nx, ny)`` (J), the broken bonds and the per-node kinetic energy (J).
+
+    Broken is :func:`peridax.fracture.critical_bonds`' rule (past critical now or before, or cut).
+    """
     pot, w = _cast((model.material.potential, model.weights), u.dtype)
     s = _stretches(model, u, collar)
     secant = (history > 0) & (s <= history)
@@ -84,7 +87,10 @@ def _bond_energies(model: Model, u, v, collar, history):
     factor = model.bonds.factors(u.dtype, energy=True) * model.grid.cell_area * w[:, None, None]
     inside = jnp.asarray(model.grid.mask, u.dtype)
     kinetic = 0.5 * model.material.density.astype(u.dtype) * model.grid.cell_area * inside * v * v
-    return stored * factor, _dissipation(pot, history) * factor, kinetic
+    eta = model.bonds.elongation(model.bonds.padded(u, collar))
+    crit = bond_critical_stretch(model).astype(u.dtype)[:, None, None]
+    broken = _broken(eta, crit, history, model.bonds.cut()) & model.bonds.present()
+    return stored * factor, _dissipation(pot, history) * factor, broken, kinetic
 
 
 def energy_partition(model: Model, u, v, *, collar=None, history=None, tip: float, line=None) -> dict:
@@ -111,8 +117,8 @@ def energy_partition(model: Model, u, v, *, collar=None, history=None, tip: floa
     kappa = jnp.zeros((len(model.offsets),) + model.grid.shape, dtype) if history is None else jnp.asarray(history, dtype)
     g = None if collar is None else jnp.asarray(collar, dtype)
     energies = _bond_energies(model, jnp.asarray(u, dtype), jnp.asarray(v, dtype), g, kappa)
-    stored, lost, kinetic = (np.asarray(a, np.float64) for a in energies)
-    broken = np.asarray(critical_bonds(model, u, collar=collar, history=history))
+    stored, lost, kinetic = (np.asarray(a, np.float64) for a in (energies[0], energies[1], energies[3]))
+    broken = np.asarray(energies[2])
     line = np.asarray(line, bool) & broken
     off = broken & ~line
     intact = (stored * ~broken).sum(axis=0) + kinetic
