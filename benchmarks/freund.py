@@ -247,7 +247,9 @@ def main():
             flush=True,
         )
     out = {
-        "command": "PYTHONPATH=$PWD python benchmarks/freund.py --scales " + " ".join(f"{s:g}" for s in args.scales),
+        "command": "PYTHONPATH=$PWD python benchmarks/freund.py --scales "
+        + " ".join(f"{s:g}" for s in args.scales)
+        + (" --reuse (runs from an earlier call without it; comparisons redone)" if args.reuse else ""),
         "machine": "2 CPU cores shared with ~8 other jobs (timings are not comparable)",
         "dtype": "float32",
         "runs": rows,

@@ -63,7 +63,7 @@ def test_energy_parts_sum_to_the_run_energy(strip):
     crosses, where = pdx.fracture.line_bonds(model, line_y=0.5)
     for i in range(len(sol.t)):
         g = collar(sol.t[i], xc)
-        tip = pdx.fracture.line_tip(model, sol.u[i], collar=g, line_y=0.5)
+        tip = pdx.fracture.line_tip(model, sol.u[i], line_y=0.5)
         line = crosses & (where < tip)
         parts = pdx.fracture.energy_partition(model, sol.u[i], sol.v[i], collar=g, history=history[i], tip=tip, line=line)
         total = float(sol.kinetic[i] + sol.potential[i] + sol.dissipated[i])

@@ -18,6 +18,9 @@ against load"):
   ``-ahead`` is the energy the strip releases (``G0 = 2 G_h U^2 / H`` for a strip of
   height ``H`` with faces at ``+-U``), and ``line + off_line + wake = -ahead + drift``
   where ``drift`` is the slope of the total (zero for exact dynamics at fixed grip).
+* :func:`line_tip` and :func:`line_bonds`: the tip of a straight crack along ``y = line_y``
+  and the bonds crossing that line (a cheap crack set for a crack whose path is known);
+  :func:`steady_crack` puts the four together over the saves of a run.
 """
 
 from __future__ import annotations
@@ -132,15 +135,15 @@ def energy_partition(model: Model, u, v, *, collar=None, history=None, tip: floa
     return {**parts, "total": sum(parts.values())}
 
 
-def line_tip(model: Model, u, *, collar=None, line_y: float) -> float:
+def line_tip(model: Model, u, *, line_y: float) -> float:
     """Tip (m) of a straight crack along ``y = line_y`` from the left edge: end of the run of open faces across the line.
 
     A face between the node rows on either side of the line is open when the jump across it
     passes the critical stretch of the stencil's longest bond, or when the model's notch cuts
     it (the crack set's rule, module doc of :mod:`peridax.fracture._crackset`). Closed gaps shorter than ``eps`` behind the
     tip are bridged (a face of the wake falling shut for a moment); the tip is the left end
-    ``k h`` of the first longer run of closed faces (``nx h`` when there is none).
-    ``collar``: the dirichlet collar's displacement (unused by the rule; accepted for symmetry).
+    ``k h`` of the first longer run of closed faces (``nx h`` when there is none). The faces
+    lie inside ``D``, so the rule needs no collar displacement.
     """
     _checks.field("u", u, model.grid.shape)
     j = _line_row(model, line_y)
@@ -238,7 +241,7 @@ def steady_crack(model: Model, solution, *, history, collar=None, line_y: float,
     crosses, where = line_bonds(model, line_y=line_y)
     xc = model.collar_coordinates()
     gs = [None if collar is None else collar(jnp.asarray(ti, solution.u.dtype), xc) for ti in t]
-    tip = np.array([line_tip(model, solution.u[i], collar=gs[i], line_y=line_y) for i in range(len(t))])
+    tip = np.array([line_tip(model, solution.u[i], line_y=line_y) for i in range(len(t))])
     fit = tip_speed_fit(t, tip, x_from=x_from, x_to=x_to)
     rows = [
         energy_partition(
