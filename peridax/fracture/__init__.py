@@ -1,4 +1,4 @@
-"""Fracture: damage, broken bonds, the crack set, its length and tips, nucleation, the LEFM energy, notches and pre-cracks, the strip's Griffith threshold."""
+"""Fracture: damage, broken bonds, the crack set, its length and tips, nucleation, the LEFM energy, notches and pre-cracks, the strip's Griffith threshold, steady crack speed and energy per crack advance."""
 
 from .._irreversible import bond_history as bond_history
 from ._crackfield import crack_path_length as crack_path_length
@@ -32,3 +32,9 @@ from ._experiments import track_crack as track_crack
 from ._strip import notched_strip as notched_strip
 from ._strip import strip_energy as strip_energy
 from ._strip import strip_threshold as strip_threshold
+from ._steady import energy_partition as energy_partition
+from ._steady import energy_per_advance as energy_per_advance
+from ._steady import line_bonds as line_bonds
+from ._steady import line_tip as line_tip
+from ._steady import steady_crack as steady_crack
+from ._steady import tip_speed_fit as tip_speed_fit
