@@ -29,12 +29,12 @@ from ._experiments import nucleation_plate as nucleation_plate
 from ._experiments import nucleation_report as nucleation_report
 from ._experiments import nucleation_scene as nucleation_scene
 from ._experiments import track_crack as track_crack
-from ._strip import notched_strip as notched_strip
-from ._strip import strip_energy as strip_energy
-from ._strip import strip_threshold as strip_threshold
 from ._steady import energy_partition as energy_partition
 from ._steady import energy_per_advance as energy_per_advance
 from ._steady import line_bonds as line_bonds
 from ._steady import line_tip as line_tip
 from ._steady import steady_crack as steady_crack
 from ._steady import tip_speed_fit as tip_speed_fit
+from ._strip import notched_strip as notched_strip
+from ._strip import strip_energy as strip_energy
+from ._strip import strip_threshold as strip_threshold
