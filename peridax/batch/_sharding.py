@@ -12,10 +12,11 @@ zero Dirichlet collar) and evaluates the model's own force kernel on the
 extended slab; rows whose stencil reaches past the extension are discarded.
 The arithmetic of every kept node is that of the single-device run.
 
-**Several hosts.** JAX's own ``jax.distributed.initialize(coordinator_address,
-num_processes, process_id)`` on every host, before any other JAX call, makes
-``jax.devices()`` list the devices of all hosts; the functions here then use
-them like local ones.
+**Several processes and hosts.** :func:`peridax.batch.initialize` (``jax.distributed``)
+in every process, before any other JAX call, makes ``jax.devices()`` list the devices of
+all processes; the functions here then use them like local ones. Every process passes the
+same inputs (each places its own slices of them, :func:`place`); a decomposed run's
+result is gathered to every process, a sweep's with :func:`gather`.
 """
 
 from __future__ import annotations
@@ -67,11 +68,40 @@ def shard_batch(tree, devices: list):
     mesh = batch_mesh(devices)
     assert mesh is not None  # more than one device
     sharding = NamedSharding(mesh, PartitionSpec("batch"))
-    return jax.tree.map(lambda x: jax.device_put(x, sharding) if eqx.is_array(x) else x, tree)
+    return jax.tree.map(lambda x: place(x, sharding) if eqx.is_array(x) else x, tree)
+
+
+def place(x, sharding: NamedSharding) -> Array:
+    """``x`` (the same on every process) laid out by ``sharding``: each process puts its own devices' slices.
+
+    One process: ``jax.device_put``. Several: ``jax.make_array_from_callback`` from the local
+    copy (``device_put`` would first all-gather ``x`` to check that the processes agree).
+    """
+    if jax.process_count() == 1:
+        return jax.device_put(x, sharding)
+    local = np.asarray(x)
+    return jax.make_array_from_callback(local.shape, sharding, lambda index: local[index])
+
+
+def gather(tree):
+    """Every array leaf of ``tree`` whole on this process (``process_allgather`` of those spread over several).
+
+    A no-op in one process. In a run of several, every process must call it (it is a collective).
+    """
+    from jax.experimental import multihost_utils
+
+    def whole(x):
+        if not isinstance(x, jax.Array) or x.is_fully_addressable:
+            return x
+        return jnp.asarray(multihost_utils.process_allgather(x, tiled=True))
+
+    return jax.tree.map(whole, tree)
 
 
 def available_memory(device) -> int | None:
     """Bytes a run may use on ``device``: its reported limit, else the host's available memory."""
+    if getattr(device, "process_index", jax.process_index()) != jax.process_index():  # another host's device
+        device = jax.local_devices(backend=device.platform)[0]  # one like it here (memory_stats is local only)
     stats = device.memory_stats() if hasattr(device, "memory_stats") else None
     if stats and "bytes_limit" in stats:
         return int(stats["bytes_limit"]) - int(stats.get("bytes_in_use", 0))
@@ -113,7 +143,8 @@ def simulate_decomposed(
             ``boundary_displacement``, ``irreversible``, ``max_energy_residual``, ``adjoint``,
             ``history0``) are refused by name.
     Returns:
-        A :class:`peridax.Solution` (``saved`` as asked), equal to the single-device run to round-off.
+        A :class:`peridax.Solution` (``saved`` as asked), equal to the single-device run to round-off;
+        whole on every process of a run of several (:func:`peridax.batch.initialize`).
     """
     _checks.refuse(
         "simulate_decomposed",
@@ -153,7 +184,7 @@ def simulate_decomposed(
     mesh = Mesh(np.asarray(devices), ("x",))
     fields = NamedSharding(mesh, PartitionSpec("x", None))
     rigid = _rigid(model, run.u0, run.v0) if grid.boundary == "periodic" else None  # on the whole fields, as simulate
-    u0, v0 = (jax.device_put(a, fields) for a in (run.u0, run.v0))
+    u0, v0 = (place(a, fields) for a in (run.u0, run.v0))
     t, u, v, observed, health = _decomposed(
         slab, u0, v0, run.dt, mesh, p, run.n_saves, run.save_every, save, run.limits, run.n0, rigid
     )
@@ -168,7 +199,7 @@ def simulate_decomposed(
         observed=observed,
         kept=save,
     )
-    return report(sol, throw)
+    return report(gather(sol), throw)
 
 
 class HaloTerm(FieldTerm):
