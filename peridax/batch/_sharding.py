@@ -36,6 +36,7 @@ from .._bonds import host_memory
 from .._grid import Grid
 from .._model import Model
 from ..integrate import _simulate as _integrate
+from ..integrate._memory import check_run_memory
 from ..integrate._solution import Solution, report
 from ..integrate._stepper import Health, Rigid, solve
 from ..integrate._terms import FieldTerm
@@ -180,6 +181,8 @@ def simulate_decomposed(
         start_step=start_step,
         path="simulate_decomposed",
     )
+    # the whole result lands on every process (gather): the run's memory as one device's
+    check_run_memory(grid, run.u0.dtype.itemsize, run.n_saves, {"u": 1, "uv": 2, "norm": 0}[save])
     slab = _slab_model(model, nx // n)
     mesh = Mesh(np.asarray(devices), ("x",))
     fields = NamedSharding(mesh, PartitionSpec("x", None))

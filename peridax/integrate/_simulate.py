@@ -18,6 +18,7 @@ from jaxtyping import Array, ArrayLike, Float
 
 from .. import _checks, _compile
 from .._model import Model
+from ._memory import check_run_memory
 from ._solution import CHECKS, RunError, Solution, report
 from ._stepper import Limits, Rigid, check_save, solve
 from ._terms import ModelTerm
@@ -172,6 +173,8 @@ def prepare(
     dt = _checks.time_step(dt, dtype)
     start_step = _checks.integer("start_step", start_step, minimum=0)
     _checks.choice("adjoint", adjoint, ADJOINTS)
+    if path == "simulate":  # saves u, v each time; the sweeps and decomposed runs check their own memory
+        check_run_memory(model.grid, jnp.dtype(dtype).itemsize, steps // save_every, fields_per_save=2)
     body = _body(model, body_force, dtype)
     _collar(model, boundary_displacement, dtype)
     if not allow_unstable:

@@ -1,0 +1,71 @@
+"""The memory of one run: the estimate against XLA's buffers, and runs that would not fit refused up front."""
+
+import jax
+import jax.numpy as jnp
+import pytest
+
+import peridax as pdx
+from peridax._bonds import host_memory
+from peridax.integrate import _memory
+from peridax.integrate import _simulate as simulate_module
+
+
+def _model(n: int) -> pdx.Model:
+    material = pdx.Material(pdx.Exponential(1.0, 0.05), pdx.Constant(), horizon=3 / n)
+    return pdx.Model(material, pdx.Grid((n, n), 1 / n, "periodic"))
+
+
+@pytest.mark.parametrize("saves, dtype", [(1, jnp.float32), (20, jnp.float32), (5, jnp.float64)])
+def test_run_estimate_bounds_xla_buffers_within_15_percent(saves, dtype):
+    model, n = _model(256), 256
+    u = jnp.zeros((n, n), dtype)
+    dt = 0.5 * float(model.stable_time_step())
+
+    def run(mo, a, b):
+        return pdx.simulate(mo, a, b, dt=dt, steps=20, save_every=20 // saves, throw=False)
+
+    with pytest.warns(RuntimeWarning, match="traced inside a transformation"):
+        mem = jax.jit(run).lower(model, u, u).compile().memory_analysis()
+    measured = mem.argument_size_in_bytes + mem.output_size_in_bytes + mem.temp_size_in_bytes
+    estimate = _memory.run_memory(model.grid, u.dtype.itemsize, saves, fields_per_save=2)
+    # an upper bound (the refusal must not pass a run that will not fit), not loose by more than 15%
+    assert 0.85 * estimate <= measured <= estimate
+
+
+@pytest.fixture
+def never_compiled(monkeypatch):
+    def fail(*args, **kwargs):
+        raise AssertionError("the run was compiled before its memory was checked")
+
+    monkeypatch.setattr(simulate_module, "_solve_jit", fail)
+
+
+def _refusal(n_saves: int, fields: int, n: int = 2048, itemsize: int = 4) -> str:
+    need = _memory.run_memory(pdx.Grid((n, n), 1 / n, "periodic"), itemsize, n_saves, fields)
+    return f"needs about {need / 2**30:.4g} GiB (the state u, v is {2 * n * n * itemsize / 2**30:.4g} GiB)"
+
+
+def test_simulate_that_would_not_fit_is_refused_before_compiling(never_compiled):
+    model, memory = _model(2048), host_memory("MemTotal")
+    assert memory is not None and _memory.device_memory()[0] == memory  # a CPU device reports no limit
+    u = jnp.zeros((2048, 2048), jnp.float32)
+    with pytest.raises(ValueError) as info:  # 20001 saves of u, v at 2048^2: about 940 GiB
+        pdx.simulate(model, u, u, dt=1e-6, steps=20000, save_every=1, allow_unstable=True)
+    message = str(info.value)
+    assert _refusal(20000, 2) in message
+    assert f"more than this machine's memory {memory / 2**30:.4g} GiB" in message
+    assert "save_every" in message
+
+
+def test_decomposed_run_that_would_not_fit_is_refused():
+    model = _model(2048)
+    u = jnp.zeros((2048, 2048), jnp.float32)
+    with pytest.raises(ValueError) as info:
+        pdx.batch.simulate_decomposed(model, u, u, dt=1e-6, steps=20000, save="u", allow_unstable=True, devices=1)
+    assert _refusal(20000, 1) in str(info.value)
+
+
+def test_a_run_that_fits_is_not_refused():
+    _memory.check_run_memory(pdx.Grid((4096, 4096), 1 / 4096, "periodic"), 4, 1, 2, memory=2 * 2**30)
+    with pytest.raises(ValueError, match=r"needs about 0.9375 GiB .* more than the memory given 0.5 GiB"):
+        _memory.check_run_memory(pdx.Grid((4096, 4096), 1 / 4096, "periodic"), 4, 1, 2, memory=2**29)
