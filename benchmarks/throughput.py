@@ -14,6 +14,7 @@ both widths. Two versions of peridax side by side: ``benchmarks/compare.py``.
 
     python benchmarks/throughput.py            # full sweep (5 grids), ~12 min on 2 (shared) cores
     python benchmarks/throughput.py --quick    # 512^2, m = 3 and 12 only
+    python benchmarks/throughput.py --grids 512 4096 --ratios 3   # the 4096^2 row and its rate over 512^2
 """
 
 from __future__ import annotations
@@ -252,6 +253,19 @@ def summary(out: dict) -> dict:
                     by_m[12]["cpu_bond_updates_per_core_s"] / by_m[3]["cpu_bond_updates_per_core_s"]
                 )
                 res[f"{dtype} n={n} m12_compile_s"] = by_m[12]["compile_s"]
+    res.update(_over_512(out["rows"]))
+    return res
+
+
+def _over_512(rows: list) -> dict:
+    """The force's rate at each grid over its rate at 512^2 (same dtype and m, same run): the large-grid rows."""
+    res = {}
+    ref = {(r["dtype"], r["m"]): r["force"] for r in rows if r["n"] == 512}
+    for r in rows:
+        base = ref.get((r["dtype"], r["m"]))
+        if base is not None and r["n"] > 512:
+            for rate, tag in (("bond_updates_per_s", "wall"), ("cpu_bond_updates_per_core_s", "cpu")):
+                res[f"{r['dtype']} n={r['n']} m={r['m']} force_over_n512 ({tag})"] = r["force"][rate] / base[rate]
     return res
 
 
