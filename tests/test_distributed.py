@@ -5,6 +5,7 @@ interpreters side by side, each under a timeout, so that a hang fails the test.
 """
 
 import os
+import socket
 import subprocess
 import sys
 import textwrap
@@ -179,6 +180,17 @@ def test_unreachable_coordinator_is_named():
     _, err = proc.communicate(timeout=60)
     assert proc.returncode != 0
     assert "is unreachable from process 1 after 1.0 s" in err
+
+
+def test_a_coordinator_port_in_use_is_named():
+    with socket.socket() as busy:
+        busy.bind(("", 0))
+        busy.listen()
+        port = busy.getsockname()[1]
+        proc = _initialize(f"127.0.0.1:{port}", 2, 0, timeout=1.0)
+        _, err = proc.communicate(timeout=60)
+    assert proc.returncode != 0
+    assert f"coordinator_address 127.0.0.1:{port}: process 0 cannot serve on port {port}" in err
 
 
 def test_processes_with_different_counts_are_refused_by_all():
