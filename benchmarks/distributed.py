@@ -74,8 +74,12 @@ def launched(processes: int, nx: int, ny: int, args) -> dict:
         command += ["--result", str(result)]
         env = dict(os.environ, JAX_PLATFORMS="cpu", PYTHONPATH=f"{ROOT}{os.pathsep}{os.environ.get('PYTHONPATH', '')}")
         t0 = time.perf_counter()
-        proc = subprocess.run(command, env=env, capture_output=True, text=True, timeout=args.timeout + 30)
-        row = {"processes": processes, "nx": nx, "ny": ny, "steps": args.steps, "launch_to_exit_s": time.perf_counter() - t0}
+        row = {"processes": processes, "nx": nx, "ny": ny, "steps": args.steps}
+        try:
+            proc = subprocess.run(command, env=env, capture_output=True, text=True, timeout=args.timeout + 60)
+        except subprocess.TimeoutExpired:
+            return {**row, "skipped": f"the launcher did not return within {args.timeout + 60} s"}
+        row["launch_to_exit_s"] = time.perf_counter() - t0
         if proc.returncode or not result.exists():
             return {**row, "skipped": f"rc {proc.returncode}: {proc.stderr[-1500:]}"}
         return {**row, **json.loads(result.read_text())}

@@ -256,14 +256,23 @@ def _wait(children: list, timeout: float) -> int:
             status = failed[0] if failed else 124
             if late:
                 print(f"peridax launch: stopped after {timeout} s", file=sys.stderr)
-            for c in children:
-                if c.poll() is None:
-                    c.terminate()
-            for c in children:
-                c.wait()
+            _stop(children)
             return status
         time.sleep(0.05)
     return next((c.returncode for c in children if c.returncode != 0), 0)
+
+
+def _stop(children: list, grace: float = 10.0) -> None:
+    """Terminate the children still running; kill those that have not exited ``grace`` s later."""
+    for c in children:
+        if c.poll() is None:
+            c.terminate()
+    for c in children:
+        try:
+            c.wait(timeout=grace)
+        except subprocess.TimeoutExpired:
+            c.kill()
+            c.wait()
 
 
 def _child(command: list[str]) -> None:
