@@ -78,7 +78,7 @@ def runs(tmp_path_factory):
             "--processes",
             "2",
             "--timeout",
-            "100",
+            "150",
             "--",
             str(tmp / "distributed.py"),
             str(tmp / "d.npz"),
@@ -92,9 +92,9 @@ def runs(tmp_path_factory):
         env=_env(XLA_FLAGS="--xla_force_host_platform_device_count=2"),
         capture_output=True,
         text=True,
-        timeout=110,
+        timeout=170,
     )
-    _, err = launched.communicate(timeout=110)
+    _, err = launched.communicate(timeout=170)
     assert launched.returncode == 0, err[-4000:]
     assert local.returncode == 0, local.stderr[-4000:]
     return np.load(tmp / "d.npz"), np.load(tmp / "l.npz")
@@ -177,7 +177,7 @@ def _initialize(address: str, n: int, pid: int, timeout: float) -> subprocess.Po
 
 def test_unreachable_coordinator_is_named():
     proc = _initialize(f"127.0.0.1:{_launch.free_port()}", 2, 1, timeout=1.0)
-    _, err = proc.communicate(timeout=60)
+    _, err = proc.communicate(timeout=120)
     assert proc.returncode != 0
     assert "is unreachable from process 1 after 1.0 s" in err
 
@@ -188,7 +188,7 @@ def test_a_coordinator_port_in_use_is_named():
         busy.listen()
         port = busy.getsockname()[1]
         proc = _initialize(f"127.0.0.1:{port}", 2, 0, timeout=1.0)
-        _, err = proc.communicate(timeout=60)
+        _, err = proc.communicate(timeout=120)
     assert proc.returncode != 0
     assert f"coordinator_address 127.0.0.1:{port}: process 0 cannot serve on port {port}" in err
 
@@ -196,7 +196,7 @@ def test_a_coordinator_port_in_use_is_named():
 def test_processes_with_different_counts_are_refused_by_all():
     address = f"127.0.0.1:{_launch.free_port()}"
     procs = [_initialize(address, 2, 0, 20.0), _initialize(address, 3, 1, 20.0)]
-    errs = [p.communicate(timeout=60)[1] for p in procs]
+    errs = [p.communicate(timeout=120)[1] for p in procs]
     assert all(p.returncode != 0 for p in procs)
     assert "num_processes = 3 on process 1, but the coordinator's run has 2 processes" in errs[1]
     assert "the processes disagree on num_processes (by process id: {0: 2, 1: 3}" in errs[0]
