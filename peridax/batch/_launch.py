@@ -197,7 +197,7 @@ def launch(
     address = _launch_checks(command, processes, n, first_process_id, coordinator_address, devices_per_process, timeout)
     children = [
         subprocess.Popen(
-            [sys.executable, "-m", "peridax.batch", "--child", "--", *command],
+            [sys.executable, "-m", "peridax.batch", "--child", "--timeout", str(timeout), "--", *command],
             env=_child_env(address, n, first_process_id + i, devices_per_process),
         )
         for i in range(processes)
@@ -275,9 +275,9 @@ def _stop(children: list, grace: float = 10.0) -> None:
             c.wait()
 
 
-def _child(command: list[str]) -> None:
-    """In a child: join the run, then run the script as ``__main__`` with its arguments."""
-    initialize()
+def _child(command: list[str], timeout: float) -> None:
+    """In a child: join the run (waiting up to ``timeout`` s for the others), then run the script as ``__main__``."""
+    initialize(timeout=timeout)
     sys.argv = command
     sys.path.insert(0, os.path.dirname(os.path.abspath(command[0])))
     runpy.run_path(command[0], run_name="__main__")
@@ -297,7 +297,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = p.parse_args(argv)
     command = args.command[1:] if args.command[:1] == ["--"] else args.command
     if args.child:
-        _child(command)
+        _child(command, args.timeout)
         return 0
     try:
         return launch(
