@@ -1,7 +1,8 @@
 """Runs of several processes (``jax.distributed`` on CPU, Gloo): the launcher, and results equal to one process.
 
 The launched run and its single-process reference (2 local CPU devices) run in fresh
-interpreters side by side, each under a timeout, so that a hang fails the test.
+interpreters side by side, each under a timeout, so that a hang fails the test (about 30 s of
+CPU; the timeouts leave room for a machine shared by many jobs, where it took 3.5 min of wall time).
 """
 
 import os
@@ -78,7 +79,7 @@ def runs(tmp_path_factory):
             "--processes",
             "2",
             "--timeout",
-            "150",
+            "400",
             "--",
             str(tmp / "distributed.py"),
             str(tmp / "d.npz"),
@@ -92,9 +93,9 @@ def runs(tmp_path_factory):
         env=_env(XLA_FLAGS="--xla_force_host_platform_device_count=2"),
         capture_output=True,
         text=True,
-        timeout=170,
+        timeout=420,
     )
-    _, err = launched.communicate(timeout=170)
+    _, err = launched.communicate(timeout=420)
     assert launched.returncode == 0, err[-4000:]
     assert local.returncode == 0, local.stderr[-4000:]
     return np.load(tmp / "d.npz"), np.load(tmp / "l.npz")
