@@ -15,7 +15,7 @@ from tqdm import tqdm
 from .. import io
 from .. import scene as _scene
 from ..integrate._chunks import simulate_chunks
-from ..integrate._simulate import RunError
+from ..integrate._simulate import MAX_ENERGY_RESIDUAL, RunError
 
 # -- the run loop -----------------------------------------------------------------------------------
 
@@ -207,7 +207,7 @@ def print_header(setup: _scene.Setup, out: Path) -> None:
         + (f", {int(np.sum(~grid.mask))} void nodes" if grid.is_masked else "")
     )
     data = setup.scene.data
-    limits = ", ".join(f"{k} = {v:g}" for k, v in setup.limits.items()) or "none"
+    limits = _limits(setup.limits)
     print(
         f"  {data['quadrature']} quadrature, {len(data['notch'])} notch polyline(s), "
         f"{'irreversible' if setup.irreversible else 'reversible'} bonds; health limits: {limits}"
@@ -217,3 +217,10 @@ def print_header(setup: _scene.Setup, out: Path) -> None:
         f"{setup.steps} steps, {setup.saves} saves of {setup.steps_per_save} steps",
         flush=True,
     )
+
+
+def _limits(set_limits: dict) -> str:
+    """The run's health limits as the header prints them: the energy alarm's default named, ``inf`` as off."""
+    shown = [] if "max_energy_residual" in set_limits else [f"max_energy_residual = {MAX_ENERGY_RESIDUAL:g} (default)"]
+    shown += [f"{k} = {v:g}" if v != float("inf") else f"{k} off" for k, v in set_limits.items()]
+    return ", ".join(shown)

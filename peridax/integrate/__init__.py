@@ -6,6 +6,7 @@ line's kill-safe runs); the sweeps of :mod:`peridax.batch` are a ``vmap`` of the
 
 from ._chunks import simulate_chunks as simulate_chunks
 from ._simulate import ADJOINTS as ADJOINTS
+from ._simulate import MAX_ENERGY_RESIDUAL as MAX_ENERGY_RESIDUAL
 from ._simulate import simulate as simulate
 from ._solution import CHECKS as CHECKS
 from ._solution import RunError as RunError

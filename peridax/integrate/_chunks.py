@@ -44,7 +44,7 @@ def simulate_chunks(
     allow_unstable: bool = False,
     throw: bool = True,
     max_displacement: float | None = None,
-    max_energy_residual: float | None = None,
+    max_energy_residual: float | None = _integrate.MAX_ENERGY_RESIDUAL,
     adjoint: str = "autodiff",
 ) -> Iterator[Solution]:
     """One :class:`Solution` per chunk, for chunks ``start_chunk .. chunks - 1`` (an iterator).
@@ -60,7 +60,8 @@ def simulate_chunks(
         irreversible: carry the per-bond history across chunks (as for :func:`peridax.simulate`);
             each yielded Solution's ``history`` is the history at its chunk's end.
         history0: the per-bond history at the start of ``start_chunk`` (``None``: no bond broken).
-        max_energy_residual: bound on each chunk's own energy balance (from the chunk's start).
+        max_energy_residual: bound on each chunk's own energy balance (from the chunk's start,
+            relative to the energy put in since then); default 1.0, ``None`` or ``math.inf``: off.
 
     Every argument is checked here, before the first chunk runs (``dt`` against
     ``model.stable_time_step()`` once, not in every chunk). Each yielded Solution holds

@@ -19,10 +19,10 @@ from jaxtyping import Array, ArrayLike, Float
 from .. import _checks, _compile
 from .._model import Model
 from ._solution import CHECKS, RunError, Solution, report
-from ._stepper import Limits, Rigid, check_save, solve
+from ._stepper import MAX_ENERGY_RESIDUAL, Limits, Rigid, check_save, solve
 from ._terms import ModelTerm
 
-__all__ = ["CHECKS", "RunError", "Solution", "simulate"]
+__all__ = ["CHECKS", "MAX_ENERGY_RESIDUAL", "RunError", "Solution", "simulate"]
 
 BodyForce = None | ArrayLike | Callable[[Array, Array], Array]
 
@@ -44,7 +44,7 @@ def simulate(
     allow_unstable: bool = False,
     throw: bool = True,
     max_displacement: float | None = None,
-    max_energy_residual: float | None = None,
+    max_energy_residual: float | None = MAX_ENERGY_RESIDUAL,
     irreversible: bool = False,
     start_step: int = 0,
     adjoint: str = "autodiff",
@@ -68,9 +68,13 @@ def simulate(
             ``Solution.first_bad_step``, ``bad_check`` (index into ``CHECKS``) and ``bad_value``,
             per member under ``vmap`` (``Solution.raise_if_bad()`` raises later). Under an
             outer ``jit``/``vmap`` a failure raises through ``eqx.error_if``.
-        max_displacement: optional bound on ``max |u|`` (m), checked every step.
-        max_energy_residual: optional bound on ``|energy_residual|`` (relative to the energy
-            scale up to that save), checked at every save: the step named is the first save past it.
+        max_displacement: optional bound on ``max |u|`` (m), checked every step; ``None`` or
+            ``math.inf``: off.
+        max_energy_residual: bound on ``|energy_residual|``, relative to the energy put in up to
+            that save (``Solution.energy_scale``, which a runaway cannot inflate), checked at every
+            save: the step named is the first save past it. Default ``MAX_ENERGY_RESIDUAL`` = 1.0
+            (docs/stability.md, "The energy alarm"); ``None`` or ``math.inf`` turns it off (and
+            spares the energies at saves that do not keep them).
         irreversible: carry a per-bond history so that bonds past critical stay softened
             (:mod:`peridax._irreversible`); ``Solution.dissipated`` and ``Solution.history`` are set.
         start_step: index ``n0 >= 0`` of the first step, so that time runs as ``t = (n0 + n) dt``
@@ -152,7 +156,7 @@ def prepare(
     allow_unstable=False,
     throw=True,
     max_displacement=None,
-    max_energy_residual=None,
+    max_energy_residual=MAX_ENERGY_RESIDUAL,
     irreversible=False,
     start_step=0,
     adjoint="autodiff",

@@ -5,6 +5,7 @@ from __future__ import annotations
 from typing import Any
 
 import equinox as eqx
+import jax
 import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float, Int
@@ -65,14 +66,14 @@ class Solution(eqx.Module):
         return total if self.dissipated is None else total + self.dissipated
 
     @property
-    def energy_scale(self) -> Float[Array, ""]:
-        """Largest of kinetic, strain and load energies over the run: what the residual is relative to."""
+    def energy_scale(self) -> Float[Array, " n"]:
+        """Energy put in up to each save (J), what the residual is relative to: :func:`energy_input` of the series."""
         self._need_energies("energy_scale")
-        return energy_scale(self.kinetic, self.potential, self.work, self.load_work, self.collar_work, self.dissipated)
+        return energy_input(self.kinetic, self.potential, self.work, self.load_work, self.collar_work, self.dissipated)
 
     @property
     def energy_residual(self) -> Float[Array, " n"]:
-        """``(E(t) - E(0) + int_0^t int b_t u - W_collar(t)) / energy_scale``: zero for exact dynamics."""
+        """``(E(t) - E(0) + int_0^t int b_t u - W_collar(t)) / energy_scale(t)``: zero for exact dynamics."""
         total = self.total_energy  # checks the energies were saved
         assert self.load_work is not None and self.collar_work is not None  # saved with the other energies
         balance = total - total[..., :1] + self.load_work - self.collar_work
@@ -118,14 +119,32 @@ def _describe(step: int, time: float, check: int, value: float) -> str:
     return f"the run went bad at step {step} (t = {time:.6g} s): {what}"
 
 
-def energy_scale(kinetic, potential, work, load_work, collar_work, dissipated=None):
-    """``max |E_i|`` over the energies and saves (per member of a batch, shape ``(..., 1)``), at least ``tiny``."""
-    parts = [kinetic, potential, work, load_work, collar_work] + ([] if dissipated is None else [dissipated])
-    stacked = jnp.abs(jnp.stack(parts))
-    if stacked.ndim <= 2:  # one save, or the series of one run: a scalar
-        return jnp.maximum(jnp.max(stacked), jnp.finfo(kinetic.dtype).tiny)
-    per_member = jnp.max(stacked, axis=(0, stacked.ndim - 1))[..., None]  # batched series: one per member
-    return jnp.maximum(per_member, jnp.finfo(kinetic.dtype).tiny)
+def initial_input(kinetic, potential, work):
+    """``(K_0 + P_0 + |W_0|, W_0)`` from the energies at the first save: the energy a run starts with."""
+    return kinetic + jnp.abs(potential) + jnp.abs(work), work
+
+
+def put_in(start, running, energies):
+    """One save of the energy put in: ``(running, S)`` with ``running`` the max so far of ``|A_b| + |W_collar|``.
+
+    ``S = K_0 + P_0 + |W_0| + max_{s <= t} (|W(s) - W_0 - L(s)| + |W_collar(s)|) + D(t)``, at least
+    the dtype's smallest normal number; ``A_b = W - W_0 - L`` is the work of the body force on the
+    moving body (``int_0^t int b u_t``), ``L = int_0^t int b_t u`` and ``D`` the dissipated energy
+    (docs/stability.md, "The energy alarm").
+    """
+    kinetic, potential, work, load_work, collar_work, dissipated = energies
+    base, work0 = start
+    running = jnp.maximum(running, jnp.abs(work - work0 - load_work) + jnp.abs(collar_work))
+    scale = base + running + (0.0 if dissipated is None else dissipated)
+    return running, jnp.maximum(scale, jnp.finfo(jnp.result_type(kinetic)).tiny)
+
+
+def energy_input(kinetic, potential, work, load_work, collar_work, dissipated=None):
+    """The energy put in up to each save (series along the last axis; batch axes first): :func:`put_in`'s ``S``."""
+    start = initial_input(kinetic[..., :1], potential[..., :1], work[..., :1])
+    flow = jnp.abs(work - start[1] - load_work) + jnp.abs(collar_work)
+    running = jax.lax.cummax(flow, axis=flow.ndim - 1)
+    return put_in(start, running, (kinetic, potential, work, load_work, collar_work, dissipated))[1]
 
 
 def report(sol: Solution, throw: bool) -> Solution:

@@ -22,7 +22,8 @@ changes only by the work of the loading; ``int b_t u dt ~ sum h^2 (b_{n+1} - b_n
 Run health travels in the carry as a :class:`Health` (first bad step, which check, the
 quantity) and surfaces once, at the end. Checked each step: a non-finite state (one
 reduction of ``|u| + |v|``) and, when asked, ``max |u| > max_displacement``; each save:
-``not |energy residual| <= max_energy_residual`` (a NaN residual fails it).
+``not |energy residual| <= max_energy_residual`` (a NaN residual fails it), the residual relative to
+the energy put in so far (:func:`peridax.integrate._solution.put_in`), which a runaway cannot inflate.
 
 Round-off: on periodic and free grids the energy depends on differences of ``u`` only,
 so the loop carries ``u - c(t)`` and ``v - c'``, with ``c(t)`` the rigid motion of the
@@ -37,10 +38,11 @@ from typing import Any
 import equinox as eqx
 import jax
 import jax.numpy as jnp
+import numpy as np
 from jaxtyping import Array
 
 from .. import _checks
-from ._solution import Solution, energy_scale
+from ._solution import Solution, initial_input, put_in
 
 SAVES = ("state", "energies", "u", "uv", "norm")
 Save = str | Callable[[Array, Array], Any]
@@ -64,12 +66,25 @@ class Limits(eqx.Module):
 
     @staticmethod
     def make(max_displacement, max_energy_residual, dtype) -> Limits:
-        for name, bound in (("max_displacement", max_displacement), ("max_energy_residual", max_energy_residual)):
-            if bound is not None:
-                _checks.positive(name, bound)
-                _checks.scalar(name, bound)
-        displacement, energy = (None if b is None else jnp.asarray(b, dtype) for b in (max_displacement, max_energy_residual))
+        """Each bound ``None`` or ``math.inf`` (off) or a finite number > 0."""
+        bounds = [_bound(name, b) for name, b in (("max_displacement", max_displacement), ("max_energy_residual", max_energy_residual))]
+        displacement, energy = (None if b is None else jnp.asarray(b, dtype) for b in bounds)
         return Limits(displacement, energy)
+
+
+# the default bound on |energy residual| (relative to the energy put in; docs/stability.md)
+MAX_ENERGY_RESIDUAL = 1.0
+
+
+def _bound(name: str, bound):
+    """``bound`` checked: ``None`` when off (``None`` or ``+inf``), else a finite scalar > 0."""
+    if bound is None:
+        return None
+    _checks.scalar(name, bound)
+    if _checks.is_concrete(bound) and np.isposinf(_checks._real(name, bound)):
+        return None
+    _checks.positive(name, bound)
+    return bound
 
 
 class Health(eqx.Module):
@@ -239,21 +254,21 @@ def solve(
 
     @jax.checkpoint
     def chunk(carry, c):
-        state, (energy0, scale) = carry  # E(0) and the energy scale so far
+        state, (energy0, start, running) = carry  # E(0), what the run started with, the work done so far
         state, _ = jax.lax.scan(lambda s, n: (stepper.step(s, n), None), state, c * save_every + jnp.arange(save_every))
         saved = stepper.observe(state, (c + 1) * save_every, save)
         if limits.energy is not None:
             energies = saved[3]
-            scale = jnp.maximum(scale, energy_scale(*energies))
+            running, scale = put_in(start, running, energies)
             residual = (_total(energies) - energy0 + energies[3] - energies[4]) / scale
             state = eqx.tree_at(
                 lambda s: s.health, state, state.health.after_save(limits, residual, stepper.n0 + (c + 1) * save_every)
             )
-        return (state, (energy0, scale)), saved
+        return (state, (energy0, start, running)), saved
 
     state = stepper.init(u0, v0, history0)
     first = stepper.observe(state, jnp.asarray(0), save)
-    energy0 = (None, None) if first[3] is None else (_total(first[3]), energy_scale(*first[3]))
+    energy0 = (None,) * 3 if first[3] is None else (_total(first[3]), initial_input(*first[3][:3]), jnp.zeros_like(first[3][0]))
     (state, _), rest = jax.lax.scan(chunk, (state, energy0), jnp.arange(n_saves))
     t, u, v, energies, observed = jax.tree.map(lambda a, b: jnp.concatenate([a[None], b]), first, rest)
     kept = (

@@ -26,6 +26,7 @@ from ._values import (
     Key,
     Table,
     boolean,
+    bound_or_off,
     choice,
     choices_list,
     disk,
@@ -69,8 +70,12 @@ SCHEMA = Table(
         "health": Table(
             doc="run health limits (peridax.simulate): the run stops with an error naming the step",
             keys={
-                "max_energy_residual": Key(positive, "bound on |energy residual| (relative to the energy scale)", OPTIONAL),
-                "max_displacement": Key(positive, "bound on max |u| (m)", OPTIONAL),
+                "max_energy_residual": Key(
+                    bound_or_off,
+                    "bound on |energy residual| (relative to the energy put in); unset: peridax.simulate's default 1.0; inf: off",
+                    OPTIONAL,
+                ),
+                "max_displacement": Key(bound_or_off, "bound on max |u| (m); inf: off", OPTIONAL),
             },
         ),
         "material": Table(

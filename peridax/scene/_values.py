@@ -54,6 +54,11 @@ def positive(v):
     return number(0.0, open_low=True)(v) and "a finite number > 0"
 
 
+def bound_or_off(v):
+    """A health limit: a finite number > 0, or ``inf`` (off)."""
+    return None if is_number(v) and v == math.inf else positive(v) and "a finite number > 0, or inf (off)"
+
+
 def integer(low: int, high: int | None = None):
     text = f"an integer >= {low}" + (f" and <= {high}" if high is not None else "")
     return lambda v: None if isinstance(v, int) and not isinstance(v, bool) and v >= low and (high is None or v <= high) else text
