@@ -65,9 +65,9 @@ def test_unstable_step_caught_by_displacement_bound_at_the_first_step_past_it(se
 
 def test_unstable_step_caught_by_energy_residual_at_the_first_save_past_it(setup):
     sol = run(setup, 2.0, max_energy_residual=0.5, throw=False)
-    energies = np.stack([sol.kinetic, sol.potential, sol.work, sol.load_work, sol.collar_work])
-    scale_so_far = np.maximum.accumulate(np.max(np.abs(energies), axis=0))
-    residual = (sol.total_energy - sol.total_energy[0] + sol.load_work - sol.collar_work) / scale_so_far
+    k, p, w, lw, cw = (np.asarray(a) for a in (sol.kinetic, sol.potential, sol.work, sol.load_work, sol.collar_work))
+    put_in = k[0] + p[0] + abs(w[0]) + np.maximum.accumulate(np.abs(w - w[0] - lw) + np.abs(cw))  # energy put in so far
+    residual = (sol.total_energy - sol.total_energy[0] + sol.load_work - sol.collar_work) / put_in
     expected = int(np.argmax(np.abs(residual) > 0.5))
     assert expected > 0 and int(sol.first_bad_step) == expected
     assert pdx.integrate.CHECKS[int(sol.bad_check)] == "max_energy_residual"
@@ -77,7 +77,8 @@ def test_unstable_step_caught_by_energy_residual_at_the_first_save_past_it(setup
 def test_non_finite_state_named_at_the_exact_step(setup):
     model, u0, dt = setup
     # a load growing like exp(300 n): u overflows a few steps in
-    kw = dict(dt=dt, steps=STEPS, body_force=lambda t, x: jnp.exp(300.0 * t / dt) * jnp.ones(x.shape[:-1]))
+    # (the energy alarm, off here, would stop it at step 1: the trapezoid load work cannot follow exp(300 n))
+    kw = dict(dt=dt, steps=STEPS, body_force=lambda t, x: jnp.exp(300.0 * t / dt) * jnp.ones(x.shape[:-1]), max_energy_residual=None)
     sol = pdx.simulate(model, u0, jnp.zeros_like(u0), throw=False, **kw)
     finite = np.isfinite(np.asarray(sol.u)).all(axis=(1, 2)) & np.isfinite(np.asarray(sol.v)).all(axis=(1, 2))
     expected = int(np.argmin(finite))

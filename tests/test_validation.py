@@ -199,7 +199,9 @@ BAD = _potential_rows() + [
     ("simulate(max_displacement=nan)", lambda: sim(max_displacement=np.nan), ValueError, "max_displacement"),
     ("simulate(max_displacement=str)", lambda: sim(max_displacement="1"), TypeError, "max_displacement"),
     ("simulate(max_energy_residual=-1)", lambda: sim(max_energy_residual=-1.0), ValueError, "max_energy_residual"),
-    ("simulate(max_energy_residual=inf)", lambda: sim(max_energy_residual=np.inf), ValueError, "max_energy_residual"),
+    ("simulate(max_energy_residual=nan)", lambda: sim(max_energy_residual=np.nan), ValueError, "max_energy_residual"),
+    ("simulate(max_energy_residual=-inf)", lambda: sim(max_energy_residual=-np.inf), ValueError, "max_energy_residual"),
+    ("simulate(max_energy_residual=str)", lambda: sim(max_energy_residual="1"), TypeError, "max_energy_residual"),
     # -- the integrator's one validator, on every path
     ("simulate(u0 float16)", lambda: sim(u0=U.astype(jnp.float16)), TypeError, "u0.*float16.*supported dtypes: float32, float64"),
     (
