@@ -11,6 +11,7 @@ application layer ``peridax.scene``, ``peridax.io``, ``peridax.plots``, ``perida
 import importlib as _importlib
 import warnings as _warnings
 
+from . import _startup as _startup  # first: a Ctrl-C while the command line imports jax exits cleanly
 from . import batch as batch
 from . import calibration as calibration
 from . import fracture as fracture

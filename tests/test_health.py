@@ -78,7 +78,9 @@ def test_non_finite_state_named_at_the_exact_step(setup):
     model, u0, dt = setup
     # a load growing like exp(300 n): u overflows a few steps in
     # (the energy alarm, off here, would stop it at step 1: the trapezoid load work cannot follow exp(300 n))
-    kw = dict(dt=dt, steps=STEPS, body_force=lambda t, x: jnp.exp(300.0 * t / dt) * jnp.ones(x.shape[:-1]), max_energy_residual=None)
+    kw = dict(
+        dt=dt, steps=STEPS, body_force=lambda t, x: jnp.exp(300.0 * t / dt) * jnp.ones(x.shape[:-1]), max_energy_residual=None
+    )
     sol = pdx.simulate(model, u0, jnp.zeros_like(u0), throw=False, **kw)
     finite = np.isfinite(np.asarray(sol.u)).all(axis=(1, 2)) & np.isfinite(np.asarray(sol.v)).all(axis=(1, 2))
     expected = int(np.argmin(finite))

@@ -38,7 +38,9 @@ def test_the_default_alarm_stops_an_unstable_step_at_the_first_save(setup):
 @pytest.mark.parametrize("off", [None, math.inf])
 def test_none_and_inf_turn_the_alarm_off(setup, off):
     model, u0, dt = setup
-    sol = pdx.simulate(model, u0, jnp.zeros_like(u0), dt=2.0 * dt, steps=200, save_every=20, allow_unstable=True, max_energy_residual=off)
+    sol = pdx.simulate(
+        model, u0, jnp.zeros_like(u0), dt=2.0 * dt, steps=200, save_every=20, allow_unstable=True, max_energy_residual=off
+    )
     assert bool(sol.healthy) and np.abs(np.asarray(sol.energy_residual)).max() > 1.0
 
 
@@ -75,7 +77,9 @@ def test_energy_input_matches_the_in_loop_scale(setup):
     model, u0, dt = setup
     sol = pdx.simulate(model, u0, jnp.zeros_like(u0), dt=2.0 * dt, steps=60, save_every=20, allow_unstable=True, throw=False)
     expected = 20 * int(np.argmax(np.abs(np.asarray(sol.energy_residual)) > 1.0))
-    assert int(sol.first_bad_step) == expected and float(sol.bad_value) == pytest.approx(float(sol.energy_residual[expected // 20]))
+    assert int(sol.first_bad_step) == expected and float(sol.bad_value) == pytest.approx(
+        float(sol.energy_residual[expected // 20])
+    )
     start = _solution.initial_input(sol.kinetic[0], sol.potential[0], sol.work[0])
     assert float(start[0]) == float(sol.energy_scale[0])
 

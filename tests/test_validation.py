@@ -367,7 +367,33 @@ BAD = _potential_rows() + [
     ("crack_opening(jump=inf)", lambda: pdx.fracture.crack_opening(GRID, CRACK, np.inf), ValueError, "jump"),
     ("crack_opening(jump=str)", lambda: pdx.fracture.crack_opening(GRID, CRACK, "1"), TypeError, "jump"),
     ("crack_opening(jump=None)", lambda: pdx.fracture.crack_opening(GRID, CRACK, None), TypeError, "jump"),
+    # -- calibrate: derived quantities (density = G / c_s^2, the closed-form start) checked before any work
+    (
+        "calibrate(wave_speed=1e-300)",
+        lambda: _calibrate(wave_speed=1e-300),
+        ValueError,
+        r"wave_speed = 1e-300.*density.*must lie in",
+    ),
+    (
+        "calibrate(wave_speed=1e300)",
+        lambda: _calibrate(wave_speed=1e300),
+        ValueError,
+        r"wave_speed = 1e\+300.*density.*must lie in",
+    ),
+    (
+        "calibrate(density c_s^2 overflows)",
+        lambda: _calibrate(shear_modulus=None, wave_speed=1e200, density=1e200),
+        ValueError,
+        r"wave_speed.*G = density wave_speed\^2 = inf",
+    ),
+    ("calibrate(fp0 overflows)", lambda: _calibrate(shear_modulus=1e308, wave_speed=1e150), ValueError, r"fp0 = inf"),
 ]
+
+
+def _calibrate(**kw):
+    """``pdx.calibrate`` of PMMA-like targets (G = 1.7 GPa, c_s = 1300 m/s, G_c = 300 J/m^2, 1 mm), ``kw`` replaced."""
+    targets = dict(shear_modulus=1.7e9, wave_speed=1300.0, energy_release_rate=300.0, horizon=1e-3) | kw
+    return pdx.calibrate(**{k: v for k, v in targets.items() if v is not None})
 
 
 def test_the_audit_is_large_enough():

@@ -177,6 +177,7 @@ def calibrate(
     for n, v in scalars.items():
         _checks.positive(n, v)
     scalars = {n: float(v) for n, v in scalars.items()}
+    check_derived(scalars, None if density is None else float(density))
     k, w = dispersion_data(dispersion, phase_speed)
     if not scalars and k is None:
         raise ValueError(f"calibrate needs at least one target: {', '.join(_SCALARS)}, dispersion or phase_speed")
@@ -195,6 +196,29 @@ def calibrate(
     problem = _Problem(pot, influence, horizon, density, free, kinds, values, k, grid, quadrature)
     targets = {n: scalars[n] for n in kinds if n != "dispersion"} | ({} if k is None else {"dispersion": (k, w)})
     return _solve(problem, _start(problem, scalars), targets, residual_tol, tol, max_iter)
+
+
+def check_derived(scalars: dict, density: float | None) -> None:
+    """Raise ``ValueError`` unless ``density = G / c_s^2`` (or ``G = density c_s^2``) is a finite float64 > 0.
+
+    Checked before any work, naming ``wave_speed`` and its allowed range for the given ``G`` (or density).
+    """
+    g, c = scalars.get("shear_modulus"), scalars.get("wave_speed")
+    if c is None or (g is None and density is None):
+        return
+    big, tiny = np.finfo(np.float64).max, np.finfo(np.float64).tiny
+    with np.errstate(all="ignore"):
+        c2 = np.float64(c) * np.float64(c)
+        derived = np.float64(g) / c2 if density is None else np.float64(density) * c2
+    if np.isfinite(derived) and tiny <= derived <= big:
+        return
+    what, given = ("density = shear_modulus / wave_speed^2", g) if density is None else ("G = density wave_speed^2", density)
+    root, lo, hi = math.sqrt(given), math.sqrt(float(big)), math.sqrt(float(tiny))
+    low, high = (root / lo, root / hi) if density is None else (hi / root, lo / root)
+    raise ValueError(
+        f"wave_speed = {c:g} m/s gives {what} = {float(derived):g}, not a finite float64 number > 0; "
+        f"wave_speed must lie in [{low:.3g}, {high:.3g}] m/s here"
+    )
 
 
 def _solve(problem: _Problem, start: Material, targets, residual_tol, tol, max_iter) -> Calibration:
@@ -291,6 +315,11 @@ def _start(problem: _Problem, scalars: dict) -> Material:
     if rho is None:
         assert c is not None  # no density: calibrate requires a wave_speed
         rho = 1.0 if g is None else g / (c * c)
+    for name, value in (("fp0", fp0), ("finf", finf), ("horizon", eps), ("density", rho)):
+        if not (math.isfinite(value) and value > 0):
+            raise ValueError(
+                f"the targets give {name} = {value:g}, not a finite number > 0: targets {scalars} are out of float64 range"
+            )
     return Material(problem.potential(fp0, finf), problem.influence, eps, rho)  # type: ignore[arg-type]  # the fields' converters take floats
 
 

@@ -23,7 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .. import __version__, io
+from .. import __version__, _startup, io
 from .. import scene as _scene
 from ..integrate._simulate import RunError
 from ..scene._errors import SceneError
@@ -37,6 +37,7 @@ INTERRUPTED = "peridax: interrupted; every committed chunk is kept (`peridax res
 
 def main(argv: list[str] | None = None) -> int:
     """Entry point of ``peridax`` and ``python -m peridax``; returns the exit status."""
+    _startup.done()  # the imports are over: a Ctrl-C from here on is handled below
     args = _parser().parse_args(numbers_as_values(sys.argv[1:] if argv is None else argv))
     try:
         return args.command(args)

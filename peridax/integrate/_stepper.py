@@ -67,7 +67,9 @@ class Limits(eqx.Module):
     @staticmethod
     def make(max_displacement, max_energy_residual, dtype) -> Limits:
         """Each bound ``None`` or ``math.inf`` (off) or a finite number > 0."""
-        bounds = [_bound(name, b) for name, b in (("max_displacement", max_displacement), ("max_energy_residual", max_energy_residual))]
+        bounds = [
+            _bound(name, b) for name, b in (("max_displacement", max_displacement), ("max_energy_residual", max_energy_residual))
+        ]
         displacement, energy = (None if b is None else jnp.asarray(b, dtype) for b in bounds)
         return Limits(displacement, energy)
 
