@@ -213,7 +213,7 @@ def check_derived(scalars: dict, density: float | None) -> None:
     if np.isfinite(derived) and tiny <= derived <= big:
         return
     what, given = ("density = shear_modulus / wave_speed^2", g) if density is None else ("G = density wave_speed^2", density)
-    root, lo, hi = math.sqrt(given), math.sqrt(float(big)), math.sqrt(float(tiny))
+    root, lo, hi = math.sqrt(float(given or 0.0)), math.sqrt(float(big)), math.sqrt(float(tiny))
     low, high = (root / lo, root / hi) if density is None else (hi / root, lo / root)
     raise ValueError(
         f"wave_speed = {c:g} m/s gives {what} = {float(derived):g}, not a finite float64 number > 0; "
