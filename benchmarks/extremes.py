@@ -1,7 +1,8 @@
 """Stability map: which runs stay finite, their energy-balance residual and float32 error, at the extremes.
 
 Each case builds a model and initial data, runs ``simulate`` in float64 and float32 (``throw=False``),
-and records: finite (no check failed), ``max |energy_residual|``, the float32 run's relative L2 error
+and records: finite, where a health check stopped it (the default energy alarm,
+``max_energy_residual = 1``: step, check, value; outcome "stopped"), ``max |energy_residual|``, the float32 run's relative L2 error
 against the float64 one at the end, and wall time (compile included). Construction errors are
 recorded as "refused" with their message. Cases:
 
@@ -68,8 +69,10 @@ def run(make, steps=200, saves=10, dt_factor=0.9):
         ref = u if ref is None else ref
         res = np.asarray(sol.energy_residual, np.float64)
         half = len(res) // 2
+        stopped = int(sol.first_bad_step) >= 0  # a check (the default energy alarm included) stopped the run
         out[name] = {
-            "finite": bool(sol.healthy) and bool(np.all(np.isfinite(u))),
+            "finite": bool(np.all(np.isfinite(u))),
+            "stopped": None if not stopped else _stop(sol),
             "energy_residual": float(np.max(np.abs(res))) if np.all(np.isfinite(res)) else float("nan"),
             # velocity Verlet's energy error oscillates with amplitude O((w dt)^2) and does not grow
             "residual_growth": float(np.max(np.abs(res[half:])) / max(np.max(np.abs(res[1 : half + 1])), 1e-300)),
@@ -77,12 +80,20 @@ def run(make, steps=200, saves=10, dt_factor=0.9):
         }
     if not all(d["finite"] for d in out.values()):
         outcome = "fails"
+    elif any(d["stopped"] for d in out.values()):
+        outcome = "stopped"
     elif out["float32"]["error_vs_float64"] > 1e-2 or any(d["residual_growth"] > 2 for d in out.values()):
         outcome = "degraded"
     else:
         outcome = "ok"
     out.update(outcome=outcome, dt_over_stable=dt_factor, steps=steps, wall_s=time.perf_counter() - start)
     return out
+
+
+def _stop(sol):
+    """Where a check stopped a run (``throw=False``): the step, the check and its quantity."""
+    check = pdx.integrate.CHECKS[int(sol.bad_check)]
+    return {"step": int(sol.first_bad_step), "check": check, "value": float(sol.bad_value)}
 
 
 def periodic(n, h, horizon, **kw):

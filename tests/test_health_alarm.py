@@ -100,3 +100,30 @@ def test_a_ramped_load_on_a_plug_is_not_diluted_by_its_runaway():
     old = np.abs(balance / parts.max()).max()
     assert float(np.abs(np.asarray(sol.u)).max()) > 10 * float(np.abs(np.asarray(sol.u[2])).max())  # it runs away
     assert np.abs(np.asarray(sol.energy_residual)).max() > 3 * old
+
+
+def test_scenes_and_the_command_line_take_the_limits_and_inf_turns_them_off():
+    from peridax import scene
+    from peridax.scene import SceneError
+    from peridax.cli._execute import _limits
+
+    off = scene.load("standing_wave", ("health.max_energy_residual=inf", "health.max_displacement=2.0"))
+    assert off.simulate_kwargs()["max_energy_residual"] == math.inf and off.simulate_kwargs()["max_displacement"] == 2.0
+    assert _limits(off.build().limits) == "max_energy_residual off, max_displacement = 2"
+    assert _limits({}) == "max_energy_residual = 1 (default)"
+    with pytest.raises(SceneError, match="health.max_energy_residual.*> 0, or inf"):
+        scene.load("standing_wave", ("health.max_energy_residual=0",))
+
+
+def test_the_default_alarm_stops_a_nonlinear_blow_up_at_0_999_of_the_stable_step():
+    """Noise of u = 0.5 s_c (m) on 16^2 at 0.999 of the stable step: max |u| grows 0.02 -> 135 m in 2000
+    steps (measured) while the run reported healthy; the default alarm names the first save past 1."""
+    material = pdx.Material(potential=pdx.Exponential(fp0=1.0, finf=0.05), influence=pdx.Linear(), horizon=3.0 / N)
+    model = pdx.Model(material, pdx.Grid((N, N), 1.0 / N))
+    u0 = 0.5 * float(material.critical_stretch(1.0 / N)) * jax.random.uniform(jax.random.PRNGKey(0), (N, N), minval=-1, maxval=1)
+    dt = 0.999 * float(eqx.filter_jit(lambda m: m.stable_time_step())(model))
+    sol = pdx.simulate(model, u0, jnp.zeros_like(u0), dt=dt, steps=2000, save_every=100, throw=False)
+    residual = np.abs(np.asarray(sol.energy_residual))
+    expected = 100 * int(np.argmax(residual > 1.0))
+    assert expected > 0 and int(sol.first_bad_step) == expected
+    assert pdx.integrate.CHECKS[int(sol.bad_check)] == "max_energy_residual" and float(np.abs(sol.u[-1]).max()) > 1.0
