@@ -104,8 +104,8 @@ def test_a_ramped_load_on_a_plug_is_not_diluted_by_its_runaway():
 
 def test_scenes_and_the_command_line_take_the_limits_and_inf_turns_them_off():
     from peridax import scene
-    from peridax.scene import SceneError
     from peridax.cli._execute import _limits
+    from peridax.scene import SceneError
 
     off = scene.load("standing_wave", ("health.max_energy_residual=inf", "health.max_displacement=2.0"))
     assert off.simulate_kwargs()["max_energy_residual"] == math.inf and off.simulate_kwargs()["max_displacement"] == 2.0
