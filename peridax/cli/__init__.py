@@ -27,6 +27,7 @@ from .. import __version__, io
 from .. import scene as _scene
 from ..integrate._simulate import RunError
 from ..scene._errors import SceneError
+from ._advise import add_advise
 from ._calibrate import add_calibrate, numbers_as_values
 from ._execute import describe, execute, grid_record, print_header, progress, redraw
 
@@ -106,6 +107,7 @@ def _parser() -> argparse.ArgumentParser:
     plot.add_argument("--times", type=float, nargs="+", metavar="T", help="times (s) of the field snapshots")
     plot.set_defaults(command=cmd_plot)
     add_calibrate(sub)
+    add_advise(sub)
     return p
 
 
