@@ -10,6 +10,7 @@ where they do not (the energy balance, the crack tip); its cost by a measured bo
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
@@ -100,7 +101,7 @@ def recommend(
     ratios: Sequence[int] = RATIOS,
     fractions: Sequence[float] = FRACTIONS,
     quadratures: Sequence[str] | None = None,
-    rate: float | None = None,
+    rate: float | Mapping[str, float] | None = None,
 ) -> Recommendation:
     """The cheapest setting of ``scene`` whose predicted errors meet every target, within the budget.
 
@@ -110,7 +111,7 @@ def recommend(
     ``dtypes`` (default float32, and float64 when x64 is on); ``pilot`` allows the pilot runs
     that ``energy_balance`` and ``crack_tip`` need; ``ratios`` the ``m`` and ``fractions`` the
     ``dt / stable_time_step()`` tried, ``quadratures`` the rules (default: all, or the one a
-    calibrated material was fitted for; the first is the pilots'); ``rate`` bond updates per second (default: measured by a
+    calibrated material was fitted for; the first is the pilots'); ``rate`` bond updates per second, one number or ``{dtype: rate}`` (default: measured by a
     short timed run per dtype). Cost = ``nodes x offsets x steps / rate`` (s) and
     ``sweep_memory(model, steps=...)`` (bytes).
 
@@ -121,8 +122,7 @@ def recommend(
     limits = _check_budget(budget)
     dtypes = _check_dtypes(dtypes)
     ratios, fractions = _check_grid("ratios", ratios, int, 1), _check_grid("fractions", fractions, float, 0.0)
-    if rate is not None and not (isinstance(rate, int | float) and rate > 0):
-        raise ValueError(f"rate must be a positive number of bond updates per second; got {rate!r}")
+    rate = _check_rate(rate, dtypes)
     scene = scene if isinstance(scene, _scene.Scene) else _scene.load(_check_name(scene))
     if "crack_tip" in targets and not scene.data["notch"]:
         raise ValueError(f"target crack_tip needs a scene with a notch (its pre-crack); {scene.name!r} has none")
@@ -188,6 +188,17 @@ def _check_grid(name: str, values, kind, low) -> tuple:
     return tuple(kind(v) for v in values)
 
 
+def _check_rate(rate, dtypes) -> dict | None:
+    """``None`` (measure), or bond updates per second for each dtype (one number for all, or a mapping)."""
+    if rate is None:
+        return None
+    rates = dict(rate) if isinstance(rate, Mapping) else {d: rate for d in dtypes}
+    bad = {d: r for d, r in rates.items() if isinstance(r, bool) or not isinstance(r, int | float) or not r > 0}
+    if bad or any(d not in rates for d in dtypes):
+        raise ValueError(f"rate must be a positive number of bond updates per second (or one per dtype of {list(dtypes)}); got {rate!r}")
+    return {d: float(rates[d]) for d in dtypes}
+
+
 def _check_name(scene) -> str:
     if not isinstance(scene, str):
         raise TypeError(f"scene must be a peridax.scene.Scene, an embedded scene name or a TOML path; got {type(scene).__name__}")
@@ -207,7 +218,13 @@ def _check_quadratures(scene, quadratures) -> tuple[str, ...]:
 
 
 def _setup(scene, m: int, quadrature: str):
-    """The scene at ``h = horizon / m`` (the grid's box kept) with ``quadrature``."""
+    """The scene at ``h = horizon / m`` (the grid's box kept) with ``quadrature`` (built once per scene text)."""
+    return _built(scene.text, scene.source, m, quadrature)
+
+
+@functools.lru_cache(maxsize=64)
+def _built(text: str, source: str, m: int, quadrature: str):
+    scene = _scene.Scene.from_toml(text, source)
     horizon = float(scene.model().material.horizon)
     (lx, ly), n = scene.data["grid"]["size"], max(1, round(scene.data["grid"]["size"][0] * m / horizon))
     shape = (n, max(1, round(n * ly / lx)))
@@ -219,7 +236,7 @@ def _setup(scene, m: int, quadrature: str):
 
 def _rates(base, dtypes, rate) -> tuple[dict, list]:
     if rate is not None:
-        return {d: float(rate) for d in dtypes}, []
+        return rate, []
     timed = {d: _pilot.bond_rate(base, d) for d in dtypes}
     return {d: r for d, (r, _) in timed.items()}, [p for _, p in timed.values()]
 
