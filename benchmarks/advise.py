@@ -8,8 +8,7 @@ Two scenes, three targets each, one ``peridax.limit.recommend`` call per target:
   (``cos(W t)`` for the eigenmode), against the exact continuum solution's ``w = material.dispersion(|k|)``,
   its largest error over the saves with ``w t`` in (0.3, pi - 0.3). A Pareto row's wave-speed error is
   the one its L2 error at ``T = 1.17`` periods implies (``cos(W T) = cos(w T) +- e``, the larger of the two);
-  its ``G_h / G`` that of its ``m`` and rule. The Pareto point is the cheapest row meeting the target,
-  timed again (``pareto.run``) in the same process as the recommended run.
+  its ``G_h / G`` that of its ``m`` and rule. The Pareto point is the cheapest row meeting the target.
 * the mode III edge crack (``mode3_edge_crack``, a smaller copy: eps = 1/16, so m = 2, 3, 4 are
   32² to 64² nodes): ``crack_tip``, ``energy_release_rate``, ``energy_balance``. ``pareto.json``'s crack
   rows are another geometry (a 2:1 strip at load 1.4 U_c, eps changing with n), so the Pareto data here is
@@ -37,7 +36,6 @@ import numpy as np
 jax.config.update("jax_enable_x64", True)
 
 import harness  # noqa: E402
-import pareto  # noqa: E402
 from harness import compiled  # noqa: E402
 from pareto import PERIODS, timed  # noqa: E402
 
@@ -131,9 +129,6 @@ def wave_study(pareto_rows: list[dict]) -> dict:
         ok = [r for r in pareto_rows if r[name] <= value]
         best = min(ok, key=lambda r: r["wall_s"]) if ok else None
         point = {k: best[k] for k in ("eps", "m", "n", "quadrature", "dt_fraction", "dtype", "wall_s", name)} if best else None
-        if point:  # timed again now, beside the recommended run: the stored time is from another load
-            again = pareto.run(point["eps"], point["m"], point["quadrature"], point["dt_fraction"], np.dtype(point["dtype"]))
-            point = {**point, "stored_wall_s": point["wall_s"], "wall_s": again["wall_s"]}
         rows.append(row_of(c, c.errors, measured, run["wall_s"], target, point))
         print_row("wave", rows[-1])
     return {"scene": "standing_wave, " + ", ".join(WAVE), "rate": rate, "pilots": pilots, "rows": rows}
