@@ -8,7 +8,8 @@ Two scenes, three targets each, one ``peridax.limit.recommend`` call per target:
   (``cos(W t)`` for the eigenmode), against the exact continuum solution's ``w = material.dispersion(|k|)``,
   its largest error over the saves with ``w t`` in (0.3, pi - 0.3). A Pareto row's wave-speed error is
   the one its L2 error at ``T = 1.17`` periods implies (``cos(W T) = cos(w T) +- e``, the larger of the two);
-  its ``G_h / G`` that of its ``m`` and rule. The Pareto point is the cheapest row meeting the target.
+  its ``G_h / G`` that of its ``m`` and rule. The Pareto point is the cheapest row meeting the target, at
+  the wall time stored in ``pareto.json`` (measured in that run, under another load than this one's).
 * the mode III edge crack (``mode3_edge_crack``, a smaller copy: eps = 1/16, so m = 2, 3, 4 are
   32² to 64² nodes): ``crack_tip``, ``energy_release_rate``, ``energy_balance``. ``pareto.json``'s crack
   rows are another geometry (a 2:1 strip at load 1.4 U_c, eps changing with n), so the Pareto data here is
