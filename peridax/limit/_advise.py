@@ -195,7 +195,9 @@ def _check_rate(rate, dtypes) -> dict | None:
     rates = dict(rate) if isinstance(rate, Mapping) else {d: rate for d in dtypes}
     bad = {d: r for d, r in rates.items() if isinstance(r, bool) or not isinstance(r, int | float) or not r > 0}
     if bad or any(d not in rates for d in dtypes):
-        raise ValueError(f"rate must be a positive number of bond updates per second (or one per dtype of {list(dtypes)}); got {rate!r}")
+        raise ValueError(
+            f"rate must be a positive number of bond updates per second (or one per dtype of {list(dtypes)}); got {rate!r}"
+        )
     return {d: float(rates[d]) for d in dtypes}
 
 
