@@ -6,6 +6,7 @@
     peridax resume DIR
     peridax plot DIR [--times T ...]
     peridax calibrate --shear-modulus G --wave-speed C --energy-release-rate GC --horizon EPS [...]
+    peridax advise SCENE --target NAME=ERROR [...]
 
 SCENE is the name of an embedded scene (see: peridax scenes) or a TOML file;
 without one, run runs the mode III edge crack. The saved damage and crack length
@@ -27,6 +28,7 @@ from .. import __version__, _startup, io
 from .. import scene as _scene
 from ..integrate._simulate import RunError
 from ..scene._errors import SceneError
+from ._advise import add_advise
 from ._calibrate import add_calibrate, numbers_as_values
 from ._execute import describe, execute, grid_record, print_header, progress, redraw
 
@@ -239,4 +241,5 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument("--overwrite", action="store_true", help="replace a run already in DIR")
     commands["plot"].add_argument("--times", type=float, nargs="+", metavar="T", help="times (s) of the field snapshots")
     add_calibrate(sub)
+    add_advise(sub)
     return p
