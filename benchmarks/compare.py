@@ -154,6 +154,11 @@ def compare_row(versions: dict, n: int, m: int, dtype: str, steps: int | None, s
         for kind in ("force", "step")
         for clock, rate in (("wall", "bond_updates_per_s"), ("cpu", "cpu_bond_updates_per_core_s"))
     }
+    row["same_program"] = {
+        kind: row["after"][kind]["program"]["hlo_digest"] == row["before"][kind]["program"]["hlo_digest"]
+        for kind in ("force", "step")
+        if "program" in row["before"][kind]
+    }
     return row
 
 
@@ -164,7 +169,8 @@ def print_row(row: dict) -> None:
     r = row["after_over_before"]
     print(
         f"{row['n']:5d} {row['m']:3d} {row['K']:4d} {row['dtype']:>8} | {g['before']['force']:7.3f} {g['after']['force']:7.3f} {r['force (wall)']:6.3f}"
-        f" {r['force (cpu)']:6.3f} | {g['before']['step']:7.3f} {g['after']['step']:7.3f} {r['step (wall)']:6.3f} {r['step (cpu)']:6.3f}",
+        f" {r['force (cpu)']:6.3f} | {g['before']['step']:7.3f} {g['after']['step']:7.3f} {r['step (wall)']:6.3f} {r['step (cpu)']:6.3f}"
+        f" | same program: {row['same_program']}",
         flush=True,
     )
 

@@ -18,8 +18,10 @@ both widths. Two versions of peridax side by side: ``benchmarks/compare.py``.
 
 from __future__ import annotations
 
+import hashlib
 import json
 import os
+import re
 import time
 
 # OpenMP threads that spin at barriers lose whole time slices on a shared, loaded machine
@@ -55,15 +57,33 @@ def periodic_model(n: int, m: float, influence=None) -> pdx.Model:
 # -- timing -------------------------------------------------------------------
 
 
+def program(executable) -> dict:
+    """What XLA made of a compiled call: loop fusions, while loops and a digest of its optimized HLO.
+
+    The digest is of the text without metadata, stack frames and instruction names, so two
+    versions of peridax that compile to the same program (same ops, shapes, fusions) have the same one.
+    """
+    text = executable.as_text()
+    body = [line for line in text.splitlines() if "file_name_id" not in line and not re.match(r"^\d+ ", line)]
+    normal = "\n".join(re.sub(r"%[\w.-]+", "%", re.sub(r", metadata=\{[^}]*\}", "", line)) for line in body)
+    normal = re.sub(r"\.\d+", "", normal)
+    return {
+        "fusions": len(re.findall(r"= \S+ fusion\(", text)),
+        "while_loops": len(re.findall(r" while\(", text)),
+        "hlo_digest": hashlib.sha256(normal.encode()).hexdigest()[:16],
+    }
+
+
 def prepare_force(model: pdx.Model, u: np.ndarray, name: str = "force", options: dict | None = None):
     """``model.force`` under jit (``options``: XLA's, default ``peridax.compiler_options()``): the call to
     time, and the result (bond-updates/s, compile time, XLA memory) of its times."""
     bonds = len(model.offsets) * u.size
     uj = jnp.asarray(u)
     executable, compile_s, memory = compiled(lambda mo, v: mo.force(v), model, uj, options=options)
+    shape = program(executable)
     return (
         {name: lambda: executable(model, uj).block_until_ready()},
-        lambda t: {**rates(bonds, t[name]), "compile_s": compile_s, "xla_bytes": memory, **t[name]},
+        lambda t: {**rates(bonds, t[name]), "compile_s": compile_s, "xla_bytes": memory, "program": shape, **t[name]},
     )
 
 
@@ -81,19 +101,26 @@ def prepare_step(model: pdx.Model, u: np.ndarray, steps: int | None = None):
     steps = steps or int(np.clip(1e8 // bonds, 2, 50))
     u0, v0 = jnp.asarray(u), jnp.zeros(u.shape, u.dtype)
     dt = 0.5 * float(model.stable_time_step())
-    calls, compile_s, memory = {}, 0.0, None
+    calls, compile_s, memory, shape = {}, 0.0, None, {}
     for n_steps in (steps, 2 * steps):
 
         def run(mo, a, b, n_steps=n_steps):
             return pdx.simulate(mo, a, b, dt=dt, steps=n_steps, save_every=n_steps, allow_unstable=True, throw=False).u
 
         executable, seconds_c, memory = compiled(run, model, u0, v0)
-        compile_s = max(compile_s, seconds_c)
+        compile_s, shape = max(compile_s, seconds_c), program(executable)
         calls[f"step_{n_steps}"] = lambda executable=executable: executable(model, u0, v0).block_until_ready()
 
     def result(t):
         per = {k: max(t[f"step_{2 * steps}"][k] - t[f"step_{steps}"][k], 1e-12) / steps for k in ("wall_s", "cpu_s")}
-        return {**rates(bonds, per), "compile_s": compile_s, "xla_bytes": memory, "steps_per_call": [steps, 2 * steps], **per}
+        return {
+            **rates(bonds, per),
+            "compile_s": compile_s,
+            "xla_bytes": memory,
+            "steps_per_call": [steps, 2 * steps],
+            "program": shape,
+            **per,
+        }
 
     return calls, result
 
