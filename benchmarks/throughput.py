@@ -47,11 +47,32 @@ FP0, FINF = 1.0, 0.05
 # -- the scene ----------------------------------------------------------------
 
 
-def periodic_model(n: int, m: float, influence=None) -> pdx.Model:
+def periodic_model(n: int, m: float, influence=None, potential=None) -> pdx.Model:
     """The benchmark's model: unit square, ``n x n`` periodic grid, ``eps = m h``, exponential potential."""
     h = 1.0 / n
-    material = pdx.Material(pdx.Exponential(FP0, FINF), influence or pdx.Constant(), horizon=m * h)
+    material = pdx.Material(potential or pdx.Exponential(FP0, FINF), influence or pdx.Constant(), horizon=m * h)
     return pdx.Model(material, pdx.Grid((n, n), h, "periodic"))
+
+
+class XlaExp(pdx.Exponential):
+    """The exponential potential as peridax had it before its own ``exp``: XLA's ``exp``, scalars not folded."""
+
+    def d1(self, s):
+        return self.fp0 * jnp.exp(-self._z(s))
+
+    def scaled_d1(self, eta2, inv_r, coef):
+        return coef * self.d1(eta2 * inv_r)
+
+
+class PolyExpUnfolded(pdx.Exponential):
+    """peridax's polynomial ``exp`` with the per-offset scalars multiplied per bond (as in :class:`XlaExp`)."""
+
+    def scaled_d1(self, eta2, inv_r, coef):
+        return coef * self.d1(eta2 * inv_r)
+
+
+# --variants: the same force with each kernel variant measured on the way to the current one
+VARIANTS = {"force_xla_exp": XlaExp, "force_poly_exp_unfolded": PolyExpUnfolded}
 
 
 # -- timing -------------------------------------------------------------------
@@ -151,6 +172,12 @@ def main(argv=None) -> dict:
     parser.add_argument("--quick", action="store_true", help="512^2, m = 3 and 12 only")
     parser.add_argument("--grids", type=int, nargs="*", default=[128, 256, 512, 1024, 2048])
     parser.add_argument("--ratios", type=int, nargs="*", default=[2, 3, 4, 6, 12])
+    parser.add_argument("--variants", action="store_true", help="also time the force's kernel variants (VARIANTS)")
+    parser.add_argument(
+        "--force-only",
+        action="store_true",
+        help="time peridax's force and the two C builds only (no step, no 256-bit build, no slow references)",
+    )
     args = parser.parse_args(argv)
     if args.markdown:
         print(markdown(read_json(args.out)))
@@ -167,12 +194,16 @@ def main(argv=None) -> dict:
     for n in grids:
         for m in ratios:
             model = periodic_model(n, m)
-            slow_refs = n == 512 and m == 3  # the slow references at one size only (they take minutes)
+            slow_refs = n == 512 and m == 3 and not args.force_only  # the slow references at one size only (minutes)
             for dtype in dtypes:
                 u = field(n, dtype)
                 row = {"n": n, "m": m, "K": len(model.offsets), "dtype": np.dtype(dtype).name}
-                prepared = {"force": prepare_force(model, u), "step": prepare_step(model, u)}
-                if jax.default_backend() == "cpu":
+                prepared = {"force": prepare_force(model, u)}
+                if not args.force_only:
+                    prepared["step"] = prepare_step(model, u)
+                for name, family in VARIANTS.items() if args.variants else ():
+                    prepared[name] = prepare_force(periodic_model(n, m, potential=family(FP0, FINF)), u, name)
+                if jax.default_backend() == "cpu" and not args.force_only:
                     prepared["force_256"] = prepare_force(model, u, "force_256", NARROW_OPTIONS)
                 for name in REFERENCES:
                     if name.startswith("c_openmp") or slow_refs:
@@ -203,7 +234,7 @@ def _print_row(row: dict) -> None:
         print(
             f"{'n':>5} {'m':>3} {'K':>4} {'dtype':>8} | G bond-updates/s: {'force':>6} {'f256':>6} {'step':>6} {'C':>6} {'C512':>6} {'numba':>6} {'np.sl':>6} {'np.nl':>6} | compile force/step s | XLA MB"
         )
-    f, s = row["force"], row["step"]
+    f, s = row["force"], row.get("step", {"compile_s": float("nan")})
     print(
         f"{row['n']:5d} {row['m']:3d} {row['K']:4d} {row['dtype']:>8} |                   {_rate(f)} {_rate(row.get('force_256'))} {_rate(s)} {_rate(row.get('c_openmp'))} {_rate(row.get('c_openmp_512'))}"
         f" {_rate(row.get('numba'))} {_rate(row.get('numpy_slices'))} {_rate(row.get('numpy_list'))} | {f['compile_s']:6.2f} {s['compile_s']:6.2f}"
@@ -223,8 +254,8 @@ def markdown(out: dict) -> str:
     for r in out["rows"]:
         f, c, w = r["force"], r.get("c_openmp"), r.get("c_openmp_512")
         lines.append(
-            f"| {r['n']}² | {r['m']} | {r['K']} | {r['dtype']} | {g(f):.2f} | {g(r.get('force_256')):.2f} | {g(r['step']) / g(f):.2f}"
-            f" | {g(c):.2f} | {g(f) / g(c):.2f} | {g(w):.2f} | {g(f) / g(w):.2f} | {f['compile_s']:.1f} | {r['step']['compile_s']:.1f}"
+            f"| {r['n']}² | {r['m']} | {r['K']} | {r['dtype']} | {g(f):.2f} | {g(r.get('force_256')):.2f} | {g(r.get('step')) / g(f):.2f}"
+            f" | {g(c):.2f} | {g(f) / g(c):.2f} | {g(w):.2f} | {g(f) / g(w):.2f} | {f['compile_s']:.1f} | {r.get('step', {}).get('compile_s', float('nan')):.1f}"
             f" | {(f['xla_bytes'] or 0) / 2**20:.1f} |"
         )
     heads = {
@@ -247,6 +278,23 @@ def markdown(out: dict) -> str:
                 f = g(r["force"], rate)
                 cells = [f"{g(r.get(n), rate):.3f} (×{f / g(r.get(n), rate):.2f})" for n in heads]
                 lines.append(f"| {r['dtype']} | {f:.2f} | " + " | ".join(cells) + " |")
+    variants = [r for r in out["rows"] if all(name in r for name in VARIANTS)]
+    if variants:
+        lines += [
+            "",
+            "The force's kernel variants, G bond-updates per core-second (and the current force over each):",
+            "",
+            "| n² | m | dtype | XLA exp (before) | polynomial exp, scalars per bond | polynomial exp, scalars folded (now)"
+            " | C/OpenMP | C/OpenMP 512-bit | now / C 512-bit |",
+            "|" + "---|" * 9,
+        ]
+        for r in variants:
+            f = g(r["force"])
+            cells = [f"{g(r[n]):.2f} (×{f / g(r[n]):.2f})" for n in VARIANTS]
+            lines.append(
+                f"| {r['n']}² | {r['m']} | {r['dtype']} | " + " | ".join(cells) + f" | {f:.2f} | {g(r.get('c_openmp')):.2f}"
+                f" | {g(r.get('c_openmp_512')):.2f} | {f / g(r.get('c_openmp_512')):.2f} |"
+            )
     return "\n".join(lines)
 
 
@@ -259,10 +307,12 @@ def summary(out: dict) -> dict:
         force = row["force"]["bond_updates_per_s"]
         for rate, tag in (("bond_updates_per_s", "wall"), ("cpu_bond_updates_per_core_s", "cpu")):
             force = row["force"][rate]
-            entry = {"force_G": force / 1e9, "step_over_force": row["step"][rate] / force}
+            entry = {"force_G": force / 1e9}
+            if "step" in row:
+                entry["step_over_force"] = row["step"][rate] / force
             if "force_256" in row:
                 entry["force_over_force_256"] = force / row["force_256"][rate]
-            for name in REFERENCES:
+            for name in (*REFERENCES, *VARIANTS):
                 ref = row.get(name)
                 if ref and rate in ref:
                     entry[f"force_over_{name}"] = force / ref[rate]

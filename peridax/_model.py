@@ -167,7 +167,7 @@ class Model(eqx.Module):
         @jax.checkpoint  # reverse mode recomputes the bonds instead of storing ~4 K fields per call
         def kernel(U, potential, w, *intact):
             def bond(eta, w_o, inv_r, *factors):
-                term = (4.0 * w_o * inv_r) * potential.d1(eta * eta * inv_r) * eta
+                term = potential.scaled_d1(eta * eta, inv_r, 4.0 * w_o * inv_r) * eta
                 for factor in factors:
                     term = term * factor
                 return term

@@ -22,6 +22,7 @@ import jax.numpy as jnp
 from jaxtyping import Array, ArrayLike, Float
 
 from . import _checks
+from ._exp import exp_neg
 
 
 class AbstractPotential(eqx.Module):
@@ -49,6 +50,13 @@ class AbstractPotential(eqx.Module):
     def d2(self, s: ArrayLike) -> Array:
         """``f''(s)``."""
 
+    def scaled_d1(self, eta2: Array, inv_r: Array, coef: Array) -> Array:
+        """``coef f'(eta2 inv_r)``: the force kernel's bond term; ``inv_r`` (1/m) and ``coef`` are per-offset scalars.
+
+        A family folds them into its own constants (one product per offset, not per bond).
+        """
+        return coef * self.d1(eta2 * inv_r)
+
     @property
     @abc.abstractmethod
     def rbar(self) -> Array:
@@ -63,16 +71,22 @@ def _safe_ratio(z: Array) -> Array:
 
 
 class Exponential(AbstractPotential):
-    r"""``f(s) = finf (1 - exp(-fp0 s / finf))``; ``rbar^2 = finf / (2 fp0)``."""
+    r"""``f(s) = finf (1 - exp(-fp0 s / finf))``; ``rbar^2 = finf / (2 fp0)``.
+
+    ``f'`` and ``f''`` use :func:`peridax._exp.exp_neg` (polynomial, no vector division; within 1 ulp of ``exp``).
+    """
 
     def __call__(self, s):
         return -self.finf * jnp.expm1(-self._z(s))
 
     def d1(self, s):
-        return self.fp0 * jnp.exp(-self._z(s))
+        return self.fp0 * exp_neg(self._z(s))
 
     def d2(self, s):
-        return -(self.fp0 * self.fp0 / self.finf) * jnp.exp(-self._z(s))
+        return -(self.fp0 * self.fp0 / self.finf) * exp_neg(self._z(s))
+
+    def scaled_d1(self, eta2, inv_r, coef):
+        return (coef * self.fp0) * exp_neg(eta2 * ((self.fp0 / self.finf) * inv_r))
 
     @property
     def rbar(self):

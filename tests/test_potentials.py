@@ -73,3 +73,24 @@ def test_arctan_potential_is_right_at_both_cpu_vector_widths(dtype, width):
     exact = 2 * 0.04 / np.pi * np.arctan(x)
     eps = np.finfo(dtype).eps
     np.testing.assert_allclose(np.asarray(f, np.float64), exact, rtol=8 * eps, atol=0)
+
+
+@pytest.mark.parametrize("dtype", [np.float32, np.float64])
+@pytest.mark.parametrize("width", [256, 512])
+def test_polynomial_exp_is_within_one_ulp_at_both_cpu_vector_widths(dtype, width):
+    """The force's exp(-z) (range reduction + polynomial, no division) against np.exp in float64, rounded."""
+    from peridax._exp import Z_MAX, exp_neg
+
+    z_max = Z_MAX[np.dtype(dtype).name]
+    z = np.concatenate([[0.0], np.geomspace(1e-30, z_max, 200001), np.linspace(0.0, 50.0, 100001)]).astype(dtype)
+    options = {"xla_cpu_prefer_vector_width": width} if jax.default_backend() == "cpu" else {}
+    y = np.asarray(jax.jit(exp_neg, compiler_options=options)(z), np.float64)
+    exact = np.exp(-z.astype(np.float64))
+    normal = exact >= np.finfo(dtype).tiny
+    ulps = np.abs(y[normal] - exact[normal]) / np.spacing(exact[normal].astype(dtype)).astype(np.float64)
+    assert ulps.max() <= 1.5  # a correctly rounded result is within 0.5 ulp; round-off of the evaluation adds at most 1
+    beyond = jnp.asarray([z_max * 1.001, 1e30, np.inf, np.nan], dtype)
+    out = np.asarray(jax.jit(exp_neg, compiler_options=options)(beyond))
+    assert (out[:3] == 0.0).all() and np.isnan(out[3])
+    grad = jax.grad(lambda z: jnp.sum(exp_neg(z)))(jnp.asarray(z[:1000]))
+    np.testing.assert_array_equal(np.asarray(grad), -np.asarray(exp_neg(jnp.asarray(z[:1000]))))
