@@ -19,8 +19,10 @@ both widths. Two versions of peridax side by side: ``benchmarks/compare.py``.
 
 from __future__ import annotations
 
+import hashlib
 import json
 import os
+import re
 import time
 
 # OpenMP threads that spin at barriers lose whole time slices on a shared, loaded machine
@@ -46,14 +48,52 @@ FP0, FINF = 1.0, 0.05
 # -- the scene ----------------------------------------------------------------
 
 
-def periodic_model(n: int, m: float, influence=None) -> pdx.Model:
+def periodic_model(n: int, m: float, influence=None, potential=None) -> pdx.Model:
     """The benchmark's model: unit square, ``n x n`` periodic grid, ``eps = m h``, exponential potential."""
     h = 1.0 / n
-    material = pdx.Material(pdx.Exponential(FP0, FINF), influence or pdx.Constant(), horizon=m * h)
+    material = pdx.Material(potential or pdx.Exponential(FP0, FINF), influence or pdx.Constant(), horizon=m * h)
     return pdx.Model(material, pdx.Grid((n, n), h, "periodic"))
 
 
+class XlaExp(pdx.Exponential):
+    """The exponential potential as peridax had it before its own ``exp``: XLA's ``exp``, scalars not folded."""
+
+    def d1(self, s):
+        return self.fp0 * jnp.exp(-self._z(s))
+
+    def scaled_d1(self, eta2, inv_r, coef):
+        return coef * self.d1(eta2 * inv_r)
+
+
+class PolyExpUnfolded(pdx.Exponential):
+    """peridax's polynomial ``exp`` with the per-offset scalars multiplied per bond (as in :class:`XlaExp`)."""
+
+    def scaled_d1(self, eta2, inv_r, coef):
+        return coef * self.d1(eta2 * inv_r)
+
+
+# --variants: the same force with each kernel variant measured on the way to the current one
+VARIANTS = {"force_xla_exp": XlaExp, "force_poly_exp_unfolded": PolyExpUnfolded}
+
+
 # -- timing -------------------------------------------------------------------
+
+
+def program(executable) -> dict:
+    """What XLA made of a compiled call: loop fusions, while loops and a digest of its optimized HLO.
+
+    The digest is of the text without metadata, stack frames and instruction names, so two
+    versions of peridax that compile to the same program (same ops, shapes, fusions) have the same one.
+    """
+    text = executable.as_text()
+    body = [line for line in text.splitlines() if "file_name_id" not in line and not re.match(r"^\d+ ", line)]
+    normal = "\n".join(re.sub(r"%[\w.-]+", "%", re.sub(r", metadata=\{[^}]*\}", "", line)) for line in body)
+    normal = re.sub(r"\.\d+", "", normal)
+    return {
+        "fusions": len(re.findall(r"= \S+ fusion\(", text)),
+        "while_loops": len(re.findall(r" while\(", text)),
+        "hlo_digest": hashlib.sha256(normal.encode()).hexdigest()[:16],
+    }
 
 
 def prepare_force(model: pdx.Model, u: np.ndarray, name: str = "force", options: dict | None = None):
@@ -62,9 +102,10 @@ def prepare_force(model: pdx.Model, u: np.ndarray, name: str = "force", options:
     bonds = len(model.offsets) * u.size
     uj = jnp.asarray(u)
     executable, compile_s, memory = compiled(lambda mo, v: mo.force(v), model, uj, options=options)
+    shape = program(executable)
     return (
         {name: lambda: executable(model, uj).block_until_ready()},
-        lambda t: {**rates(bonds, t[name]), "compile_s": compile_s, "xla_bytes": memory, **t[name]},
+        lambda t: {**rates(bonds, t[name]), "compile_s": compile_s, "xla_bytes": memory, "program": shape, **t[name]},
     )
 
 
@@ -82,19 +123,26 @@ def prepare_step(model: pdx.Model, u: np.ndarray, steps: int | None = None):
     steps = steps or int(np.clip(1e8 // bonds, 2, 50))
     u0, v0 = jnp.asarray(u), jnp.zeros(u.shape, u.dtype)
     dt = 0.5 * float(model.stable_time_step())
-    calls, compile_s, memory = {}, 0.0, None
+    calls, compile_s, memory, shape = {}, 0.0, None, {}
     for n_steps in (steps, 2 * steps):
 
         def run(mo, a, b, n_steps=n_steps):
             return pdx.simulate(mo, a, b, dt=dt, steps=n_steps, save_every=n_steps, allow_unstable=True, throw=False).u
 
         executable, seconds_c, memory = compiled(run, model, u0, v0)
-        compile_s = max(compile_s, seconds_c)
+        compile_s, shape = max(compile_s, seconds_c), program(executable)
         calls[f"step_{n_steps}"] = lambda executable=executable: executable(model, u0, v0).block_until_ready()
 
     def result(t):
         per = {k: max(t[f"step_{2 * steps}"][k] - t[f"step_{steps}"][k], 1e-12) / steps for k in ("wall_s", "cpu_s")}
-        return {**rates(bonds, per), "compile_s": compile_s, "xla_bytes": memory, "steps_per_call": [steps, 2 * steps], **per}
+        return {
+            **rates(bonds, per),
+            "compile_s": compile_s,
+            "xla_bytes": memory,
+            "steps_per_call": [steps, 2 * steps],
+            "program": shape,
+            **per,
+        }
 
     return calls, result
 
@@ -125,6 +173,12 @@ def main(argv=None) -> dict:
     parser.add_argument("--quick", action="store_true", help="512^2, m = 3 and 12 only")
     parser.add_argument("--grids", type=int, nargs="*", default=[128, 256, 512, 1024, 2048])
     parser.add_argument("--ratios", type=int, nargs="*", default=[2, 3, 4, 6, 12])
+    parser.add_argument("--variants", action="store_true", help="also time the force's kernel variants (VARIANTS)")
+    parser.add_argument(
+        "--force-only",
+        action="store_true",
+        help="time peridax's force and the two C builds only (no step, no 256-bit build, no slow references)",
+    )
     args = parser.parse_args(argv)
     if args.markdown:
         print(markdown(read_json(args.out)))
@@ -141,12 +195,16 @@ def main(argv=None) -> dict:
     for n in grids:
         for m in ratios:
             model = periodic_model(n, m)
-            slow_refs = n == 512 and m == 3  # the slow references at one size only (they take minutes)
+            slow_refs = n == 512 and m == 3 and not args.force_only  # the slow references at one size only (minutes)
             for dtype in dtypes:
                 u = field(n, dtype)
                 row = {"n": n, "m": m, "K": len(model.offsets), "dtype": np.dtype(dtype).name}
-                prepared = {"force": prepare_force(model, u), "step": prepare_step(model, u)}
-                if jax.default_backend() == "cpu":
+                prepared = {"force": prepare_force(model, u)}
+                if not args.force_only:
+                    prepared["step"] = prepare_step(model, u)
+                for name, family in VARIANTS.items() if args.variants else ():
+                    prepared[name] = prepare_force(periodic_model(n, m, potential=family(FP0, FINF)), u, name)
+                if jax.default_backend() == "cpu" and not args.force_only:
                     prepared["force_256"] = prepare_force(model, u, "force_256", NARROW_OPTIONS)
                 for name in REFERENCES:
                     if name.startswith("c_openmp") or slow_refs:
@@ -177,7 +235,7 @@ def _print_row(row: dict) -> None:
         print(
             f"{'n':>5} {'m':>3} {'K':>4} {'dtype':>8} | G bond-updates/s: {'force':>6} {'f256':>6} {'step':>6} {'C':>6} {'C512':>6} {'numba':>6} {'np.sl':>6} {'np.nl':>6} | compile force/step s | XLA MB"
         )
-    f, s = row["force"], row["step"]
+    f, s = row["force"], row.get("step", {"compile_s": float("nan")})
     print(
         f"{row['n']:5d} {row['m']:3d} {row['K']:4d} {row['dtype']:>8} |                   {_rate(f)} {_rate(row.get('force_256'))} {_rate(s)} {_rate(row.get('c_openmp'))} {_rate(row.get('c_openmp_512'))}"
         f" {_rate(row.get('numba'))} {_rate(row.get('numpy_slices'))} {_rate(row.get('numpy_list'))} | {f['compile_s']:6.2f} {s['compile_s']:6.2f}"
@@ -197,8 +255,8 @@ def markdown(out: dict) -> str:
     for r in out["rows"]:
         f, c, w = r["force"], r.get("c_openmp"), r.get("c_openmp_512")
         lines.append(
-            f"| {r['n']}² | {r['m']} | {r['K']} | {r['dtype']} | {g(f):.2f} | {g(r.get('force_256')):.2f} | {g(r['step']) / g(f):.2f}"
-            f" | {g(c):.2f} | {g(f) / g(c):.2f} | {g(w):.2f} | {g(f) / g(w):.2f} | {f['compile_s']:.1f} | {r['step']['compile_s']:.1f}"
+            f"| {r['n']}² | {r['m']} | {r['K']} | {r['dtype']} | {g(f):.2f} | {g(r.get('force_256')):.2f} | {g(r.get('step')) / g(f):.2f}"
+            f" | {g(c):.2f} | {g(f) / g(c):.2f} | {g(w):.2f} | {g(f) / g(w):.2f} | {f['compile_s']:.1f} | {r.get('step', {}).get('compile_s', float('nan')):.1f}"
             f" | {(f['xla_bytes'] or 0) / 2**20:.1f} |"
         )
     heads = {
@@ -221,6 +279,23 @@ def markdown(out: dict) -> str:
                 f = g(r["force"], rate)
                 cells = [f"{g(r.get(n), rate):.3f} (×{f / g(r.get(n), rate):.2f})" for n in heads]
                 lines.append(f"| {r['dtype']} | {f:.2f} | " + " | ".join(cells) + " |")
+    variants = [r for r in out["rows"] if all(name in r for name in VARIANTS)]
+    if variants:
+        lines += [
+            "",
+            "The force's kernel variants, G bond-updates per core-second (and the current force over each):",
+            "",
+            "| n² | m | dtype | XLA exp (before) | polynomial exp, scalars per bond | polynomial exp, scalars folded (now)"
+            " | C/OpenMP | C/OpenMP 512-bit | now / C 512-bit |",
+            "|" + "---|" * 9,
+        ]
+        for r in variants:
+            f = g(r["force"])
+            cells = [f"{g(r[n]):.2f} (×{f / g(r[n]):.2f})" for n in VARIANTS]
+            lines.append(
+                f"| {r['n']}² | {r['m']} | {r['dtype']} | " + " | ".join(cells) + f" | {f:.2f} | {g(r.get('c_openmp')):.2f}"
+                f" | {g(r.get('c_openmp_512')):.2f} | {f / g(r.get('c_openmp_512')):.2f} |"
+            )
     return "\n".join(lines)
 
 
@@ -233,10 +308,12 @@ def summary(out: dict) -> dict:
         force = row["force"]["bond_updates_per_s"]
         for rate, tag in (("bond_updates_per_s", "wall"), ("cpu_bond_updates_per_core_s", "cpu")):
             force = row["force"][rate]
-            entry = {"force_G": force / 1e9, "step_over_force": row["step"][rate] / force}
+            entry = {"force_G": force / 1e9}
+            if "step" in row:
+                entry["step_over_force"] = row["step"][rate] / force
             if "force_256" in row:
                 entry["force_over_force_256"] = force / row["force_256"][rate]
-            for name in REFERENCES:
+            for name in (*REFERENCES, *VARIANTS):
                 ref = row.get(name)
                 if ref and rate in ref:
                     entry[f"force_over_{name}"] = force / ref[rate]
