@@ -8,12 +8,16 @@ c_s = sqrt(G / rho). The results files attach these as ``units`` and ``descripti
 
 from __future__ import annotations
 
+# Dimensions of the bond potential, from PD(u) = int_x int_y J f(eta^2 / r) / eps^3 dy dx in J/m (per
+# unit thickness; dx dy in m^4, eps^3 in m^3): f is J/m^2, its argument eta^2 / r is m, so f'(0) is
+# J/m^3 = Pa; checks: G = 2 pi f'(0) M_2 (Pa) and G_c = 4 f_inf M_2 (J/m^2), M_2 dimensionless.
+# Body force: rho u_tt = F + b with rho in kg/m^3 and u_tt in m/s^2, so b (like F) is N/m^3 = Pa/m.
 UNITS: dict[str, tuple[str, str]] = {
     # material (continuum and discrete constants)
     "potential": ("", "bond potential f (name)"),
     "influence": ("", "influence function J (name)"),
-    "fp0": ("Pa m", "f'(0): initial slope of the bond potential f"),
-    "finf": ("J/m^3", "f_inf: limit of the bond potential f at infinite stretch"),
+    "fp0": ("Pa", "f'(0): initial slope of the bond potential f (bond stiffness)"),
+    "finf": ("J/m^2", "f_inf: limit of the bond potential f at infinite stretch"),
     "horizon": ("m", "horizon eps: the nonlocal interaction length"),
     "density": ("kg/m^3", "mass density rho"),
     "shear_modulus": ("Pa", "continuum shear modulus G"),
@@ -31,6 +35,21 @@ UNITS: dict[str, tuple[str, str]] = {
     "xy": ("m", "node positions (x, y), nodes in C order"),
     "mask": ("1", "1 where a node belongs to the body, 0 outside"),
     "spacing": ("m", "grid spacing h"),
+    "size": ("m", "side lengths (Lx, Ly) of the body"),
+    "position": ("m", "a point (x, y) in the plane: a vertex, a centre, a corner"),
+    "radius": ("m", "a radius"),
+    # scene inputs: initial state, loads, time, health limits
+    "jump": ("m", "jump u+ - u- of the displacement across a pre-crack"),
+    "wave_amplitude": ("m", "amplitude A of an initial standing wave"),
+    "noise": ("m", "amplitude of the uniform random initial displacement noise"),
+    "collar_amplitude": ("m", "displacement U of the collar's face"),
+    "body_force_amplitude": ("N/m^3", "peak body force b (force per unit area of the plate per unit thickness)"),
+    "ramp": ("s", "ramp time of a load"),
+    "duration": ("s", "simulated time"),
+    "dt_fraction": ("1", "time step as a fraction of the stable step"),
+    "figure_times": ("s", "times of the field snapshots"),
+    "max_displacement": ("m", "health bound on max |u|"),
+    "max_energy_residual": ("1", "health bound on |energy residual| (relative to the energy scale)"),
     # solution time series
     "t": ("s", "time of each save"),
     "u": ("m", "antiplane displacement u at each save"),
@@ -57,6 +76,17 @@ UNITS: dict[str, tuple[str, str]] = {
     "time": ("s", "time at the end of the last completed chunk"),
     "key": ("", "random state of the run (jax.random key data)"),
 }
+
+
+def unit(name: str) -> str:
+    """The units of ``name`` alone (``"Pa"``, ``"m/s"``; ``"1"`` dimensionless, ``""`` a label)."""
+    return units(name)[0]
+
+
+def with_unit(text: str, name: str) -> str:
+    """``text`` followed by the units of ``name`` in brackets (``"horizon eps (m)"``); unchanged when it has none."""
+    u = unit(name)
+    return text if u in ("", "1") else f"{text} ({u})"
 
 
 def units(name: str) -> tuple[str, str]:

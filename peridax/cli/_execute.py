@@ -14,6 +14,7 @@ from tqdm import tqdm
 
 from .. import io
 from .. import scene as _scene
+from .._units import UNITS, unit
 from ..integrate._chunks import simulate_chunks
 from ..integrate._simulate import RunError
 
@@ -192,18 +193,20 @@ def grid_record(setup: _scene.Setup) -> dict:
 
 
 def print_header(setup: _scene.Setup, out: Path) -> None:
+    """The run's header: material, constants, grid, options and time stepping, units from :data:`peridax._units.UNITS`."""
     d, grid = describe(setup), setup.model.grid
+    U = {name: unit(name) for name in UNITS}
     print(f"peridax run: {setup.scene.source} -> {out}")
     print(
-        f"  material: {d['potential']} potential (f'(0) = {d['fp0']:.4g}, f_inf = {d['finf']:.4g}), {d['influence']} influence, "
-        f"horizon {d['horizon']:.4g} m (m = {d['horizon'] / grid.spacing:.3g}), density {d['density']:.4g} kg/m^3"
+        f"  material: {d['potential']} potential (f'(0) = {d['fp0']:.4g} {U['fp0']}, f_inf = {d['finf']:.4g} {U['finf']}), {d['influence']} influence, "
+        f"horizon {d['horizon']:.4g} {U['horizon']} (m = {d['horizon'] / grid.spacing:.3g}), density {d['density']:.4g} {U['density']}"
     )
     print(
-        f"  shear modulus G = {d['shear_modulus']:.5g} Pa (discrete {d['discrete_shear_modulus']:.5g}), wave speed c_s = {d['wave_speed']:.5g} m/s, "
-        f"G_c = {d['energy_release_rate']:.5g} J/m^2 (discrete {d['discrete_energy_release_rate']:.5g})"
+        f"  shear modulus G = {d['shear_modulus']:.5g} {U['shear_modulus']} (discrete {d['discrete_shear_modulus']:.5g}), wave speed c_s = {d['wave_speed']:.5g} {U['wave_speed']}, "
+        f"G_c = {d['energy_release_rate']:.5g} {U['energy_release_rate']} (discrete {d['discrete_energy_release_rate']:.5g})"
     )
     print(
-        f"  grid {grid.shape[0]} x {grid.shape[1]}, spacing {grid.spacing:.4g} m, {grid.boundary} boundary"
+        f"  grid {grid.shape[0]} x {grid.shape[1]}, spacing {grid.spacing:.4g} {U['spacing']}, {grid.boundary} boundary"
         + (f", {int(np.sum(~grid.mask))} void nodes" if grid.is_masked else "")
     )
     data = setup.scene.data
@@ -213,7 +216,7 @@ def print_header(setup: _scene.Setup, out: Path) -> None:
         f"{'irreversible' if setup.irreversible else 'reversible'} bonds; health limits: {limits}"
     )
     print(
-        f"  stable step {d['stable_time_step']:.4g} s; dt = {setup.dt:.4g} s ({setup.dt / d['stable_time_step']:.3f} of it); "
+        f"  stable step {d['stable_time_step']:.4g} {U['stable_time_step']}; dt = {setup.dt:.4g} {U['dt']} ({setup.dt / d['stable_time_step']:.3f} of it); "
         f"{setup.steps} steps, {setup.saves} saves of {setup.steps_per_save} steps",
         flush=True,
     )

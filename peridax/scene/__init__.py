@@ -35,6 +35,7 @@ from jaxtyping import Array
 
 from .. import _compile, io
 from .._model import Model
+from .._units import unit
 from ..integrate._chunks import stable_time_step
 from . import _fields as _scene_fields
 from ._errors import SceneError
@@ -324,8 +325,8 @@ def _calibration_errors(s: dict, dtype) -> list:
     return [
         (
             "calibration.wave_speed",
-            f"gives the density G / c_s^2 = {density:.4g} kg/m^2, outside the {np.dtype(dtype).name} range "
-            f"[{float(np.finfo(dtype).tiny):.4g}, {float(np.finfo(dtype).max):.4g}]; got {c['wave_speed']:g} m/s",
+            f"gives the density G / c_s^2 = {density:.4g} {unit('density')}, outside the {np.dtype(dtype).name} range "
+            f"[{float(np.finfo(dtype).tiny):.4g}, {float(np.finfo(dtype).max):.4g}]; got {c['wave_speed']:g} {unit('wave_speed')}",
         )
     ]
 

@@ -19,6 +19,8 @@ import numpy as np
 
 from .._grid import MIN_NODES
 from .._stencil import QUADRATURES
+from .._units import unit
+from .._units import with_unit as _u
 from ._errors import SceneError
 from ._values import (
     OPTIONAL,
@@ -56,32 +58,32 @@ SCHEMA = Table(
         "seed": Key(integer(0), "seed of the random state (initial noise)", 0),
         "quadrature": Key(choice(*QUADRATURES), "quadrature of the discrete model (peridax.Model)", "partial_area"),
         "irreversible": Key(boolean, "bonds past their critical stretch stay softened (a crack cannot heal)", False),
-        "notch": Key(polylines, "geometric pre-cracks: polylines (m) whose crossing bonds are removed", []),
+        "notch": Key(polylines, _u("geometric pre-cracks: polylines whose crossing bonds are removed", "position"), []),
         "mask": Table(
             doc="voids cut out of the body D (in a dirichlet grid they belong to the collar, held at u = 0)",
             keys={
                 "file": Key(npy_path, "boolean (nx, ny) array of D (true in the body), a .npy file", OPTIONAL),
-                "rectangles": Key(list_of(rectangle, "rectangles"), "voids [x0, y0, x1, y1] (m)", []),
-                "disks": Key(list_of(disk, "disks"), "voids [cx, cy, r] (m)", []),
-                "polygons": Key(list_of(polygon, "polygons"), "voids: closed polygons [[x, y], ...] (m)", []),
+                "rectangles": Key(list_of(rectangle, "rectangles"), _u("voids [x0, y0, x1, y1]", "position"), []),
+                "disks": Key(list_of(disk, "disks"), _u("voids [cx, cy, r]", "position"), []),
+                "polygons": Key(list_of(polygon, "polygons"), _u("voids: closed polygons [[x, y], ...]", "position"), []),
             },
         ),
         "health": Table(
             doc="run health limits (peridax.simulate): the run stops with an error naming the step",
             keys={
-                "max_energy_residual": Key(positive, "bound on |energy residual| (relative to the energy scale)", OPTIONAL),
-                "max_displacement": Key(positive, "bound on max |u| (m)", OPTIONAL),
+                "max_energy_residual": Key(positive, _u("bound on |energy residual| (relative to the energy scale)", "max_energy_residual"), OPTIONAL),
+                "max_displacement": Key(positive, _u("bound on max |u|", "max_displacement"), OPTIONAL),
             },
         ),
         "material": Table(
             doc="the peridynamic material by its parameters",
             keys={
                 "potential": Key(choice(*POTENTIALS), "bond potential family f"),
-                "fp0": Key(positive, "f'(0), bond stiffness (Pa m^3... see docs/physics.md)"),
-                "finf": Key(positive, "f_inf, limit of f at infinity"),
+                "fp0": Key(positive, _u("f'(0), bond stiffness: initial slope of the potential f", "fp0")),
+                "finf": Key(positive, _u("f_inf, limit of f at infinity", "finf")),
                 "influence": Key(influence, "influence function J(q)", "linear"),
-                "horizon": Key(positive, "horizon eps (m)"),
-                "density": Key(positive, "density rho (kg/m^3)", 1.0),
+                "horizon": Key(positive, _u("horizon eps", "horizon")),
+                "density": Key(positive, _u("density rho", "density"), 1.0),
                 "quadrature": Key(
                     choice(*QUADRATURES),
                     "the quadrature the material was calibrated for (peridax calibrate writes it); the model uses it, "
@@ -93,10 +95,10 @@ SCHEMA = Table(
         "calibration": Table(
             doc="the material from measured constants (continuum targets, docs/physics.md §2)",
             keys={
-                "shear_modulus": Key(positive, "G (Pa)"),
-                "wave_speed": Key(positive, "c_s (m/s)"),
-                "energy_release_rate": Key(positive, "G_c (J/m^2)"),
-                "horizon": Key(positive, "horizon eps (m)"),
+                "shear_modulus": Key(positive, _u("shear modulus G", "shear_modulus")),
+                "wave_speed": Key(positive, _u("shear wave speed c_s", "wave_speed")),
+                "energy_release_rate": Key(positive, _u("critical energy release rate G_c", "energy_release_rate")),
+                "horizon": Key(positive, _u("horizon eps", "horizon")),
                 "potential": Key(choice(*POTENTIALS), "bond potential family f", "exponential"),
                 "influence": Key(influence, "influence function J(q)", "linear"),
             },
@@ -106,7 +108,7 @@ SCHEMA = Table(
             doc="the body and its boundary",
             keys={
                 "shape": Key(pair(integer(MIN_NODES), f"integers >= {MIN_NODES}"), "nodes (nx, ny)"),
-                "size": Key(pair(positive, "numbers > 0"), "side lengths (Lx, Ly) in m; spacing = size / shape", [1.0, 1.0]),
+                "size": Key(pair(positive, "numbers > 0"), _u("side lengths (Lx, Ly); spacing = size / shape", "size"), [1.0, 1.0]),
                 "boundary": Key(choice("periodic", "dirichlet", "free"), "boundary kind"),
             },
         ),
@@ -117,15 +119,15 @@ SCHEMA = Table(
                     array=True,
                     doc="pre-cracks: a jump across a polyline (peridax.fracture.crack_opening)",
                     keys={
-                        "points": Key(polyline, "vertices (m); at least one inside the body"),
-                        "jump": Key(number(), "jump u+ - u- (m)"),
+                        "points": Key(polyline, _u("vertices; at least one inside the body", "position")),
+                        "jump": Key(number(), _u("jump u+ - u-", "jump")),
                     },
                 ),
                 "wave": Table(
                     doc="standing wave A sin(2 pi k1 x / Lx) sin(2 pi k2 y / Ly)",
-                    keys={"amplitude": Key(number(), "A (m)"), "modes": Key(pair(integer(1), "integers >= 1"), "(k1, k2)")},
+                    keys={"amplitude": Key(number(), _u("A", "wave_amplitude")), "modes": Key(pair(integer(1), "integers >= 1"), "(k1, k2)")},
                 ),
-                "noise": Key(number(0.0), "amplitude of uniform random displacement noise (m), from the seed", 0.0),
+                "noise": Key(number(0.0), _u("amplitude of uniform random displacement noise, from the seed", "noise"), 0.0),
             },
         ),
         "loading": Table(
@@ -134,19 +136,19 @@ SCHEMA = Table(
                 "collar": Table(
                     doc="dirichlet collar ramp: +U(t) on one face, -U(t) on the opposite, linear in between",
                     keys={
-                        "amplitude": Key(number(), "U at the end of the ramp (m)"),
-                        "start": Key(number(), "U at t = 0 (m), in the initial displacement too: a pre-load", 0.0),
-                        "ramp": Key(number(0.0), "ramp time (s); U(t) = start + (amplitude - start) min(t / ramp, 1)", 0.0),
+                        "amplitude": Key(number(), _u("U at the end of the ramp", "collar_amplitude")),
+                        "start": Key(number(), _u("U at t = 0, in the initial displacement too: a pre-load", "collar_amplitude"), 0.0),
+                        "ramp": Key(number(0.0), _u("ramp time; U(t) = start + (amplitude - start) min(t / ramp, 1)", "ramp"), 0.0),
                         "faces": Key(choice("y", "x"), "'y': the faces y = 0, y = Ly; 'x': x = 0, x = Lx", "y"),
                     },
                 ),
                 "body_force": Table(
                     doc="Gaussian body force b = amplitude min(t / ramp, 1) exp(-|x - center|^2 / radius^2)",
                     keys={
-                        "amplitude": Key(number(), "peak force per unit area (N/m^3)"),
-                        "center": Key(pair(number(), "numbers"), "centre (m)"),
-                        "radius": Key(positive, "radius (m)"),
-                        "ramp": Key(number(0.0), "ramp time (s)", 0.0),
+                        "amplitude": Key(number(), _u("peak body force, per unit volume", "body_force_amplitude")),
+                        "center": Key(pair(number(), "numbers"), _u("centre", "position")),
+                        "radius": Key(positive, _u("radius", "radius")),
+                        "ramp": Key(number(0.0), _u("ramp time", "ramp"), 0.0),
                     },
                 ),
             },
@@ -158,7 +160,7 @@ SCHEMA = Table(
                 "dt_fraction": Key(
                     number(0.0, 1.0, open_low=True), "dt as a fraction of model.stable_time_step(), in (0, 1]", 0.5
                 ),
-                "duration": Key(positive, "simulated time (s)"),
+                "duration": Key(positive, _u("simulated time", "duration")),
                 "fit": Key(
                     choice("duration", "dt"),
                     "'duration': dt shrinks so that the run ends at duration; "
@@ -174,7 +176,7 @@ SCHEMA = Table(
                 "fields": Key(choices_list(*FIELDS), "derived fields saved besides u and v", []),
                 "diagnostics": Key(choices_list(*DIAGNOSTICS), "scalar time series saved", []),
                 "figures": Key(boolean, "draw the figures at the end", True),
-                "figure_times": Key(numbers_list, "times (s) of the field snapshots; default: 4 evenly spaced", []),
+                "figure_times": Key(numbers_list, _u("times of the field snapshots; default: 4 evenly spaced", "figure_times"), []),
             },
         ),
     },
@@ -255,15 +257,15 @@ def _cross_checks(s: dict, errors: list) -> None:
     (nx, ny), (lx, ly) = s["grid"]["shape"], s["grid"]["size"]
     hx, hy = lx / nx, ly / ny
     if not math.isclose(hx, hy, rel_tol=1e-9):
-        errors.append(("grid.size", f"must give equal spacing in x and y (size / shape); got {hx:g} and {hy:g} m"))
+        errors.append(("grid.size", f"must give equal spacing in x and y (size / shape); got {hx:g} and {hy:g} {unit('spacing')}"))
     material = s.get("material") or s.get("calibration")
     assert material is not None  # the schema's one_of: validate runs this only when one is given
     eps = material["horizon"]
     where = "material.horizon" if "material" in s else "calibration.horizon"
     if eps < hx:
-        errors.append((where, f"must be >= the grid spacing {hx:g} m (m = horizon / spacing >= 1); got {eps:g}"))
+        errors.append((where, f"must be >= the grid spacing {hx:g} {unit('spacing')} (m = horizon / spacing >= 1); got {eps:g}"))
     if eps >= min(lx, ly):
-        errors.append((where, f"must be smaller than the body's size {min(lx, ly):g} m; got {eps:g}"))
+        errors.append((where, f"must be smaller than the body's size {min(lx, ly):g} {unit('size')}; got {eps:g}"))
     for i, crack in enumerate(s.get("initial", {}).get("cracks", [])):
         if not any(0 <= x <= lx and 0 <= y <= ly for x, y in crack["points"]):
             errors.append(
@@ -281,7 +283,7 @@ def _cross_checks(s: dict, errors: list) -> None:
     duration = s["time"]["duration"]
     for t in s.get("outputs", {}).get("figure_times", []):
         if not 0 <= t <= duration:
-            errors.append(("outputs.figure_times", f"must lie in [0, time.duration = {duration:g}] s; got {t:g}"))
+            errors.append(("outputs.figure_times", f"must lie in [0, time.duration = {duration:g}] {unit('duration')}; got {t:g}"))
             break
 
 
