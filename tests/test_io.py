@@ -239,7 +239,13 @@ def test_a_folder_held_by_a_live_process_is_refused_naming_it(setup, run, tmp_pa
             io.ResultsWriter.reopen(directory)
         with pytest.raises(io.ResultsError, match=rf"pid {holder.pid}"):
             io.ResultsWriter.create(
-                directory, scene_text=setup.scene.text, name="x", info={}, grid=_execute.grid_record(setup), saves=4, overwrite=True
+                directory,
+                scene_text=setup.scene.text,
+                name="x",
+                info={},
+                grid=_execute.grid_record(setup),
+                saves=4,
+                overwrite=True,
             )
         assert io.completed_saves(directory) == setup.saves + 1  # --overwrite deleted nothing under a live holder
     finally:

@@ -2,8 +2,8 @@
 
 import argparse
 import contextlib
-import io as _io
 import inspect
+import io as _io
 import re
 from fractions import Fraction
 

@@ -24,15 +24,23 @@ def add_calibrate(sub) -> None:
         "targets, fitted parameters, residuals and identifiability, and optionally write the [material] table of a scene.",
     )
     c.add_argument("--shear-modulus", type=_positive, metavar="G", help=_u("shear modulus G", "shear_modulus"))
-    c.add_argument("--wave-speed", type=_positive, metavar="C", help=_u("shear wave speed c_s", "wave_speed") + "; fixes the density with G")
-    c.add_argument("--energy-release-rate", type=_positive, metavar="GC", help=_u("critical energy release rate G_c", "energy_release_rate"))
+    c.add_argument(
+        "--wave-speed", type=_positive, metavar="C", help=_u("shear wave speed c_s", "wave_speed") + "; fixes the density with G"
+    )
+    c.add_argument(
+        "--energy-release-rate", type=_positive, metavar="GC", help=_u("critical energy release rate G_c", "energy_release_rate")
+    )
     c.add_argument("--horizon", type=_positive, required=True, metavar="EPS", help=_u("horizon eps", "horizon"))
-    c.add_argument("--density", type=_positive, metavar="RHO", help=_u("density rho", "density") + ", when no wave speed is given")
+    c.add_argument(
+        "--density", type=_positive, metavar="RHO", help=_u("density rho", "density") + ", when no wave speed is given"
+    )
     c.add_argument("--potential", default="exponential", choices=sorted(POTENTIALS), help="bond potential (default: %(default)s)")
     c.add_argument(
         "--influence", default="linear", choices=["constant", "linear"], help="influence function J (default: %(default)s)"
     )
-    c.add_argument("--spacing", type=_positive, metavar="H", help=_u("calibrate the discrete model on a grid of this spacing", "spacing"))
+    c.add_argument(
+        "--spacing", type=_positive, metavar="H", help=_u("calibrate the discrete model on a grid of this spacing", "spacing")
+    )
     c.add_argument(
         "--quadrature",
         default="partial_area",

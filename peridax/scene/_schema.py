@@ -71,7 +71,9 @@ SCHEMA = Table(
         "health": Table(
             doc="run health limits (peridax.simulate): the run stops with an error naming the step",
             keys={
-                "max_energy_residual": Key(positive, _u("bound on |energy residual| (relative to the energy scale)", "max_energy_residual"), OPTIONAL),
+                "max_energy_residual": Key(
+                    positive, _u("bound on |energy residual| (relative to the energy scale)", "max_energy_residual"), OPTIONAL
+                ),
                 "max_displacement": Key(positive, _u("bound on max |u|", "max_displacement"), OPTIONAL),
             },
         ),
@@ -108,7 +110,9 @@ SCHEMA = Table(
             doc="the body and its boundary",
             keys={
                 "shape": Key(pair(integer(MIN_NODES), f"integers >= {MIN_NODES}"), "nodes (nx, ny)"),
-                "size": Key(pair(positive, "numbers > 0"), _u("side lengths (Lx, Ly); spacing = size / shape", "size"), [1.0, 1.0]),
+                "size": Key(
+                    pair(positive, "numbers > 0"), _u("side lengths (Lx, Ly); spacing = size / shape", "size"), [1.0, 1.0]
+                ),
                 "boundary": Key(choice("periodic", "dirichlet", "free"), "boundary kind"),
             },
         ),
@@ -125,7 +129,10 @@ SCHEMA = Table(
                 ),
                 "wave": Table(
                     doc="standing wave A sin(2 pi k1 x / Lx) sin(2 pi k2 y / Ly)",
-                    keys={"amplitude": Key(number(), _u("A", "wave_amplitude")), "modes": Key(pair(integer(1), "integers >= 1"), "(k1, k2)")},
+                    keys={
+                        "amplitude": Key(number(), _u("A", "wave_amplitude")),
+                        "modes": Key(pair(integer(1), "integers >= 1"), "(k1, k2)"),
+                    },
                 ),
                 "noise": Key(number(0.0), _u("amplitude of uniform random displacement noise, from the seed", "noise"), 0.0),
             },
@@ -137,8 +144,12 @@ SCHEMA = Table(
                     doc="dirichlet collar ramp: +U(t) on one face, -U(t) on the opposite, linear in between",
                     keys={
                         "amplitude": Key(number(), _u("U at the end of the ramp", "collar_amplitude")),
-                        "start": Key(number(), _u("U at t = 0, in the initial displacement too: a pre-load", "collar_amplitude"), 0.0),
-                        "ramp": Key(number(0.0), _u("ramp time; U(t) = start + (amplitude - start) min(t / ramp, 1)", "ramp"), 0.0),
+                        "start": Key(
+                            number(), _u("U at t = 0, in the initial displacement too: a pre-load", "collar_amplitude"), 0.0
+                        ),
+                        "ramp": Key(
+                            number(0.0), _u("ramp time; U(t) = start + (amplitude - start) min(t / ramp, 1)", "ramp"), 0.0
+                        ),
                         "faces": Key(choice("y", "x"), "'y': the faces y = 0, y = Ly; 'x': x = 0, x = Lx", "y"),
                     },
                 ),
@@ -176,7 +187,9 @@ SCHEMA = Table(
                 "fields": Key(choices_list(*FIELDS), "derived fields saved besides u and v", []),
                 "diagnostics": Key(choices_list(*DIAGNOSTICS), "scalar time series saved", []),
                 "figures": Key(boolean, "draw the figures at the end", True),
-                "figure_times": Key(numbers_list, _u("times of the field snapshots; default: 4 evenly spaced", "figure_times"), []),
+                "figure_times": Key(
+                    numbers_list, _u("times of the field snapshots; default: 4 evenly spaced", "figure_times"), []
+                ),
             },
         ),
     },
@@ -257,7 +270,9 @@ def _cross_checks(s: dict, errors: list) -> None:
     (nx, ny), (lx, ly) = s["grid"]["shape"], s["grid"]["size"]
     hx, hy = lx / nx, ly / ny
     if not math.isclose(hx, hy, rel_tol=1e-9):
-        errors.append(("grid.size", f"must give equal spacing in x and y (size / shape); got {hx:g} and {hy:g} {unit('spacing')}"))
+        errors.append(
+            ("grid.size", f"must give equal spacing in x and y (size / shape); got {hx:g} and {hy:g} {unit('spacing')}")
+        )
     material = s.get("material") or s.get("calibration")
     assert material is not None  # the schema's one_of: validate runs this only when one is given
     eps = material["horizon"]
@@ -283,7 +298,9 @@ def _cross_checks(s: dict, errors: list) -> None:
     duration = s["time"]["duration"]
     for t in s.get("outputs", {}).get("figure_times", []):
         if not 0 <= t <= duration:
-            errors.append(("outputs.figure_times", f"must lie in [0, time.duration = {duration:g}] {unit('duration')}; got {t:g}"))
+            errors.append(
+                ("outputs.figure_times", f"must lie in [0, time.duration = {duration:g}] {unit('duration')}; got {t:g}")
+            )
             break
 
 
