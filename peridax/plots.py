@@ -16,6 +16,7 @@ from jaxtyping import Array
 
 from . import _compile, io
 from ._model import Model
+from ._units import unit
 from .fracture._diagnostics import crack_length, damage
 from .integrate._simulate import Solution
 
@@ -75,16 +76,35 @@ def _pick_saves(t: np.ndarray, times: list[float] | None) -> list[int]:
 
 
 def _fields_figure(u, damage, t, picks, extent):
-    fig, axes = plt.subplots(2, len(picks), figsize=(3.2 * len(picks), 6.2), squeeze=False, constrained_layout=True)
-    lim = float(np.max(np.abs(u[picks]))) or 1.0
+    """Snapshots of u and the damage; each u frame on its own symmetric scale (:func:`frame_scale`) and colour bar."""
+    fig, axes = plt.subplots(2, len(picks), figsize=(3.6 * len(picks), 6.4), squeeze=False, constrained_layout=True)
     for j, i in enumerate(picks):
+        lim = frame_scale(u[i])
         a = axes[0, j].imshow(u[i].T, origin="lower", extent=extent, cmap="RdBu_r", vmin=-lim, vmax=lim)
         axes[0, j].set_title(f"u at t = {t[i]:.3g} s")
+        fig.colorbar(a, ax=axes[0, j], label=f"u ({unit('u')}), +-{lim:.3g}", shrink=0.8)
         b = axes[1, j].imshow(damage[i].T, origin="lower", extent=extent, cmap="inferno", vmin=0, vmax=1)
         axes[1, j].set_title(f"damage at t = {t[i]:.3g} s")
-    fig.colorbar(a, ax=axes[0, :], label="displacement u (m)", shrink=0.8)
     fig.colorbar(b, ax=axes[1, :], label="damage P", shrink=0.8)
+    fig.suptitle(f"u: each frame's colours span +-(the {SCALE_PERCENTILE:g}th percentile of its |u|); damage: 0 to 1")
     return fig
+
+
+SCALE_PERCENTILE = 99.0
+
+
+def frame_scale(u) -> float:
+    """Colour limit of one displacement frame: ``lim = percentile_99(|u|)`` (a node's own value), else ``max |u|``, else 1.
+
+    Robust (the 1% largest nodes, a few flown off, saturate instead of setting the scale) and the
+    frame's own, so a later frame that flies off cannot blank an earlier one. ``max |u|`` when fewer
+    than 1% of the nodes move; 1 when none does. Units of ``u`` (m); non-finite values are left out.
+    """
+    a = np.abs(np.asarray(u, dtype=float))
+    a = a[np.isfinite(a)]
+    if a.size == 0:
+        return 1.0
+    return float(np.percentile(a, SCALE_PERCENTILE, method="higher")) or float(a.max()) or 1.0
 
 
 def _crack_figure(damage, t, length, extent):
