@@ -134,9 +134,27 @@ def test_saves_reduced_to_a_norm(model16, field16):
         norm.saved[0], jnp.sqrt(model16.grid.cell_area * jnp.sum(full.saved[0] ** 2, axis=(1, 2))), rtol=1e-13
     )
     est = [pdx.batch.sweep_memory(model16, 4, steps=STEPS, save_every=EVERY, save=s) for s in ("u", "norm")]
-    assert est[1].saves == 4 * 3 * 8 and est[0].saves == 4 * 3 * 16 * 16 * 8 and est[0].state == est[1].state
-    k, padded = len(model16.offsets), (16 + 2 * model16.pad) ** 2
-    assert est[0].temporaries == 4 * ((k + 5) * 256 + 2 * padded) * 8
+    # the saves counted are the arrays the sweep returns, for 4 members; the state is u0 and v0
+    assert est[0].saves == 4 * full.saved.nbytes and est[1].saves == 4 * norm.saved.nbytes
+    assert est[0].state == est[1].state == 4 * (field16[0].nbytes + field16[1].nbytes)
+
+
+# (grid, batch, chunk, save): two grid sizes and two batch sizes, one vmap and lax.map-ped chunks
+MEMORY_CASES = [(16, 2, None, "u"), (16, 6, 2, "norm"), (32, 2, 1, "u"), (32, 6, None, "u")]
+
+
+@pytest.mark.parametrize(("n", "batch", "chunk", "save"), MEMORY_CASES)
+def test_sweep_memory_tracks_the_compiled_programs_buffers(n, batch, chunk, save):
+    """sweep_memory against XLA's own buffer analysis of what sweep compiles: 1.0x to 1.5x (it is a refusal threshold)."""
+    grid = pdx.Grid((n, n), 1 / n, "periodic")
+    models = [pdx.Model(_material(1.5 / n, finf=1.0 + 0.1 * i), grid) for i in range(batch)]
+    u0 = pdx.limit.standing_wave(grid, (1, 1), 1e-3)
+    kwargs = dict(dt=1e-3, steps=STEPS, save_every=EVERY // 2, save=save, chunk=chunk, devices=1)
+    measured = _sweep.compiled_memory(models, u0, 0 * u0, **kwargs)
+    stacked = pdx.batch.stack_models(models)
+    live = _sweep.auto_chunk(models[0], batch, u0.dtype, "cpu") if chunk is None else chunk
+    est = pdx.batch.sweep_memory(stacked, batch, steps=STEPS, save_every=EVERY // 2, save=save, chunk=live)
+    assert 1.0 <= est.total / measured <= 1.5, (est, measured)
 
 
 # -- exact modes and the local reference -------------------------------------------

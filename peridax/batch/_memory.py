@@ -2,11 +2,13 @@
 
 from __future__ import annotations
 
+from pathlib import Path
 from typing import Any, NamedTuple
 
 import jax
 import jax.numpy as jnp
 
+from .. import _bonds
 from .._model import Model
 from ..integrate._stepper import Save, check_save
 from . import _sharding
@@ -15,10 +17,15 @@ from . import _sharding
 class MemoryEstimate(NamedTuple):
     """Bytes per device of a batched run: ``state + temporaries + saves = total``."""
 
-    state: int  # the initial data u0, v0 of every member
-    temporaries: int  # the loop's carry, the padded field and the per-bond terms of every member
-    saves: int  # what observe keeps, for every save of every member
+    state: int  # the initial data u0, v0 (and an irreversible run's bond history) of every member
+    temporaries: int  # the working set of the members computed at once, the chunk's stacked saves, lax.map's copy
+    saves: int  # what observe keeps, for every save of every member (and the final history)
     total: int
+
+
+# Per member, in fields of N values: the working set of one velocity-Verlet step as XLA's CPU buffer
+# assignment sizes it (the force is fused: no field per bond offset), plus what computing the energies adds.
+WORKING_FIELDS, PADDED_FIELDS, ENERGY_FIELDS = 6, 2, 2
 
 
 def sweep_memory(
@@ -30,28 +37,90 @@ def sweep_memory(
     save: Save = "u",
     dtype: Any = None,
     chunk: int | None = None,
+    irreversible: bool = False,
 ) -> MemoryEstimate:
     """Predicted device memory (bytes) of ``batch`` runs of ``model`` (a single or a stacked model).
 
-    Per member, with ``N = nx ny`` nodes, ``P = (nx + 2 pad)(ny + 2 pad)`` padded nodes,
-    ``K`` stencil offsets and ``b`` bytes per value: state ``2 N b`` (``u0, v0``);
-    temporaries ``(K + 5) N b + 2 P b`` (the compiled force keeps one field per bond
-    offset live, plus the carry ``u, v_{1/2}`` and the kept ``u, v`` and the padded field,
-    as XLA's buffer assignment on the CPU shows, ``benchmarks/sweep.py``); saves
-    ``(steps / save_every + 1) * size(observe(u, v))``. State and saves are held for every
-    member, temporaries for the ``chunk`` members computed at once (default: all).
+    Per member, with ``N = nx ny`` nodes, ``P = (nx + 2 pad)(ny + 2 pad)`` padded nodes, ``K``
+    stencil offsets, ``b`` bytes per value, ``H = K N b`` for an irreversible run (its bond history,
+    else 0) and ``S = (steps / save_every + 1) * size(observe(u, v))``:
+
+    - state ``2 N b + H`` (``u0, v0``, the history), for every member;
+    - saves ``S + H`` (the kept saves, the final history), for every member;
+    - temporaries ``(6 N + 2 P) b`` (:func:`member_working_set`; ``+ K N b`` for a stencil of at most
+      16 offsets, ``+ 2 N b`` when the energies are saved), plus ``S + H`` (the
+      chunk's stacked saves before they are written out), for each of the ``chunk`` members computed
+      at once (default: all), plus one copy of every member's state when ``chunk < batch``
+      (``lax.map`` regroups its inputs).
+
+    The coefficients follow ``compiled.memory_analysis()`` (arguments + outputs + temporaries - aliases)
+    of the compiled sweep on the CPU: the estimate is 1.0x to 1.5x of it (``tests/test_limit.py`` checks
+    two grids, two batch sizes, chunked and not; ``benchmarks/sweep.py`` tabulates it). It may
+    overestimate, never much underestimate: it is the threshold a sweep is refused at. Left out: the
+    model's own arrays (the areas: ``K`` values per member) and the body force's field.
     """
     dtype = jnp.dtype(jnp.result_type(float) if dtype is None else dtype)
-    b, (nx, ny), p = dtype.itemsize, model.grid.shape, model.pad
+    b, (nx, ny) = dtype.itemsize, model.grid.shape
     n, k = nx * ny, len(model.offsets)
+    save = check_save(save)
     field = jax.ShapeDtypeStruct((nx, ny), dtype)
-    per_save = _save_bytes(check_save(save), field)
-    state = 2 * n * b
-    temporaries = ((k + 5) * n + 2 * (nx + 2 * p) * (ny + 2 * p)) * b
-    saves = (steps // save_every + 1) * per_save
+    history = k * n * b if irreversible else 0
+    state = 2 * n * b + history
+    saves = (steps // save_every + 1) * _save_bytes(save, field) + history
+    energies = isinstance(save, str) and save in ("state", "energies")
+    working = member_working_set(model, dtype) + ENERGY_FIELDS * n * b * energies
     live = batch if chunk is None else min(chunk, batch)
-    parts = (batch * state, live * temporaries, batch * saves)
+    temporaries = live * (working + saves) + (batch * state if live < batch else 0)
+    parts = (batch * state, temporaries, batch * saves)
     return MemoryEstimate(parts[0], parts[1], parts[2], sum(parts))
+
+
+def member_working_set(model: Model, dtype: Any = None) -> int:
+    """Bytes one member's time step touches: ``(6 N + 2 P) b``, ``((K + 6) N + 2 P) b`` for a stencil of one group.
+
+    The per-member temporaries of :func:`sweep_memory`. The bond sum loops over groups of at most
+    16 offsets (``peridax._bonds``); with one group XLA drops the loop and keeps one field per offset.
+    """
+    b, (nx, ny), p = jnp.dtype(jnp.result_type(float) if dtype is None else dtype).itemsize, model.grid.shape, model.pad
+    k = len(model.offsets)
+    per_offset = k if k <= _bonds._GROUP else 0
+    return ((WORKING_FIELDS + per_offset) * nx * ny + PADDED_FIELDS * (nx + 2 * p) * (ny + 2 * p)) * b
+
+
+CACHE = Path("/sys/devices/system/cpu/cpu0/cache")
+DEFAULT_CACHE = 2**20  # bytes, when the host does not say
+
+
+def cache_bytes(level: int = 2) -> int:
+    """Size (bytes) of one core's cache of ``level`` (Linux sysfs), or 1 MiB when it cannot be read."""
+    for index in sorted(CACHE.glob("index*")):
+        try:
+            if int((index / "level").read_text()) == level and (index / "type").read_text().strip() != "Instruction":
+                size = (index / "size").read_text().strip()
+                return int(size[:-1]) * {"K": 2**10, "M": 2**20}[size[-1]] if size[-1] in "KM" else int(size)
+        except (OSError, ValueError):
+            break
+    return DEFAULT_CACHE
+
+
+def auto_chunk(model: Model, per_device: int, dtype: Any, platform: str) -> int:
+    """Members per ``vmap``-ped chunk when ``sweep(chunk=None)``: as many as fit one core's L2 cache on a CPU.
+
+    ``chunk = max(1, L2 // working_set)`` (:func:`member_working_set`), lowered to a divisor of
+    ``per_device`` (so that ``lax.map`` compiles one body, no remainder); the whole batch on an
+    accelerator, whose memory is wide enough to take every member at once. On a CPU one run
+    already vectorizes over the grid: a chunk past the cache only adds misses (``benchmarks/sweep.py``).
+    """
+    if platform != "cpu":
+        return per_device
+    fit = max(1, min(per_device, cache_bytes(2) // member_working_set(model, dtype)))
+    return max(c for c in range(1, fit + 1) if per_device % c == 0)
+
+
+def xla_bytes(compiled) -> int:
+    """Bytes XLA allocates for a compiled program: arguments + outputs + temporaries - aliases (``memory_analysis()``)."""
+    m = compiled.memory_analysis()
+    return int(m.argument_size_in_bytes + m.output_size_in_bytes + m.temp_size_in_bytes - m.alias_size_in_bytes)
 
 
 def _save_bytes(save: Save, field: jax.ShapeDtypeStruct) -> int:

@@ -11,8 +11,9 @@ member ``i``'s own stencil of ``K_i`` offsets (80 / 44 = 1.82 for ``m = 3``
 itself, more for the smaller horizons; ``benchmarks/sweep.py`` measures it).
 
 On each device the members run in chunks of ``chunk`` ``vmap``-ped members,
-the chunks looped by ``lax.map``; across devices the batch axis is sharded
-(:mod:`peridax._sharding`).
+the chunks looped by ``lax.map`` (by default as many members as fit one core's L2
+cache on a CPU, the whole batch on an accelerator); across devices the batch axis
+is sharded (:mod:`peridax._sharding`).
 
 Saves are reduced to what the caller asks for: the fields ``"u"``, both fields
 ``"uv"``, only the norm ``"norm"`` (``||u||_L2 = (h^2 sum u^2)^(1/2)`` per save),
@@ -36,7 +37,7 @@ from ..integrate import _simulate as _integrate
 from ..integrate._solution import Solution, report
 from ..integrate._stepper import Limits, Save, check_save
 from . import _sharding
-from ._memory import check_memory, sweep_memory
+from ._memory import auto_chunk, check_memory, sweep_memory, xla_bytes
 
 
 def stack_models(models: Sequence[Model]) -> Model:
@@ -87,9 +88,10 @@ def sweep(
             split across them with a ``Mesh`` / ``NamedSharding``.
         uneven: ``"pad"`` (repeat the last member until the device count divides the batch;
             the extra runs cost time and are dropped) or ``"error"`` (refuse).
-        chunk: members ``vmap``-ped at once on each device, the rest looped (``lax.map``);
-            ``None``: the whole batch in one ``vmap``. On a CPU, where one run already
-            vectorizes over the grid, ``chunk=1`` keeps the working set in cache and is faster.
+        chunk: members ``vmap``-ped at once on each device, the chunks looped (``lax.map``);
+            ``None``: chosen by :func:`peridax.batch._memory.auto_chunk`: on a CPU as many members
+            as fit one core's L2 cache (one run already vectorizes over the grid, and a wider
+            ``vmap`` only adds cache misses), on an accelerator the whole batch in one ``vmap``.
         memory_limit: bytes per device (default: what the device reports, or the host's
             available memory); a batch whose :func:`sweep_memory` exceeds it is refused before allocating.
         throw: raise :class:`peridax.RunError` when a member fails a health check.
@@ -141,9 +143,27 @@ class _Shared(eqx.Module):
     adjoint: str = eqx.field(static=True)
 
 
-def run_stacked(
-    stacked: Model,
-    batch: int,
+def run_stacked(stacked: Model, batch: int, u0, v0, *, throw=True, **kwargs) -> Solution:
+    """:func:`sweep` for a model already stacked along a batch axis of length ``batch``."""
+    _checks.flag("throw", throw)
+    sol = _run_batch(*_prepare(stacked, batch, u0, v0, **kwargs))
+    return report(jax.tree.map(lambda x: x[:batch], sol), throw)
+
+
+def compiled_memory(models: Sequence[Model], u0, v0, **kwargs) -> int:
+    """Bytes XLA allocates for the program :func:`sweep` runs (``memory_analysis()``: arguments + outputs + temporaries - aliases).
+
+    Compiles (does not run) the sweep of ``models`` with the arguments of :func:`sweep`; what
+    :func:`peridax.batch.sweep_memory` predicts is checked against it.
+    """
+    models = list(models)
+    args = _prepare(stack_models(models), len(models), u0, v0, **kwargs)
+    return xla_bytes(_run_batch.for_backend(jax.default_backend()).lower(*args).compile().compiled)
+
+
+def _prepare(
+    stacked,
+    batch,
     u0,
     v0,
     *,
@@ -156,10 +176,9 @@ def run_stacked(
     chunk=None,
     memory_limit=None,
     allow_unstable=False,
-    throw=True,
     **options,
-) -> Solution:
-    """:func:`sweep` for a model already stacked along a batch axis of length ``batch``."""
+) -> tuple:
+    """Check a sweep's arguments and its memory; return the arguments of :func:`_run_batch` (batch padded and sharded)."""
     unknown = sorted(set(options) - set(RUN_OPTIONS))
     if unknown:
         raise TypeError(f"sweep got unknown options {unknown}; the run options are {', '.join(RUN_OPTIONS)}")
@@ -168,7 +187,6 @@ def run_stacked(
     save = check_save(save)
     _checks.choice("uneven", uneven, ("pad", "error"))
     _checks.flag("allow_unstable", allow_unstable)
-    _checks.flag("throw", throw)
     dtype = _checks.run_dtype({"u0": u0, "v0": v0})
     dt = _checks.time_step(dt, dtype, per_member=batch)
     first = jax.tree.map(lambda x: x[0] if eqx.is_array(x) else x, stacked)
@@ -191,8 +209,13 @@ def run_stacked(
             f"pass uneven='pad' (adds {extra} runs) or a batch that is a multiple of {len(devices)}"
         )
     per_device = (batch + extra) // len(devices)
-    chunk = per_device if chunk is None else min(_checks.integer("chunk", chunk, minimum=1), per_device)
-    need = sweep_memory(stacked, per_device, steps=steps, save_every=save_every, save=save, dtype=dtype, chunk=chunk)
+    if chunk is None:
+        chunk = auto_chunk(first, per_device, dtype, devices[0].platform)
+    chunk = min(_checks.integer("chunk", chunk, minimum=1), per_device)
+    irreversible = run.history0 is not None
+    need = sweep_memory(
+        stacked, per_device, steps=steps, save_every=save_every, save=save, dtype=dtype, chunk=chunk, irreversible=irreversible
+    )
     check_memory(need, memory_limit, devices[0], per_device)  # before the batched fields are allocated
     u0, v0 = (_batched(name, x, batch, grid.shape, dtype) for name, x in (("u0", u0), ("v0", v0)))
     dt = jnp.broadcast_to(jnp.asarray(dt, dtype), (batch,))
@@ -202,9 +225,7 @@ def run_stacked(
     shared = _Shared(run.body, run.limits, run.n0, options.get("boundary_displacement"), options.get("adjoint", "autodiff"))
     args = jax.tree.map(lambda x: _pad_batch(x, extra), (stacked, u0, v0, dt, history0))
     args = _sharding.shard_batch(args, devices)
-    mesh = _sharding.batch_mesh(devices)
-    sol = _run_batch(*args[:4], steps, save_every, save, chunk, mesh, shared, args[4])
-    return report(jax.tree.map(lambda x: x[:batch], sol), throw)
+    return (*args[:4], steps, save_every, save, chunk, _sharding.batch_mesh(devices), shared, args[4])
 
 
 def observer(save: Save, cell_area: float = 1.0) -> Save:
