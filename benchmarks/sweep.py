@@ -82,7 +82,9 @@ def sweep_vs_loop(n: int, batch: int, steps: int, repeats: int) -> dict:
         return lambda: pdx.batch.sweep(models, u0, v0, dt=dt, steps=steps, save_every=steps, save="state", chunk=chunk, devices=1)
 
     calls = {"loop": loop, "sweep": swept(None), "chunk=1": swept(1), "one vmap": swept(batch)}
-    t = rounds(calls, repeats)
+    same = {"chunk=1": 1, "one vmap": batch}  # a variant that is the chosen chunk is the sweep's own program: timed once
+    t = rounds({k: c for k, c in calls.items() if same.get(k) != auto}, repeats)
+    t.update({k: t["sweep"] for k, c in same.items() if c == auto})
     per_member = {k: v["median_s"] / batch for k, v in t.items()}
     return dict(
         grid=n,
@@ -168,12 +170,21 @@ def main():
     parser = argparse.ArgumentParser()
     parser.add_argument("--quick", action="store_true")
     parser.add_argument("--sharded", action="store_true", help="add the host-device sharding table (a subprocess)")
-    parser.add_argument("--repeats", type=int, default=5)
+    parser.add_argument("--repeats", type=int, default=3)
     args = parser.parse_args()
     load = [os.getloadavg()[0]]
     plan = [(64, 40), (128, 10)] if args.quick else [(64, 100), (256, 10)]
     batches = (2, 8) if args.quick else (2, 8, 32)
-    sweeps = [sweep_vs_loop(n, b, steps, args.repeats) for n, steps in plan for b in batches]
+    sweeps = []
+    for n, steps in plan:
+        for b in batches:
+            sweeps.append(sweep_vs_loop(n, b, steps, args.repeats))
+            r = sweeps[-1]
+            print(
+                f"  {n}^2, {b} members: ms per member { ({k: round(1e3 * v, 2) for k, v in r['per_member_s'].items()}) }",
+                flush=True,
+            )
+            harness.write_json(harness.RESULTS / "sweep.json", dict(dtype="float64", sweeps=sweeps, partial=True), indent=2)
     print("per member: median wall ms after compilation (compile s); sweep = chunk=None, its chosen chunk in brackets")
     print(f"{'grid':>5} {'members':>7} {'loop':>14} {'sweep':>18} {'chunk=1':>14} {'one vmap':>14} {'loop/sweep':>10}")
     for r in sweeps:
