@@ -171,10 +171,13 @@ def main():
     parser.add_argument("--quick", action="store_true")
     parser.add_argument("--sharded", action="store_true", help="add the host-device sharding table (a subprocess)")
     parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--memory-only", action="store_true", help="only the sweep_memory table (written to sweep_memory.json)")
     args = parser.parse_args()
     load = [os.getloadavg()[0]]
     plan = [(64, 40), (128, 10)] if args.quick else [(64, 100), (256, 10)]
     batches = (2, 8) if args.quick else (2, 8, 32)
+    if args.memory_only:
+        plan = []
     sweeps = []
     for n, steps in plan:
         for b in batches:
@@ -215,6 +218,9 @@ def main():
             f"{r['estimate_bytes'] / 2**20:12.2f} {r['measured_bytes'] / 2**20:15.2f} {r['ratio']:7.2f}"
         )
     out = dict(dtype="float64", sweeps=sweeps, memory=memory)
+    if args.memory_only:
+        harness.write_json(harness.RESULTS / "sweep_memory.json", dict(dtype="float64", memory=memory), indent=2)
+        return
     if args.sharded:
         out["sharded"] = shard = sharded(steps, dt)
         print(f"\n{'host devices':>12} {'runs*steps/s':>13} {'speedup':>8}   (16 horizons, chunk=1)")

@@ -136,7 +136,7 @@ def test_saves_reduced_to_a_norm(model16, field16):
     est = [pdx.batch.sweep_memory(model16, 4, steps=STEPS, save_every=EVERY, save=s) for s in ("u", "norm")]
     # the saves counted are the arrays the sweep returns, for 4 members; the state is u0 and v0
     assert est[0].saves == 4 * full.saved.nbytes and est[1].saves == 4 * norm.saved.nbytes
-    assert est[0].state == est[1].state == 4 * (field16[0].nbytes + field16[1].nbytes)
+    assert est[0].state == est[1].state == 4 * (field16[0].nbytes + field16[1].nbytes + 1024)  # + 1 KiB of scalars
 
 
 # (grid, batch, chunk, save): two grid sizes and two batch sizes, one vmap and lax.map-ped chunks

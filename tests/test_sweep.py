@@ -1,4 +1,4 @@
-"""The sweep's default batching: members per vmapped chunk from one core's L2 cache and the member's working set."""
+"""The sweep's default batching: members per vmapped chunk from one core's L1 data cache and the member's working set."""
 
 import jax.numpy as jnp
 import pytest
@@ -32,7 +32,7 @@ def test_cache_size_is_read_from_sysfs(tmp_path, monkeypatch):
 
 @pytest.mark.parametrize("n", [16, 64, 256])
 def test_chunk_fits_the_cache_and_divides_the_batch(n, monkeypatch):
-    monkeypatch.setattr(_memory, "cache_bytes", lambda level=2: 2 * 2**20)
+    monkeypatch.setattr(_memory, "cache_bytes", lambda level=1: 2 * 2**20)
     model = _model(n)
     per_member = _memory.member_working_set(model, jnp.float64)
     nx, p = n, model.pad  # (6 N + 2 P) b, the per-member temporaries of sweep_memory (K = 44 > 16: no per-offset fields)
@@ -49,6 +49,12 @@ def test_chunk_fits_the_cache_and_divides_the_batch(n, monkeypatch):
         assert _memory.auto_chunk(model, 32, jnp.float64, "cpu") == 1
 
 
+def test_the_default_reads_the_l1_data_cache(monkeypatch):
+    levels = []
+    monkeypatch.setattr(_memory, "cache_bytes", lambda level=2: levels.append(level) or 2**30)
+    assert _memory.auto_chunk(_model(16), 6, jnp.float64, "cpu") == 6 and levels == [1]
+
+
 def test_float32_members_are_half_the_working_set():
     model = _model(64)
     assert 2 * _memory.member_working_set(model, jnp.float32) == _memory.member_working_set(model, jnp.float64)
@@ -56,7 +62,7 @@ def test_float32_members_are_half_the_working_set():
 
 def test_the_default_chunk_runs_what_chunk_one_runs(monkeypatch):
     """chunk=None on a small cache (one member per chunk) is the chunk=1 program: equal results, bitwise."""
-    monkeypatch.setattr(_memory, "cache_bytes", lambda level=2: 1)
+    monkeypatch.setattr(_memory, "cache_bytes", lambda level=1: 1)
     model = _model(16, 1.5)
     models = [model, pdx.Model(pdx.Material(pdx.Exponential(2.0, 1.0), pdx.Linear(), horizon=1.5 / 16), model.grid)]
     u0 = pdx.limit.standing_wave(model.grid, (1, 1), 1e-3)

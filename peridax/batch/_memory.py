@@ -26,6 +26,7 @@ class MemoryEstimate(NamedTuple):
 # Per member, in fields of N values: the working set of one velocity-Verlet step as XLA's CPU buffer
 # assignment sizes it (the force is fused: no field per bond offset), plus what computing the energies adds.
 WORKING_FIELDS, PADDED_FIELDS, ENERGY_FIELDS = 6, 2, 2
+SCALARS = 1024  # bytes per member: the model's areas and the run's scalars (a few hundred bytes, measured at 16^2)
 
 
 def sweep_memory(
@@ -45,7 +46,7 @@ def sweep_memory(
     stencil offsets, ``b`` bytes per value, ``H = K N b`` for an irreversible run (its bond history,
     else 0) and ``S = (steps / save_every + 1) * size(observe(u, v))``:
 
-    - state ``2 N b + H`` (``u0, v0``, the history), for every member;
+    - state ``2 N b + H + 1 KiB`` (``u0, v0``, the history, the model's areas and scalars), for every member;
     - saves ``S + H`` (the kept saves, the final history), for every member;
     - temporaries ``(6 N + 2 P) b`` (:func:`member_working_set`; ``+ K N b`` for a stencil of at most
       16 offsets, ``+ 2 N b`` when the energies are saved), plus ``S + H`` (the
@@ -56,8 +57,8 @@ def sweep_memory(
     The coefficients follow ``compiled.memory_analysis()`` (arguments + outputs + temporaries - aliases)
     of the compiled sweep on the CPU: the estimate is 1.0x to 1.5x of it (``tests/test_limit.py`` checks
     two grids, two batch sizes, chunked and not; ``benchmarks/sweep.py`` tabulates it). It may
-    overestimate, never much underestimate: it is the threshold a sweep is refused at. Left out: the
-    model's own arrays (the areas: ``K`` values per member) and the body force's field.
+    overestimate, never much underestimate: it is the threshold a sweep is refused at. Left out: a
+    body force's field.
     """
     dtype = jnp.dtype(jnp.result_type(float) if dtype is None else dtype)
     b, (nx, ny) = dtype.itemsize, model.grid.shape
@@ -65,7 +66,7 @@ def sweep_memory(
     save = check_save(save)
     field = jax.ShapeDtypeStruct((nx, ny), dtype)
     history = k * n * b if irreversible else 0
-    state = 2 * n * b + history
+    state = 2 * n * b + history + SCALARS
     saves = (steps // save_every + 1) * _save_bytes(save, field) + history
     energies = isinstance(save, str) and save in ("state", "energies")
     working = member_working_set(model, dtype) + ENERGY_FIELDS * n * b * energies
@@ -104,16 +105,18 @@ def cache_bytes(level: int = 2) -> int:
 
 
 def auto_chunk(model: Model, per_device: int, dtype: Any, platform: str) -> int:
-    """Members per ``vmap``-ped chunk when ``sweep(chunk=None)``: as many as fit one core's L2 cache on a CPU.
+    """Members per ``vmap``-ped chunk when ``sweep(chunk=None)``: on a CPU, as many as fit one core's L1 data cache.
 
-    ``chunk = max(1, L2 // working_set)`` (:func:`member_working_set`), lowered to a divisor of
-    ``per_device`` (so that ``lax.map`` compiles one body, no remainder); the whole batch on an
-    accelerator, whose memory is wide enough to take every member at once. On a CPU one run
-    already vectorizes over the grid: a chunk past the cache only adds misses (``benchmarks/sweep.py``).
+    ``chunk = max(1, L1 // working_set)`` (:func:`member_working_set`), lowered to a divisor of
+    ``per_device`` (so that ``lax.map`` compiles one body, no remainder): one member at a time
+    for any grid past about 20 x 20, a few on tiny grids where a step's fixed cost dominates; the
+    whole batch on an accelerator, which a wide ``vmap`` fills. On a CPU one run already
+    vectorizes over the grid, and wider chunks measured slower (``benchmarks/sweep.py``: at 64²
+    with 32 members, chunks of 4 members sized to the 2 MiB L2 ran 2.8x slower than chunks of 1).
     """
     if platform != "cpu":
         return per_device
-    fit = max(1, min(per_device, cache_bytes(2) // member_working_set(model, dtype)))
+    fit = max(1, min(per_device, cache_bytes(1) // member_working_set(model, dtype)))
     return max(c for c in range(1, fit + 1) if per_device % c == 0)
 
 

@@ -11,9 +11,9 @@ member ``i``'s own stencil of ``K_i`` offsets (80 / 44 = 1.82 for ``m = 3``
 itself, more for the smaller horizons; ``benchmarks/sweep.py`` measures it).
 
 On each device the members run in chunks of ``chunk`` ``vmap``-ped members,
-the chunks looped by ``lax.map`` (by default as many members as fit one core's L2
-cache on a CPU, the whole batch on an accelerator); across devices the batch axis
-is sharded (:mod:`peridax._sharding`).
+the chunks looped by ``lax.map`` (by default as many members as fit one core's L1
+data cache on a CPU, in practice one, and the whole batch on an accelerator); across
+devices the batch axis is sharded (:mod:`peridax._sharding`).
 
 Saves are reduced to what the caller asks for: the fields ``"u"``, both fields
 ``"uv"``, only the norm ``"norm"`` (``||u||_L2 = (h^2 sum u^2)^(1/2)`` per save),
@@ -90,8 +90,8 @@ def sweep(
             the extra runs cost time and are dropped) or ``"error"`` (refuse).
         chunk: members ``vmap``-ped at once on each device, the chunks looped (``lax.map``);
             ``None``: chosen by :func:`peridax.batch._memory.auto_chunk`: on a CPU as many members
-            as fit one core's L2 cache (one run already vectorizes over the grid, and a wider
-            ``vmap`` only adds cache misses), on an accelerator the whole batch in one ``vmap``.
+            as fit one core's L1 data cache (one run already vectorizes over the grid; wider
+            chunks measured slower), on an accelerator the whole batch in one ``vmap``.
         memory_limit: bytes per device (default: what the device reports, or the host's
             available memory); a batch whose :func:`sweep_memory` exceeds it is refused before allocating.
         throw: raise :class:`peridax.RunError` when a member fails a health check.
