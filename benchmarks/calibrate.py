@@ -65,7 +65,7 @@ def calibration_timings() -> list[dict]:
         energy_release_rate=float(disc_true.energy_release_rate),
     )
     w_cont = np.asarray(true.dispersion(k))
-    w_disc = np.asarray(disc_true.dispersion(np.stack([k, 0 * k], -1)))
+    w_disc = np.asarray(disc_true.angular_frequency(np.stack([k, 0 * k], -1)))
     shape = dict(potential="arctan", influence=pdx.Bernstein([1.0, 1.0, 1.0]), free=("fp0", "finf", "influence"))
     cases = {
         "continuum, closed form": lambda: pdx.calibrate(**classic, horizon=eps, potential="arctan"),

@@ -21,6 +21,7 @@ of one padded field, one fused pass over the grid per group of offsets
 from __future__ import annotations
 
 import math
+import warnings
 from collections.abc import Sequence
 
 import equinox as eqx
@@ -196,17 +197,27 @@ class Model(eqx.Module):
         oy = np.abs(self.offsets[:, 1]) * self.grid.spacing
         return self.material.potential.finf * jnp.sum(self.weights * jnp.asarray(oy))
 
-    def dispersion(self, k: Float[ArrayLike, "... 2"]) -> Float[Array, "..."]:  # noqa: UP037 (a jaxtyping shape string, not a quoted annotation)
-        """Angular frequency of the discrete linearized model for wave vectors ``k`` (rad/m), shape ``(..., 2)``.
+    def angular_frequency(self, k: Float[ArrayLike, "... 2"]) -> Float[Array, "..."]:  # noqa: UP037 (a jaxtyping shape string, not a quoted annotation)
+        """Angular frequency ``w_h(k)`` (rad/s) of the discrete linearized model for wave *vectors* ``k`` (rad/m), shape ``(..., 2)``.
 
-        ``rho w_h(k)^2 = 4 f'(0) sum_o (w_o / (|o| h)) (1 - cos(k . o h))``.
+        ``rho w_h(k)^2 = 4 f'(0) sum_o (w_o / (|o| h)) (1 - cos(k . o h))``. The grid makes it
+        depend on the direction of ``k``; :meth:`Material.dispersion` is the continuum's ``w(|k|)``.
         """
         return jnp.sqrt(self.material.potential.fp0 * _symbol(self, jnp.asarray(k)) / self.material.density)
+
+    def dispersion(self, k: Float[ArrayLike, "... 2"]) -> Float[Array, "..."]:  # noqa: UP037 (a jaxtyping shape string, not a quoted annotation)
+        """Deprecated name of :meth:`angular_frequency` (``Material.dispersion`` takes ``|k|``, this one wave vectors)."""
+        warnings.warn(
+            "Model.dispersion(k) is Model.angular_frequency(k) (wave vectors (..., 2)); Material.dispersion takes |k|",
+            DeprecationWarning,
+            stacklevel=2,
+        )
+        return self.angular_frequency(k)
 
     def stable_time_step(self) -> Float[Array, ""]:
         """Largest stable ``dt = 2 / w_max`` of velocity Verlet for the linearized model, in s.
 
-        ``w_max`` is the maximum of :meth:`dispersion` over the Brillouin zone
+        ``w_max`` is the maximum of :meth:`angular_frequency` over the Brillouin zone
         ``[-pi/h, pi/h]^2`` (grid search refined three times). The softening branch
         (``f'' < 0``) only lowers the stiffness, so the bound holds for the
         nonlinear model; Dirichlet and free boundaries only lower the spectrum.

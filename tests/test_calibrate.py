@@ -291,7 +291,7 @@ def _predicted_speed(model, width, dt):
     k = jnp.linspace(1e-3, 6.0 / width, 4001)  # the spectrum is exp(-36) at the end
 
     def omega(kk):
-        return 2.0 / dt * jnp.arcsin(0.5 * dt * model.dispersion(jnp.stack([kk, 0.0 * kk])))
+        return 2.0 / dt * jnp.arcsin(0.5 * dt * model.angular_frequency(jnp.stack([kk, 0.0 * kk])))
 
     weight = jnp.exp(-((k * width) ** 2))
     return float(jnp.sum(weight) / jnp.sum(weight / jax.vmap(jax.grad(omega))(k)))

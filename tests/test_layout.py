@@ -3,6 +3,7 @@
 import pathlib
 import types
 
+import numpy as np
 import pytest
 
 import peridax as pdx
@@ -92,3 +93,12 @@ def test_names_that_moved_resolve_for_one_release_with_a_warning(old, new):
 def test_an_unknown_name_is_an_attribute_error():
     with pytest.raises(AttributeError, match="no attribute 'no_such_name'"):
         pdx.no_such_name  # noqa: B018
+
+
+def test_model_dispersion_is_a_deprecated_name_of_angular_frequency():
+    """``Model.dispersion`` (wave vectors) and ``Material.dispersion`` (``|k|``) shared a name; the model's is renamed."""
+    model = pdx.Model(pdx.Material(pdx.Exponential(1.0, 0.05), pdx.Linear(), horizon=0.25), pdx.Grid((8, 8), 0.125, "periodic"))
+    k = np.array([[3.0, 1.0], [0.5, 0.0]])
+    with pytest.warns(DeprecationWarning, match="angular_frequency"):
+        old = model.dispersion(k)
+    np.testing.assert_array_equal(np.asarray(old), np.asarray(model.angular_frequency(k)))

@@ -63,7 +63,7 @@ def test_periodic_eigenmode_and_discrete_dispersion():
     for k_int in [(1, 0), (2, 3), (5, 5)]:
         k = 2 * math.pi * jnp.asarray(k_int, float)
         u = 1e-10 * jnp.sin(x @ k)  # linear regime: the softening s fp0 / finf is ~ 1e-16
-        w_h = model.dispersion(k)
+        w_h = model.angular_frequency(k)
         expected = -model.material.density * w_h**2 * u
         np.testing.assert_allclose(model.force(u), expected, rtol=1e-10, atol=1e-10 * float(jnp.max(jnp.abs(expected))))
 
@@ -75,7 +75,7 @@ def test_discrete_dispersion_converges_to_continuum_as_m_grows():
         mat = pdx.Material(potential=pdx.Exponential(fp0=1.0, finf=1.0), influence=pdx.Linear(), horizon=eps)
         n = int(round(m / eps))
         model = pdx.Model(mat, pdx.Grid((n, n), eps / m))
-        w_h = float(model.dispersion(jnp.array([k, 0.0])))
+        w_h = float(model.angular_frequency(jnp.array([k, 0.0])))
         errors.append(abs(w_h / float(mat.dispersion(k)) - 1))
     orders = [math.log2(a / b) for a, b in zip(errors[:-1], errors[1:])]
     print(f"\n|w_h/w - 1| for m = 2, 4, 8, 16: {errors}; measured orders {orders}")
@@ -150,7 +150,7 @@ def test_stable_time_step_is_the_linear_bound():
     # brute force: the discrete symbol on a fine grid of the Brillouin zone never exceeds (2/dt)^2
     k1 = np.linspace(-math.pi / H, math.pi / H, 201)
     kx, ky = np.meshgrid(k1, k1, indexing="ij")
-    w = model.dispersion(jnp.stack([kx.ravel(), ky.ravel()], -1))
+    w = model.angular_frequency(jnp.stack([kx.ravel(), ky.ravel()], -1))
     assert float(jnp.max(w)) <= 2 / dt * (1 + 1e-12)
     assert float(jnp.max(w)) >= 2 / dt * (1 - 1e-3)
     # stiffer material, smaller step

@@ -39,7 +39,7 @@ WORKFLOW = textwrap.dedent(
         dt = 0.5 * float(model.stable_time_step())
         pdx.simulate(model, u, jnp.zeros_like(u), dt=dt, steps=4, save_every=2, irreversible=True)
     jax.grad(pdx.energy, argnums=1)(periodic, u).shape
-    periodic.dispersion(jnp.array([[2 * np.pi, 0.0]]))
+    periodic.angular_frequency(jnp.array([[2 * np.pi, 0.0]]))
     mat.dispersion(jnp.array([1.0, 2.0]))
     pdx.damage(periodic, u), pdx.crack_length(periodic, u), pdx.lefm_energy(periodic, u)
     pdx.crack_set(notched, u, collar=jnp.zeros(notched.padded_shape))

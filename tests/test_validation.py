@@ -462,7 +462,12 @@ VALID = (
     + [
         (
             f"model[{i}] constants",
-            lambda m=m: (m.stable_time_step(), m.shear_modulus, m.energy_release_rate, m.dispersion(jnp.ones((3, 2)) * 40.0)),
+            lambda m=m: (
+                m.stable_time_step(),
+                m.shear_modulus,
+                m.energy_release_rate,
+                m.angular_frequency(jnp.ones((3, 2)) * 40.0),
+            ),
         )
         for i, m in enumerate(_models())
     ]

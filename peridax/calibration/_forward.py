@@ -13,7 +13,7 @@ simulation on its grid really sees.
 * shear strength ``tau_max = max_g tau(g)``: the peak of the shear stress of
   homogeneous shear ``u = g x . e`` (below),
 * dispersion ``w(k)`` (continuum: :meth:`Material.dispersion`; discrete:
-  :meth:`Model.dispersion` along the direction ``e``).
+  :meth:`Model.angular_frequency` along the direction ``e``).
 
 Shear stress of homogeneous shear ``u = g (e . x)``: continuum
 ``tau(g) = 2 g int_0^1 int_0^{2 pi} J(q) q^2 cos^2(theta) f'(eps q g^2 cos^2 theta) dtheta dq``
@@ -181,7 +181,7 @@ def dispersion(obj: Material | Model, k: ArrayLike, direction: float = 0.0) -> A
     k = jnp.asarray(k)
     if isinstance(obj, Model):
         e = jnp.asarray([math.cos(direction), math.sin(direction)], k.dtype)
-        return obj.dispersion(k[..., None] * e)
+        return obj.angular_frequency(k[..., None] * e)
     return _material(obj).dispersion(k)
 
 

@@ -26,7 +26,7 @@ from . import _pilot
 from ._local import verlet_frequency, wave_vector
 
 TARGETS = {
-    "wave_speed": "|W / w - 1| at the scene's wavenumber: W Verlet's frequency of model.dispersion(k), w = material.dispersion(|k|)",
+    "wave_speed": "|W / w - 1| at the scene's wavenumber: W Verlet's frequency of model.angular_frequency(k), w = material.dispersion(|k|)",
     "energy_balance": "max |energy residual| over the run, from pilots at two dt: C dt^p",
     "crack_tip": "max tip position error over the crack's run length, Richardson from pilots at two m: C h",
     "shear_modulus": "|G_h / G - 1| of the quadrature",
@@ -291,7 +291,7 @@ def _error(name: str, setup, dt: float, steps: int, dtype: str, laws: dict) -> f
     if name == "wave_speed":
         k = wave_vector(model.grid, tuple(setup.scene.data.get("initial", {}).get("wave", {}).get("modes", (1, 0))))
         w = float(mat.dispersion(jnp.linalg.norm(k)))
-        return abs(float(verlet_frequency(model.dispersion(k), dt)) / w - 1) + eps
+        return abs(float(verlet_frequency(model.angular_frequency(k), dt)) / w - 1) + eps
     if name == "energy_balance":
         c, p = laws[name]
         return c * dt**p + eps * math.sqrt(steps)

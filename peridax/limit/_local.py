@@ -8,7 +8,7 @@ cross a crack are cut) and runs under the same velocity-Verlet loop as the sweep
 On a periodic grid a standing mode ``phi = sin(k . x)``-type is an exact eigenmode
 of every linear operator here, so its frequency separates the errors:
 ``c_s |k|`` (local limit), ``material.dispersion`` (continuum peridynamics: the
-nonlocal error), ``model.dispersion`` (the discrete operator: the spatial error)
+nonlocal error), ``model.angular_frequency`` (the discrete operator: the spatial error)
 and :func:`verlet_frequency` (the time stepper: ``sin(W dt / 2) = w dt / 2``, exact
 for the discrete-in-time run).
 """
@@ -90,7 +90,7 @@ class LocalModel(eqx.Module):
         total = self._sum(u, lambda eta: 0.5 * eta * eta, energy=True)  # 1/2 from each end; the collar factor 2
         return 0.5 * self.shear_modulus.astype(u.dtype) * jnp.sum(total)
 
-    def dispersion(self, k: Float[ArrayLike, "... 2"]) -> Float[Array, "..."]:  # noqa: UP037 (a jaxtyping shape string, not a quoted annotation)
+    def angular_frequency(self, k: Float[ArrayLike, "... 2"]) -> Float[Array, "..."]:  # noqa: UP037 (a jaxtyping shape string, not a quoted annotation)
         """``w(k) = c_s (2 / h) (sin^2(k_x h / 2) + sin^2(k_y h / 2))^(1/2)`` (rad/s), periodic grids."""
         k, h = jnp.asarray(k), self.grid.spacing
         s = jnp.sum(jnp.sin(0.5 * k * h) ** 2, axis=-1)
@@ -219,7 +219,7 @@ class ModeFrequencies(NamedTuple):
 
     local: Array  # c_s |k|
     nonlocal_: Array  # continuum peridynamics: material.dispersion(|k|)
-    discrete: Array  # the discrete operator: model.dispersion(k)
+    discrete: Array  # the discrete operator: model.angular_frequency(k)
     stepped: Array  # velocity Verlet with dt on the discrete operator
 
 
@@ -227,7 +227,7 @@ def mode_frequencies(model: Model, mode: tuple[int, int], dt: ArrayLike) -> Mode
     """The four frequencies of ``mode`` that separate nonlocal, spatial and temporal errors."""
     k = wave_vector(model.grid, mode)
     mat = model.material
-    discrete = model.dispersion(k)
+    discrete = model.angular_frequency(k)
     return ModeFrequencies(
         mat.wave_speed * jnp.linalg.norm(k), mat.dispersion(jnp.linalg.norm(k)), discrete, verlet_frequency(discrete, dt)
     )
@@ -238,12 +238,12 @@ def eigenmode_solution(
 ) -> Float[Array, "... nx ny"]:
     """Exact linearized solution from ``u0 = standing_wave(mode, amplitude)``, ``v0 = 0``: ``cos(w t) u0``.
 
-    ``w = model.dispersion(k)`` (periodic grids); with ``dt``, the Verlet frequency, so that the
+    ``w = model.angular_frequency(k)`` (periodic grids); with ``dt``, the Verlet frequency, so that the
     result equals the run of the linearized model at steps ``t / dt`` to round-off.
     """
     if model.grid.boundary != "periodic":
         raise ValueError(f"eigenmode_solution needs a periodic grid; got {model.grid.boundary!r}")
-    w = model.dispersion(wave_vector(model.grid, mode))
+    w = model.angular_frequency(wave_vector(model.grid, mode))
     w = w if dt is None else verlet_frequency(w, dt)
     return jnp.cos(w * jnp.asarray(t))[..., None, None] * standing_wave(model.grid, mode, amplitude)
 
