@@ -26,7 +26,7 @@ model API (``model.offsets``, ``model.grid``, :func:`peridax.fracture.critical_b
 
 Dirichlet models: ``collar=None`` means the collar is at rest. It is accepted only while no
 bond from ``D`` into the collar is past critical with the collar at 0; otherwise the call
-is refused (pass the collar's displacement, or zeros when the collar really is at rest).
+is refused (the rule of :func:`peridax.fracture.critical_bonds`, which this calls).
 """
 
 from __future__ import annotations
@@ -90,6 +90,7 @@ def crack_set(
     opening: float = 1.0,
     min_length: float | None = None,
     process_radius: float | None = None,
+    previous: CrackSet | None = None,
 ) -> CrackSet:
     """The crack set of ``u`` (m) on ``model``, with its length, tips and process zone (module doc).
 
@@ -100,20 +101,28 @@ def crack_set(
         opening: face threshold over ``sqrt(r_max) rbar``, ``>= sqrt(h / r_max)`` (the
             nearest-neighbour bond's own critical stretch) and finite.
         min_length: pieces of the crack set shorter than this (m) are spots, in
-            ``[0, diagonal of the box]``; default ``eps``.
+            ``[0, diagonal of the box]``; default ``2 eps``.
         process_radius: process zone radius around a tip (m), ``> 0``; default ``2 eps``.
+        previous: the crack set of the same irreversible run at an earlier save: its faces stay
+            in the set (every bond across them is broken for good), so the crack never shrinks.
     """
     U, body, exists = _prepare(model, u, collar)
     eps, h = float(model.material.horizon), model.grid.spacing
     opening, min_length, radius = _options(model, opening, min_length, process_radius, eps, h)
     broken = np.asarray(critical_bonds(model, u, collar=collar, history=history))
     cut = np.asarray(critical_bonds(model, np.zeros(model.grid.shape), **_rest(model)))  # the notch's bonds
-    _refuse_loose_collar(model, broken & ~cut, collar)
     crit = opening * float(np.max(np.asarray(bond_critical_stretch(model))))
     interior = _interior_corners(model, body)
-    faces = _pruned(model, _faces(model, U, exists, crit, cut), interior, min_length)
+    island = max(1, int((eps / h) ** 2))  # node count of a fragment: below an eps square
+    clean = lambda f: _cleaned(model, f, U, exists, interior, island, min_length, radius)
+    faces = _faces(model, U, exists, crit, cut)
+    if previous is not None:
+        faces = faces | _previous_faces(previous, faces.shape)
+    faces = clean(faces)
     weak = _faces(model, U, exists, float(np.min(np.asarray(bond_critical_stretch(model)))), cut)
-    faces = _pruned(model, _extend(faces, weak, interior), interior, min_length)
+    faces = clean(_extend(faces, weak, interior))
+    if previous is not None:  # what cleaning took off an earlier crack is put back: it stays crack
+        faces, broken = faces | previous.faces, broken | previous.crossing
     crossing = broken & (_crosses(model, faces) | cut)
     c = _crofton_weights(model.offsets, h)
     length = float(c @ crossing.sum(axis=(1, 2)))
@@ -134,6 +143,12 @@ def crack_set(
         spacing=h,
         pad=model.pad,
     )
+
+
+def _previous_faces(previous, shape: tuple) -> np.ndarray:
+    if not isinstance(previous, CrackSet) or previous.faces.shape != shape:
+        raise ValueError(f"previous must be a CrackSet of this model (faces of shape {shape}), got {type(previous).__name__}")
+    return previous.faces
 
 
 def crack_tips(model: Model, u, **options) -> np.ndarray:
@@ -166,26 +181,13 @@ def _options(model, opening, min_length, radius, eps, h):
     lowest = math.sqrt(h / float(np.max(model.bond_length)))
     _checks.finite("opening", opening, minimum=lowest)
     diagonal = math.hypot(*model.grid.extent)
-    min_length = eps if min_length is None else min_length
+    min_length = 2.0 * eps if min_length is None else min_length
     _checks.finite("min_length", min_length, minimum=0.0)
     if float(min_length) > diagonal:
         raise ValueError(f"min_length must be in [0, {diagonal:g}] m (the box's diagonal), got {min_length!r}")
     radius = 2.0 * eps if radius is None else radius
     _checks.positive("process_radius", radius)
     return float(opening), float(min_length), float(radius)
-
-
-def _refuse_loose_collar(model: Model, broken: np.ndarray, collar) -> None:
-    """Refuse ``collar=None`` on a dirichlet model whose bonds into the collar are past critical at rest."""
-    if collar is not None or model.grid.boundary != "dirichlet":
-        return
-    loose = int(np.sum(broken & ~_shifted_stack(model, np.pad(model.grid.mask, model.pad))))
-    if loose:
-        raise ValueError(
-            f"collar is required: with the dirichlet collar at rest (collar=None), {loose} bonds from D into the "
-            "collar are past their critical stretch, so u is not at rest near the collar; pass "
-            "collar=g(t, model.collar_coordinates()) (or zeros of model.padded_shape if the collar is at rest)"
-        )
 
 
 def _extend(faces: np.ndarray, weak: np.ndarray, interior: np.ndarray) -> np.ndarray:
@@ -200,12 +202,6 @@ def _extend(faces: np.ndarray, weak: np.ndarray, interior: np.ndarray) -> np.nda
         faces = faces.copy()
         faces[a[grow], P[grow], Q[grow]] = True
     return faces
-
-
-def _shifted_stack(model: Model, padded: np.ndarray) -> np.ndarray:
-    """``(K, nx, ny)``: ``padded`` at the far end ``i + o`` of every bond."""
-    p, (nx, ny) = model.pad, model.grid.shape
-    return np.stack([padded[p + a : p + a + nx, p + b : p + b + ny] for a, b in model.offsets])
 
 
 def _faces(model: Model, U: np.ndarray, exists: np.ndarray, crit: float, cut: np.ndarray) -> np.ndarray:
@@ -236,19 +232,66 @@ def _corner_graph(faces: np.ndarray, torus: bool = False):
     return (a, P, Q), flat(start), flat(end), int(cx * cy)
 
 
-def _pruned(model: Model, faces: np.ndarray, interior: np.ndarray, min_length: float) -> np.ndarray:
+def _cleaned(model, faces, U, exists, interior, island: int, min_length: float, spur: float) -> np.ndarray:
+    """Join fragments and prune spots and spurs until nothing changes (each pass can expose more)."""
+    for _ in range(int(faces.sum()) + 1):
+        out = _pruned(model, _join_islands(faces, U, exists, island), interior, min_length, spur)
+        if np.array_equal(out, faces):
+            break
+        faces = out
+    return faces
+
+
+def _join_islands(faces: np.ndarray, U: np.ndarray, exists: np.ndarray, largest: int) -> np.ndarray:
+    """Join each fragment (at most ``largest`` nodes cut off by ``faces``) to the side it moves with.
+
+    Two paths of faces around a few detached nodes are one crack: of the fragment's faces towards
+    the body (not towards another fragment), those to neighbours whose ``u`` is within half the
+    fragment's largest jump of its closest neighbour's are dropped, so the crack passes on the
+    other side of it.
+    """
+    px, py = U.shape
+    node = np.arange(px * py).reshape(px, py)
+    links = [(~faces[0, :-1] & exists[1:] & exists[:-1], node[:-1], node[1:])]
+    links.append((~faces[1, :, :-1] & exists[:, 1:] & exists[:, :-1], node[:, :-1], node[:, 1:]))
+    i, j = (np.concatenate([a[m] for m, a, _ in links]), np.concatenate([b[m] for m, _, b in links]))
+    _, label = connected_components(coo_matrix((np.ones(len(i)), (i, j)), shape=(px * py,) * 2), directed=False)
+    small = (np.bincount(label)[label] <= largest) & exists.reshape(-1)
+    if not small.any():
+        return faces
+    a, P, Q = np.nonzero(faces)
+    lo = P * py + Q
+    hi = np.where(a == 0, lo + py, lo + 1)
+    u = U.reshape(-1)
+    out = faces.copy()
+    for c in np.unique(label[small]):
+        inside = label[lo] == c
+        outer = np.where(inside, hi, lo)
+        side = (inside != (label[hi] == c)) & ~small[outer]  # faces towards the body, not another fragment
+        if not side.any():
+            continue
+        jump = np.abs(u[outer[side]] - u[np.where(inside, lo, hi)[side]])
+        near = np.abs(u[outer[side]] - u[outer[side][np.argmin(jump)]]) < 0.5 * jump.max()
+        out[a[side][near], P[side][near], Q[side][near]] = False
+    return out
+
+
+def _pruned(model: Model, faces: np.ndarray, interior: np.ndarray, min_length: float, spur: float) -> np.ndarray:
     """:func:`_prune` on the padded grid, or on the torus (then copied into the padding) for a periodic model."""
     if model.grid.boundary != "periodic":
-        return _prune(model, faces, interior, min_length)
+        return _prune(model, faces, interior, min_length, spur)
     p, (nx, ny) = model.pad, model.grid.shape
-    torus = _prune(model, faces[:, p : p + nx, p : p + ny], interior[p : p + nx, p : p + ny], min_length, torus=True)
+    torus = _prune(model, faces[:, p : p + nx, p : p + ny], interior[p : p + nx, p : p + ny], min_length, spur, torus=True)
     return np.pad(torus, ((0, 0), (p, p), (p, p)), mode="wrap")
 
 
-def _prune(model: Model, faces: np.ndarray, interior: np.ndarray, min_length: float, torus: bool = False) -> np.ndarray:
+def _prune(
+    model: Model, faces: np.ndarray, interior: np.ndarray, min_length: float, spur: float, torus: bool = False
+) -> np.ndarray:
     """Drop the pieces of the crack set with fewer than ``min_length / h`` faces in ``D``, then its spurs.
 
-    A spur is a chain of fewer than ``min_length / h`` faces from a tip to a branch point.
+    A spur is a chain of at most ``spur / h`` faces from a tip to a branch point: a branch
+    no longer than the process zone's radius.
     """
     if not faces.any() or min_length <= 0:
         return faces
@@ -259,7 +302,7 @@ def _prune(model: Model, faces: np.ndarray, interior: np.ndarray, min_length: fl
     inside = (P >= p) & (P < p + nx) & (Q >= p) & (Q < p + ny)
     count = np.bincount(label[s], weights=inside, minlength=n)
     keep = count[label[s]] * model.grid.spacing >= min_length
-    keep &= ~_spurs(s, e, interior.reshape(-1), int(min_length / model.grid.spacing))
+    keep &= ~_spurs(s, e, interior.reshape(-1), int(spur / model.grid.spacing))
     out = np.zeros_like(faces)
     out[a[keep], P[keep], Q[keep]] = True
     return out

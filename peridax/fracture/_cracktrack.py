@@ -9,7 +9,7 @@ from .._model import Model
 from ._crackset import crack_set
 
 
-def track_tips(model: Model, u, t, *, collar=None, history=None, window: int = 5, **options) -> dict:
+def track_tips(model: Model, u, t, *, collar=None, history=None, window: int = 5, irreversible: bool = False, **options) -> dict:
     """Crack set over the saves of a run: tips, length (m), its rate (m/s) and the process zone.
 
     ``u`` is ``(n, nx, ny)`` at times ``t`` ``(n,)`` (s, increasing); ``collar`` the scene's
@@ -19,7 +19,8 @@ def track_tips(model: Model, u, t, *, collar=None, history=None, window: int = 5
     fewer at the ends): the rate of crack advance, the tip speed of a single running tip.
     Returns ``t``, ``tips`` ``(n, max_tips, 2)`` (unused rows 0), ``tip_count``, ``length``,
     ``speed``, ``off_crack_length``, ``process_zone_area``, ``process_zone_size`` (largest
-    over tips) per save. Other keywords as :func:`crack_set`.
+    over tips) per save. ``irreversible``: the run's bonds stay broken, so each save's crack set
+    keeps the previous one's faces (``previous`` of :func:`crack_set`). Other keywords as :func:`crack_set`.
     """
     u, t = np.asarray(u), np.asarray(t, dtype=np.float64)
     if u.ndim != 3 or t.shape != u.shape[:1]:
@@ -32,11 +33,14 @@ def track_tips(model: Model, u, t, *, collar=None, history=None, window: int = 5
         raise ValueError(f"window must be odd, got {window}")
     if history is not None and np.shape(history)[:1] != t.shape:
         raise ValueError(f"history must have shape (n, K, nx, ny) with n = {len(t)}, got {np.shape(history)}")
+    irreversible = _checks.flag("irreversible", irreversible)
     xc = model.collar_coordinates() if callable(collar) else None
-    sets = []
+    sets: list = []
     for i, ti in enumerate(t):
         g = collar(ti, xc) if callable(collar) else collar
-        sets.append(crack_set(model, u[i], collar=g, history=None if history is None else history[i], **options))
+        before = sets[-1] if irreversible and sets else None
+        h = None if history is None else history[i]
+        sets.append(crack_set(model, u[i], collar=g, history=h, previous=before, **options))
     return _history(sets, t, window)
 
 

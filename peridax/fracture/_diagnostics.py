@@ -13,6 +13,13 @@ so each bond appears twice, once from each end.
   exactly when every bond of ``x`` is broken. A node beside a fully opened straight crack
   has ``P`` equal to the weighted share of its disk beyond the crack (``<= 1/2``).
 * ``crack_length`` is a Cauchy-Crofton count over the stencil's directions (see its doc).
+
+Dirichlet models: ``collar=None`` means the collar is at rest. On concrete arrays
+``critical_bonds``, ``damage``, ``crack_length`` and ``lefm_energy`` (like
+:func:`peridax.crack_set`) accept it only while no bond from ``D`` into the collar is past
+critical with the collar at 0, and refuse the call otherwise (pass the collar's displacement,
+or zeros of ``model.padded_shape`` when the collar really is at rest). Under ``jit`` the
+check cannot run: pass ``collar`` there.
 """
 
 from __future__ import annotations
@@ -41,6 +48,26 @@ def _check(model: Model, u: ArrayLike, history: ArrayLike | None = None) -> Arra
     return u if jnp.issubdtype(u.dtype, jnp.floating) else u.astype(jnp.result_type(float))
 
 
+def _refuse_loose_collar(model: Model, u: Array, collar: ArrayLike | None, history: ArrayLike | None) -> None:
+    """Refuse ``collar=None`` on a dirichlet model whose bonds into the collar are past critical at rest (module doc)."""
+    if collar is not None or model.grid.boundary != "dirichlet" or not _checks.is_concrete((u, history)):
+        return
+    broken = np.asarray(_critical(model, jnp.asarray(u), jnp.zeros(model.padded_shape, jnp.asarray(u).dtype), history))
+    cut = model.bonds.cut()
+    if cut is not None:
+        broken &= ~np.asarray(cut)
+    p, (nx, ny) = model.pad, model.grid.shape
+    body = np.pad(model.grid.mask, p)
+    inside = np.stack([body[p + a : p + a + nx, p + b : p + b + ny] for a, b in model.offsets])
+    loose = int(np.sum(broken & ~inside))
+    if loose:
+        raise ValueError(
+            f"collar is required: with the dirichlet collar at rest (collar=None), {loose} bonds from D into the "
+            "collar are past their critical stretch, so u is not at rest near the collar; pass "
+            "collar=g(t, model.collar_coordinates()) (or zeros of model.padded_shape if the collar is at rest)"
+        )
+
+
 def bond_elongation(model: Model, u: Float[ArrayLike, "nx ny"], *, collar: ArrayLike | None = None) -> Float[Array, "K nx ny"]:
     """Relative displacement ``eta_io = u_{i+o} - u_i`` (m) of every bond, ``(K, nx, ny)``."""
     u = _check(model, u)
@@ -57,6 +84,11 @@ def critical_bonds(
 ) -> Bool[Array, "K nx ny"]:
     """Broken bonds ``(K, nx, ny)``: ``|eta| > sqrt(r) rbar``, cut by the notch, or (``history``) once past critical."""
     u = _check(model, u, history)
+    _refuse_loose_collar(model, u, collar, history)
+    return _critical(model, u, collar, history)
+
+
+def _critical(model: Model, u: Array, collar: ArrayLike | None, history: ArrayLike | None) -> Array:
     eta = bond_elongation(model, u, collar=collar)
     crit = bond_critical_stretch(model).astype(eta.dtype)[:, None, None]
     return _broken(eta, crit, history, model.bonds.cut()) & model.bonds.present()
@@ -91,6 +123,7 @@ def damage(
     Dimensionless; 0 off ``D``.
     """
     u = _check(model, u, history)
+    _refuse_loose_collar(model, u, collar, history)
     c = model.weights * jnp.asarray(model.bond_length)
     return _broken_sum(model, u, c, collar, history) / jnp.sum(c)
 
@@ -281,6 +314,7 @@ def crack_length(
     near its tip is counted up to where it is open.
     """
     u = _check(model, u, history)
+    _refuse_loose_collar(model, u, collar, history)
     c = jnp.asarray(_crofton_weights(model.offsets, model.grid.spacing), jnp.result_type(float))
     return jnp.sum(_broken_sum(model, u, c, collar, history))
 
@@ -289,6 +323,8 @@ def lefm_energy(
     model: Model, u: Float[ArrayLike, "nx ny"], *, collar: ArrayLike | None = None, history: ArrayLike | None = None
 ) -> Float[Array, ""]:
     r"""Griffith energy ``(G_h/2) int_{D \ crack} |grad u|^2 + G_c,h * crack_length`` in J (per unit thickness).
+
+    A dirichlet model's ``collar=None`` is checked by the ``crack_length`` it calls (module doc).
 
     The bulk term is ``(G_h/2) sum (u_j - u_i)^2`` over nearest-neighbour edges that are
     not broken (each edge once; edges from ``D`` into a dirichlet collar included), which is

@@ -173,8 +173,9 @@ def _run_of(scene: Scene):
 def crack_tip(model: Model, P: Array, *, origin: tuple[float, float], threshold: float = 0.2) -> Array:
     """Position ``(2,)`` (m) of the damaged node (``P > threshold``) farthest from ``origin`` (the crack's mouth).
 
-    ``origin`` itself when no node is damaged.
+    ``origin`` itself when no node is damaged. ``threshold`` is a damage level in ``[0, 1)``.
     """
+    _threshold(threshold)
     x = model.grid.coordinates()
     o = jnp.asarray(origin, x.dtype)
     d = jnp.where(P > threshold, jnp.linalg.norm(x - o, axis=-1), -1.0)
@@ -187,8 +188,10 @@ def track_crack(model: Model, solution, *, origin, collar=None, threshold: float
 
     ``collar`` is the scene's ``boundary_displacement`` (needed for dirichlet runs). The
     speed is the slope of a least-squares line through the tip's distance from ``origin``
-    over 5 saves (3 at the ends): tip positions move by whole spacings.
+    over 5 saves (3 at the ends): tip positions move by whole spacings. ``threshold`` in ``[0, 1)``
+    as for :func:`crack_tip`.
     """
+    _threshold(threshold)
     xc = model.collar_coordinates()
 
     def per_save(t, u):
@@ -205,6 +208,14 @@ def track_crack(model: Model, solution, *, origin, collar=None, threshold: float
     return dict(t=t, tip=tip, speed=speed, damage=np.asarray(fields[-1]))
 
 
+def _threshold(threshold) -> None:
+    """Refuse a damage threshold outside ``[0, 1)`` (damage is in ``[0, 1]``: 1 or more marks no node)."""
+    _checks.finite("threshold", threshold, minimum=0.0)
+    _checks.scalar("threshold", threshold)
+    if not float(threshold) < 1.0:
+        raise ValueError(f"threshold must be a damage level in [0, 1), got {threshold!r}")
+
+
 def _per_save(model, solution, collar, fn):
     """``fn(u, g)`` over the saves of a run, compiled once (``g`` the collar displacement at each save)."""
     xc = model.collar_coordinates()
@@ -212,7 +223,11 @@ def _per_save(model, solution, collar, fn):
 
 
 def path_deviation(model: Model, P: np.ndarray, *, line_y: float, x_from: float, threshold: float = 0.2) -> float:
-    """Largest distance (m) of the damage-weighted centroid of a column from ``y = line_y``, over damaged columns past ``x_from``."""
+    """Largest distance (m) of the damage-weighted centroid of a column from ``y = line_y``, over damaged columns past ``x_from``.
+
+    ``threshold`` in ``[0, 1)`` as for :func:`crack_tip`.
+    """
+    _threshold(threshold)
     x = np.asarray(model.grid.coordinates())
     w = np.where(P > threshold, P, 0.0)
     cols = (w.sum(axis=1) > 0) & (x[:, 0, 0] > x_from)
@@ -236,10 +251,12 @@ def nucleation_report(model: Model, solution, *, collar=None, directions: int = 
     at the save before it. ``distance`` (m) runs from the node maximizing ``A_nu`` to the
     nearest node with a critical bond at the onset; ``angle_deg`` is the angle (mod 180)
     between ``A_nu``'s direction there and the principal axis of the damage within
-    ``2 eps`` of that node, ``later`` saves after the onset (or at the last save).
+    ``2 eps`` of that node, ``later`` saves after the onset (or at the last save). Fewer than
+    3 damaged nodes there define no axis: a ``ValueError`` (run longer or raise ``later``).
     """
     from ._diagnostics import critical_count, nucleation
 
+    later = _checks.integer("later", later, minimum=0)
     xc = model.collar_coordinates()
 
     def g(k):
@@ -259,10 +276,13 @@ def nucleation_report(model: Model, solution, *, collar=None, directions: int = 
     P = np.asarray(damage(model, solution.u[k], collar=g(k)))
     near = (P > 0) & (np.hypot(*(x - x[best]).transpose(2, 0, 1)) < 2.0 * float(model.material.horizon))
     nu = np.asarray(nuc.direction)[best]
-    angle = float("nan")
-    if near.sum() >= 3:
-        axis = _principal_axis(x[near], P[near])
-        angle = float(np.degrees(np.arccos(min(1.0, abs(float(axis @ nu))))))
+    if near.sum() < 3:
+        raise ValueError(
+            f"nucleation_report: {int(near.sum())} damaged nodes within 2 eps of the predicted site at save {k} "
+            f"(t = {float(solution.t[k]):.4g} s), 3 needed for the crack's direction; raise later (= {later}) or run longer"
+        )
+    axis = _principal_axis(x[near], P[near])
+    angle = float(np.degrees(np.arccos(min(1.0, abs(float(axis @ nu))))))
     return dict(
         onset_save=onset,
         onset_time=float(solution.t[onset]),
