@@ -16,6 +16,7 @@ from jaxtyping import Array
 
 from . import _compile, io
 from ._model import Model
+from .fracture._crackset import CrackSet, crack_set
 from .fracture._diagnostics import crack_length, damage
 from .integrate._simulate import Solution
 
@@ -44,9 +45,16 @@ DIAGNOSTICS = {"damage": damage_field, "crack_length": crack_length_of, "max_dam
 
 
 def draw(
-    results: str | Path, model: Model, collars: list[Array | None] | None = None, times: list[float] | None = None
+    results: str | Path,
+    model: Model,
+    collars: list[Array | None] | None = None,
+    times: list[float] | None = None,
+    crack: CrackSet | None = None,
 ) -> list[Path]:
-    """Draw ``fields.png``, ``crack.png``, ``energy.png``, ``residual.png`` next to ``results`` (a results.h5)."""
+    """Draw ``fields.png``, ``crack.png``, ``energy.png``, ``residual.png`` next to ``results`` (a results.h5).
+
+    ``crack``: the crack set of the last save (default: computed from it, without an irreversible run's earlier saves).
+    """
     results = Path(results)
     sol, info = io.load(results), io.read_info(results)
     t = np.asarray(sol.t)
@@ -58,9 +66,12 @@ def draw(
         damage = np.stack([np.asarray(damage_field(model, sol.u[i], collars[i])) for i in range(len(t))])
     extent = [0, model.grid.extent[0], 0, model.grid.extent[1]]
     out = results.parent
+    if crack is None:
+        crack = crack_set(model, np.asarray(sol.u[-1]), collar=None if collars[-1] is None else np.asarray(collars[-1]))
+    track = io.read_crack(results)
     paths = [
         io.save_figure(_fields_figure(np.asarray(sol.u), damage, t, picks, extent), out / "fields.png"),
-        io.save_figure(_crack_figure(damage, t, info.diagnostics.get("crack_length"), extent), out / "crack.png"),
+        io.save_figure(_crack_figure(model, crack, track, t, info.diagnostics.get("crack_length"), extent), out / "crack.png"),
         io.save_figure(_energy_figure(sol), out / "energy.png"),
         io.save_figure(_residual_figure(sol), out / "residual.png"),
     ]
@@ -87,20 +98,25 @@ def _fields_figure(u, damage, t, picks, extent):
     return fig
 
 
-def _crack_figure(damage, t, length, extent):
+def _crack_figure(model: Model, crack: CrackSet, track: dict, t, broken_length, extent):
+    """The crack set's faces (pre-crack included), the process zone shaded, the tips marked; length against time."""
+    from matplotlib.collections import LineCollection
+
     fig, (ax0, ax1) = plt.subplots(1, 2, figsize=(10, 4.2), constrained_layout=True)
-    first_broken = np.where((damage > 0.5).any(axis=0), np.argmax(damage > 0.5, axis=0), -1).astype(float)
-    first_broken = np.where(first_broken >= 0, t[first_broken.astype(int).clip(0)], np.nan)
-    im = ax0.imshow(first_broken.T, origin="lower", extent=extent, cmap="viridis", vmin=t[0], vmax=t[-1])
-    ax0.set_title("crack path: time a node's damage passed 1/2")
-    fig.colorbar(im, ax=ax0, label="t (s)")
-    if length is not None:
-        ax1.plot(t, length, "k-")
-        ax1.set_ylabel("crack length (m)")
-    else:
-        ax1.plot(t, (damage > 0.5).sum(axis=(1, 2)), "k-")
-        ax1.set_ylabel("nodes with damage > 1/2")
+    zone = np.where(crack.process_zone, 1.0, np.nan)
+    ax0.imshow(zone.T, origin="lower", extent=extent, cmap="autumn", alpha=0.35, vmin=0, vmax=1)
+    ax0.add_collection(LineCollection(list(crack.segments()), colors="k", linewidths=1.2, label="crack set"))
+    if len(crack.tips):
+        ax0.plot(*crack.tips.T, "rx", ms=8, mew=2, label="tips")
+    ax0.set(xlim=extent[:2], ylim=extent[2:], aspect="equal", title=f"crack set at t = {t[-1]:.3g} s (process zone shaded)")
+    ax0.legend(loc="upper right", fontsize="small")
+    if track:
+        ax1.plot(track["t"], track["length"], "k-", label="crack set length")
+    if broken_length is not None:
+        ax1.plot(t, broken_length, "k--", alpha=0.5, label="all broken bonds (crack_length)")
+    ax1.set_ylabel("crack length (m)")
     ax1.set_xlabel("t (s)")
+    ax1.legend()
     ax1.grid(alpha=0.3)
     return fig
 

@@ -74,10 +74,12 @@ def _loop(setup: _scene.Setup, writer: io.ResultsWriter, checkpoint: io.Checkpoi
     )
     wall = time.perf_counter()
     bar = progress(setup.steps, start * S)
+    cracks = CrackTrack(setup, io.load(writer.path) if checkpoint else None)
     try:
         for c, part in enumerate(chunks, start=start):
             fields, diagnostics = _diagnose(setup, part)
-            writer.append(part, fields=fields, diagnostics=diagnostics, checkpoint=_checkpoint(setup, part, c + 1))
+            crack = cracks.rows(part)
+            writer.append(part, fields=fields, diagnostics=diagnostics, checkpoint=_checkpoint(setup, part, c + 1), crack=crack)
             bar.update(S)
             bar.set_postfix_str(f"t = {float(part.t[-1]):.4g} s", refresh=False)
     except RunError as e:
@@ -92,7 +94,56 @@ def _loop(setup: _scene.Setup, writer: io.ResultsWriter, checkpoint: io.Checkpoi
         return 130
     bar.close()
     wall = time.perf_counter() - wall
-    return _finish(setup, writer, wall, steps_run=(setup.saves - start) * S)
+    return _finish(setup, writer, wall, steps_run=(setup.saves - start) * S, cracks=cracks)
+
+
+class CrackTrack:
+    """The crack set at each save of a run, chained for irreversible runs: rows of the results file's ``crack`` group.
+
+    ``speed`` of a chunk's rows uses the saves so far (a one-sided window at the newest);
+    :meth:`speed` gives the final values once the run has ended. A resumed run rebuilds the
+    chain from the committed saves ``done``.
+    """
+
+    MAX_TIPS = 8  # tip rows stored per save (tip_count holds the number found)
+
+    def __init__(self, setup: _scene.Setup, done=None):
+        from ..fracture._crackset import CrackSet
+
+        self.setup = setup
+        self.last: CrackSet | None = None
+        self.t: list[float] = []
+        self.length: list[float] = []
+        if done is not None:
+            assert done.u is not None  # a results file holds u
+            for t, u in zip(np.asarray(done.t), done.u):
+                self._add(float(t), u)
+
+    def _add(self, t: float, u):
+        from ..fracture._crackset import crack_set
+
+        previous = self.last if self.setup.irreversible else None
+        last = crack_set(self.setup.model, np.asarray(u), collar=_host(self.setup.collar_at(t)), previous=previous)
+        self.last = last
+        self.t.append(t)
+        self.length.append(last.length)
+        return last
+
+    def rows(self, part) -> dict:
+        from ..fracture._cracktrack import crack_rows
+
+        t = [float(s) for s in np.asarray(part.t)]
+        sets = [self._add(s, u) for s, u in zip(t, part.u)]
+        return crack_rows(sets, t, self.MAX_TIPS) | {"speed": self.speed()[-len(t) :]}
+
+    def speed(self) -> np.ndarray:
+        from ..fracture._cracktrack import crack_speed
+
+        return crack_speed(self.t, self.length)
+
+
+def _host(a):
+    return None if a is None else np.asarray(a, dtype=np.float64)
 
 
 def _diagnose(setup: _scene.Setup, part) -> tuple[dict, dict]:
@@ -123,33 +174,52 @@ def _checkpoint(setup: _scene.Setup, part, chunks_done: int) -> io.Checkpoint:
     )
 
 
-def _finish(setup: _scene.Setup, writer: io.ResultsWriter, wall: float, steps_run: int) -> int:
+def _finish(setup: _scene.Setup, writer: io.ResultsWriter, wall: float, steps_run: int, cracks: CrackTrack) -> int:
     from ..plots import crack_length_of
 
     sol = io.load(writer.path)
     residual = float(np.max(np.abs(np.asarray(sol.energy_residual))))
     t_end = float(sol.t[-1])
     assert sol.u is not None  # a results file holds u
-    length = float(crack_length_of(setup.model, sol.u[-1], setup.collar_at(t_end)))
-    length0 = float(crack_length_of(setup.model, sol.u[0], setup.collar_at(float(sol.t[0]))))
-    writer.set_status("complete", energy_residual=residual, crack_length=length, wall_time=wall)
-    figures = redraw(setup, writer.path, np.asarray(sol.t)) if setup.scene.data["outputs"]["figures"] else []
+    broken = float(crack_length_of(setup.model, sol.u[-1], setup.collar_at(t_end)))
+    speed = cracks.speed()
+    crack = {"crack_length": cracks.length[-1], "crack_speed": float(speed[-1]), "all_broken_bonds_length": broken}
+    writer.set_status("complete", rows={"crack/speed": speed}, energy_residual=residual, wall_time=wall, **crack)
+    figures = redraw(setup, writer.path, np.asarray(sol.t), crack=cracks.last) if setup.scene.data["outputs"]["figures"] else []
     print(
         f"done: {steps_run} steps in {wall:.1f} s ({steps_run / max(wall, 1e-9):.0f} steps/s, compile included), t = {t_end:.4g} s"
     )
     print(f"  energy balance: max |residual| = {residual:.2e} of the energy scale")
-    print(f"  crack length: {length0:.4g} m at t = 0 -> {length:.4g} m at t = {t_end:.4g} s")
+    for line in crack_summary(setup, cracks, broken):
+        print("  " + line)
     print(f"  results: {writer.path}, {writer.path.with_name(io.XDMF)} (ParaView)")
     if figures:
         print("  figures: " + ", ".join(str(p.name) for p in figures))
     return 0
 
 
-def redraw(setup: _scene.Setup, results: Path, t: np.ndarray, times=None) -> list[Path]:
+def crack_summary(setup: _scene.Setup, cracks: CrackTrack, broken: float) -> list[str]:
+    """The summary's crack lines: crack-set length from the first save to the last, tips, tip speed (m/s and v/c_s)."""
+    t, length, speed = cracks.t, cracks.length, cracks.speed()
+    cs, tips = float(setup.model.material.wave_speed), cracks.last.tips if cracks.last is not None else np.zeros((0, 2))
+    peak = int(np.argmax(speed))
+    where = ", ".join(f"({x:.3f}, {y:.3f})" for x, y in tips) or "none"
+    return [
+        f"crack length (crack set): {length[0]:.4g} m at t = {t[0]:.4g} s -> {length[-1]:.4g} m at t = {t[-1]:.4g} s "
+        f"(all broken bonds, crack_length: {broken:.4g} m)",
+        f"crack tips at t = {t[-1]:.4g} s: {where} m",
+        f"tip speed: {speed[-1]:.3g} m/s ({speed[-1] / cs:.3f} c_s) at the end; "
+        f"fastest {speed[peak]:.3g} m/s ({speed[peak] / cs:.3f} c_s) at t = {t[peak]:.4g} s",
+    ]
+
+
+def redraw(setup: _scene.Setup, results: Path, t: np.ndarray, times=None, crack=None) -> list[Path]:
+    """The run's figures; ``crack`` the last save's crack set (default: rebuilt over the stored saves)."""
     from ..plots import draw
 
     collars = [setup.collar_at(float(s)) for s in t]
-    return draw(results, setup.model, collars, times or setup.scene.data["outputs"]["figure_times"] or None)
+    crack = CrackTrack(setup, io.load(results)).last if crack is None else crack
+    return draw(results, setup.model, collars, times or setup.scene.data["outputs"]["figure_times"] or None, crack)
 
 
 # -- what is printed and stored about a run ---------------------------------------------------------

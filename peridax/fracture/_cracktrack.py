@@ -45,25 +45,38 @@ def track_tips(model: Model, u, t, *, collar=None, history=None, window: int = 5
 
 
 def _history(sets, t: np.ndarray, window: int) -> dict:
-    count = np.array([len(s.tips) for s in sets])
-    tips = np.zeros((len(t), max(1, count.max(initial=0)), 2))
+    rows = crack_rows(sets, t, max(1, max((len(s.tips) for s in sets), default=0)))
+    return {**rows, "speed": crack_speed(t, rows["length"], window)}
+
+
+def crack_rows(sets, t, max_tips: int) -> dict:
+    """Per-save arrays of a list of :class:`CrackSet` (all but ``speed``): ``tips`` padded with 0 to ``max_tips``.
+
+    ``tip_count`` is the number of tips found (it may exceed ``max_tips``; the first ``max_tips`` are kept).
+    """
+    count = np.array([len(s.tips) for s in sets], dtype=np.int64)
+    tips = np.zeros((len(sets), max_tips, 2))
     for i, s in enumerate(sets):
-        tips[i, : len(s.tips)] = s.tips
-    length = np.array([s.length for s in sets])
-    half, speed = window // 2, np.zeros(len(t))
-    for i in range(len(t)):
-        lo, hi = max(0, i - half), min(len(t), i + half + 1)
-        speed[i] = np.polyfit(t[lo:hi], length[lo:hi], 1)[0] if hi - lo >= 2 else 0.0
+        tips[i, : min(len(s.tips), max_tips)] = s.tips[:max_tips]
     return {
-        "t": t,
+        "t": np.asarray(t, dtype=np.float64),
         "tips": tips,
         "tip_count": count,
-        "length": length,
-        "speed": speed,
+        "length": np.array([s.length for s in sets]),
         "off_crack_length": np.array([s.off_crack_length for s in sets]),
         "process_zone_area": np.array([s.process_zone_area for s in sets]),
         "process_zone_size": np.array([s.process_zone_size.max(initial=0.0) for s in sets]),
     }
+
+
+def crack_speed(t, length, window: int = 5) -> np.ndarray:
+    """Rate of crack advance (m/s) per save: slope of a least-squares line through ``length`` over ``window`` saves (fewer at the ends)."""
+    t, length = np.asarray(t, dtype=np.float64), np.asarray(length, dtype=np.float64)
+    half, speed = window // 2, np.zeros(len(t))
+    for i in range(len(t)):
+        lo, hi = max(0, i - half), min(len(t), i + half + 1)
+        speed[i] = np.polyfit(t[lo:hi], length[lo:hi], 1)[0] if hi - lo >= 2 else 0.0
+    return speed
 
 
 UNITS = {
@@ -75,6 +88,16 @@ UNITS = {
     "off_crack_length": "m",
     "process_zone_area": "m^2",
     "process_zone_size": "m",
+}
+DESCRIPTIONS = {
+    "t": "time of the save",
+    "tips": "crack tips (x, y) of the crack set per save, rows past tip_count are 0",
+    "tip_count": "number of crack tips of the crack set",
+    "length": "crack-set length: Cauchy-Crofton count of the broken bonds crossing the crack set",
+    "speed": "rate of crack advance: least-squares slope of length over 5 saves",
+    "off_crack_length": "Cauchy-Crofton count of the broken bonds that do not cross the crack set",
+    "process_zone_area": "area of the nodes with off-crack broken bonds within 2 eps of a tip",
+    "process_zone_size": "largest distance of a process-zone node from its tip",
 }
 
 

@@ -185,6 +185,7 @@ class RunInfo:
     fields: dict[str, np.ndarray]
     diagnostics: dict[str, np.ndarray]
     grid: dict
+    crack: dict[str, np.ndarray]  # the crack set per save (empty for a file without a crack group)
 
 
 def _text(value) -> str:
@@ -208,9 +209,25 @@ def read_info(path: str | os.PathLike, *, with_fields: bool = True) -> RunInfo:
             fields={k: f["fields"][k][:n] for k in f.get("fields", {})} if with_fields else {},
             diagnostics={k: f["diagnostics"][k][:n] for k in f.get("diagnostics", {})},
             grid={k: f["grid"][k][()] for k in ("x", "y", "mask")} | dict(f["grid"].attrs),
+            crack={k: f["crack"][k][:n] for k in f.get("crack", {})},
         )
 
     return _read(path, "the run's metadata", read)
+
+
+def read_crack(path: str | os.PathLike) -> dict:
+    """The ``crack`` group of a results file over its committed saves: ``{name: array}`` plus ``units`` ``{name: unit}``.
+
+    Empty (no ``units`` either) for a file written without it.
+    """
+
+    def read(f):
+        n, g = committed(f)[0], f.get("crack")
+        if g is None:
+            return {}
+        return {k: g[k][:n] for k in g} | {"units": {k: _text(g[k].attrs["units"]) for k in g}}
+
+    return _read(path, "/crack", read)
 
 
 def read_checkpoint(path: str | os.PathLike) -> Checkpoint:

@@ -6,6 +6,8 @@ Layout (``format_version`` 2)::
                  summary_* (when the run ends)
     /scene       the scene as TOML text;  /material/<constant>, /grid/<x, y, xy, mask>
     /solution/*  /fields/*  /diagnostics/*   time series, full size (saves_planned, ...) from the first commit
+    /crack/*     the crack set per save (t, tips, tip_count, length, speed, ...; peridax.fracture.crack_history),
+                 written with the chunk like the other series; ``speed`` of the last saves is final at the end
     /slots/0, /slots/1   saves_completed, checkpoint/<field>, solution/<scalar field>
     /commits     chunks committed: the valid slot is slots/<(commits - 1) % 2>
 
@@ -95,6 +97,11 @@ def committed(f: h5py.File) -> tuple[int, h5py.Group | None]:
 def describe_dataset(ds: h5py.Dataset) -> None:
     """Attach ``units`` and ``description`` (from :mod:`peridax._units`) to a dataset."""
     leaf = ds.name.rsplit("/", 1)[-1]
+    if ds.name.startswith("/crack/"):
+        from ..fracture._cracktrack import DESCRIPTIONS, UNITS
+
+        ds.attrs.update(units=UNITS[leaf], description=DESCRIPTIONS[leaf])
+        return
     unit, text = units("potential_energy" if ds.name.endswith("solution/potential") else leaf)
     ds.attrs.update(units=unit, description=text)
 
@@ -149,11 +156,20 @@ class ResultsWriter:
             raise
         return w
 
-    def append(self, part: Solution, *, fields: dict[str, Any], diagnostics: dict[str, Any], checkpoint: Checkpoint) -> None:
-        """Commit one chunk: its saves of every Solution field, derived fields, diagnostics, and the checkpoint."""
+    def append(
+        self,
+        part: Solution,
+        *,
+        fields: dict[str, Any],
+        diagnostics: dict[str, Any],
+        checkpoint: Checkpoint,
+        crack: dict[str, Any] | None = None,
+    ) -> None:
+        """Commit one chunk: its saves of every Solution field, derived fields, diagnostics, crack rows, and the checkpoint."""
         series = {f"solution/{k}": np.asarray(v) for k, v in solution_series(part).items()}
         series.update({f"fields/{k}": np.asarray(v) for k, v in fields.items()})
         series.update({f"diagnostics/{k}": np.asarray(v) for k, v in diagnostics.items()})
+        series.update({f"crack/{k}": np.asarray(v) for k, v in (crack or {}).items()})
         n_new = int(np.shape(part.t)[0])
         if self.saves + n_new > self.planned:
             raise ValueError(f"part: {n_new} saves after {self.saves} exceed the {self.planned} planned")
@@ -172,10 +188,20 @@ class ResultsWriter:
         else:
             self._commit_in_place(series, slot)
 
-    def set_status(self, status: str, **summary: Any) -> None:
-        """Mark the run ``complete`` / ``failed`` (with a summary) by one copy-and-swap commit; rewrite the XDMF sidecar."""
+    def set_status(self, status: str, *, rows: dict[str, np.ndarray] | None = None, **summary: Any) -> None:
+        """Mark the run ``complete`` / ``failed`` (with a summary) by one copy-and-swap commit; rewrite the XDMF sidecar.
+
+        ``rows`` (dataset name -> values of the committed saves, e.g. ``crack/speed``) are final
+        values written in the same commit.
+        """
         size = os.path.getsize(self.path) + _MARGIN // 4
-        self._rewrite(lambda f: f.attrs.update({"status": status, **{f"summary_{k}": v for k, v in summary.items()}}), size)
+
+        def write(f):
+            for name, value in (rows or {}).items():
+                f[name][: len(value)] = value
+            f.attrs.update({"status": status, **{f"summary_{k}": v for k, v in summary.items()}})
+
+        self._rewrite(write, size)
         self._xdmf()
 
     def close(self, *, xdmf: bool = True) -> None:
@@ -271,7 +297,7 @@ class ResultsWriter:
 
 def _in_place(name: str, obj) -> bool:
     return isinstance(obj, h5py.Dataset) and (
-        name == "commits" or name.split("/")[0] in ("solution", "fields", "diagnostics", "slots")
+        name == "commits" or name.split("/")[0] in ("solution", "fields", "diagnostics", "crack", "slots")
     )
 
 
