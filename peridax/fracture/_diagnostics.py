@@ -52,7 +52,7 @@ def _refuse_loose_collar(model: Model, u: Array, collar: ArrayLike | None, histo
     """Refuse ``collar=None`` on a dirichlet model whose bonds into the collar are past critical at rest (module doc)."""
     if collar is not None or model.grid.boundary != "dirichlet" or not _checks.is_concrete((u, history)):
         return
-    broken = np.asarray(_critical(model, jnp.asarray(u), jnp.zeros(model.padded_shape, jnp.asarray(u).dtype), history))
+    broken = np.asarray(_critical_jit(model, jnp.asarray(u), jnp.zeros(model.padded_shape, jnp.asarray(u).dtype), history))
     cut = model.bonds.cut()
     if cut is not None:
         broken &= ~np.asarray(cut)
@@ -92,6 +92,16 @@ def _critical(model: Model, u: Array, collar: ArrayLike | None, history: ArrayLi
     eta = bond_elongation(model, u, collar=collar)
     crit = bond_critical_stretch(model).astype(eta.dtype)[:, None, None]
     return _broken(eta, crit, history, model.bonds.cut()) & model.bonds.present()
+
+
+_critical_jit = eqx.filter_jit(_critical)  # for the host-side callers: compiled once per model, not op by op
+
+
+def host_critical_bonds(model: Model, u, *, collar=None, history=None) -> np.ndarray:
+    """:func:`critical_bonds` on concrete arrays, compiled (for host-side diagnostics), as a numpy array."""
+    u = _check(model, u, history)
+    _refuse_loose_collar(model, u, collar, history)
+    return np.asarray(_critical_jit(model, u, None if collar is None else jnp.asarray(collar, u.dtype), history))
 
 
 def _broken(eta: Array, crit: Array, history: ArrayLike | None, cut: ArrayLike | None) -> Array:
