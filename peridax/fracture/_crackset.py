@@ -26,7 +26,7 @@ model API (``model.offsets``, ``model.grid``, :func:`peridax.fracture.critical_b
 
 Dirichlet models: ``collar=None`` means the collar is at rest. It is accepted only while no
 bond from ``D`` into the collar is past critical with the collar at 0; otherwise the call
-is refused (the rule of :func:`peridax.fracture.critical_bonds`, which this calls).
+is refused (the rule of :func:`peridax.fracture.critical_bonds`).
 """
 
 from __future__ import annotations
@@ -41,7 +41,7 @@ from scipy.sparse.csgraph import connected_components
 
 from .. import _checks
 from .._model import Model
-from ._diagnostics import _crofton_weights, bond_critical_stretch, critical_bonds
+from ._diagnostics import _crofton_weights, bond_critical_stretch, host_critical_bonds
 
 _SHIFT = np.array([0.3183e-3, 0.7071e-3])  # off-lattice shift: no bond passes through a corner
 
@@ -109,8 +109,8 @@ def crack_set(
     U, body, exists = _prepare(model, u, collar)
     eps, h = float(model.material.horizon), model.grid.spacing
     opening, min_length, radius = _options(model, opening, min_length, process_radius, eps, h)
-    broken = np.asarray(critical_bonds(model, u, collar=collar, history=history))
-    cut = np.asarray(critical_bonds(model, np.zeros(model.grid.shape), **_rest(model)))  # the notch's bonds
+    broken = host_critical_bonds(model, u, collar=collar, history=history)
+    cut = host_critical_bonds(model, np.zeros(model.grid.shape), **_rest(model))  # the notch's bonds
     crit = opening * float(np.max(np.asarray(bond_critical_stretch(model))))
     interior = _interior_corners(model, body)
     island = max(1, int((eps / h) ** 2))  # node count of a fragment: below an eps square
