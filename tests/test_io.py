@@ -46,6 +46,7 @@ def _write_run(setup, directory, *, stop_after=None, checkpoint=None):
         writer = io.ResultsWriter.reopen(directory)
         u, v, start, work = checkpoint.u, checkpoint.v, checkpoint.chunk, (checkpoint.load_work, checkpoint.collar_work)
     parts = []
+    cracks = _execute.CrackTrack(setup, None if checkpoint is None else io.load(directory))
     chunks = pdx.integrate.simulate_chunks(
         setup.model,
         u,
@@ -60,7 +61,8 @@ def _write_run(setup, directory, *, stop_after=None, checkpoint=None):
     for c, part in enumerate(chunks, start=start):
         fields, diagnostics = _execute._diagnose(setup, part)
         try:
-            writer.append(part, fields=fields, diagnostics=diagnostics, checkpoint=_execute._checkpoint(setup, part, c + 1))
+            checkpoint_c = _execute._checkpoint(setup, part, c + 1)
+            writer.append(part, fields=fields, diagnostics=diagnostics, checkpoint=checkpoint_c, crack=cracks.rows(part))
         except BaseException:
             writer.close()
             raise
@@ -239,7 +241,13 @@ def test_a_folder_held_by_a_live_process_is_refused_naming_it(setup, run, tmp_pa
             io.ResultsWriter.reopen(directory)
         with pytest.raises(io.ResultsError, match=rf"pid {holder.pid}"):
             io.ResultsWriter.create(
-                directory, scene_text=setup.scene.text, name="x", info={}, grid=_execute.grid_record(setup), saves=4, overwrite=True
+                directory,
+                scene_text=setup.scene.text,
+                name="x",
+                info={},
+                grid=_execute.grid_record(setup),
+                saves=4,
+                overwrite=True,
             )
         assert io.completed_saves(directory) == setup.saves + 1  # --overwrite deleted nothing under a live holder
     finally:
@@ -311,6 +319,7 @@ def test_a_commit_writes_only_its_chunk(setup, tmp_path, monkeypatch):
     sizes = [sum(written[a:b]) for a, b in zip(starts[1:], starts[2:] + [len(written)])]
     part = parts[1]
     row = sum(np.asarray(v)[0].nbytes for v in _store.solution_series(part).values()) + 20 * 20 * 8 + 8  # + damage, crack length
+    row += 8 * (7 + 2 * _execute.CrackTrack.MAX_TIPS)  # + the crack group: 7 numbers and the tip rows
     slot = (
         8
         + sum(v.nbytes for v in _store.checkpoint_arrays(_execute._checkpoint(setup, part, 2)).values())
@@ -394,3 +403,30 @@ def test_every_dataset_has_units_and_a_description(run):
     assert len(seen) > 40
     for name, unit, description in seen:
         assert unit is not None and description, name
+
+
+def test_crack_group_is_crack_history_of_the_saves_with_units(setup, run):
+    """The crack group, written chunk by chunk, holds what crack_history computes from the stored saves."""
+    directory, sol = run
+    stored = io.read_crack(directory / io.RESULTS)
+    g = setup.boundary_displacement
+    expected = pdx.fracture.crack_history(setup.model, np.asarray(sol.u), np.asarray(sol.t), collar=g, irreversible=True)
+    for name in ("t", "tip_count", "length", "off_crack_length", "process_zone_area", "process_zone_size"):
+        np.testing.assert_allclose(stored[name], expected[name], rtol=1e-12, atol=0, err_msg=name)
+        assert stored["units"][name] == expected["units"][name]
+    k = expected["tips"].shape[1]
+    np.testing.assert_allclose(stored["tips"][:, :k], expected["tips"], rtol=1e-12, atol=0)
+    assert stored["tips"].shape[1:] == (_execute.CrackTrack.MAX_TIPS, 2) and not stored["tips"][:, k:].any()
+    # the chunk's speed is one-sided at the newest save: the last row differs until the run ends
+    np.testing.assert_allclose(stored["speed"][:-2], expected["speed"][:-2], rtol=1e-9, atol=1e-12)
+    assert io.read_info(directory / io.RESULTS).crack.keys() == set(expected) - {"units"}
+
+
+def test_resumed_crack_group_equals_the_uninterrupted_one(setup, run, tmp_path):
+    directory, _ = run
+    _write_run(setup, tmp_path, stop_after=2)
+    _write_run(setup, tmp_path, checkpoint=io.read_checkpoint(tmp_path / io.RESULTS))
+    whole, resumed = io.read_crack(directory / io.RESULTS), io.read_crack(tmp_path / io.RESULTS)
+    for name in whole:
+        if name != "units":
+            np.testing.assert_array_equal(resumed[name], whole[name], err_msg=name)

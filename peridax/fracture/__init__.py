@@ -10,6 +10,7 @@ from ._crackset import CrackSet as CrackSet
 from ._crackset import crack_set as crack_set
 from ._crackset import crack_tips as crack_tips
 from ._cracktrack import crack_history as crack_history
+from ._cracktrack import crack_speed as crack_speed
 from ._cracktrack import track_tips as track_tips
 from ._diagnostics import Nucleation as Nucleation
 from ._diagnostics import bond_critical_stretch as bond_critical_stretch
