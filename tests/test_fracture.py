@@ -114,6 +114,9 @@ def test_nucleation_site_predicted_before_onset():
     assert 0 < report["onset_save"] < len(sol.t) - 1
     assert report["a_max_before"] < 0  # no bond was critical yet
     assert report["distance"] < eps
+    assert math.isfinite(report["angle_deg"])  # never NaN: fewer than 3 damaged nodes is a ValueError
+    with pytest.raises(ValueError, match="later"):
+        scenes.nucleation_report(model, sol, collar=run["boundary_displacement"], later=-1)
 
 
 def test_scene_bad_input(small):
@@ -152,3 +155,23 @@ def test_one_notch_cuts_model_bonds_and_local_links_alike(boundary):
         for k, o in enumerate(model.offsets):
             reverse = int(np.flatnonzero((model.offsets == -o).all(axis=1))[0])
             np.testing.assert_array_equal(np.roll(model_cut[k], tuple(o), axis=(0, 1)), model_cut[reverse])
+
+
+def test_diagnostics_refuse_a_loose_collar_and_bad_thresholds(small):
+    """Without collar= on a dirichlet model the diagnostics refuse a field that is not at rest near the collar."""
+    shifted = 0.5 * jnp.ones(small.grid.shape)  # the body moved rigidly: every bond into a resting collar is past critical
+    collar = 0.5 * jnp.ones(small.padded_shape)
+    for fn in (pdx.crack_length, pdx.damage, pdx.fracture.critical_bonds, pdx.lefm_energy):
+        with pytest.raises(ValueError, match="collar is required"):
+            fn(small, shifted)
+        with pytest.raises(ValueError, match="u must have shape"):
+            fn(small, shifted[:, 1:], collar=collar)
+    # with the collar given, the rigid motion breaks nothing but the notch's bonds
+    assert float(pdx.crack_length(small, shifted, collar=collar)) == pytest.approx(float(pdx.crack_length(small, 0 * shifted)))
+    assert float(pdx.crack_length(small, 0 * shifted)) > 0  # the notch, with the collar really at rest
+    P = pdx.damage(small, 0 * shifted)
+    for bad in (-0.1, 1.0, float("nan")):
+        with pytest.raises(ValueError, match="threshold"):
+            scenes.crack_tip(small, P, origin=(0.0, 0.5), threshold=bad)
+        with pytest.raises(ValueError, match="threshold"):
+            scenes.path_deviation(small, np.asarray(P), line_y=0.5, x_from=0.0, threshold=bad)

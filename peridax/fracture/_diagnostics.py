@@ -55,7 +55,7 @@ def _refuse_loose_collar(model: Model, u: Array, collar: ArrayLike | None, histo
     broken = np.asarray(_critical_jit(model, jnp.asarray(u), jnp.zeros(model.padded_shape, jnp.asarray(u).dtype), history))
     cut = model.bonds.cut()
     if cut is not None:
-        broken &= ~np.asarray(cut)
+        broken = broken & ~np.asarray(cut)
     p, (nx, ny) = model.pad, model.grid.shape
     body = np.pad(model.grid.mask, p)
     inside = np.stack([body[p + a : p + a + nx, p + b : p + b + ny] for a, b in model.offsets])
