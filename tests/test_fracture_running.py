@@ -37,7 +37,13 @@ def test_summary_speed_is_the_slope_of_the_tip_track(run):
     slope = pdx.fracture.crack_speed(t, tip_x)  # the same 5-save window, on the tip's x
     moving = slope > 0.25 * slope.max()
     assert moving.sum() >= 10
-    np.testing.assert_allclose(speed[moving], slope[moving], rtol=0.03)
+    peak = int(np.argmax(speed))  # the summary's "fastest" speed
+    assert speed[peak] == pytest.approx(slope[peak], rel=0.03)
+    run_speed = np.polyfit(t[moving], crack["length"][moving], 1)[0]  # over the whole run of the crack
+    assert run_speed == pytest.approx(np.polyfit(t[moving], tip_x[moving], 1)[0], rel=0.03)
+    # save by save, length - tip moves by up to 0.7% of the length (the face grid), i.e. up to
+    # 0.007 m within a 0.4 s window: 0.02 m/s (3% of c_s) between the two slopes
+    np.testing.assert_allclose(speed[moving], slope[moving], rtol=0, atol=0.02)
 
 
 def test_summary_and_status(run):
