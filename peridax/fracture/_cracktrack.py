@@ -9,7 +9,7 @@ from .._model import Model
 from ._crackset import crack_set
 
 
-def track_tips(model: Model, u, t, *, collar=None, history=None, window: int = 5, **options) -> dict:
+def track_tips(model: Model, u, t, *, collar=None, history=None, window: int = 5, irreversible: bool = False, **options) -> dict:
     """Crack set over the saves of a run: tips, length (m), its rate (m/s) and the process zone.
 
     ``u`` is ``(n, nx, ny)`` at times ``t`` ``(n,)`` (s, increasing); ``collar`` the scene's
@@ -19,7 +19,8 @@ def track_tips(model: Model, u, t, *, collar=None, history=None, window: int = 5
     fewer at the ends): the rate of crack advance, the tip speed of a single running tip.
     Returns ``t``, ``tips`` ``(n, max_tips, 2)`` (unused rows 0), ``tip_count``, ``length``,
     ``speed``, ``off_crack_length``, ``process_zone_area``, ``process_zone_size`` (largest
-    over tips) per save. Other keywords as :func:`crack_set`.
+    over tips) per save. ``irreversible``: the run's bonds stay broken, so each save's crack set
+    keeps the previous one's faces (``previous`` of :func:`crack_set`). Other keywords as :func:`crack_set`.
     """
     u, t = np.asarray(u), np.asarray(t, dtype=np.float64)
     if u.ndim != 3 or t.shape != u.shape[:1]:
@@ -32,34 +33,50 @@ def track_tips(model: Model, u, t, *, collar=None, history=None, window: int = 5
         raise ValueError(f"window must be odd, got {window}")
     if history is not None and np.shape(history)[:1] != t.shape:
         raise ValueError(f"history must have shape (n, K, nx, ny) with n = {len(t)}, got {np.shape(history)}")
+    irreversible = _checks.flag("irreversible", irreversible)
     xc = model.collar_coordinates() if callable(collar) else None
-    sets = []
+    sets: list = []
     for i, ti in enumerate(t):
         g = collar(ti, xc) if callable(collar) else collar
-        sets.append(crack_set(model, u[i], collar=g, history=None if history is None else history[i], **options))
+        before = sets[-1] if irreversible and sets else None
+        h = None if history is None else history[i]
+        sets.append(crack_set(model, u[i], collar=g, history=h, previous=before, **options))
     return _history(sets, t, window)
 
 
 def _history(sets, t: np.ndarray, window: int) -> dict:
-    count = np.array([len(s.tips) for s in sets])
-    tips = np.zeros((len(t), max(1, count.max(initial=0)), 2))
+    rows = crack_rows(sets, t, max(1, max((len(s.tips) for s in sets), default=0)))
+    return {**rows, "speed": crack_speed(t, rows["length"], window)}
+
+
+def crack_rows(sets, t, max_tips: int) -> dict:
+    """Per-save arrays of a list of :class:`CrackSet` (all but ``speed``): ``tips`` padded with 0 to ``max_tips``.
+
+    ``tip_count`` is the number of tips found (it may exceed ``max_tips``; the first ``max_tips`` are kept).
+    """
+    count = np.array([len(s.tips) for s in sets], dtype=np.int64)
+    tips = np.zeros((len(sets), max_tips, 2))
     for i, s in enumerate(sets):
-        tips[i, : len(s.tips)] = s.tips
-    length = np.array([s.length for s in sets])
-    half, speed = window // 2, np.zeros(len(t))
-    for i in range(len(t)):
-        lo, hi = max(0, i - half), min(len(t), i + half + 1)
-        speed[i] = np.polyfit(t[lo:hi], length[lo:hi], 1)[0] if hi - lo >= 2 else 0.0
+        tips[i, : min(len(s.tips), max_tips)] = s.tips[:max_tips]
     return {
-        "t": t,
+        "t": np.asarray(t, dtype=np.float64),
         "tips": tips,
         "tip_count": count,
-        "length": length,
-        "speed": speed,
+        "length": np.array([s.length for s in sets]),
         "off_crack_length": np.array([s.off_crack_length for s in sets]),
         "process_zone_area": np.array([s.process_zone_area for s in sets]),
         "process_zone_size": np.array([s.process_zone_size.max(initial=0.0) for s in sets]),
     }
+
+
+def crack_speed(t, length, window: int = 5) -> np.ndarray:
+    """Rate of crack advance (m/s) per save: slope of a least-squares line through ``length`` over ``window`` saves (fewer at the ends)."""
+    t, length = np.asarray(t, dtype=np.float64), np.asarray(length, dtype=np.float64)
+    half, speed = window // 2, np.zeros(len(t))
+    for i in range(len(t)):
+        lo, hi = max(0, i - half), min(len(t), i + half + 1)
+        speed[i] = np.polyfit(t[lo:hi], length[lo:hi], 1)[0] if hi - lo >= 2 else 0.0
+    return speed
 
 
 UNITS = {
@@ -71,6 +88,16 @@ UNITS = {
     "off_crack_length": "m",
     "process_zone_area": "m^2",
     "process_zone_size": "m",
+}
+DESCRIPTIONS = {
+    "t": "time of the save",
+    "tips": "crack tips (x, y) of the crack set per save, rows past tip_count are 0",
+    "tip_count": "number of crack tips of the crack set",
+    "length": "crack-set length: Cauchy-Crofton count of the broken bonds crossing the crack set",
+    "speed": "rate of crack advance: least-squares slope of length over 5 saves",
+    "off_crack_length": "Cauchy-Crofton count of the broken bonds that do not cross the crack set",
+    "process_zone_area": "area of the nodes with off-crack broken bonds within 2 eps of a tip",
+    "process_zone_size": "largest distance of a process-zone node from its tip",
 }
 
 
