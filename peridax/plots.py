@@ -134,10 +134,7 @@ def _crack_figure(model: Model, crack: CrackSet, track: dict, t, broken_length, 
         ax1.plot(track["t"], track["length"], "k-", label="crack set length")
     if broken_length is not None:
         ax1.plot(t, broken_length, "k--", alpha=0.5, label="all broken bonds (crack_length)")
-    ax1.set_ylabel("crack length (m)")
-    ax1.set_xlabel("t (s)")
-    ax1.legend()
-    ax1.grid(alpha=0.3)
+    _label(ax1, "crack length (m)")
     return fig
 
 
@@ -153,18 +150,22 @@ def _energy_figure(sol: Solution):
         ("E(0) + work in (collar, loads)", sol.total_energy[0] + sol.collar_work - sol.load_work),
     ]:
         ax.plot(t, np.asarray(series), "--" if name.startswith("E(0)") else "-", label=name)
-    ax.set_xlabel("t (s)")
-    ax.set_ylabel("energy (J per unit thickness)")
-    ax.legend()
-    ax.grid(alpha=0.3)
+    _label(ax, "energy (J per unit thickness)")
     return fig
 
 
 def _residual_figure(sol: Solution):
     fig, ax = plt.subplots(figsize=(6.4, 3.6), constrained_layout=True)
     ax.plot(np.asarray(sol.t), np.asarray(sol.energy_residual), "k-")
-    ax.set_xlabel("t (s)")
-    ax.set_ylabel("energy-balance residual (relative)")
+    _label(ax, "energy residual / energy put in (Solution.energy_scale)", legend=False)
     ax.ticklabel_format(axis="y", style="sci", scilimits=(-2, 2))
-    ax.grid(alpha=0.3)
     return fig
+
+
+def _label(ax, ylabel: str, legend: bool = True) -> None:
+    """Time on x, ``ylabel`` on y, a light grid (and the legend)."""
+    ax.set_xlabel("t (s)")
+    ax.set_ylabel(ylabel)
+    if legend:
+        ax.legend()
+    ax.grid(alpha=0.3)
