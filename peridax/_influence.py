@@ -81,10 +81,9 @@ class Polynomial(AbstractInfluence):
         return self._coeffs
 
     def __check_init__(self):
-        a = _concrete_vector("coeffs", self._coeffs)
+        a = _concrete_vector("coeffs", self._coeffs, finite=True)
         if a is None:
             return
-        _checks.finite("coeffs", a)
         q = np.linspace(0.0, 1.0, 1025)
         values = np.polynomial.polynomial.polyval(q, a)
         if np.any(values < -1e-12 * np.max(np.abs(a))):
@@ -119,11 +118,16 @@ class Bernstein(AbstractInfluence):
         return self.weights @ jnp.asarray(_bernstein_to_monomial(self.weights.shape[0] - 1), self.weights.dtype)
 
 
-def _concrete_vector(name: str, x: Array) -> np.ndarray | None:
-    """``x`` as a float64 vector once it is known (``None`` while traced); refuse anything but a non-empty 1-D array."""
+def _concrete_vector(name: str, x: Array, *, finite: bool = False) -> np.ndarray | None:
+    """``x`` as a float64 vector once it is known (``None`` while traced); refuse anything but a non-empty 1-D array
+    (``finite``: and a complex or non-finite one, naming ``name``)."""
     if x.ndim != 1 or x.shape[0] < 1:
         raise ValueError(f"{name} must be a non-empty 1-D array, got shape {x.shape}")
-    return np.asarray(x, dtype=np.float64) if _checks.is_concrete(x) else None
+    if not _checks.is_concrete(x):
+        return None
+    if finite:
+        _checks.finite(name, x)
+    return np.asarray(x, dtype=np.float64)
 
 
 def _bernstein_to_monomial(n: int) -> np.ndarray:

@@ -356,7 +356,7 @@ def test_notched_irreversible_scene_from_the_command_line_equals_python(tmp_path
     (tmp_path / "notched.toml").write_text(NOTCHED)
     assert cli.main(["run", str(tmp_path / "notched.toml"), "--out", str(tmp_path / "run")]) == 0
     assert (
-        "partial_area_compatible quadrature, 1 notch polyline(s), irreversible bonds; health limits: max_displacement = 10"
+        "partial_area_compatible quadrature, 1 notch polyline(s), irreversible bonds; health limits: max_energy_residual = 1 (default), max_displacement = 10"
         in capsys.readouterr().out
     )
     ran = io.load(tmp_path / "run")

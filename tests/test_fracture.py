@@ -91,7 +91,10 @@ def test_mode_iii_energy_balance_closes_at_second_order(mode_iii):
     model, run, sol, half = mode_iii
     coarse = np.abs(np.asarray(sol.energy_residual)[: len(sol.t) // 2 + 1]).max()
     fine = np.abs(np.asarray(half.energy_residual)).max()
-    assert coarse < 5e-3
+    # relative to the largest energy of the run (the residual's scale before it became the energy put in)
+    largest = max(float(np.max(np.abs(np.asarray(e)))) for e in (sol.kinetic, sol.potential, sol.collar_work))
+    balance = np.asarray(sol.energy_residual * sol.energy_scale)[: len(sol.t) // 2 + 1]
+    assert np.abs(balance).max() / largest < 5e-3
     assert coarse / fine > 3.0
     if run["irreversible"]:
         assert float(sol.dissipated[-1]) > 0.5 * float(model.energy_release_rate)  # a crack of length >~ 1 m dissipated

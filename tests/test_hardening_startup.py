@@ -23,6 +23,8 @@ def test_sigint_during_start_up_exits_130_with_one_line(delay):
         pytest.skip(f"the command finished within {delay} s")
     p.send_signal(signal.SIGINT)
     out, err = p.communicate(timeout=120)
+    if "mode3_edge_crack" in out:  # the command had done its work: the signal met the interpreter's shutdown
+        pytest.skip(f"start-up was over within {delay} s")
     assert p.returncode == 130, err
     assert "Traceback" not in err and err.strip().count("\n") == 0 and err.startswith("peridax: interrupted"), err
 

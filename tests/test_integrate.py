@@ -98,7 +98,11 @@ def test_stability_limit(influence):
     assert growth < 10, growth
     with pytest.raises(ValueError, match="stable_time_step"):
         pdx.simulate(model, u0, jnp.zeros_like(u0), dt=1.05 * dt, steps=10)
-    unstable = pdx.simulate(model, u0, jnp.zeros_like(u0), dt=1.05 * dt, steps=200, save_every=200, allow_unstable=True)
+    with pytest.raises(pdx.RunError, match="max_energy_residual"):  # the default energy alarm stops it
+        pdx.simulate(model, u0, jnp.zeros_like(u0), dt=1.05 * dt, steps=200, save_every=200, allow_unstable=True)
+    unstable = pdx.simulate(
+        model, u0, jnp.zeros_like(u0), dt=1.05 * dt, steps=200, save_every=200, allow_unstable=True, max_energy_residual=None
+    )
     assert float(jnp.max(jnp.abs(unstable.u[-1])) / jnp.max(jnp.abs(u0))) > 1e3
 
 

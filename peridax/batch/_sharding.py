@@ -178,6 +178,7 @@ def simulate_decomposed(
         allow_unstable=allow_unstable,
         throw=throw,
         max_displacement=max_displacement,
+        max_energy_residual=None,  # the slabs keep no energies, so this path has no energy alarm
         start_step=start_step,
         path="simulate_decomposed",
     )
