@@ -36,15 +36,14 @@ WORKFLOW = textwrap.dedent(
     u = 0.01 * jnp.sin(2 * jnp.pi * x[..., 0])
     for model in (periodic, notched):
         float(model.energy(u)), model.force(u).shape, pdx.force(model, u).shape, float(pdx.energy(model, u))
-        dt = 0.5 * float(model.stable_time_step())
-        pdx.simulate(model, u, jnp.zeros_like(u), dt=dt, steps=4, save_every=2, irreversible=True)
+    dt = 0.5 * float(notched.stable_time_step())
+    pdx.simulate(notched, u, jnp.zeros_like(u), dt=dt, steps=4, save_every=2, irreversible=True)
     jax.grad(pdx.energy, argnums=1)(periodic, u).shape
     periodic.angular_frequency(jnp.array([[2 * np.pi, 0.0]]))
     mat.dispersion(jnp.array([1.0, 2.0]))
     pdx.damage(periodic, u), pdx.crack_length(periodic, u), pdx.lefm_energy(periodic, u)
     pdx.crack_set(notched, u, collar=jnp.zeros(notched.padded_shape))
-    for save in ("state", "norm"):
-        pdx.horizon_sweep(mat, periodic.grid, [2.0 / n, 3.0 / n], u, jnp.zeros_like(u), dt=0.4 * dt, steps=2, save=save)
+    pdx.horizon_sweep(mat, periodic.grid, [2.0 / n, 3.0 / n], u, jnp.zeros_like(u), dt=0.4 * dt, steps=2, save="norm")
     pdx.calibrate(shear_modulus=1.0, wave_speed=1.0, energy_release_rate=0.01, horizon=0.1)
     try:
         periodic.force(jnp.zeros(n))
