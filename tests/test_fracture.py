@@ -89,13 +89,15 @@ def test_mode_iii_crack_runs_straight_below_wave_speed(mode_iii):
 def test_mode_iii_energy_balance_closes_at_second_order(mode_iii):
     """The residual is the integrator's: halving dt divides it by about 4 (reversible and irreversible)."""
     model, run, sol, half = mode_iii
-    coarse = np.abs(np.asarray(sol.energy_residual)[: len(sol.t) // 2 + 1]).max()
-    fine = np.abs(np.asarray(half.energy_residual)).max()
+
+    def balance(s):  # E(t) - E(0) + int b_t u - W_collar (J/m): the residual times its scale
+        return np.abs(np.asarray(s.energy_residual * s.energy_scale))
+
+    coarse, fine = balance(sol)[: len(sol.t) // 2 + 1].max(), balance(half).max()
     # relative to the largest energy of the run (the residual's scale before it became the energy put in)
     largest = max(float(np.max(np.abs(np.asarray(e)))) for e in (sol.kinetic, sol.potential, sol.collar_work))
-    balance = np.asarray(sol.energy_residual * sol.energy_scale)[: len(sol.t) // 2 + 1]
-    assert np.abs(balance).max() / largest < 5e-3
-    assert coarse / fine > 3.0
+    assert coarse / largest < 5e-3
+    assert coarse / fine > 3.0, (coarse, fine)
     if run["irreversible"]:
         assert float(sol.dissipated[-1]) > 0.5 * float(model.energy_release_rate)  # a crack of length >~ 1 m dissipated
         assert pdx.fracture.bond_history(sol).shape == (len(model.offsets),) + model.grid.shape
