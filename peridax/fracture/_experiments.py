@@ -9,7 +9,7 @@ holds: :func:`edge_crack_scene`, :func:`nucleation_scene`) and returns
 
 * :func:`mode_iii_edge_crack`: a ``W x H`` plate, an edge notch along ``y = H/2`` from the
   left edge, collar displacements ``+U(t)`` above and ``-U(t)`` below (on the faces
-  parallel to the crack), ``U`` ramped to ``load`` times the discrete Griffith threshold
+  parallel to the crack), ``U`` ramped to ``load`` times the LEFM threshold (discrete constants)
   ``U_c = sqrt(G_c,h H / (2 G_h))`` of a strip (release rate ``2 G U^2 / H``). The collar
   on the left continues the notch (``U sign(y - H/2)``), on the right the uncracked
   shear (``U (2y/H - 1)``).
