@@ -30,7 +30,8 @@ def test_sigint_during_start_up_exits_130_with_one_line(delay):
 
 
 def test_a_library_import_keeps_pythons_handler():
-    code = "import signal, peridax; print(signal.getsignal(signal.SIGINT) is signal.default_int_handler)"
+    # the handler the child starts with (a parent may ignore SIGINT, as pytest-xdist's workers do) stays
+    code = "import signal; before = signal.getsignal(signal.SIGINT); import peridax; print(signal.getsignal(signal.SIGINT) is before)"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=ENV, cwd=ROOT, timeout=300)
     assert out.stdout.strip() == "True", out.stderr
 

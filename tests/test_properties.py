@@ -143,7 +143,8 @@ def test_damage_is_in_the_unit_interval(model, seed):
         * float(model.material.critical_stretch(model.grid.spacing))
         * jax.random.normal(jax.random.PRNGKey(seed), model.grid.shape)
     )
-    d = np.asarray(pdx.damage(model, u))
+    collar = jnp.zeros(model.padded_shape) if model.grid.boundary == "dirichlet" else None  # a collar at rest, said so
+    d = np.asarray(pdx.damage(model, u, collar=collar))
     assert np.all((d >= 0) & (d <= 1))
 
 
