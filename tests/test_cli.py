@@ -482,6 +482,10 @@ def test_sigint_during_start_up_exits_130_in_one_line(env, tmp_path):
         time.sleep(0.005)
     proc.send_signal(signal.SIGINT)
     _, stderr = proc.communicate(timeout=120)
+    if proc.returncode == 0 and "Exception ignored in" in stderr and "KeyboardInterrupt" in stderr:
+        # Python swallows a KeyboardInterrupt raised inside a finalizer (a weakref callback during garbage
+        # collection): that Ctrl-C is lost and the run completes. Not start-up; retried by the next run.
+        pytest.skip("the signal landed in a finalizer, where Python ignores KeyboardInterrupt")
     assert proc.returncode == 130, stderr
     assert "Traceback" not in stderr and len(stderr.strip().splitlines()) == 1, stderr
     assert "interrupted" in stderr
