@@ -6,16 +6,20 @@ the regime where 0.999 of the stable step blows up). Prints max |u| at the start
 largest |energy residual| (relative to the energy put in) and the first step past the default bound.
 """
 
+import os
 import sys
 import time
 
 import jax
 
 jax.config.update("jax_enable_x64", True)
+import harness  # noqa: E402
 import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
 
 import peridax as pdx  # noqa: E402
+
+RESULTS = os.path.join(os.path.dirname(__file__), "results", "alarm_reproducers.json")
 
 
 def main():
@@ -31,10 +35,14 @@ def main():
     res, peak = np.asarray(sol.energy_residual), np.abs(np.asarray(sol.u)).max(axis=(1, 2))
     past = np.flatnonzero(~(np.abs(res) <= pdx.integrate.MAX_ENERGY_RESIDUAL))
     first = f"step {int(past[0]) * every}" if past.size else "never"
+    wall = time.perf_counter() - start
     print(
         f"{n}^2, {r} x stable, {steps} steps, {regime}: max |u| {peak[0]:.3g} -> {peak[-1]:.3g} m, "
-        f"max |residual| {np.nanmax(np.abs(res)):.3g}, past the default bound: {first} ({time.perf_counter() - start:.0f} s)"
+        f"max |residual| {np.nanmax(np.abs(res)):.3g}, past the default bound: {first} ({wall:.0f} s)"
     )
+    case = {"max_u_start": float(peak[0]), "max_u_end": float(peak[-1]), "max_residual": float(np.nanmax(np.abs(res)))}
+    case |= {"first_step_past_default_bound": int(past[0]) * every if past.size else None, "wall_s": wall}
+    harness.record_case(RESULTS, " ".join(sys.argv[1:]), case)
 
 
 if __name__ == "__main__":

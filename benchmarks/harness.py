@@ -129,6 +129,12 @@ def parser(doc: str, out: str, markdown: bool = False) -> argparse.ArgumentParse
     return p
 
 
+def record_case(path, key: str, case: dict) -> dict:
+    """Add one case (a script's arguments ``key``) to the ``cases`` of the results file ``path``, keeping the others."""
+    cases = read_json(path).get("cases", {}) if pathlib.Path(path).exists() else {}
+    return write_json(path, {"cases": cases | {key: case}})
+
+
 def read_json(path) -> dict:
     """A results file written by :func:`write_json`."""
     return json.loads(pathlib.Path(path).read_text())

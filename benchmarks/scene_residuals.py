@@ -5,16 +5,20 @@ Usage: ``python benchmarks/scene_residuals.py SCENE 64|32 [key=value ...]`` (flo
 overrides as for ``peridax run --set``). Prints the largest residual of each scale and the series.
 """
 
+import os
 import sys
 
 import jax
 
 jax.config.update("jax_enable_x64", sys.argv[2] == "64")
+import harness  # noqa: E402
 import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
 
 import peridax as pdx  # noqa: E402
 from peridax import scene  # noqa: E402
+
+RESULTS = os.path.join(os.path.dirname(__file__), "results", "scene_residuals.json")
 
 
 def main():
@@ -30,6 +34,12 @@ def main():
         f"  max |residual| {np.abs(new).max():.3g} at save {np.abs(new).argmax()} (energy put in); {np.abs(old).max():.3g} (former scale)"
     )
     print("  series", np.array2string(new, precision=3, max_line_width=200))
+    case = {
+        "max_u": float(np.abs(sol.u).max()),
+        "max_residual": float(np.abs(new).max()),
+        "max_residual_former_scale": float(np.abs(old).max()),
+    }
+    harness.record_case(RESULTS, " ".join(sys.argv[1:]), case | {"residual": new.tolist()})
 
 
 if __name__ == "__main__":
