@@ -48,14 +48,7 @@ def measure(saves: int, block: int, directory: Path, commits_only: bool) -> list
     )
     setup = _scene.build(scene)
     assert setup.steps_per_save == 1, setup.steps_per_save
-    writer = io.ResultsWriter.create(
-        directory,
-        scene_text=scene.text,
-        name=scene.name,
-        info=cli.describe(setup),
-        grid=_execute.grid_record(setup),
-        saves=setup.saves,
-    )
+    writer = _execute.create_writer(setup, directory)
     chunks = pdx.integrate.simulate_chunks(setup.model, setup.u0, setup.v0, dt=setup.dt, chunks=setup.saves, steps_per_chunk=1)
     if commits_only:
         first, second = next(chunks), next(chunks)

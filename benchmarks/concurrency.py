@@ -29,7 +29,6 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 import peridax as pdx  # noqa: E402
-from peridax import cli, io  # noqa: E402
 from peridax import scene as _scene  # noqa: E402
 from peridax.cli import _execute  # noqa: E402
 
@@ -39,14 +38,7 @@ SCENE = ("grid.shape=[24,24]", "material.horizon=0.125", "time.duration=2.0", "o
 def interrupted_run(directory: Path) -> None:
     """A run folder holding the first chunk of a long run, as a kill would leave it."""
     setup = _scene.build(_scene.load("standing_wave", SCENE))
-    w = io.ResultsWriter.create(
-        directory,
-        scene_text=setup.scene.text,
-        name=setup.scene.name,
-        info=cli.describe(setup),
-        grid=_execute.grid_record(setup),
-        saves=setup.saves,
-    )
+    w = _execute.create_writer(setup, directory)
     part = next(
         iter(
             pdx.integrate.simulate_chunks(

@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 
 import peridax as pdx
-from peridax import cli, io
+from peridax import io
 from peridax import scene as _scene
 from peridax.cli import _execute
 from peridax.integrate._chunks import concatenate
@@ -33,14 +33,7 @@ def setup():
 def _write_run(setup, directory, *, stop_after=None, checkpoint=None):
     """The CLI's loop without the terminal: chunks -> writer. Returns the in-memory chunks it wrote."""
     if checkpoint is None:
-        writer = io.ResultsWriter.create(
-            directory,
-            scene_text=setup.scene.text,
-            name=setup.scene.name,
-            info=cli.describe(setup),
-            grid=_execute.grid_record(setup),
-            saves=setup.saves,
-        )
+        writer = _execute.create_writer(setup, directory)
         u, v, start, work = setup.u0, setup.v0, 0, (0.0, 0.0)
     else:
         writer = io.ResultsWriter.reopen(directory)
@@ -278,15 +271,7 @@ def test_overwrite_deletes_only_the_files_peridax_writes(setup, run, tmp_path):
     (directory / "holiday.png").write_bytes(b"not peridax's")
     with pytest.raises(io.ResultsError, match="already holds a run"):
         _write_run(setup, directory)
-    writer = io.ResultsWriter.create(
-        directory,
-        scene_text=setup.scene.text,
-        name=setup.scene.name,
-        info=cli.describe(setup),
-        grid=_execute.grid_record(setup),
-        saves=setup.saves,
-        overwrite=True,
-    )
+    writer = _execute.create_writer(setup, directory, overwrite=True)
     writer.close()
     assert (directory / "holiday.png").read_bytes() == b"not peridax's" and not (directory / "energy.png").exists()
     assert io.completed_saves(directory) == 0

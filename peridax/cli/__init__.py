@@ -30,7 +30,7 @@ from ..integrate._simulate import RunError
 from ..scene._errors import SceneError
 from ._advise import add_advise
 from ._calibrate import add_calibrate, numbers_as_values
-from ._execute import describe, execute, grid_record, print_header, progress, redraw
+from ._execute import create_writer, describe, execute, print_header, progress, redraw
 
 __all__ = ["main", "describe", "progress"]
 
@@ -82,15 +82,7 @@ def cmd_run(args) -> int:
     _check_name(scene)
     setup = _scene.build(scene)
     out = Path(args.out) if args.out else Path("runs") / scene.name
-    writer = io.ResultsWriter.create(
-        out,
-        scene_text=scene.text,
-        name=scene.name,
-        info=describe(setup),
-        grid=grid_record(setup),
-        saves=setup.saves,
-        overwrite=args.overwrite,
-    )
+    writer = create_writer(setup, out, overwrite=args.overwrite)
     print_header(setup, out)
     return execute(setup, writer, checkpoint=None)
 

@@ -226,6 +226,19 @@ def redraw(setup: _scene.Setup, results: Path, t: np.ndarray, times=None, crack=
 # -- what is printed and stored about a run ---------------------------------------------------------
 
 
+def create_writer(setup: _scene.Setup, out: Path, *, overwrite: bool = False) -> io.ResultsWriter:
+    """The results writer of a run of ``setup`` in ``out``: its scene, constants, grid and planned saves."""
+    return io.ResultsWriter.create(
+        out,
+        scene_text=setup.scene.text,
+        name=setup.scene.name,
+        info=describe(setup),
+        grid=grid_record(setup),
+        saves=setup.saves,
+        overwrite=overwrite,
+    )
+
+
 def describe(setup: _scene.Setup) -> dict:
     """Material constants, discrete constants and time stepping of a setup (stored in /material)."""
     m, model = setup.model.material, setup.model
