@@ -6,12 +6,15 @@ block of 1000 saves, the saves/s of the whole loop and of the commits alone, and
 ``--commits-only`` commits one computed chunk over and over (no simulation: the writer's own cost,
 free of JAX's asynchronous dispatch, which the loop's commit time partly absorbs).
 
-    python benchmarks/commit_rate.py [--saves 10000] [--block 1000] [--commits-only | --interleaved N]
+    python benchmarks/commit_rate.py [--saves 10000] [--block 1000] [--commits-only | --turns | --profile N]
 
-``--interleaved N``: the writer's commits alone (one computed chunk; wall and CPU time per commit,
-``time.process_time``), and after each block N commits of the same chunk on a fresh file: the ratio
-long/fresh per block cancels the machine's load (both see the same load within seconds), so it
-measures what the commit scheme costs as the file grows.
+``--turns``: the writer's commits alone (one computed chunk), each commit of the long file taken in
+turn with one commit of a fresh file (a new one per window of ``--block`` saves, of ``--fresh-saves``
+planned saves, by default as many as the long file), so that both see
+the same load of the shared disk and CPU. Per window: saves/s = 1 / the median commit time, its
+ratio to the first window and to the fresh file's, the quartiles of the commit times, and the median
+CPU time (``time.process_time``) per commit. ``--profile N``: cProfile of N commits, the functions
+with the most own time per commit.
 
 Writes benchmarks/results/commit_rate.json.
 """
@@ -19,37 +22,48 @@ Writes benchmarks/results/commit_rate.json.
 from __future__ import annotations
 
 import argparse
+import cProfile
 import json
 import os
 import platform
+import pstats
+import shutil
 import sys
 import tempfile
 import time
 from pathlib import Path
 
+import numpy as np
+
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 import peridax as pdx  # noqa: E402
-from peridax import cli, io  # noqa: E402
 from peridax import scene as _scene  # noqa: E402
 from peridax.cli import _execute  # noqa: E402
 
 
-def measure(saves: int, block: int, directory: Path, commits_only: bool) -> list[dict]:
-    scene = _scene.load(
-        "standing_wave",
-        (
-            "grid.shape=[32,32]",
-            "material.horizon=0.09375",
-            "time.duration=1.0",
-            f"outputs.saves={saves}",
-            "outputs.figures=false",
-        ),
+def _setup(saves: int):
+    """The 32^2 standing wave with ``saves`` saves of one step each."""
+    overrides = (
+        "grid.shape=[32,32]",
+        "material.horizon=0.09375",
+        "time.duration=1.0",
+        f"outputs.saves={saves}",
+        "outputs.figures=false",
     )
-    setup = _scene.build(scene)
+    setup = _scene.build(_scene.load("standing_wave", overrides))
     assert setup.steps_per_save == 1, setup.steps_per_save
+    return setup
+
+
+def _chunks(setup):
+    return pdx.integrate.simulate_chunks(setup.model, setup.u0, setup.v0, dt=setup.dt, chunks=setup.saves, steps_per_chunk=1)
+
+
+def measure(saves: int, block: int, directory: Path, commits_only: bool) -> list[dict]:
+    setup = _setup(saves)
     writer = _execute.create_writer(setup, directory)
-    chunks = pdx.integrate.simulate_chunks(setup.model, setup.u0, setup.v0, dt=setup.dt, chunks=setup.saves, steps_per_chunk=1)
+    chunks = _chunks(setup)
     if commits_only:
         first, second = next(chunks), next(chunks)
         chunks = (first if c == 0 else second for c in range(setup.saves))
@@ -75,73 +89,118 @@ def measure(saves: int, block: int, directory: Path, commits_only: bool) -> list
     return rows
 
 
-def _writer(directory: Path, saves: int):
-    """A results writer for the 32^2 standing wave with ``saves`` saves of one step, and its setup."""
-    overrides = (
-        "grid.shape=[32,32]",
-        "material.horizon=0.09375",
-        "time.duration=1.0",
-        f"outputs.saves={saves}",
-        "outputs.figures=false",
-    )
-    scene = _scene.load("standing_wave", overrides)
-    setup = _scene.build(scene)
-    info, grid = cli.describe(setup), _execute.grid_record(setup)
-    writer = io.ResultsWriter.create(directory, scene_text=scene.text, name=scene.name, info=info, grid=grid, saves=setup.saves)
-    return setup, writer
+class _Committer:
+    """A results file of the benchmark's run, committed to chunk by chunk with one computed chunk (no simulation)."""
 
+    def __init__(self, directory: Path, saves: int, parts):
+        self.setup, self.parts, self.count = _setup(saves), parts, 0
+        self.writer = _execute.create_writer(self.setup, directory)
 
-def _commits(setup, writer, parts, first: int, count: int) -> tuple[float, float]:
-    """Wall and CPU (``time.process_time``) seconds per commit of ``count`` commits, from chunk ``first``."""
-    wall, cpu = 0.0, 0.0
-    for c in range(first, first + count):
-        part, fields, diagnostics = parts[min(c, 1)]
-        checkpoint = _execute._checkpoint(setup, part, c + 1)
+    def commit(self) -> tuple[float, float]:
+        """Commit the next chunk; its wall and CPU (``time.process_time``) seconds."""
+        part, fields, diagnostics = self.parts[min(self.count, 1)]
+        checkpoint = _execute._checkpoint(self.setup, part, self.count + 1)
         w0, c0 = time.perf_counter(), time.process_time()
-        writer.append(part, fields=fields, diagnostics=diagnostics, checkpoint=checkpoint)
-        wall, cpu = wall + time.perf_counter() - w0, cpu + time.process_time() - c0
-    return wall / count, cpu / count
+        self.writer.append(part, fields=fields, diagnostics=diagnostics, checkpoint=checkpoint)
+        self.count += 1
+        return time.perf_counter() - w0, time.process_time() - c0
 
 
-WARM_UP = 5  # untimed first commits of each fresh file
+WARM_UP = 5  # untimed first commits of each fresh file (the first one builds the datasets)
 
 
-def interleaved(saves: int, block: int, reference: int, directory: Path) -> list[dict]:
-    """Per block of the long file's commits, the same commit on a fresh file (``reference`` commits) right after:
-    the ratio of the two per-commit times cancels the machine's load, which both see alike."""
-    setup, writer = _writer(directory / "long", saves)
-    chunks = pdx.integrate.simulate_chunks(setup.model, setup.u0, setup.v0, dt=setup.dt, chunks=setup.saves, steps_per_chunk=1)
-    parts = [(p, *_execute._diagnose(setup, p)) for p in (next(chunks), next(chunks))]
+def _parts(saves: int):
+    """The first two chunks of the run, with their derived fields and diagnostics."""
+    setup = _setup(saves)
+    chunks = _chunks(setup)
+    return [(p, *_execute._diagnose(setup, p)) for p in (next(chunks), next(chunks))]
+
+
+def turns(saves: int, block: int, fresh_saves: int, directory: Path) -> list[dict]:
+    """Per window of ``block`` saves of the long file, each commit taken in turn with one on a fresh file.
+
+    The two see the same disk and CPU load within milliseconds (which goes first alternates), so the
+    ratio of their window medians is about the file, not the machine. A new fresh file per window,
+    of ``fresh_saves`` planned saves (the long file's size: the two differ only in the saves already
+    committed), deleted after its window.
+    """
+    parts = _parts(saves)
+    long = _Committer(directory / "long", saves, parts)
     rows = []
     for b in range(saves // block):
-        wall, cpu = _commits(setup, writer, parts, b * block, block)
-        fresh_setup, fresh = _writer(directory / f"fresh{b}", reference + WARM_UP + 1)
-        _commits(fresh_setup, fresh, parts, 0, WARM_UP)  # the first commits create the datasets: not timed
-        ref_wall, ref_cpu = _commits(fresh_setup, fresh, parts, WARM_UP, reference)
-        fresh.close(xdmf=False)
-        row = {"saves": (b + 1) * block, "file_MB": round(os.path.getsize(writer.path) / 1e6, 1)}
-        row |= {"commit_ms": round(1e3 * wall, 2), "commit_cpu_ms": round(1e3 * cpu, 2)}
-        row |= {"fresh_ms": round(1e3 * ref_wall, 2), "fresh_cpu_ms": round(1e3 * ref_cpu, 2)}
-        row |= {"wall_ratio": round(wall / ref_wall, 3), "cpu_ratio": round(cpu / ref_cpu, 3)}
-        print(row, flush=True)
-        rows.append(row)
-    writer.close(xdmf=False)
+        fresh = _Committer(directory / f"fresh{b}", fresh_saves, parts)
+        for _ in range(WARM_UP):
+            fresh.commit()
+        times: dict[str, list] = {"long": [], "fresh": []}
+        for c in range(block):
+            for name in ("long", "fresh") if c % 2 == 0 else ("fresh", "long"):
+                times[name].append((long if name == "long" else fresh).commit())
+        fresh.writer.close(xdmf=False)
+        shutil.rmtree(directory / f"fresh{b}")
+        rows.append(_window(b, block, times, os.path.getsize(long.writer.path)))
+        print(rows[-1], flush=True)
+    long.writer.close(xdmf=False)
+    first = rows[0]["saves_per_s"]
+    for row in rows:
+        row["vs_first_window"] = round(row["saves_per_s"] / first, 3)
     return rows
+
+
+def _window(b: int, block: int, times: dict, size: int) -> dict:
+    """One window's medians: saves/s of the long and fresh file, CPU ms, spread (quartiles) of the long file's commits."""
+    wall = {k: np.array([t[0] for t in v]) for k, v in times.items()}
+    cpu = {k: float(np.median([t[1] for t in v])) for k, v in times.items()}
+    long, fresh = float(np.median(wall["long"])), float(np.median(wall["fresh"]))
+    quartiles = {k: [round(1e3 * float(q), 2) for q in np.percentile(v, [25, 75])] for k, v in wall.items()}
+    return {
+        "saves": f"{b * block + 1}-{(b + 1) * block}",
+        "file_MB": round(size / 1e6, 1),
+        "saves_per_s": round(1 / long, 1),
+        "fresh_saves_per_s": round(1 / fresh, 1),
+        "vs_fresh": round(fresh / long, 3),
+        "commit_ms_quartiles": quartiles["long"],
+        "fresh_commit_ms_quartiles": quartiles["fresh"],
+        "cpu_ms": round(1e3 * cpu["long"], 3),
+        "fresh_cpu_ms": round(1e3 * cpu["fresh"], 3),
+        "cpu_vs_fresh": round(cpu["fresh"] / cpu["long"], 3),
+    }
+
+
+def profile(commits: int, directory: Path) -> list[dict]:
+    """cProfile of ``commits`` commits of one file after its first: the functions that take the most time."""
+    parts = _parts(commits + 2)
+    target = _Committer(directory / "profiled", commits + 2, parts)
+    target.commit()
+    profiler = cProfile.Profile()
+    profiler.runcall(lambda: [target.commit() for _ in range(commits)])
+    target.writer.close(xdmf=False)
+    stats = pstats.Stats(profiler).stats  # type: ignore[attr-defined]
+    rows = [
+        {"function": f"{Path(f).name}:{line}({name})", "calls": nc, "ms_per_commit": round(1e3 * tt / commits, 3)}
+        for (f, line, name), (_, nc, tt, _, _) in stats.items()
+    ]
+    return sorted(rows, key=lambda r: -r["ms_per_commit"])[:12]
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--saves", type=int, default=10000)
     parser.add_argument("--block", type=int, default=1000)
-    parser.add_argument("--commits-only", action="store_true", help="commit one computed chunk repeatedly")
-    parser.add_argument("--interleaved", type=int, default=0, metavar="N", help="after each block, N commits on a fresh file")
+    mode = parser.add_mutually_exclusive_group()
+    mode.add_argument("--commits-only", action="store_true", help="commit one computed chunk repeatedly")
+    mode.add_argument("--turns", action="store_true", help="long-file and fresh-file commits in turns, window medians")
+    parser.add_argument("--fresh-saves", type=int, default=0, help="planned saves of the fresh files (default: --saves)")
+    mode.add_argument("--profile", type=int, default=0, metavar="N", help="cProfile of N commits")
     args = parser.parse_args()
-    if args.interleaved:
-        with tempfile.TemporaryDirectory() as tmp:
-            rows = interleaved(args.saves, args.block, args.interleaved, Path(tmp))
-        _record("interleaved", rows, args)
-        return
     with tempfile.TemporaryDirectory() as tmp:
+        if args.profile:
+            _record("profile", {"commits": args.profile, "top_by_own_time": profile(args.profile, Path(tmp))})
+            return
+        if args.turns:
+            fresh = args.fresh_saves or args.saves
+            key = "turns" if fresh == args.saves else f"turns_fresh_{fresh}"
+            _record(key, _turns_summary(turns(args.saves, args.block, fresh, Path(tmp)), args) | {"fresh_file_saves": fresh})
+            return
         rows = measure(args.saves, args.block, Path(tmp), args.commits_only)
     rates = [r["saves_per_s"] for r in rows[1:]]  # the first block includes compilation
     commits = [r["commits_per_s"] for r in rows]
@@ -152,33 +211,32 @@ def main() -> None:
             "saves_per_s_min_over_max_after_first_block": round(min(rates) / max(rates), 3),
             "commits_per_s_min_over_max": round(min(commits) / max(commits), 3),
         },
-        args,
     )
 
 
-def _record(key: str, value, args) -> None:
+def _turns_summary(rows: list[dict], args) -> dict:
+    """The windows and their largest departures from 1: against the first window, and against the fresh file."""
+    return {
+        "saves": args.saves,
+        "window": args.block,
+        "windows": rows,
+        "max_abs_departure_vs_first_window": round(max(abs(r["vs_first_window"] - 1) for r in rows), 3),
+        "max_abs_departure_vs_fresh": round(max(abs(r["vs_fresh"] - 1) for r in rows), 3),
+        "max_abs_departure_cpu_vs_fresh": round(max(abs(r["cpu_vs_fresh"] - 1) for r in rows), 3),
+    }
+
+
+def _record(key: str, value: dict) -> None:
     """Merge ``value`` under ``key`` into benchmarks/results/commit_rate.json, with the machine."""
     path = ROOT / "benchmarks" / "results" / "commit_rate.json"
     result = json.loads(path.read_text()) if path.exists() else {}
-    if key == "interleaved":
-        ratios = [r["wall_ratio"] for r in value]
-        cpu = [r["cpu_ratio"] for r in value]
-        value = {
-            "saves": args.saves,
-            "block": args.block,
-            "fresh_commits_per_block": args.interleaved,
-            "blocks": value,
-            "wall_ratio_max_over_min": round(max(ratios) / min(ratios), 3),
-            "cpu_ratio_max_over_min": round(max(cpu) / min(cpu), 3),
-        }
-    result[key] = value | {"load_average_1min_at_end": os.getloadavg()[0]}
+    result[key] = value | {"load_average_1min_at_end": os.getloadavg()[0], "command": " ".join(["python", *sys.argv])}
     result |= {
-        "command": "python benchmarks/commit_rate.py [--commits-only | --interleaved N]",
         "machine": {
             "cpus": os.cpu_count(),
             "platform": platform.platform(),
             "python": platform.python_version(),
-            "note": "2 CPU cores shared with other jobs (load average ~20): rates are indicative only",
+            "note": "2 CPU cores and one disk shared with other jobs: absolute rates are indicative only",
         },
     }
     path.write_text(json.dumps(result, indent=2) + "\n")

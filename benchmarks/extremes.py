@@ -192,10 +192,13 @@ def long_run(steps, dt_factor):
         )
         res = np.abs(np.asarray(exact_residual(model, sol.u, sol.v)))
         out[name] = {
-            "finite": bool(sol.healthy),
+            "finite": bool(np.all(np.isfinite(np.asarray(sol.u)))),
+            "stopped": None if bool(sol.healthy) else _stop(sol),  # the default energy alarm (throw=False: the run goes on)
             "residual_end": float(res[-1]),
             "residual_max": float(res.max()),
             "residual_library": float(np.max(np.abs(sol.energy_residual))),
+            "residual_library_at_saves": [float(f"{r:.4g}") for r in np.abs(np.asarray(sol.energy_residual, np.float64))],
+            "save_every": steps // saves,
             "wall_s": time.perf_counter() - start,
         }
     start = time.perf_counter()
@@ -263,7 +266,7 @@ def summation():
 def _cases(results):
     """``(name, case, float64, float32, residual growth)`` of every stability case (``None``s for refused ones)."""
     for group, cases in results.items():
-        if not isinstance(cases, dict) or group == "machine" or group.startswith("long_run") or group == "summation":
+        if not isinstance(cases, dict) or group.startswith(("machine", "long_run")) or group == "summation":
             continue
         for name, c in cases.items():
             if c["outcome"] == "refused":
@@ -331,14 +334,21 @@ def main():
     }
     results_dir = os.path.join(os.path.dirname(__file__), "results")
     path = os.path.join(results_dir, "extremes_quick.json" if args.quick else "extremes.json")
-    if args.merge:  # combine the part files of parallel --only runs
+    if args.merge:  # the groups of the part files written by parallel --only runs replace theirs in extremes.json
         parts = sorted(f for f in os.listdir(results_dir) if f.startswith("extremes.part-"))
         results = {}
+        if os.path.exists(path):
+            with open(path) as f:
+                results = json.load(f)
         for part in parts:
             with open(os.path.join(results_dir, part)) as f:
-                results.update(json.load(f))
+                new = json.load(f)
+            machine = new.pop("machine")
+            results.update(new)
+            results.setdefault("machine_by_group", {}).update({group: machine for group in new})
             os.remove(os.path.join(results_dir, part))
         ordered = {k: results[k] for k in ["machine", *groups] if k in results}
+        ordered |= {k: v for k, v in results.items() if k not in ordered}  # the note, the machine of each rerun group
         with open(path, "w") as f:
             json.dump(ordered, f, indent=1)
         print(f"merged {len(parts)} parts into {path}")
