@@ -166,8 +166,9 @@ def _window(b: int, block: int, times: dict, size: int) -> dict:
     }
 
 
-def profile(commits: int, directory: Path) -> list[dict]:
-    """cProfile of ``commits`` commits of one file after its first: the functions that take the most time."""
+def profile(commits: int, directory: Path) -> dict:
+    """cProfile of ``commits`` commits of one file after its first: ``ResultsWriter.append``'s time per commit,
+    and the functions that take the most own time (the benchmark's building of the checkpoint included)."""
     parts = _parts(commits + 2)
     target = _Committer(directory / "profiled", commits + 2, parts)
     target.commit()
@@ -179,7 +180,12 @@ def profile(commits: int, directory: Path) -> list[dict]:
         {"function": f"{Path(f).name}:{line}({name})", "calls": nc, "ms_per_commit": round(1e3 * tt / commits, 3)}
         for (f, line, name), (_, nc, tt, _, _) in stats.items()
     ]
-    return sorted(rows, key=lambda r: -r["ms_per_commit"])[:12]
+    append = next(ct for (f, _, name), (*_, ct, _) in stats.items() if f.endswith("_store.py") and name == "append")
+    return {
+        "commits": commits,
+        "append_ms_per_commit": round(1e3 * append / commits, 3),
+        "top_by_own_time": sorted(rows, key=lambda r: -r["ms_per_commit"])[:12],
+    }
 
 
 def main() -> None:
@@ -194,7 +200,7 @@ def main() -> None:
     args = parser.parse_args()
     with tempfile.TemporaryDirectory() as tmp:
         if args.profile:
-            _record("profile", {"commits": args.profile, "top_by_own_time": profile(args.profile, Path(tmp))})
+            _record("profile", profile(args.profile, Path(tmp)))
             return
         if args.turns:
             fresh = args.fresh_saves or args.saves
