@@ -12,7 +12,11 @@ recorded as "refused" with their message. Cases:
 * jumps across a pre-crack of 1e-8 ... 1e8 critical stretches; displacements and velocities up to 1e6;
 * moduli 1 MPa ... 1 TPa and fracture energies 1 mJ/m^2 ... 1 MJ/m^2;
 * 10^6 steps on a 16 x 16 grid: energy residual drift, float32 with plain and with compensated
-  (Kahan) updates of u and v, against float64.
+  (Kahan) updates of u and v, against float64; where the default alarm stops the library's runs, and
+  their residual at every save.
+
+``--merge`` puts the groups of the part files of parallel ``--only`` runs into extremes.json (the
+other groups kept; each merged group's machine under ``machine_by_group``).
 
 Usage: ``python benchmarks/extremes.py [--quick]`` (``--quick``: a few cases, 10^4 long-run steps).
 """
