@@ -7,11 +7,14 @@ Sweep versus loop: ``B`` members of one stencil (m = 3, exponential potential, l
 varied by member so that every member is its own run) on a periodic grid; the loop calls
 ``pdx.simulate`` per member (one compile: the members share their static configuration), the
 sweep ``pdx.batch.sweep(save="state")`` (the same saves as ``simulate``) with its default batching
-(``chunk=None``: as many members per ``vmap`` as fit one core's L2 cache), ``chunk=1`` and one
-``vmap`` of the whole batch. The variants take turns, round after round (in reverse order every
-other round), and the table gives the median of the rounds: per-member wall seconds after
-compilation, and compile seconds (first call minus the median) apart. The machine may be shared:
-the JSON records the load average before and after.
+(``chunk=None``: as many members per ``vmap`` as fit one core's L1 data cache, one on these grids:
+a loop of single runs, no ``vmap``), ``chunk=1`` and one ``vmap`` of the whole batch. The variants
+take turns, round after round (in reverse order every other round); the table gives the best
+round (the least loaded) per member in wall seconds after compilation, the spread (slowest /
+fastest round) and the compile seconds apart, and the loop / sweep ratio of wall and of process
+CPU seconds. Every sweep variant is checked to compile one program. A second table measures
+what the energy alarm's energies at every save cost in a sweep saving ``"norm"``, against a
+save of ``simulate``. The machine may be shared: the JSON records the load average before and after.
 """
 
 from __future__ import annotations
@@ -52,23 +55,47 @@ def members(n: int, batch: int):
     return models, u0, jnp.zeros_like(u0), dt
 
 
-def rounds(calls: dict, repeats: int) -> dict:
-    """First-call and median wall seconds of each call; the calls take turns (reversed every other round)."""
-    first = {}
-    for name, call in calls.items():
-        t0 = time.perf_counter()
-        jax.block_until_ready(call())
-        first[name] = time.perf_counter() - t0
+def first_call(call) -> float:
+    """Wall seconds of ``call()``'s first run (its compilation included)."""
+    t0 = time.perf_counter()
+    jax.block_until_ready(call())
+    return time.perf_counter() - t0
+
+
+def rounds(calls: dict, repeats: int, first: dict | None = None) -> dict:
+    """Wall and process CPU seconds of every call, ``repeats`` rounds; the calls take turns (reversed every other round).
+
+    The first call of each (compilation included; ``first``: already timed) is timed apart; ``best_s``
+    (the least-loaded round) is the figure compared, ``spread`` = slowest / fastest round shows the noise.
+    """
+    first = {name: first_call(call) for name, call in calls.items()} if first is None else first
     times: dict = {name: [] for name in calls}
+    cpu: dict = {name: [] for name in calls}
     for r in range(repeats):
         for name, call in list(calls.items())[:: 1 if r % 2 == 0 else -1]:
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.process_time()
             jax.block_until_ready(call())
             times[name].append(time.perf_counter() - t0)
+            cpu[name].append(time.process_time() - c0)
     return {
-        name: dict(median_s=float(np.median(t)), runs_s=t, compile_s=max(0.0, first[name] - float(np.median(t))))
+        name: dict(
+            best_s=min(t),
+            median_s=float(np.median(t)),
+            spread=max(t) / min(t),
+            runs_s=t,
+            cpu_best_s=min(cpu[name]),
+            compile_s=max(0.0, first[name] - min(t)),
+        )
         for name, t in times.items()
     }
+
+
+def compiles(call) -> tuple[int, float]:
+    """Programs the sweep compiles in ``call()``'s first run (entries added to ``_run_batch``'s cache), and its wall seconds."""
+    cache = _sweep._run_batch.for_backend(jax.default_backend())._cached  # equinox's filter_jit wraps one jax.jit
+    before = cache._cache_size()
+    seconds = first_call(call)
+    return cache._cache_size() - before, seconds
 
 
 def sweep_vs_loop(n: int, batch: int, steps: int, repeats: int) -> dict:
@@ -83,20 +110,53 @@ def sweep_vs_loop(n: int, batch: int, steps: int, repeats: int) -> dict:
 
     calls = {"loop": loop, "sweep": swept(None), "chunk=1": swept(1), "one vmap": swept(batch)}
     same = {"chunk=1": 1, "one vmap": batch}  # a variant that is the chosen chunk is the sweep's own program: timed once
-    t = rounds({k: c for k, c in calls.items() if same.get(k) != auto}, repeats)
+    calls = {k: c for k, c in calls.items() if same.get(k) != auto}
+    first = {k: compiles(c) if k != "loop" else (0, first_call(c)) for k, c in calls.items()}
+    t = rounds(calls, repeats, {k: v[1] for k, v in first.items()})
     t.update({k: t["sweep"] for k, c in same.items() if c == auto})
-    per_member = {k: v["median_s"] / batch for k, v in t.items()}
+    per_member = {k: v["best_s"] / batch for k, v in t.items()}
     return dict(
         grid=n,
         members=batch,
         steps=steps,
         auto_chunk=auto,
         working_set_bytes=_memory.member_working_set(models[0], u0.dtype),
-        l2_bytes=_memory.cache_bytes(2),
+        l1_bytes=_memory.cache_bytes(1),
         offsets=len(models[0].offsets),
+        compiles={k: v[0] for k, v in first.items() if k != "loop"},
         times=t,
         per_member_s=per_member,
         loop_over_sweep=per_member["loop"] / per_member["sweep"],
+        loop_over_sweep_cpu=t["loop"]["cpu_best_s"] / t["sweep"]["cpu_best_s"],
+    )
+
+
+def energy_cost(n: int, batch: int, steps: int, repeats: int) -> dict:
+    """What the energy alarm's energies at every save cost: ``sweep(save="norm", save_every=1)`` with and without it.
+
+    Against the same for ``simulate``, which keeps the energies at every save either way:
+    ``simulate(save_every=1)`` against ``simulate(save_every=steps)``. Seconds per member.
+    """
+    models, u0, v0, dt = members(n, batch)
+    kw = dict(dt=dt, steps=steps, save_every=1, save="norm", chunk=1, devices=1)
+    calls = {
+        "sweep norm, alarm on": lambda: pdx.batch.sweep(models, u0, v0, **kw),
+        "sweep norm, alarm off": lambda: pdx.batch.sweep(models, u0, v0, max_energy_residual=None, **kw),
+        "sweep norm, one save": lambda: pdx.batch.sweep(models, u0, v0, **{**kw, "save_every": steps}),
+        "simulate, every step": lambda: [pdx.simulate(m, u0, v0, dt=dt, steps=steps, save_every=1) for m in models],
+        "simulate, one save": lambda: [pdx.simulate(m, u0, v0, dt=dt, steps=steps, save_every=steps) for m in models],
+    }
+    t = rounds(calls, repeats)
+    per = {k: v["best_s"] / batch for k, v in t.items()}
+    return dict(
+        grid=n,
+        members=batch,
+        steps=steps,
+        times=t,
+        per_member_s=per,
+        alarm_cost_per_save_s=(per["sweep norm, alarm on"] - per["sweep norm, alarm off"]) / steps,
+        simulate_save_cost_per_save_s=(per["simulate, every step"] - per["simulate, one save"]) / steps,
+        step_s=per["sweep norm, one save"] / steps,
     )
 
 
@@ -174,7 +234,7 @@ def main():
     parser.add_argument("--memory-only", action="store_true", help="only the sweep_memory table (written to sweep_memory.json)")
     args = parser.parse_args()
     load = [os.getloadavg()[0]]
-    plan = [(64, 40), (128, 10)] if args.quick else [(64, 100), (256, 10)]
+    plan = [(64, 40), (128, 10)] if args.quick else [(64, 100), (256, 20)]
     batches = (2, 8) if args.quick else (2, 8, 32)
     if args.memory_only:
         plan = []
@@ -188,14 +248,23 @@ def main():
                 flush=True,
             )
             harness.write_json(harness.RESULTS / "sweep.json", dict(dtype="float64", sweeps=sweeps, partial=True), indent=2)
-    print("per member: median wall ms after compilation (compile s); sweep = chunk=None, its chosen chunk in brackets")
-    print(f"{'grid':>5} {'members':>7} {'loop':>14} {'sweep':>18} {'chunk=1':>14} {'one vmap':>14} {'loop/sweep':>10}")
+    print("per member: best wall ms of the rounds after compilation (slowest / fastest round); sweep = chunk=None [its chunk]")
+    print(f"{'grid':>5} {'members':>7} {'loop':>14} {'sweep':>18} {'chunk=1':>14} {'one vmap':>14} {'loop/sweep':>10} {'cpu':>5}")
     for r in sweeps:
-        cell = {k: f"{1e3 * r['per_member_s'][k]:7.2f} ({r['times'][k]['compile_s']:4.1f})" for k in r["times"]}
+        cell = {k: f"{1e3 * r['per_member_s'][k]:7.2f} ({r['times'][k]['spread']:4.2f})" for k in r["times"]}
         chosen = f"{cell['sweep']} [{r['auto_chunk']}]"
         print(
             f"{r['grid']:5d} {r['members']:7d} {cell['loop']:>14} {chosen:>18} "
-            f"{cell['chunk=1']:>14} {cell['one vmap']:>14} {r['loop_over_sweep']:10.2f}"
+            f"{cell['chunk=1']:>14} {cell['one vmap']:>14} {r['loop_over_sweep']:10.2f} {r['loop_over_sweep_cpu']:5.2f}"
+        )
+    energies = [] if args.memory_only else [energy_cost(64, 4, 20 if args.quick else 100, args.repeats)]
+    for r in energies:
+        print(f"\nenergy alarm at every save ({r['grid']}^2, {r['members']} members, {r['steps']} steps): ms per member")
+        for k, v in r["per_member_s"].items():
+            print(f"  {k:>24}: {1e3 * v:8.2f} ({r['times'][k]['spread']:4.2f})")
+        print(
+            f"  per save: alarm's energies in the sweep {1e6 * r['alarm_cost_per_save_s']:.1f} us, a save of simulate "
+            f"{1e6 * r['simulate_save_cost_per_save_s']:.1f} us; a step {1e6 * r['step_s']:.1f} us"
         )
     steps = 20 if args.quick else 200
     models, _ = horizons_models(1)
@@ -217,7 +286,7 @@ def main():
             f"{r['batch']:5d} {r['save']:>5} {r['steps'] // r['save_every'] + 1:5d} {r['chunk']:5d} "
             f"{r['estimate_bytes'] / 2**20:12.2f} {r['measured_bytes'] / 2**20:15.2f} {r['ratio']:7.2f}"
         )
-    out = dict(dtype="float64", sweeps=sweeps, memory=memory)
+    out = dict(dtype="float64", sweeps=sweeps, energy_alarm=energies, memory=memory)
     if args.memory_only:
         harness.write_json(harness.RESULTS / "sweep_memory.json", dict(dtype="float64", memory=memory), indent=2)
         return

@@ -145,10 +145,9 @@ MEMORY_CASES = [(16, 2, None, "u"), (16, 6, 2, "norm"), (32, 2, 1, "u"), (32, 6,
 
 @pytest.mark.parametrize(("n", "batch", "chunk", "save"), MEMORY_CASES)
 def test_sweep_memory_tracks_the_compiled_programs_buffers(n, batch, chunk, save):
-    """sweep_memory against XLA's own buffer analysis of what sweep compiles: 1.0x to 2.0x (it is a refusal threshold).
+    """sweep_memory against XLA's own buffer analysis of what sweep compiles: 1.0x to 1.5x (it is a refusal threshold).
 
-    Never under. Over by up to 1.9x on the smallest case (16², chunks of 2 of 6 members under ``lax.map``):
-    the estimate counts the stacked inputs again as the map's operand, which XLA may alias.
+    Never under; the margin covers XLA's buffer reuse, which varies with the save kind and the grid.
     """
     grid = pdx.Grid((n, n), 1 / n, "periodic")
     models = [pdx.Model(_material(1.5 / n, finf=1.0 + 0.1 * i), grid) for i in range(batch)]
@@ -158,7 +157,7 @@ def test_sweep_memory_tracks_the_compiled_programs_buffers(n, batch, chunk, save
     stacked = pdx.batch.stack_models(models)
     live = _sweep.auto_chunk(models[0], batch, u0.dtype, "cpu") if chunk is None else chunk
     est = pdx.batch.sweep_memory(stacked, batch, steps=STEPS, save_every=EVERY // 2, save=save, chunk=live)
-    assert 1.0 <= est.total / measured <= 2.0, (est, measured)
+    assert 1.0 <= est.total / measured <= 1.5, (est, measured)
 
 
 # -- exact modes and the local reference -------------------------------------------

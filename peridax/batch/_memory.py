@@ -18,15 +18,17 @@ class MemoryEstimate(NamedTuple):
     """Bytes per device of a batched run: ``state + temporaries + saves = total``."""
 
     state: int  # the initial data u0, v0 (and an irreversible run's bond history) of every member
-    temporaries: int  # the working set of the members computed at once, the chunk's stacked saves, lax.map's copy
+    temporaries: int  # the working set of the members computed at once and the saves they stack before writing them out
     saves: int  # what observe keeps, for every save of every member (and the final history)
     total: int
 
 
 # Per member, in fields of N values: the working set of one velocity-Verlet step as XLA's CPU buffer
-# assignment sizes it (the force is fused: no field per bond offset), plus what computing the energies adds.
-WORKING_FIELDS, PADDED_FIELDS, ENERGY_FIELDS = 6, 2, 2
+# assignment sizes it (the force is fused: no field per bond offset), one more in a vmapped chunk,
+# and the copies of the bond history an irreversible run keeps.
+WORKING_FIELDS, PADDED_FIELDS, HISTORY_COPIES = 6, 2, 3
 SCALARS = 1024  # bytes per member: the model's areas and the run's scalars (a few hundred bytes, measured at 16^2)
+TEMPORARY_SCALARS = 4096  # bytes per member computed at once: the loop's scalars and tuples (2.1 to 3.4 KiB measured)
 
 
 def sweep_memory(
@@ -44,21 +46,24 @@ def sweep_memory(
 
     Per member, with ``N = nx ny`` nodes, ``P = (nx + 2 pad)(ny + 2 pad)`` padded nodes, ``K``
     stencil offsets, ``b`` bytes per value, ``H = K N b`` for an irreversible run (its bond history,
-    else 0) and ``S = (steps / save_every + 1) * size(observe(u, v))``:
+    else 0), ``s = size(observe(u, v))`` and ``n = steps / save_every``:
 
     - state ``2 N b + H + 1 KiB`` (``u0, v0``, the history, the model's areas and scalars), for every member;
-    - saves ``S + H`` (the kept saves, the final history), for every member;
-    - temporaries ``(6 N + 2 P) b`` (:func:`member_working_set`; ``+ K N b`` for a stencil of at most
-      16 offsets, ``+ 2 N b`` when the energies are saved), plus ``S + H`` (the
-      chunk's stacked saves before they are written out), for each of the ``chunk`` members computed
-      at once (default: all), plus one copy of every member's state when ``chunk < batch``
-      (``lax.map`` regroups its inputs).
+    - saves ``(n + 1) s + H`` (the kept saves, the final history), for every member;
+    - temporaries, for each of the ``c = chunk`` members computed at once (default: all):
+      ``(6 N + 2 P) b + 4 KiB`` (:func:`member_working_set`), ``+ N b`` in a ``vmap``-ped chunk
+      (``c > 1``), ``+ K N b`` for a stencil of at most 16 offsets when the whole batch is one
+      ``vmap``; ``+ n s`` (the saves the loop stacks before they are written out) and ``+ 3 H``;
+      plus ``3 H`` once when the members are looped (``c < batch``).
 
-    The coefficients follow ``compiled.memory_analysis()`` (arguments + outputs + temporaries - aliases)
-    of the compiled sweep on the CPU: the estimate is 1.0x to 1.5x of it (``tests/test_limit.py`` checks
-    two grids, two batch sizes, chunked and not; ``benchmarks/sweep.py`` tabulates it). It may
-    overestimate, never much underestimate: it is the threshold a sweep is refused at. Left out: a
-    body force's field.
+    ``chunk=1`` loops the members without a ``vmap`` (no copy of their inputs). The coefficients
+    follow ``compiled.memory_analysis()`` (arguments + outputs + temporaries - aliases) of the
+    compiled sweep on the CPU, which lay between 1.0x and 1.32x of it over 16² to 32², 1 to 8
+    members, chunks of 1, 2 and the whole batch, every save kind and irreversible runs, except
+    one ``vmap`` of a stencil of at most 16 offsets on 16² (1.8x: XLA keeps the per-offset fields at
+    32² and not there). ``tests/test_limit.py`` checks 1.0x to 1.5x on two grids, two batch sizes,
+    chunked and not; ``benchmarks/sweep.py`` tabulates it. It may overestimate, never much
+    underestimate: it is the threshold a sweep is refused at. Left out: a body force's field.
     """
     dtype = jnp.dtype(jnp.result_type(float) if dtype is None else dtype)
     b, (nx, ny) = dtype.itemsize, model.grid.shape
@@ -67,25 +72,26 @@ def sweep_memory(
     field = jax.ShapeDtypeStruct((nx, ny), dtype)
     history = k * n * b if irreversible else 0
     state = 2 * n * b + history + SCALARS
-    saves = (steps // save_every + 1) * _save_bytes(save, field) + history
-    energies = isinstance(save, str) and save in ("state", "energies")
-    working = member_working_set(model, dtype) + ENERGY_FIELDS * n * b * energies
+    stacked = steps // save_every * _save_bytes(save, field)
     live = batch if chunk is None else min(chunk, batch)
-    temporaries = live * (working + saves) + (batch * state if live < batch else 0)
-    parts = (batch * state, temporaries, batch * saves)
+    one_vmap = live == batch > 1
+    working = member_working_set(model, dtype, per_offset=one_vmap) + (live > 1) * n * b + TEMPORARY_SCALARS
+    temporaries = live * (working + stacked + HISTORY_COPIES * history) + (live < batch) * HISTORY_COPIES * history
+    parts = (batch * state, temporaries, batch * (stacked + _save_bytes(save, field) + history))
     return MemoryEstimate(parts[0], parts[1], parts[2], sum(parts))
 
 
-def member_working_set(model: Model, dtype: Any = None) -> int:
+def member_working_set(model: Model, dtype: Any = None, *, per_offset: bool = True) -> int:
     """Bytes one member's time step touches: ``(6 N + 2 P) b``, ``((K + 6) N + 2 P) b`` for a stencil of one group.
 
     The per-member temporaries of :func:`sweep_memory`. The bond sum loops over groups of at most
-    16 offsets (``peridax._bonds``); with one group XLA drops the loop and keeps one field per offset.
+    16 offsets (``peridax._bonds``); with one group, in one ``vmap`` of the whole batch, XLA may drop
+    the loop and keep one field per offset (``per_offset=False``: leave those out).
     """
     b, (nx, ny), p = jnp.dtype(jnp.result_type(float) if dtype is None else dtype).itemsize, model.grid.shape, model.pad
     k = len(model.offsets)
-    per_offset = k if k <= _bonds._GROUP else 0
-    return ((WORKING_FIELDS + per_offset) * nx * ny + PADDED_FIELDS * (nx + 2 * p) * (ny + 2 * p)) * b
+    fields = k if per_offset and k <= _bonds._GROUP else 0
+    return ((WORKING_FIELDS + fields) * nx * ny + PADDED_FIELDS * (nx + 2 * p) * (ny + 2 * p)) * b
 
 
 CACHE = Path("/sys/devices/system/cpu/cpu0/cache")

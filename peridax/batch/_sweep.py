@@ -12,7 +12,8 @@ itself, more for the smaller horizons; ``benchmarks/sweep.py`` measures it).
 
 On each device the members run in chunks of ``chunk`` ``vmap``-ped members,
 the chunks looped by ``lax.map`` (by default as many members as fit one core's L1
-data cache on a CPU, in practice one, and the whole batch on an accelerator); across
+data cache on a CPU, in practice one, and the whole batch on an accelerator); with
+``chunk=1`` the loop runs each member's own program, ``simulate``'s, with no ``vmap``; across
 devices the batch axis is sharded (:mod:`peridax._sharding`).
 
 Saves are reduced to what the caller asks for: the fields ``"u"``, both fields
@@ -88,7 +89,8 @@ def sweep(
             split across them with a ``Mesh`` / ``NamedSharding``.
         uneven: ``"pad"`` (repeat the last member until the device count divides the batch;
             the extra runs cost time and are dropped) or ``"error"`` (refuse).
-        chunk: members ``vmap``-ped at once on each device, the chunks looped (``lax.map``);
+        chunk: members ``vmap``-ped at once on each device, the chunks looped (``lax.map``; ``1``: a
+            loop of single runs, no ``vmap``);
             ``None``: chosen by :func:`peridax.batch._memory.auto_chunk`: on a CPU as many members
             as fit one core's L1 data cache (one run already vectorizes over the grid; wider
             chunks measured slower), on an accelerator the whole batch in one ``vmap``.
@@ -257,7 +259,8 @@ def _run_batch(models, u0, v0, dt, steps, save_every, save, chunk, mesh, shared=
         )
 
     def local(models, u0, v0, dt, hist):  # this device's members: chunks of `chunk` vmapped, the chunks looped
-        return jax.lax.map(one, (models, u0, v0, dt, hist), batch_size=chunk)
+        # chunk 1: a plain loop over members, the single run's own program (no vmap of one, no copy of the inputs)
+        return jax.lax.map(one, (models, u0, v0, dt, hist), batch_size=None if chunk == 1 else chunk)
 
     if mesh is None:
         return local(models, u0, v0, dt, history0)
