@@ -232,10 +232,13 @@ def main():
     parser.add_argument("--sharded", action="store_true", help="add the host-device sharding table (a subprocess)")
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--memory-only", action="store_true", help="only the sweep_memory table (written to sweep_memory.json)")
+    parser.add_argument("--grids", type=int, nargs="*", help="only these grid sizes of the sweep-versus-loop table (64, 256)")
+    parser.add_argument("--out", default="sweep.json", help="results file name under benchmarks/results")
     args = parser.parse_args()
     load = [os.getloadavg()[0]]
     plan = [(64, 40), (128, 10)] if args.quick else [(64, 100), (256, 20)]
     batches = (2, 8) if args.quick else (2, 8, 32)
+    plan = [(n, steps) for n, steps in plan if not args.grids or n in args.grids]
     if args.memory_only:
         plan = []
     sweeps = []
@@ -247,7 +250,7 @@ def main():
                 f"  {n}^2, {b} members: ms per member { ({k: round(1e3 * v, 2) for k, v in r['per_member_s'].items()}) }",
                 flush=True,
             )
-            harness.write_json(harness.RESULTS / "sweep.json", dict(dtype="float64", sweeps=sweeps, partial=True), indent=2)
+            harness.write_json(harness.RESULTS / args.out, dict(dtype="float64", sweeps=sweeps, partial=True), indent=2)
     print("per member: best wall ms of the rounds after compilation (slowest / fastest round); sweep = chunk=None [its chunk]")
     print(f"{'grid':>5} {'members':>7} {'loop':>14} {'sweep':>18} {'chunk=1':>14} {'one vmap':>14} {'loop/sweep':>10} {'cpu':>5}")
     for r in sweeps:
@@ -257,7 +260,8 @@ def main():
             f"{r['grid']:5d} {r['members']:7d} {cell['loop']:>14} {chosen:>18} "
             f"{cell['chunk=1']:>14} {cell['one vmap']:>14} {r['loop_over_sweep']:10.2f} {r['loop_over_sweep_cpu']:5.2f}"
         )
-    energies = [] if args.memory_only else [energy_cost(64, 4, 20 if args.quick else 100, args.repeats)]
+    tables = not args.grids  # --grids: only those rows of the sweep-versus-loop table
+    energies = [energy_cost(64, 4, 20 if args.quick else 100, args.repeats)] if tables and not args.memory_only else []
     for r in energies:
         print(f"\nenergy alarm at every save ({r['grid']}^2, {r['members']} members, {r['steps']} steps): ms per member")
         for k, v in r["per_member_s"].items():
@@ -279,6 +283,7 @@ def main():
             (16, steps // 10, "uv", 4),
             (16, steps // 10, "state", None),
         )
+        if tables
     ]
     print(f"\n{'batch':>5} {'save':>5} {'saves':>5} {'chunk':>5} {'estimate MiB':>12} {'XLA buffers MiB':>15} {'est/XLA':>7}")
     for r in memory:
@@ -297,7 +302,7 @@ def main():
             print(f"{d:>12} {r['throughput']:13.1f} {r['speedup']:8.2f}")
     load.append(os.getloadavg()[0])
     out["load_average_1min"] = dict(start=load[0], end=load[1], cores=os.cpu_count())
-    path = harness.RESULTS / "sweep.json"
+    path = harness.RESULTS / args.out
     harness.write_json(path, out, indent=2)
     print(f"\nwrote {path}; load average {load[0]:.1f} -> {load[1]:.1f} on {os.cpu_count()} cores")
 
