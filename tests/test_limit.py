@@ -139,12 +139,19 @@ def test_saves_reduced_to_a_norm(model16, field16):
     assert est[0].state == est[1].state == 4 * (field16[0].nbytes + field16[1].nbytes + 1024)  # + 1 KiB of scalars
 
 
-# (grid, batch, chunk, save): two grid sizes and two batch sizes, one vmap and lax.map-ped chunks
-MEMORY_CASES = [(16, 2, None, "u"), (16, 6, 2, "norm"), (32, 2, 1, "u"), (32, 6, None, "u")]
+# (grid, batch, chunk, save, irreversible): two grid sizes and two batch sizes, one vmap and
+# lax.map-ped chunks, and an irreversible run (its bond history and the copies the loop keeps)
+MEMORY_CASES = [
+    (16, 2, None, "u", False),
+    (16, 6, 2, "norm", False),
+    (32, 2, 1, "u", False),
+    (32, 6, None, "u", False),
+    (16, 2, 1, "u", True),
+]
 
 
-@pytest.mark.parametrize(("n", "batch", "chunk", "save"), MEMORY_CASES)
-def test_sweep_memory_tracks_the_compiled_programs_buffers(n, batch, chunk, save):
+@pytest.mark.parametrize(("n", "batch", "chunk", "save", "irreversible"), MEMORY_CASES)
+def test_sweep_memory_tracks_the_compiled_programs_buffers(n, batch, chunk, save, irreversible):
     """sweep_memory against XLA's own buffer analysis of what sweep compiles: 1.0x to 1.5x (it is a refusal threshold).
 
     Never under; the margin covers XLA's buffer reuse, which varies with the save kind and the grid.
@@ -152,11 +159,13 @@ def test_sweep_memory_tracks_the_compiled_programs_buffers(n, batch, chunk, save
     grid = pdx.Grid((n, n), 1 / n, "periodic")
     models = [pdx.Model(_material(1.5 / n, finf=1.0 + 0.1 * i), grid) for i in range(batch)]
     u0 = pdx.limit.standing_wave(grid, (1, 1), 1e-3)
-    kwargs = dict(dt=1e-3, steps=STEPS, save_every=EVERY // 2, save=save, chunk=chunk, devices=1)
+    kwargs = dict(dt=1e-3, steps=STEPS, save_every=EVERY // 2, save=save, chunk=chunk, devices=1, irreversible=irreversible)
     measured = _sweep.compiled_memory(models, u0, 0 * u0, **kwargs)
     stacked = pdx.batch.stack_models(models)
     live = _sweep.auto_chunk(models[0], batch, u0.dtype, "cpu") if chunk is None else chunk
-    est = pdx.batch.sweep_memory(stacked, batch, steps=STEPS, save_every=EVERY // 2, save=save, chunk=live)
+    est = pdx.batch.sweep_memory(
+        stacked, batch, steps=STEPS, save_every=EVERY // 2, save=save, chunk=live, irreversible=irreversible
+    )
     assert 1.0 <= est.total / measured <= 1.5, (est, measured)
 
 

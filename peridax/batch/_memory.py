@@ -62,7 +62,7 @@ def sweep_memory(
     members, chunks of 1, 2 and the whole batch, every save kind and irreversible runs, except
     one ``vmap`` of a stencil of at most 16 offsets on 16² (1.8x: XLA keeps the per-offset fields at
     32² and not there). ``tests/test_limit.py`` checks 1.0x to 1.5x on two grids, two batch sizes,
-    chunked and not; ``benchmarks/sweep.py`` tabulates it. It may overestimate, never much
+    chunked and not, and an irreversible run; ``benchmarks/sweep.py`` tabulates it. It may overestimate, never much
     underestimate: it is the threshold a sweep is refused at. Left out: a body force's field.
     """
     dtype = jnp.dtype(jnp.result_type(float) if dtype is None else dtype)
