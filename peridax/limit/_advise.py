@@ -28,7 +28,7 @@ from ._local import verlet_frequency, wave_vector
 TARGETS = {
     "wave_speed": "|W / w - 1| at the scene's wavenumber: W Verlet's frequency of model.angular_frequency(k), w = material.dispersion(|k|)",
     "energy_balance": "max |energy residual| over the run, from pilots at two dt: C dt^p",
-    "crack_tip": "max tip position error over the crack's run length, Richardson from pilots at two m: C h",
+    "crack_tip": "max tip position error over the crack's run length, from pilots at three m against their extrapolated track: e (m3 / m)^p",
     "shear_modulus": "|G_h / G - 1| of the quadrature",
     "energy_release_rate": "|G_c,h / G_c - 1| of the quadrature",
 }
@@ -38,15 +38,9 @@ FRACTIONS = (0.9, 0.6, 0.3)
 
 
 @dataclass(frozen=True)
-class Candidate:
-    """One setting: ``m``, grid shape, quadrature, dt fraction, dtype; its steps, predicted cost and errors."""
+class Candidate(_pilot.Setting):
+    """One :class:`peridax.limit._pilot.Setting` with its predicted cost and errors."""
 
-    m: int
-    shape: tuple[int, int]
-    quadrature: str
-    dt_fraction: float
-    dtype: str
-    steps: int
     seconds: float  # predicted wall time: nodes x offsets x steps / measured bond-update rate
     memory: int  # predicted bytes: sweep_memory(...).total
     errors: dict  # target name -> predicted error
@@ -85,7 +79,7 @@ class Recommendation:
             lines.append(row + "".join(f" {c.errors[n]:>19.3g}" for n in names))
         lines.append("rate (bond updates/s): " + ", ".join(f"{d} {r:.3g}" for d, r in self.rate.items()))
         lines += [
-            f"pilot {p.purpose}: {p.shape[0]}x{p.shape[1]}, m = {p.m}, dt = {p.dt_fraction:g} stable, {p.dtype}, {p.steps} steps: {p.wall_s:.2f} s"
+            f"pilot {p.purpose}: {p.shape[0]}x{p.shape[1]}, m = {p.m}, {p.quadrature}, dt = {p.dt_fraction:g} stable, {p.dtype}, {p.steps} steps: {p.wall_s:.2f} s"
             for p in self.pilots
         ]
         return "\n".join(lines)
@@ -130,9 +124,7 @@ def recommend(
     setups = {(m, q): _setup(scene, m, q) for m in ratios for q in rules}
     rates, pilots = _rates(setups[min(ratios), rules[0]], dtypes, rate)
     laws = _laws(setups, targets, sorted(ratios), fractions, rules[0], pilots)
-    everything = [
-        _candidate(s, m, q, f, d, targets, laws, rates[d]) for (m, q), s in setups.items() for f in fractions for d in dtypes
-    ]
+    everything = [_candidate(s, f, d, targets, laws, rates[d]) for s in setups.values() for f in fractions for d in dtypes]
     within = sorted((c for c in everything if c.seconds <= limits["seconds"] and c.memory <= limits["memory"]), key=_cost)
     good = [c for c in within if c.meets(targets)]
     if not good:
@@ -244,19 +236,19 @@ def _rates(base, dtypes, rate) -> tuple[dict, list]:
 
 
 def _laws(setups, targets, ratios, fractions, q, pilots) -> dict:
-    """Fitted laws of the piloted targets (pilots with rule ``q``): ``energy_balance`` ``(C, p)``, ``crack_tip`` ``C``."""
-    laws, dtype = {}, "float64" if jnp.result_type(float) == jnp.float64 else "float32"
+    """Fitted laws of the piloted targets (pilots with rule ``q``): ``energy_balance`` ``(C, p)``, ``crack_tip`` ``(p, {m: e})``."""
+    laws: dict = {}
+    dtype = "float64" if jnp.result_type(float) == jnp.float64 else "float32"
     if "energy_balance" in targets:
         c, p, runs = _pilot.energy_law(setups[ratios[0], q], (max(fractions), min(fractions)), dtype)
         laws["energy_balance"] = (c, p)
         pilots += runs
     if "crack_tip" in targets:
-        if len(ratios) < 2:
-            raise ValueError(f"ratios = {ratios}: the crack tip's Richardson estimate needs at least two m")
+        if len(ratios) < 3:
+            raise ValueError(f"ratios = {list(ratios)}: the crack tip's estimate needs at least three m (its observed order)")
         origin, length = _run_length(setups[ratios[0], q].scene)
-        laws["crack_tip"], runs = _pilot.tip_law(
-            (setups[ratios[0], q], setups[ratios[1], q]), max(fractions), "float32", origin, length
-        )
+        p, errors, runs = _pilot.tip_law(tuple(setups[m, q] for m in ratios[:3]), max(fractions), "float32", origin, length)
+        laws["crack_tip"] = (p, errors)
         pilots += runs
     return laws
 
@@ -270,7 +262,7 @@ def _run_length(scene) -> tuple[np.ndarray, float]:
     return line[0], float(min(t for t in reach if t > 0))
 
 
-def _candidate(setup, m, q, fraction, dtype, targets, laws, rate) -> Candidate:
+def _candidate(setup, fraction, dtype, targets, laws, rate) -> Candidate:
     model, kw = setup.model, setup.simulate_kwargs()
     duration = kw["dt"] * kw["steps"]
     per_save = max(1, math.ceil(duration / (setup.saves * fraction * setup.stable_time_step)))
@@ -278,7 +270,7 @@ def _candidate(setup, m, q, fraction, dtype, targets, laws, rate) -> Candidate:
     nodes, k = math.prod(model.grid.shape), len(model.offsets)
     memory = sweep_memory(model, steps=steps, save_every=per_save, save="state", dtype=dtype).total
     errors = {name: _error(name, setup, dt, steps, dtype, laws) for name in targets}
-    return Candidate(m, tuple(model.grid.shape), q, fraction, dtype, steps, nodes * k * steps / rate, memory, errors)
+    return Candidate.of(model, fraction, dtype, steps, seconds=nodes * k * steps / rate, memory=memory, errors=errors)
 
 
 def _error(name: str, setup, dt: float, steps: int, dtype: str, laws: dict) -> float:
@@ -295,7 +287,9 @@ def _error(name: str, setup, dt: float, steps: int, dtype: str, laws: dict) -> f
     if name == "energy_balance":
         c, p = laws[name]
         return c * dt**p + eps * math.sqrt(steps)
-    return laws[name] * model.grid.spacing  # crack_tip: C h
+    p, errors = laws[name]  # crack_tip: the pilots' errors, e (m3 / m)^p past the finest pilot m3
+    m, finest = _pilot.ratio(model), max(errors)
+    return errors.get(m, errors[finest] * (finest / m) ** p)
 
 
 def _refuse(targets: dict, limits: dict, within: list, everything: list) -> None:

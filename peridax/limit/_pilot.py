@@ -15,15 +15,33 @@ from ..integrate._simulate import simulate
 
 
 @dataclass(frozen=True)
-class Pilot:
-    """One pilot run: what it was for, its grid, ``m``, dt fraction, dtype, steps and wall time (s, compile included)."""
+class Setting:
+    """One run's settings: ``m = horizon / h``, grid shape, quadrature rule, ``dt / stable_time_step()``, dtype, steps."""
 
-    purpose: str
-    shape: tuple[int, int]
     m: int
+    shape: tuple[int, int]
+    quadrature: str
     dt_fraction: float
     dtype: str
     steps: int
+
+    @classmethod
+    def of(cls, model: Model, fraction: float, dtype: str, steps: int, **more):
+        """The setting of a run of ``model`` (its ``m``, grid and rule) at ``fraction``, ``dtype`` and ``steps``."""
+        nx, ny = model.grid.shape
+        return cls(ratio(model), (nx, ny), model.quadrature, fraction, dtype, steps, **more)
+
+
+def ratio(model: Model) -> int:
+    """``m = horizon / h`` of ``model``, rounded."""
+    return int(round(float(model.material.horizon) / model.grid.spacing))
+
+
+@dataclass(frozen=True)
+class Pilot(Setting):
+    """One pilot run: its :class:`Setting`, what it was for and its wall time (s, compile included)."""
+
+    purpose: str
     wall_s: float
 
 
@@ -49,11 +67,7 @@ def bond_rate(setup, dtype: str, steps: int = 100) -> tuple[float, Pilot]:
     _, _, _, wall = run(setup, 0.9, dtype, steps)
     model = setup.model
     nodes, k = math.prod(model.grid.shape), len(model.offsets)
-    return nodes * k * steps / wall, Pilot("rate", model.grid.shape, _ratio(model), 0.9, dtype, steps, wall)
-
-
-def _ratio(model: Model) -> int:
-    return int(round(float(model.material.horizon) / model.grid.spacing))
+    return nodes * k * steps / wall, Pilot.of(model, 0.9, dtype, steps, purpose="rate", wall_s=wall)
 
 
 def energy_law(setup, fractions: tuple[float, float], dtype: str) -> tuple[float, float, list[Pilot]]:
@@ -66,17 +80,19 @@ def energy_law(setup, fractions: tuple[float, float], dtype: str) -> tuple[float
     for f in fractions:
         sol, steps, dt, wall = run(setup, f, dtype)
         points.append((dt, max(float(jnp.max(jnp.abs(sol.energy_residual))), 1e-300)))
-        pilots.append(Pilot("energy_balance", setup.model.grid.shape, _ratio(setup.model), f, dtype, steps, wall))
+        pilots.append(Pilot.of(setup.model, f, dtype, steps, purpose="energy_balance", wall_s=wall))
     (d1, r1), (d2, r2) = points
     p = math.log(r1 / r2) / math.log(d1 / d2)
     return r1 / d1**p, p, pilots
 
 
-def tip_law(setups: tuple, fraction: float, dtype: str, origin, run_length: float, order: float = 1.0):
-    """Richardson estimate of the crack tip error ``e(h) = C h^order`` from runs at two spacings; returns ``(C, pilots)``.
+def tip_law(setups: tuple, fraction: float, dtype: str, origin, run_length: float) -> tuple[float, dict, list[Pilot]]:
+    """Crack tip errors of three pilots at spacings ``h1 > h2 > h3``, against their extrapolated track.
 
-    ``C = D / (h1^order - h2^order)``, ``D`` the largest difference over time of the two runs' tip
-    distances from ``origin`` over ``run_length`` (the tip moves by whole spacings: first order).
+    ``e_i = max_t |d_i(t) - d(t)| / run_length``, ``d_i`` the tip's distance from ``origin`` in
+    pilot ``i`` and ``d = d3 + (d3 - d2) / ((h2 / h3)^p - 1)`` the Richardson extrapolation of the
+    track, with the order ``p`` the pilots show: ``D12 / D23 = (h1^p - h2^p) / (h2^p - h3^p)``,
+    ``D_ij = max_t |d_i - d_j|`` (``p`` kept in [0.25, 4]). Returns ``(p, {m: e}, pilots)``.
     """
     from ..fracture import track_crack
 
@@ -86,8 +102,18 @@ def tip_law(setups: tuple, fraction: float, dtype: str, origin, run_length: floa
         sol, steps, _, wall = run(setup, fraction, dtype)
         track = track_crack(model, sol, origin=origin, collar=setup.boundary_displacement)
         tracks.append((np.asarray(track["t"]), np.hypot(*(np.asarray(track["tip"], np.float64) - np.asarray(origin)).T)))
-        pilots.append(Pilot("crack_tip", model.grid.shape, _ratio(model), fraction, dtype, steps, wall))
-    (t1, d1), (t2, d2) = tracks
-    diff = float(np.max(np.abs(np.interp(t2, t1, d1) - d2))) / run_length
-    h1, h2 = (s.model.grid.spacing for s in setups)
-    return diff / (h1**order - h2**order), pilots
+        pilots.append(Pilot.of(model, fraction, dtype, steps, purpose="crack_tip", wall_s=wall))
+    t = tracks[-1][0]
+    d1, d2, d3 = (np.interp(t, *track) for track in tracks)
+    h1, h2, h3 = (s.model.grid.spacing for s in setups)
+    p = _order(float(np.max(np.abs(d1 - d2))) / float(np.max(np.abs(d2 - d3)) or 1e-300), h1, h2, h3)
+    limit = d3 + (d3 - d2) / ((h2 / h3) ** p - 1)
+    return p, {pilot.m: float(np.max(np.abs(d - limit))) / run_length for pilot, d in zip(pilots, (d1, d2, d3))}, pilots
+
+
+def _order(ratio: float, h1: float, h2: float, h3: float, low: float = 0.25, high: float = 4.0) -> float:
+    """The ``p`` in ``[low, high]`` with ``(h1^p - h2^p) / (h2^p - h3^p) = ratio`` (bisection: the left side grows with ``p``)."""
+    for _ in range(60):
+        mid = (low + high) / 2
+        low, high = (mid, high) if (h1**mid - h2**mid) / (h2**mid - h3**mid) < ratio else (low, mid)
+    return (low + high) / 2
