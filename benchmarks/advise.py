@@ -1,25 +1,31 @@
 """The advisor checked: each recommendation run at full size, its measured error and cost against the Pareto data.
 
-Two scenes, three targets each, one ``peridax.limit.recommend`` call per target:
+Two scenes, three targets each, one ``peridax.limit.recommend`` call per target. Every time is the
+best of interleaved calls of ``peridax.simulate`` (compiled once, the scene's own saves) in this run:
+the recommended setting and its Pareto candidates take turns, so a burst of load falls on all of them.
 
-* the standing wave (``standing_wave`` at eps = 1/8, the horizon of the rows of
-  ``benchmarks/results/pareto.json``): ``wave_speed`` 0.005 and 0.001, ``shear_modulus`` 0.001.
-  The measured phase speed is ``arccos(a(t)) / t`` of the projection ``a(t) = <u(t), u0> / <u0, u0>``
-  (``cos(W t)`` for the eigenmode), against the exact continuum solution's ``w = material.dispersion(|k|)``,
-  its largest error over the saves with ``w t`` in (0.3, pi - 0.3). A Pareto row's wave-speed error is
-  the one its L2 error at ``T = 1.17`` periods implies (``cos(W T) = cos(w T) +- e``, the larger of the two);
-  its ``G_h / G`` that of its ``m`` and rule. The Pareto point is the cheapest row meeting the target, at
-  the wall time stored in ``pareto.json`` (measured in that run, under another load than this one's).
+* the standing wave at eps = 1/8 (the horizon of ``pareto.json``'s first rows), on a 4 x 4 tiled copy of
+  the unit square (box 4 m, mode (4, 4): the same wave vector and spacing, so the same errors, with 16x
+  the nodes, so that a run (64² to 192² nodes) times the computation, not the call): ``wave_speed`` 0.005
+  and 0.001, ``shear_modulus`` 0.001. The measured phase speed is ``arccos(a(t)) / t`` of the projection
+  ``a(t) = <u(t), u0> / <u0, u0>`` (``cos(W t)`` for the eigenmode), against the exact continuum
+  ``w = material.dispersion(|k|)``, its largest error over the saves with ``w t`` in (0.3, pi - 0.3).
+  The Pareto benchmark's configurations meeting a target are ``pareto.json``'s eps = 1/8 rows whose
+  error meets it (a row's wave-speed error the one its L2 error at ``T = 1.17`` periods implies,
+  ``cos(W T) = cos(w T) +- e``, the larger of the two; its ``G_h / G`` that of its ``m`` and rule); the
+  two with the least work (nodes x offsets x steps) and the one fastest in ``pareto.json`` are run here
+  at their settings on the same scene, and the Pareto point is the fastest of them in this run.
 * the mode III edge crack (``mode3_edge_crack``, a smaller copy: eps = 1/16, so m = 2, 3, 4 are
-  32² to 64² nodes): ``crack_tip``, ``energy_release_rate``, ``energy_balance``. ``pareto.json``'s crack
-  rows are another geometry (a 2:1 strip at load 1.4 U_c, eps changing with n), so the Pareto data here is
-  this script's own sweep of every candidate (m x dt fraction, float32, the scene's rule), each run
-  measured against a reference at m = 6 (96², dt = 0.3 stable, float32; m = 8 did not fit the shared machine's time): tip error = largest difference over time
-  of the tip's distance from the notch's start, over the 0.7 m the crack can run.
+  32² to 64² nodes; dt fractions 0.9 and 0.3): ``crack_tip``, ``energy_release_rate``, ``energy_balance``.
+  ``pareto.json``'s crack rows are another geometry (a 2:1 strip at load 1.4 U_c, eps changing with n),
+  so the Pareto data is this script's own sweep of the 6 candidates (m x dt fraction, float32, the
+  scene's rule), each measured against a reference at m = 6 (96², dt = 0.3 stable, float32: a finer one
+  did not fit the script's 15 min): tip error = largest difference over time of the tip's distance
+  from the notch's start, over the 0.7 m the crack can run. The advisor's pilots run first (their
+  times are cold: compilation included); the sweep's runs at the pilots' settings reuse their compiled
+  programs.
 
-Cost is the wall time of the compiled run (best of at least 5 calls and 0.2 s, after compilation), as in
-``pareto.py`` (for the wave, of the run saving only its end, as there; the errors from a run saving every save); the recommended run must cost at most 2x its Pareto point. The machine is shared (about 8
-users on 2 cores): times are noisy, and the JSON says so.
+The machine is shared (about 8 users on 2 cores): times are noisy, and the JSON says so.
 
     python benchmarks/advise.py            # both scenes, < 15 min on the shared machine
 """
@@ -37,34 +43,41 @@ import numpy as np
 jax.config.update("jax_enable_x64", True)
 
 import harness  # noqa: E402
-from harness import compiled  # noqa: E402
-from pareto import PERIODS, timed  # noqa: E402
+from pareto import PERIODS  # noqa: E402
 
 import peridax as pdx  # noqa: E402
-from peridax.limit import _advise, _pilot  # noqa: E402
+from peridax.limit import _advise  # noqa: E402
 
-WAVE = ("material.horizon=0.125", "grid.shape=[16, 16]")
-CRACK = ("material.horizon=0.0625", "grid.shape=[32, 32]")
+TILE = 4
+WAVE = (
+    "material.horizon=0.125",
+    f"grid.size=[{TILE}.0, {TILE}.0]",
+    f"initial.wave.modes=[{TILE}, {TILE}]",
+    "grid.shape=[64, 64]",
+)
 WAVE_TARGETS = ({"wave_speed": 0.005}, {"wave_speed": 0.001}, {"shear_modulus": 0.001})
-REFERENCE_M = 6
+CRACK = ("material.horizon=0.0625", "grid.shape=[32, 32]")
 CRACK_TARGETS = ({"crack_tip": 0.35}, {"energy_release_rate": 0.05}, {"energy_balance": 2e-3})
+RATIOS, FRACTIONS, REFERENCE = (2, 3, 4, 6), (0.9, 0.3), (6, 0.3)  # the sweep: every m below the reference's
 
 
-def measure(setup, dtype: str, fraction: float | None = None, final_only: bool = False) -> dict:
-    """Run ``setup`` (at ``fraction`` of the stable step if given) compiled once: solution, steps and wall time.
-
-    ``final_only``: time the run that saves only its start and end, as ``pareto.py``'s standing wave does.
-    """
+def runner(setup, dtype: str, fraction: float | None = None):
+    """A call of ``simulate`` on ``setup`` (at ``fraction`` of the stable step if given) that blocks; its first result and steps."""
     kw = setup.simulate_kwargs()
     if fraction is not None:
         per_save = max(1, math.ceil(kw["dt"] * kw["steps"] / (setup.saves * fraction * setup.stable_time_step)))
         kw.update(dt=kw["dt"] * kw["steps"] / (setup.saves * per_save), steps=setup.saves * per_save, save_every=per_save)
-    if final_only:
-        kw.update(save_every=kw["steps"])
     u0 = jnp.asarray(setup.u0, dtype)
-    run = compiled(lambda a, b: pdx.simulate(setup.model, a, b, throw=False, **kw), u0, jnp.zeros_like(u0))[0]
-    sol, wall = timed(run, u0, jnp.zeros_like(u0))
-    return {"sol": sol, "steps": kw["steps"], "wall_s": wall}
+
+    def call():
+        return jax.block_until_ready(pdx.simulate(setup.model, u0, jnp.zeros_like(u0), throw=False, **kw))
+
+    return call, call(), kw["steps"]
+
+
+def timings(calls: dict) -> dict:
+    """Best wall time (s) of each call, interleaved, at least 5 rounds and 3 s."""
+    return {k: v["wall_s"] for k, v in harness.interleaved(calls, seconds=3.0, min_rounds=5, warm_up=False).items()}
 
 
 def shear_error(setup) -> float:
@@ -74,7 +87,7 @@ def shear_error(setup) -> float:
 def wave_errors(setup, sol) -> dict:
     u0 = np.asarray(setup.u0, np.float64)
     a = np.einsum("tij,ij->t", np.asarray(sol.u, np.float64), u0) / np.sum(u0 * u0)
-    k = pdx.limit.wave_vector(setup.model.grid, (1, 1))
+    k = pdx.limit.wave_vector(setup.model.grid, tuple(setup.scene.data["initial"]["wave"]["modes"]))
     w, t = float(setup.model.material.dispersion(jnp.linalg.norm(k))), np.asarray(sol.t)
     inside = (w * t > 0.3) & (w * t < math.pi - 0.3)
     speed = np.abs(np.arccos(np.clip(a[inside], -1, 1)) / t[inside] / w - 1)
@@ -92,17 +105,15 @@ def implied_speed_error(l2: float) -> float:
     return max(abs((turns + math.acos(min(1.0, max(-1.0, math.cos(phi) + s * l2)))) / phi - 1) for s in (1, -1))
 
 
-def row_of(c, predicted: dict, measured: dict, wall: float, target: dict, pareto: dict | None) -> dict:
+def setting(c) -> dict:
+    return {"m": c.m, "grid": list(c.shape), "quadrature": c.quadrature, "dt_fraction": c.dt_fraction, "dtype": c.dtype}
+
+
+def row_of(c, measured: dict, wall: float, target: dict, pareto: dict | None) -> dict:
     return {
         "target": target,
-        "recommended": {
-            "m": c.m,
-            "grid": list(c.shape),
-            "quadrature": c.quadrature,
-            "dt_fraction": c.dt_fraction,
-            "dtype": c.dtype,
-        },
-        "predicted_error": predicted,
+        "recommended": setting(c),
+        "predicted_error": c.errors,
         "predicted_s": c.seconds,
         "predicted_bytes": c.memory,
         "measured_error": measured,
@@ -113,24 +124,54 @@ def row_of(c, predicted: dict, measured: dict, wall: float, target: dict, pareto
     }
 
 
+def pareto_candidates(rows: list[dict], name: str, value: float) -> list[dict]:
+    """The Pareto benchmark's rows meeting ``name <= value``: the two of least work (nodes x offsets x steps) and the fastest stored."""
+    ok = [r for r in rows if r[name] <= value]
+    chosen = sorted(ok, key=lambda r: r["n"] ** 2 * r["K"] * r["steps"])[:2] + sorted(ok, key=lambda r: r["wall_s"])[:1]
+    return list({(r["m"], r["quadrature"], r["dt_fraction"], r["dtype"]): r for r in chosen}.values())
+
+
 def wave_study(pareto_rows: list[dict]) -> dict:
     scene = pdx.scene.load("standing_wave", WAVE)
+    horizon = float(scene.data["material"]["horizon"])
+    pareto_rows = [r for r in pareto_rows if r["eps"] == horizon]
+    for r in pareto_rows:  # the advisor builds the scene's setups at every (m, rule) too (cached)
+        r["wave_speed"], r["shear_modulus"] = (
+            implied_speed_error(r["error"]),
+            shear_error(_advise._setup(scene, r["m"], r["quadrature"])),
+        )
+    runs: dict = {}  # (m, rule, dt fraction, dtype) -> {"call", "measured", "setup"}
+
+    def run(m, q, f, dtype, shape):
+        key = (m, q, f, dtype)
+        if key not in runs:
+            over = (f"grid.shape=[{shape[0]}, {shape[1]}]", f"quadrature={q}", f"time.dt_fraction={f:g}")
+            setup = pdx.scene.load("standing_wave", WAVE + over).build()
+            call, sol, steps = runner(setup, dtype)
+            runs[key] = {"call": call, "steps": steps, "measured": wave_errors(setup, sol)}
+        return key
+
     rows, rate, pilots = [], None, []
     for target in WAVE_TARGETS:
         rec = _advise.recommend(scene, target, dtypes=("float32", "float64"), rate=rate)
         rate, pilots = rate or rec.rate, pilots + [p.__dict__ for p in rec.pilots]
-        c = rec.best
-        setup = pdx.scene.load("standing_wave", WAVE + c.overrides()).build()
-        measured = wave_errors(setup, measure(setup, c.dtype)["sol"])
-        run = measure(setup, c.dtype, final_only=True)  # the cost as pareto.py times it
-        for r in pareto_rows:  # the scene's setups at every (m, rule) are built by now (cached)
-            r["wave_speed"] = implied_speed_error(r["error"])
-            r.setdefault("shear_modulus", shear_error(_advise._setup(scene, r["m"], r["quadrature"])))
-        ((name, value),) = target.items()
-        ok = [r for r in pareto_rows if r[name] <= value]
-        best = min(ok, key=lambda r: r["wall_s"]) if ok else None
-        point = {k: best[k] for k in ("eps", "m", "n", "quadrature", "dt_fraction", "dtype", "wall_s", name)} if best else None
-        rows.append(row_of(c, c.errors, measured, run["wall_s"], target, point))
+        c, ((name, value),) = rec.best, target.items()
+        mine = run(c.m, c.quadrature, c.dt_fraction, c.dtype, c.shape)
+        points = pareto_candidates(pareto_rows, name, value)
+        keys = [run(r["m"], r["quadrature"], r["dt_fraction"], r["dtype"], (r["n"] * TILE,) * 2) for r in points]
+        walls = timings({k: runs[k]["call"] for k in {mine, *keys}})
+        timed = [
+            {
+                **{k: r[k] for k in ("m", "quadrature", "dt_fraction", "dtype")},
+                "grid": [r["n"] * TILE] * 2,
+                f"pareto_json_{name}": r[name],
+                "measured_error": runs[k]["measured"],
+                "wall_s": walls[k],
+            }
+            for r, k in zip(points, keys)
+        ]
+        best = min(timed, key=lambda p: p["wall_s"]) if timed else None
+        rows.append({**row_of(c, runs[mine]["measured"], walls[mine], target, best), "pareto_timed": timed})
         print_row("wave", rows[-1])
     return {"scene": "standing_wave, " + ", ".join(WAVE), "rate": rate, "pilots": pilots, "rows": rows}
 
@@ -144,54 +185,58 @@ def crack_measures(setup, sol, ref_track, origin, length) -> dict:
     return {"crack_tip": tip, "energy_release_rate": gc, "energy_balance": float(jnp.max(jnp.abs(sol.energy_residual)))}
 
 
-def crack_study(ratios=(2, 3, 4), fractions=(0.9, 0.6, 0.3)) -> dict:
+def crack_study() -> dict:
     scene = pdx.scene.load("mode3_edge_crack", CRACK)
     origin, length = _advise._run_length(scene)
     q = scene.data["quadrature"]
-    ref_setup = _advise._setup(scene, REFERENCE_M, q)
+    recs, rate, pilots = [], None, []
+    for target in CRACK_TARGETS:  # first: the pilots compile cold, as a user's would
+        rec = _advise.recommend(
+            scene, target, dtypes=("float32",), ratios=RATIOS, fractions=FRACTIONS, quadratures=(q,), rate=rate
+        )
+        rate, pilots, recs = rate or rec.rate, pilots + [p.__dict__ for p in rec.pilots], recs + [rec]
+    ref_setup = _advise._setup(scene, REFERENCE[0], q)
     start = time.perf_counter()
-    ref_sol = _pilot.run(ref_setup, 0.3, "float32")[0]  # one run: the reference needs no timing
-    ref = {"wall_s": time.perf_counter() - start}
+    ref_sol = runner(ref_setup, "float32", REFERENCE[1])[1]  # one run: the reference needs no timing
+    ref_wall = time.perf_counter() - start
     track = pdx.fracture.track_crack(ref_setup.model, ref_sol, origin=origin, collar=ref_setup.boundary_displacement)
     ref_track = (np.asarray(track["t"]), np.hypot(*(np.asarray(track["tip"], np.float64) - origin).T))
-    sweep = []
-    for m in ratios:
+    calls, sweep = {}, []
+    for m in (m for m in RATIOS if m < REFERENCE[0]):
         setup = _advise._setup(scene, m, q)
-        for f in fractions:
-            run = measure(setup, "float32", f)
+        for f in FRACTIONS:
+            calls[m, f], sol, steps = runner(setup, "float32", f)
+            predicted = {
+                n: c.errors[n] for rec in recs for c in rec.candidates if (c.m, c.dt_fraction) == (m, f) for n in c.errors
+            }
             sweep.append(
                 {
                     "m": m,
                     "dt_fraction": f,
-                    "wall_s": run["wall_s"],
-                    **crack_measures(setup, run["sol"], ref_track, origin, length),
+                    "steps": steps,
+                    **crack_measures(setup, sol, ref_track, origin, length),
+                    "predicted": predicted,
                 }
             )
-            print(f"  crack sweep m={m} dt={f}: {sweep[-1]}", flush=True)
-    rows, rate, pilots = [], None, []
-    for target in CRACK_TARGETS:
-        rec = _advise.recommend(
-            scene, target, dtypes=("float32",), ratios=ratios, fractions=fractions, quadratures=(q,), rate=rate
-        )
-        rate, pilots = rate or rec.rate, pilots + [p.__dict__ for p in rec.pilots]
-        c = rec.best
+    walls = timings(calls)
+    for r in sweep:
+        r["wall_s"] = walls[r["m"], r["dt_fraction"]]
+        print(f"  crack sweep m={r['m']} dt={r['dt_fraction']}: {r}", flush=True)
+    rows = []
+    for target, rec in zip(CRACK_TARGETS, recs):
+        c, ((name, value),) = rec.best, target.items()
         mine = next(r for r in sweep if r["m"] == c.m and r["dt_fraction"] == c.dt_fraction)
-        ((name, value),) = target.items()
         ok = [r for r in sweep if r[name] <= value]
-        point = dict(min(ok, key=lambda r: r["wall_s"])) if ok else None
+        point = {k: v for k, v in min(ok, key=lambda r: r["wall_s"]).items() if k != "predicted"} if ok else None
         measured = {k: mine[k] for k in ("crack_tip", "energy_release_rate", "energy_balance")}
-        rows.append(row_of(c, c.errors, measured, mine["wall_s"], target, point))
+        rows.append(row_of(c, measured, mine["wall_s"], target, point))
         print_row("crack", rows[-1])
-    ref_info = {
-        "m": REFERENCE_M,
-        "grid": list(ref_setup.model.grid.shape),
-        "dt_fraction": 0.3,
-        "dtype": "float32",
-        "wall_s_with_compile": ref["wall_s"],
-    }
+    reference = {"m": REFERENCE[0], "grid": list(ref_setup.model.grid.shape), "dt_fraction": REFERENCE[1], "dtype": "float32"}
+    reference["wall_s_with_compile"] = ref_wall
+    reference["predicted_crack_tip_error"] = next(c.errors["crack_tip"] for c in recs[0].candidates if c.m == REFERENCE[0])
     return {
         "scene": "mode3_edge_crack, " + ", ".join(CRACK),
-        "reference": ref_info,
+        "reference": reference,
         "rate": rate,
         "pilots": pilots,
         "sweep": sweep,
@@ -217,22 +262,24 @@ def plot(out: dict, path: pathlib.Path) -> None:
     import matplotlib.pyplot as plt
 
     fig, axes = plt.subplots(1, 2, figsize=(12, 4.8))
-    for ax, key, cloud in ((axes[0], "wave", out["pareto_wave"]), (axes[1], "crack", out["crack"]["sweep"])):
+    wave = [(p["wall_s"], p["measured_error"]) for r in out["wave"]["rows"] for p in r["pareto_timed"]]
+    crack = [(r["wall_s"], r) for r in out["crack"]["sweep"]]
+    for ax, key, cloud in ((axes[0], "wave", wave), (axes[1], "crack", crack)):
         rows = out[key]["rows"]
-        names = sorted({n for r in rows for n in r["target"]})
-        for name, colour in zip(names, plt.cm.tab10.colors):
+        for name, colour in zip(sorted({n for r in rows for n in r["target"]}), plt.cm.tab10.colors):
             ax.scatter(
-                [c["wall_s"] for c in cloud],
-                [max(c[name], 1e-9) for c in cloud],
-                s=10,
+                [w for w, _ in cloud],
+                [max(e[name], 1e-9) for _, e in cloud],
+                s=12,
                 color=colour,
                 alpha=0.3,
-                label=f"data: {name}",
+                label=f"timed here: {name}",
             )
             for r in (r for r in rows if name in r["target"]):
+                x = r["measured_s"]
                 ax.axhline(r["target"][name], color=colour, lw=0.8, ls=":")
                 ax.scatter(
-                    r["measured_s"],
+                    x,
                     max(r["measured_error"][name], 1e-9),
                     marker="*",
                     s=160,
@@ -240,27 +287,29 @@ def plot(out: dict, path: pathlib.Path) -> None:
                     edgecolor="k",
                     label=f"recommended, measured: {name}",
                 )
-                ax.scatter(
-                    r["measured_s"],
-                    max(r["predicted_error"][name], 1e-9),
-                    marker="_",
-                    s=200,
-                    color=colour,
-                    label=f"predicted: {name}",
-                )
+                ax.scatter(x, max(r["predicted_error"][name], 1e-9), marker="_", s=300, color=colour, label=f"predicted: {name}")
                 if r["pareto_point"]:
                     p = r["pareto_point"]
                     ax.scatter(
                         p["wall_s"],
-                        max(p[name], 1e-9),
+                        max(p.get("measured_error", p)[name], 1e-9),
                         marker="o",
                         s=120,
                         facecolor="none",
                         edgecolor=colour,
                         label=f"Pareto point: {name}",
                     )
-        ax.set(xscale="log", yscale="log", xlabel="wall time after compile (s)", ylabel="relative error", title=out[key]["scene"])
-        ax.legend(fontsize=6)
+        handles, labels = ax.get_legend_handles_labels()
+        unique = dict(zip(labels, handles))
+        ax.set(
+            xscale="log",
+            yscale="log",
+            xlabel="wall time after compile, this run (s)",
+            ylabel="relative error",
+            title=out[key]["scene"],
+        )
+        ax.title.set_fontsize(8)
+        ax.legend(unique.values(), unique.keys(), fontsize=6)
     fig.tight_layout()
     fig.savefig(path, dpi=120)
 
@@ -271,14 +320,11 @@ def main(argv=None) -> dict:
     args = parser.parse_args(argv)
     path = pathlib.Path(args.out)
     start = time.perf_counter()
-    pareto_rows = harness.read_json(harness.RESULTS / "pareto.json")["rows"]
     out = harness.read_json(path) if path.exists() else {}
-    out["note"] = (
-        "shared machine (about 8 users on 2 cores, load average 10-16): wall times are noisy; the script is kept under 15 min"
-    )
+    out.pop("pareto_wave", None)
+    out["note"] = "shared machine (about 8 users on 2 cores): wall times are noisy; ratios are of calls interleaved in this run"
     if "wave" in args.scenes:
-        out["wave"] = wave_study(pareto_rows)
-        out["pareto_wave"] = [{k: r[k] for k in ("wall_s", "wave_speed", "shear_modulus")} for r in pareto_rows]
+        out["wave"] = wave_study(harness.read_json(harness.RESULTS / "pareto.json")["rows"])
     if "crack" in args.scenes:
         out["crack"] = crack_study()
     out["script_s"] = time.perf_counter() - start

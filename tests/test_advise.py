@@ -1,4 +1,5 @@
-"""The settings advisor: a wave-speed recommendation checked by a run, monotone in the target, bad input, the CLI table."""
+"""The settings advisor: a wave-speed recommendation checked by a run, monotone in the target, the crack tip's
+estimate from three tracks, bad input, the CLI table."""
 
 import math
 
@@ -8,6 +9,7 @@ import pytest
 
 import peridax as pdx
 from peridax import cli, io
+from peridax.limit import _pilot
 
 # the standing wave at eps = 1/8 on a short run: m = 2, 3 give 16² and 24² grids
 SMALL = ("material.horizon=0.125", "grid.shape=[16, 16]", "time.duration=0.4", "outputs.saves=8")
@@ -45,6 +47,38 @@ def test_a_tighter_target_is_never_cheaper(wave):
     assert tight.best.seconds >= loose.best.seconds
     assert tight.best.errors["wave_speed"] <= 0.002 < loose.best.errors["wave_speed"] or tight.best == loose.best
     assert [c.seconds for c in loose.candidates] == sorted(c.seconds for c in loose.candidates)
+
+
+@pytest.mark.parametrize("order", [0.5, 1.0, 1.5, 1.99])
+def test_tip_errors_of_tracks_converging_at_one_order_are_exact(order):
+    # d_i(t) = d(t) + C h_i^p g(t), 0 <= g <= 1 peaking once: |d_i - d_j| = C (h_i^p - h_j^p) g, so the
+    # observed order is p and each estimate is the true error C h_i^p max g / L, to round-off
+    t = np.linspace(0.0, 3.0, 31)
+    limit, g, c, length = 0.4 + 0.2 * t, np.exp(-((t - 1.2) ** 2)), 5.0, 0.7
+    spacings = (1 / 32, 1 / 48, 1 / 64)
+    tracks = [(t, limit + c * h**order * g) for h in spacings]
+    p, errors = _pilot.tip_errors(tracks, spacings, length)
+    assert p == pytest.approx(order, rel=1e-12)
+    np.testing.assert_allclose(errors, [c * h**order * g.max() / length for h in spacings], rtol=1e-10)
+
+
+def test_tip_errors_bound_tracks_whose_errors_peak_at_different_times():
+    # the coarse track errs early, the finer ones late, at second order: D12 = e1 is not e1 - e2, and the
+    # ratio D12 / D23 reads as an order above 2, kept at 2: each estimate bounds the true error
+    t = np.linspace(0.0, 3.0, 61)
+    spacings, length = (1 / 32, 1 / 48, 1 / 64), 0.7
+    bumps = [np.exp(-((t - c) ** 2) / 0.05) for c in (0.8, 2.0, 2.0)]
+    tracks = [(t, 0.4 + 0.2 * t + 5.0 * h**2 * b) for h, b in zip(spacings, bumps)]
+    p, errors = _pilot.tip_errors(tracks, spacings, length)
+    true = [5.0 * h**2 * b.max() / length for h, b in zip(spacings, bumps)]
+    assert p == pytest.approx(2.0, abs=1e-12)
+    assert all(e >= x * (1 - 1e-12) for e, x in zip(errors, true))
+
+
+def test_crack_tip_needs_three_ratios():
+    crack = pdx.scene.load("mode3_edge_crack")
+    with pytest.raises(ValueError, match=r"ratios = \[2, 3\]: the crack tip's estimate needs at least three m"):
+        pdx.limit.recommend(crack, {"crack_tip": 0.3}, ratios=(2, 3), rate=1e8)
 
 
 @pytest.mark.parametrize(

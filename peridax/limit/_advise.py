@@ -120,6 +120,8 @@ def recommend(
     scene = scene if isinstance(scene, _scene.Scene) else _scene.load(_check_name(scene))
     if "crack_tip" in targets and not scene.data["notch"]:
         raise ValueError(f"target crack_tip needs a scene with a notch (its pre-crack); {scene.name!r} has none")
+    if "crack_tip" in targets and len(ratios) < 3:
+        raise ValueError(f"ratios = {list(ratios)}: the crack tip's estimate needs at least three m (its observed order)")
     rules = _check_quadratures(scene, quadratures)
     setups = {(m, q): _setup(scene, m, q) for m in ratios for q in rules}
     rates, pilots = _rates(setups[min(ratios), rules[0]], dtypes, rate)
@@ -244,8 +246,6 @@ def _laws(setups, targets, ratios, fractions, q, pilots) -> dict:
         laws["energy_balance"] = (c, p)
         pilots += runs
     if "crack_tip" in targets:
-        if len(ratios) < 3:
-            raise ValueError(f"ratios = {list(ratios)}: the crack tip's estimate needs at least three m (its observed order)")
         origin, length = _run_length(setups[ratios[0], q].scene)
         p, errors, runs = _pilot.tip_law(tuple(setups[m, q] for m in ratios[:3]), max(fractions), "float32", origin, length)
         laws["crack_tip"] = (p, errors)

@@ -87,12 +87,15 @@ def energy_law(setup, fractions: tuple[float, float], dtype: str) -> tuple[float
 
 
 def tip_law(setups: tuple, fraction: float, dtype: str, origin, run_length: float) -> tuple[float, dict, list[Pilot]]:
-    """Crack tip errors of three pilots at spacings ``h1 > h2 > h3``, against their extrapolated track.
+    """Crack tip errors of three pilots at spacings ``h1 > h2 > h3``: Richardson for the finest, a bound for the others.
 
-    ``e_i = max_t |d_i(t) - d(t)| / run_length``, ``d_i`` the tip's distance from ``origin`` in
-    pilot ``i`` and ``d = d3 + (d3 - d2) / ((h2 / h3)^p - 1)`` the Richardson extrapolation of the
-    track, with the order ``p`` the pilots show: ``D12 / D23 = (h1^p - h2^p) / (h2^p - h3^p)``,
-    ``D_ij = max_t |d_i - d_j|`` (``p`` kept in [0.25, 4]). Returns ``(p, {m: e}, pilots)``.
+    ``D_ij = max_t |d_i(t) - d_j(t)| / run_length``, ``d_i`` the tip's distance from ``origin`` in
+    pilot ``i``. The order ``p`` is the one the pilots show, ``D12 / D23 = (h1^p - h2^p) / (h2^p - h3^p)``,
+    kept in [0.25, 2]: the tip moves by whole spacings (first order) and starts when the discrete
+    ``G_c,h`` is reached (second order), so a larger ratio means that the errors peak at different
+    times (``D12`` then is ``e1``, not ``e1 - e2``), not a faster convergence. The finest pilot's error
+    is ``e3 = D23 / ((h2 / h3)^p - 1)`` and a coarser one's ``e_i = D_i3 + e3`` (the triangle
+    inequality through the finest). Returns ``(p, {m: e}, pilots)``.
     """
     from ..fracture import track_crack
 
@@ -103,15 +106,22 @@ def tip_law(setups: tuple, fraction: float, dtype: str, origin, run_length: floa
         track = track_crack(model, sol, origin=origin, collar=setup.boundary_displacement)
         tracks.append((np.asarray(track["t"]), np.hypot(*(np.asarray(track["tip"], np.float64) - np.asarray(origin)).T)))
         pilots.append(Pilot.of(model, fraction, dtype, steps, purpose="crack_tip", wall_s=wall))
+    p, errors = tip_errors(tracks, tuple(s.model.grid.spacing for s in setups), run_length)
+    return p, dict(zip((pilot.m for pilot in pilots), errors)), pilots
+
+
+def tip_errors(tracks, spacings, run_length: float) -> tuple[float, tuple[float, float, float]]:
+    """The order ``p`` and errors ``(e1, e2, e3)`` of :func:`tip_law` from three tracks ``(t, d)`` at ``spacings`` ``h1 > h2 > h3``."""
     t = tracks[-1][0]
     d1, d2, d3 = (np.interp(t, *track) for track in tracks)
-    h1, h2, h3 = (s.model.grid.spacing for s in setups)
-    p = _order(float(np.max(np.abs(d1 - d2))) / float(np.max(np.abs(d2 - d3)) or 1e-300), h1, h2, h3)
-    limit = d3 + (d3 - d2) / ((h2 / h3) ** p - 1)
-    return p, {pilot.m: float(np.max(np.abs(d - limit))) / run_length for pilot, d in zip(pilots, (d1, d2, d3))}, pilots
+    h1, h2, h3 = spacings
+    d12, d23, d13 = (float(np.max(np.abs(a - b))) / run_length for a, b in ((d1, d2), (d2, d3), (d1, d3)))
+    p = _order(d12 / max(d23, 1e-300), h1, h2, h3)
+    e3 = d23 / ((h2 / h3) ** p - 1)
+    return p, (d13 + e3, d23 + e3, e3)
 
 
-def _order(ratio: float, h1: float, h2: float, h3: float, low: float = 0.25, high: float = 4.0) -> float:
+def _order(ratio: float, h1: float, h2: float, h3: float, low: float = 0.25, high: float = 2.0) -> float:
     """The ``p`` in ``[low, high]`` with ``(h1^p - h2^p) / (h2^p - h3^p) = ratio`` (bisection: the left side grows with ``p``)."""
     for _ in range(60):
         mid = (low + high) / 2
