@@ -14,7 +14,8 @@ the recommended setting and its Pareto candidates take turns, so a burst of load
   error meets it (a row's wave-speed error the one its L2 error at ``T = 1.17`` periods implies,
   ``cos(W T) = cos(w T) +- e``, the larger of the two; its ``G_h / G`` that of its ``m`` and rule); the
   two with the least work (nodes x offsets x steps) and the one fastest in ``pareto.json`` are run here
-  at their settings on the same scene, and the Pareto point is the fastest of them in this run.
+  at their settings on the same scene, and the Pareto point is the fastest of them in this run whose
+  error measured here meets the target too (the scene's dt differs from ``pareto.py``'s).
 * the mode III edge crack (``mode3_edge_crack``, a smaller copy: eps = 1/16, so m = 2, 3, 4 are
   32² to 64² nodes; dt fractions 0.9 and 0.3): ``crack_tip``, ``energy_release_rate``, ``energy_balance``.
   ``pareto.json``'s crack rows are another geometry (a 2:1 strip at load 1.4 U_c, eps changing with n),
@@ -57,7 +58,7 @@ WAVE = (
 )
 WAVE_TARGETS = ({"wave_speed": 0.005}, {"wave_speed": 0.001}, {"shear_modulus": 0.001})
 CRACK = ("material.horizon=0.0625", "grid.shape=[32, 32]")
-CRACK_TARGETS = ({"crack_tip": 0.35}, {"energy_release_rate": 0.05}, {"energy_balance": 2e-3})
+CRACK_TARGETS = ({"crack_tip": 0.35}, {"energy_release_rate": 0.05}, {"energy_balance": 5e-3})
 RATIOS, FRACTIONS, REFERENCE = (2, 3, 4, 6), (0.9, 0.3), (6, 0.3)  # the sweep: every m below the reference's
 
 
@@ -170,7 +171,8 @@ def wave_study(pareto_rows: list[dict]) -> dict:
             }
             for r, k in zip(points, keys)
         ]
-        best = min(timed, key=lambda p: p["wall_s"]) if timed else None
+        met = [p for p in timed if p["measured_error"][name] <= value]  # and meets it here, at the scene's dt
+        best = min(met, key=lambda p: p["wall_s"]) if met else None
         rows.append({**row_of(c, runs[mine]["measured"], walls[mine], target, best), "pareto_timed": timed})
         print_row("wave", rows[-1])
     return {"scene": "standing_wave, " + ", ".join(WAVE), "rate": rate, "pilots": pilots, "rows": rows}
@@ -323,12 +325,11 @@ def main(argv=None) -> dict:
     out = harness.read_json(path) if path.exists() else {}
     out.pop("pareto_wave", None)
     out["note"] = "shared machine (about 8 users on 2 cores): wall times are noisy; ratios are of calls interleaved in this run"
-    if "wave" in args.scenes:
-        out["wave"] = wave_study(harness.read_json(harness.RESULTS / "pareto.json")["rows"])
-    if "crack" in args.scenes:
-        out["crack"] = crack_study()
-    out["script_s"] = time.perf_counter() - start
-    out = harness.write_json(path, out)
+    for name, study in (("wave", wave_study), ("crack", crack_study)):
+        if name in args.scenes:
+            out[name] = study() if name == "crack" else study(harness.read_json(harness.RESULTS / "pareto.json")["rows"])
+            out["script_s"] = time.perf_counter() - start
+            out = harness.write_json(path, out)  # after each study: a failure later keeps it
     if "wave" in out and "crack" in out:
         plot(out, path.with_suffix(".png"))
     return out

@@ -61,13 +61,18 @@ def run(setup, fraction: float, dtype: str, steps: int | None = None):
     return sol, total, dt, time.perf_counter() - start
 
 
-def bond_rate(setup, dtype: str, steps: int = 100) -> tuple[float, Pilot]:
-    """Bond updates per second (``nodes x offsets x steps / wall``) of a short run of ``setup``, after one compiling call."""
+def bond_rate(setup, dtype: str, steps: int = 100, repeats: int = 5) -> tuple[float, Pilot]:
+    """Bond updates per second (``nodes x offsets x steps / wall``) of a short run of ``setup``: the best of ``repeats`` calls after a compiling one.
+
+    The best call, not one: on a loaded machine a single call's time is mostly the load's. The
+    pilot's ``wall_s`` is all the calls', compilation included.
+    """
+    start = time.perf_counter()
     run(setup, 0.9, dtype, steps)
-    _, _, _, wall = run(setup, 0.9, dtype, steps)
+    wall = min(run(setup, 0.9, dtype, steps)[3] for _ in range(repeats))
     model = setup.model
     nodes, k = math.prod(model.grid.shape), len(model.offsets)
-    return nodes * k * steps / wall, Pilot.of(model, 0.9, dtype, steps, purpose="rate", wall_s=wall)
+    return nodes * k * steps / wall, Pilot.of(model, 0.9, dtype, steps, purpose="rate", wall_s=time.perf_counter() - start)
 
 
 def energy_law(setup, fractions: tuple[float, float], dtype: str) -> tuple[float, float, list[Pilot]]:
