@@ -277,6 +277,16 @@ def plot(out: dict, path: pathlib.Path) -> None:
                 alpha=0.3,
                 label=f"timed here: {name}",
             )
+            guess = [(w, e["predicted"][name]) for w, e in cloud if name in e.get("predicted", {})]  # the crack sweep's
+            ax.scatter(
+                [w for w, _ in guess],
+                [g for _, g in guess],
+                s=60,
+                marker="_",
+                color=colour,
+                alpha=0.5,
+                label=f"predicted, each: {name}",
+            )
             for r in (r for r in rows if name in r["target"]):
                 x = r["measured_s"]
                 ax.axhline(r["target"][name], color=colour, lw=0.8, ls=":")
@@ -311,6 +321,7 @@ def plot(out: dict, path: pathlib.Path) -> None:
             title=out[key]["scene"],
         )
         ax.title.set_fontsize(8)
+        ax.xaxis.set_minor_formatter(matplotlib.ticker.NullFormatter())
         ax.legend(unique.values(), unique.keys(), fontsize=6)
     fig.tight_layout()
     fig.savefig(path, dpi=120)
