@@ -231,10 +231,7 @@ def _built(text: str, source: str, m: int, quadrature: str):
 
 
 def _rates(base, dtypes, rate) -> tuple[dict, list]:
-    if rate is not None:
-        return rate, []
-    timed = {d: _pilot.bond_rate(base, d) for d in dtypes}
-    return {d: r for d, (r, _) in timed.items()}, [p for _, p in timed.values()]
+    return (rate, []) if rate is not None else _pilot.bond_rates(base, dtypes)
 
 
 def _laws(setups, targets, ratios, fractions, q, pilots) -> dict:

@@ -61,18 +61,26 @@ def run(setup, fraction: float, dtype: str, steps: int | None = None):
     return sol, total, dt, time.perf_counter() - start
 
 
-def bond_rate(setup, dtype: str, steps: int = 100, repeats: int = 5) -> tuple[float, Pilot]:
-    """Bond updates per second (``nodes x offsets x steps / wall``) of a short run of ``setup``: the best of ``repeats`` calls after a compiling one.
+def bond_rates(setup, dtypes, steps: int = 100, seconds: float = 1.0, rounds: int = 5) -> tuple[dict, list[Pilot]]:
+    """Bond updates per second (``nodes x offsets x steps / wall``) of a short run of ``setup`` per dtype: ``({dtype: rate}, pilots)``.
 
-    The best call, not one: on a loaded machine a single call's time is mostly the load's. The
-    pilot's ``wall_s`` is all the calls', compilation included.
+    After one compiling call each, the dtypes' calls take turns for at least ``rounds`` rounds and
+    ``seconds``, and each rate is its best call's: on a loaded machine one call's time is mostly the
+    load's, and taking turns lets a burst fall on every dtype alike. A pilot's ``wall_s`` is all its
+    calls', compilation included.
     """
-    start = time.perf_counter()
-    run(setup, 0.9, dtype, steps)
-    wall = min(run(setup, 0.9, dtype, steps)[3] for _ in range(repeats))
-    model = setup.model
-    nodes, k = math.prod(model.grid.shape), len(model.offsets)
-    return nodes * k * steps / wall, Pilot.of(model, 0.9, dtype, steps, purpose="rate", wall_s=time.perf_counter() - start)
+    model, spent, best = setup.model, dict.fromkeys(dtypes, 0.0), dict.fromkeys(dtypes, math.inf)
+    for d in dtypes:
+        spent[d] = run(setup, 0.9, d, steps)[3]
+    start, done = time.perf_counter(), 0
+    while done < rounds or time.perf_counter() - start < seconds:
+        for d in dtypes:
+            wall = run(setup, 0.9, d, steps)[3]
+            spent[d], best[d] = spent[d] + wall, min(best[d], wall)
+        done += 1
+    bonds = math.prod(model.grid.shape) * len(model.offsets) * steps
+    pilots = [Pilot.of(model, 0.9, d, steps, purpose="rate", wall_s=spent[d]) for d in dtypes]
+    return {d: bonds / best[d] for d in dtypes}, pilots
 
 
 def energy_law(setup, fractions: tuple[float, float], dtype: str) -> tuple[float, float, list[Pilot]]:
