@@ -28,7 +28,7 @@ the recommended setting and its Pareto candidates take turns, so a burst of load
 
 The machine is shared (about 8 users on 2 cores): times are noisy, and the JSON says so.
 
-    python benchmarks/advise.py            # both scenes, < 15 min on the shared machine
+    python benchmarks/advise.py            # both scenes: 13-19 min on the shared machine (compilation under load)
 """
 
 from __future__ import annotations
