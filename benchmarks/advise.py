@@ -340,7 +340,8 @@ def main(argv=None) -> dict:
         if name in args.scenes:
             out[name] = study() if name == "crack" else study(harness.read_json(harness.RESULTS / "pareto.json")["rows"])
             out["script_s"] = time.perf_counter() - start
-            out = harness.write_json(path, out)  # after each study: a failure later keeps it
+            fresh = {k: v for k, v in out.items() if k not in ("machine", "command")}  # this run's machine and load
+            out = harness.write_json(path, fresh)  # after each study: a failure later keeps it
     if "wave" in out and "crack" in out:
         plot(out, path.with_suffix(".png"))
     return out
