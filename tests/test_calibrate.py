@@ -344,11 +344,15 @@ def shaped():
     return true, k, np.asarray(true.dispersion(k)), data
 
 
+def _fit_shape(data, *, influence=None, free=("fp0", "finf", "influence"), **given):
+    """``calibrate`` to the ``shaped`` targets in the arctan family, J a quadratic Bernstein polynomial with free weights unless given."""
+    influence = pdx.Bernstein([1.0, 1.0, 1.0]) if influence is None else influence
+    return pdx.calibrate(**data, horizon=2e-3, potential="arctan", influence=influence, free=free, **given)
+
+
 def test_classic_targets_do_not_fix_the_shape_of_j(shaped):
     _, _, _, data = shaped
-    fit = pdx.calibrate(
-        **data, horizon=2e-3, potential="arctan", influence=pdx.Bernstein([1.0, 1.0, 1.0]), free=("fp0", "finf", "influence")
-    )
+    fit = _fit_shape(data)
     ident = fit.identifiability
     assert not fit.converged and ident.rank == 3 and len(ident.parameters) == 5
     assert ident.identified == ("density",) and ident.condition_number == math.inf
@@ -359,14 +363,7 @@ def test_classic_targets_do_not_fix_the_shape_of_j(shaped):
 
 def test_dispersion_recovers_the_shape_of_j(shaped):
     true, k, w, data = shaped
-    fit = pdx.calibrate(
-        **data,
-        dispersion=(k, w),
-        horizon=2e-3,
-        potential="arctan",
-        influence=pdx.Bernstein([1.0, 1.0, 1.0]),
-        free=("fp0", "finf", "influence"),
-    )
+    fit = _fit_shape(data, dispersion=(k, w))
     assert fit.converged and fit.identifiability.rank == 5
     assert np.max(np.abs(np.asarray(fit.material.influence.weights) - np.array([1.0, 0.6, 0.3]))) < 1e-4
     assert _rel(fit.material.potential.fp0, true.potential.fp0) < 1e-4
@@ -375,14 +372,7 @@ def test_dispersion_recovers_the_shape_of_j(shaped):
 def test_phase_speeds_are_dispersion_data(shaped):
     true, k, w, data = shaped
     wavelength, speed = 2 * np.pi / k, w / k
-    fit = pdx.calibrate(
-        **data,
-        phase_speed=(wavelength, speed),
-        horizon=2e-3,
-        potential="arctan",
-        influence=pdx.Bernstein([1.0, 1.0, 1.0]),
-        free=("fp0", "finf", "influence"),
-    )
+    fit = _fit_shape(data, phase_speed=(wavelength, speed))
     assert fit.converged and np.max(np.abs(np.asarray(fit.material.influence.weights) - np.array([1.0, 0.6, 0.3]))) < 1e-4
 
 
@@ -436,14 +426,7 @@ def test_toml_block_round_trips_and_table_prints(shaped):
     tomllib = pytest.importorskip("tomllib")  # Python >= 3.11
     _, k, w, data = shaped
     for influence, free in ((pdx.Linear(), ("fp0", "finf")), (pdx.Bernstein([1.0, 1.0, 1.0]), ("fp0", "finf", "influence"))):
-        fit = pdx.calibrate(
-            **data,
-            dispersion=(k, w) if free[-1] == "influence" else None,
-            horizon=2e-3,
-            potential="arctan",
-            influence=influence,
-            free=free,
-        )
+        fit = _fit_shape(data, influence=influence, free=free, dispersion=(k, w) if free[-1] == "influence" else None)
         text = fit_to_toml(fit)
         assert text.endswith("\n") and not text.endswith("\n\n")  # one final newline
         table = tomllib.loads(text)["material"]
@@ -552,29 +535,14 @@ def test_too_few_targets_answered_with_the_report():
 def test_contradictory_dispersion_is_not_a_success(shaped):
     true, k, w, data = shaped
     wiggly = w * (1 + 0.02 * np.sin(np.arange(k.size)))  # no J of degree 1 fits this curve
-    fit = pdx.calibrate(
-        **data,
-        dispersion=(k, wiggly),
-        horizon=2e-3,
-        potential="arctan",
-        influence=pdx.Bernstein([1.0, 1.0]),
-        free=("fp0", "finf", "influence"),
-    )
+    fit = _fit_shape(data, dispersion=(k, wiggly), influence=pdx.Bernstein([1.0, 1.0]))
     assert not fit.converged and "no material of this family" in fit.message
     assert fit.max_residual > 1e-3 and np.max(np.abs(fit.residuals["dispersion"])) == pytest.approx(fit.max_residual)
 
 
 def test_iteration_cap_reports_not_converged(shaped):
     _, k, w, data = shaped
-    fit = pdx.calibrate(
-        **data,
-        dispersion=(k, w),
-        horizon=2e-3,
-        potential="arctan",
-        influence=pdx.Bernstein([1.0, 1.0, 1.0]),
-        free=("fp0", "finf", "influence"),
-        max_iter=2,
-    )
+    fit = _fit_shape(data, dispersion=(k, w), max_iter=2)
     assert not fit.converged and "max_iter=2" in fit.message and fit.iterations == 2
 
 

@@ -248,40 +248,23 @@ def test_irreversible_chunks_equal_one_simulate_to_round_off_on_a_periodic_grid(
         np.testing.assert_allclose(getattr(chunked, name), getattr(whole, name), rtol=0, atol=1e-13 * scale, err_msg=name)
 
 
+def _from_chunk_2(model, done, **kw):
+    """The chunks 2 and 3 of a run of 4 chunks of 10 steps, restarted from the end of chunk 1 (``done``) with its work."""
+    work = (done.load_work[-1], done.collar_work[-1])
+    return pdx.integrate.simulate_chunks(
+        model, done.u[-1], done.v[-1], chunks=4, steps_per_chunk=10, start_chunk=2, work_so_far=work, **kw
+    )
+
+
 def test_irreversible_chunked_restart_with_saved_history_is_bitwise():
     """A restart at chunk 2 from the saved (u, v, history) computes the uninterrupted chunked run bit for bit."""
     model, _, kw, _, parts, _ = _irreversible_runs("dirichlet", moving_collar)
     done = parts[1]
-    work = (done.load_work[-1], done.collar_work[-1])
-    rest = list(
-        pdx.integrate.simulate_chunks(
-            model,
-            done.u[-1],
-            done.v[-1],
-            chunks=4,
-            steps_per_chunk=10,
-            start_chunk=2,
-            work_so_far=work,
-            history0=done.history,
-            **kw,
-        )
-    )
+    rest = list(_from_chunk_2(model, done, history0=done.history, **kw))
     for new, old in zip(rest, parts[2:]):
         for name in ("t", "u", "v", "potential", "dissipated", "history", "collar_work"):
             np.testing.assert_array_equal(getattr(new, name), getattr(old, name), err_msg=name)
-    reversible = next(
-        pdx.integrate.simulate_chunks(
-            model,
-            done.u[-1],
-            done.v[-1],
-            chunks=4,
-            steps_per_chunk=10,
-            start_chunk=2,
-            work_so_far=work,
-            dt=kw["dt"],
-            boundary_displacement=moving_collar,
-        )
-    )
+    reversible = next(_from_chunk_2(model, done, dt=kw["dt"], boundary_displacement=moving_collar))
     assert reversible.history is None and not np.array_equal(reversible.u, rest[0].u)  # the history matters
 
 

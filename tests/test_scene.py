@@ -15,6 +15,7 @@ from peridax import io
 from peridax import scene as _scene
 from peridax.scene import SceneError, dumps, tomllib
 
+POINTS = "points = [[-0.1, 0.5], [0.4, 0.5]]"  # the crack of SMALL
 SMALL = """
 name = "small"
 [material]
@@ -44,89 +45,80 @@ def _with(text: str, old: str, new: str) -> str:
     return text.replace(old, new, 1)
 
 
-# (scene text, dotted key the message must name, words the message must contain)
-BAD = [
-    (_with(SMALL, "shape = [24, 24]", "shape = [24]"), "grid.shape", "pair"),
-    (_with(SMALL, "shape = [24, 24]", "shape = [1, 24]"), "grid.shape", "integers >= 2"),
-    (_with(SMALL, "shape = [24, 24]", 'shape = "24x24"'), "grid.shape", "'24x24'"),
-    (_with(SMALL, 'boundary = "dirichlet"', 'boundary = "dirichlett"'), "grid.boundary", "'periodic', 'dirichlet', 'free'"),
-    (_with(SMALL, 'potential = "exponential"', 'potential = "gaussian"'), "material.potential", "'arctan'"),
-    (_with(SMALL, "fp0 = 1.0", "fp0 = -1.0"), "material.fp0", "> 0"),
-    (_with(SMALL, "fp0 = 1.0", 'fp0 = "one"'), "material.fp0", "> 0"),
-    (_with(SMALL, "horizon = 0.125", "horizon = 0.0"), "material.horizon", "> 0"),
-    (_with(SMALL, "horizon = 0.125", "horizon = 0.01"), "material.horizon", "grid spacing"),
-    (_with(SMALL, "horizon = 0.125", "horizon = 2.0"), "material.horizon", "smaller than the body"),
-    (_with(SMALL, "horizon = 0.125", "horizon = 0.125\ndensity = true"), "material.density", "> 0"),
-    (_with(SMALL, "duration = 1.0", "duration = 1.0\ndt_fraction = 1.5"), "time.dt_fraction", "(0, 1]"),
-    (_with(SMALL, "duration = 1.0", "dt_fraction = 0.5"), "time.duration", "missing required key"),
-    (SMALL.replace('[grid]\nshape = [24, 24]\nboundary = "dirichlet"\n', ""), "grid", "missing required table"),
-    (_with(SMALL, "shape = [24, 24]", "shap = [24, 24]"), "grid.shap", "did you mean 'shape'"),
-    (_with(SMALL, "[outputs]", "[outptus]"), "outptus", "did you mean 'outputs'"),
+def _small(old: str, new: str) -> str:
+    """``SMALL`` with its first ``old`` replaced by ``new``."""
+    return _with(SMALL, old, new)
+
+
+# (text of SMALL, its replacement, dotted key the message must name, words the message must contain)
+EDITS = [
+    ("shape = [24, 24]", "shape = [24]", "grid.shape", "pair"),
+    ("shape = [24, 24]", "shape = [1, 24]", "grid.shape", "integers >= 2"),
+    ("shape = [24, 24]", 'shape = "24x24"', "grid.shape", "'24x24'"),
+    ('boundary = "dirichlet"', 'boundary = "dirichlett"', "grid.boundary", "'periodic', 'dirichlet', 'free'"),
+    ('potential = "exponential"', 'potential = "gaussian"', "material.potential", "'arctan'"),
+    ("fp0 = 1.0", "fp0 = -1.0", "material.fp0", "> 0"),
+    ("fp0 = 1.0", 'fp0 = "one"', "material.fp0", "> 0"),
+    ("horizon = 0.125", "horizon = 0.0", "material.horizon", "> 0"),
+    ("horizon = 0.125", "horizon = 0.01", "material.horizon", "grid spacing"),
+    ("horizon = 0.125", "horizon = 2.0", "material.horizon", "smaller than the body"),
+    ("horizon = 0.125", "horizon = 0.125\ndensity = true", "material.density", "> 0"),
+    ("duration = 1.0", "duration = 1.0\ndt_fraction = 1.5", "time.dt_fraction", "(0, 1]"),
+    ("duration = 1.0", "dt_fraction = 0.5", "time.duration", "missing required key"),
+    ("shape = [24, 24]", "shap = [24, 24]", "grid.shap", "did you mean 'shape'"),
+    ("[outputs]", "[outptus]", "outptus", "did you mean 'outputs'"),
+    (POINTS, "points = [[1.5, 0.5], [2.0, 0.5]]", "initial.cracks[0].points", "inside the body"),
+    (POINTS, "points = [[0.1, 0.5]]", "initial.cracks[0].points", "at least 2 points"),
+    (POINTS, "points = [[0.1, 0.5], [0.1, 0.5]]", "initial.cracks[0].points", "zero length"),
+    ("jump = 0.1", "jump = 0.1\nopening = 0.1", "initial.cracks[0].opening", "unknown key"),
+    ('boundary = "dirichlet"', 'boundary = "periodic"', "loading.collar", "needs grid.boundary = 'dirichlet'"),
+    ("saves = 4", 'saves = 4\nfields = ["stress"]', "outputs.fields", "'damage'"),
+    ("saves = 4", "saves = 0", "outputs.saves", "integer >= 1"),
+    ("saves = 4", 'saves = 4\nfigures = "yes"', "outputs.figures", "true or false"),
+    ("saves = 4", "saves = 4\nfigure_times = [0.5, 3.0]", "outputs.figure_times", "[0, time.duration"),
+    ('name = "small"', 'name = "small"\nseed = -1', "seed", "integer >= 0"),
+    ("shape = [24, 24]", "shape = [24, 24]\nsize = [1.0, 2.0]", "grid.size", "equal spacing"),
+    ("[[initial.cracks]]", "[initial.cracks]", "initial.cracks", "array of tables"),
+    ("ramp = 0.5", "ramp = -0.5", "loading.collar.ramp", "[0, inf]"),
+    ("fp0 = 1.0", "fp0 = 1.0 1.0", "(TOML syntax)", "line"),
+    ('name = "small"', 'name = "small"\nquadrature = "partial"', "quadrature", "'partial_area_compatible'"),
+    ('name = "small"', 'name = "small"\nirreversible = 1', "irreversible", "true or false"),
+    ('name = "small"', 'name = "small"\nnotch = [[0.1, 0.5], [0.4, 0.5]]', "notch", "list of polylines"),
+    ('name = "small"', 'name = "small"\nnotch = [[[2.0, 0.5], [3.0, 0.5]]]', "notch[0]", "must cross the body"),
+    ("[time]", "[mask]\ndisks = [[0.5, 0.5, -0.1]]\n[time]", "mask.disks", "r > 0"),
+    ("[time]", "[mask]\nrectangles = [[0.5, 0.5, 0.4, 0.6]]\n[time]", "mask.rectangles", "x0 < x1"),
+    ("[time]", "[mask]\npolygons = [[[0.1, 0.1], [0.2, 0.2]]]\n[time]", "mask.polygons", "at least 3 vertices"),
+    ("[time]", '[mask]\nfile = "body.txt"\n[time]', "mask.file", ".npy"),
+    ("[time]", '[mask]\nfile = "/nonexistent/body.npy"\n[time]', "mask.file", "readable .npy"),
+    ("[time]", "[mask]\nhole = [0.5, 0.5]\n[time]", "mask.hole", "known keys here"),
+    ("[time]", "[health]\nmax_energy_residual = 0.0\n[time]", "health.max_energy_residual", "> 0"),
+    ("[time]", "[health]\nmax_displacment = 1.0\n[time]", "health.max_displacment", "did you mean 'max_displacement'"),
     (
-        _with(
-            SMALL,
-            "[grid]",
-            "[calibration]\nshear_modulus = 1.0\nwave_speed = 1.0\nenergy_release_rate = 0.1\nhorizon = 0.125\n[grid]",
-        ),
+        "[grid]",
+        "[calibration]\nshear_modulus = 1.0\nwave_speed = 1.0\nenergy_release_rate = 0.1\nhorizon = 0.125\n[grid]",
         "material / calibration",
         "exactly one",
     ),
     (
-        _with(SMALL, 'potential = "exponential"\nfp0 = 1.0\nfinf = 0.05\nhorizon = 0.125\n', "").replace("[material]\n", ""),
-        "material / calibration",
-        "exactly one",
-    ),
-    (
-        _with(SMALL, "points = [[-0.1, 0.5], [0.4, 0.5]]", "points = [[1.5, 0.5], [2.0, 0.5]]"),
-        "initial.cracks[0].points",
-        "inside the body",
-    ),
-    (
-        _with(SMALL, "points = [[-0.1, 0.5], [0.4, 0.5]]", "points = [[0.1, 0.5]]"),
-        "initial.cracks[0].points",
-        "at least 2 points",
-    ),
-    (
-        _with(SMALL, "points = [[-0.1, 0.5], [0.4, 0.5]]", "points = [[0.1, 0.5], [0.1, 0.5]]"),
-        "initial.cracks[0].points",
-        "zero length",
-    ),
-    (_with(SMALL, "jump = 0.1", "jump = 0.1\nopening = 0.1"), "initial.cracks[0].opening", "unknown key"),
-    (_with(SMALL, 'boundary = "dirichlet"', 'boundary = "periodic"'), "loading.collar", "needs grid.boundary = 'dirichlet'"),
-    (_with(SMALL, "saves = 4", 'saves = 4\nfields = ["stress"]'), "outputs.fields", "'damage'"),
-    (_with(SMALL, "saves = 4", "saves = 0"), "outputs.saves", "integer >= 1"),
-    (_with(SMALL, "saves = 4", 'saves = 4\nfigures = "yes"'), "outputs.figures", "true or false"),
-    (_with(SMALL, "saves = 4", "saves = 4\nfigure_times = [0.5, 3.0]"), "outputs.figure_times", "[0, time.duration"),
-    (_with(SMALL, 'name = "small"', 'name = "small"\nseed = -1'), "seed", "integer >= 0"),
-    (_with(SMALL, "shape = [24, 24]", "shape = [24, 24]\nsize = [1.0, 2.0]"), "grid.size", "equal spacing"),
-    (
-        _with(SMALL, "[time]", "[loading.body_force]\namplitude = 1.0\ncenter = [0.5, 0.5]\n[time]"),
+        "[time]",
+        "[loading.body_force]\namplitude = 1.0\ncenter = [0.5, 0.5]\n[time]",
         "loading.body_force.radius",
         "missing required key",
     ),
-    (_with(SMALL, "[[initial.cracks]]", "[initial.cracks]"), "initial.cracks", "array of tables"),
-    (_with(SMALL, "ramp = 0.5", "ramp = -0.5"), "loading.collar.ramp", "[0, inf]"),
-    (_with(SMALL, "fp0 = 1.0", "fp0 = 1.0 1.0"), "(TOML syntax)", "line"),
-    (_with(SMALL, 'name = "small"', 'name = "small"\nquadrature = "partial"'), "quadrature", "'partial_area_compatible'"),
-    (_with(SMALL, 'name = "small"', 'name = "small"\nirreversible = 1'), "irreversible", "true or false"),
-    (_with(SMALL, 'name = "small"', 'name = "small"\nnotch = [[0.1, 0.5], [0.4, 0.5]]'), "notch", "list of polylines"),
-    (_with(SMALL, 'name = "small"', 'name = "small"\nnotch = [[[2.0, 0.5], [3.0, 0.5]]]'), "notch[0]", "must cross the body"),
-    (_with(SMALL, "[time]", "[mask]\ndisks = [[0.5, 0.5, -0.1]]\n[time]"), "mask.disks", "r > 0"),
-    (_with(SMALL, "[time]", "[mask]\nrectangles = [[0.5, 0.5, 0.4, 0.6]]\n[time]"), "mask.rectangles", "x0 < x1"),
-    (_with(SMALL, "[time]", "[mask]\npolygons = [[[0.1, 0.1], [0.2, 0.2]]]\n[time]"), "mask.polygons", "at least 3 vertices"),
-    (_with(SMALL, "[time]", '[mask]\nfile = "body.txt"\n[time]'), "mask.file", ".npy"),
-    (_with(SMALL, "[time]", '[mask]\nfile = "/nonexistent/body.npy"\n[time]'), "mask.file", "readable .npy"),
-    (_with(SMALL, "[time]", "[mask]\nhole = [0.5, 0.5]\n[time]"), "mask.hole", "known keys here"),
-    (_with(SMALL, "[time]", "[health]\nmax_energy_residual = 0.0\n[time]"), "health.max_energy_residual", "> 0"),
     (
-        _with(SMALL, "[time]", "[health]\nmax_displacment = 1.0\n[time]"),
-        "health.max_displacment",
-        "did you mean 'max_displacement'",
-    ),
-    (
-        _with(SMALL, "[time]", "[loading.body_force]\namplitude = 1.0\ncenter = [0.5]\nradius = 0.1\n[time]"),
+        "[time]",
+        "[loading.body_force]\namplitude = 1.0\ncenter = [0.5]\nradius = 0.1\n[time]",
         "loading.body_force.center",
         "pair",
+    ),
+]
+# (scene text, dotted key, words) of every wrong scene: the edits of SMALL, then the others
+BAD = [(_small(old, new), key, words) for old, new, key, words in EDITS] + [
+    (SMALL.replace('[grid]\nshape = [24, 24]\nboundary = "dirichlet"\n', ""), "grid", "missing required table"),
+    (
+        _small('potential = "exponential"\nfp0 = 1.0\nfinf = 0.05\nhorizon = 0.125\n', "").replace("[material]\n", ""),
+        "material / calibration",
+        "exactly one",
     ),
 ]
 

@@ -168,19 +168,15 @@ def simulate_decomposed(
             f"grid.shape[0] = {nx} must split into {n} slabs of equal height >= the stencil width {p} "
             f"(nx divisible by the device count); use {n} devices with nx a multiple of {n}, or fewer devices"
         )
-    run = _integrate.prepare(
-        model,
-        u0,
-        v0,
-        dt=dt,
-        steps=steps,
-        save_every=save_every,
+    options = _integrate.RunOptions(
         allow_unstable=allow_unstable,
         throw=throw,
         max_displacement=max_displacement,
         max_energy_residual=None,  # the slabs keep no energies, so this path has no energy alarm
         start_step=start_step,
-        path="simulate_decomposed",
+    )
+    run = _integrate.prepare(
+        model, u0, v0, dt=dt, steps=steps, save_every=save_every, options=options, path="simulate_decomposed"
     )
     # the whole result lands on every process (gather): the run's memory as one device's
     check_run_memory(grid, run.u0.dtype.itemsize, run.n_saves, {"u": 1, "uv": 2, "norm": 0}[save])

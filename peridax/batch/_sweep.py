@@ -197,9 +197,8 @@ def _prepare(
         dt=jnp.max(jnp.asarray(dt)),
         steps=steps,
         save_every=save_every,
-        allow_unstable=True,
+        options=_integrate.RunOptions(allow_unstable=True, **options),
         path="sweep",
-        **options,
     )
     devices = _sharding.resolve_devices(devices)
     extra = (-batch) % len(devices)

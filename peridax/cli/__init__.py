@@ -28,8 +28,8 @@ from .. import __version__, _startup, io
 from .. import scene as _scene
 from ..integrate._simulate import RunError
 from ..scene._errors import SceneError
-from ._advise import add_advise
-from ._calibrate import add_calibrate, numbers_as_values
+from ._advise import add_advise, cmd_advise
+from ._calibrate import add_calibrate, cmd_calibrate, numbers_as_values
 from ._execute import create_writer, describe, execute, print_header, progress, redraw
 
 __all__ = ["main", "describe", "progress"]
@@ -204,6 +204,24 @@ _COMMANDS = (  # name, handler, help, description, positional (name, metavar, he
         "Redraw fields.png, crack.png, energy.png and residual.png from DIR/results.h5.",
         ("directory", "DIR", "folder holding results.h5"),
     ),
+    (
+        "calibrate",
+        cmd_calibrate,
+        "fit f'(0), f_inf (and density) to measured constants",
+        "Fit the material to a shear modulus, wave speed and fracture energy (SI units), for the "
+        "continuum model or, with --spacing, for the discrete model on a grid of that spacing; print the "
+        "targets, fitted parameters, residuals and identifiability, and optionally write the [material] table of a scene.",
+        None,
+    ),
+    (
+        "advise",
+        cmd_advise,
+        "the cheapest m, quadrature, dt and dtype of a scene that meet error targets",
+        "Predict error and cost (time, memory) of each setting of SCENE (m = horizon / h, quadrature, dt / stable step, "
+        "dtype) from the model's error formulas and short pilot runs, and print the cheapest settings that meet every "
+        "--target (its help names the targets).",
+        ("scene", "SCENE", "embedded scene name or TOML file"),
+    ),
 )
 
 
@@ -232,6 +250,6 @@ def _parser() -> argparse.ArgumentParser:
     )
     run.add_argument("--overwrite", action="store_true", help="replace a run already in DIR")
     commands["plot"].add_argument("--times", type=float, nargs="+", metavar="T", help="times (s) of the field snapshots")
-    add_calibrate(sub)
-    add_advise(sub)
+    add_calibrate(commands["calibrate"])
+    add_advise(commands["advise"])
     return p

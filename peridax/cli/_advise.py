@@ -6,17 +6,10 @@ import argparse
 import sys
 
 
-def add_advise(sub) -> None:
+def add_advise(a: argparse.ArgumentParser) -> None:
+    """The options of ``peridax advise`` (its parser: ``cli._COMMANDS``)."""
     from ..limit._advise import FRACTIONS, RATIOS, TARGETS
 
-    a = sub.add_parser(
-        "advise",
-        help="the cheapest m, quadrature, dt and dtype of a scene that meet error targets",
-        description="Predict error and cost (time, memory) of each setting of SCENE (m = horizon / h, quadrature, "
-        "dt / stable step, dtype) from the model's error formulas and short pilot runs, and print the cheapest "
-        "settings that meet every --target. Targets: " + "; ".join(f"{k}: {v}" for k, v in TARGETS.items()),
-    )
-    a.add_argument("scene", metavar="SCENE", help="embedded scene name or TOML file")
     a.add_argument(
         "--target",
         dest="targets",
@@ -24,7 +17,8 @@ def add_advise(sub) -> None:
         type=_target,
         required=True,
         metavar="NAME=ERROR",
-        help=f"a largest relative error, e.g. --target wave_speed=0.005 (names: {', '.join(TARGETS)})",
+        help="a largest relative error, e.g. --target wave_speed=0.005; names: "
+        + "; ".join(f"{k}: {v}" for k, v in TARGETS.items()),
     )
     a.add_argument("--seconds", type=float, metavar="S", help="time budget of the run (s; default 3600)")
     a.add_argument("--memory", type=float, metavar="MIB", help="memory budget of the run (MiB; default: the host's)")
@@ -42,7 +36,6 @@ def add_advise(sub) -> None:
         "--quadrature", dest="quadratures", action="append", metavar="RULE", help="rules tried (default: all; repeatable)"
     )
     a.add_argument("--rate", type=float, metavar="R", help="bond updates per second (default: measured by a short timed run)")
-    a.set_defaults(command=cmd_advise)
 
 
 def _target(text: str) -> tuple[str, float]:

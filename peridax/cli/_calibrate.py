@@ -12,17 +12,11 @@ from .. import io
 from .._units import with_unit as _u
 
 
-def add_calibrate(sub) -> None:
+def add_calibrate(c: argparse.ArgumentParser) -> None:
+    """The options of ``peridax calibrate`` (its parser: ``cli._COMMANDS``)."""
     from .._potentials import POTENTIALS
     from .._stencil import QUADRATURES
 
-    c = sub.add_parser(
-        "calibrate",
-        help="fit f'(0), f_inf (and density) to measured constants",
-        description="Fit the material to a shear modulus, wave speed and fracture energy (SI units), for the "
-        "continuum model or, with --spacing, for the discrete model on a grid of that spacing; print the "
-        "targets, fitted parameters, residuals and identifiability, and optionally write the [material] table of a scene.",
-    )
     c.add_argument("--shear-modulus", type=_positive, metavar="G", help=_u("shear modulus G", "shear_modulus"))
     c.add_argument(
         "--wave-speed", type=_positive, metavar="C", help=_u("shear wave speed c_s", "wave_speed") + "; fixes the density with G"
@@ -49,7 +43,6 @@ def add_calibrate(sub) -> None:
     )
     c.add_argument("--out", metavar="FILE", help="write the fitted [material] table (TOML) to FILE")
     c.add_argument("--overwrite", action="store_true", help="replace FILE if it exists")
-    c.set_defaults(command=cmd_calibrate)
 
 
 _CALIBRATE_NUMBERS = ("--shear-modulus", "--wave-speed", "--energy-release-rate", "--horizon", "--density", "--spacing")

@@ -37,8 +37,11 @@ from .. import _checks
 from .._bonds import unit_index
 from .._model import Model
 
+Field = Float[ArrayLike, "nx ny"]  # a field on the grid's nodes (m)
+MaybeArray = ArrayLike | None  # an optional collar displacement or per-bond history
 
-def _check(model: Model, u: ArrayLike, history: ArrayLike | None = None) -> Array:
+
+def _check(model: Model, u: ArrayLike, history: MaybeArray = None) -> Array:
     if not isinstance(model, Model):
         raise TypeError(f"model must be a peridax.Model, got {type(model).__name__}")
     _checks.field("u", u, model.grid.shape)
@@ -48,7 +51,7 @@ def _check(model: Model, u: ArrayLike, history: ArrayLike | None = None) -> Arra
     return u if jnp.issubdtype(u.dtype, jnp.floating) else u.astype(jnp.result_type(float))
 
 
-def _refuse_loose_collar(model: Model, u: Array, collar: ArrayLike | None, history: ArrayLike | None) -> None:
+def _refuse_loose_collar(model: Model, u: Array, collar: MaybeArray, history: MaybeArray) -> None:
     """Refuse ``collar=None`` on a dirichlet model whose bonds into the collar are past critical at rest (module doc)."""
     if collar is not None or model.grid.boundary != "dirichlet" or not _checks.is_concrete((u, history)):
         return
@@ -68,7 +71,7 @@ def _refuse_loose_collar(model: Model, u: Array, collar: ArrayLike | None, histo
         )
 
 
-def bond_elongation(model: Model, u: Float[ArrayLike, "nx ny"], *, collar: ArrayLike | None = None) -> Float[Array, "K nx ny"]:
+def bond_elongation(model: Model, u: Field, *, collar: MaybeArray = None) -> Float[Array, "K nx ny"]:
     """Relative displacement ``eta_io = u_{i+o} - u_i`` (m) of every bond, ``(K, nx, ny)``."""
     u = _check(model, u)
     return model.bonds.elongation(model.bonds.padded(u, collar))
@@ -79,16 +82,14 @@ def bond_critical_stretch(model: Model) -> Float[Array, " K"]:
     return model.material.critical_stretch(jnp.asarray(model.bond_length))
 
 
-def critical_bonds(
-    model: Model, u: Float[ArrayLike, "nx ny"], *, collar: ArrayLike | None = None, history: ArrayLike | None = None
-) -> Bool[Array, "K nx ny"]:
+def critical_bonds(model: Model, u: Field, *, collar: MaybeArray = None, history: MaybeArray = None) -> Bool[Array, "K nx ny"]:
     """Broken bonds ``(K, nx, ny)``: ``|eta| > sqrt(r) rbar``, cut by the notch, or (``history``) once past critical."""
     u = _check(model, u, history)
     _refuse_loose_collar(model, u, collar, history)
     return _critical(model, u, collar, history)
 
 
-def _critical(model: Model, u: Array, collar: ArrayLike | None, history: ArrayLike | None) -> Array:
+def _critical(model: Model, u: Array, collar: MaybeArray, history: MaybeArray) -> Array:
     eta = bond_elongation(model, u, collar=collar)
     crit = bond_critical_stretch(model).astype(eta.dtype)[:, None, None]
     return _broken(eta, crit, history, model.bonds.cut()) & model.bonds.present()
@@ -104,7 +105,7 @@ def host_critical_bonds(model: Model, u, *, collar=None, history=None) -> np.nda
     return np.asarray(_critical_jit(model, u, None if collar is None else jnp.asarray(collar, u.dtype), history))
 
 
-def _broken(eta: Array, crit: Array, history: ArrayLike | None, cut: ArrayLike | None) -> Array:
+def _broken(eta: Array, crit: Array, history: MaybeArray, cut: MaybeArray) -> Array:
     """The one rule: past the critical stretch now, past it before (``history > 0``), or cut by the notch."""
     broken = jnp.abs(eta) > crit
     if history is not None:
@@ -114,18 +115,14 @@ def _broken(eta: Array, crit: Array, history: ArrayLike | None, cut: ArrayLike |
     return broken
 
 
-def critical_count(
-    model: Model, u: Float[ArrayLike, "nx ny"], *, collar: ArrayLike | None = None, history: ArrayLike | None = None
-) -> Int[Array, "nx ny"]:
+def critical_count(model: Model, u: Field, *, collar: MaybeArray = None, history: MaybeArray = None) -> Int[Array, "nx ny"]:
     """Number of broken bonds at each node (each bond counted at both of its ends)."""
     u = _check(model, u, history)
     ones = jnp.ones(len(model.offsets))
     return jnp.round(_broken_sum(model, u, ones, collar, history)).astype(jnp.int32)
 
 
-def damage(
-    model: Model, u: Float[ArrayLike, "nx ny"], *, collar: ArrayLike | None = None, history: ArrayLike | None = None
-) -> Float[Array, "nx ny"]:
+def damage(model: Model, u: Field, *, collar: MaybeArray = None, history: MaybeArray = None) -> Float[Array, "nx ny"]:
     r"""Weighted fraction of broken bonds ``P(x) = sum_o w_o r_o chi_o(x) / sum_o w_o r_o`` in ``[0, 1]``.
 
     The discrete form of ``(1/(m eps^2)) int chi (r/eps) J(r/eps) dy``, ``m = 2 pi M_2``,
@@ -165,12 +162,7 @@ def _broken_sum(model: Model, u: Array, coefficient: Array, collar, history) -> 
 
 
 def unstable_neighborhoods(
-    model: Model,
-    u: Float[ArrayLike, "nx ny"],
-    *,
-    reference_length: float | Array,
-    collar: ArrayLike | None = None,
-    history: ArrayLike | None = None,
+    model: Model, u: Field, *, reference_length: float | Array, collar: MaybeArray = None, history: MaybeArray = None
 ) -> Bool[Array, "nx ny"]:
     """Centroids of unstable neighbourhoods: ``P(x) > sqrt(eps / L)``, ``L = reference_length`` (m) > 0."""
     _checks.positive("reference_length", reference_length)
@@ -179,12 +171,7 @@ def unstable_neighborhoods(
 
 
 def unstable_area(
-    model: Model,
-    u: Float[ArrayLike, "nx ny"],
-    *,
-    reference_length: float | Array,
-    collar: ArrayLike | None = None,
-    history: ArrayLike | None = None,
+    model: Model, u: Field, *, reference_length: float | Array, collar: MaybeArray = None, history: MaybeArray = None
 ) -> Float[Array, ""]:
     """Area (m^2) of the set of unstable centroids: ``h^2`` times their number."""
     unstable = unstable_neighborhoods(model, u, reference_length=reference_length, collar=collar, history=history)
@@ -219,9 +206,7 @@ def _angles(directions) -> np.ndarray:
     return a
 
 
-def nucleation(
-    model: Model, u: Float[ArrayLike, "nx ny"], *, directions: int | ArrayLike = 36, collar: ArrayLike | None = None
-) -> Nucleation:
+def nucleation(model: Model, u: Field, *, directions: int | ArrayLike = 36, collar: MaybeArray = None) -> Nucleation:
     r"""The paper's nucleation condition ``A_nu(x)`` (docs/physics.md §3) for ``directions`` (count over a full turn, or angles).
 
     ``A_nu = -(1/2)[int_{xi.nu_perp > 0} eps^2 W''(u(x + eps xi) - u(x)) dxi
@@ -310,9 +295,7 @@ def _crofton_weights(offsets: np.ndarray, h: float) -> np.ndarray:
     return h * width[key] / (2.0 * np.hypot(e[:, 0], e[:, 1]) * j * count[key])
 
 
-def crack_length(
-    model: Model, u: Float[ArrayLike, "nx ny"], *, collar: ArrayLike | None = None, history: ArrayLike | None = None
-) -> Float[Array, ""]:
+def crack_length(model: Model, u: Field, *, collar: MaybeArray = None, history: MaybeArray = None) -> Float[Array, ""]:
     r"""Length (m) of the jump set, by a Cauchy-Crofton count of broken bonds over the stencil's directions.
 
     ``L = sum_o c_o N_o`` with ``N_o`` the number of broken bonds of offset ``o`` and
@@ -329,9 +312,7 @@ def crack_length(
     return jnp.sum(_broken_sum(model, u, c, collar, history))
 
 
-def lefm_energy(
-    model: Model, u: Float[ArrayLike, "nx ny"], *, collar: ArrayLike | None = None, history: ArrayLike | None = None
-) -> Float[Array, ""]:
+def lefm_energy(model: Model, u: Field, *, collar: MaybeArray = None, history: MaybeArray = None) -> Float[Array, ""]:
     r"""Griffith energy ``(G_h/2) int_{D \ crack} |grad u|^2 + G_c,h * crack_length`` in J (per unit thickness).
 
     A dirichlet model's ``collar=None`` is checked by the ``crack_length`` it calls (module doc).

@@ -20,7 +20,9 @@ holds: :func:`edge_crack_scene`, :func:`nucleation_scene`) and returns
 
 from __future__ import annotations
 
+import dataclasses
 import math
+from typing import Any
 
 import jax
 import jax.numpy as jnp
@@ -39,60 +41,71 @@ def griffith_displacement(model: Model, height: float = 1.0) -> float:
     return math.sqrt(float(model.energy_release_rate) * height / (2.0 * float(model.shear_modulus)))
 
 
-def _plate(
-    name: str,
-    resolution: int,
-    width: float,
-    horizon_ratio: float,
-    energy_release_rate: float,
-    duration: float,
-    saves: int,
-    courant: float,
-) -> dict:
-    """Scene data of a ``W x 1`` m dirichlet plate, ``resolution`` nodes across, scaled calibrated material."""
-    h = 1.0 / resolution
-    nx = int(round(width / h))
-    return {
-        "name": name,
-        "calibration": {
-            "shear_modulus": 1.0,
-            "wave_speed": 1.0,
-            "energy_release_rate": energy_release_rate,
-            "horizon": horizon_ratio * h,
-            "potential": "exponential",
-            "influence": "linear",
-        },
-        "grid": {"shape": [nx, resolution], "size": [nx * h, 1.0], "boundary": "dirichlet"},
-        "time": {"dt_fraction": courant, "duration": duration, "fit": "dt"},
-        "outputs": {"saves": saves, "figures": False},
-    }
+@dataclasses.dataclass(frozen=True, kw_only=True)
+class Plate:
+    """The plate both scenes stand on: ``W x 1`` m, dirichlet, ``resolution`` nodes across, scaled calibrated material.
+
+    Attributes:
+        resolution: nodes across the height ``H = 1``, >= 8 (``h = 1 / resolution``).
+        duration: simulated time (s), > 0.
+        saves: number of saved states after the initial one.
+        width: plate width ``W`` (m), > 0.
+        horizon_ratio: ``m = eps / h`` (>= 1).
+        energy_release_rate: ``G_c`` in J/m^2 (> 0).
+        courant: ``dt`` at most this fraction of ``model.stable_time_step()``, in ``(0, 1]``.
+    """
+
+    resolution: int
+    duration: float
+    saves: int
+    width: float = 2.0
+    horizon_ratio: float = 3.0
+    energy_release_rate: float = 0.01
+    courant: float = 0.8
+
+    def __post_init__(self) -> None:
+        _checks.integer("resolution", self.resolution, minimum=8)
+        for name in ("width", "duration"):
+            _checks.positive(name, getattr(self, name))
+        if not 0 < self.courant <= 1:
+            raise ValueError(f"courant must be in (0, 1], got {self.courant!r}")
+
+    def data(self, name: str) -> dict:
+        """Scene data of the plate (calibration, grid, time, outputs), for the scene ``name``."""
+        h = 1.0 / self.resolution
+        nx = int(round(self.width / h))
+        return {
+            "name": name,
+            "calibration": {
+                "shear_modulus": 1.0,
+                "wave_speed": 1.0,
+                "energy_release_rate": self.energy_release_rate,
+                "horizon": self.horizon_ratio * h,
+                "potential": "exponential",
+                "influence": "linear",
+            },
+            "grid": {"shape": [nx, self.resolution], "size": [nx * h, 1.0], "boundary": "dirichlet"},
+            "time": {"dt_fraction": self.courant, "duration": self.duration, "fit": "dt"},
+            "outputs": {"saves": self.saves, "figures": False},
+        }
 
 
 def edge_crack_scene(
-    *,
-    resolution: int = 32,
-    width: float = 2.0,
-    notch_length: float = 0.5,
-    load: float = 1.4,
-    ramp_time: float = 1.0,
-    duration: float = 3.0,
-    horizon_ratio: float = 3.0,
-    energy_release_rate: float = 0.01,
-    saves: int = 30,
-    courant: float = 0.8,
-    irreversible: bool = False,
+    *, notch_length: float = 0.5, load: float = 1.4, ramp_time: float = 1.0, irreversible: bool = False, **plate: Any
 ) -> Scene:
-    """The :class:`Scene` of :func:`mode_iii_edge_crack` (same arguments)."""
-    n = _checks.integer("resolution", resolution, minimum=8)
+    """The :class:`Scene` of :func:`mode_iii_edge_crack` (same arguments).
+
+    ``plate``: the :class:`Plate` keywords; here ``resolution = 32``, ``duration = 3.0`` and ``saves = 30`` by default.
+    """
+    p = Plate(**{"resolution": 32, "duration": 3.0, "saves": 30, **plate})
+    n = p.resolution
     if n % 2:
         raise ValueError(f"resolution must be even (the crack line runs between node rows), got {n}")
-    for name, value in (("width", width), ("load", load), ("ramp_time", ramp_time), ("duration", duration)):
+    for name, value in (("load", load), ("ramp_time", ramp_time)):
         _checks.positive(name, value)
-    if not 0 < notch_length < width:
-        raise ValueError(f"notch_length must be in (0, width = {width:g}), got {notch_length!r}")
-    if not 0 < courant <= 1:
-        raise ValueError(f"courant must be in (0, 1], got {courant!r}")
-    data = _plate("mode_iii_edge_crack", n, width, horizon_ratio, energy_release_rate, duration, saves, courant)
+    if not 0 < notch_length < p.width:
+        raise ValueError(f"notch_length must be in (0, width = {p.width:g}), got {notch_length!r}")
+    data = p.data("mode_iii_edge_crack")
     data["notch"], data["irreversible"] = [[[-1.0 / n, 0.5], [notch_length, 0.5]]], bool(irreversible)
     unloaded = Scene.from_dict(data, "mode_iii_edge_crack")
     stencil = Model(
@@ -123,32 +136,19 @@ def mode_iii_edge_crack(**kwargs):
     return _run_of(edge_crack_scene(**kwargs))
 
 
-def nucleation_scene(
-    *,
-    resolution: int = 24,
-    width: float = 2.0,
-    inclusion_radius: float = 0.15,
-    load_rate: float = 0.01,
-    duration: float = 14.0,
-    horizon_ratio: float = 3.0,
-    energy_release_rate: float = 0.01,
-    saves: int = 35,
-    courant: float = 0.8,
-) -> Scene:
-    """The :class:`Scene` of :func:`nucleation_plate` (same arguments)."""
-    n = _checks.integer("resolution", resolution, minimum=8)
-    for name, value in (
-        ("width", width),
-        ("inclusion_radius", inclusion_radius),
-        ("load_rate", load_rate),
-        ("duration", duration),
-    ):
+def nucleation_scene(*, inclusion_radius: float = 0.15, load_rate: float = 0.01, **plate: Any) -> Scene:
+    """The :class:`Scene` of :func:`nucleation_plate`: ``inclusion_radius`` (m, in ``(0, 0.25 H)``), ``load_rate`` (m/s, > 0).
+
+    ``plate``: the :class:`Plate` keywords; here ``resolution = 24``, ``duration = 14.0`` and ``saves = 35`` by default.
+    """
+    p = Plate(**{"resolution": 24, "duration": 14.0, "saves": 35, **plate})
+    for name, value in (("inclusion_radius", inclusion_radius), ("load_rate", load_rate)):
         _checks.positive(name, value)
     if not inclusion_radius < 0.25:
         raise ValueError(f"inclusion_radius must be < 0.25 H, got {inclusion_radius!r}")
-    data = _plate("nucleation_plate", n, width, horizon_ratio, energy_release_rate, duration, saves, courant)
+    data = p.data("nucleation_plate")
     data["mask"] = {"disks": [[0.5 * data["grid"]["size"][0], 0.5, inclusion_radius]]}
-    data["loading"] = {"collar": {"amplitude": load_rate * duration, "ramp": duration, "faces": "y"}}
+    data["loading"] = {"collar": {"amplitude": load_rate * p.duration, "ramp": p.duration, "faces": "y"}}
     return Scene.from_dict(data, "nucleation_plate")
 
 

@@ -1,4 +1,4 @@
-"""A run in chunks: :func:`peridax.simulate` called once per save, each call continuing from the last state.
+"""A run in chunks: the compiled run of :func:`peridax.simulate` called once per save, each call continuing from the last state.
 
 Chunk ``c`` covers steps ``c S .. (c + 1) S`` and is
 ``simulate(model, u_c, v_c, dt=dt, steps=S, save_every=S, start_step=c S)``. Every
@@ -24,7 +24,7 @@ from jaxtyping import Array, ArrayLike
 from .. import _checks
 from .._model import Model
 from . import _simulate as _integrate
-from ._simulate import Solution, simulate, stable_time_step  # noqa: F401  (stable_time_step: _scene uses it from here)
+from ._simulate import Solution, stable_time_step  # noqa: F401  (stable_time_step: _scene uses it from here)
 
 
 def simulate_chunks(
@@ -78,48 +78,20 @@ def simulate_chunks(
     if np.shape(work_so_far) != (2,):
         raise ValueError(f"work_so_far must be a pair (load_work, collar_work) in J, got shape {np.shape(work_so_far)}")
     _checks.finite("work_so_far", np.asarray(work_so_far, dtype=float))
-    options = dict(
-        body_force=body_force,
-        boundary_displacement=boundary_displacement,
-        irreversible=irreversible,
-        throw=throw,
-        max_displacement=max_displacement,
-        max_energy_residual=max_energy_residual,
-        adjoint=adjoint,
-    )
-    run = _integrate.prepare(
-        model,
-        u0,
-        v0,
-        dt=dt,
-        steps=steps_per_chunk,
-        save_every=steps_per_chunk,
-        history0=history0,
-        allow_unstable=allow_unstable,
-        path="simulate_chunks",
-        **options,
-    )
-    return _chunks(model, run, chunks, start_chunk, work_so_far, options)
+    options = _integrate.RunOptions.of(locals(), start_step=start_chunk * steps_per_chunk)
+    S = steps_per_chunk
+    run = _integrate.prepare(model, u0, v0, dt=dt, steps=S, save_every=S, options=options, path="simulate_chunks")
+    return _chunks(model, run, options, chunks, start_chunk, work_so_far)
 
 
-def _chunks(model: Model, run, chunks: int, start: int, work_so_far, options: dict) -> Iterator[Solution]:
-    """The chunks of a validated run (``run`` from :func:`peridax._integrate.prepare`)."""
+def _chunks(model: Model, run: _integrate.Run, options, chunks: int, start: int, work_so_far) -> Iterator[Solution]:
+    """The chunks of a validated run (``run`` from :func:`peridax.integrate._simulate.prepare`), each one compiled call."""
     S = run.save_every
     u, v, history = run.u0, run.v0, run.history0
     load_work, collar_work = work_so_far
-    for c in range(start, chunks):
-        sol = simulate(
-            model,
-            u,
-            v,
-            dt=run.dt,
-            steps=S,
-            save_every=S,
-            start_step=c * S,
-            allow_unstable=True,  # checked
-            history0=history,
-            **options,
-        )
+    for c in range(start, chunks):  # chunk c continues from the state at step c S
+        run = dataclasses.replace(run, u0=u, v0=v, history0=history, n0=jnp.asarray(c * S))
+        sol = _integrate.execute(model, run, options)
         keep = slice(0, 2) if c == 0 else slice(1, 2)
         offsets = {"load_work": load_work, "collar_work": collar_work}
         sol = _map_saves(sol, lambda name, a: (a + jnp.asarray(offsets[name], a.dtype) if name in offsets else a)[keep])  # noqa: B023 (called within this iteration)

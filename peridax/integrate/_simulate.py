@@ -9,7 +9,8 @@ bookkeeping and run health.
 
 from __future__ import annotations
 
-from collections.abc import Callable
+import dataclasses
+from collections.abc import Callable, Mapping
 from typing import Any
 
 import equinox as eqx
@@ -23,7 +24,7 @@ from ._solution import CHECKS, RunError, Solution, report
 from ._stepper import MAX_ENERGY_RESIDUAL, Limits, Rigid, check_save, solve
 from ._terms import ModelTerm
 
-__all__ = ["CHECKS", "MAX_ENERGY_RESIDUAL", "RunError", "Solution", "simulate"]
+__all__ = ["CHECKS", "MAX_ENERGY_RESIDUAL", "RunError", "RunOptions", "Solution", "simulate"]
 
 BodyForce = None | ArrayLike | Callable[[Array, Array], Array]
 
@@ -94,40 +95,43 @@ def simulate(
     Returns:
         A :class:`Solution` with saves at steps ``0, save_every, ..., steps``.
     """
-    run = prepare(
-        model,
-        u0,
-        v0,
-        dt=dt,
-        steps=steps,
-        save_every=save_every,
-        body_force=body_force,
-        boundary_displacement=boundary_displacement,
-        allow_unstable=allow_unstable,
-        throw=throw,
-        max_displacement=max_displacement,
-        max_energy_residual=max_energy_residual,
-        irreversible=irreversible,
-        start_step=start_step,
-        adjoint=adjoint,
-        history0=history0,
-    )
-    sol = _solve_jit(
-        model,
-        run.u0,
-        run.v0,
-        run.dt,
-        run.body,
-        boundary_displacement,
-        run.n_saves,
-        run.save_every,
-        run.limits,
-        run.history0,
-        run.n0,
-        adjoint,
-        "state",
-    )
-    return report(sol, throw)
+    options = RunOptions.of(locals())
+    return execute(model, prepare(model, u0, v0, dt=dt, steps=steps, save_every=save_every, options=options), options)
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class RunOptions:
+    """The options of a run beyond its model, initial data and time grid: :func:`simulate`'s keyword arguments.
+
+    Each entry point builds one from its own keyword arguments (only those it can honour) and
+    hands it to :func:`prepare`, which checks every option once; meanings, units and ranges
+    as in :func:`simulate`.
+    """
+
+    body_force: BodyForce = None
+    boundary_displacement: Callable[[Array, Array], Array] | None = None
+    allow_unstable: bool = False
+    throw: bool = True
+    max_displacement: float | None = None
+    max_energy_residual: float | None = MAX_ENERGY_RESIDUAL
+    irreversible: bool = False
+    start_step: int = 0
+    adjoint: str = "autodiff"
+    history0: ArrayLike | None = None
+
+    @classmethod
+    def of(cls, arguments: Mapping[str, Any], **given: Any) -> RunOptions:
+        """Every option from ``given`` or else from ``arguments``, an entry point's ``locals()`` (its arguments by name).
+
+        An entry point whose signature lists an option under its own name passes it on this way; one
+        that sets an option itself passes it in ``given``. An option found in neither is a
+        ``TypeError`` (a parameter renamed without its field).
+        """
+        names = [f.name for f in dataclasses.fields(cls)]
+        missing = [name for name in names if name not in given and name not in arguments]
+        if missing:
+            raise TypeError(f"RunOptions.of: no value for {missing}")
+        return cls(**{name: given[name] if name in given else arguments[name] for name in names})
 
 
 class Run(eqx.Module):
@@ -144,30 +148,15 @@ class Run(eqx.Module):
     save_every: int = eqx.field(static=True)
 
 
-def prepare(
-    model,
-    u0,
-    v0,
-    *,
-    dt,
-    steps,
-    save_every=1,
-    body_force=None,
-    boundary_displacement=None,
-    allow_unstable=False,
-    throw=True,
-    max_displacement=None,
-    max_energy_residual=MAX_ENERGY_RESIDUAL,
-    irreversible=False,
-    start_step=0,
-    adjoint="autodiff",
-    history0=None,
-    path="simulate",
-) -> Run:
-    """Every check of a run of ``model``, in one place, before any work; the inputs in the run's dtype."""
+def prepare(model, u0, v0, *, dt, steps, save_every=1, options: RunOptions, path: str = "simulate") -> Run:
+    """Every check of a run of ``model`` on the path ``path``, in one place, before any work; the inputs in the run's dtype."""
     if not isinstance(model, Model):
         raise TypeError(f"model must be a peridax.Model, got {type(model).__name__}")
-    for name, flag in (("allow_unstable", allow_unstable), ("throw", throw), ("irreversible", irreversible)):
+    for name, flag in (
+        ("allow_unstable", options.allow_unstable),
+        ("throw", options.throw),
+        ("irreversible", options.irreversible),
+    ):
         _checks.flag(name, flag)
     shape = model.grid.shape
     dtype = _checks.run_dtype({"u0": u0, "v0": v0})
@@ -175,18 +164,38 @@ def prepare(
     _checks.field("v0", v0, shape)
     steps, save_every = _checks.steps_and_saves(steps, save_every)
     dt = _checks.time_step(dt, dtype)
-    start_step = _checks.integer("start_step", start_step, minimum=0)
-    _checks.choice("adjoint", adjoint, ADJOINTS)
+    start_step = _checks.integer("start_step", options.start_step, minimum=0)
+    _checks.choice("adjoint", options.adjoint, ADJOINTS)
     if path == "simulate":  # saves u, v each time; the sweeps and decomposed runs check their own memory
         check_run_memory(model.grid, jnp.dtype(dtype).itemsize, steps // save_every, fields_per_save=2)
-    body = _body(model, body_force, dtype)
-    _collar(model, boundary_displacement, dtype)
-    if not allow_unstable:
+    body = _body(model, options.body_force, dtype)
+    _collar(model, options.boundary_displacement, dtype)
+    if not options.allow_unstable:
         _checks.stable_step(dt, lambda: stable_time_step(model), path)
-    limits = Limits.make(max_displacement, max_energy_residual, dtype)
-    hist = _initial_history(model, history0, irreversible, dtype)
+    limits = Limits.make(options.max_displacement, options.max_energy_residual, dtype)
+    hist = _initial_history(model, options.history0, options.irreversible, dtype)
     u0, v0 = jnp.asarray(u0, dtype), jnp.asarray(v0, dtype)
     return Run(u0, v0, jnp.asarray(dt, dtype), body, limits, hist, jnp.asarray(start_step), steps // save_every, save_every)
+
+
+def execute(model: Model, run: Run, options: RunOptions) -> Solution:
+    """The compiled run of ``model`` from a prepared ``run`` (:func:`prepare`), reported as ``options.throw`` asks."""
+    sol = _solve_jit(
+        model,
+        run.u0,
+        run.v0,
+        run.dt,
+        run.body,
+        options.boundary_displacement,
+        run.n_saves,
+        run.save_every,
+        run.limits,
+        run.history0,
+        run.n0,
+        options.adjoint,
+        "state",
+    )
+    return report(sol, options.throw)
 
 
 def _body(model: Model, body_force, dtype):
