@@ -76,6 +76,8 @@ def _loop(setup: _scene.Setup, writer: io.ResultsWriter, checkpoint: io.Checkpoi
     wall = time.perf_counter()
     bar = progress(setup.steps, start * S)
     cracks = CrackTrack(setup, io.load(writer.path) if checkpoint else None)
+    if checkpoint and writer.add_missing(cracks.done):  # a file written before the crack group existed
+        print(f"{writer.path}: no crack group (an older peridax wrote it); written for the {len(cracks.t)} saved saves")
     try:
         for c, part in enumerate(chunks, start=start):
             fields, diagnostics = _diagnose(setup, part)
@@ -103,7 +105,7 @@ class CrackTrack:
 
     ``speed`` of a chunk's rows uses the saves so far (a one-sided window at the newest);
     :meth:`speed` gives the final values once the run has ended. A resumed run rebuilds the
-    chain from the committed saves ``done``.
+    chain from the committed saves ``done``; their rows (``crack/<name>``) are :attr:`done`.
     """
 
     MAX_TIPS = 8  # tip rows stored per save (tip_count holds the number found)
@@ -115,10 +117,11 @@ class CrackTrack:
         self.last: CrackSet | None = None
         self.t: list[float] = []
         self.length: list[float] = []
+        self.done: dict[str, np.ndarray] = {}
         if done is not None:
             assert done.u is not None  # a results file holds u
-            for t, u in zip(np.asarray(done.t), done.u):
-                self._add(float(t), u)
+            t = [float(s) for s in np.asarray(done.t)]
+            self.done = {f"crack/{k}": v for k, v in self._rows([self._add(s, u) for s, u in zip(t, done.u)], t).items()}
 
     def _add(self, t: float, u):
         from ..fracture._crackset import crack_set
@@ -131,10 +134,12 @@ class CrackTrack:
         return last
 
     def rows(self, part) -> dict:
+        t = [float(s) for s in np.asarray(part.t)]
+        return self._rows([self._add(s, u) for s, u in zip(t, part.u)], t)
+
+    def _rows(self, sets, t: list[float]) -> dict:
         from ..fracture._cracktrack import crack_rows
 
-        t = [float(s) for s in np.asarray(part.t)]
-        sets = [self._add(s, u) for s, u in zip(t, part.u)]
         return crack_rows(sets, t, self.MAX_TIPS) | {"speed": self.speed()[-len(t) :]}
 
     def speed(self) -> np.ndarray:

@@ -188,6 +188,20 @@ class ResultsWriter:
         else:
             self._commit_in_place(series, slot)
 
+    def add_missing(self, series: dict[str, np.ndarray]) -> list[str]:
+        """Add the datasets of ``series`` the file lacks (written by an older peridax), rows of the committed saves.
+
+        One copy-and-swap commit; returns the names added (none: nothing is written).
+        """
+        missing = {k: np.asarray(v) for k, v in series.items() if k not in self._layout}
+        for name, data in missing.items():
+            if data.shape[:1] != (self.saves,):
+                raise ValueError(f"series[{name!r}]: {data.shape[:1]} rows, the file commits {self.saves} saves")
+        if missing:
+            size = os.path.getsize(self.path) + _MARGIN + sum(self.planned * v[0].nbytes for v in missing.values())
+            self._rewrite(lambda f: _create_series(f, missing, self.planned), size)
+        return sorted(missing)
+
     def set_status(self, status: str, *, rows: dict[str, np.ndarray] | None = None, **summary: Any) -> None:
         """Mark the run ``complete`` / ``failed`` (with a summary) by one copy-and-swap commit; rewrite the XDMF sidecar.
 
@@ -348,9 +362,14 @@ def _skeleton(f: h5py.File, scene_text: str, name: str, info: dict, grid: dict, 
     _dataset(f, "commits", (), np.int64)[...] = 0
 
 
-def _first_commit(f: h5py.File, series: dict, slot: dict, planned: int) -> None:
+def _create_series(f: h5py.File, series: dict, planned: int) -> None:
+    """Datasets of ``planned`` rows for ``series`` (name -> first rows), the first rows written."""
     for name, data in series.items():
         _dataset(f, name, (planned,) + data.shape[1:], data.dtype)[: data.shape[0]] = data
+
+
+def _first_commit(f: h5py.File, series: dict, slot: dict, planned: int) -> None:
+    _create_series(f, series, planned)
     for s in (0, 1):
         for name, data in slot.items():
             ds = _dataset(f, f"slots/{s}/{name}", data.shape, data.dtype)
