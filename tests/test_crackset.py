@@ -60,6 +60,22 @@ def test_length_splits_crack_length_exactly(model):
     assert np.array_equal(cs.crossing, cs.crossing & np.asarray(pdx.fracture.critical_bonds(model, u, collar=g)))
 
 
+def test_a_torn_strip_beside_the_crack_is_not_a_second_crack(model):
+    # one row of nodes just above a straight crack, 16 nodes behind the tip (more than the (eps/h)^2 = 9 of
+    # a fragment), pulled off its upper neighbours by 1.5x the longest bond's critical stretch: every bond
+    # across the strip's upper faces breaks, a second path of faces one spacing from the crack. At
+    # finite eps the jump set holds one of them, the face of the larger jump along each normal within
+    # eps: the crack set, its length and tips are those of the crack alone.
+    u, g, _ = running_crack(model, (1.0, 0.5))
+    crit = float(np.max(np.asarray(pdx.fracture.bond_critical_stretch(model))))
+    torn = np.array(u)
+    torn[6:22, N // 2] += 1.5 * crit * np.sign(torn[6:22, N // 2])
+    clean, cs = pdx.crack_set(model, u, collar=g), pdx.crack_set(model, torn, collar=g)
+    assert np.all(np.abs(torn[6:22, N // 2 + 1] - torn[6:22, N // 2]) > crit)  # the strip's upper faces past critical
+    assert np.array_equal(cs.faces, clean.faces) and np.array_equal(cs.tips, clean.tips)
+    assert cs.length == clean.length and cs.off_crack_length > clean.off_crack_length  # its broken bonds are off the crack
+
+
 def test_two_cracks_two_tips(model):
     u1, g1, l1 = running_crack(model, (0.6, 0.5))
     u2, g2, _ = running_crack(model, (0.9, 0.5), angle=math.pi)  # from the right edge, towards -x

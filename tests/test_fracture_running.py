@@ -1,8 +1,10 @@
-"""The default scene's running crack measured by the crack set, through `peridax run` (docs/fracture.md, "Running cracks").
+"""A small copy of the default scene: its running crack measured by the crack set, through `peridax run` (docs/fracture.md, "Running cracks").
 
-One run of the default scene (96^2, figures off) is shared by the tests. A copy at 48^2 and
-m = 3 is not the same crack: there the crack spreads over a band of three rows of faces
-behind the tip and the crack-set length reads 20-30% long (docs/fracture.md).
+One run is shared by the tests: the default scene file at 64^2 (the same 1 m plate, notch, load
+and m = 3; h = 1/64, eps = 3/64), figures off. Coarser copies at m = 3 are not a straight
+crack: at 48^2 and 56^2 (eps/H = 1/16, 1/18.7) a stationary jump across a vertical line of
+faces opens beside the crack (a branch), so their crack set is longer than the tip's x by
+the branch (docs/fracture.md).
 """
 
 import numpy as np
@@ -15,7 +17,8 @@ from peridax import cli, io
 @pytest.fixture(scope="module")
 def run(tmp_path_factory):
     out = tmp_path_factory.mktemp("default")
-    assert cli.main(["run", "--out", str(out), "--set", "outputs.figures=false"]) == 0
+    small = ["grid.shape=[64,64]", "material.horizon=0.046875", "outputs.figures=false"]
+    assert cli.main(["run", "--out", str(out)] + [a for item in small for a in ("--set", item)]) == 0
     return out, io.read_crack(out / io.RESULTS), io.read_info(out / io.RESULTS)
 
 
@@ -26,7 +29,7 @@ def test_crack_never_shrinks_and_its_length_is_the_tip_track(run):
     assert np.all(count[1:] == 1)  # one straight crack from the notch: one tip
     tip_x = tips[:, 0, 0]
     assert np.all(np.abs(tips[1:, 0, 1] - 0.5) < 0.02)  # on the notch's line y = 0.5 m
-    # crack-set length = tip - left edge at every save after the first (measured: within 1.3%)
+    # crack-set length = tip - left edge at every save after the first (measured: within 2.6%, at t = 1.0 s)
     np.testing.assert_allclose(length[1:], tip_x[1:], rtol=0.03)
     assert tip_x[-1] > 0.9 and tip_x[0] == pytest.approx(0.3, abs=0.011)  # from the notch tip to near the right edge
 
@@ -41,9 +44,9 @@ def test_summary_speed_is_the_slope_of_the_tip_track(run):
     assert speed[peak] == pytest.approx(slope[peak], rel=0.03)
     run_speed = np.polyfit(t[moving], crack["length"][moving], 1)[0]  # over the whole run of the crack
     assert run_speed == pytest.approx(np.polyfit(t[moving], tip_x[moving], 1)[0], rel=0.03)
-    # save by save, length - tip moves by up to 0.7% of the length (the face grid), i.e. up to
-    # 0.007 m within a 0.4 s window: 0.02 m/s (3% of c_s) between the two slopes
-    np.testing.assert_allclose(speed[moving], slope[moving], rtol=0, atol=0.02)
+    # save by save, length - tip moves by up to one face spacing (h = 1/64 m: the face grid)
+    # within a 5-save window spanning 0.4 s: up to 0.039 m/s between the two slopes (measured 0.022)
+    np.testing.assert_allclose(speed[moving], slope[moving], rtol=0, atol=(1 / 64) / 0.4)
 
 
 def test_summary_and_status(run):

@@ -10,8 +10,11 @@ model API (``model.offsets``, ``model.grid``, :func:`peridax.fracture.critical_b
   (default ``opening = 1``), or when the model's notch cuts it. Such a jump breaks every
   bond that crosses the face: the finite-eps jump set. In a smooth field a face needs
   ``|grad u| > m opening rbar / sqrt(eps)``, ``m`` times the strain that breaks the longest
-  bonds, so a process zone or a damage spot is not crack. Pieces of ``S`` shorter than
-  ``min_length`` (default ``eps``) are dropped as spots.
+  bonds, so a process zone or a damage spot is not crack. Only **ridge** faces count: a
+  face whose jump is the largest of the parallel faces within ``eps`` along its normal
+  (:func:`_ridge`), so two jumps closer than ``eps`` are one crack. From the ends of ``S``
+  it grows along ridge faces whose nearest-neighbour bond is broken. Pieces of ``S``
+  shorter than ``min_length`` (default ``2 eps``) are dropped as spots.
 * A bond **crosses** ``S`` when the cells its segment passes through (from node to node)
   are separated by a face of ``S``. The **crack length** is the Cauchy-Crofton count of
   the broken bonds that cross ``S``, ``L = sum_o c_o N_o^cross`` with the weights of
@@ -115,11 +118,13 @@ def crack_set(
     interior = _interior_corners(model, body)
     island = max(1, int((eps / h) ** 2))  # node count of a fragment: below an eps square
     clean = lambda f: _cleaned(model, f, U, exists, interior, island, min_length, radius)
-    faces = _faces(model, U, exists, crit, cut)
+    jump = _jumps(U, exists)
+    ridge = _ridge(jump, int(eps / h + 1e-9))
+    faces = _faces(model, jump, ridge, crit, cut)
     if previous is not None:
         faces = faces | _previous_faces(previous, faces.shape)
     faces = clean(faces)
-    weak = _faces(model, U, exists, float(np.min(np.asarray(bond_critical_stretch(model)))), cut)
+    weak = _faces(model, jump, ridge, float(np.min(np.asarray(bond_critical_stretch(model)))), cut)
     faces = clean(_extend(faces, weak, interior))
     if previous is not None:  # what cleaning took off an earlier crack is put back: it stays crack
         faces, broken = faces | previous.faces, broken | previous.crossing
@@ -204,11 +209,38 @@ def _extend(faces: np.ndarray, weak: np.ndarray, interior: np.ndarray) -> np.nda
     return faces
 
 
-def _faces(model: Model, U: np.ndarray, exists: np.ndarray, crit: float, cut: np.ndarray) -> np.ndarray:
-    """``(2, px, py)`` faces whose jump exceeds ``crit`` or that the notch cuts (both nodes reached by bonds)."""
-    faces = np.zeros((2,) + U.shape, dtype=bool)
-    faces[0, :-1] = (np.abs(U[1:] - U[:-1]) > crit) & exists[1:] & exists[:-1]
-    faces[1, :, :-1] = (np.abs(U[:, 1:] - U[:, :-1]) > crit) & exists[:, 1:] & exists[:, :-1]
+def _jumps(U: np.ndarray, exists: np.ndarray) -> np.ndarray:
+    """``(2, px, py)``: ``|U_{P + e_a} - U_P|`` across each face with both nodes reached by bonds, else 0."""
+    jump = np.zeros((2,) + U.shape)
+    jump[0, :-1] = np.abs(U[1:] - U[:-1]) * (exists[1:] & exists[:-1])
+    jump[1, :, :-1] = np.abs(U[:, 1:] - U[:, :-1]) * (exists[:, 1:] & exists[:, :-1])
+    return jump
+
+
+def _ridge(jump: np.ndarray, reach: int) -> np.ndarray:
+    """``(2, px, py)``: faces whose jump is the largest of the parallel faces within ``reach`` faces along their normal.
+
+    Along the normal ``e_a`` of face ``a``, the face at ``P`` beats those at ``P + k e_a``
+    (``0 < k <= reach``, strictly) and ``P - k e_a`` (or ties with them): one face per
+    ``reach``-long run of the normal, so a band of parallel faces (a wide process zone, a
+    burst of damage beside the crack) gives the one that carries the jump.
+    """
+    ridge = jump > 0
+    for a in (0, 1):
+        J = jump[a]
+        for k in range(1, reach + 1):
+            ahead, behind = np.zeros_like(J), np.zeros_like(J)
+            if a == 0:
+                ahead[:-k], behind[k:] = J[k:], J[:-k]
+            else:
+                ahead[:, :-k], behind[:, k:] = J[:, k:], J[:, :-k]
+            ridge[a] &= (J > ahead) & (J >= behind)
+    return ridge
+
+
+def _faces(model: Model, jump: np.ndarray, ridge: np.ndarray, crit: float, cut: np.ndarray) -> np.ndarray:
+    """``(2, px, py)`` ridge faces whose jump exceeds ``crit``, and the faces the notch cuts."""
+    faces = (jump > crit) & ridge
     p, (nx, ny) = model.pad, model.grid.shape
     for e in ((1, 0), (0, 1), (-1, 0), (0, -1)):  # the face between i and i + e, indexed at its lower node
         k = int(np.flatnonzero((model.offsets == e).all(axis=1))[0])
