@@ -39,11 +39,10 @@ import math
 from typing import Literal
 
 import numpy as np
-from scipy.sparse import coo_matrix
-from scipy.sparse.csgraph import connected_components
 
 from .. import _checks
 from .._model import Model
+from ._crackclean import _cleaned, _corner_graph
 from ._diagnostics import _crofton_weights, bond_critical_stretch, host_critical_bonds
 
 _SHIFT = np.array([0.3183e-3, 0.7071e-3])  # off-lattice shift: no bond passes through a corner
@@ -117,13 +116,12 @@ def crack_set(
     crit = opening * float(np.max(np.asarray(bond_critical_stretch(model))))
     interior = _interior_corners(model, body)
     island = max(1, int((eps / h) ** 2))  # node count of a fragment: below an eps square
-    clean = lambda f: _cleaned(model, f, U, exists, interior, island, min_length, radius)
     jump = _jumps(U, exists)
     ridge = _ridge(jump, int(eps / h + 1e-9))
     faces = _faces(model, jump, ridge, crit, cut)
-    if previous is not None:
-        faces = faces | _previous_faces(previous, faces.shape)
-    faces = clean(faces)
+    fixed = np.zeros_like(faces) if previous is None else _previous_faces(previous, faces.shape)
+    clean = lambda f: _cleaned(model, f, U, exists, interior, island, min_length, radius, fixed)
+    faces = clean(faces | fixed)
     weak = _faces(model, jump, ridge, float(np.min(np.asarray(bond_critical_stretch(model)))), cut)
     faces = clean(_extend(faces, weak, interior))
     if previous is not None:  # what cleaning took off an earlier crack is put back: it stays crack
@@ -252,114 +250,6 @@ def _faces(model: Model, jump: np.ndarray, ridge: np.ndarray, crit: float, cut: 
 
 def _rest(model: Model) -> dict:
     return {"collar": np.zeros(model.padded_shape)} if model.grid.boundary == "dirichlet" else {}
-
-
-def _corner_graph(faces: np.ndarray, torus: bool = False):
-    """Corner indices of each face's two ends on the ``(px + 1, py + 1)`` corner lattice (``(px, py)``, wrapped, on a torus)."""
-    cx, cy = np.asarray(faces.shape[1:]) + (not torus)
-    a, P, Q = np.nonzero(faces)
-    start = np.stack([P + (a == 0), Q + (a == 1)], axis=1)
-    end = start + np.stack([(a == 1), (a == 0)], axis=1)
-    flat = lambda c: (c[:, 0] % cx) * cy + c[:, 1] % cy
-    return (a, P, Q), flat(start), flat(end), int(cx * cy)
-
-
-def _cleaned(model, faces, U, exists, interior, island: int, min_length: float, spur: float) -> np.ndarray:
-    """Join fragments and prune spots and spurs until nothing changes (each pass can expose more)."""
-    for _ in range(int(faces.sum()) + 1):
-        out = _pruned(model, _join_islands(faces, U, exists, island), interior, min_length, spur)
-        if np.array_equal(out, faces):
-            break
-        faces = out
-    return faces
-
-
-def _join_islands(faces: np.ndarray, U: np.ndarray, exists: np.ndarray, largest: int) -> np.ndarray:
-    """Join each fragment (at most ``largest`` nodes cut off by ``faces``) to the side it moves with.
-
-    Two paths of faces around a few detached nodes are one crack: of the fragment's faces towards
-    the body (not towards another fragment), those to neighbours whose ``u`` is within half the
-    fragment's largest jump of its closest neighbour's are dropped, so the crack passes on the
-    other side of it.
-    """
-    px, py = U.shape
-    node = np.arange(px * py).reshape(px, py)
-    links = [(~faces[0, :-1] & exists[1:] & exists[:-1], node[:-1], node[1:])]
-    links.append((~faces[1, :, :-1] & exists[:, 1:] & exists[:, :-1], node[:, :-1], node[:, 1:]))
-    i, j = (np.concatenate([a[m] for m, a, _ in links]), np.concatenate([b[m] for m, _, b in links]))
-    _, label = connected_components(coo_matrix((np.ones(len(i)), (i, j)), shape=(px * py,) * 2), directed=False)
-    small = (np.bincount(label)[label] <= largest) & exists.reshape(-1)
-    if not small.any():
-        return faces
-    a, P, Q = np.nonzero(faces)
-    lo = P * py + Q
-    hi = np.where(a == 0, lo + py, lo + 1)
-    u = U.reshape(-1)
-    out = faces.copy()
-    for c in np.unique(label[small]):
-        inside = label[lo] == c
-        outer = np.where(inside, hi, lo)
-        side = (inside != (label[hi] == c)) & ~small[outer]  # faces towards the body, not another fragment
-        if not side.any():
-            continue
-        jump = np.abs(u[outer[side]] - u[np.where(inside, lo, hi)[side]])
-        near = np.abs(u[outer[side]] - u[outer[side][np.argmin(jump)]]) < 0.5 * jump.max()
-        out[a[side][near], P[side][near], Q[side][near]] = False
-    return out
-
-
-def _pruned(model: Model, faces: np.ndarray, interior: np.ndarray, min_length: float, spur: float) -> np.ndarray:
-    """:func:`_prune` on the padded grid, or on the torus (then copied into the padding) for a periodic model."""
-    if model.grid.boundary != "periodic":
-        return _prune(model, faces, interior, min_length, spur)
-    p, (nx, ny) = model.pad, model.grid.shape
-    torus = _prune(model, faces[:, p : p + nx, p : p + ny], interior[p : p + nx, p : p + ny], min_length, spur, torus=True)
-    return np.pad(torus, ((0, 0), (p, p), (p, p)), mode="wrap")
-
-
-def _prune(
-    model: Model, faces: np.ndarray, interior: np.ndarray, min_length: float, spur: float, torus: bool = False
-) -> np.ndarray:
-    """Drop the pieces of the crack set with fewer than ``min_length / h`` faces in ``D``, then its spurs.
-
-    A spur is a chain of at most ``spur / h`` faces from a tip to a branch point: a branch
-    no longer than the process zone's radius.
-    """
-    if not faces.any() or min_length <= 0:
-        return faces
-    (a, P, Q), s, e, n = _corner_graph(faces, torus)
-    graph = coo_matrix((np.ones(len(s)), (s, e)), shape=(n, n))
-    _, label = connected_components(graph, directed=False)
-    p, (nx, ny) = (0, faces.shape[1:]) if torus else (model.pad, model.grid.shape)
-    inside = (P >= p) & (P < p + nx) & (Q >= p) & (Q < p + ny)
-    count = np.bincount(label[s], weights=inside, minlength=n)
-    keep = count[label[s]] * model.grid.spacing >= min_length
-    keep &= ~_spurs(s, e, interior.reshape(-1), int(spur / model.grid.spacing))
-    out = np.zeros_like(faces)
-    out[a[keep], P[keep], Q[keep]] = True
-    return out
-
-
-def _spurs(s: np.ndarray, e: np.ndarray, interior: np.ndarray, longest: int) -> np.ndarray:
-    """Faces on chains of at most ``longest`` faces from an interior end corner to a corner of degree >= 3."""
-    around: dict[int, list[tuple[int, int]]] = {}
-    for f, (c0, c1) in enumerate(zip(s.tolist(), e.tolist())):
-        around.setdefault(c0, []).append((c1, f))
-        around.setdefault(c1, []).append((c0, f))
-    spur = np.zeros(len(s), dtype=bool)
-    for start, links in around.items():
-        if len(links) != 1 or not interior[start]:
-            continue
-        chain: list[int] = []
-        corner, face = links[0]
-        while len(chain) <= longest:
-            chain.append(face)
-            if len(around[corner]) != 2:
-                break
-            corner, face = next(link for link in around[corner] if link[1] != face)
-        if len(around[corner]) >= 3 and len(chain) <= longest:
-            spur[chain] = True
-    return spur
 
 
 def _interior_corners(model: Model, body: np.ndarray) -> np.ndarray:
