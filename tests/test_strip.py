@@ -2,6 +2,7 @@
 
 import math
 
+import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -107,22 +108,26 @@ def test_notched_strip_scene():
     assert np.array_equal(cut, crosses & (x_cross < 0.5 + 1 / 84))  # the tip off every crossing point
 
 
-def _onset_growth(n, load):
-    """Crack-set growth (m) per second of the notched strip (length 3, notch to x = 1) at ``load * U_c,h``, n nodes across."""
-    model, collar, _ = pdx.fracture.notched_strip(_material(3 / n), nodes=n, length=3.0, notch_length=1.0, load=load)
-    every = int(math.ceil(1.0 / (0.8 * float(model.stable_time_step()))))  # dt <= 0.8 of the stable step, 1 save per s
+def _onset_growth(n, loads):
+    """Crack-set growth (m) of the notched strip (length 3, notch to x = 1) at each of ``loads`` (in U_c,h), n nodes
+    across, one save per s: the loads differ only in the collar's peak, an array, so the runs share one compile."""
+    model, collar, _ = pdx.fracture.notched_strip(_material(3 / n), nodes=n, length=3.0, notch_length=1.0, load=loads[0])
+    every = int(math.ceil(1.0 / (0.8 * float(model.stable_time_step()))))  # dt <= 0.8 of the stable step
     zero = jnp.zeros(model.grid.shape)
-    run = {"dt": 1.0 / every, "steps": 15 * every, "save_every": every, "boundary_displacement": collar}
-    sol = pdx.simulate(model, zero, zero, irreversible=True, **run)
-    track = pdx.fracture.track_tips(model, sol.u, sol.t, collar=collar, irreversible=True)
-    return np.asarray(sol.t), track["length"] - track["length"][0], float(model.material.horizon)
+    growth = []
+    for load in loads:
+        load_collar = eqx.tree_at(lambda c: c.peak, collar, collar.peak * (load / loads[0]))
+        run = {"dt": 1.0 / every, "steps": 15 * every, "save_every": every, "boundary_displacement": load_collar}
+        sol = pdx.simulate(model, zero, zero, irreversible=True, **run)
+        track = pdx.fracture.track_tips(model, sol.u, sol.t, collar=load_collar, irreversible=True)
+        growth.append(track["length"] - track["length"][0])
+    return np.asarray(sol.t), growth, float(model.material.horizon)
 
 
 def test_simulated_onset_brackets_the_derived_threshold():
     # n = 16 is the smallest resolution (even n) at which 1% below U_c,h the tip stops within 2 eps
     # of the notch (the process zone; at n = 8, 10, 12 it moves 2.3, 2.3, 2.0 eps before it stops)
-    t, below, eps = _onset_growth(16, 0.99)
-    _, above, _ = _onset_growth(16, 1.01)
+    t, (below, above), eps = _onset_growth(16, (0.99, 1.01))
     hold = t >= 12.0  # the ramp ends at 9.5 s
     assert np.ptp(below[hold]) == 0 and 0 < below[-1] < 2 * eps  # the process zone forms, then nothing grows
     assert above[-1] > 1.0 and above[-1] - above[hold][0] > 0.5  # the crack runs on through the hold

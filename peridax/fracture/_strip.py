@@ -203,6 +203,23 @@ def _stretch_ratio(column: Model, load: float, u: np.ndarray) -> float:
     return float(np.max(np.abs(eta) / crit[:, None]))
 
 
+class StripCollar(eqx.Module):
+    """The strip's collar displacement ``g(t, x) = peak (1 - cos(pi min(t / ramp_time, 1))) / 2 s(x)`` (m).
+
+    ``peak`` (m, an array: a new value needs no new compile), ``shape`` the profile ``s`` at the
+    collar's nodes, ``ramp_time`` (s).
+    """
+
+    peak: jax.Array
+    shape: jax.Array
+    ramp_time: float = eqx.field(static=True)
+
+    def __call__(self, t, _x):
+        dtype = jnp.result_type(t, float)  # the run's dtype
+        ramp = 0.5 * (1.0 - jnp.cos(jnp.pi * jnp.minimum(t / self.ramp_time, 1.0)))
+        return (self.peak.astype(dtype) * ramp) * self.shape.astype(dtype)
+
+
 def notched_strip(
     material,
     *,
@@ -222,7 +239,9 @@ def notched_strip(
     ramp, then held), ``s = +1`` above, ``-1`` below, ``sign(y - H/2)`` on the left (the notch
     opened) and the uncracked equilibrium column ``u_0 / U_c,h`` of :func:`strip_threshold` on the
     right. ``threshold`` is :func:`strip_threshold` of the model. ``load`` is ``U_max / U_c,h``
-    (> 0); lengths in m, ``ramp_time`` in s.
+    (> 0); lengths in m, ``ramp_time`` in s. The collar is a :class:`StripCollar`, whose peak is an
+    array: runs at other loads, ``eqx.tree_at(lambda c: c.peak, collar, new_peak)``, reuse one compiled
+    :func:`peridax.simulate`.
     """
     n = _checks.integer("nodes", nodes, minimum=8)
     for name, value in (("height", height), ("load", load), ("ramp_time", ramp_time)):
@@ -239,10 +258,5 @@ def notched_strip(
     rows = np.clip(np.floor(x[..., 1] / h).astype(int), 0, n - 1)
     side = np.where(x[..., 0] < 0, np.sign(x[..., 1] - 0.5 * height), threshold["uncracked"][rows] / threshold["load"])
     shape = jnp.asarray(np.where(x[..., 1] > height, 1.0, np.where(x[..., 1] < 0, -1.0, side)))
-    peak = load * threshold["load"]
-
-    def collar(t, _x):
-        ramp = 0.5 * (1.0 - jnp.cos(jnp.pi * jnp.minimum(t / ramp_time, 1.0)))
-        return (peak * ramp) * shape.astype(jnp.result_type(t, float))
-
+    collar = StripCollar(jnp.asarray(load * threshold["load"]), shape, float(ramp_time))
     return model, collar, threshold
