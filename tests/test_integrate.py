@@ -1,3 +1,4 @@
+import functools
 import math
 
 import jax
@@ -217,6 +218,7 @@ def test_bad_simulate_input(bad, exc, match):
         pdx.simulate(model, kwargs.pop("u0"), kwargs.pop("v0"), **kwargs)
 
 
+@functools.cache  # two tests read the dirichlet runs: one compile and run of each
 def _irreversible_runs(boundary, collar):
     """One irreversible simulate of 40 steps and the same run as 4 chunks of 10 (bonds break: history > 0)."""
     from peridax.integrate._chunks import concatenate
