@@ -26,6 +26,7 @@ import jax.numpy as jnp
 from jax.flatten_util import ravel_pytree
 
 from .._model import Model, _cast
+from . import _fused
 
 
 @eqx.filter_custom_vjp
@@ -96,7 +97,10 @@ def _cotangents(model: Model, u, lam, flags):
 
 
 def force_function(model: Model, adjoint: str):
-    """``u -> F(u)`` for ``simulate``'s steps: ``model.force`` or its ``"symmetric"``-adjoint twin."""
-    if adjoint == "symmetric":
+    """``u -> F(u)`` for ``simulate``'s steps: ``model.force``, its ``"symmetric"``-adjoint twin (also the first
+    force of a ``"reversible"`` run; its steps are :mod:`peridax.integrate._reversible`'s) or its ``"fused"`` twin."""
+    if adjoint in ("symmetric", "reversible"):
         return lambda u: symmetric_force((model, u))
+    if adjoint == "fused":
+        return lambda u: _fused.fused_force((model, u))
     return model.force

@@ -18,6 +18,7 @@ from jaxtyping import Array, ArrayLike, Float
 
 from .. import _checks, _compile
 from .._model import Model
+from . import _reversible
 from ._memory import check_run_memory
 from ._solution import CHECKS, RunError, Solution, report
 from ._stepper import MAX_ENERGY_RESIDUAL, Limits, Rigid, check_save, solve
@@ -28,7 +29,7 @@ __all__ = ["CHECKS", "MAX_ENERGY_RESIDUAL", "RunError", "Solution", "simulate"]
 BodyForce = None | ArrayLike | Callable[[Array, Array], Array]
 
 # how reverse mode goes through the force (peridax._adjoint)
-ADJOINTS = ("autodiff", "symmetric")
+ADJOINTS = ("autodiff", "symmetric", "reversible", "fused")
 _Limits = Limits  # the former name (benchmarks/health.py)
 
 
@@ -177,6 +178,7 @@ def prepare(
     dt = _checks.time_step(dt, dtype)
     start_step = _checks.integer("start_step", start_step, minimum=0)
     _checks.choice("adjoint", adjoint, ADJOINTS)
+    _reversible.check(adjoint, irreversible, boundary_displacement, body_force)
     if path == "simulate":  # saves u, v each time; the sweeps and decomposed runs check their own memory
         check_run_memory(model.grid, jnp.dtype(dtype).itemsize, steps // save_every, fields_per_save=2)
     body = _body(model, body_force, dtype)

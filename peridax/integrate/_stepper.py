@@ -42,6 +42,7 @@ import numpy as np
 from jaxtyping import Array
 
 from .. import _checks
+from . import _reversible
 from ._solution import Solution, initial_input, put_in
 
 SAVES = ("state", "energies", "u", "uv", "norm")
@@ -253,11 +254,14 @@ def solve(
     Traceable (``jit``, ``vmap``, ``grad``, ``shard_map``); validation is the wrappers' job.
     """
     stepper = Stepper(term, dt, jnp.asarray(0) if n0 is None else n0, limits, rigid)
+    reversible = getattr(term, "adjoint", None) == "reversible"  # reverse mode steps back (peridax.integrate._reversible)
 
-    @jax.checkpoint
     def chunk(carry, c):
         state, (energy0, start, running) = carry  # E(0), what the run started with, the work done so far
-        state, _ = jax.lax.scan(lambda s, n: (stepper.step(s, n), None), state, c * save_every + jnp.arange(save_every))
+        if reversible:
+            state = _reversible.advance(stepper, state, c * save_every, save_every)
+        else:
+            state, _ = jax.lax.scan(lambda s, n: (stepper.step(s, n), None), state, c * save_every + jnp.arange(save_every))
         saved = stepper.observe(state, (c + 1) * save_every, save)
         if limits.energy is not None:
             energies = saved[3]
@@ -271,7 +275,7 @@ def solve(
     state = stepper.init(u0, v0, history0)
     first = stepper.observe(state, jnp.asarray(0), save)
     energy0 = (None,) * 3 if first[3] is None else (_total(first[3]), initial_input(*first[3][:3]), jnp.zeros_like(first[3][0]))
-    (state, _), rest = jax.lax.scan(chunk, (state, energy0), jnp.arange(n_saves))
+    (state, _), rest = jax.lax.scan(chunk if reversible else jax.checkpoint(chunk), (state, energy0), jnp.arange(n_saves))
     t, u, v, energies, observed = jax.tree.map(lambda a, b: jnp.concatenate([a[None], b]), first, rest)
     kept = (
         dict(zip(("kinetic", "potential", "work", "load_work", "collar_work", "dissipated"), energies))
