@@ -28,7 +28,7 @@ __all__ = ["CHECKS", "MAX_ENERGY_RESIDUAL", "RunError", "Solution", "simulate"]
 
 BodyForce = None | ArrayLike | Callable[[Array, Array], Array]
 
-# how reverse mode goes through the force (peridax._adjoint)
+# how derivatives go through a run (peridax.integrate._adjoint, _reversible, _fused)
 ADJOINTS = ("autodiff", "symmetric", "reversible", "fused")
 _Limits = Limits  # the former name (benchmarks/health.py)
 
@@ -86,11 +86,17 @@ def simulate(
         history0: initial per-bond history ``kappa`` ``(K, nx, ny)`` of an irreversible run
             (``Solution.history`` of the run that got to ``u0``); zero (no bond broken) when ``None``.
             Needs ``irreversible=True``.
-        adjoint: how reverse mode goes through the force: ``"autodiff"`` (JAX's own rules;
-            forward and reverse mode) or ``"symmetric"`` (reverse mode only: the cotangent of each
-            force evaluation is a forward-mode product, since ``dF/du`` is symmetric; see
-            :mod:`peridax._adjoint`; gradients 1.9-2.0x cheaper, ``benchmarks/gradient.py``). Runs with a moving collar or
-            ``irreversible=True`` differentiate their force by ``"autodiff"`` either way.
+        adjoint: how derivatives go through the run: ``"autodiff"`` (JAX's own rules; forward and
+            reverse mode); ``"symmetric"`` (reverse mode only: the cotangent of each force evaluation
+            is a forward-mode product, since ``dF/du`` is symmetric; :mod:`peridax.integrate._adjoint`);
+            ``"reversible"`` (reverse mode only: velocity Verlet stepped back from each save,
+            ``p_n = p_{n+1} - dt a_{n+1}``, ``u_n = u_{n+1} - dt p_n`` with ``p = v + dt a / 2``, one
+            pass of ``F`` and ``(dF/du) lam`` per step back, nothing stored between saves;
+            :mod:`peridax.integrate._reversible`; refused with ``irreversible=True``, a
+            ``boundary_displacement`` or a time-dependent ``body_force``); ``"fused"`` (forward mode
+            only: the force's JVP rule computes two tangents per bond pass; :mod:`peridax.integrate._fused`).
+            ``benchmarks/gradient.py`` measures each. Runs with a moving collar or ``irreversible=True``
+            differentiate their force by ``"autodiff"`` under ``"symmetric"`` and ``"fused"``.
 
     Returns:
         A :class:`Solution` with saves at steps ``0, save_every, ..., steps``.
