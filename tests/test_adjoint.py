@@ -129,7 +129,7 @@ def test_packed_pass_equals_force_its_jvp_and_parameter_cotangents(name):
 
 
 def _loss(adjoint, theta, u0, v0, body, model, steps=24, save_every=8):
-    fp0, finf, density, dt = theta
+    fp0, finf, density, dt = (jnp.asarray(t) for t in theta)
     mo = eqx.tree_at(
         lambda m: (m.material.potential.fp0, m.material.potential.finf, m.material.density), model, (fp0, finf, density)
     )
