@@ -15,7 +15,7 @@ they are differentiated their path goes through JAX's reverse mode. The density 
 Measured (``benchmarks/gradient.py --kernels-only``): the force's VJP costs 2.4x a force this way against 7.4x.
 
 ``jax.custom_vjp`` rules out forward mode: ``jax.jvp``/``jax.jacfwd`` through a run with
-``adjoint="symmetric"`` raise JAX's error; use the default ``adjoint="autodiff"`` for those.
+``adjoint="symmetric"`` raise JAX's error; use ``adjoint="autodiff"`` or ``"fused"`` for those.
 """
 
 from __future__ import annotations

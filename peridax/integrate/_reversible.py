@@ -187,7 +187,7 @@ def _step_back(stepper, flags, carry):
         force = model.force(u1)
         product, potential_bar = _adjoint._cotangents(model, u1, lam, jax.tree.map(lambda _: True, model.material.potential))
         potential = (potential_bar.fp0, potential_bar.finf)
-    a1 = stepper.acceleration(force, term.load(stepper.time(jnp.asarray(0))))
+    a1 = stepper.acceleration(force, term.load(stepper.time(jnp.asarray(0))))  # b: None or constant (checked)
     p0 = p1 - dt * a1
     u0 = u1 - dt * p0
     u_total = u_bar + product
