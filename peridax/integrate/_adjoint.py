@@ -97,9 +97,10 @@ def _cotangents(model: Model, u, lam, flags):
 
 
 def force_function(model: Model, adjoint: str):
-    """``u -> F(u)`` for ``simulate``'s steps: ``model.force``, its ``"symmetric"``-adjoint twin (also the first
-    force of a ``"reversible"`` run; its steps are :mod:`peridax.integrate._reversible`'s) or its ``"fused"`` twin."""
-    if adjoint in ("symmetric", "reversible"):
+    """``u -> F(u)`` for ``simulate``'s steps: ``model.force`` (also the one force outside the steps of a
+    ``"reversible"`` run, at ``u0``; its steps are :mod:`peridax.integrate._reversible`'s), its ``"symmetric"``-adjoint
+    twin or its ``"fused"`` twin."""
+    if adjoint == "symmetric":
         return lambda u: symmetric_force((model, u))
     if adjoint == "fused":
         return lambda u: _fused.fused_force((model, u))
