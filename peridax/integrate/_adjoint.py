@@ -15,7 +15,7 @@ they are differentiated their path goes through JAX's reverse mode. The density 
 Measured (``benchmarks/gradient.py --kernels-only``): the force's VJP costs 2.4x a force this way against 7.4x.
 
 ``jax.custom_vjp`` rules out forward mode: ``jax.jvp``/``jax.jacfwd`` through a run with
-``adjoint="symmetric"`` raise JAX's error; use the default ``adjoint="autodiff"`` for those.
+``adjoint="symmetric"`` raise JAX's error; use ``adjoint="autodiff"`` or ``"fused"`` for those.
 """
 
 from __future__ import annotations
@@ -26,6 +26,7 @@ import jax.numpy as jnp
 from jax.flatten_util import ravel_pytree
 
 from .._model import Model, _cast
+from . import _fused
 
 
 @eqx.filter_custom_vjp
@@ -96,7 +97,11 @@ def _cotangents(model: Model, u, lam, flags):
 
 
 def force_function(model: Model, adjoint: str):
-    """``u -> F(u)`` for ``simulate``'s steps: ``model.force`` or its ``"symmetric"``-adjoint twin."""
+    """``u -> F(u)`` for ``simulate``'s steps: ``model.force`` (also the one force outside the steps of a
+    ``"reversible"`` run, at ``u0``; its steps are :mod:`peridax.integrate._reversible`'s), its ``"symmetric"``-adjoint
+    twin or its ``"fused"`` twin."""
     if adjoint == "symmetric":
         return lambda u: symmetric_force((model, u))
+    if adjoint == "fused":
+        return lambda u: _fused.fused_force((model, u))
     return model.force

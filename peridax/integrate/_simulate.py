@@ -19,6 +19,7 @@ from jaxtyping import Array, ArrayLike, Float
 
 from .. import _checks, _compile
 from .._model import Model
+from . import _reversible
 from ._memory import check_run_memory
 from ._solution import CHECKS, RunError, Solution, report
 from ._stepper import MAX_ENERGY_RESIDUAL, Limits, Rigid, check_save, solve
@@ -28,8 +29,8 @@ __all__ = ["CHECKS", "MAX_ENERGY_RESIDUAL", "RunError", "RunOptions", "Solution"
 
 BodyForce = None | ArrayLike | Callable[[Array, Array], Array]
 
-# how reverse mode goes through the force (peridax._adjoint)
-ADJOINTS = ("autodiff", "symmetric")
+# how derivatives go through a run (peridax.integrate._adjoint, _reversible, _fused)
+ADJOINTS = ("autodiff", "symmetric", "reversible", "fused")
 _Limits = Limits  # the former name (benchmarks/health.py)
 
 
@@ -86,11 +87,17 @@ def simulate(
         history0: initial per-bond history ``kappa`` ``(K, nx, ny)`` of an irreversible run
             (``Solution.history`` of the run that got to ``u0``); zero (no bond broken) when ``None``.
             Needs ``irreversible=True``.
-        adjoint: how reverse mode goes through the force: ``"autodiff"`` (JAX's own rules;
-            forward and reverse mode) or ``"symmetric"`` (reverse mode only: the cotangent of each
-            force evaluation is a forward-mode product, since ``dF/du`` is symmetric; see
-            :mod:`peridax._adjoint`; gradients 1.9-2.0x cheaper, ``benchmarks/gradient.py``). Runs with a moving collar or
-            ``irreversible=True`` differentiate their force by ``"autodiff"`` either way.
+        adjoint: how derivatives go through the run: ``"autodiff"`` (JAX's own rules; forward and
+            reverse mode); ``"symmetric"`` (reverse mode only: the cotangent of each force evaluation
+            is a forward-mode product, since ``dF/du`` is symmetric; :mod:`peridax.integrate._adjoint`);
+            ``"reversible"`` (reverse mode only: velocity Verlet stepped back from each save,
+            ``p_n = p_{n+1} - dt a_{n+1}``, ``u_n = u_{n+1} - dt p_n`` with ``p = v + dt a / 2``, one
+            pass of ``F`` and ``(dF/du) lam`` per step back, nothing stored between saves;
+            :mod:`peridax.integrate._reversible`; refused with ``irreversible=True``, a
+            ``boundary_displacement`` or a time-dependent ``body_force``); ``"fused"`` (forward mode
+            only: the force's JVP rule computes two tangents per bond pass; :mod:`peridax.integrate._fused`).
+            ``benchmarks/gradient.py`` measures each. Runs with a moving collar or ``irreversible=True``
+            differentiate their force by ``"autodiff"`` under ``"symmetric"`` and ``"fused"``.
 
     Returns:
         A :class:`Solution` with saves at steps ``0, save_every, ..., steps``.
@@ -166,6 +173,7 @@ def prepare(model, u0, v0, *, dt, steps, save_every=1, options: RunOptions, path
     dt = _checks.time_step(dt, dtype)
     start_step = _checks.integer("start_step", options.start_step, minimum=0)
     _checks.choice("adjoint", options.adjoint, ADJOINTS)
+    _reversible.check(options.adjoint, options.irreversible, options.boundary_displacement, options.body_force)
     if path == "simulate":  # saves u, v each time; the sweeps and decomposed runs check their own memory
         check_run_memory(model.grid, jnp.dtype(dtype).itemsize, steps // save_every, fields_per_save=2)
     body = _body(model, options.body_force, dtype)
