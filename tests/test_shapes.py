@@ -28,8 +28,8 @@ WORKFLOW = textwrap.dedent(
     import jax.numpy as jnp
     import numpy as np
 
-    n = 12
-    mat = pdx.Material(pdx.Exponential(fp0=1.0, finf=0.05), pdx.Linear(), horizon=3.0 / n)
+    n = 8  # the smallest grid that holds the notch; a 2-node horizon keeps the stencil (and each compile) small
+    mat = pdx.Material(pdx.Exponential(fp0=1.0, finf=0.05), pdx.Linear(), horizon=2.0 / n)
     periodic = pdx.Model(mat, pdx.Grid((n, n), 1.0 / n, "periodic"))
     notched = pdx.Model(mat, pdx.Grid((n, n), 1.0 / n, "dirichlet"), notch=[[-0.1, 0.5], [0.4, 0.5]])
     x = periodic.grid.coordinates()
@@ -43,7 +43,7 @@ WORKFLOW = textwrap.dedent(
     mat.dispersion(jnp.array([1.0, 2.0]))
     pdx.damage(periodic, u), pdx.crack_length(periodic, u), pdx.lefm_energy(periodic, u)
     pdx.crack_set(notched, u, collar=jnp.zeros(notched.padded_shape))
-    pdx.horizon_sweep(mat, periodic.grid, [2.0 / n, 3.0 / n], u, jnp.zeros_like(u), dt=0.4 * dt, steps=2, save="norm")
+    pdx.horizon_sweep(mat, periodic.grid, [1.5 / n, 2.0 / n], u, jnp.zeros_like(u), dt=0.4 * dt, steps=2, save="norm")
     pdx.calibrate(shear_modulus=1.0, wave_speed=1.0, energy_release_rate=0.01, horizon=0.1)
     try:
         periodic.force(jnp.zeros(n))
@@ -57,6 +57,8 @@ WORKFLOW = textwrap.dedent(
 
 
 def test_the_annotated_workflow_passes_jaxtypings_checks():
-    env = {**os.environ, "PYTHONPATH": str(ROOT), "JAX_PLATFORMS": "cpu"}
+    # the checks are of dtypes and shapes, not of numbers: XLA's cheapest compile is enough
+    fast_compile = "--xla_backend_optimization_level=0 --xla_llvm_disable_expensive_passes=true"
+    env = {**os.environ, "PYTHONPATH": str(ROOT), "JAX_PLATFORMS": "cpu", "XLA_FLAGS": fast_compile}
     out = subprocess.run([sys.executable, "-c", WORKFLOW], capture_output=True, text=True, env=env, timeout=600)
     assert out.returncode == 0 and out.stdout.strip().endswith("checked"), out.stderr[-4000:]
