@@ -106,6 +106,11 @@ def implied_speed_error(l2: float) -> float:
     return max(abs((turns + math.acos(min(1.0, max(-1.0, math.cos(phi) + s * l2)))) / phi - 1) for s in (1, -1))
 
 
+def cost_fields(costs: dict) -> dict:
+    """The advisor's cost model per dtype (``peridax.limit._pilot.Cost``) as JSON: rate, and the call's and a save's cost."""
+    return {"rate": {d: c.rate for d, c in costs.items()}, "cost": {d: c.__dict__ for d, c in costs.items()}}
+
+
 def setting(c) -> dict:
     return {"m": c.m, "grid": list(c.shape), "quadrature": c.quadrature, "dt_fraction": c.dt_fraction, "dtype": c.dtype}
 
@@ -155,7 +160,7 @@ def wave_study(pareto_rows: list[dict]) -> dict:
     rows, rate, pilots = [], None, []
     for target in WAVE_TARGETS:
         rec = _advise.recommend(scene, target, dtypes=("float32", "float64"), rate=rate)
-        rate, pilots = rate or rec.rate, pilots + [p.__dict__ for p in rec.pilots]
+        rate, pilots = rate or rec.cost, pilots + [p.__dict__ for p in rec.pilots]
         c, ((name, value),) = rec.best, target.items()
         mine = run(c.m, c.quadrature, c.dt_fraction, c.dtype, c.shape)
         points = pareto_candidates(pareto_rows, name, value)
@@ -175,7 +180,7 @@ def wave_study(pareto_rows: list[dict]) -> dict:
         best = min(met, key=lambda p: p["wall_s"]) if met else None
         rows.append({**row_of(c, runs[mine]["measured"], walls[mine], target, best), "pareto_timed": timed})
         print_row("wave", rows[-1])
-    return {"scene": "standing_wave, " + ", ".join(WAVE), "rate": rate, "pilots": pilots, "rows": rows}
+    return {"scene": "standing_wave, " + ", ".join(WAVE), **cost_fields(rate), "pilots": pilots, "rows": rows}
 
 
 def crack_measures(setup, sol, ref_track, origin, length) -> dict:
@@ -196,7 +201,7 @@ def crack_study() -> dict:
         rec = _advise.recommend(
             scene, target, dtypes=("float32",), ratios=RATIOS, fractions=FRACTIONS, quadratures=(q,), rate=rate
         )
-        rate, pilots, recs = rate or rec.rate, pilots + [p.__dict__ for p in rec.pilots], recs + [rec]
+        rate, pilots, recs = rate or rec.cost, pilots + [p.__dict__ for p in rec.pilots], recs + [rec]
     ref_setup = _advise._setup(scene, REFERENCE[0], q)
     start = time.perf_counter()
     ref_sol = runner(ref_setup, "float32", REFERENCE[1])[1]  # one run: the reference needs no timing
@@ -239,7 +244,7 @@ def crack_study() -> dict:
     return {
         "scene": "mode3_edge_crack, " + ", ".join(CRACK),
         "reference": reference,
-        "rate": rate,
+        **cost_fields(rate),
         "pilots": pilots,
         "sweep": sweep,
         "rows": rows,

@@ -22,8 +22,8 @@ def wave():
 
 
 def test_wave_speed_recommendation_meets_its_target_in_a_run(wave):
-    target = 0.005
-    rec = pdx.limit.recommend(wave, {"wave_speed": target}, **FAST)
+    target = 0.005  # met at m = 2 (16², dt = 0.9 stable): the m = 3 candidates would only cost a build
+    rec = pdx.limit.recommend(wave, {"wave_speed": target}, **{**FAST, "ratios": (2,)})
     best = rec.best
     assert best.errors["wave_speed"] <= target
     setup = pdx.scene.load("standing_wave", SMALL + best.overrides()).build()
@@ -39,6 +39,35 @@ def test_wave_speed_recommendation_meets_its_target_in_a_run(wave):
     # measured phase speed against the continuum's: within the target, and within 2% of the predicted error
     assert np.all(np.abs(measured / w - 1) <= target)
     np.testing.assert_allclose(np.abs(measured / w - 1), best.errors["wave_speed"], rtol=0.02)
+
+
+@pytest.mark.parametrize("extra", [0, 1])
+def test_the_cost_fit_recovers_synthetic_timings_exactly(extra):
+    # t = t_call + steps t_step + saves t_save, sampled at the pilot's three calls (and one more):
+    # least squares on exact data recovers the three to round-off
+    t_call, t_step, t_save, bonds = 0.031, 2.5e-4, 6.2e-4, 16 * 16 * 12
+    shapes = [(100, 1), (200, 1), (100, 10), (300, 30)][: 3 + extra]
+    cost = _pilot.fit_cost([(n, k, t_call + n * t_step + k * t_save) for n, k in shapes], bonds)
+    assert cost.call_s == pytest.approx(t_call, rel=1e-10)
+    assert cost.rate == pytest.approx(bonds / t_step, rel=1e-10)
+    assert cost.save_steps == pytest.approx(t_save / t_step, rel=1e-10)
+    assert cost.seconds(4 * bonds, 50, 5) == pytest.approx(t_call + 4 * (50 * t_step + 5 * t_save), rel=1e-10)
+    with pytest.raises(ValueError, match="need three calls with independent"):
+        _pilot.fit_cost([(100, 1, 0.1), (200, 2, 0.2), (300, 3, 0.3)], bonds)
+
+
+def test_bond_rates_measure_a_positive_finite_cost_and_the_candidates_use_it(wave):
+    setup = pdx.limit._advise._setup(wave, 2, "full_compatible")  # one dtype: each (steps, saves) compiles
+    costs, pilots = _pilot.bond_rates(setup, ("float64",), steps=20, seconds=0.0, rounds=3)
+    assert set(costs) == {"float64"} and len(pilots) == 3
+    for c in costs.values():
+        assert math.isfinite(c.rate) and c.rate > 0
+        assert math.isfinite(c.call_s) and c.call_s >= 0 and math.isfinite(c.save_steps) and c.save_steps >= 0
+    assert all(p.wall_s > 0 and p.shape == (16, 16) for p in pilots)
+    rec = pdx.limit.recommend(wave, {"wave_speed": 0.05}, **{**FAST, "ratios": (2,), "rate": {"float64": costs["float64"]}})
+    c, bonds = rec.best, 16 * 16 * len(setup.model.offsets)
+    assert rec.cost == {"float64": costs["float64"]} and rec.rate == {"float64": costs["float64"].rate}
+    assert c.seconds == costs["float64"].seconds(bonds, c.steps, setup.saves)
 
 
 def test_a_tighter_target_is_never_cheaper(wave):

@@ -5,7 +5,8 @@ quadrature, ``dt / stable_time_step()`` and the dtype. Each candidate's error is
 model's own formulas where they exist (docs/physics.md §5: the discrete dispersion and
 ``G_h / G``, ``G_c,h / G_c``; velocity Verlet's ``O(dt^2)`` phase error) and by short pilot runs
 where they do not (the energy balance, the crack tip); its cost by a measured bond-update rate
-(a short timed run) and :func:`peridax.batch.sweep_memory`.
+and a fixed cost per call and per save (short timed runs, :class:`peridax.limit._pilot.Cost`) and
+:func:`peridax.batch.sweep_memory`.
 """
 
 from __future__ import annotations
@@ -41,7 +42,7 @@ FRACTIONS = (0.9, 0.6, 0.3)
 class Candidate(_pilot.Setting):
     """One :class:`peridax.limit._pilot.Setting` with its predicted cost and errors."""
 
-    seconds: float  # predicted wall time: nodes x offsets x steps / measured bond-update rate
+    seconds: float  # predicted wall time: Cost.seconds, call + nodes x offsets x (steps + save_steps x saves) / rate
     memory: int  # predicted bytes: sweep_memory(...).total
     errors: dict  # target name -> predicted error
 
@@ -62,6 +63,7 @@ class Recommendation:
     runners_up: tuple[Candidate, ...]
     targets: dict
     rate: dict  # dtype -> measured bond updates per second
+    cost: dict  # dtype -> the _pilot.Cost behind each prediction (pass it as ``rate=`` to reuse it)
     pilots: tuple[_pilot.Pilot, ...]
     candidates: tuple[Candidate, ...]  # every candidate within the budget, cheapest first
 
@@ -78,6 +80,10 @@ class Recommendation:
             row = f"{tag:>2} {c.m:>2} {grid:>9} {c.quadrature:>23} {c.dt_fraction:>9.2g} {c.dtype:>7} {c.steps:>6} {c.seconds:>8.3g} {c.memory / 2**20:>7.1f}"
             lines.append(row + "".join(f" {c.errors[n]:>19.3g}" for n in names))
         lines.append("rate (bond updates/s): " + ", ".join(f"{d} {r:.3g}" for d, r in self.rate.items()))
+        lines.append(
+            "cost per call, per save: "
+            + ", ".join(f"{d} {c.call_s:.3g} s, {c.save_steps:.3g} steps" for d, c in self.cost.items())
+        )
         lines += [
             f"pilot {p.purpose}: {p.shape[0]}x{p.shape[1]}, m = {p.m}, {p.quadrature}, dt = {p.dt_fraction:g} stable, {p.dtype}, {p.steps} steps: {p.wall_s:.2f} s"
             for p in self.pilots
@@ -95,7 +101,7 @@ def recommend(
     ratios: Sequence[int] = RATIOS,
     fractions: Sequence[float] = FRACTIONS,
     quadratures: Sequence[str] | None = None,
-    rate: float | Mapping[str, float] | None = None,
+    rate: float | Mapping[str, float | _pilot.Cost] | None = None,
 ) -> Recommendation:
     """The cheapest setting of ``scene`` whose predicted errors meet every target, within the budget.
 
@@ -105,9 +111,12 @@ def recommend(
     ``dtypes`` (default float32, and float64 when x64 is on); ``pilot`` allows the pilot runs
     that ``energy_balance`` and ``crack_tip`` need; ``ratios`` the ``m`` and ``fractions`` the
     ``dt / stable_time_step()`` tried, ``quadratures`` the rules (default: all, or the one a
-    calibrated material was fitted for; the first is the pilots'); ``rate`` bond updates per second, one number or ``{dtype: rate}`` (default: measured by a
-    short timed run per dtype). Cost = ``nodes x offsets x steps / rate`` (s) and
-    ``sweep_memory(model, steps=...)`` (bytes).
+    calibrated material was fitted for; the first is the pilots'); ``rate`` bond updates per second, one number or
+    ``{dtype: rate}`` (no cost per call or save then), or ``{dtype: Cost}`` (a previous
+    recommendation's ``cost``); default: measured by short timed runs per dtype
+    (:func:`peridax.limit._pilot.bond_rates`). Cost = ``t_call + nodes x offsets x (steps +
+    save_steps x saves) / rate`` (s: a fixed time per call, one per step, one per save, the last in
+    steps of the same grid) and ``sweep_memory(model, steps=...)`` (bytes).
 
     Raises ``ValueError`` for an unknown target or dtype, an out-of-range value, and a target set
     that no candidate within the budget meets (naming the best reachable error of each target).
@@ -124,14 +133,15 @@ def recommend(
         raise ValueError(f"ratios = {list(ratios)}: the crack tip's estimate needs at least three m (its observed order)")
     rules = _check_quadratures(scene, quadratures)
     setups = {(m, q): _setup(scene, m, q) for m in ratios for q in rules}
-    rates, pilots = _rates(setups[min(ratios), rules[0]], dtypes, rate)
+    costs, pilots = _rates(setups[min(ratios), rules[0]], dtypes, rate)
     laws = _laws(setups, targets, sorted(ratios), fractions, rules[0], pilots)
-    everything = [_candidate(s, f, d, targets, laws, rates[d]) for s in setups.values() for f in fractions for d in dtypes]
+    everything = [_candidate(s, f, d, targets, laws, costs[d]) for s in setups.values() for f in fractions for d in dtypes]
     within = sorted((c for c in everything if c.seconds <= limits["seconds"] and c.memory <= limits["memory"]), key=_cost)
     good = [c for c in within if c.meets(targets)]
     if not good:
         _refuse(targets, limits, within, sorted(everything, key=_cost))
-    return Recommendation(good[0], tuple(good[1:6]), dict(targets), rates, tuple(pilots), tuple(within))
+    rates = {d: c.rate for d, c in costs.items()}
+    return Recommendation(good[0], tuple(good[1:6]), dict(targets), rates, costs, tuple(pilots), tuple(within))
 
 
 def _cost(c: Candidate) -> tuple[float, int]:
@@ -183,16 +193,17 @@ def _check_grid(name: str, values, kind, low) -> tuple:
 
 
 def _check_rate(rate, dtypes) -> dict | None:
-    """``None`` (measure), or bond updates per second for each dtype (one number for all, or a mapping)."""
+    """``None`` (measure), or the :class:`~peridax.limit._pilot.Cost` of each dtype (a number is a rate, no fixed costs)."""
     if rate is None:
         return None
     rates = dict(rate) if isinstance(rate, Mapping) else {d: rate for d in dtypes}
-    bad = {d: r for d, r in rates.items() if isinstance(r, bool) or not isinstance(r, int | float) or not r > 0}
+    costs = {d: r if isinstance(r, _pilot.Cost) else _pilot.Cost(0.0, r, 0.0) for d, r in rates.items()}
+    bad = {d: c for d, c in costs.items() if isinstance(c.rate, bool) or not isinstance(c.rate, int | float) or not c.rate > 0}
     if bad or any(d not in rates for d in dtypes):
         raise ValueError(
             f"rate must be a positive number of bond updates per second (or one per dtype of {list(dtypes)}); got {rate!r}"
         )
-    return {d: float(rates[d]) for d in dtypes}
+    return {d: costs[d] for d in dtypes}
 
 
 def _check_name(scene) -> str:
@@ -214,14 +225,13 @@ def _check_quadratures(scene, quadratures) -> tuple[str, ...]:
 
 
 def _setup(scene, m: int, quadrature: str):
-    """The scene at ``h = horizon / m`` (the grid's box kept) with ``quadrature`` (built once per scene text)."""
-    return _built(scene.text, scene.source, m, quadrature)
+    """The scene at ``h = horizon / m`` (the grid's box kept) with ``quadrature`` (built once per scene text; ``scene``'s own model, once)."""
+    return _built(scene.text, scene.source, m, quadrature, float(scene.model().material.horizon))
 
 
 @functools.lru_cache(maxsize=64)
-def _built(text: str, source: str, m: int, quadrature: str):
+def _built(text: str, source: str, m: int, quadrature: str, horizon: float):
     scene = _scene.Scene.from_toml(text, source)
-    horizon = float(scene.model().material.horizon)
     (lx, ly), n = scene.data["grid"]["size"], max(1, round(scene.data["grid"]["size"][0] * m / horizon))
     shape = (n, max(1, round(n * ly / lx)))
     data = {**scene.data, "quadrature": quadrature, "grid": {**scene.data["grid"], "shape": list(shape)}}
@@ -259,7 +269,7 @@ def _run_length(scene) -> tuple[np.ndarray, float]:
     return line[0], float(min(t for t in reach if t > 0))
 
 
-def _candidate(setup, fraction, dtype, targets, laws, rate) -> Candidate:
+def _candidate(setup, fraction, dtype, targets, laws, cost: _pilot.Cost) -> Candidate:
     model, kw = setup.model, setup.simulate_kwargs()
     duration = kw["dt"] * kw["steps"]
     per_save = max(1, math.ceil(duration / (setup.saves * fraction * setup.stable_time_step)))
@@ -267,7 +277,8 @@ def _candidate(setup, fraction, dtype, targets, laws, rate) -> Candidate:
     nodes, k = math.prod(model.grid.shape), len(model.offsets)
     memory = sweep_memory(model, steps=steps, save_every=per_save, save="state", dtype=dtype).total
     errors = {name: _error(name, setup, dt, steps, dtype, laws) for name in targets}
-    return Candidate.of(model, fraction, dtype, steps, seconds=nodes * k * steps / rate, memory=memory, errors=errors)
+    seconds = cost.seconds(nodes * k, steps, setup.saves)
+    return Candidate.of(model, fraction, dtype, steps, seconds=seconds, memory=memory, errors=errors)
 
 
 def _error(name: str, setup, dt: float, steps: int, dtype: str, laws: dict) -> float:
@@ -278,15 +289,23 @@ def _error(name: str, setup, dt: float, steps: int, dtype: str, laws: dict) -> f
     if name == "energy_release_rate":
         return abs(float(model.energy_release_rate / mat.energy_release_rate) - 1) + eps
     if name == "wave_speed":
-        k = wave_vector(model.grid, tuple(setup.scene.data.get("initial", {}).get("wave", {}).get("modes", (1, 0))))
-        w = float(mat.dispersion(jnp.linalg.norm(k)))
-        return abs(float(verlet_frequency(model.angular_frequency(k), dt)) / w - 1) + eps
+        big_w, w = _frequencies(setup, laws.setdefault("wave_speed", {}))
+        return abs(float(verlet_frequency(big_w, dt)) / w - 1) + eps
     if name == "energy_balance":
         c, p = laws[name]
         return c * dt**p + eps * math.sqrt(steps)
     p, errors = laws[name]  # crack_tip: the pilots' errors, e (m3 / m)^p past the finest pilot m3
     m, finest = _pilot.ratio(model), max(errors)
     return errors.get(m, errors[finest] * (finest / m) ** p)
+
+
+def _frequencies(setup, known: dict) -> tuple:
+    """The model's ``W(k)`` and the continuum's ``w(|k|)`` at the scene's wave vector, once per setup of a call (op by op: slow)."""
+    if id(setup) not in known:
+        model = setup.model
+        k = wave_vector(model.grid, tuple(setup.scene.data.get("initial", {}).get("wave", {}).get("modes", (1, 0))))
+        known[id(setup)] = (model.angular_frequency(k), float(model.material.dispersion(jnp.linalg.norm(k))))
+    return known[id(setup)]
 
 
 def _refuse(targets: dict, limits: dict, within: list, everything: list) -> None:

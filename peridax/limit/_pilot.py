@@ -1,4 +1,4 @@
-"""Short timed runs behind the advisor's predictions: the bond-update rate, the energy balance against dt, the crack tip."""
+"""Short timed runs behind the advisor's predictions: the cost model (call, step, save), the energy balance against dt, the crack tip."""
 
 from __future__ import annotations
 
@@ -45,8 +45,42 @@ class Pilot(Setting):
     wall_s: float
 
 
-def run(setup, fraction: float, dtype: str, steps: int | None = None):
-    """``simulate`` of a scene's ``setup`` at ``dt <= fraction * stable``, over the scene's duration (or ``steps`` steps).
+@dataclass(frozen=True)
+class Cost:
+    """The measured cost model of one dtype: ``t = call_s + nodes x offsets x (steps + save_steps x saves) / rate``.
+
+    ``call_s`` the fixed time of a call (s: dispatch, transfers); ``rate`` bond updates per second
+    of a step; ``save_steps`` the time of one save (its energies and copy) in steps of the same grid.
+    ``saves = steps / save_every`` (the save at step 0 counts in ``call_s``).
+    """
+
+    call_s: float
+    rate: float
+    save_steps: float
+
+    def seconds(self, bonds: int, steps: int, saves: int) -> float:
+        """Predicted wall time (s) of ``steps`` steps and ``saves`` saves of a model with ``bonds = nodes x offsets``."""
+        return self.call_s + bonds * (steps + self.save_steps * saves) / self.rate
+
+
+def fit_cost(samples, bonds: int) -> Cost:
+    """The :class:`Cost` whose ``t = t_call + steps t_step + saves t_save`` fits ``samples`` ``[(steps, saves, wall_s)]`` best.
+
+    Least squares over three or more calls whose ``(1, steps, saves)`` are independent (exact for
+    three); ``rate = bonds / t_step``, ``save_steps = t_save / t_step``. A negative ``t_call`` or
+    ``t_save`` (noise, on a loaded machine) is taken as 0.
+    """
+    a = np.array([(1.0, s, n) for s, n, _ in samples])
+    if len(samples) < 3 or np.linalg.matrix_rank(a) < 3:
+        raise ValueError(f"samples = {list(samples)!r}: need three calls with independent (1, steps, saves)")
+    (t_call, t_step, t_save), *_ = np.linalg.lstsq(a, np.array([w for *_, w in samples], np.float64), rcond=None)
+    if not t_step > 0:
+        raise ValueError(f"samples = {list(samples)!r}: the fitted time per step {t_step:g} s is not positive")
+    return Cost(max(float(t_call), 0.0), bonds / float(t_step), max(float(t_save), 0.0) / float(t_step))
+
+
+def run(setup, fraction: float, dtype: str, steps: int | None = None, saves: int = 1):
+    """``simulate`` of a scene's ``setup`` at ``dt <= fraction * stable``, over the scene's duration (or ``steps`` steps, ``saves`` saves).
 
     Returns ``(solution, steps, dt, wall_s)``; the wall time includes compilation.
     """
@@ -54,7 +88,7 @@ def run(setup, fraction: float, dtype: str, steps: int | None = None):
     per_save = max(1, math.ceil(kw["dt"] * kw["steps"] / (setup.saves * fraction * setup.stable_time_step)))
     dt = kw["dt"] * kw["steps"] / (setup.saves * per_save)
     total = setup.saves * per_save if steps is None else steps
-    kw.update(dt=dt, steps=total, save_every=per_save if steps is None else total)
+    kw.update(dt=dt, steps=total, save_every=per_save if steps is None else total // saves)
     u0 = jnp.asarray(setup.u0, dtype)
     start = time.perf_counter()
     sol = jax.block_until_ready(simulate(setup.model, u0, jnp.zeros_like(u0), throw=False, **kw))
@@ -62,25 +96,33 @@ def run(setup, fraction: float, dtype: str, steps: int | None = None):
 
 
 def bond_rates(setup, dtypes, steps: int = 100, seconds: float = 1.0, rounds: int = 5) -> tuple[dict, list[Pilot]]:
-    """Bond updates per second (``nodes x offsets x steps / wall``) of a short run of ``setup`` per dtype: ``({dtype: rate}, pilots)``.
+    """The :class:`Cost` of each dtype from short runs of ``setup``: ``({dtype: cost}, pilots)``.
 
-    After one compiling call each, the dtypes' calls take turns for at least ``rounds`` rounds and
-    ``seconds``, and each rate is its best call's: on a loaded machine one call's time is mostly the
-    load's, and taking turns lets a burst fall on every dtype alike. A pilot's ``wall_s`` is all its
-    calls', compilation included.
+    Three calls per dtype, ``(steps, saves)`` = ``(n, 1)``, ``(2n, 1)``, ``(n, 10)``, fitted by
+    :func:`fit_cost`. After one compiling call each, the calls take turns for at least ``rounds``
+    rounds and ``seconds``, and each call's time is its best: on a loaded machine one call's time is
+    mostly the load's, and taking turns lets a burst fall on every call alike; past that, rounds go
+    on (up to ``4 rounds``) while a dtype's ``2n`` steps are not slower than its ``n``. A pilot's ``wall_s``
+    is all its calls', compilation included (what the pilot took).
     """
-    model, spent, best = setup.model, dict.fromkeys(dtypes, 0.0), dict.fromkeys(dtypes, math.inf)
-    for d in dtypes:
-        spent[d] = run(setup, 0.9, d, steps)[3]
-    start, done = time.perf_counter(), 0
-    while done < rounds or time.perf_counter() - start < seconds:
-        for d in dtypes:
-            wall = run(setup, 0.9, d, steps)[3]
-            spent[d], best[d] = spent[d] + wall, min(best[d], wall)
+    model, shapes = setup.model, ((steps, 1), (2 * steps, 1), (steps, 10))
+    calls = [(d, n, k) for d in dtypes for n, k in shapes]
+    spent = {c: run(setup, 0.9, *c)[3] for c in calls}
+    best = dict.fromkeys(calls, math.inf)
+    start, done, bonds = time.perf_counter(), 0, math.prod(model.grid.shape) * len(model.offsets)
+    while done < rounds or time.perf_counter() - start < seconds or (not _ordered(best, dtypes, shapes) and done < 4 * rounds):
+        for c in calls:
+            wall = run(setup, 0.9, *c)[3]
+            spent[c], best[c] = spent[c] + wall, min(best[c], wall)
         done += 1
-    bonds = math.prod(model.grid.shape) * len(model.offsets) * steps
-    pilots = [Pilot.of(model, 0.9, d, steps, purpose="rate", wall_s=spent[d]) for d in dtypes]
-    return {d: bonds / best[d] for d in dtypes}, pilots
+    costs = {d: fit_cost([(n, k, best[d, n, k]) for n, k in shapes], bonds) for d in dtypes}
+    pilots = [Pilot.of(model, 0.9, d, n, purpose=f"cost, {k} saves", wall_s=spent[d, n, k]) for d, n, k in calls]
+    return costs, pilots
+
+
+def _ordered(best: dict, dtypes, shapes) -> bool:
+    """Whether each dtype's ``(2n, 1)`` call took longer than its ``(n, 1)`` one (else the fitted step time is not positive)."""
+    return all(best[d, *shapes[1]] > best[d, *shapes[0]] for d in dtypes)
 
 
 def energy_law(setup, fractions: tuple[float, float], dtype: str) -> tuple[float, float, list[Pilot]]:
