@@ -58,7 +58,7 @@ def test_the_cost_fit_recovers_synthetic_timings_exactly(extra):
 
 def test_bond_rates_measure_a_positive_finite_cost_and_the_candidates_use_it(wave):
     setup = pdx.limit._advise._setup(wave, 2, "full_compatible")  # one dtype: each (steps, saves) compiles
-    costs, pilots = _pilot.bond_rates(setup, ("float64",), steps=20, seconds=0.0, rounds=3)
+    costs, pilots = _pilot.bond_rates(setup, ("float64",), steps=100, saves=10, seconds=0.0, rounds=3)
     assert set(costs) == {"float64"} and len(pilots) == 3
     for c in costs.values():
         assert math.isfinite(c.rate) and c.rate > 0

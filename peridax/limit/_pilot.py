@@ -95,17 +95,20 @@ def run(setup, fraction: float, dtype: str, steps: int | None = None, saves: int
     return sol, total, dt, time.perf_counter() - start
 
 
-def bond_rates(setup, dtypes, steps: int = 100, seconds: float = 1.0, rounds: int = 5) -> tuple[dict, list[Pilot]]:
+def bond_rates(
+    setup, dtypes, steps: int = 100, saves: int = 10, seconds: float = 1.0, rounds: int = 5
+) -> tuple[dict, list[Pilot]]:
     """The :class:`Cost` of each dtype from short runs of ``setup``: ``({dtype: cost}, pilots)``.
 
-    Three calls per dtype, ``(steps, saves)`` = ``(n, 1)``, ``(2n, 1)``, ``(n, 10)``, fitted by
+    Three calls per dtype, ``(steps, saves)`` = ``(n, 1)``, ``(2n, 1)``, ``(n, saves)`` (``saves`` divides ``n``), fitted by
     :func:`fit_cost`. After one compiling call each, the calls take turns for at least ``rounds``
     rounds and ``seconds``, and each call's time is its best: on a loaded machine one call's time is
     mostly the load's, and taking turns lets a burst fall on every call alike; past that, rounds go
-    on (up to ``4 rounds``) while a dtype's ``2n`` steps are not slower than its ``n``. A pilot's ``wall_s``
+    on (up to ``4 rounds``) while a dtype's ``2n`` steps are not slower than its ``n`` (if still so,
+    that dtype's cost is the ``(2n, 1)`` call's rate alone, no fixed costs). A pilot's ``wall_s``
     is all its calls', compilation included (what the pilot took).
     """
-    model, shapes = setup.model, ((steps, 1), (2 * steps, 1), (steps, 10))
+    model, shapes = setup.model, ((steps, 1), (2 * steps, 1), (steps, saves))
     calls = [(d, n, k) for d in dtypes for n, k in shapes]
     spent = {c: run(setup, 0.9, *c)[3] for c in calls}
     best = dict.fromkeys(calls, math.inf)
@@ -115,7 +118,7 @@ def bond_rates(setup, dtypes, steps: int = 100, seconds: float = 1.0, rounds: in
             wall = run(setup, 0.9, *c)[3]
             spent[c], best[c] = spent[c] + wall, min(best[c], wall)
         done += 1
-    costs = {d: fit_cost([(n, k, best[d, n, k]) for n, k in shapes], bonds) for d in dtypes}
+    costs = {d: _fit_or_rate(best, d, shapes, bonds) for d in dtypes}
     pilots = [Pilot.of(model, 0.9, d, n, purpose=f"cost, {k} saves", wall_s=spent[d, n, k]) for d, n, k in calls]
     return costs, pilots
 
@@ -123,6 +126,14 @@ def bond_rates(setup, dtypes, steps: int = 100, seconds: float = 1.0, rounds: in
 def _ordered(best: dict, dtypes, shapes) -> bool:
     """Whether each dtype's ``(2n, 1)`` call took longer than its ``(n, 1)`` one (else the fitted step time is not positive)."""
     return all(best[d, *shapes[1]] > best[d, *shapes[0]] for d in dtypes)
+
+
+def _fit_or_rate(best: dict, dtype: str, shapes, bonds: int) -> Cost:
+    """:func:`fit_cost` of ``dtype``'s calls, or where the load hid the step time, the ``(2n, 1)`` call's rate with no fixed costs."""
+    if _ordered(best, (dtype,), shapes):
+        return fit_cost([(n, k, best[dtype, n, k]) for n, k in shapes], bonds)
+    (n, _), wall = shapes[1], best[dtype, *shapes[1]]
+    return Cost(0.0, bonds * n / wall, 0.0)
 
 
 def energy_law(setup, fractions: tuple[float, float], dtype: str) -> tuple[float, float, list[Pilot]]:
