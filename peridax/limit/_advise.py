@@ -225,8 +225,12 @@ def _check_quadratures(scene, quadratures) -> tuple[str, ...]:
 
 
 def _setup(scene, m: int, quadrature: str):
-    """The scene at ``h = horizon / m`` (the grid's box kept) with ``quadrature`` (built once per scene text; ``scene``'s own model, once)."""
-    return _built(scene.text, scene.source, m, quadrature, float(scene.model().material.horizon))
+    """The scene at ``h = horizon / m`` (the grid's box kept) with ``quadrature`` (built once per scene text).
+
+    The horizon is the scene's ``[material]`` or ``[calibration]`` one, read without building ``scene``.
+    """
+    horizon = float((scene.data.get("material") or scene.data["calibration"])["horizon"])
+    return _built(scene.text, scene.source, m, quadrature, horizon)
 
 
 @functools.lru_cache(maxsize=64)
