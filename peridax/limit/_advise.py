@@ -16,6 +16,7 @@ import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
+import equinox as eqx
 import jax.numpy as jnp
 import numpy as np
 
@@ -308,8 +309,20 @@ def _frequencies(setup, known: dict) -> tuple:
     if id(setup) not in known:
         model = setup.model
         k = wave_vector(model.grid, tuple(setup.scene.data.get("initial", {}).get("wave", {}).get("modes", (1, 0))))
-        known[id(setup)] = (model.angular_frequency(k), float(model.material.dispersion(jnp.linalg.norm(k))))
+        known[id(setup)] = (float(_angular_frequency(model, k)), float(_dispersion(model.material, jnp.linalg.norm(k))))
     return known[id(setup)]
+
+
+@eqx.filter_jit
+def _angular_frequency(model, k):
+    """``model.angular_frequency(k)`` as one compiled program (op by op, each primitive compiles on its own: seconds)."""
+    return model.angular_frequency(k)
+
+
+@eqx.filter_jit
+def _dispersion(material, q):
+    """``material.dispersion(q)`` as one compiled program."""
+    return material.dispersion(q)
 
 
 def _refuse(targets: dict, limits: dict, within: list, everything: list) -> None:
