@@ -50,7 +50,7 @@ def _bwd(residuals, lam, perturbed, primals):
     if model.grid.is_masked:  # dF/du has zero rows and columns off D: project the cotangent first
         lam = jnp.where(jnp.asarray(model.grid.mask), lam, 0.0)
     nothing = jax.tree.map(lambda _: False, flags)
-    weight_spec = eqx.tree_at(lambda m: (m.material.potential, m.material.density), flags, (nothing.material.potential, False))
+    weight_spec = weights_spec(flags)
     u_bar, potential_bar = _cotangents(model, u, lam, flags.material.potential)
     model_bar = eqx.tree_at(
         lambda m: m.material.potential, eqx.filter(model, nothing), potential_bar, is_leaf=lambda x: x is None
@@ -60,6 +60,15 @@ def _bwd(residuals, lam, perturbed, primals):
         (weights_bar,) = jax.vjp(lambda w: eqx.combine(w, rest).force(u), weights)[1](lam)
         model_bar = eqx.combine(weights_bar, model_bar)
     return model_bar, (u_bar if u_flag else None)
+
+
+def weights_spec(flags):
+    """The perturbed leaves among ``flags`` (a model's) that the force reads besides the potential: areas, influence, horizon."""
+    return eqx.tree_at(
+        lambda m: (m.material.potential, m.material.density),
+        flags,
+        (jax.tree.map(lambda _: False, flags.material.potential), False),
+    )
 
 
 def _cotangents(model: Model, u, lam, flags):

@@ -116,7 +116,7 @@ class _Sums(eqx.Module):
         zero = jnp.zeros((), dtype)
         term = flags.term
         potential = (zero, zero) if any(jax.tree.leaves(term.model.material.potential)) else None
-        weights = _weights_spec(term.model)
+        weights = _adjoint.weights_spec(term.model)
         return _Sums(
             potential,
             zero if term.model.material.density else None,
@@ -129,7 +129,7 @@ class _Sums(eqx.Module):
         """These sums after one step back at ``u_{n+1} = u1`` with ``lam_n = lam`` (the module doc's formulas)."""
         weights = self.weights
         if weights is not None:
-            params, rest = eqx.partition(model, _weights_spec(flags.term.model))
+            params, rest = eqx.partition(model, _adjoint.weights_spec(flags.term.model))
             (pulled,) = jax.vjp(lambda w: eqx.combine(w, rest).force(u1), params)[1](lam)
             weights = jax.tree.map(jnp.add, weights, pulled)
         return _Sums(
@@ -161,15 +161,6 @@ class _Sums(eqx.Module):
             if wanted:
                 bar = eqx.tree_at(where, bar, value, is_leaf=lambda x: x is None)
         return bar
-
-
-def _weights_spec(flags_model):
-    """The perturbed leaves of the model the force reads besides the potential (areas, influence, horizon)."""
-    return eqx.tree_at(
-        lambda m: (m.material.potential, m.material.density),
-        flags_model,
-        (jax.tree.map(lambda _: False, flags_model.material.potential), False),
-    )
 
 
 def _step_back(stepper, flags, carry):
