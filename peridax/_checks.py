@@ -179,17 +179,19 @@ def time_step(dt: Any, dtype: Any, *, per_member: int | None = None) -> Any:
     return dt
 
 
-def stable_step(dt: Any, stable: Callable[[], Any], path: str, *, what: str = "model.stable_time_step()") -> None:
+def stable_step(dt: Any, stable: Callable[[], Any], path: str, *, reads: Any, what: str = "model.stable_time_step()") -> None:
     """Raise unless a concrete ``dt`` (scalar or one per member) is at most ``stable()`` (the same shape).
 
-    ``stable`` is called only when ``dt`` is concrete (it may compile); a tolerance of ``1e-9``
-    relative absorbs the round-off of computing the stable step.
+    ``stable`` is called only when ``dt`` and ``reads`` (the model(s) it reads) are concrete, and
+    then evaluated on the spot, also inside a caller's ``jit`` (``jax.ensure_compile_time_eval``):
+    a traced model (a gradient with respect to the material) is not checked, and the check never
+    becomes part of the caller's program. A tolerance of ``1e-9`` relative absorbs the round-off
+    of computing the stable step.
     """
-    if not is_concrete(dt):
+    if not (is_concrete(dt) and is_concrete(reads)):
         return
-    limit = stable()
-    if not is_concrete(limit):  # the model is traced (a gradient with respect to the material)
-        return
+    with jax.ensure_compile_time_eval():
+        limit = stable()
     limit = np.asarray(limit)
     steps = np.broadcast_to(np.asarray(dt, dtype=float), limit.shape)
     over = np.flatnonzero(~(steps <= limit * (1.0 + 1e-9)))

@@ -221,7 +221,7 @@ def _prepare(
     u0, v0 = (_batched(name, x, batch, grid.shape, dtype) for name, x in (("u0", u0), ("v0", v0)))
     dt = jnp.broadcast_to(jnp.asarray(dt, dtype), (batch,))
     if not allow_unstable:
-        _checks.stable_step(dt, lambda: stable_steps(stacked), "sweep", what="stable_time_step()")
+        _checks.stable_step(dt, lambda: stable_steps(stacked), "sweep", reads=stacked, what="stable_time_step()")
     history0 = None if run.history0 is None else jnp.broadcast_to(run.history0, (batch, *run.history0.shape))
     shared = _Shared(run.body, run.limits, run.n0, options.get("boundary_displacement"), options.get("adjoint", "autodiff"))
     args = jax.tree.map(lambda x: _pad_batch(x, extra), (stacked, u0, v0, dt, history0))

@@ -28,12 +28,7 @@ from jax.flatten_util import ravel_pytree
 from .._model import Model, _cast
 from . import _fused
 
-
-@eqx.filter_custom_vjp
-def symmetric_force(primals):
-    """``model.force(u)`` whose reverse-mode rule uses the symmetric Jacobian; ``primals = (model, u)``."""
-    model, u = primals
-    return model.force(u)
+symmetric_force = eqx.filter_custom_vjp(_fused.force_of)  # its reverse-mode rule: the symmetric Jacobian
 
 
 @symmetric_force.def_fwd

@@ -91,11 +91,13 @@ def potential_cotangents(model: Model, u: Array, lam: Array, force: Array, produ
     return (lam_f + lam_q) / p.fp0, -lam_q / p.finf
 
 
-@eqx.filter_custom_jvp
-def fused_force(primals):
-    """``model.force(u)`` whose JVP rule computes the force and its tangent in one packed pass; ``primals = (model, u)``."""
+def force_of(primals: tuple[Model, Array]) -> Array:
+    """``model.force(u)`` for ``primals = (model, u)``: the function both custom rules wrap."""
     model, u = primals
     return model.force(u)
+
+
+fused_force = eqx.filter_custom_jvp(force_of)  # its JVP rule: the force and its tangent in one packed pass
 
 
 @fused_force.def_jvp

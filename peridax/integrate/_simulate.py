@@ -179,7 +179,7 @@ def prepare(model, u0, v0, *, dt, steps, save_every=1, options: RunOptions, path
     body = _body(model, options.body_force, dtype)
     _collar(model, options.boundary_displacement, dtype)
     if not options.allow_unstable:
-        _checks.stable_step(dt, lambda: stable_time_step(model), path)
+        _checks.stable_step(dt, lambda: stable_time_step(model), path, reads=model)
     limits = Limits.make(options.max_displacement, options.max_energy_residual, dtype)
     hist = _initial_history(model, options.history0, options.irreversible, dtype)
     u0, v0 = jnp.asarray(u0, dtype), jnp.asarray(v0, dtype)

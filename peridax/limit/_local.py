@@ -148,7 +148,7 @@ def local_reference(
     start_step = _checks.integer("start_step", start_step, minimum=0)
     save = check_save(save)
     if not allow_unstable:
-        _checks.stable_step(dt, local.stable_time_step, "local_reference", what="local.stable_time_step()")
+        _checks.stable_step(dt, local.stable_time_step, "local_reference", reads=local, what="local.stable_time_step()")
     limits = Limits.make(max_displacement, max_energy_residual, dtype)
     sol = _run_local(
         local,
