@@ -123,6 +123,15 @@ def test_track_tips_speed(model):
     assert np.array_equal(history["length"], track["length"][:3]) and history["tips"].shape == (3, 1, 2)
 
 
+def test_crack_speed_is_the_windowed_least_squares_slope_and_exactly_zero_for_a_stopped_crack():
+    t = np.linspace(0.0, 1.0, 11)
+    length = 0.3 + 0.7 * t**2
+    fitted = [np.polyfit(t[max(0, i - 2) : i + 3], length[max(0, i - 2) : i + 3], 1)[0] for i in range(len(t))]
+    np.testing.assert_allclose(pdx.fracture.crack_speed(t, length), fitted, rtol=0, atol=1e-13)
+    stopped = np.concatenate([length[:6], np.full(5, length[5])])  # grows, then stays at 0.475 m
+    assert np.all(pdx.fracture.crack_speed(t, stopped)[-3:] == 0.0)  # not a round-off residue such as -1e-16
+
+
 def test_bad_input(model):
     u, g, _ = running_crack(model, (1.0, 0.5))
     with pytest.raises(ValueError, match="u must have shape"):

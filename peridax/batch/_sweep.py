@@ -149,7 +149,7 @@ def run_stacked(stacked: Model, batch: int, u0, v0, *, throw=True, **kwargs) -> 
     """:func:`sweep` for a model already stacked along a batch axis of length ``batch``."""
     _checks.flag("throw", throw)
     sol = _run_batch(*_prepare(stacked, batch, u0, v0, **kwargs))
-    return report(jax.tree.map(lambda x: x[:batch], sol), throw)
+    return report(jax.tree.map(lambda x: x if x.shape[0] == batch else x[:batch], sol), throw)  # padded members off
 
 
 def compiled_memory(models: Sequence[Model], u0, v0, **kwargs) -> int:

@@ -70,12 +70,19 @@ def crack_rows(sets, t, max_tips: int) -> dict:
 
 
 def crack_speed(t, length, window: int = 5) -> np.ndarray:
-    """Rate of crack advance (m/s) per save: slope of a least-squares line through ``length`` over ``window`` saves (fewer at the ends)."""
+    """Rate of crack advance (m/s) per save: slope of a least-squares line through ``length`` over ``window`` saves (fewer at the ends).
+
+    ``v = sum (t - t_mean)(L - L_first) / sum (t - t_mean)^2`` over the window (``sum (t - t_mean) = 0``,
+    so ``L_first`` does not change the slope): exactly 0 where the length does not change (a stopped
+    crack reads 0 m/s, not round-off).
+    """
     t, length = np.asarray(t, dtype=np.float64), np.asarray(length, dtype=np.float64)
     half, speed = window // 2, np.zeros(len(t))
     for i in range(len(t)):
         lo, hi = max(0, i - half), min(len(t), i + half + 1)
-        speed[i] = np.polyfit(t[lo:hi], length[lo:hi], 1)[0] if hi - lo >= 2 else 0.0
+        if hi - lo >= 2:
+            dt, dl = t[lo:hi] - t[lo:hi].mean(), length[lo:hi] - length[lo]
+            speed[i] = np.sum(dt * dl) / np.sum(dt * dt)
     return speed
 
 
