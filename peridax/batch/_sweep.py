@@ -141,7 +141,7 @@ class _Shared(eqx.Module):
     body: Any
     limits: Limits
     n0: Any
-    collar_fn: Any = eqx.field(static=True)
+    collar_fn: Any  # a function, or an eqx.Module (its arrays traced)
     adjoint: str = eqx.field(static=True)
 
 

@@ -54,7 +54,7 @@ class ModelTerm(FieldTerm):
 
     model: Model
     body: Any  # None, an array (nx, ny), or a callable b(t, x)
-    collar_fn: Callable[[Array, Array], Array] | None = eqx.field(static=True)
+    collar_fn: Callable[[Array, Array], Array] | None  # a function, or an eqx.Module (its arrays traced)
     adjoint: str = eqx.field(static=True)
     dtype: Any = eqx.field(static=True)
 
