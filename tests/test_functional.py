@@ -53,9 +53,11 @@ def test_vmap_over_stacked_models(u):
     stacked = pdx.batch.stack_models(models)
     forces = jax.vmap(pdx.force, in_axes=(0, None))(stacked, u)
     energies = jax.vmap(pdx.energy, in_axes=(0, None))(stacked, u)
+    one = jax.jit(lambda m, u: (m.force(u), m.energy(u)))  # one compiled reference for the three members
     for i, m in enumerate(models):
-        np.testing.assert_allclose(forces[i], m.force(u), rtol=1e-12, atol=1e-14)
-        np.testing.assert_allclose(energies[i], m.energy(u), rtol=1e-12)
+        force, energy = one(m, u)
+        np.testing.assert_allclose(forces[i], force, rtol=1e-12, atol=1e-14)
+        np.testing.assert_allclose(energies[i], energy, rtol=1e-12)
 
 
 def test_jvp_of_the_energy_is_the_force_along_the_tangent(u):
