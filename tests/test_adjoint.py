@@ -141,7 +141,7 @@ def test_reversible_gradient_through_the_weights_a_sweep_and_float32():
     """``"reversible"`` on the periodic compatible model over 200 steps in chunks of 100, against float64 autodiff.
 
     The weights' path (horizon, areas: JAX's VJP per step back) with the potential, density and dt,
-    under ``vmap`` over two members (horizons h, 1.3 h): the first equals autodiff to 1e-10, the
+    under ``vmap`` over two members (horizons eps, 1.3 eps): the first equals autodiff to 1e-10, the
     second is its own run. In float32, within 1e-4 of the gradient's norm (measured ~1e-6 on the
     potential, density and dt). Two sources: the sweep back re-rounds the state each step, and
     ``lam . Q = (u . J lam - lam . F) / 2`` cancels where strains are small (``Q`` is ``z`` times
@@ -156,9 +156,8 @@ def test_reversible_gradient_through_the_weights_a_sweep_and_float32():
     swept = jax.jit(sweep)(members)
     _assert_close(jax.tree.map(lambda g: g[0], swept), exact, rtol=1e-10, atol=1e-12)
     assert abs(float(swept["horizon"][1] / swept["horizon"][0]) - 1.0) > 1e-3  # the second member is its own run
-    single = _grad(
-        "reversible", jax.tree.map(jnp.float32, params), jax.tree.map(lambda a: a.astype(jnp.float32), fixed), model, 200, 100
-    )
+    single32 = jax.tree.map(jnp.float32, (params, fixed))  # the weights stay the model's (float64, not differentiated)
+    single = _grad("reversible", single32[0], {**single32[1], **weights}, model, 200, 100)
     ours, theirs = (np.array([d[k] for k in params]) for d in (single, exact))
     assert np.max(np.abs(ours - theirs)) <= 1e-4 * np.linalg.norm(theirs)
 
