@@ -119,8 +119,8 @@ def test_reverse_mode_rules_equal_autodiff_on_every_input(name):
     """One autodiff gradient (potential, density, dt, u0, v0, a constant body force; float64) against both reverse-mode rules.
 
     ``"symmetric"`` to 1e-11 (only the force's VJP differs: round-off); ``"reversible"`` to 1e-10, not
-    bit for bit: the sweep back rounds ``p_n`` and ``u_n`` again; over chunks of 8 steps that stays
-    near 1e-15 relative here (the tolerance leaves room for longer chunks and other compilers). On the
+    bit for bit: the sweep back rounds ``p_n`` and ``u_n`` again, a drift that grows over one chunk
+    of 8 steps only (the tolerance leaves room for longer chunks and other compilers). On the
     dirichlet model the symmetric rule runs under ``vmap`` over two members of a sweep (fp0 = 1, 1.2):
     the first is the reference's run, the second its own.
     """
@@ -142,10 +142,9 @@ def test_reversible_gradient_through_the_weights_a_sweep_and_float32():
 
     The weights' path (horizon, areas: JAX's VJP per step back) with the potential, density and dt,
     under ``vmap`` over two members (horizons eps, 1.3 eps): the first equals autodiff to 1e-10, the
-    second is its own run. In float32, within 1e-4 of the gradient's norm (measured ~1e-6 on the
-    potential, density and dt). Two sources: the sweep back re-rounds the state each step, and
-    ``lam . Q = (u . J lam - lam . F) / 2`` cancels where strains are small (``Q`` is ``z`` times
-    smaller than ``F``, ``z = fp0 s / finf``).
+    second is its own run. In float32, the potential's, density's and dt's within 1e-4 of their norm.
+    Two sources of error: the sweep back re-rounds the state each step, and ``lam . Q = (u . J lam -
+    lam . F) / 2`` cancels where strains are small (``Q`` is ``z`` times smaller than ``F``, ``z = fp0 s / finf``).
     """
     model = _model("periodic, rational, compatible")
     params, fixed = _inputs(model, 0.05, 2, body=False)
