@@ -176,22 +176,33 @@ def _initialize(address: str, n: int, pid: int, timeout: float) -> subprocess.Po
     return subprocess.Popen([sys.executable, "-c", code], env=_env(), stderr=subprocess.PIPE, text=True)
 
 
-def test_unreachable_coordinator_is_named():
-    proc = _initialize(f"127.0.0.1:{_launch.free_port()}", 2, 1, timeout=1.0)
-    _, err = proc.communicate(timeout=120)
-    assert proc.returncode != 0
-    assert "is unreachable from process 1 after 1.0 s" in err
+# one fresh process (no JAX backend yet) tries both coordinators in turn: each check raises before JAX is touched
+_TWO_COORDINATORS = """
+import sys
+from peridax.batch import initialize
+for address, pid in ((sys.argv[1], 1), (sys.argv[2], 0)):
+    try:
+        initialize(address, 2, pid, timeout=1.0)
+    except ValueError as e:
+        print(e)
+    else:
+        sys.exit(f"initialize({address!r}, 2, {pid}) did not raise")
+"""
 
 
-def test_a_coordinator_port_in_use_is_named():
+def test_unreachable_coordinator_and_a_port_in_use_are_named():
+    """Process 1 names a coordinator that does not answer; process 0 names a port it cannot serve on."""
     with socket.socket() as busy:
         busy.bind(("", 0))
         busy.listen()
         port = busy.getsockname()[1]
-        proc = _initialize(f"127.0.0.1:{port}", 2, 0, timeout=1.0)
-        _, err = proc.communicate(timeout=120)
-    assert proc.returncode != 0
-    assert f"coordinator_address 127.0.0.1:{port}: process 0 cannot serve on port {port}" in err
+        unreachable = f"127.0.0.1:{_launch.free_port()}"
+        args = [sys.executable, "-c", _TWO_COORDINATORS, unreachable, f"127.0.0.1:{port}"]
+        proc = subprocess.run(args, env=_env(), capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr[-4000:]
+    first, second = proc.stdout.splitlines()[-2:]
+    assert first.startswith(f"coordinator_address {unreachable} is unreachable from process 1 after 1.0 s")
+    assert f"coordinator_address 127.0.0.1:{port}: process 0 cannot serve on port {port}" in second
 
 
 def test_processes_with_different_counts_are_refused_by_all():
