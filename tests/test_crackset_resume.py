@@ -1,10 +1,13 @@
 """`peridax resume` of a results file written before the `crack` group existed: the group is rebuilt for the saved saves."""
 
 import h5py
+import jax
 import numpy as np
 import pytest
 
 from peridax import cli, io
+from peridax import scene as _scene
+from peridax.integrate import _simulate
 
 # the default scene (notch, irreversible bonds) shrunk: m = 1.2, an 8-bond stencil, 4 saves
 TINY = ["grid.shape=[20,20]", "material.horizon=0.06", "time.duration=0.6", "outputs.saves=4", "outputs.figures=false"]
@@ -17,10 +20,19 @@ def _run(out, *extra):
     return cli.main(args + list(extra))
 
 
+def _compiled() -> tuple[int, int, int]:
+    """Programs compiled so far: the chunk run, the collar at a save, the initial displacement."""
+    backend = jax.default_backend()  # equinox's filter_jit wraps one jax.jit
+    run, collar = (f.for_backend(backend)._cached._cache_size() for f in (_simulate._solve_jit, _scene._evaluate))
+    return run, collar, _scene._initial_displacement._cache_size()
+
+
 @pytest.fixture(scope="module")
 def whole(tmp_path_factory):
-    out = tmp_path_factory.mktemp("whole")
+    """The uninterrupted run; its 4 chunks (one length) are one compiled program, at most one new of each kind."""
+    out, before = tmp_path_factory.mktemp("whole"), _compiled()
     assert _run(out) == 0
+    assert all(0 <= b - a <= 1 for a, b in zip(before, _compiled()))  # 0: the same program compiled earlier in this process
     return io.read_crack(out / io.RESULTS)
 
 
@@ -60,8 +72,11 @@ def test_resume_writes_the_missing_crack_group(whole, tmp_path, monkeypatch, cap
 
 
 def test_resume_of_a_file_with_its_crack_group_adds_nothing(whole, tmp_path, monkeypatch, capsys):
+    """The resumed rows are the uninterrupted run's; the same scene built again (the interrupted run, its resume) compiles nothing."""
+    before = _compiled()
     _interrupted(tmp_path, monkeypatch)
     resumed, out = _resumed(tmp_path, capsys)
+    assert _compiled() == before  # an equal scene's collar and initial field are equal static arguments: the programs are shared
     assert "no crack group" not in out
     for name in set(whole) - {"units"}:
         np.testing.assert_array_equal(resumed[name], whole[name], err_msg=name)

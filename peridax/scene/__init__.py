@@ -21,6 +21,7 @@ or derived by the calibration) outside the dtype's range.
 from __future__ import annotations
 
 import copy
+import functools
 import math
 import tomllib
 from collections.abc import Callable
@@ -193,6 +194,12 @@ def _evaluate(g: Callable, t: Array, x: Array) -> Array:
     return g(t, x)
 
 
+@functools.partial(jax.jit, static_argnums=(0, 1))
+def _initial_displacement(loads: _scene_fields.Frozen, grid, key: Array) -> Array:
+    """``u0`` of :func:`peridax.scene._fields.initial_displacement`, one compiled program per distinct ``[initial]``, collar and grid."""
+    return _scene_fields.initial_displacement(loads.value, grid, key)
+
+
 def build(scene: Scene) -> Setup:
     """Model, initial data, loads and time step of ``scene`` (:meth:`Scene.build`)."""
     return scene.build()
@@ -237,7 +244,11 @@ def _build(scene: Scene) -> Setup:
     stable = float(stable_time_step(model))
     saves, (per_save, dt) = s["outputs"]["saves"], _time_steps(scene, stable, dtype)
     key = jax.random.PRNGKey(s["seed"])
-    u0 = jax.jit(lambda key: _scene_fields.initial_displacement(s, grid, key))(key)
+    loads = {
+        "initial": s.get("initial", {}),
+        "loading": {"collar": s["loading"]["collar"]} if "collar" in s.get("loading", {}) else {},
+    }
+    u0 = _initial_displacement(_scene_fields.Frozen(loads), grid, key)
     return Setup(
         scene=scene,
         model=model,

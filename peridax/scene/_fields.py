@@ -20,6 +20,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 
+import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -159,25 +160,60 @@ def notch_splits(notch: list, faces: str, extent: tuple[float, float]) -> list[t
     return sorted(found.items())
 
 
-def collar(s: dict, grid: Grid) -> Callable | None:
-    """``g(t, x)``: the initial field (cracks included) continued into the collar, the face ramp, 0 in voids."""
-    cracks = s.get("initial", {}).get("cracks", [])
-    load = s.get("loading", {}).get("collar")
-    if not cracks and "wave" not in s.get("initial", {}) and load is None:
-        return None
-    u_init, extent = initial_field(s.get("initial", {})), grid.extent
-    splits = [] if load is None else notch_splits(s["notch"], load["faces"], extent)
-    void = None if not grid.is_masked else jnp.asarray(~grid.mask)
+class Frozen:
+    """Plain scene data (dicts, lists, numbers) made hashable, so that equal data is one static ``jit`` argument."""
 
-    def g(t: Array, x: Array) -> Array:
-        value = u_init(grid, x)
-        for crack in cracks:
+    def __init__(self, value):
+        self.value = value
+        self._key = _frozen(value)
+
+    def __hash__(self) -> int:
+        return hash(self._key)
+
+    def __eq__(self, other) -> bool:
+        return isinstance(other, Frozen) and self._key == other._key
+
+
+def _frozen(value):
+    if isinstance(value, dict):
+        return tuple(sorted((k, _frozen(v)) for k, v in value.items()))
+    if isinstance(value, (list, tuple)):
+        return tuple(_frozen(v) for v in value)
+    return value
+
+
+class Collar(eqx.Module):
+    """``g(t, x)`` of a dirichlet scene (see the module doc); equal scenes give equal collars, one compiled run.
+
+    ``initial`` and ``load`` the scene's ``[initial]`` and ``[loading.collar]`` (``None``: none),
+    ``splits`` the notch's :func:`notch_splits`, ``grid`` the scene's grid (its mask: the voids).
+    All static: the values are the compiled program's constants, as a closure's would be.
+    """
+
+    initial: Frozen = eqx.field(static=True)
+    load: Frozen = eqx.field(static=True)
+    splits: tuple = eqx.field(static=True)
+    grid: Grid = eqx.field(static=True)
+
+    def __call__(self, t: Array, x: Array) -> Array:
+        initial, load, grid = self.initial.value, self.load.value, self.grid
+        value = initial_field(initial)(grid, x)
+        for crack in initial.get("cracks", []):
             value = value + crack["jump"] * subtended_angle(x, crack["points"]) / (2 * math.pi)
         if load is not None:
-            value = value + _ramp(load["amplitude"], load["ramp"], t, load["start"]) * _face_profile(load, extent, x, splits)
-        return value if void is None else jnp.where(_in_void(void, grid.spacing, x), 0.0, value)
+            value = value + _ramp(load["amplitude"], load["ramp"], t, load["start"]) * _face_profile(
+                load, grid.extent, x, list(self.splits)
+            )
+        return value if not grid.is_masked else jnp.where(_in_void(jnp.asarray(~grid.mask), grid.spacing, x), 0.0, value)
 
-    return g
+
+def collar(s: dict, grid: Grid) -> Collar | None:
+    """``g(t, x)``: the initial field (cracks included) continued into the collar, the face ramp, 0 in voids."""
+    initial, load = s.get("initial", {}), s.get("loading", {}).get("collar")
+    if not initial.get("cracks", []) and "wave" not in initial and load is None:
+        return None
+    splits = () if load is None else tuple(notch_splits(s["notch"], load["faces"], grid.extent))
+    return Collar(Frozen(initial), Frozen(load), splits, grid)
 
 
 def _in_void(void: Array, h: float, x: Array) -> Array:
@@ -188,14 +224,18 @@ def _in_void(void: Array, h: float, x: Array) -> Array:
     return inside & void[jnp.clip(i, 0, nx - 1), jnp.clip(j, 0, ny - 1)]
 
 
-def body_force(spec: dict | None) -> Callable | None:
-    """``b(t, x) = A min(t / ramp, 1) exp(-|x - c|^2 / r^2)`` of ``[loading.body_force]``, or ``None``."""
-    if spec is None:
-        return None
-    centre = tuple(spec["center"])
+class BodyForce(eqx.Module):
+    """``b(t, x) = A min(t / ramp, 1) exp(-|x - c|^2 / r^2)`` of ``spec`` (``[loading.body_force]``), static as :class:`Collar`."""
 
-    def b(t: Array, x: Array) -> Array:
+    spec: Frozen = eqx.field(static=True)
+
+    def __call__(self, t: Array, x: Array) -> Array:
+        spec = self.spec.value
+        centre = tuple(spec["center"])
         r2 = (x[..., 0] - centre[0]) ** 2 + (x[..., 1] - centre[1]) ** 2
         return _ramp(spec["amplitude"], spec["ramp"], t) * jnp.exp(-r2 / spec["radius"] ** 2)
 
-    return b
+
+def body_force(spec: dict | None) -> BodyForce | None:
+    """The :class:`BodyForce` of ``[loading.body_force]``, or ``None``."""
+    return None if spec is None else BodyForce(Frozen(spec))
