@@ -224,7 +224,8 @@ def _holder_process(directory):
     return p
 
 
-def test_a_folder_held_by_a_live_process_is_refused_naming_it(setup, run, tmp_path):
+def test_a_live_holder_is_refused_naming_it_and_once_killed_its_stale_lock_is_taken_over(setup, run):
+    """One holder child: alive, reopen and create(overwrite) are refused naming it; SIGKILLed, its stale lock is taken over."""
     directory, _ = run
     holder = _holder_process(directory)
     try:
@@ -244,15 +245,8 @@ def test_a_folder_held_by_a_live_process_is_refused_naming_it(setup, run, tmp_pa
             )
         assert io.completed_saves(directory) == setup.saves + 1  # --overwrite deleted nothing under a live holder
     finally:
-        holder.kill()
+        holder.send_signal(signal.SIGKILL)
         holder.wait()
-
-
-def test_a_killed_holder_leaves_a_stale_lock_that_is_taken_over(run):
-    directory, _ = run
-    holder = _holder_process(directory)
-    holder.send_signal(signal.SIGKILL)
-    holder.wait()
     assert (directory / _lock.LOCK).read_text().startswith(f"pid {holder.pid} ")  # its record is left behind
     writer = io.ResultsWriter.reopen(directory)
     try:
