@@ -333,7 +333,7 @@ notch = [[[-0.1, 0.5], [0.35, 0.5]]]
 potential = "exponential"
 fp0 = 1.0
 finf = 0.05
-horizon = 0.15
+horizon = 0.075
 [grid]
 shape = [20, 20]
 boundary = "dirichlet"
