@@ -9,10 +9,12 @@ import pytest
 import peridax as pdx
 
 N = 24
+# horizon ratio eps / h: the stencil (8 offsets at 1.5, 28 at 3) sets the compile time; no assertion here depends on it
+M = 1.5
 
 
 def model_of(boundary="periodic", influence=pdx.Linear(), fp0=1.0, finf=0.05, n=N, dtype=None):  # noqa: B008 (an immutable eqx.Module, safe to share)
-    mat = pdx.Material(potential=pdx.Exponential(fp0=fp0, finf=finf), influence=influence, horizon=3.0 / n, density=1.0)
+    mat = pdx.Material(potential=pdx.Exponential(fp0=fp0, finf=finf), influence=influence, horizon=M / n, density=1.0)
     return pdx.Model(mat, pdx.Grid((n, n), 1.0 / n, boundary=boundary))
 
 
