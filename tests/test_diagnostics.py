@@ -299,8 +299,8 @@ def test_notch_cuts_symmetric_and_keeps_force_a_gradient(boundary):
     model = pdx.Model(_material(N), grid, notch=[[-0.1, 0.5], [0.5, 0.5], [0.5 + 2.0 / N, 0.5 + 3.0 / N]])
     plain = pdx.Model(_material(N), grid)
     u = _critical_field(model, jax.random.PRNGKey(7), 0.5)
-    f = model.force(u)
-    g = -jax.grad(model.energy)(u) / grid.cell_area
+    # the force and the energy's gradient as one program (op by op, the gradient's loop compiles piece by piece)
+    f, g = jax.jit(lambda mo, v: (mo.force(v), -jax.grad(mo.energy)(v) / grid.cell_area))(model, u)
     np.testing.assert_allclose(np.asarray(f), np.asarray(g), rtol=0, atol=1e-12 * float(jnp.abs(f).max()))
     assert float(jnp.abs(f - plain.force(u)).max()) > 0
     # cut bonds count as broken: a field below critical shows the notch
