@@ -1,8 +1,9 @@
 """Property-based tests (hypothesis) of the model's invariants, over random potentials, influence
 functions, horizons, boundaries and fields.
 
-Shapes are fixed (a 12 x 12 grid, a stencil of reach 2 shared by every horizon in [h, 1.45 h]) and
-the model runs op by op, so every example reuses the same compiled primitives. Example counts are bounded by the "peridax" settings profile (``HYPOTHESIS_PROFILE=thorough``
+Shapes are fixed (a 12 x 12 grid, a stencil of reach 2 shared by every horizon in [h, 1.45 h]). The grid
+spacing is static and differs per example, so each example compiles what it evaluates: once, as one
+program (the energies of several fields as one ``vmap``, the force with the energy's derivative). Example counts are bounded by the "peridax" settings profile (``HYPOTHESIS_PROFILE=thorough``
 for a longer search).
 """
 
@@ -64,16 +65,24 @@ def fields(draw, model):
 
 
 def evaluate(model, u, g):
-    """Energy and the energy of transformed fields (op by op: no compile per model)."""
-    energy = lambda u, g: float(model.energy(u, g))
-    return dict(
-        energy=energy(u, g),
-        negated=energy(-u, -g),
-        shifted=energy(u + 0.37 * jnp.max(jnp.abs(u)), g),
-        rotated=energy(jnp.rot90(u), jnp.rot90(g)),
-        flipped=energy(u[::-1], g[::-1]),
-        transposed=energy(u.T, g.T),
+    """Energy and the energy of transformed fields (one ``vmap`` of the energy over the six fields: one compile)."""
+    fields = dict(
+        energy=(u, g),
+        negated=(-u, -g),
+        shifted=(u + 0.37 * jnp.max(jnp.abs(u)), g),
+        rotated=(jnp.rot90(u), jnp.rot90(g)),
+        flipped=(u[::-1], g[::-1]),
+        transposed=(u.T, g.T),
     )
+    us, gs = (jnp.stack([f[i] for f in fields.values()]) for i in (0, 1))
+    energies = np.asarray(jax.vmap(model.energy)(us, gs))
+    return {name: float(e) for name, e in zip(fields, energies)}
+
+
+@eqx.filter_jit
+def _force_and_derivative(model, u, g, du):
+    """``F(u)`` and ``d/dt PD_h(u + t du)`` at ``t = 0`` (forward mode), as one program."""
+    return model.force(u, g), jax.jvp(lambda u: model.energy(u, g), (u,), (du,))[1]
 
 
 @given(data=st.data())
@@ -82,8 +91,7 @@ def test_force_is_minus_the_gradient_of_the_energy(data):
     model = data.draw(models())
     u, g = data.draw(fields(model))
     du = jax.random.normal(jax.random.PRNGKey(data.draw(st.integers(0, 2**31 - 1))), u.shape)
-    _, derivative = jax.jvp(lambda u: model.energy(u, g), (u,), (du,))
-    force = model.force(u, g)
+    force, derivative = _force_and_derivative(model, u, g, du)
     work = model.grid.cell_area * jnp.sum(force * du)
     scale = model.grid.cell_area * float(jnp.sqrt(jnp.sum(force**2) * jnp.sum(du**2)))
     assert abs(float(derivative) + float(work)) <= 1e-11 * scale + 1e-300
