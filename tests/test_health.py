@@ -138,7 +138,9 @@ def test_gradient_flows_through_the_checked_run(setup):
 def test_nan_energy_residual_trips_max_energy_residual():
     """float32, velocities of 1e20: the kinetic energy overflows to inf and the residual is NaN (inf - inf),
     while the state stays finite; ``not |r| <= bound`` flags it at the first save (``|r| > bound`` would not)."""
-    model = pdx.Model(pdx.Material(pdx.Exponential(1.0, 0.05), pdx.Linear(), horizon=3 / 16), pdx.Grid((16, 16), 1 / 16))
+    model = pdx.Model(
+        pdx.Material(pdx.Exponential(1.0, 0.05), pdx.Linear(), horizon=1.5 / 16), pdx.Grid((16, 16), 1 / 16)
+    )  # 8 offsets: a cheap compile
     v0 = jnp.asarray(1e20 * np.random.default_rng(1).uniform(-1, 1, (16, 16)), jnp.float32)
     sol = pdx.simulate(
         model, jnp.zeros_like(v0), v0, dt=1e-25, steps=4, save_every=2, max_energy_residual=0.5, allow_unstable=True, throw=False

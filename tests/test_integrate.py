@@ -101,8 +101,8 @@ def test_stability_limit(influence):
     assert growth < 10, growth
     with pytest.raises(ValueError, match="stable_time_step"):
         pdx.simulate(model, u0, jnp.zeros_like(u0), dt=1.05 * dt, steps=10)
-    with pytest.raises(pdx.RunError, match="max_energy_residual"):  # the default energy alarm stops it
-        pdx.simulate(model, u0, jnp.zeros_like(u0), dt=1.05 * dt, steps=200, save_every=200, allow_unstable=True)
+    with pytest.raises(pdx.RunError, match="max_energy_residual"):  # the default energy alarm stops it (the stable run's program)
+        pdx.simulate(model, u0, jnp.zeros_like(u0), dt=1.05 * dt, steps=20000, save_every=1000, allow_unstable=True)
     unstable = pdx.simulate(
         model, u0, jnp.zeros_like(u0), dt=1.05 * dt, steps=200, save_every=200, allow_unstable=True, max_energy_residual=None
     )
