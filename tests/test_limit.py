@@ -25,7 +25,7 @@ def grid16():
 
 @pytest.fixture(scope="module")
 def model16(grid16):
-    return pdx.Model(_material(2 / 16), grid16)
+    return pdx.Model(_material(1.5 / 16), grid16)  # 8 stencil offsets: a cheap compile for every test that runs it
 
 
 @pytest.fixture(scope="module")
@@ -40,7 +40,7 @@ def field16(grid16):
 
 def test_horizon_sweep_equals_separate_runs(grid16, field16):
     mat = _material(0.1, pdx.Linear(), finf=1e-3)  # softening: bonds pass the critical stretch
-    horizons = [1.25 / 16, 1.5 / 16, 1.75 / 16, 2.0 / 16]
+    horizons = [1.1 / 16, 1.25 / 16, 1.5 / 16, 1.75 / 16]  # two stencils (4 and 8 offsets), two members each
     singles = [pdx.Model(eqx.tree_at(lambda m: m.horizon, mat, jnp.asarray(e)), grid16) for e in horizons]
     dt = 0.5 * min(float(_sweep.stable_steps(_sweep.stack_models([m]))[0]) for m in singles)
     res = pdx.horizon_sweep(mat, grid16, horizons, *field16, dt=dt, steps=STEPS, save_every=EVERY)
@@ -57,7 +57,7 @@ def test_irreversible_horizon_sweep_equals_separate_simulate_runs(grid16, field1
     """Irreversible bonds through a horizon sweep: each member equals its own simulate(irreversible=True) to
     round-off (the sweep sums over the largest horizon's stencil, zero weight past the member's own)."""
     mat = _material(0.1, pdx.Linear(), finf=1e-3)
-    horizons = [1.5 / 16, 2.0 / 16]
+    horizons = [1.25 / 16, 1.5 / 16]  # two stencils (4 and 8 offsets)
     singles = [pdx.Model(eqx.tree_at(lambda m: m.horizon, mat, jnp.asarray(e)), grid16) for e in horizons]
     dt = 0.5 * min(float(m.stable_time_step()) for m in singles)
     res = pdx.horizon_sweep(
@@ -109,7 +109,7 @@ def test_parameter_sweep_equals_loop(model16, field16):
 def test_pair_sweep_compiles_once_per_shape():
     mat = _material(0.1, pdx.Linear(), finf=0.01)
     grids = [pdx.Grid((16, 16), 1 / 16), pdx.Grid((20, 20), 1 / 20), pdx.Grid((16, 16), 1 / 12)]
-    horizons = [2 * g.spacing for g in grids]
+    horizons = [1.5 * g.spacing for g in grids]
 
     def initial(g):
         x = g.coordinates() / g.extent[0]
@@ -313,7 +313,8 @@ def test_sweep_is_differentiable(grid16):
     def final_norm(u0):
         return pdx.batch.sweep([model], u0, 0 * u0, dt=0.01, steps=STEPS, save_every=EVERY, save="norm").saved[0, -1]
 
-    slope = jnp.sum(jax.grad(final_norm)(u0) * direction)
+    value_and_grad = jax.jit(jax.value_and_grad(final_norm))  # one program: the gradient and the values the difference reads
+    slope = jnp.sum(value_and_grad(u0)[1] * direction)
     # central difference, error ~ step^2: 4e-6 relative at 1e-6, 4e-8 at 1e-7 (measured)
-    fd = (final_norm(u0 + 1e-7 * direction) - final_norm(u0 - 1e-7 * direction)) / 2e-7
+    fd = (value_and_grad(u0 + 1e-7 * direction)[0] - value_and_grad(u0 - 1e-7 * direction)[0]) / 2e-7
     np.testing.assert_allclose(slope, fd, rtol=1e-6)
