@@ -9,10 +9,12 @@ import pytest
 import peridax as pdx
 
 N = 24
+# horizon ratio eps / h: the stencil (8 offsets at 1.5, 28 at 3) sets the compile time; no assertion here depends on it
+M = 1.5
 
 
 def model_of(boundary="periodic", influence=pdx.Linear(), fp0=1.0, finf=0.05, n=N, dtype=None):  # noqa: B008 (an immutable eqx.Module, safe to share)
-    mat = pdx.Material(potential=pdx.Exponential(fp0=fp0, finf=finf), influence=influence, horizon=3.0 / n, density=1.0)
+    mat = pdx.Material(potential=pdx.Exponential(fp0=fp0, finf=finf), influence=influence, horizon=M / n, density=1.0)
     return pdx.Model(mat, pdx.Grid((n, n), 1.0 / n, boundary=boundary))
 
 
@@ -99,8 +101,8 @@ def test_stability_limit(influence):
     assert growth < 10, growth
     with pytest.raises(ValueError, match="stable_time_step"):
         pdx.simulate(model, u0, jnp.zeros_like(u0), dt=1.05 * dt, steps=10)
-    with pytest.raises(pdx.RunError, match="max_energy_residual"):  # the default energy alarm stops it
-        pdx.simulate(model, u0, jnp.zeros_like(u0), dt=1.05 * dt, steps=200, save_every=200, allow_unstable=True)
+    with pytest.raises(pdx.RunError, match="max_energy_residual"):  # the default energy alarm stops it (the stable run's program)
+        pdx.simulate(model, u0, jnp.zeros_like(u0), dt=1.05 * dt, steps=20000, save_every=1000, allow_unstable=True)
     unstable = pdx.simulate(
         model, u0, jnp.zeros_like(u0), dt=1.05 * dt, steps=200, save_every=200, allow_unstable=True, max_energy_residual=None
     )
