@@ -138,3 +138,42 @@ def record_case(path, key: str, case: dict) -> dict:
 def read_json(path) -> dict:
     """A results file written by :func:`write_json`."""
     return json.loads(pathlib.Path(path).read_text())
+
+
+def a_a_check(seconds: float = 3.0, n: int = 1 << 20) -> dict:
+    """Two identical calls timed together by :func:`interleaved` (an A/A test): the ratio of their best times.
+
+    Any ratio a benchmark quotes from one run is this ratio's distance from 1 away from noise:
+    the two calls do the same work (``np.exp`` of ``n`` float64 values, into the same kind of
+    buffer), so ``A / A'`` departs from 1 only by the machine's load and the timer.
+    """
+    x = np.linspace(-1.0, 1.0, n)
+    out_a, out_b = np.empty_like(x), np.empty_like(x)
+    t = interleaved({"A": lambda: np.exp(x, out=out_a), "A'": lambda: np.exp(x, out=out_b)}, seconds)
+    return {
+        "values": n,
+        "seconds": seconds,
+        "times": t,
+        "wall_ratio": t["A"]["wall_s"] / t["A'"]["wall_s"],
+        "cpu_ratio": t["A"]["cpu_s"] / t["A'"]["cpu_s"],
+    }
+
+
+def main(argv=None) -> dict:
+    """``python benchmarks/harness.py``: the machine description and the A/A check, printed and written to JSON."""
+    p = parser("The harness's own check: the machine and an A/A timing test.", "harness.json")
+    p.add_argument("--seconds", type=float, default=3.0, help="seconds of interleaved rounds (default 3)")
+    args = p.parse_args(argv)
+    check = a_a_check(args.seconds)
+    print(json.dumps(machine(), indent=1))
+    print(
+        markdown_table(
+            ["calls", "rounds of A", "A / A' wall", "A / A' CPU"],
+            [[2, check["times"]["A"]["calls"], f"{check['wall_ratio']:.3f}", f"{check['cpu_ratio']:.3f}"]],
+        )
+    )
+    return write_json(args.out, {"a_a_check": check})
+
+
+if __name__ == "__main__":
+    main()

@@ -263,3 +263,63 @@ def compute_ceiling(dtype, flags=GCC_FLAGS, seconds: float = 0.5) -> dict:
         reps *= 4
     bonds = threads * reps * n
     return {"bond_updates_per_s": bonds / elapsed, "cpu_bond_updates_per_core_s": bonds / cpu, "threads": threads}
+
+
+def agreement(n: int, m: int, dtype) -> dict:
+    """Every kernel's force against ``peridax.Model.force`` on the benchmark's ``n x n`` periodic model.
+
+    Returns ``{kernel: max |F_ref - F| / max |F|}`` (or the reason a kernel is unavailable), ``F`` being
+    peridax's force of :func:`field` in ``dtype``, on the unit square, ``eps = m h``, the exponential
+    potential ``fp0 = 1``, ``finf = 0.01`` and constant ``J``.
+    """
+    import jax
+
+    import peridax as pdx
+
+    model = pdx.Model(
+        pdx.Material(pdx.Exponential(1.0, 0.01), pdx.Constant(), horizon=m / n), pdx.Grid((n, n), 1.0 / n, "periodic")
+    )
+    u = field(n, dtype)
+    exact = np.asarray(jax.jit(pdx.force)(model, u), np.float64)
+    scale = float(np.abs(exact).max())
+    out: dict = {}
+    for name, factory in REFERENCES.items():
+        try:
+            out[name] = float(np.abs(factory(stencil_of(model), u.shape, u.dtype)(u) - exact).max()) / scale
+        except Unavailable as why:
+            out[name] = str(why)
+    return out
+
+
+def main(argv=None) -> dict:
+    """``python benchmarks/reference.py``: each kernel's agreement with peridax, float32 and float64, printed and written to JSON."""
+    import jax
+
+    jax.config.update("jax_enable_x64", True)
+    import harness
+
+    p = harness.parser("The reference kernels against peridax's force (relative max difference).", "reference.json")
+    p.add_argument("--grids", type=int, nargs="*", default=[64, 256])
+    p.add_argument("--ratios", type=int, nargs="*", default=[3, 12])
+    args = p.parse_args(argv)
+    rows = []
+    for n in args.grids:
+        for m in args.ratios:
+            for dtype in (np.float32, np.float64):
+                rows.append({"n": n, "m": m, "dtype": np.dtype(dtype).name, "relative_max_difference": agreement(n, m, dtype)})
+    names = list(REFERENCES)
+    table = [
+        [
+            r["n"],
+            r["m"],
+            r["dtype"],
+            *(f"{v:.1e}" if isinstance(v, float) else "n/a" for v in r["relative_max_difference"].values()),
+        ]
+        for r in rows
+    ]
+    print(harness.markdown_table(["n", "m", "dtype", *names], table))
+    return harness.write_json(args.out, {"rows": rows})
+
+
+if __name__ == "__main__":
+    main()

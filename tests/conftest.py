@@ -1,5 +1,38 @@
-"""Tests run in float64 (x64 enabled) unless a test asks for float32 explicitly."""
+"""Tests run in float64 (x64 enabled) unless a test asks for float32 explicitly.
+
+The session's processes share their compiled programs: the first ``pytest_configure`` (the only
+process without xdist, xdist's controller with it) makes a fresh directory for JAX's persistent
+compilation cache and exports it in the environment, which xdist's workers, the command-line
+children, the notebook kernels and the documentation's child runs inherit. A program one process
+has compiled (the same HLO and compile options) is read back by the others instead of compiled
+again. The directory is removed at the end of the session; nothing outlives it.
+"""
+
+import os
+import shutil
+import tempfile
 
 import jax
+import pytest
 
 jax.config.update("jax_enable_x64", True)
+
+CACHE_DIR = "JAX_COMPILATION_CACHE_DIR"
+MIN_COMPILE_S = "JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS"
+_OWNED = pytest.StashKey[str]()
+
+
+def pytest_configure(config):
+    if not hasattr(config, "workerinput") and CACHE_DIR not in os.environ:
+        config.stash[_OWNED] = os.environ[CACHE_DIR] = tempfile.mkdtemp(prefix="peridax-tests-xla-cache-")
+        os.environ[MIN_COMPILE_S] = "0.2"  # cheaper programs compile faster than they are written and read
+    if CACHE_DIR in os.environ:
+        jax.config.update("jax_compilation_cache_dir", os.environ[CACHE_DIR])
+        jax.config.update("jax_persistent_cache_min_compile_time_secs", float(os.environ.get(MIN_COMPILE_S, 1.0)))
+
+
+def pytest_unconfigure(config):
+    owned = config.stash.get(_OWNED, None)
+    if owned is not None:
+        shutil.rmtree(owned, ignore_errors=True)
+        del os.environ[CACHE_DIR], os.environ[MIN_COMPILE_S]
