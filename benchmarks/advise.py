@@ -34,6 +34,7 @@ The machine is shared (about 8 users on 2 cores): times are noisy, and the JSON 
 from __future__ import annotations
 
 import math
+import os
 import pathlib
 import time
 
@@ -340,7 +341,8 @@ def main(argv=None) -> dict:
     start = time.perf_counter()
     out = harness.read_json(path) if path.exists() else {}
     out.pop("pareto_wave", None)
-    out["note"] = "shared machine (about 8 users on 2 cores): wall times are noisy; ratios are of calls interleaved in this run"
+    load = os.getloadavg()[0]
+    out["note"] = f"load average {load:.1f} at the start on {os.cpu_count()} cores; ratios are of calls interleaved in this run"
     for name, study in (("wave", wave_study), ("crack", crack_study)):
         if name in args.scenes:
             out[name] = study() if name == "crack" else study(harness.read_json(harness.RESULTS / "pareto.json")["rows"])

@@ -98,8 +98,8 @@ def test_marks_are_read(tmp_path):
 
 @pytest.mark.slow
 @pytest.mark.parametrize("page", [p for p in PAGES if blocks(p)], ids=lambda p: p.name)
-def test_page_runs(page, tmp_path):
-    env = dict(os.environ, MPLBACKEND="Agg", PYTHONPATH=os.pathsep.join(filter(None, [str(ROOT), os.environ.get("PYTHONPATH")])))
+def test_page_runs(page, tmp_path, user_environ):
+    env = user_environ(MPLBACKEND="Agg", PYTHONPATH=os.pathsep.join(filter(None, [str(ROOT), os.environ.get("PYTHONPATH")])))
     env.pop("JAX_ENABLE_X64", None)
     done = subprocess.run(
         [sys.executable, __file__, str(page)], check=False, cwd=tmp_path, env=env, capture_output=True, text=True, timeout=600
