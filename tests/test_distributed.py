@@ -90,7 +90,9 @@ def runs(tmp_path_factory):
     )
     local = subprocess.run(
         [sys.executable, str(tmp / "local.py"), str(tmp / "l.npz")],
-        env=_env(XLA_FLAGS="--xla_force_host_platform_device_count=2"),
+        env=_env(
+            XLA_FLAGS=f"{os.environ.get('XLA_FLAGS', '')} --xla_force_host_platform_device_count=2".strip()
+        ),  # as the launcher's
         capture_output=True,
         text=True,
         timeout=420,

@@ -76,7 +76,7 @@ SCRIPT = textwrap.dedent(
 def four_devices():
     env = dict(
         os.environ,
-        XLA_FLAGS="--xla_force_host_platform_device_count=4",
+        XLA_FLAGS=f"{os.environ.get('XLA_FLAGS', '')} --xla_force_host_platform_device_count=4".strip(),
         JAX_PLATFORMS="cpu",
         PYTHONPATH=str(Path(__file__).resolve().parents[1]),
     )
