@@ -26,9 +26,9 @@ the recommended setting and its Pareto candidates take turns, so a burst of load
   times are cold: compilation included); the sweep's runs at the pilots' settings reuse their compiled
   programs.
 
-The machine is shared (about 8 users on 2 cores): times are noisy, and the JSON says so.
+The machine may be shared with other jobs: the JSON records the load average at the start (its note) and the end.
 
-    python benchmarks/advise.py            # both scenes: 13-19 min on the shared machine (compilation under load)
+    python benchmarks/advise.py            # both scenes: 4 min on an idle 2-core machine, 13-19 min under load
 """
 
 from __future__ import annotations
