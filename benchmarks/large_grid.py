@@ -10,7 +10,7 @@ timed in the same child, gives the memory bandwidth ``B`` (bytes read + written 
 the force moves at least ``(P + N) b`` bytes per evaluation (the padded field read once,
 the force written once; ``P`` padded nodes, ``N`` nodes, ``b`` bytes per value), so its
 roofline rate is ``B / ((P + N) b)`` evaluations per second, and the loop over groups of
-16 offsets moves ``G (P + 2 N) b`` (``G`` groups: each reads the padded field and
+``peridax._bonds.group_size`` offsets moves ``G (P + 2 N) b`` (``G`` groups: each reads the padded field and
 reads and writes the sum). The script reports the measured rate against both.
 
     python benchmarks/large_grid.py                         # 4096^2 float32, m = 3
@@ -29,7 +29,6 @@ from harness import markdown_table, read_json, write_json
 from harness import parser as harness_parser
 
 REFERENCE_N = 512
-GROUP = 16  # offsets per fused pass (peridax._bonds._GROUP)
 
 
 def child(n: int, m: int, dtype: str, steps: int, roofline: bool) -> dict:
@@ -40,6 +39,7 @@ def child(n: int, m: int, dtype: str, steps: int, roofline: bool) -> dict:
     from throughput import field, periodic_model
 
     import peridax as pdx
+    from peridax._bonds import group_size
 
     out = {"n": n, "m": m, "dtype": dtype, "backend": jax.default_backend(), "device": str(jax.devices()[0])}
     calls = {}
@@ -51,7 +51,7 @@ def child(n: int, m: int, dtype: str, steps: int, roofline: bool) -> dict:
         b, k, p = u.dtype.itemsize, len(model.offsets), model.pad
         out[f"force_{size}"] = {"K": k, "pad": p, "compile_s": compile_s, "xla_bytes": xla, "bonds": k * size * size}
         out[f"force_{size}"]["bytes_min"] = ((size + 2 * p) ** 2 + size * size) * b
-        out[f"force_{size}"]["bytes_groups"] = -(-k // GROUP) * ((size + 2 * p) ** 2 + 2 * size * size) * b
+        out[f"force_{size}"]["bytes_groups"] = -(-k // group_size(u.dtype)) * ((size + 2 * p) ** 2 + 2 * size * size) * b
     if roofline:
         x = jnp.zeros((n, n), np.dtype(dtype))
         copy = jax.jit(lambda a: a + 1)

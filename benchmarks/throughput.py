@@ -15,6 +15,7 @@ both widths. Two versions of peridax side by side: ``benchmarks/compare.py``.
     python benchmarks/throughput.py            # full sweep (5 grids), ~12 min on 2 (shared) cores
     python benchmarks/throughput.py --quick    # 512^2, m = 3 and 12 only
     python benchmarks/throughput.py --grids 512 4096 --ratios 3   # the 4096^2 row and its rate over 512^2
+    python benchmarks/throughput.py --force-only --groups 16 32   # the force at other group sizes beside it
 """
 
 from __future__ import annotations
@@ -39,6 +40,7 @@ from harness import parser as harness_parser  # noqa: E402
 from reference import GCC_FLAGS, REFERENCES, WIDE_FLAGS, Unavailable, compute_ceiling, field, stencil_of  # noqa: E402
 
 import peridax as pdx  # noqa: E402
+from peridax import _bonds  # noqa: E402
 
 # peridax's force as XLA compiles it by default, timed beside it: what the wider vectors buy
 NARROW_OPTIONS = {"xla_cpu_prefer_vector_width": 256}
@@ -109,6 +111,16 @@ def prepare_force(model: pdx.Model, u: np.ndarray, name: str = "force", options:
     )
 
 
+def prepare_grouped(model: pdx.Model, u: np.ndarray, group: int):
+    """The force compiled with at most ``group`` offsets per fused pass (``peridax._bonds.group_size``), as ``force_group_<group>``."""
+    saved = _bonds._GROUP, _bonds._GROUP_FLOAT32
+    _bonds._GROUP = _bonds._GROUP_FLOAT32 = group  # read while the force is traced, inside prepare_force
+    try:
+        return prepare_force(model, u, f"force_group_{group}")
+    finally:
+        _bonds._GROUP, _bonds._GROUP_FLOAT32 = saved
+
+
 def prepare_step(model: pdx.Model, u: np.ndarray, steps: int | None = None):
     """A whole ``simulate`` step (velocity Verlet and its bookkeeping): bond-updates/s.
 
@@ -173,6 +185,15 @@ def main(argv=None) -> dict:
     parser.add_argument("--quick", action="store_true", help="512^2, m = 3 and 12 only")
     parser.add_argument("--grids", type=int, nargs="*", default=[128, 256, 512, 1024, 2048])
     parser.add_argument("--ratios", type=int, nargs="*", default=[2, 3, 4, 6, 12])
+    parser.add_argument(
+        "--seconds",
+        type=float,
+        default=1.5,
+        help="wall time each row's calls take turns for (default 1.5; 3 at the row with the slow references)",
+    )
+    parser.add_argument(
+        "--groups", type=int, nargs="*", default=[], help="also time the force with at most this many offsets per fused pass"
+    )
     parser.add_argument("--variants", action="store_true", help="also time the force's kernel variants (VARIANTS)")
     parser.add_argument(
         "--force-only",
@@ -202,6 +223,8 @@ def main(argv=None) -> dict:
                 prepared = {"force": prepare_force(model, u)}
                 if not args.force_only:
                     prepared["step"] = prepare_step(model, u)
+                for group in args.groups:
+                    prepared[f"force_group_{group}"] = prepare_grouped(model, u, group)
                 for name, family in VARIANTS.items() if args.variants else ():
                     prepared[name] = prepare_force(periodic_model(n, m, potential=family(FP0, FINF)), u, name)
                 if jax.default_backend() == "cpu" and not args.force_only:
@@ -209,7 +232,7 @@ def main(argv=None) -> dict:
                 for name in REFERENCES:
                     if name.startswith("c_openmp") or slow_refs:
                         prepared[name] = prepare_reference(name, model, u)
-                row.update(measure(prepared, seconds=3.0 if slow_refs else 1.5))
+                row.update(measure(prepared, seconds=max(3.0, args.seconds) if slow_refs else args.seconds))
                 rows.append(row)
                 _print_row(row)
     out = {
@@ -313,7 +336,7 @@ def summary(out: dict) -> dict:
                 entry["step_over_force"] = row["step"][rate] / force
             if "force_256" in row:
                 entry["force_over_force_256"] = force / row["force_256"][rate]
-            for name in (*REFERENCES, *VARIANTS):
+            for name in (*REFERENCES, *VARIANTS, *(k for k in row if k.startswith("force_group_"))):
                 ref = row.get(name)
                 if ref and rate in ref:
                     entry[f"force_over_{name}"] = force / ref[rate]

@@ -22,7 +22,7 @@ displacement); masks are 0/1 (``bool`` on the host, the caller's dtype in a kern
 * ``per_offset(dtype)``: ``(1 / |o| h,)`` and the notch's bool field, the arrays ``(K, ...)``
   every energy-like kernel reads per offset after its weights.
 * ``sum(fields, bond, per_offset, masks, init)``: ``sum_o bond(*eta_o, *per_offset[o], *masks(x + o))``,
-  ``eta_o = U(x + o) - U(x)`` for each padded field ``U``; fused groups of at most ``_GROUP`` offsets.
+  ``eta_o = U(x + o) - U(x)`` for each padded field ``U``; fused groups of at most :func:`group_size` offsets.
 * ``per_bond(fn, fields, per_offset)``: ``(K, nx, ny)`` stack of ``fn(*fields(x + o), *per_offset[o])``
   (a ``lax.scan`` over the stencil); ``elongation(U)`` is ``eta`` of every bond.
 * ``present()``: bool ``(K, nx, ny)``, ``x`` in ``D`` and ``x + o`` in ``D ∪ C``; ``factors(dtype,
@@ -46,10 +46,18 @@ from ._segments import cut_bonds
 
 _Field = TypeVar("_Field", Array, np.ndarray)  # a padded field, jax or numpy: its slices are the same kind
 
-# Offsets per fused pass of the stencil sums (measured, docs/speed.md: 8 to 24 run alike).
+# Offsets per fused pass of the stencil sums, float64 and float32 (measured, docs/speed.md): in float64
+# the pass is bound by the arithmetic (16 and 24 run alike); a float32 bond costs half as much, and
+# fewer passes over the grid pay at 2048² (32: 1.1-1.4x against 16, and no slower at 512²).
 _GROUP = 16
+_GROUP_FLOAT32 = 32
 # float64 fields of the padded grid a run holds at once (u, v, force, padded field, temporaries).
 _FIELDS = 8
+
+
+def group_size(dtype) -> int:
+    """Offsets per fused pass of :meth:`Bonds.sum` for fields of ``dtype``: ``_GROUP_FLOAT32`` up to 4 bytes, else ``_GROUP``."""
+    return _GROUP_FLOAT32 if np.dtype(dtype).itemsize <= 4 else _GROUP
 
 
 def host_memory(kind: str = "MemTotal") -> int | None:
@@ -199,7 +207,7 @@ class Bonds(eqx.Module):
         of per-offset scalars (or per-bond fields ``(K, nx, ny)``), ``masks`` padded arrays;
         ``bond`` returns a field, or the pytree of fields given by ``init`` (zeros of its
         structure; one zero field when ``None``). The sum loops over
-        groups of at most ``_GROUP`` offsets, each group one fused pass over the grid
+        groups of at most :func:`group_size` offsets, each group one fused pass over the grid
         (measured, docs/speed.md): one unrolled pass over a few hundred offsets compiles
         to scalar code (8x slower) and compiles for seconds, and its reverse mode
         materializes a field per offset (18x the force, against 3x for the loop).
@@ -208,7 +216,7 @@ class Bonds(eqx.Module):
         """
         offsets, shape, p = self.offsets, self.grid.shape, self.pad
         centres = [self.centre(U) for U in fields]
-        groups = -(-len(offsets) // _GROUP)
+        groups = -(-len(offsets) // group_size(fields[0].dtype))
         size = -(-len(offsets) // groups)  # balanced groups: at most groups - 1 padding offsets
         extra = groups * size - len(offsets)
         starts = jnp.asarray(
