@@ -221,19 +221,27 @@ class Model(eqx.Module):
         ``[-pi/h, pi/h]^2`` (grid search refined three times). The softening branch
         (``f'' < 0``) only lowers the stiffness, so the bound holds for the
         nonlinear model; Dirichlet and free boundaries only lower the spectrum.
+        One compiled program per model structure (grid, stencil, families), which every
+        run's step check calls: a few ms per call, not an op-by-op evaluation.
         """
-        h = self.grid.spacing
-        centre, half = jnp.array([0.5, 0.5]) * math.pi / h, 0.5 * math.pi / h
-        best = jnp.asarray(0.0)
-        for n in (33, 9, 9, 9):
-            ticks = jnp.linspace(-1.0, 1.0, n) * half
-            kx, ky = jnp.meshgrid(centre[0] + ticks, centre[1] + ticks, indexing="ij")
-            k = jnp.clip(jnp.stack([kx.ravel(), ky.ravel()], axis=-1), 0.0, math.pi / h)
-            s = _symbol(self, k)
-            centre, best = k[jnp.argmax(s)], jnp.maximum(best, jnp.max(s))
-            half = 2.0 * half / (n - 1)
-        omega_max = jnp.sqrt(self.material.potential.fp0 * best / self.material.density)
-        return 2.0 / omega_max
+        return _stable_time_step(self)
+
+
+@eqx.filter_jit
+def _stable_time_step(model: Model) -> Array:
+    """:meth:`Model.stable_time_step` (its doc), jitted."""
+    h = model.grid.spacing
+    centre, half = jnp.array([0.5, 0.5]) * math.pi / h, 0.5 * math.pi / h
+    best = jnp.asarray(0.0)
+    for n in (33, 9, 9, 9):
+        ticks = jnp.linspace(-1.0, 1.0, n) * half
+        kx, ky = jnp.meshgrid(centre[0] + ticks, centre[1] + ticks, indexing="ij")
+        k = jnp.clip(jnp.stack([kx.ravel(), ky.ravel()], axis=-1), 0.0, math.pi / h)
+        s = _symbol(model, k)
+        centre, best = k[jnp.argmax(s)], jnp.maximum(best, jnp.max(s))
+        half = 2.0 * half / (n - 1)
+    omega_max = jnp.sqrt(model.material.potential.fp0 * best / model.material.density)
+    return 2.0 / omega_max
 
 
 @eqx.filter_jit
