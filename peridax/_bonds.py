@@ -48,7 +48,7 @@ _Field = TypeVar("_Field", Array, np.ndarray)  # a padded field, jax or numpy: i
 
 # Offsets per fused pass of the stencil sums, float64 and float32 (measured, docs/speed.md): in float64
 # the pass is bound by the arithmetic (16 and 24 run alike); a float32 bond costs half as much, and
-# fewer passes over the grid pay at 2048² (32: 1.1-1.4x against 16, and no slower at 512²).
+# fewer passes over the grid pay at 2048² (32: 1.1-1.3x against 16, and no slower at 512²).
 _GROUP = 16
 _GROUP_FLOAT32 = 32
 # float64 fields of the padded grid a run holds at once (u, v, force, padded field, temporaries).

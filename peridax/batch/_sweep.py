@@ -279,7 +279,6 @@ def _batched(name, x, batch, shape, dtype):
 
 
 @_compile.jit
-@eqx.filter_jit
 def stable_steps(stacked: Model):
     """``stable_time_step()`` of every member of a stacked model (compiled once per configuration)."""
     return jax.vmap(lambda m: m.stable_time_step())(stacked)
