@@ -189,7 +189,7 @@ def main(argv=None) -> dict:
         "--seconds",
         type=float,
         default=1.5,
-        help="wall time each row's calls take turns for (default 1.5; 3 at the row with the slow references)",
+        help="wall time each row's calls take turns for (default 1.5; at least 3 at the row with the slow references)",
     )
     parser.add_argument(
         "--groups", type=int, nargs="*", default=[], help="also time the force with at most this many offsets per fused pass"

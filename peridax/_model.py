@@ -222,7 +222,7 @@ class Model(eqx.Module):
         (``f'' < 0``) only lowers the stiffness, so the bound holds for the
         nonlinear model; Dirichlet and free boundaries only lower the spectrum.
         One compiled program per model structure (grid, stencil, families), which every
-        run's step check calls: a few ms per call, not an op-by-op evaluation.
+        run's step check calls, rather than an op-by-op evaluation.
         """
         return _stable_time_step(self)
 
