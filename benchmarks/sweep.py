@@ -1,18 +1,21 @@
 """Sweeps against a Python loop of single ``simulate`` runs (members x grid sizes), sweep_memory against XLA, sharding.
 
 Run: ``PYTHONPATH=. python benchmarks/sweep.py`` (``--quick`` for a smoke run, ``--sharded`` to
-add the host-device sharding table). Prints the tables and writes ``benchmarks/results/sweep.json``.
+add the host-device sharding table). Prints the tables and writes ``benchmarks/results/sweep.json``;
+``--chunks`` instead scans chunk sizes (1, 2, 4, 8 of 8 members) over grids and dtypes, the
+measurements ``auto_chunk``'s rule rests on, into ``benchmarks/results/sweep_chunks.json``.
 
 Sweep versus loop: ``B`` members of one stencil (m = 3, exponential potential, linear J, ``f_inf``
 varied by member so that every member is its own run) on a periodic grid; the loop calls
 ``pdx.simulate`` per member (one compile: the members share their static configuration), the
 sweep ``pdx.batch.sweep(save="state")`` (the same saves as ``simulate``) with its default batching
-(``chunk=None``: as many members per ``vmap`` as fit one core's L1 data cache, one on these grids:
-a loop of single runs, no ``vmap``), ``chunk=1`` and one ``vmap`` of the whole batch. The variants
-take turns, round after round (in reverse order every other round); the table gives the best
-round (the least loaded) per member in wall seconds after compilation, the spread (slowest /
-fastest round) and the compile seconds apart, and the loop / sweep ratio of wall and of process
-CPU seconds. Every sweep variant is checked to compile one program. A second table measures
+(``chunk=None``: on a CPU the widest divisor of the batch of at least 8 members whose field fits
+one core's L2 cache, else 1: a loop of single runs, no ``vmap``), ``chunk=1`` and one ``vmap`` of
+the whole batch. The variants take turns, round after round (in reverse order every other round);
+the table gives the best round (the least loaded) per member in wall seconds after compilation,
+the spread (slowest / fastest round) and the compile seconds apart, the loop / sweep ratio of the
+best wall and of the best process CPU seconds, and the median over rounds of each round's loop /
+sweep ratio (the two calls of a round ran next to each other, under the same load). Every sweep variant is checked to compile one program. A second table measures
 what the energy alarm's energies at every save cost in a sweep saving ``"norm"``, against a
 save of ``simulate``. The machine may be shared: the JSON records the load average before and after.
 """
@@ -80,9 +83,9 @@ def rounds(calls: dict, repeats: int, first: dict | None = None) -> dict:
     return {
         name: dict(
             best_s=min(t),
+            rounds_s=t,
             median_s=float(np.median(t)),
             spread=max(t) / min(t),
-            runs_s=t,
             cpu_best_s=min(cpu[name]),
             compile_s=max(0.0, first[name] - min(t)),
         )
@@ -128,7 +131,55 @@ def sweep_vs_loop(n: int, batch: int, steps: int, repeats: int) -> dict:
         per_member_s=per_member,
         loop_over_sweep=per_member["loop"] / per_member["sweep"],
         loop_over_sweep_cpu=t["loop"]["cpu_best_s"] / t["sweep"]["cpu_best_s"],
+        loop_over_sweep_rounds=float(np.median(np.divide(t["loop"]["rounds_s"], t["sweep"]["rounds_s"]))),
     )
+
+
+def chunk_scan(n: int, batch: int, steps: int, dtype: str, chunks, repeats: int) -> dict:
+    """Chunks of ``chunks`` members against ``chunk=1`` and the loop: what ``auto_chunk``'s rule rests on.
+
+    ``batch`` members of :func:`members` in ``dtype`` (the run's dtype is the initial data's), each
+    chunk size its own compiled sweep, all taking turns as in :func:`rounds`; per member, the best
+    round's wall seconds, and ``chunk=1``'s best over each chunk's (above 1: the chunk is faster).
+    """
+    models, u0, v0, dt = members(n, batch)
+    u0, v0 = u0.astype(dtype), v0.astype(dtype)
+    run = dict(dt=dt, steps=steps, save_every=steps, save="state", devices=1)
+    calls = {f"chunk={c}": (lambda c=c: pdx.batch.sweep(models, u0, v0, chunk=c, **run)) for c in chunks if batch % c == 0}
+    calls["loop"] = lambda: [pdx.simulate(m, u0, v0, dt=dt, steps=steps, save_every=steps) for m in models]
+    t = rounds(calls, repeats)
+    one = t["chunk=1"]["best_s"]
+    return dict(
+        grid=n,
+        members=batch,
+        steps=steps,
+        dtype=dtype,
+        field_bytes=n * n * np.dtype(dtype).itemsize,
+        auto_chunk=_memory.auto_chunk(models[0], batch, np.dtype(dtype), jax.default_backend()),
+        times=t,
+        per_member_s={k: v["best_s"] / batch for k, v in t.items()},
+        chunk_one_over={k: one / v["best_s"] for k, v in t.items()},
+    )
+
+
+CHUNK_SCAN = [(32, 3000, "float64"), (64, 1000, "float64"), (128, 300, "float64"), (256, 100, "float64")]
+CHUNK_SCAN += [(128, 300, "float32"), (256, 100, "float32"), (512, 30, "float32")]  # about 0.1 s per member and call
+
+
+def print_chunk_scan(scan: list) -> None:
+    chunks = sorted({int(k[6:]) for r in scan for k in r["times"] if k.startswith("chunk=")})
+    print("chunk=1's best wall time over each variant's (above 1: faster than chunk=1); [the default chunk]")
+    print(
+        f"{'grid':>5} {'dtype':>8} {'members':>7} {'field KiB':>9} "
+        + " ".join(f"{'chunk=' + str(c):>9}" for c in chunks)
+        + f" {'loop':>6}"
+    )
+    for r in scan:
+        ratio = r["chunk_one_over"]
+        cells = " ".join(f"{ratio.get(f'chunk={c}', float('nan')):9.2f}" for c in chunks)
+        print(
+            f"{r['grid']:5d} {r['dtype']:>8} {r['members']:7d} {r['field_bytes'] / 2**10:9.0f} {cells} {ratio['loop']:6.2f}  [{r['auto_chunk']}]"
+        )
 
 
 def energy_cost(n: int, batch: int, steps: int, repeats: int) -> dict:
@@ -234,9 +285,29 @@ def main():
     parser.add_argument("--memory-only", action="store_true", help="only the sweep_memory table (written to sweep_memory.json)")
     parser.add_argument("--grids", type=int, nargs="*", help="only these grid sizes of the sweep-versus-loop table (64, 256)")
     parser.add_argument("--out", default="sweep.json", help="results file name under benchmarks/results")
+    parser.add_argument(
+        "--chunks", action="store_true", help="only the scan of chunk sizes behind the default (writes sweep_chunks.json)"
+    )
     args = parser.parse_args()
+    if args.chunks:
+        load = [os.getloadavg()[0]]
+        scan = []
+        for n, steps, dtype in CHUNK_SCAN[:2] if args.quick else CHUNK_SCAN:
+            scan.append(chunk_scan(n, 8, steps // 10 if args.quick else steps, dtype, (1, 2, 4, 8), args.repeats))
+            print(
+                f"  {n}^2 {dtype}: chunk=1 / chunk=c { ({k: round(v, 2) for k, v in scan[-1]['chunk_one_over'].items()}) }",
+                flush=True,
+            )
+        print_chunk_scan(scan)
+        load.append(os.getloadavg()[0])
+        path = harness.RESULTS / "sweep_chunks.json"
+        harness.write_json(
+            path, dict(scan=scan, load_average_1min=dict(start=load[0], end=load[1], cores=os.cpu_count())), indent=2
+        )
+        print(f"wrote {path}")
+        return
     load = [os.getloadavg()[0]]
-    plan = [(64, 40), (128, 10)] if args.quick else [(64, 100), (256, 20)]
+    plan = [(64, 40), (128, 10)] if args.quick else [(64, 1000), (256, 100)]  # about 0.1 s per member and call
     batches = (2, 8) if args.quick else (2, 8, 32)
     plan = [(n, steps) for n, steps in plan if not args.grids or n in args.grids]
     if args.memory_only:
@@ -252,13 +323,17 @@ def main():
             )
             harness.write_json(harness.RESULTS / args.out, dict(dtype="float64", sweeps=sweeps, partial=True), indent=2)
     print("per member: best wall ms of the rounds after compilation (slowest / fastest round); sweep = chunk=None [its chunk]")
-    print(f"{'grid':>5} {'members':>7} {'loop':>14} {'sweep':>18} {'chunk=1':>14} {'one vmap':>14} {'loop/sweep':>10} {'cpu':>5}")
+    print(
+        f"{'grid':>5} {'members':>7} {'loop':>14} {'sweep':>18} {'chunk=1':>14} {'one vmap':>14} "
+        f"{'loop/sweep':>10} {'cpu':>5} {'rounds':>6}"
+    )
     for r in sweeps:
         cell = {k: f"{1e3 * r['per_member_s'][k]:7.2f} ({r['times'][k]['spread']:4.2f})" for k in r["times"]}
         chosen = f"{cell['sweep']} [{r['auto_chunk']}]"
         print(
             f"{r['grid']:5d} {r['members']:7d} {cell['loop']:>14} {chosen:>18} "
-            f"{cell['chunk=1']:>14} {cell['one vmap']:>14} {r['loop_over_sweep']:10.2f} {r['loop_over_sweep_cpu']:5.2f}"
+            f"{cell['chunk=1']:>14} {cell['one vmap']:>14} {r['loop_over_sweep']:10.2f} {r['loop_over_sweep_cpu']:5.2f} "
+            f"{r['loop_over_sweep_rounds']:6.2f}"
         )
     tables = not args.grids  # --grids: only those rows of the sweep-versus-loop table
     energies = [energy_cost(64, 4, 20 if args.quick else 100, args.repeats)] if tables and not args.memory_only else []

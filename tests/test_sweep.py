@@ -1,4 +1,4 @@
-"""The sweep's default batching: members per vmapped chunk from one core's L1 data cache and the member's working set."""
+"""The sweep's default batching: members per vmapped chunk, at least MIN_VMAP wide, one chunk's field in one core's L2 cache."""
 
 import jax.numpy as jnp
 import pytest
@@ -30,29 +30,30 @@ def test_cache_size_is_read_from_sysfs(tmp_path, monkeypatch):
     assert _memory.cache_bytes(2) == _memory.DEFAULT_CACHE
 
 
-@pytest.mark.parametrize("n", [16, 64, 256])
-def test_chunk_fits_the_cache_and_divides_the_batch(n, monkeypatch):
-    monkeypatch.setattr(_memory, "cache_bytes", lambda level=1: 2 * 2**20)
+@pytest.mark.parametrize("n, dtype", [(16, jnp.float64), (64, jnp.float64), (256, jnp.float64), (256, jnp.float32)])
+def test_chunk_is_wide_fits_the_l2_cache_and_divides_the_batch(n, dtype, monkeypatch):
+    l2 = 2 * 2**20
+    monkeypatch.setattr(_memory, "cache_bytes", lambda level=2: l2)
     model = _model(n)
-    per_member = _memory.member_working_set(model, jnp.float64)
-    nx, p = n, model.pad  # (6 N + 2 P) b, the per-member temporaries of sweep_memory (K = 44 > 16: no per-offset fields)
-    assert per_member == (6 * nx * nx + 2 * (nx + 2 * p) ** 2) * 8
-    for batch in (1, 2, 8, 12, 32):
-        chunk = _memory.auto_chunk(model, batch, jnp.float64, "cpu")
-        assert batch % chunk == 0 and 1 <= chunk <= batch
-        assert chunk == 1 or chunk * per_member <= 2 * 2**20
-        # the largest such divisor: the next divisor up would not fit
-        bigger = [c for c in range(chunk + 1, batch + 1) if batch % c == 0]
-        assert not bigger or bigger[0] * per_member > 2 * 2**20
-        assert _memory.auto_chunk(model, batch, jnp.float64, "gpu") == batch  # an accelerator takes the whole batch
-    if n == 256:  # 3.8 MB per member: past a 2 MiB cache, one member at a time
-        assert _memory.auto_chunk(model, 32, jnp.float64, "cpu") == 1
+    field = n * n * jnp.dtype(dtype).itemsize
+
+    def allowed(c, batch):  # a chunk the rule may pick: divides the batch, at least MIN_VMAP wide, one field in L2
+        return batch % c == 0 and c >= _memory.MIN_VMAP and c * field <= l2
+
+    for batch in (1, 2, 4, 7, 8, 12, 16, 32, 64):
+        chunk = _memory.auto_chunk(model, batch, dtype, "cpu")
+        assert chunk == max([c for c in range(1, batch + 1) if allowed(c, batch)], default=1)
+        assert batch % chunk == 0 and (chunk == 1 or allowed(chunk, batch))
+        assert _memory.auto_chunk(model, batch, dtype, "gpu") == batch  # an accelerator takes the whole batch
+    expected = {(16, "float64"): 64, (64, "float64"): 32, (256, "float64"): 1, (256, "float32"): 8}
+    assert _memory.auto_chunk(model, 32 if n > 16 else 64, dtype, "cpu") == expected[n, jnp.dtype(dtype).name]
+    assert _memory.auto_chunk(model, 4, dtype, "cpu") == 1  # narrower than MIN_VMAP: a loop of single runs
 
 
-def test_the_default_reads_the_l1_data_cache(monkeypatch):
+def test_the_default_reads_the_l2_cache(monkeypatch):
     levels = []
-    monkeypatch.setattr(_memory, "cache_bytes", lambda level=2: levels.append(level) or 2**30)
-    assert _memory.auto_chunk(_model(16), 6, jnp.float64, "cpu") == 6 and levels == [1]
+    monkeypatch.setattr(_memory, "cache_bytes", lambda level=1: levels.append(level) or 2**30)
+    assert _memory.auto_chunk(_model(16), 16, jnp.float64, "cpu") == 16 and levels == [2]
 
 
 def test_float32_members_are_half_the_working_set():

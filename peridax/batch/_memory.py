@@ -111,20 +111,25 @@ def cache_bytes(level: int = 2) -> int:
     return DEFAULT_CACHE
 
 
-def auto_chunk(model: Model, per_device: int, dtype: Any, platform: str) -> int:
-    """Members per ``vmap``-ped chunk when ``sweep(chunk=None)``: on a CPU, as many as fit one core's L1 data cache.
+# Fewest members a CPU chunk vmaps: chunks of 2 and 4 ran 0.8x to 1.25x the loop of single runs
+# depending on the grid (slower at 64² and 80², faster at 32² and 128², float64); 8 and more ran
+# faster wherever one field of the chunk fits L2 (docs/limit.md, "Chunks").
+MIN_VMAP = 8
 
-    ``chunk = max(1, L1 // working_set)`` (:func:`member_working_set`), lowered to a divisor of
-    ``per_device`` (so that ``lax.map`` compiles one body, no remainder): one member at a time
-    for any grid past about 20 x 20, a few on tiny grids where a step's fixed cost dominates; the
-    whole batch on an accelerator, which a wide ``vmap`` fills. On a CPU one run already
-    vectorizes over the grid, and wider chunks measured slower (``benchmarks/sweep.py``: at 64²
-    with 32 members, chunks of 4 members sized to the 2 MiB L2 ran 2.8x slower than chunks of 1).
+
+def auto_chunk(model: Model, per_device: int, dtype: Any, platform: str) -> int:
+    """Members per ``vmap``-ped chunk when ``sweep(chunk=None)``: on a CPU, a wide chunk whose field fits one core's L2.
+
+    On a CPU, the largest divisor ``c`` of ``per_device`` (so that ``lax.map`` compiles one body, no
+    remainder) with ``c >= MIN_VMAP`` and ``c N b <= L2`` (one field of the chunk, ``N`` nodes of ``b``
+    bytes, in one core's L2 cache); ``1`` when there is none: the members are looped, each running
+    the program of a single run. On an accelerator the whole batch, which a wide ``vmap`` fills.
     """
     if platform != "cpu":
         return per_device
-    fit = max(1, min(per_device, cache_bytes(1) // member_working_set(model, dtype)))
-    return max(c for c in range(1, fit + 1) if per_device % c == 0)
+    field = model.grid.shape[0] * model.grid.shape[1] * jnp.dtype(dtype).itemsize
+    widest = min(per_device, cache_bytes(2) // field)
+    return max((c for c in range(MIN_VMAP, widest + 1) if per_device % c == 0), default=1)
 
 
 def xla_bytes(compiled) -> int:

@@ -11,9 +11,9 @@ member ``i``'s own stencil of ``K_i`` offsets (80 / 44 = 1.82 for ``m = 3``
 itself, more for the smaller horizons; ``benchmarks/sweep.py`` measures it).
 
 On each device the members run in chunks of ``chunk`` ``vmap``-ped members,
-the chunks looped by ``lax.map`` (by default as many members as fit one core's L1
-data cache on a CPU, in practice one, and the whole batch on an accelerator); with
-``chunk=1`` the loop runs each member's own program, ``simulate``'s, with no ``vmap``; across
+the chunks looped by ``lax.map`` (by default, on a CPU, chunks of at least 8 members whose
+field fits one core's L2 cache, else one member at a time; the whole batch on an accelerator);
+with ``chunk=1`` the loop runs each member's own program, ``simulate``'s, with no ``vmap``; across
 devices the batch axis is sharded (:mod:`peridax._sharding`).
 
 Saves are reduced to what the caller asks for: the fields ``"u"``, both fields
@@ -91,9 +91,10 @@ def sweep(
             the extra runs cost time and are dropped) or ``"error"`` (refuse).
         chunk: members ``vmap``-ped at once on each device, the chunks looped (``lax.map``; ``1``: a
             loop of single runs, no ``vmap``);
-            ``None``: chosen by :func:`peridax.batch._memory.auto_chunk`: on a CPU as many members
-            as fit one core's L1 data cache (one run already vectorizes over the grid; wider
-            chunks measured slower), on an accelerator the whole batch in one ``vmap``.
+            ``None``: chosen by :func:`peridax.batch._memory.auto_chunk`: on a CPU the widest
+            divisor of the batch of at least 8 members whose field (``chunk x nodes`` values) fits
+            one core's L2 cache, else 1 (narrower ``vmap``-s measured faster or slower than a loop
+            depending on the grid); on an accelerator the whole batch in one ``vmap``.
         memory_limit: bytes per device (default: what the device reports, or the host's
             available memory); a batch whose :func:`sweep_memory` exceeds it is refused before allocating.
         throw: raise :class:`peridax.RunError` when a member fails a health check.
