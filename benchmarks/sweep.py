@@ -3,7 +3,7 @@
 Run: ``PYTHONPATH=. python benchmarks/sweep.py`` (``--quick`` for a smoke run, ``--sharded`` to
 add the host-device sharding table). Prints the tables and writes ``benchmarks/results/sweep.json``;
 ``--chunks`` instead scans chunk sizes (1, 2, 4, 8 of 8 members) over grids and dtypes, the
-measurements ``auto_chunk``'s rule rests on, into ``benchmarks/results/sweep_chunks.json``.
+measurements ``auto_chunk``'s rule rests on, into ``benchmarks/results/sweep_chunks.json`` (or ``--out``).
 
 Sweep versus loop: ``B`` members of one stencil (m = 3, exponential potential, linear J, ``f_inf``
 varied by member so that every member is its own run) on a periodic grid; the loop calls
@@ -162,7 +162,7 @@ def chunk_scan(n: int, batch: int, steps: int, dtype: str, chunks, repeats: int)
     )
 
 
-CHUNK_SCAN = [(32, 3000, "float64"), (64, 1000, "float64"), (128, 300, "float64"), (256, 100, "float64")]
+CHUNK_SCAN = [(32, 3000, "float64"), (64, 1000, "float64"), (80, 600, "float64"), (128, 300, "float64"), (256, 100, "float64")]
 CHUNK_SCAN += [(128, 300, "float32"), (256, 100, "float32"), (512, 30, "float32")]  # about 0.1 s per member and call
 
 
@@ -284,11 +284,14 @@ def main():
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--memory-only", action="store_true", help="only the sweep_memory table (written to sweep_memory.json)")
     parser.add_argument("--grids", type=int, nargs="*", help="only these grid sizes of the sweep-versus-loop table (64, 256)")
-    parser.add_argument("--out", default="sweep.json", help="results file name under benchmarks/results")
+    parser.add_argument(
+        "--out", help="results file name under benchmarks/results (default sweep.json, with --chunks sweep_chunks.json)"
+    )
     parser.add_argument(
         "--chunks", action="store_true", help="only the scan of chunk sizes behind the default (writes sweep_chunks.json)"
     )
     args = parser.parse_args()
+    args.out = args.out or ("sweep_chunks.json" if args.chunks else "sweep.json")
     if args.chunks:
         load = [os.getloadavg()[0]]
         scan = []
@@ -300,7 +303,7 @@ def main():
             )
         print_chunk_scan(scan)
         load.append(os.getloadavg()[0])
-        path = harness.RESULTS / "sweep_chunks.json"
+        path = harness.RESULTS / args.out
         harness.write_json(
             path, dict(scan=scan, load_average_1min=dict(start=load[0], end=load[1], cores=os.cpu_count())), indent=2
         )

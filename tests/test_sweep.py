@@ -71,3 +71,19 @@ def test_the_default_chunk_runs_what_chunk_one_runs(monkeypatch):
     auto = pdx.batch.sweep(models, u0, 0 * u0, **kwargs)
     one = pdx.batch.sweep(models, u0, 0 * u0, chunk=1, **kwargs)
     assert jnp.array_equal(auto.saved, one.saved)
+
+
+def test_a_wide_default_chunk_computes_the_loop_of_single_runs(monkeypatch):
+    """8 members on 16² (2 KiB fields): the default vmaps all 8; equal to chunk=1's runs to float64 round-off."""
+    monkeypatch.setattr(_memory, "cache_bytes", lambda level=2: 2 * 2**20)
+    grid = _model(16).grid
+    models = [
+        pdx.Model(pdx.Material(pdx.Exponential(1.0 + 0.1 * i, 1.0), pdx.Linear(), horizon=1.5 / 16), grid) for i in range(8)
+    ]
+    assert _memory.auto_chunk(models[0], 8, jnp.float64, "cpu") == 8
+    u0 = pdx.limit.standing_wave(grid, (1, 1), 1e-3)
+    kwargs = dict(dt=1e-3, steps=20, save_every=10, devices=1)
+    wide = pdx.batch.sweep(models, u0, 0 * u0, **kwargs).saved
+    one = pdx.batch.sweep(models, u0, 0 * u0, chunk=1, **kwargs).saved
+    scale = float(jnp.max(jnp.abs(one)))
+    assert scale > 0 and float(jnp.max(jnp.abs(wide - one))) <= 1e-13 * scale
