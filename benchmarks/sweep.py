@@ -15,9 +15,9 @@ the whole batch. The variants take turns, round after round (in reverse order ev
 the table gives the best round (the least loaded) per member in wall seconds after compilation,
 the spread (slowest / fastest round) and the compile seconds apart, the loop / sweep ratio of the
 best wall and of the best process CPU seconds, and the median over rounds of each round's loop /
-sweep ratio (the two calls of a round ran next to each other, under the same load). Every sweep variant is checked to compile one program. A second table measures
-what the energy alarm's energies at every save cost in a sweep saving ``"norm"``, against a
-save of ``simulate``. The machine may be shared: the JSON records the load average before and after.
+sweep ratio (the two calls of a round ran next to each other, under the same load). Every sweep
+variant is checked to compile one program. A second table measures what the energy alarm's
+energies at every save cost in a sweep saving ``"norm"``, against a save of ``simulate``. The machine may be shared: the JSON records the load average before and after.
 """
 
 from __future__ import annotations

@@ -111,9 +111,10 @@ def cache_bytes(level: int = 2) -> int:
     return DEFAULT_CACHE
 
 
-# Fewest members a CPU chunk vmaps: chunks of 2 and 4 ran 0.8x to 1.25x the loop of single runs
-# depending on the grid (slower at 64² and 80², faster at 32² and 128², float64); 8 and more ran
-# faster wherever one field of the chunk fits L2 (docs/limit.md, "Chunks").
+# Fewest members a CPU chunk vmaps: chunks of 2 and 4 ran at 0.62x to 1.53x the speed of single runs,
+# depending on the grid and the hour (slowest at 64²); chunks of 8 whose field fits L2 ran 1.07x to
+# 1.42x faster in the quieter scan, 0.93x to 1.49x in the noisier one
+# (benchmarks/results/sweep_chunks.json, sweep_chunks_loaded.json; docs/limit.md, "Chunks").
 MIN_VMAP = 8
 
 
