@@ -101,9 +101,11 @@ def compiles(call) -> tuple[int, float]:
     return cache._cache_size() - before, seconds
 
 
-def sweep_vs_loop(n: int, batch: int, steps: int, repeats: int) -> dict:
-    models, u0, v0, dt = members(n, batch)
-    auto = _memory.auto_chunk(models[0], batch, u0.dtype, jax.default_backend())
+def runs(models, u0, v0, dt: float, steps: int):
+    """The two ways to run ``models``: ``loop()`` calls ``simulate`` per member, ``swept(chunk)()`` one sweep.
+
+    Both keep one save at the end, the sweep the saves ``simulate`` keeps (``save="state"``), on one device.
+    """
 
     def loop():
         return [pdx.simulate(m, u0, v0, dt=dt, steps=steps, save_every=steps) for m in models]
@@ -111,6 +113,13 @@ def sweep_vs_loop(n: int, batch: int, steps: int, repeats: int) -> dict:
     def swept(chunk):
         return lambda: pdx.batch.sweep(models, u0, v0, dt=dt, steps=steps, save_every=steps, save="state", chunk=chunk, devices=1)
 
+    return loop, swept
+
+
+def sweep_vs_loop(n: int, batch: int, steps: int, repeats: int) -> dict:
+    models, u0, v0, dt = members(n, batch)
+    auto = _memory.auto_chunk(models[0], batch, u0.dtype, jax.default_backend())
+    loop, swept = runs(models, u0, v0, dt, steps)
     calls = {"loop": loop, "sweep": swept(None), "chunk=1": swept(1), "one vmap": swept(batch)}
     same = {"chunk=1": 1, "one vmap": batch}  # a variant that is the chosen chunk is the sweep's own program: timed once
     calls = {k: c for k, c in calls.items() if same.get(k) != auto}
@@ -123,8 +132,8 @@ def sweep_vs_loop(n: int, batch: int, steps: int, repeats: int) -> dict:
         members=batch,
         steps=steps,
         auto_chunk=auto,
-        working_set_bytes=_memory.member_working_set(models[0], u0.dtype),
-        l1_bytes=_memory.cache_bytes(1),
+        field_bytes=u0.size * u0.dtype.itemsize,
+        l2_bytes=_memory.cache_bytes(2),
         offsets=len(models[0].offsets),
         compiles={k: v[0] for k, v in first.items() if k != "loop"},
         times=t,
@@ -144,9 +153,9 @@ def chunk_scan(n: int, batch: int, steps: int, dtype: str, chunks, repeats: int)
     """
     models, u0, v0, dt = members(n, batch)
     u0, v0 = u0.astype(dtype), v0.astype(dtype)
-    run = dict(dt=dt, steps=steps, save_every=steps, save="state", devices=1)
-    calls = {f"chunk={c}": (lambda c=c: pdx.batch.sweep(models, u0, v0, chunk=c, **run)) for c in chunks if batch % c == 0}
-    calls["loop"] = lambda: [pdx.simulate(m, u0, v0, dt=dt, steps=steps, save_every=steps) for m in models]
+    loop, swept = runs(models, u0, v0, dt, steps)
+    calls = {f"chunk={c}": swept(c) for c in chunks if batch % c == 0}
+    calls["loop"] = loop
     t = rounds(calls, repeats)
     one = t["chunk=1"]["best_s"]
     return dict(
@@ -154,8 +163,8 @@ def chunk_scan(n: int, batch: int, steps: int, dtype: str, chunks, repeats: int)
         members=batch,
         steps=steps,
         dtype=dtype,
-        field_bytes=n * n * np.dtype(dtype).itemsize,
-        auto_chunk=_memory.auto_chunk(models[0], batch, np.dtype(dtype), jax.default_backend()),
+        field_bytes=u0.size * u0.dtype.itemsize,
+        auto_chunk=_memory.auto_chunk(models[0], batch, u0.dtype, jax.default_backend()),
         times=t,
         per_member_s={k: v["best_s"] / batch for k, v in t.items()},
         chunk_one_over={k: one / v["best_s"] for k, v in t.items()},
