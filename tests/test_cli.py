@@ -9,6 +9,7 @@ import fcntl
 import os
 import pty
 import random
+import re
 import resource
 import select
 import shutil
@@ -90,6 +91,10 @@ def test_run_through_the_entry_point_writes_everything(reference):
     ):
         assert words in stdout, words
     assert stderr == ""  # not a terminal: no progress bar
+    # on this 20 x 20 grid (m = 1.2) the crack set grows by whole cells between saves: the fastest rate of
+    # advance printed is above c_s, so the summary says why
+    fastest = float(re.search(r"fastest \S+ m/s \((\S+) c_s\)", stdout).group(1))
+    assert (fastest > 1.0) == ("faster than c_s" in stdout), stdout
     info = io.read_info(out, with_fields=False)
     assert info.status == "complete" and info.saves_completed == 49
     assert np.isfinite(pdx.io.load(out).u).all()

@@ -210,13 +210,19 @@ def crack_summary(setup: _scene.Setup, cracks: CrackTrack, broken: float) -> lis
     cs, tips = float(setup.model.material.wave_speed), cracks.last.tips if cracks.last is not None else np.zeros((0, 2))
     peak = int(np.argmax(speed))
     where = ", ".join(f"({x:.3f}, {y:.3f})" for x, y in tips) or "none"
-    return [
+    lines = [
         f"crack length (crack set): {length[0]:.4g} m at t = {t[0]:.4g} s -> {length[-1]:.4g} m at t = {t[-1]:.4g} s "
         f"(all broken bonds, crack_length: {broken:.4g} m)",
         f"crack tips at t = {t[-1]:.4g} s: {where} m",
         f"tip speed: {speed[-1]:.3g} m/s ({speed[-1] / cs:.3f} c_s) at the end; "
         f"fastest {speed[peak]:.3g} m/s ({speed[peak] / cs:.3f} c_s) at t = {t[peak]:.4g} s",
     ]
+    if speed[peak] > cs:  # a mode III tip runs below c_s: the length grew by more than one tip can run
+        lines.append(
+            "  (faster than c_s: the crack set grew by more than a running tip can add, as when several cells break at once "
+            "or a ligament fails; refine the grid or save more often to resolve the tip)"
+        )
+    return lines
 
 
 def redraw(setup: _scene.Setup, results: Path, t: np.ndarray, times=None, crack=None) -> list[Path]:
