@@ -22,7 +22,7 @@ displacement); masks are 0/1 (``bool`` on the host, the caller's dtype in a kern
 * ``per_offset(dtype)``: ``(1 / |o| h,)`` and the notch's bool field, the arrays ``(K, ...)``
   every energy-like kernel reads per offset after its weights.
 * ``sum(fields, bond, per_offset, masks, init)``: ``sum_o bond(*eta_o, *per_offset[o], *masks(x + o))``,
-  ``eta_o = U(x + o) - U(x)`` for each padded field ``U``; fused groups of at most :func:`group_size` offsets.
+  ``eta_o = U(x + o) - U(x)`` for each padded field ``U``; fused groups of at most :func:`group_size` offsets, two at least.
 * ``per_bond(fn, fields, per_offset)``: ``(K, nx, ny)`` stack of ``fn(*fields(x + o), *per_offset[o])``
   (a ``lax.scan`` over the stencil); ``elongation(U)`` is ``eta`` of every bond.
 * ``present()``: bool ``(K, nx, ny)``, ``x`` in ``D`` and ``x + o`` in ``D ∪ C``; ``factors(dtype,
@@ -207,7 +207,7 @@ class Bonds(eqx.Module):
         of per-offset scalars (or per-bond fields ``(K, nx, ny)``), ``masks`` padded arrays;
         ``bond`` returns a field, or the pytree of fields given by ``init`` (zeros of its
         structure; one zero field when ``None``). The sum loops over
-        groups of at most :func:`group_size` offsets, each group one fused pass over the grid
+        groups of at most :func:`group_size` offsets (two groups at least), each group one fused pass over the grid
         (measured, docs/speed.md): one unrolled pass over a few hundred offsets compiles
         to scalar code (8x slower) and compiles for seconds, and its reverse mode
         materializes a field per offset (18x the force, against 3x for the loop).
@@ -216,7 +216,9 @@ class Bonds(eqx.Module):
         """
         offsets, shape, p = self.offsets, self.grid.shape, self.pad
         centres = [self.centre(U) for U in fields]
-        groups = -(-len(offsets) // group_size(fields[0].dtype))
+        # at least two groups: XLA removes a loop of one trip, and then shares the per-bond slices of every
+        # stencil sum of a step between them (2K fields of memory) and pads the field once per slice family
+        groups = max(2, -(-len(offsets) // group_size(fields[0].dtype)))
         size = -(-len(offsets) // groups)  # balanced groups: at most groups - 1 padding offsets
         extra = groups * size - len(offsets)
         starts = jnp.asarray(
