@@ -16,6 +16,7 @@ import platform
 import resource
 import sys
 import time
+import warnings
 
 import numpy as np
 
@@ -64,7 +65,9 @@ def compiled(fn, *args, options: dict | None = None):
 
         options = peridax.compiler_options()
     t0 = time.perf_counter()
-    executable = jax.jit(fn, compiler_options=options).lower(*args).compile()
+    with warnings.catch_warnings():  # the options are chosen here: peridax's advice for nested entry points does not apply
+        warnings.filterwarnings("ignore", message="peridax: a peridax entry point", category=RuntimeWarning)
+        executable = jax.jit(fn, compiler_options=options).lower(*args).compile()
     seconds = time.perf_counter() - t0
     memory = None
     try:

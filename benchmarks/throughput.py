@@ -2,7 +2,9 @@
 
 Every kernel computes the periodic-grid force of the exponential potential over the
 model's stencil (the same offsets and weights as ``peridax.Model.force``; formula and
-kernels in :mod:`reference`). A bond-update is one (node, offset) pair per evaluation,
+kernels in :mod:`reference`); a row's kernels take turns (``harness.interleaved``). Numba
+and NumPy, tenths of a second to seconds per call, run at 512², m = 3 only, in turns of
+their own with peridax's force. A bond-update is one (node, offset) pair per evaluation,
 each pair counted from both ends as the full stencil does. References: NumPy with a
 neighbour list, NumPy with array slices, Numba and C/OpenMP (``gcc -O3 -march=native
 -ffast-math -fopenmp``; numba and gcc are benchmark-only, a missing one is reported and
@@ -44,6 +46,9 @@ from peridax import _bonds  # noqa: E402
 
 # peridax's force as XLA compiles it by default, timed beside it: what the wider vectors buy
 NARROW_OPTIONS = {"xla_cpu_prefer_vector_width": 256}
+# references of tenths of a second to seconds per call at 512², m = 3: timed in turns of their own with
+# peridax's force (in the row's turns they would leave the fast kernels three calls each)
+SLOW_REFERENCES = ("numpy_list", "numpy_slices", "numba")
 FP0, FINF = 1.0, 0.05
 
 
@@ -189,7 +194,7 @@ def main(argv=None) -> dict:
         "--seconds",
         type=float,
         default=1.5,
-        help="wall time each row's calls take turns for (default 1.5; at least 3 at the row with the slow references)",
+        help="wall time each row's calls take turns for (default 1.5; at least 3 for the slow references' turns)",
     )
     parser.add_argument(
         "--groups", type=int, nargs="*", default=[], help="also time the force with at most this many offsets per fused pass"
@@ -230,9 +235,12 @@ def main(argv=None) -> dict:
                 if jax.default_backend() == "cpu" and not args.force_only:
                     prepared["force_256"] = prepare_force(model, u, "force_256", NARROW_OPTIONS)
                 for name in REFERENCES:
-                    if name.startswith("c_openmp") or slow_refs:
+                    if name not in SLOW_REFERENCES:
                         prepared[name] = prepare_reference(name, model, u)
-                row.update(measure(prepared, seconds=max(3.0, args.seconds) if slow_refs else args.seconds))
+                row.update(measure(prepared, seconds=args.seconds))
+                if slow_refs:
+                    slow = {"force": prepared["force"], **{name: prepare_reference(name, model, u) for name in SLOW_REFERENCES}}
+                    row["beside_slow_references"] = measure(slow, seconds=max(3.0, args.seconds))
                 rows.append(row)
                 _print_row(row)
     out = {
@@ -292,7 +300,7 @@ def markdown(out: dict) -> str:
     for rate, title in (("cpu_bond_updates_per_core_s", "per core-second"), ("bond_updates_per_s", "per second of wall time")):
         lines += [
             "",
-            f"512², m = 3, bond-updates {title} (G), and peridax's force over each:",
+            f"512², m = 3, bond-updates {title} (G), and peridax's force over each (over Numba and NumPy: the force timed in their turns):",
             "",
             "| dtype | peridax force | " + " | ".join(heads.values()) + " |",
             "|" + "---|" * (len(heads) + 2),
@@ -300,7 +308,10 @@ def markdown(out: dict) -> str:
         for r in out["rows"]:
             if r["n"] == 512 and r["m"] == 3:
                 f = g(r["force"], rate)
-                cells = [f"{g(r.get(n), rate):.3f} (×{f / g(r.get(n), rate):.2f})" for n in heads]
+                cells = []
+                for n in heads:
+                    turns = r.get("beside_slow_references", r) if n in SLOW_REFERENCES else r
+                    cells.append(f"{g(turns.get(n), rate):.3f} (×{g(turns.get('force'), rate) / g(turns.get(n), rate):.2f})")
                 lines.append(f"| {r['dtype']} | {f:.2f} | " + " | ".join(cells) + " |")
     variants = [r for r in out["rows"] if all(name in r for name in VARIANTS)]
     if variants:
@@ -337,9 +348,10 @@ def summary(out: dict) -> dict:
             if "force_256" in row:
                 entry["force_over_force_256"] = force / row["force_256"][rate]
             for name in (*REFERENCES, *VARIANTS, *(k for k in row if k.startswith("force_group_"))):
-                ref = row.get(name)
+                turns = row.get("beside_slow_references", row) if name in SLOW_REFERENCES else row  # older files: one set of turns
+                ref = turns.get(name)
                 if ref and rate in ref:
-                    entry[f"force_over_{name}"] = force / ref[rate]
+                    entry[f"force_over_{name}"] = turns["force"][rate] / ref[rate]
             ceil = out["ceiling"].get(row["dtype"], {})
             if rate in ceil:
                 entry["fraction_of_ceiling"] = force / ceil[rate]
