@@ -348,7 +348,8 @@ def summary(out: dict) -> dict:
             if "force_256" in row:
                 entry["force_over_force_256"] = force / row["force_256"][rate]
             for name in (*REFERENCES, *VARIANTS, *(k for k in row if k.startswith("force_group_"))):
-                turns = row.get("beside_slow_references", row) if name in SLOW_REFERENCES else row  # older files: one set of turns
+                # the slow references' own turns (older files: one set of turns)
+                turns = row.get("beside_slow_references", row) if name in SLOW_REFERENCES else row
                 ref = turns.get(name)
                 if ref and rate in ref:
                     entry[f"force_over_{name}"] = turns["force"][rate] / ref[rate]

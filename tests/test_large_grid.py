@@ -18,7 +18,8 @@ def _model(n: int, m: float = 3) -> pdx.Model:
 # m = 2 in float32 (20 offsets) and m = 1.5 in float64 (8) fit one group of the stencil sums: XLA removed
 # a loop of one trip and held 2K per-bond fields (3.3x and 2x the estimate) until the sums kept two groups
 @pytest.mark.parametrize(
-    "m, saves, dtype", [(3, 1, jnp.float32), (3, 20, jnp.float32), (3, 5, jnp.float64), (2, 1, jnp.float32), (1.5, 1, jnp.float64)]
+    "m, saves, dtype",
+    [(3, 1, jnp.float32), (3, 20, jnp.float32), (3, 5, jnp.float64), (2, 1, jnp.float32), (1.5, 1, jnp.float64)],
 )
 def test_run_estimate_bounds_xla_buffers_within_15_percent(m, saves, dtype):
     model, n = _model(256, m), 256
