@@ -116,9 +116,21 @@ def runs(models, u0, v0, dt: float, steps: int):
     return loop, swept
 
 
+def case(models, u0, steps: int) -> dict:
+    """What a row of either table records about its runs: grid, members, steps, field size and the default chunk."""
+    return dict(
+        grid=u0.shape[0],
+        members=len(models),
+        steps=steps,
+        field_bytes=u0.size * u0.dtype.itemsize,
+        auto_chunk=_memory.auto_chunk(models[0], len(models), u0.dtype, jax.default_backend()),
+    )
+
+
 def sweep_vs_loop(n: int, batch: int, steps: int, repeats: int) -> dict:
     models, u0, v0, dt = members(n, batch)
-    auto = _memory.auto_chunk(models[0], batch, u0.dtype, jax.default_backend())
+    row = case(models, u0, steps)
+    auto = row["auto_chunk"]
     loop, swept = runs(models, u0, v0, dt, steps)
     calls = {"loop": loop, "sweep": swept(None), "chunk=1": swept(1), "one vmap": swept(batch)}
     same = {"chunk=1": 1, "one vmap": batch}  # a variant that is the chosen chunk is the sweep's own program: timed once
@@ -128,11 +140,7 @@ def sweep_vs_loop(n: int, batch: int, steps: int, repeats: int) -> dict:
     t.update({k: t["sweep"] for k, c in same.items() if c == auto})
     per_member = {k: v["best_s"] / batch for k, v in t.items()}
     return dict(
-        grid=n,
-        members=batch,
-        steps=steps,
-        auto_chunk=auto,
-        field_bytes=u0.size * u0.dtype.itemsize,
+        **row,
         l2_bytes=_memory.cache_bytes(2),
         offsets=len(models[0].offsets),
         compiles={k: v[0] for k, v in first.items() if k != "loop"},
@@ -159,12 +167,8 @@ def chunk_scan(n: int, batch: int, steps: int, dtype: str, chunks, repeats: int)
     t = rounds(calls, repeats)
     one = t["chunk=1"]["best_s"]
     return dict(
-        grid=n,
-        members=batch,
-        steps=steps,
+        **case(models, u0, steps),
         dtype=dtype,
-        field_bytes=u0.size * u0.dtype.itemsize,
-        auto_chunk=_memory.auto_chunk(models[0], batch, u0.dtype, jax.default_backend()),
         times=t,
         per_member_s={k: v["best_s"] / batch for k, v in t.items()},
         chunk_one_over={k: one / v["best_s"] for k, v in t.items()},
@@ -189,6 +193,22 @@ def print_chunk_scan(scan: list) -> None:
         print(
             f"{r['grid']:5d} {r['dtype']:>8} {r['members']:7d} {r['field_bytes'] / 2**10:9.0f} {cells} {ratio['loop']:6.2f}  [{r['auto_chunk']}]"
         )
+
+
+def chunk_scan_table(quick: bool, repeats: int, path) -> None:
+    """``--chunks``: :func:`chunk_scan` of 8 members over ``CHUNK_SCAN`` (its first two rows, 10x fewer steps, with ``quick``), printed and written to ``path``."""
+    load = [os.getloadavg()[0]]
+    scan = []
+    for n, steps, dtype in CHUNK_SCAN[:2] if quick else CHUNK_SCAN:
+        scan.append(chunk_scan(n, 8, steps // 10 if quick else steps, dtype, (1, 2, 4, 8), repeats))
+        print(
+            f"  {n}^2 {dtype}: chunk=1 / chunk=c { ({k: round(v, 2) for k, v in scan[-1]['chunk_one_over'].items()}) }",
+            flush=True,
+        )
+    print_chunk_scan(scan)
+    load.append(os.getloadavg()[0])
+    harness.write_json(path, dict(scan=scan, load_average_1min=dict(start=load[0], end=load[1], cores=os.cpu_count())), indent=2)
+    print(f"wrote {path}")
 
 
 def energy_cost(n: int, batch: int, steps: int, repeats: int) -> dict:
@@ -302,22 +322,7 @@ def main():
     args = parser.parse_args()
     args.out = args.out or ("sweep_chunks.json" if args.chunks else "sweep.json")
     if args.chunks:
-        load = [os.getloadavg()[0]]
-        scan = []
-        for n, steps, dtype in CHUNK_SCAN[:2] if args.quick else CHUNK_SCAN:
-            scan.append(chunk_scan(n, 8, steps // 10 if args.quick else steps, dtype, (1, 2, 4, 8), args.repeats))
-            print(
-                f"  {n}^2 {dtype}: chunk=1 / chunk=c { ({k: round(v, 2) for k, v in scan[-1]['chunk_one_over'].items()}) }",
-                flush=True,
-            )
-        print_chunk_scan(scan)
-        load.append(os.getloadavg()[0])
-        path = harness.RESULTS / args.out
-        harness.write_json(
-            path, dict(scan=scan, load_average_1min=dict(start=load[0], end=load[1], cores=os.cpu_count())), indent=2
-        )
-        print(f"wrote {path}")
-        return
+        return chunk_scan_table(args.quick, args.repeats, harness.RESULTS / args.out)
     load = [os.getloadavg()[0]]
     plan = [(64, 40), (128, 10)] if args.quick else [(64, 1000), (256, 100)]  # about 0.1 s per member and call
     batches = (2, 8) if args.quick else (2, 8, 32)

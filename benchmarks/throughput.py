@@ -178,6 +178,11 @@ def prepare_reference(name: str, model: pdx.Model, u: np.ndarray):
     return {name: lambda: force(u)}, lambda t: {**rates(bonds, t[name]), "prepare_s": prepare, **t[name]}
 
 
+def turns_of(row: dict, name: str) -> dict:
+    """The timings ``name`` took turns in: the slow references' own (older files: the row's), else the row's."""
+    return row.get("beside_slow_references", row) if name in SLOW_REFERENCES else row
+
+
 def measure(prepared: dict, seconds: float = 1.5) -> dict:
     """``{key: (calls, result)}`` timed together (:func:`interleaved`): ``{key: result}``."""
     calls = {name: call for group, _ in prepared.values() for name, call in group.items()}
@@ -310,8 +315,8 @@ def markdown(out: dict) -> str:
                 f = g(r["force"], rate)
                 cells = []
                 for n in heads:
-                    turns = r.get("beside_slow_references", r) if n in SLOW_REFERENCES else r
-                    cells.append(f"{g(turns.get(n), rate):.3f} (×{g(turns.get('force'), rate) / g(turns.get(n), rate):.2f})")
+                    ref, force = g(turns_of(r, n).get(n), rate), g(turns_of(r, n)["force"], rate)
+                    cells.append(f"{ref:.3f} (×{force / ref:.2f})")
                 lines.append(f"| {r['dtype']} | {f:.2f} | " + " | ".join(cells) + " |")
     variants = [r for r in out["rows"] if all(name in r for name in VARIANTS)]
     if variants:
@@ -339,7 +344,6 @@ def summary(out: dict) -> dict:
     res = {}
     for row in out["rows"]:
         key = f"{row['dtype']} n={row['n']} m={row['m']}"
-        force = row["force"]["bond_updates_per_s"]
         for rate, tag in (("bond_updates_per_s", "wall"), ("cpu_bond_updates_per_core_s", "cpu")):
             force = row["force"][rate]
             entry = {"force_G": force / 1e9}
@@ -348,8 +352,7 @@ def summary(out: dict) -> dict:
             if "force_256" in row:
                 entry["force_over_force_256"] = force / row["force_256"][rate]
             for name in (*REFERENCES, *VARIANTS, *(k for k in row if k.startswith("force_group_"))):
-                # the slow references' own turns (older files: one set of turns)
-                turns = row.get("beside_slow_references", row) if name in SLOW_REFERENCES else row
+                turns = turns_of(row, name)
                 ref = turns.get(name)
                 if ref and rate in ref:
                     entry[f"force_over_{name}"] = turns["force"][rate] / ref[rate]
