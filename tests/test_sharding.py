@@ -61,6 +61,13 @@ SCRIPT = textwrap.dedent(
     d_single = pdx.batch.sweep([dirichlet], u0[:, :24], v0[:, :24], dt=dt, steps=100, save_every=100, devices=1)
     d_split = pdx.batch.simulate_decomposed(dirichlet, u0[:, :24], v0[:, :24], dt=dt, steps=100, save_every=100, devices=2)
     out["dirichlet_diff"] = float(jnp.max(jnp.abs(d_split.saved - d_single.saved[0])))
+    # run health from the slabs' own checks: the bound first failed in one slab (the bump's), and an
+    # overflow in the first step that also passes the bound (the non-finite check comes first)
+    for name, fast, steps in (("bound", 3 * dt, 40), ("overflow", 1e160, 4)):
+        kw = dict(dt=fast, steps=steps, save_every=steps, throw=False, allow_unstable=True, max_displacement=0.2)
+        runs = (pdx.simulate(model, u0, v0, max_energy_residual=None, **kw),
+                pdx.batch.simulate_decomposed(model, u0, v0, **kw))
+        out[name] = [[int(s.first_bad_step), int(s.bad_check), repr(float(s.bad_value))] for s in runs]
     for name, shape in (("indivisible_error", (30, 32)), ("thin_error", (4, 32))):
         try:
             m = pdx.Model(mat, pdx.Grid(shape, 1 / 32, "periodic"))
@@ -104,6 +111,14 @@ def test_domain_decomposition_equals_single_device(four_devices):
     assert 0.01 < four_devices["softened_fraction"] < 0.9  # a nonlinear, softening field
     assert four_devices["split_diff"] <= 1e-12 * four_devices["scale"]
     assert four_devices["dirichlet_diff"] <= 1e-12 * four_devices["scale"]
+
+
+def test_decomposed_run_health_is_the_whole_grids(four_devices):
+    (step, check, value), split = four_devices["bound"]
+    assert (step, check) == (10, 2) and float(value) > 0.2  # the bound, first passed at step 10
+    assert split[:2] == [step, check]
+    assert abs(float(split[2]) - float(value)) <= 1e-12 * float(value)  # the maximum over all slabs (fields to round-off)
+    assert four_devices["overflow"] == [[1, 1, "nan"]] * 2  # non-finite before the bound, NaN kept
 
 
 def test_decomposition_refuses_bad_device_counts(four_devices):

@@ -10,7 +10,10 @@ into ``P`` slabs of ``nx / P`` rows. Each step, every slab receives the
 (``lax.ppermute``, a ring for periodic grids, zeros at the ends for a
 zero Dirichlet collar) and evaluates the model's own force kernel on the
 extended slab; rows whose stencil reaches past the extension are discarded.
-The arithmetic of every kept node is that of the single-device run.
+The arithmetic of every kept node is that of the single-device run. Run health
+is checked on each slab at every step and combined across slabs once, after the
+last step (:func:`_first_over_slabs`): the two halo messages are all a step sends
+(a save of the norm adds one sum).
 
 **Several processes and hosts.** :func:`peridax.batch.initialize` (``jax.distributed``)
 in every process, before any other JAX call, makes ``jax.devices()`` list the devices of
@@ -37,7 +40,7 @@ from .._grid import Grid
 from .._model import Model
 from ..integrate import _simulate as _integrate
 from ..integrate._memory import check_run_memory
-from ..integrate._solution import Solution, report
+from ..integrate._solution import CHECKS, Solution, report
 from ..integrate._stepper import Health, Rigid, solve
 from ..integrate._terms import FieldTerm
 
@@ -130,8 +133,10 @@ def simulate_decomposed(
 ):
     """One run of ``model`` split across ``devices`` by slabs along x with halo exchange (``shard_map``).
 
-    The stepper of :func:`peridax.simulate` over a halo-exchanged force term; run health is global
-    (``pmax`` over the slabs), as is the rigid-motion split of periodic grids.
+    The stepper of :func:`peridax.simulate` over a halo-exchanged force term. Run health is that of
+    the whole grid: each slab records its own first failed check, and the run reports the earliest
+    over the slabs (the first step, then the first check of that step, then the largest value), as a
+    check on the whole fields would. The rigid-motion split of periodic grids is global too.
 
     Args:
         model: a periodic model, or a Dirichlet model without a mask (zero collar).
@@ -231,7 +236,32 @@ class HaloTerm(FieldTerm):
         return jax.lax.psum(jnp.sum(x), "x")
 
     def peak(self, x: Array) -> Array:
-        return jax.lax.pmax(jnp.max(x), "x")
+        """The slab's own maximum: run health per slab, combined after the run (:func:`_first_over_slabs`)."""
+        return jnp.max(x)
+
+
+def _first_over_slabs(health: Health) -> Health:
+    """The run's first failed check from each slab's: the earliest step, its first check, the largest value.
+
+    A check on the whole fields at step ``s`` fails where it fails on some slab, and flags the
+    non-finite state (check 1) before the displacement bound (check 2); the bound's value is the
+    maximum over all slabs, which is that of the slabs that failed it. Four reductions, once a run.
+    """
+    never = jnp.iinfo(health.step.dtype).max
+    step = jax.lax.pmin(jnp.where(health.step < 0, never, health.step), "x")
+    at_step = health.step == step
+    check = jax.lax.pmin(jnp.where(at_step, health.check, jnp.iinfo(health.check.dtype).max), "x")
+    failed = at_step & (health.check == check)
+    # a non-finite value (inf or NaN) survives a sum; XLA's max across devices may drop a NaN
+    nonfinite = jax.lax.psum(jnp.where(failed, health.value, 0), "x")
+    largest = jax.lax.pmax(jnp.where(failed, health.value, -jnp.inf), "x")
+    value = jnp.where(check == CHECKS.index("non-finite state"), nonfinite, largest)
+    healthy = step == never  # every slab still holds its initial (-1, 0, 0)
+    return Health(
+        jnp.where(healthy, health.step, step),
+        jnp.where(healthy, health.check, check),
+        jnp.where(healthy, health.value, value),
+    )
 
 
 def _slab_model(model: Model, rows: int) -> Model:
@@ -260,7 +290,7 @@ def _decomposed(slab, u0, v0, dt, mesh, p, n_saves, save_every, save, limits, n0
 
     def run(u, v, rigid):
         sol = solve(term, u, v, dt, n_saves=n_saves, save_every=save_every, save=save, limits=limits, n0=n0, rigid=rigid)
-        return sol.t, sol.u, sol.v, sol.observed, Health(sol.first_bad_step, sol.bad_check, sol.bad_value)
+        return sol.t, sol.u, sol.v, sol.observed, _first_over_slabs(Health(sol.first_bad_step, sol.bad_check, sol.bad_value))
 
     spec, whole = PartitionSpec(None, "x", None), PartitionSpec()
     out = (whole, spec, spec if save == "uv" else None, whole if save == "norm" else None, whole)
