@@ -5,9 +5,10 @@ process, started by the launcher. Weak scaling: the grid grows with the process 
 (``base * P`` rows of ``base`` nodes: the same slab per process); strong scaling: one grid
 (``strong x strong``) cut into ``P`` slabs. Each run is compiled and run once, then timed
 (best of ``--repeats`` calls, wall clock, between barriers); process 0 writes the times.
-Every process runs on the same cores as the others: on a machine with fewer free cores
-than processes the processes take turns, and the table says what the halo exchange and
-the sharing cost, not what a cluster would give.
+The launcher binds each process to its own block of the host's cores (``--bind cores``; with
+more processes than cores, one core each in turn); ``--bind cores none`` runs every row both
+ways, one after the other. On a machine with fewer free cores than processes the processes take
+turns, and the table says what the halo exchange and the sharing cost, not what a cluster would give.
 
     python benchmarks/distributed.py                     # P = 1, 2, 4; ~3 min on 2 shared cores
 """
@@ -65,16 +66,17 @@ def worker(nx: int, ny: int, steps: int, repeats: int, out: str) -> None:
         Path(out).write_text(json.dumps(result))
 
 
-def launched(processes: int, nx: int, ny: int, args) -> dict:
-    """One launched run of ``processes`` processes; its times (or why it was skipped)."""
+def launched(processes: int, nx: int, ny: int, bind: str, args) -> dict:
+    """One launched run of ``processes`` processes (the launcher's ``--bind``); its times (or why it was skipped)."""
     with tempfile.TemporaryDirectory() as tmp:
         result = Path(tmp) / "result.json"
         command = [sys.executable, "-m", "peridax.batch", "--processes", str(processes), "--timeout", str(args.timeout)]
+        command += ["--bind", bind]
         command += ["--", __file__, "--worker", str(nx), str(ny), "--steps", str(args.steps), "--repeats", str(args.repeats)]
         command += ["--result", str(result)]
         env = dict(os.environ, JAX_PLATFORMS="cpu", PYTHONPATH=f"{ROOT}{os.pathsep}{os.environ.get('PYTHONPATH', '')}")
         t0 = time.perf_counter()
-        row = {"processes": processes, "nx": nx, "ny": ny, "steps": args.steps}
+        row = {"processes": processes, "bind": bind, "nx": nx, "ny": ny, "steps": args.steps}
         try:
             proc = subprocess.run(command, env=env, capture_output=True, text=True, timeout=args.timeout + 60)
         except subprocess.TimeoutExpired:
@@ -93,6 +95,13 @@ def main(argv=None) -> dict:
     p.add_argument("--steps", type=int, default=100)
     p.add_argument("--repeats", type=int, default=3)
     p.add_argument("--timeout", type=float, default=300.0, help="seconds per launched run")
+    p.add_argument(
+        "--bind",
+        nargs="+",
+        choices=("cores", "none"),
+        default=["cores"],
+        help="the launcher's core binding; several: each run with each, in turn",
+    )
     p.add_argument("--worker", type=int, nargs=2, help=argparse.SUPPRESS)
     p.add_argument("--result", help=argparse.SUPPRESS)
     args = p.parse_args(argv)
@@ -106,8 +115,9 @@ def main(argv=None) -> dict:
     for scaling in ("weak", "strong"):
         for n in args.processes:
             nx, ny = (args.base * n, args.base) if scaling == "weak" else (args.strong, args.strong)
-            rows.append({"scaling": scaling, **launched(n, nx, ny, args)})
-            print(json.dumps(rows[-1]), flush=True)
+            for bind in args.bind:
+                rows.append({"scaling": scaling, **launched(n, nx, ny, bind, args)})
+                print(json.dumps(rows[-1]), flush=True)
     out = write_json(args.out, {"rows": rows, "cpu_devices_per_process": 1, "collectives": "gloo"})
     print(markdown(out))
     return out
@@ -117,16 +127,19 @@ def markdown(out: dict) -> str:
     """Weak and strong scaling: time per step, rate, and the efficiency against one process."""
     rows = []
     for r in out["rows"]:
+        bind = r.get("bind", "none")  # files from before the launcher bound its processes
         if "skipped" in r:
-            rows.append([r["scaling"], r["processes"], f"{r['nx']} x {r['ny']}", "skipped", "", "", ""])
+            rows.append([r["scaling"], r["processes"], bind, f"{r['nx']} x {r['ny']}", "skipped", "", "", ""])
             continue
-        one = next(o for o in out["rows"] if o["scaling"] == r["scaling"] and o["processes"] == 1 and "wall_s" in o)
+        alike = [o for o in out["rows"] if o["scaling"] == r["scaling"] and o["processes"] == 1 and "wall_s" in o]
+        one = next((o for o in alike if o.get("bind", "none") == bind), alike[0])
         # weak: the same work per process, so ideal is the same time; strong: ideal is 1/P of the time
         ideal = one["wall_s"] if r["scaling"] == "weak" else one["wall_s"] / r["processes"]
         rows.append(
             [
                 r["scaling"],
                 r["processes"],
+                bind,
                 f"{r['nx']} x {r['ny']}",
                 f"{r['wall_s'] / r['steps'] * 1e3:.2f}",
                 f"{r['bond_updates_per_s'] / 1e9:.3f}",
@@ -134,7 +147,7 @@ def markdown(out: dict) -> str:
                 f"{r['first_call_s']:.1f}",
             ]
         )
-    header = ["scaling", "processes", "grid", "ms / step", "G bond-updates/s", "efficiency", "first call (compile) s"]
+    header = ["scaling", "processes", "bind", "grid", "ms / step", "G bond-updates/s", "efficiency", "first call (compile) s"]
     return markdown_table(header, rows)
 
 

@@ -22,8 +22,9 @@ ROOT = Path(__file__).resolve().parents[1]
 # the same scene in both runs: 32^2 periodic, a softening field, 20 steps, saves every 10
 SCENE = textwrap.dedent(
     """
-    import sys
+    import os, sys
     import jax
+    from jax.experimental import multihost_utils
     jax.config.update("jax_enable_x64", True)
     import jax.numpy as jnp, numpy as np
     import peridax as pdx
@@ -47,6 +48,10 @@ DISTRIBUTED = SCENE + textwrap.dedent(
     out["split"] = pdx.batch.simulate_decomposed(model, u0, v0, **run).saved
     sweep = pdx.batch.sweep(members, u0, v0, chunk=1, throw=False, **run)
     out["sweep"] = pdx.batch.gather(sweep).raise_if_bad().saved
+    # the cores each process may use, gathered (the launcher binds each to its own block)
+    cores = np.zeros(os.cpu_count(), bool)
+    cores[sorted(os.sched_getaffinity(0))] = True
+    out["cores"] = np.asarray(multihost_utils.process_allgather(cores))
     if jax.process_index() == 0:
         out["simulate"] = pdx.simulate(model, u0, v0, **run).saved
         np.savez(sys.argv[1], **out)
@@ -109,6 +114,27 @@ def test_two_processes_see_each_others_devices(runs):
     assert int(local["processes"]) == 1 and int(local["devices"]) == 2
 
 
+def test_launched_processes_run_on_their_own_blocks_of_cores(runs):
+    distributed, _ = runs
+    mine = sorted(os.sched_getaffinity(0))  # the launcher's, as the test's children inherit them
+    expected = _launch.core_blocks(2, mine)
+    assert [list(np.flatnonzero(c)) for c in distributed["cores"]] == expected
+
+
+@pytest.mark.parametrize(
+    "processes, cores, blocks",
+    [
+        (2, [0, 1], [[0], [1]]),
+        (1, [0, 1, 2], [[0, 1, 2]]),
+        (3, list(range(8)), [[0, 1, 2], [3, 4, 5], [6, 7]]),
+        (2, [4, 5, 6, 7], [[4, 5], [6, 7]]),
+        (4, [0, 1], [[0], [1], [0], [1]]),
+    ],
+)
+def test_core_blocks_cut_the_cores_in_turn(processes, cores, blocks):
+    assert _launch.core_blocks(processes, cores) == blocks
+
+
 def test_decomposed_run_of_two_processes_is_bitwise_the_two_device_run(runs):
     distributed, local = runs
     # the same program (slab kernel, halo exchange) on two devices: the processes only move the halos
@@ -160,6 +186,7 @@ def test_initialize_reads_a_bad_environment(monkeypatch):
         (dict(processes=2, num_processes=4, first_process_id=3), "process ids 3..4 do not fit num_processes = 4"),
         (dict(processes=2, num_processes=4), "coordinator_address is missing: 2 of num_processes = 4"),
         (dict(processes=1, devices_per_process=0), "devices_per_process must be an int >= 1, got 0"),
+        (dict(processes=2, bind="socket"), "bind must be one of 'cores', 'none'; got 'socket'"),
     ],
 )
 def test_launcher_refuses_inconsistent_counts_before_starting(kwargs, message, tmp_path):

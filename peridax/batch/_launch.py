@@ -21,6 +21,11 @@ first process id (here 2 hosts of 2 processes)::
 
 A child learns its place from ``PERIDAX_COORDINATOR_ADDRESS``, ``PERIDAX_NUM_PROCESSES`` and
 ``PERIDAX_PROCESS_ID``; the launcher calls :func:`initialize` in it before the script runs.
+
+The local processes are bound to disjoint blocks of this host's cores (``--bind cores``, the
+default; ``PERIDAX_CPUS`` carries a child's list, :func:`core_blocks`), as MPI launchers bind
+ranks: XLA sizes each process's thread pool to the cores it may use, so unbound processes
+would each start a pool for the whole host and contend for it. ``--bind none`` leaves them free.
 """
 
 from __future__ import annotations
@@ -34,9 +39,13 @@ import sys
 import time
 from collections.abc import Sequence
 
+from .. import _checks
+
 ENV_ADDRESS = "PERIDAX_COORDINATOR_ADDRESS"
 ENV_PROCESSES = "PERIDAX_NUM_PROCESSES"
 ENV_PROCESS_ID = "PERIDAX_PROCESS_ID"
+ENV_CPUS = "PERIDAX_CPUS"
+BINDS = ("cores", "none")
 COLLECTIVES = ("gloo", "mpi")
 
 
@@ -180,6 +189,7 @@ def launch(
     coordinator_address: str | None = None,
     devices_per_process: int = 1,
     timeout: float = 600.0,
+    bind: str = "cores",
 ) -> int:
     """Start ``processes`` copies of ``command`` on this host as processes of one run; wait; their exit status.
 
@@ -188,25 +198,45 @@ def launch(
     (``--xla_force_host_platform_device_count``) and calls :func:`initialize` before running
     ``command`` (a ``.py`` script, run as ``__main__``, with its arguments). When one child fails
     or ``timeout`` (s) passes, the others are stopped (they would wait for it at the next exchange).
+    ``bind="cores"`` runs child ``i`` on ``core_blocks(processes, cores)[i]`` of the cores this
+    process may use (where the OS lets a process choose its cores, as Linux does); ``"none"``
+    leaves every child on all of them.
 
     Returns:
         0 when every child exited with 0; else the first failing child's status (124 on timeout).
     """
     command = list(command)
     n = processes if num_processes is None else num_processes
-    address = _launch_checks(command, processes, n, first_process_id, coordinator_address, devices_per_process, timeout)
+    address = _launch_checks(command, processes, n, first_process_id, coordinator_address, devices_per_process, timeout, bind)
+    binds = bind == "cores" and hasattr(os, "sched_getaffinity")
+    blocks = core_blocks(processes, sorted(os.sched_getaffinity(0))) if binds else [None] * processes
     children = [
         subprocess.Popen(
             [sys.executable, "-m", "peridax.batch", "--child", "--timeout", str(timeout), "--", *command],
-            env=_child_env(address, n, first_process_id + i, devices_per_process),
+            env=_child_env(address, n, first_process_id + i, devices_per_process, blocks[i]),
         )
         for i in range(processes)
     ]
     return _wait(children, timeout)
 
 
-def _launch_checks(command, processes, n, first, address, devices, timeout) -> str:
+def core_blocks(processes: int, cores: Sequence[int]) -> list[list[int]]:
+    """The cores of each of ``processes`` local processes: ``cores`` cut into contiguous blocks.
+
+    Block sizes differ by one at most (the first ``len(cores) % processes`` blocks are the larger);
+    with more processes than cores, one core each, in turn (process ``i`` on ``cores[i % len(cores)]``).
+    """
+    cores = list(cores)
+    if processes >= len(cores):
+        return [[cores[i % len(cores)]] for i in range(processes)]
+    size, larger = divmod(len(cores), processes)
+    starts = [i * size + min(i, larger) for i in range(processes + 1)]
+    return [cores[starts[i] : starts[i + 1]] for i in range(processes)]
+
+
+def _launch_checks(command, processes, n, first, address, devices, timeout, bind) -> str:
     """Every launcher argument checked before a process starts; the coordinator address to use."""
+    _checks.choice("bind", bind, BINDS)
     if not command or not str(command[0]).endswith(".py"):
         raise ValueError(f"command must start with a .py script, got {command!r}")
     for name, value, low in (("processes", processes, 1), ("num_processes", n, 1), ("first_process_id", first, 0)):
@@ -239,8 +269,11 @@ def free_port() -> int:
         return s.getsockname()[1]
 
 
-def _child_env(address: str, n: int, pid: int, devices: int) -> dict:
+def _child_env(address: str, n: int, pid: int, devices: int, cores: list[int] | None) -> dict:
     env = dict(os.environ, **{ENV_ADDRESS: address, ENV_PROCESSES: str(n), ENV_PROCESS_ID: str(pid)})
+    env.pop(ENV_CPUS, None)
+    if cores is not None:
+        env[ENV_CPUS] = ",".join(map(str, cores))
     flags = [f for f in env.get("XLA_FLAGS", "").split() if not f.startswith("--xla_force_host_platform_device_count")]
     env["XLA_FLAGS"] = " ".join([*flags, f"--xla_force_host_platform_device_count={devices}"])
     return env
@@ -276,7 +309,14 @@ def _stop(children: list, grace: float = 10.0) -> None:
 
 
 def _child(command: list[str], timeout: float) -> None:
-    """In a child: join the run (waiting up to ``timeout`` s for the others), then run the script as ``__main__``."""
+    """In a child: bind it to its cores, join the run (waiting up to ``timeout`` s for the others), run the script.
+
+    The binding comes before JAX starts its CPU backend (in :func:`initialize`), which sizes its
+    thread pool to the cores the process may use.
+    """
+    cores = os.environ.get(ENV_CPUS)
+    if cores:
+        os.sched_setaffinity(0, {int(c) for c in cores.split(",")})
     initialize(timeout=timeout)
     sys.argv = command
     sys.path.insert(0, os.path.dirname(os.path.abspath(command[0])))
@@ -292,6 +332,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument("--coordinator", help="process 0's host:port (default: a free port on this host)")
     p.add_argument("--devices-per-process", type=int, default=1, help="CPU devices of each process")
     p.add_argument("--timeout", type=float, default=600.0, help="seconds before every process is stopped")
+    p.add_argument("--bind", choices=BINDS, default="cores", help="cores: each local process on its own block of cores (default)")
     p.add_argument("--child", action="store_true", help=argparse.SUPPRESS)
     p.add_argument("command", nargs=argparse.REMAINDER, help="-- script.py ARGS")
     args = p.parse_args(argv)
@@ -308,6 +349,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             coordinator_address=args.coordinator,
             devices_per_process=args.devices_per_process,
             timeout=args.timeout,
+            bind=args.bind,
         )
     except ValueError as why:
         print(f"peridax launch: {why}", file=sys.stderr)
