@@ -61,7 +61,8 @@ SCRIPT = textwrap.dedent(
     d_single = pdx.batch.sweep([dirichlet], u0[:, :24], v0[:, :24], dt=dt, steps=100, save_every=100, devices=1)
     d_split = pdx.batch.simulate_decomposed(dirichlet, u0[:, :24], v0[:, :24], dt=dt, steps=100, save_every=100, devices=2)
     out["dirichlet_diff"] = float(jnp.max(jnp.abs(d_split.saved - d_single.saved[0])))
-    # run health from the slabs' own checks: a displacement bound passed in an unstable run, and an
+    # run health from the slabs' own checks: a displacement bound passed in an unstable run (at step 10
+    # on every slab, the largest value, 0.2164 against 0.2151 on the first, on the last), and an
     # overflow in the first step that also passes the bound (the non-finite check comes first)
     for name, fast, steps in (("bound", 3 * dt, 40), ("overflow", 1e160, 4)):
         kw = dict(dt=fast, steps=steps, save_every=steps, throw=False, allow_unstable=True, max_displacement=0.2)
