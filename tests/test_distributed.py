@@ -46,8 +46,13 @@ SCENE = textwrap.dedent(
 DISTRIBUTED = SCENE + textwrap.dedent(
     """
     out["split"] = pdx.batch.simulate_decomposed(model, u0, v0, **run).saved
-    sweep = pdx.batch.sweep(members, u0, v0, chunk=1, throw=False, **run)
-    out["sweep"] = pdx.batch.gather(sweep).raise_if_bad().saved
+    sweep = pdx.batch.sweep(members, u0, v0, chunk=1, **run)  # throw=True: the health gathered, the fields not
+    out["spread"] = not sweep.saved.is_fully_addressable
+    out["sweep"] = pdx.batch.gather(sweep).saved
+    try:  # a bound every member passes: the same error on every process
+        pdx.batch.sweep(members, u0, v0, chunk=1, max_displacement=0.01, **run)
+    except pdx.RunError as e:
+        out["error"] = np.asarray(multihost_utils.process_allgather(np.frombuffer(str(e)[:200].ljust(200).encode(), np.uint8)))
     # the cores each process may use, gathered (the launcher binds each to its own block)
     cores = np.zeros(os.cpu_count(), bool)
     cores[sorted(os.sched_getaffinity(0))] = True
@@ -114,6 +119,12 @@ def test_two_processes_see_each_others_devices(runs):
     assert int(local["processes"]) == 1 and int(local["devices"]) == 2
 
 
+def test_sharded_sweep_raises_the_same_error_on_every_process(runs):
+    distributed, _ = runs
+    first, second = (bytes(e).decode() for e in distributed["error"])
+    assert first == second and "member (0,): the run went bad at step" in first and "max_displacement" in first
+
+
 def test_launched_processes_run_on_their_own_blocks_of_cores(runs):
     distributed, _ = runs
     mine = sorted(os.sched_getaffinity(0))  # the launcher's, as the test's children inherit them
@@ -147,6 +158,7 @@ def test_decomposed_run_of_two_processes_is_bitwise_the_two_device_run(runs):
 
 def test_sharded_sweep_of_two_processes_equals_one_device(runs):
     distributed, local = runs
+    assert bool(distributed["spread"])  # the sweep's fields were spread over the processes until gathered
     assert distributed["sweep"].shape == (4, 3, 32, 32)
     # chunk=1: each member runs the single-run arithmetic on whichever device holds it
     assert np.max(np.abs(distributed["sweep"] - local["sweep"])) <= 1e-15 * np.max(np.abs(local["sweep"]))

@@ -97,7 +97,8 @@ def sweep(
             depending on the grid); on an accelerator the whole batch in one ``vmap``.
         memory_limit: bytes per device (default: what the device reports, or the host's
             available memory); a batch whose :func:`sweep_memory` exceeds it is refused before allocating.
-        throw: raise :class:`peridax.RunError` when a member fails a health check.
+        throw: raise :class:`peridax.RunError` when a member fails a health check (in a run of several
+            processes, on every process: the members' health is gathered, the fields are not).
         options: the run options of :func:`peridax.simulate`, shared by every member: ``body_force``,
             ``boundary_displacement``, ``irreversible``, ``max_displacement``, ``max_energy_residual``,
             ``adjoint``, ``start_step``.
@@ -150,7 +151,12 @@ def run_stacked(stacked: Model, batch: int, u0, v0, *, throw=True, **kwargs) -> 
     """:func:`sweep` for a model already stacked along a batch axis of length ``batch``."""
     _checks.flag("throw", throw)
     sol = _run_batch(*_prepare(stacked, batch, u0, v0, **kwargs))
-    return report(jax.tree.map(lambda x: x if x.shape[0] == batch else x[:batch], sol), throw)  # padded members off
+    sol = jax.tree.map(lambda x: x if x.shape[0] == batch else x[:batch], sol)  # padded members off
+    if throw and jax.process_count() > 1:  # the members' health whole on every process (a collective), the fields not
+        health = _sharding.gather((sol.first_bad_step, sol.bad_check, sol.bad_value, sol.dt))
+        report(eqx.tree_at(lambda s: (s.first_bad_step, s.bad_check, s.bad_value, s.dt), sol, health), throw)
+        return sol
+    return report(sol, throw)
 
 
 def compiled_memory(models: Sequence[Model], u0, v0, **kwargs) -> int:
