@@ -152,7 +152,8 @@ def run_stacked(stacked: Model, batch: int, u0, v0, *, throw=True, **kwargs) -> 
     _checks.flag("throw", throw)
     sol = _run_batch(*_prepare(stacked, batch, u0, v0, **kwargs))
     sol = jax.tree.map(lambda x: x if x.shape[0] == batch else x[:batch], sol)  # padded members off
-    if throw and jax.process_count() > 1:  # the members' health whole on every process (a collective), the fields not
+    if throw and jax.process_count() > 1 and _checks.is_concrete(sol.first_bad_step):
+        # the members' health whole on every process (a collective), the fields not
         health = _sharding.gather((sol.first_bad_step, sol.bad_check, sol.bad_value, sol.dt))
         report(eqx.tree_at(lambda s: (s.first_bad_step, s.bad_check, s.bad_value, s.dt), sol, health), throw)
         return sol
