@@ -131,8 +131,11 @@ def markdown(out: dict) -> str:
         if "skipped" in r:
             rows.append([r["scaling"], r["processes"], bind, f"{r['nx']} x {r['ny']}", "skipped", "", "", ""])
             continue
-        alike = [o for o in out["rows"] if o["scaling"] == r["scaling"] and o["processes"] == 1 and "wall_s" in o]
-        one = next((o for o in alike if o.get("bind", "none") == bind), alike[0])
+        one = next(
+            o
+            for o in out["rows"]
+            if o["scaling"] == r["scaling"] and o["processes"] == 1 and o.get("bind", "none") == bind and "wall_s" in o
+        )
         # weak: the same work per process, so ideal is the same time; strong: ideal is 1/P of the time
         ideal = one["wall_s"] if r["scaling"] == "weak" else one["wall_s"] / r["processes"]
         rows.append(

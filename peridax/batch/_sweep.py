@@ -153,11 +153,15 @@ def run_stacked(stacked: Model, batch: int, u0, v0, *, throw=True, **kwargs) -> 
     sol = _run_batch(*_prepare(stacked, batch, u0, v0, **kwargs))
     sol = jax.tree.map(lambda x: x if x.shape[0] == batch else x[:batch], sol)  # padded members off
     if throw and jax.process_count() > 1 and _checks.is_concrete(sol.first_bad_step):
-        # the members' health whole on every process (a collective), the fields not
-        health = _sharding.gather((sol.first_bad_step, sol.bad_check, sol.bad_value, sol.dt))
-        report(eqx.tree_at(lambda s: (s.first_bad_step, s.bad_check, s.bad_value, s.dt), sol, health), throw)
+        # every process raises alike: the members' health gathered (a collective), the fields left spread
+        eqx.tree_at(_health, sol, _sharding.gather(_health(sol))).raise_if_bad()
         return sol
     return report(sol, throw)
+
+
+def _health(sol: Solution) -> tuple:
+    """What :meth:`Solution.raise_if_bad` reads: per member, the first bad step, its check and value, and dt."""
+    return sol.first_bad_step, sol.bad_check, sol.bad_value, sol.dt
 
 
 def compiled_memory(models: Sequence[Model], u0, v0, **kwargs) -> int:
