@@ -1,5 +1,6 @@
 """The package's layout: the public top-level names are the agreed list, and no module is over 400 lines."""
 
+import ast
 import pathlib
 import types
 
@@ -102,3 +103,86 @@ def test_model_dispersion_is_a_deprecated_name_of_angular_frequency():
     with pytest.warns(DeprecationWarning, match="angular_frequency"):
         old = model.dispersion(k)
     np.testing.assert_array_equal(np.asarray(old), np.asarray(model.angular_frequency(k)))
+
+
+# -- layers: each module imports only layers below its own, another package only through its face ----
+# bottom to top; a module's layer is its first name under peridax (the core modules are listed by name)
+CORE = {"_checks", "_units", "_compile", "_startup", "_version"}
+LAYERS = "core model integrate batch fracture calibration limit scene experiments advise io plots cli".split()
+LAYER_OF = {"materials": "calibration", "__main__": "cli", **{name: "core" for name in CORE}}
+
+
+def _module_name(path: pathlib.Path) -> str:
+    parts = ["peridax", *path.relative_to(ROOT).with_suffix("").parts]
+    return ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
+
+
+def _targets(path: pathlib.Path, node: ast.Import | ast.ImportFrom) -> list[str]:
+    """The modules an import statement reads (``from .. import io`` reads ``peridax.io``, not the face)."""
+    if isinstance(node, ast.Import):
+        return [a.name for a in node.names]
+    package = _module_name(path) if path.name == "__init__.py" else _module_name(path).rpartition(".")[0]
+    base = ".".join(package.split(".")[: len(package.split(".")) - node.level + 1]) if node.level else ""
+    module = ".".join(p for p in (base, node.module) if p)
+    if not module.startswith("peridax"):  # ``from jax import _src`` reads jax._src
+        return [module, *(f"{module}.{a.name}" for a in node.names)]
+    found = [f"{module}.{a.name}" for a in node.names if _is_module(f"{module}.{a.name}")]
+    return found + ([module] if len(found) < len(node.names) else [])
+
+
+def _is_module(name: str) -> bool:
+    parts = name.split(".")
+    if parts[0] != "peridax":
+        return False
+    path = ROOT.joinpath(*parts[1:])
+    return path.with_suffix(".py").is_file() or (path / "__init__.py").is_file()
+
+
+def _imports() -> list[tuple[str, str]]:
+    """Every (importer, imported) pair under peridax/, imports inside functions included."""
+    edges = []
+    for path in sorted(ROOT.rglob("*.py")):
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.Import | ast.ImportFrom):
+                edges += [(_module_name(path), target) for target in _targets(path, node)]
+    return edges
+
+
+def _layer(module: str) -> str:
+    """``top`` for the package face, else the layer of the first name under peridax."""
+    parts = module.split(".")
+    return "top" if len(parts) == 1 else LAYER_OF.get(parts[1], parts[1])
+
+
+def test_every_module_has_a_layer():
+    unknown = sorted({m for m, _ in _imports() if _layer(m) not in [*LAYERS, "top"]})
+    assert not unknown, f"modules outside the layers {LAYERS}: {unknown}"
+
+
+def test_imports_only_look_down():
+    rank = {layer: i for i, layer in enumerate([*LAYERS, "top"])}
+    up = sorted(
+        f"{m} -> {t}"
+        for m, t in _imports()
+        if t.split(".")[0] == "peridax" and rank.get(_layer(t), -1) > rank.get(_layer(m), len(LAYERS))
+    )
+    assert not up, f"imports of a higher layer ({' < '.join(LAYERS)} < top):\n" + "\n".join(up)
+
+
+def test_other_packages_only_through_their_face():
+    """``peridax.<pkg>._private`` is read only inside ``<pkg>``; the core modules are shared by all."""
+    private = sorted(
+        f"{m} -> {t}"
+        for m, t in _imports()
+        if t.startswith("peridax.")
+        and _layer(t) != "core"
+        and any(p.startswith("_") for p in t.split(".")[2:])
+        and m.split(".")[:2] != t.split(".")[:2]
+    )
+    assert not private, "imports of another package's private module:\n" + "\n".join(private)
+
+
+def test_no_jax_internals():
+    """``jax._src`` is private to jax and changes without notice."""
+    found = sorted(f"{m} -> {t}" for m, t in _imports() if t.split(".")[:2] == ["jax", "_src"])
+    assert not found, f"imports of jax._src: {found}"
