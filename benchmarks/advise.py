@@ -1,6 +1,6 @@
 """The advisor checked: each recommendation run at full size, its measured error and cost against the Pareto data.
 
-Two scenes, three targets each, one ``peridax.limit.recommend`` call per target. Every time is the
+Two scenes, three targets each, one ``peridax.advise.recommend`` call per target. Every time is the
 best of interleaved calls of ``peridax.simulate`` (compiled once, the scene's own saves) in this run:
 the recommended setting and its Pareto candidates take turns, so a burst of load falls on all of them.
 
@@ -48,7 +48,7 @@ import harness  # noqa: E402
 from pareto import PERIODS  # noqa: E402
 
 import peridax as pdx  # noqa: E402
-from peridax.limit import _advise  # noqa: E402
+from peridax.advise import _advise  # noqa: E402
 
 TILE = 4
 WAVE = (
@@ -108,7 +108,7 @@ def implied_speed_error(l2: float) -> float:
 
 
 def cost_fields(costs: dict) -> dict:
-    """The advisor's cost model per dtype (``peridax.limit._pilot.Cost``) as JSON: rate, and the call's and a save's cost."""
+    """The advisor's cost model per dtype (``peridax.advise._pilot.Cost``) as JSON: rate, and the call's and a save's cost."""
     return {"rate": {d: c.rate for d, c in costs.items()}, "cost": {d: c.__dict__ for d, c in costs.items()}}
 
 
@@ -185,7 +185,7 @@ def wave_study(pareto_rows: list[dict]) -> dict:
 
 
 def crack_measures(setup, sol, ref_track, origin, length) -> dict:
-    track = pdx.fracture.track_crack(setup.model, sol, origin=origin, collar=setup.boundary_displacement)
+    track = pdx.experiments.track_crack(setup.model, sol, origin=origin, collar=setup.boundary_displacement)
     dist = np.hypot(*(np.asarray(track["tip"], np.float64) - origin).T)
     t_ref, d_ref = ref_track
     tip = float(np.max(np.abs(np.interp(t_ref, np.asarray(track["t"]), dist) - d_ref))) / length
@@ -207,7 +207,7 @@ def crack_study() -> dict:
     start = time.perf_counter()
     ref_sol = runner(ref_setup, "float32", REFERENCE[1])[1]  # one run: the reference needs no timing
     ref_wall = time.perf_counter() - start
-    track = pdx.fracture.track_crack(ref_setup.model, ref_sol, origin=origin, collar=ref_setup.boundary_displacement)
+    track = pdx.experiments.track_crack(ref_setup.model, ref_sol, origin=origin, collar=ref_setup.boundary_displacement)
     ref_track = (np.asarray(track["t"]), np.hypot(*(np.asarray(track["tip"], np.float64) - origin).T))
     calls, sweep = {}, []
     for m in (m for m in RATIOS if m < REFERENCE[0]):

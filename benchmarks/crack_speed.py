@@ -3,7 +3,7 @@
 A ``W x H`` strip (``H = 1`` m, ``W = 5`` m; ``G = 1`` Pa, ``rho = 1``, ``G_c = 0.01``
 J/m^2, exponential potential, linear ``J``, m = 3) with an edge notch of 1 m along
 ``y = H/2`` and irreversible bonds; the collar holds ``+-U`` on the faces, ramped over
-1 s and then held (``pdx.fracture.edge_crack_scene``). ``G0 = 2 G_h U^2 / H`` is the
+1 s and then held (``pdx.experiments.edge_crack_scene``). ``G0 = 2 G_h U^2 / H`` is the
 release rate of the strip; ``G0 / G_c,h`` = the loads. The steady speed is the slope of
 the tip position over the saves with the tip in ``[2, 4]`` m (1 m from the notch and from
 the right end); the energies per unit advance over the same saves
@@ -35,7 +35,7 @@ WIDTH, NOTCH, X_FROM, X_TO = 5.0, 1.0, 2.0, 4.0
 
 def run(n: int, ratio: float, duration: float, saves: int) -> dict:
     """One strip run at ``n`` nodes across H and ``G0 / G_c,h = ratio``: the speed fit and energies per advance."""
-    scene = pdx.fracture.edge_crack_scene(
+    scene = pdx.experiments.edge_crack_scene(
         resolution=n,
         width=WIDTH,
         notch_length=NOTCH,
@@ -63,7 +63,7 @@ def run(n: int, ratio: float, duration: float, saves: int) -> dict:
         parts.append(sol)
         history.append(np.asarray(sol.history))
     sol = concatenate(parts)
-    G0 = 2.0 * float(model.shear_modulus) * (math.sqrt(ratio) * pdx.fracture.griffith_displacement(model)) ** 2
+    G0 = 2.0 * float(model.shear_modulus) * (math.sqrt(ratio) * pdx.experiments.griffith_displacement(model)) ** 2
     c_s, G_ch = float(model.wave_speed), float(model.energy_release_rate)
     row = {
         "n": n,

@@ -120,7 +120,7 @@ def default_copy(n):
 
 def edge_crack(n, irreversible):
     """``mode_iii_edge_crack(resolution=n)`` (2 x 1 plate, load 1.4), reversible or not."""
-    model, u0, v0, run = pdx.fracture.mode_iii_edge_crack(resolution=n, irreversible=irreversible)
+    model, u0, v0, run = pdx.experiments.mode_iii_edge_crack(resolution=n, irreversible=irreversible)
     return model, pdx.simulate(model, u0, v0, **run), run["boundary_displacement"], irreversible
 
 

@@ -21,7 +21,7 @@ import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
 
 import peridax as pdx  # noqa: E402
-from peridax.fracture import _experiments as scenes  # noqa: E402
+from peridax import experiments as scenes  # noqa: E402
 
 RESULTS = os.path.join(os.path.dirname(__file__), "results")
 

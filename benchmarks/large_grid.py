@@ -10,7 +10,7 @@ timed in the same child, gives the memory bandwidth ``B`` (bytes read + written 
 the force moves at least ``(P + N) b`` bytes per evaluation (the padded field read once,
 the force written once; ``P`` padded nodes, ``N`` nodes, ``b`` bytes per value), so its
 roofline rate is ``B / ((P + N) b)`` evaluations per second, and the loop over groups of
-``peridax._bonds.group_size`` offsets moves ``G (P + 2 N) b`` (``G`` groups: each reads the padded field and
+``peridax.model.group_size`` offsets moves ``G (P + 2 N) b`` (``G`` groups: each reads the padded field and
 reads and writes the sum). The script reports the measured rate against both.
 
     python benchmarks/large_grid.py                         # 4096^2 float32, m = 3
@@ -39,7 +39,7 @@ def child(n: int, m: int, dtype: str, steps: int, roofline: bool) -> dict:
     from throughput import field, periodic_model
 
     import peridax as pdx
-    from peridax._bonds import group_size
+    from peridax.model import group_size
 
     out = {"n": n, "m": m, "dtype": dtype, "backend": jax.default_backend(), "device": str(jax.devices()[0])}
     calls = {}

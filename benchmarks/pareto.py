@@ -12,7 +12,7 @@ faster and more accurate), draws error against time (log-log) to
 configuration that reaches it. Every quadrature rule the library offers is swept:
 the plain rules and their discretely calibrated (``G_h = G``) compatible twins.
 
-Second scene, the mode III edge crack (``peridax.fracture.mode_iii_edge_crack``, irreversible bonds,
+Second scene, the mode III edge crack (``peridax.experiments.mode_iii_edge_crack``, irreversible bonds,
 load 1.4 ``U_c``): resolution ``n`` (nodes across the height), ``m``, ``dt / stable_time_step()``
 and precision are swept, and each run is compared with a converged reference (the finest
 ``n`` at ``m = 3``, ``dt = 0.4`` stable, float64): the tip error is the largest difference of
@@ -40,7 +40,7 @@ import harness  # noqa: E402
 from harness import compiled, interleaved  # noqa: E402  (compiles with peridax.compiler_options(); XLA's memory estimate)
 
 import peridax as pdx  # noqa: E402
-from peridax._stencil import QUADRATURES  # noqa: E402
+from peridax.model import QUADRATURES  # noqa: E402
 
 AMPLITUDE, PERIODS = 1e-3, 1.17
 TARGETS = (1e-1, 1e-2, 1e-3)
@@ -141,14 +141,14 @@ def plot(rows: list[dict], path: pathlib.Path) -> None:
 
 def crack_run(n: int, m: int, courant: float, dtype) -> dict:
     """One mode III run: wall time after compile, and the tip and strain energy against time."""
-    model, u0, v0, run = pdx.fracture.mode_iii_edge_crack(
+    model, u0, v0, run = pdx.experiments.mode_iii_edge_crack(
         resolution=n, horizon_ratio=m, courant=courant, irreversible=True, load=1.4
     )
     u0, v0 = jnp.asarray(u0, dtype), jnp.asarray(v0, dtype)
 
     executable, compile_s, memory = compiled(lambda a, b: pdx.simulate(model, a, b, allow_unstable=True, **run), u0, v0)
     sol, wall = timed(executable, u0, v0)
-    track = pdx.fracture.track_crack(model, sol, origin=(0.0, 0.5), collar=run["boundary_displacement"])
+    track = pdx.experiments.track_crack(model, sol, origin=(0.0, 0.5), collar=run["boundary_displacement"])
     return {
         "n": n,
         "m": m,

@@ -14,7 +14,7 @@ import harness
 import numpy as np
 
 import peridax as pdx
-from peridax._stencil import QUADRATURES, build_stencil
+from peridax.model import QUADRATURES, build_stencil
 
 RATIOS = (1, 2, 3, 4, 6, 8, 12)
 INFLUENCES = {"constant": pdx.Constant(), "linear": pdx.Linear()}

@@ -42,7 +42,7 @@ from harness import parser as harness_parser  # noqa: E402
 from reference import GCC_FLAGS, REFERENCES, WIDE_FLAGS, Unavailable, compute_ceiling, field, stencil_of  # noqa: E402
 
 import peridax as pdx  # noqa: E402
-from peridax import _bonds  # noqa: E402
+from peridax.model import _bonds  # noqa: E402
 
 # peridax's force as XLA compiles it by default, timed beside it: what the wider vectors buy
 NARROW_OPTIONS = {"xla_cpu_prefer_vector_width": 256}
@@ -117,7 +117,7 @@ def prepare_force(model: pdx.Model, u: np.ndarray, name: str = "force", options:
 
 
 def prepare_grouped(model: pdx.Model, u: np.ndarray, group: int):
-    """The force compiled with at most ``group`` offsets per fused pass (``peridax._bonds.group_size``), as ``force_group_<group>``."""
+    """The force compiled with at most ``group`` offsets per fused pass (``peridax.model._bonds.group_size``), as ``force_group_<group>``."""
     saved = _bonds._GROUP, _bonds._GROUP_FLOAT32
     _bonds._GROUP = _bonds._GROUP_FLOAT32 = group  # read while the force is traced, inside prepare_force
     try:

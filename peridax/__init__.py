@@ -12,29 +12,19 @@ import importlib as _importlib
 import warnings as _warnings
 
 from . import _startup as _startup  # first: a Ctrl-C while the command line imports jax exits cleanly
+from . import advise as advise
 from . import batch as batch
 from . import calibration as calibration
+from . import experiments as experiments
 from . import fracture as fracture
 from . import integrate as integrate
 from . import io as io
 from . import limit as limit
 from . import materials as materials
+from . import model as model
 from . import scene as scene
 from ._compile import compiler_options as compiler_options
-from ._grid import Grid as Grid
-from ._influence import AbstractInfluence as AbstractInfluence
-from ._influence import Bernstein as Bernstein
-from ._influence import Constant as Constant
-from ._influence import Linear as Linear
-from ._influence import Polynomial as Polynomial
-from ._material import Material as Material
-from ._model import Model as Model
-from ._model import energy as energy
-from ._model import force as force
-from ._potentials import AbstractPotential as AbstractPotential
-from ._potentials import Arctan as Arctan
-from ._potentials import Exponential as Exponential
-from ._potentials import Rational as Rational
+from ._version import __version__ as __version__
 from .batch import horizon_sweep as horizon_sweep
 from .calibration import calibrate as calibrate
 from .fracture import crack_length as crack_length
@@ -46,8 +36,20 @@ from .fracture import unstable_neighborhoods as unstable_neighborhoods
 from .integrate import RunError as RunError
 from .integrate import Solution as Solution
 from .integrate import simulate as simulate
-
-__version__ = "0.1.0"
+from .model import AbstractInfluence as AbstractInfluence
+from .model import AbstractPotential as AbstractPotential
+from .model import Arctan as Arctan
+from .model import Bernstein as Bernstein
+from .model import Constant as Constant
+from .model import Exponential as Exponential
+from .model import Grid as Grid
+from .model import Linear as Linear
+from .model import Material as Material
+from .model import Model as Model
+from .model import Polynomial as Polynomial
+from .model import Rational as Rational
+from .model import energy as energy
+from .model import force as force
 
 # Names that were top level before the subpackages: they resolve, with a DeprecationWarning,
 # for one release ("old name": "module.new_name").

@@ -24,7 +24,7 @@ from __future__ import annotations
 import dataclasses
 import math
 
-from .calibration._calibrate import Calibration, calibrate
+from .calibration import Calibration, calibrate
 
 
 @dataclasses.dataclass(frozen=True)

@@ -15,11 +15,10 @@ import numpy as np
 from jaxtyping import Array
 
 from . import _compile, io
-from ._model import Model
 from ._units import unit
-from .fracture._crackset import CrackSet, crack_set
-from .fracture._diagnostics import crack_length, damage
-from .integrate._simulate import Solution
+from .fracture import CrackSet, crack_length, crack_set, damage
+from .integrate import Solution
+from .model import Model
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402  (after selecting the headless backend)

@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 import peridax as pdx
-from peridax import cli, io
-from peridax.limit import _pilot
+from peridax import cli
+from peridax.advise import _pilot
 
 # the standing wave at eps = 1/8 on a short run: m = 2, 3 give 16² and 24² grids
 SMALL = ("material.horizon=0.125", "grid.shape=[16, 16]", "time.duration=0.4", "outputs.saves=8")
@@ -23,7 +23,7 @@ def wave():
 
 def test_wave_speed_recommendation_meets_its_target_in_a_run(wave):
     target = 0.005  # met at m = 2 (16², dt = 0.9 stable): the m = 3 candidates would only cost a build
-    rec = pdx.limit.recommend(wave, {"wave_speed": target}, **{**FAST, "ratios": (2,)})
+    rec = pdx.advise.recommend(wave, {"wave_speed": target}, **{**FAST, "ratios": (2,)})
     best = rec.best
     assert best.errors["wave_speed"] <= target
     setup = pdx.scene.load("standing_wave", SMALL + best.overrides()).build()
@@ -57,22 +57,22 @@ def test_the_cost_fit_recovers_synthetic_timings_exactly(extra):
 
 
 def test_bond_rates_measure_a_positive_finite_cost_and_the_candidates_use_it(wave):
-    setup = pdx.limit._advise._setup(wave, 2, "full_compatible")  # one dtype: each (steps, saves) compiles
+    setup = pdx.advise._advise._setup(wave, 2, "full_compatible")  # one dtype: each (steps, saves) compiles
     costs, pilots = _pilot.bond_rates(setup, ("float64",), steps=100, saves=10, seconds=0.0, rounds=3)
     assert set(costs) == {"float64"} and len(pilots) == 3
     for c in costs.values():
         assert math.isfinite(c.rate) and c.rate > 0
         assert math.isfinite(c.call_s) and c.call_s >= 0 and math.isfinite(c.save_steps) and c.save_steps >= 0
     assert all(p.wall_s > 0 and p.shape == (16, 16) for p in pilots)
-    rec = pdx.limit.recommend(wave, {"wave_speed": 0.05}, **{**FAST, "ratios": (2,), "rate": {"float64": costs["float64"]}})
+    rec = pdx.advise.recommend(wave, {"wave_speed": 0.05}, **{**FAST, "ratios": (2,), "rate": {"float64": costs["float64"]}})
     c, bonds = rec.best, 16 * 16 * len(setup.model.offsets)
     assert rec.cost == {"float64": costs["float64"]} and rec.rate == {"float64": costs["float64"].rate}
     assert c.seconds == costs["float64"].seconds(bonds, c.steps, setup.saves)
 
 
 def test_a_tighter_target_is_never_cheaper(wave):
-    loose = pdx.limit.recommend(wave, {"wave_speed": 0.05, "shear_modulus": 0.05}, **FAST)
-    tight = pdx.limit.recommend(wave, {"wave_speed": 0.002, "shear_modulus": 0.05}, **FAST)
+    loose = pdx.advise.recommend(wave, {"wave_speed": 0.05, "shear_modulus": 0.05}, **FAST)
+    tight = pdx.advise.recommend(wave, {"wave_speed": 0.002, "shear_modulus": 0.05}, **FAST)
     assert tight.best.seconds >= loose.best.seconds
     assert tight.best.errors["wave_speed"] <= 0.002 < loose.best.errors["wave_speed"] or tight.best == loose.best
     assert [c.seconds for c in loose.candidates] == sorted(c.seconds for c in loose.candidates)
@@ -107,7 +107,7 @@ def test_tip_errors_bound_tracks_whose_errors_peak_at_different_times():
 def test_crack_tip_needs_three_ratios():
     crack = pdx.scene.load("mode3_edge_crack")
     with pytest.raises(ValueError, match=r"ratios = \[2, 3\]: the crack tip's estimate needs at least three m"):
-        pdx.limit.recommend(crack, {"crack_tip": 0.3}, ratios=(2, 3), rate=1e8)
+        pdx.advise.recommend(crack, {"crack_tip": 0.3}, ratios=(2, 3), rate=1e8)
 
 
 @pytest.mark.parametrize(
@@ -128,19 +128,19 @@ def test_crack_tip_needs_three_ratios():
 )
 def test_bad_input_is_refused_naming_it(wave, targets, kw, match):
     with pytest.raises(ValueError, match=match):
-        pdx.limit.recommend(wave, targets, **kw)
+        pdx.advise.recommend(wave, targets, **kw)
 
 
 def test_a_target_out_of_budget_is_refused_with_the_best_reachable_figure(wave):
     kw = {**FAST, "ratios": (2,), "rate": 1e3}  # a slow machine: every run is over 1 s
     with pytest.raises(ValueError, match=r"best reachable wave_speed inf .*cheapest setting that meets them needs"):
-        pdx.limit.recommend(wave, {"wave_speed": 0.05}, budget={"seconds": 1.0}, **kw)
+        pdx.advise.recommend(wave, {"wave_speed": 0.05}, budget={"seconds": 1.0}, **kw)
     with pytest.raises(ValueError, match=r"best reachable wave_speed [0-9.e-]+ \(target 1e-06\).*at any cost"):
-        pdx.limit.recommend(wave, {"wave_speed": 1e-6}, **{**FAST, "ratios": (2,)})
+        pdx.advise.recommend(wave, {"wave_speed": 1e-6}, **{**FAST, "ratios": (2,)})
 
 
 def test_cli_prints_the_table(tmp_path, capsys):
-    text = io.embedded_scene_text("standing_wave")
+    text = pdx.scene.embedded_scene_text("standing_wave")
     for key, value in (("horizon = 0.046875", "horizon = 0.125"), ("shape = [64, 64]", "shape = [16, 16]")):
         assert key in text
         text = text.replace(key, value)

@@ -14,10 +14,10 @@ import pytest
 
 import peridax as pdx
 from peridax import scene as _scene
-from peridax._stencil import QUADRATURES
 from peridax.calibration import _forward, _pulse
 from peridax.calibration._calibrate import closed_form
 from peridax.calibration._report import calibration_table, fit_to_toml
+from peridax.model._stencil import QUADRATURES
 from peridax.scene import material as scene_material
 
 POTENTIALS = (pdx.Exponential, pdx.Arctan, pdx.Rational)

@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 import peridax as pdx
-from peridax import _irreversible as irr
-from peridax.fracture import _experiments as scenes
+from peridax import experiments as scenes
+from peridax.model import _irreversible as irr
 
 N = 24
 

@@ -17,7 +17,7 @@ import numpy as np
 import pytest
 
 import peridax as pdx
-from peridax import _bonds
+from peridax.model import _bonds
 
 N, H = 24, 1.0 / 24
 BENCHMARKS = pathlib.Path(__file__).resolve().parent.parent / "benchmarks"

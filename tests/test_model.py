@@ -8,7 +8,7 @@ import pytest
 import scipy.integrate
 
 import peridax as pdx
-from peridax._stencil import build_stencil
+from peridax.model._stencil import build_stencil
 
 N, H = 24, 1.0 / 24
 POTENTIALS = [pdx.Exponential, pdx.Arctan, pdx.Rational]
@@ -29,7 +29,9 @@ def make_model(
     return pdx.Model(mat, pdx.Grid((n, n), 1.0 / n, boundary=boundary, mask=mask), quadrature=quadrature)
 
 
-@pytest.mark.parametrize("potential,boundary,masked", list(itertools.product(POTENTIALS, pdx._grid.BOUNDARIES, [False, True])))
+@pytest.mark.parametrize(
+    "potential,boundary,masked", list(itertools.product(POTENTIALS, pdx.model._grid.BOUNDARIES, [False, True]))
+)
 def test_force_is_minus_gradient_of_energy(potential, boundary, masked):
     model = make_model(potential, boundary, disk_mask(N) if masked else None)
     rbar = float(model.material.potential.rbar)
@@ -241,7 +243,7 @@ def test_huge_grid_is_refused_before_allocating():
 
 def test_memory_check_refuses_exactly_past_the_estimate():
     """The refusal threshold is the estimate itself: refused at one byte less, accepted at it."""
-    from peridax import _bonds
+    from peridax.model import _bonds
 
     grid = pdx.Grid((30, 20), 0.1)
     need = _bonds.memory_estimate(grid, 28, 3, cut=True)

@@ -79,7 +79,7 @@ def test_arctan_potential_is_right_at_both_cpu_vector_widths(dtype, width):
 @pytest.mark.parametrize("width", [256, 512])
 def test_polynomial_exp_is_within_one_ulp_at_both_cpu_vector_widths(dtype, width):
     """The force's exp(-z) (range reduction + polynomial, no division) against np.exp in float64, rounded."""
-    from peridax._exp import Z_MAX, exp_neg
+    from peridax.model._exp import Z_MAX, exp_neg
 
     z_max = Z_MAX[np.dtype(dtype).name]
     z = np.concatenate([[0.0], np.geomspace(1e-30, z_max, 200001), np.linspace(0.0, 50.0, 100001)]).astype(dtype)

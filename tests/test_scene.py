@@ -11,7 +11,6 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import peridax as pdx
-from peridax import io
 from peridax import scene as _scene
 from peridax.scene import SceneError, dumps, tomllib
 
@@ -168,7 +167,7 @@ def test_overrides_parse_toml_values_and_bare_words():
     assert s.data["initial"]["cracks"][0]["jump"] == 0.2 and s.data["outputs"]["figures"] is False
 
 
-@pytest.mark.parametrize("name", io.embedded_scenes())
+@pytest.mark.parametrize("name", _scene.embedded_scenes())
 def test_embedded_scenes_validate_build_and_round_trip(name):
     scene = _scene.load(name)
     assert tomllib.loads(scene.text) == scene.data  # what a results file stores reloads to the same scene
@@ -182,7 +181,7 @@ def test_embedded_scenes_validate_build_and_round_trip(name):
 
 
 def test_three_embedded_scenes_default_first():
-    assert {"mode3_edge_crack", "standing_wave", "nucleation"} <= set(io.embedded_scenes())
+    assert {"mode3_edge_crack", "standing_wave", "nucleation"} <= set(_scene.embedded_scenes())
     assert _scene.load(None).name == "mode3_edge_crack"
 
 

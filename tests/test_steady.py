@@ -35,7 +35,7 @@ def test_speed_fit_residual_is_the_rms_of_the_deviation():
 @pytest.fixture(scope="module")
 def strip():
     """A small notched strip, irreversible bonds, collar ramped to twice the Griffith load, run in chunks."""
-    scene = pdx.fracture.edge_crack_scene(
+    scene = pdx.experiments.edge_crack_scene(
         resolution=12, width=2.0, notch_length=0.5, load=math.sqrt(2.0), ramp_time=0.5, duration=1.5, saves=6, irreversible=True
     )
     model, (u0, v0), kw = scene.model(), scene.initial(), scene.simulate_kwargs()

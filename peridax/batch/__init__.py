@@ -10,5 +10,7 @@ from ._memory import MemoryEstimate as MemoryEstimate
 from ._memory import sweep_memory as sweep_memory
 from ._sharding import gather as gather
 from ._sharding import simulate_decomposed as simulate_decomposed
+from ._sweep import run_stacked as run_stacked
+from ._sweep import stable_steps as stable_steps
 from ._sweep import stack_models as stack_models
 from ._sweep import sweep as sweep

@@ -10,11 +10,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .._grid import Grid
-from .._influence import Polynomial
-from .._material import Material
-from .._model import Model
-from ..integrate._solution import Solution
+from ..integrate import Solution
+from ..model import Grid, Material, Model, Polynomial
 from ._sweep import sweep
 
 

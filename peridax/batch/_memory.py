@@ -8,9 +8,8 @@ from typing import Any, NamedTuple
 import jax
 import jax.numpy as jnp
 
-from .. import _bonds
-from .._model import Model
-from ..integrate._stepper import Save, check_save
+from ..integrate import Save, check_save
+from ..model import Model, group_size
 from . import _sharding
 
 
@@ -85,13 +84,13 @@ def member_working_set(model: Model, dtype: Any = None, *, per_offset: bool = Tr
     """Bytes one member's time step touches: ``(6 N + 2 P) b``, ``((K + 6) N + 2 P) b`` for a stencil of one group.
 
     The per-member temporaries of :func:`sweep_memory`. The bond sum loops over groups of at most
-    16 offsets in float64, 32 in float32 (``peridax._bonds.group_size``); with one group, in one ``vmap`` of the whole batch, XLA may drop
+    16 offsets in float64, 32 in float32 (``peridax.model.group_size``); with one group, in one ``vmap`` of the whole batch, XLA may drop
     the loop and keep one field per offset (``per_offset=False``: leave those out).
     """
     dtype = jnp.dtype(jnp.result_type(float) if dtype is None else dtype)
     b, (nx, ny), p = dtype.itemsize, model.grid.shape, model.pad
     k = len(model.offsets)
-    fields = k if per_offset and k <= _bonds.group_size(dtype) else 0
+    fields = k if per_offset and k <= group_size(dtype) else 0
     return ((WORKING_FIELDS + fields) * nx * ny + PADDED_FIELDS * (nx + 2 * p) * (ny + 2 * p)) * b
 
 

@@ -35,14 +35,8 @@ from jax.sharding import Mesh, NamedSharding, PartitionSpec
 from jaxtyping import Array
 
 from .. import _checks, _compile
-from .._bonds import host_memory
-from .._grid import Grid
-from .._model import Model
-from ..integrate import _simulate as _integrate
-from ..integrate._memory import check_run_memory
-from ..integrate._solution import CHECKS, Solution, report
-from ..integrate._stepper import Health, Rigid, solve
-from ..integrate._terms import FieldTerm
+from ..integrate import CHECKS, FieldTerm, Health, Rigid, RunOptions, Solution, check_run_memory, prepare, report, solve
+from ..model import Grid, Model, host_memory
 
 
 def resolve_devices(devices: int | Sequence[Any] | None) -> list:
@@ -173,16 +167,14 @@ def simulate_decomposed(
             f"grid.shape[0] = {nx} must split into {n} slabs of equal height >= the stencil width {p} "
             f"(nx divisible by the device count); use {n} devices with nx a multiple of {n}, or fewer devices"
         )
-    options = _integrate.RunOptions(
+    options = RunOptions(
         allow_unstable=allow_unstable,
         throw=throw,
         max_displacement=max_displacement,
         max_energy_residual=None,  # the slabs keep no energies, so this path has no energy alarm
         start_step=start_step,
     )
-    run = _integrate.prepare(
-        model, u0, v0, dt=dt, steps=steps, save_every=save_every, options=options, path="simulate_decomposed"
-    )
+    run = prepare(model, u0, v0, dt=dt, steps=steps, save_every=save_every, options=options, path="simulate_decomposed")
     # the whole result lands on every process (gather): the run's memory as one device's
     check_run_memory(grid, run.u0.dtype.itemsize, run.n_saves, {"u": 1, "uv": 2, "norm": 0}[save])
     slab = _slab_model(model, nx // n)

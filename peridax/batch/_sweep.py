@@ -33,10 +33,8 @@ import numpy as np
 from jaxtyping import ArrayLike, Float
 
 from .. import _checks, _compile
-from .._model import Model
-from ..integrate import _simulate as _integrate
-from ..integrate._solution import Solution, report
-from ..integrate._stepper import Limits, Save, check_save
+from ..integrate import Limits, RunOptions, Save, Solution, check_save, prepare, report, solve_model
+from ..model import Model
 from . import _sharding
 from ._memory import auto_chunk, check_memory, sweep_memory, xla_bytes
 
@@ -138,7 +136,7 @@ RUN_OPTIONS = (
 
 
 class _Shared(eqx.Module):
-    """The run options every member of a batch shares (validated by :func:`peridax._integrate.prepare`)."""
+    """The run options every member of a batch shares (validated by :func:`peridax.prepare`)."""
 
     body: Any
     limits: Limits
@@ -204,14 +202,14 @@ def _prepare(
     dtype = _checks.run_dtype({"u0": u0, "v0": v0})
     dt = _checks.time_step(dt, dtype, per_member=batch)
     first = jax.tree.map(lambda x: x[0] if eqx.is_array(x) else x, stacked)
-    run = _integrate.prepare(
+    run = prepare(
         first,
         jnp.zeros(grid.shape, dtype),
         jnp.zeros(grid.shape, dtype),
         dt=jnp.max(jnp.asarray(dt)),
         steps=steps,
         save_every=save_every,
-        options=_integrate.RunOptions(allow_unstable=True, **options),
+        options=RunOptions(allow_unstable=True, **options),
         path="sweep",
     )
     devices = _sharding.resolve_devices(devices)
@@ -253,7 +251,7 @@ def _run_batch(models, u0, v0, dt, steps, save_every, save, chunk, mesh, shared=
 
     def one(args):
         model, u0, v0, dt, hist = args
-        return _integrate.solve_model(
+        return solve_model(
             model,
             u0,
             v0,

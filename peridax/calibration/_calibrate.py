@@ -39,11 +39,7 @@ import numpy as np
 import optax
 
 from .. import _checks, _compile
-from .._grid import Grid
-from .._influence import AbstractInfluence
-from .._material import Material
-from .._potentials import AbstractPotential
-from .._stencil import QUADRATURES
+from ..model import QUADRATURES, AbstractInfluence, AbstractPotential, Grid, Material
 from . import _forward
 from ._identify import Identifiability, analyse, rank_of
 from ._problem import _object, _predict, _Problem

@@ -35,8 +35,7 @@ import numpy as np
 from jaxtyping import Array, ArrayLike, Float
 
 from .. import _compile
-from .._material import Material
-from .._model import Model
+from ..model import Material, Model
 
 _GL_Q, _GL_W = np.polynomial.legendre.leggauss(64)
 _GL_Q, _GL_W = 0.5 * (_GL_Q + 1.0), 0.5 * _GL_W

@@ -17,10 +17,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from .. import _compile
-from .._grid import Grid
-from .._influence import AbstractInfluence, Bernstein
-from .._material import Material
-from .._model import Model
+from ..model import AbstractInfluence, Bernstein, Grid, Material, Model
 from . import _forward
 
 

@@ -28,8 +28,8 @@ import jax.numpy as jnp
 from jaxtyping import Array
 
 from .. import _compile
-from .._model import Model
-from ..integrate._simulate import simulate
+from ..integrate import simulate
+from ..model import Model
 
 
 def pulse(model: Model, *, source: float, width: float, amplitude: float = 1e-6) -> tuple[Array, Array]:

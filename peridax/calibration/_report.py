@@ -5,8 +5,7 @@ from __future__ import annotations
 import jax
 import numpy as np
 
-from .._influence import AbstractInfluence, Bernstein, Constant, Linear
-from .._model import Model
+from ..model import AbstractInfluence, Bernstein, Constant, Linear, Model
 from ._calibrate import Calibration
 
 

@@ -7,8 +7,7 @@ import math
 import numpy as np
 
 from .. import _checks
-from .._influence import INFLUENCES, AbstractInfluence, Bernstein, Linear
-from .._potentials import POTENTIALS, AbstractPotential
+from ..model import INFLUENCES, POTENTIALS, AbstractInfluence, AbstractPotential, Bernstein, Linear
 
 FREE = ("fp0", "finf", "density", "horizon", "influence")
 

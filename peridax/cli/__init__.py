@@ -24,10 +24,11 @@ from pathlib import Path
 
 import numpy as np
 
-from .. import __version__, _startup, io
+from .. import _startup, io
 from .. import scene as _scene
-from ..integrate._simulate import RunError
-from ..scene._errors import SceneError
+from .._version import __version__
+from ..integrate import RunError
+from ..scene import SceneError
 from ._advise import add_advise, cmd_advise
 from ._calibrate import add_calibrate, cmd_calibrate, numbers_as_values
 from ._execute import create_writer, describe, execute, print_header, progress, redraw
@@ -61,7 +62,7 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def cmd_scenes(args) -> int:
-    for name in io.embedded_scenes():
+    for name in _scene.embedded_scenes():
         scene = _scene.load(name)
         print(f"{name:24s} {scene.data['description']}")
     return 0
@@ -70,10 +71,10 @@ def cmd_scenes(args) -> int:
 def cmd_show(args) -> int:
     if Path(args.scene).is_dir():
         print(io.read_info(Path(args.scene), with_fields=False).scene_text, end="")
-    elif args.scene in io.embedded_scenes():
-        print(io.embedded_scene_text(args.scene), end="")
+    elif args.scene in _scene.embedded_scenes():
+        print(_scene.embedded_scene_text(args.scene), end="")
     else:
-        print(io.read_scene_file(args.scene), end="")
+        print(_scene.read_scene_file(args.scene), end="")
     return 0
 
 

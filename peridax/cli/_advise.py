@@ -8,7 +8,7 @@ import sys
 
 def add_advise(a: argparse.ArgumentParser) -> None:
     """The options of ``peridax advise`` (its parser: ``cli._COMMANDS``)."""
-    from ..limit._advise import FRACTIONS, RATIOS, TARGETS
+    from ..advise import FRACTIONS, RATIOS, TARGETS  # lazy: the parser (also built for --help) imports no JAX
 
     a.add_argument(
         "--target",
@@ -49,7 +49,7 @@ def _target(text: str) -> tuple[str, float]:
 def cmd_advise(args) -> int:
     import jax
 
-    from ..limit._advise import recommend
+    from ..advise import recommend  # lazy, as above; after the x64 switch
 
     if args.dtypes and "float64" in args.dtypes:
         jax.config.update("jax_enable_x64", True)

@@ -10,13 +10,12 @@ from pathlib import Path
 
 from .. import io
 from .._units import with_unit as _u
+from ..calibration import calibrate, calibration_table, fit_to_toml
+from ..model import POTENTIALS, QUADRATURES, Grid
 
 
 def add_calibrate(c: argparse.ArgumentParser) -> None:
     """The options of ``peridax calibrate`` (its parser: ``cli._COMMANDS``)."""
-    from .._potentials import POTENTIALS
-    from .._stencil import QUADRATURES
-
     c.add_argument("--shear-modulus", type=_positive, metavar="G", help=_u("shear modulus G", "shear_modulus"))
     c.add_argument(
         "--wave-speed", type=_positive, metavar="C", help=_u("shear wave speed c_s", "wave_speed") + "; fixes the density with G"
@@ -73,10 +72,6 @@ def _positive(text: str) -> float:
 
 
 def cmd_calibrate(args) -> int:
-    from .._grid import Grid
-    from ..calibration._calibrate import calibrate
-    from ..calibration._report import calibration_table, fit_to_toml
-
     targets = {
         "shear_modulus": args.shear_modulus,
         "wave_speed": args.wave_speed,

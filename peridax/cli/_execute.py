@@ -15,8 +15,8 @@ from tqdm import tqdm
 from .. import io
 from .. import scene as _scene
 from .._units import UNITS, unit
-from ..integrate._chunks import simulate_chunks
-from ..integrate._simulate import MAX_ENERGY_RESIDUAL, RunError
+from ..fracture import CrackSet, crack_rows, crack_set, crack_speed
+from ..integrate import MAX_ENERGY_RESIDUAL, RunError, simulate_chunks
 
 # -- the run loop -----------------------------------------------------------------------------------
 
@@ -111,8 +111,6 @@ class CrackTrack:
     MAX_TIPS = 8  # tip rows stored per save (tip_count holds the number found)
 
     def __init__(self, setup: _scene.Setup, done=None):
-        from ..fracture._crackset import CrackSet
-
         self.setup = setup
         self.last: CrackSet | None = None
         self.t: list[float] = []
@@ -124,8 +122,6 @@ class CrackTrack:
             self.done = {f"crack/{k}": v for k, v in self._rows([self._add(s, u) for s, u in zip(t, done.u)], t).items()}
 
     def _add(self, t: float, u):
-        from ..fracture._crackset import crack_set
-
         previous = self.last if self.setup.irreversible else None
         last = crack_set(self.setup.model, np.asarray(u), collar=_host(self.setup.collar_at(t)), previous=previous)
         self.last = last
@@ -138,13 +134,9 @@ class CrackTrack:
         return self._rows([self._add(s, u) for s, u in zip(t, part.u)], t)
 
     def _rows(self, sets, t: list[float]) -> dict:
-        from ..fracture._cracktrack import crack_rows
-
         return crack_rows(sets, t, self.MAX_TIPS) | {"speed": self.speed()[-len(t) :]}
 
     def speed(self) -> np.ndarray:
-        from ..fracture._cracktrack import crack_speed
-
         return crack_speed(self.t, self.length)
 
 

@@ -1,15 +1,19 @@
 """Fracture: damage, broken bonds, the crack set, its length and tips, nucleation, the LEFM energy, notches and pre-cracks, the strip's Griffith threshold, steady crack speed and energy per crack advance."""
 
-from .._irreversible import bond_history as bond_history
+from ..model import bond_history as bond_history
 from ._crackfield import crack_path_length as crack_path_length
 from ._crackfield import mode_iii_crack_field as mode_iii_crack_field
 from ._cracks import crack_opening as crack_opening
 from ._cracks import opened_crack_energy as opened_crack_energy
 from ._cracks import periodic_step as periodic_step
+from ._cracks import subtended_angle as subtended_angle
 from ._crackset import CrackSet as CrackSet
 from ._crackset import crack_set as crack_set
 from ._crackset import crack_tips as crack_tips
+from ._cracktrack import CRACK_DESCRIPTIONS as CRACK_DESCRIPTIONS
+from ._cracktrack import CRACK_UNITS as CRACK_UNITS
 from ._cracktrack import crack_history as crack_history
+from ._cracktrack import crack_rows as crack_rows
 from ._cracktrack import crack_speed as crack_speed
 from ._cracktrack import track_tips as track_tips
 from ._diagnostics import Nucleation as Nucleation
@@ -23,13 +27,6 @@ from ._diagnostics import lefm_energy as lefm_energy
 from ._diagnostics import nucleation as nucleation
 from ._diagnostics import unstable_area as unstable_area
 from ._diagnostics import unstable_neighborhoods as unstable_neighborhoods
-from ._experiments import edge_crack_scene as edge_crack_scene
-from ._experiments import griffith_displacement as griffith_displacement
-from ._experiments import mode_iii_edge_crack as mode_iii_edge_crack
-from ._experiments import nucleation_plate as nucleation_plate
-from ._experiments import nucleation_report as nucleation_report
-from ._experiments import nucleation_scene as nucleation_scene
-from ._experiments import track_crack as track_crack
 from ._steady import energy_partition as energy_partition
 from ._steady import energy_per_advance as energy_per_advance
 from ._steady import line_bonds as line_bonds

@@ -10,7 +10,7 @@ import numpy as np
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 
-from .._model import Model
+from ..model import Model
 
 
 def _corner_graph(faces: np.ndarray, torus: bool = False):

@@ -19,8 +19,8 @@ import numpy as np
 from jaxtyping import Array, ArrayLike, Float
 
 from .. import _checks
-from .._grid import Grid
-from .._segments import polyline as _polyline
+from ..model import Grid
+from ..model import polyline as _polyline
 
 
 def subtended_angle(x: Float[ArrayLike, "... 2"], points: ArrayLike) -> Float[Array, "..."]:  # noqa: UP037 (a jaxtyping shape string, not a quoted annotation)

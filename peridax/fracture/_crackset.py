@@ -41,7 +41,7 @@ from typing import Literal
 import numpy as np
 
 from .. import _checks
-from .._model import Model
+from ..model import Model
 from ._crackclean import _cleaned, _corner_graph
 from ._diagnostics import _crofton_weights, bond_critical_stretch, host_critical_bonds
 

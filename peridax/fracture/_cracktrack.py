@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from .. import _checks
-from .._model import Model
+from ..model import Model
 from ._crackset import crack_set
 
 
@@ -86,7 +86,7 @@ def crack_speed(t, length, window: int = 5) -> np.ndarray:
     return speed
 
 
-UNITS = {
+CRACK_UNITS = {
     "t": "s",
     "tips": "m",
     "tip_count": "1",
@@ -96,7 +96,7 @@ UNITS = {
     "process_zone_area": "m^2",
     "process_zone_size": "m",
 }
-DESCRIPTIONS = {
+CRACK_DESCRIPTIONS = {
     "t": "time of the save",
     "tips": "crack tips (x, y) of the crack set per save, rows past tip_count are 0",
     "tip_count": "number of crack tips of the crack set",
@@ -116,4 +116,4 @@ def crack_history(model: Model, u, t, **options) -> dict:
     (m), ``process_zone_area`` (m^2), ``process_zone_size`` (m). Keywords as :func:`track_tips`.
     """
     track = track_tips(model, u, t, **options)
-    return {**{k: np.asarray(v) for k, v in track.items()}, "units": dict(UNITS)}
+    return {**{k: np.asarray(v) for k, v in track.items()}, "units": dict(CRACK_UNITS)}

@@ -34,8 +34,7 @@ import numpy as np
 from jaxtyping import Array, ArrayLike, Bool, Float, Int
 
 from .. import _checks
-from .._bonds import unit_index
-from .._model import Model
+from ..model import Model, unit_index
 
 Field = Float[ArrayLike, "nx ny"]  # a field on the grid's nodes (m)
 MaybeArray = ArrayLike | None  # an optional collar displacement or per-bond history

@@ -30,9 +30,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from .. import _checks
-from .._bonds import unit_index
-from .._irreversible import _dissipation, _stretches
-from .._model import Model, _cast
+from ..model import Model, bond_dissipation, bond_stretches, cast_floating, unit_index
 from ._crackset import crack_set
 from ._diagnostics import _broken, bond_critical_stretch
 
@@ -83,17 +81,17 @@ def _bond_energies(model: Model, u, v, collar, history):
 
     Broken is :func:`peridax.fracture.critical_bonds`' rule (past critical now or before, or cut).
     """
-    pot, w = _cast((model.material.potential, model.weights), u.dtype)
-    s = _stretches(model, u, collar)
+    pot, w = cast_floating((model.material.potential, model.weights), u.dtype)
+    s = bond_stretches(model, u, collar)
     secant = (history > 0) & (s <= history)
-    stored = jnp.where(secant, pot.d1(history) * s, pot(s) - _dissipation(pot, history))
+    stored = jnp.where(secant, pot.d1(history) * s, pot(s) - bond_dissipation(pot, history))
     factor = model.bonds.factors(u.dtype, energy=True) * model.grid.cell_area * w[:, None, None]
     inside = jnp.asarray(model.grid.mask, u.dtype)
     kinetic = 0.5 * model.material.density.astype(u.dtype) * model.grid.cell_area * inside * v * v
     eta = model.bonds.elongation(model.bonds.padded(u, collar))
     crit = bond_critical_stretch(model).astype(u.dtype)[:, None, None]
     broken = _broken(eta, crit, history, model.bonds.cut()) & model.bonds.present()
-    return stored * factor, _dissipation(pot, history) * factor, broken, kinetic
+    return stored * factor, bond_dissipation(pot, history) * factor, broken, kinetic
 
 
 def energy_partition(model: Model, u, v, *, collar=None, history=None, tip: float, line=None) -> dict:

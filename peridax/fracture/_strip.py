@@ -38,8 +38,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from .. import _checks
-from .._grid import Grid
-from .._model import Model
+from ..model import Grid, Model
 
 _TOL = 4e-16  # relative step at which the Newton iterations stop (float64 round-off)
 _ITERATIONS = 60

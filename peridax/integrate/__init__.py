@@ -5,11 +5,23 @@ line's kill-safe runs); the sweeps of :mod:`peridax.batch` are a ``vmap`` of the
 """
 
 from ._chunks import simulate_chunks as simulate_chunks
+from ._memory import check_run_memory as check_run_memory
 from ._simulate import ADJOINTS as ADJOINTS
 from ._simulate import MAX_ENERGY_RESIDUAL as MAX_ENERGY_RESIDUAL
+from ._simulate import RunOptions as RunOptions
+from ._simulate import prepare as prepare
 from ._simulate import simulate as simulate
+from ._simulate import solve_model as solve_model
+from ._simulate import stable_time_step as stable_time_step
 from ._solution import CHECKS as CHECKS
 from ._solution import RunError as RunError
 from ._solution import Solution as Solution
+from ._solution import report as report
+from ._stepper import Health as Health
+from ._stepper import Limits as Limits
+from ._stepper import Rigid as Rigid
+from ._stepper import Save as Save
 from ._stepper import Stepper as Stepper
+from ._stepper import check_save as check_save
 from ._stepper import solve as solve
+from ._terms import FieldTerm as FieldTerm

@@ -25,7 +25,7 @@ import jax
 import jax.numpy as jnp
 from jax.flatten_util import ravel_pytree
 
-from .._model import Model, _cast
+from ..model import Model, cast_floating
 from . import _fused
 
 symmetric_force = eqx.filter_custom_vjp(_fused.force_of)  # its reverse-mode rule: the symmetric Jacobian
@@ -69,7 +69,7 @@ def weights_spec(flags):
 def _cotangents(model: Model, u, lam, flags):
     """``((dF/du) lam, sum_x lam dF/dtheta)`` in one pass; ``theta``: the potential's leaves marked in ``flags``."""
     dtype = u.dtype
-    perturbed, rest = eqx.partition(_cast(model.material.potential, dtype), flags)
+    perturbed, rest = eqx.partition(cast_floating(model.material.potential, dtype), flags)
     theta, unravel = ravel_pytree(perturbed)
 
     def d1(t, s):  # f'(s) with the perturbed parameters t

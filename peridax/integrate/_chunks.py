@@ -22,9 +22,9 @@ import numpy as np
 from jaxtyping import Array, ArrayLike
 
 from .. import _checks
-from .._model import Model
+from ..model import Model
 from . import _simulate as _integrate
-from ._simulate import Solution, stable_time_step  # noqa: F401  (stable_time_step: _scene uses it from here)
+from ._simulate import Solution
 
 
 def simulate_chunks(

@@ -29,8 +29,7 @@ import jax
 import jax.numpy as jnp
 from jaxtyping import Array
 
-from .._model import Model, _cast
-from .._potentials import POTENTIALS
+from ..model import POTENTIALS, Model, cast_floating
 
 
 def packed(model: Model, u: Array, t: tuple, alpha: tuple, beta: tuple) -> Array:
@@ -40,7 +39,7 @@ def packed(model: Model, u: Array, t: tuple, alpha: tuple, beta: tuple) -> Array
     scalars; ``None`` for a term that is absent (so that it costs nothing).
     """
     dtype = u.dtype
-    potential, w = _cast((model.material.potential, model.weights), dtype)
+    potential, w = cast_floating((model.material.potential, model.weights), dtype)
     bonds = model.bonds
     inv_length, *intact = bonds.per_offset(dtype)
     present = [k for k in (0, 1) if t[k] is not None]
@@ -85,7 +84,7 @@ def potential_cotangents(model: Model, u: Array, lam: Array, force: Array, produ
 
     ``force = F(u)``, ``product = J lam``; ``lam`` zero off ``D``.
     """
-    p = _cast(model.material.potential, u.dtype)
+    p = cast_floating(model.material.potential, u.dtype)
     lam_f = jnp.sum(lam * force)
     lam_q = 0.5 * (jnp.sum(model.bonds.restrict(u) * product) - lam_f)
     return (lam_f + lam_q) / p.fp0, -lam_q / p.finf
@@ -113,7 +112,7 @@ def _fused_jvp(primals, tangents):
 
 def _scales(model: Model, potential_t, dtype) -> tuple[Array, Array]:
     """``(alpha, beta)`` with ``dF/dtheta . theta_t = alpha F + beta Q``: ``alpha = fp0_t / fp0``, ``beta = alpha - finf_t / finf``."""
-    p = _cast(model.material.potential, dtype)
+    p = cast_floating(model.material.potential, dtype)
     zero = jnp.zeros((), dtype)
     fp0_t = zero if potential_t is None or potential_t.fp0 is None else potential_t.fp0.astype(dtype)
     finf_t = zero if potential_t is None or potential_t.finf is None else potential_t.finf.astype(dtype)

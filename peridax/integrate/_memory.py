@@ -13,8 +13,7 @@ from __future__ import annotations
 
 import jax
 
-from .._bonds import host_memory
-from .._grid import Grid
+from ..model import Grid, host_memory
 
 # fields of N values a run holds besides its saves: u0, v0 and XLA's temporaries (measured)
 RUN_FIELDS = 9

@@ -18,7 +18,7 @@ import jax.numpy as jnp
 from jaxtyping import Array, ArrayLike, Float
 
 from .. import _checks, _compile
-from .._model import Model
+from ..model import Model
 from . import _reversible
 from ._memory import check_run_memory
 from ._solution import CHECKS, RunError, Solution, report

@@ -18,8 +18,7 @@ import jax
 import jax.numpy as jnp
 from jaxtyping import Array
 
-from .. import _irreversible
-from .._model import Model
+from ..model import Model, dissipated, irreversible_energy, irreversible_force, update_history
 from . import _adjoint
 
 
@@ -89,8 +88,8 @@ class ModelTerm(FieldTerm):
         model, h2 = self.model, self.model.grid.cell_area
         if history is not None:
             if self.collar_fn is None:
-                return _irreversible.force(model, u, None, history), None
-            du, dg = jax.grad(_irreversible.energy, argnums=(1, 2))(model, u, g, history)
+                return irreversible_force(model, u, None, history), None
+            du, dg = jax.grad(irreversible_energy, argnums=(1, 2))(model, u, g, history)
             return -du / h2, dg
         if self.collar_fn is None:
             return _adjoint.force_function(model, self.adjoint)(u), None
@@ -98,12 +97,12 @@ class ModelTerm(FieldTerm):
         return -du / h2, dg
 
     def update_history(self, u: Array, g: Array | None, history: Array) -> Array:
-        return _irreversible.update_history(self.model, u, g, history)
+        return update_history(self.model, u, g, history)
 
     def potential(self, u: Array, g: Array | None, history: Array | None) -> Array:
         if history is None:
             return self.model.energy(u, g)
-        return _irreversible.energy(self.model, u, g, history)
+        return irreversible_energy(self.model, u, g, history)
 
     def dissipated(self, history: Array) -> Array:
-        return _irreversible.dissipated(self.model, history)
+        return dissipated(self.model, history)

@@ -13,7 +13,6 @@ import os
 import platform
 import sys
 from dataclasses import dataclass, fields
-from importlib import resources
 from pathlib import Path
 
 import h5py
@@ -21,8 +20,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ..integrate._simulate import Solution
-from ..scene._errors import SceneError
+from .._version import __version__
+from ..integrate import Solution
 from ._errors import ResultsError
 from ._files import FIGURES, RESULTS, XDMF
 from ._store import (
@@ -39,30 +38,7 @@ from ._store import (
 __all__ = ["FIGURES", "FORMAT", "FORMAT_VERSION", "RESULTS", "XDMF", "Checkpoint", "ResultsError", "ResultsWriter", "scene_hash"]
 
 
-# -- scenes -----------------------------------------------------------------------------------------
-
-
-def embedded_scenes() -> list[str]:
-    """Names of the scenes shipped in ``peridax/scenes/*.toml``."""
-    return sorted(p.name[:-5] for p in resources.files("peridax").joinpath("scenes").iterdir() if p.name.endswith(".toml"))
-
-
-def embedded_scene_text(name: str) -> str:
-    return resources.files("peridax").joinpath("scenes", f"{name}.toml").read_text(encoding="utf-8")
-
-
-def read_scene_file(path: str) -> str:
-    """Text of a scene file; a missing or unreadable one is a :class:`SceneError` that lists the embedded names."""
-    try:
-        return Path(path).read_text(encoding="utf-8")
-    except (OSError, UnicodeDecodeError) as e:
-        known = ", ".join(embedded_scenes())
-        raise SceneError(path, [("(file)", f"is neither an embedded scene ({known}) nor a readable TOML file: {e}")]) from None
-
-
 def versions() -> dict[str, str]:
-    from .. import __version__
-
     return {
         "peridax": __version__,
         "jax": jax.__version__,

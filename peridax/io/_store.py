@@ -38,7 +38,8 @@ import h5py
 import numpy as np
 
 from .._units import units
-from ..integrate._simulate import Solution
+from ..fracture import CRACK_DESCRIPTIONS, CRACK_UNITS
+from ..integrate import Solution
 from ._errors import ResultsError
 from ._files import RESULTS, XDMF, check_room, make_folder, prepare, reserve_and_swap, write_failure
 from ._lock import FolderLock, acquire
@@ -98,9 +99,7 @@ def describe_dataset(ds: h5py.Dataset) -> None:
     """Attach ``units`` and ``description`` (from :mod:`peridax._units`) to a dataset."""
     leaf = ds.name.rsplit("/", 1)[-1]
     if ds.name.startswith("/crack/"):
-        from ..fracture._cracktrack import DESCRIPTIONS, UNITS
-
-        ds.attrs.update(units=UNITS[leaf], description=DESCRIPTIONS[leaf])
+        ds.attrs.update(units=CRACK_UNITS[leaf], description=CRACK_DESCRIPTIONS[leaf])
         return
     unit, text = units("potential_energy" if ds.name.endswith("solution/potential") else leaf)
     ds.attrs.update(units=unit, description=text)

@@ -1,9 +1,5 @@
-"""The small-horizon limit: the local wave equation (with traction-free crack faces), exact modes, convergence studies, and the settings advisor (recommend)."""
+"""The small-horizon limit: the local wave equation (with traction-free crack faces), exact modes, convergence studies."""
 
-from ._advise import TARGETS as TARGETS
-from ._advise import Candidate as Candidate
-from ._advise import Recommendation as Recommendation
-from ._advise import recommend as recommend
 from ._convergence import ConvergenceStudy as ConvergenceStudy
 from ._convergence import convergence_study as convergence_study
 from ._local import LocalModel as LocalModel

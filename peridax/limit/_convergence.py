@@ -29,10 +29,8 @@ import jax.numpy as jnp
 import numpy as np
 
 from .. import _checks
-from .._grid import Grid
-from .._material import Material
-from .._model import Model
-from ..batch._sweep import run_stacked, stable_steps, stack_models
+from ..batch import run_stacked, stable_steps, stack_models
+from ..model import Grid, Material, Model
 from ._local import standing_wave, wave_vector
 
 DATA = ("mode", "precrack")

@@ -25,13 +25,8 @@ import numpy as np
 from jaxtyping import Array, ArrayLike, Float
 
 from .. import _checks, _compile
-from .._bonds import Bonds
-from .._grid import Grid
-from .._material import Material
-from .._model import Model
-from ..integrate._solution import Solution, report
-from ..integrate._stepper import Limits, check_save, solve
-from ..integrate._terms import FieldTerm
+from ..integrate import FieldTerm, Limits, Solution, check_save, report, solve
+from ..model import Bonds, Grid, Material, Model
 
 _DIRECTIONS = ((1, 0), (-1, 0), (0, 1), (0, -1))
 

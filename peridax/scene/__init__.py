@@ -1,13 +1,13 @@
 r"""Scenes: one description of a run (TOML file or Python data), and the model, initial data and loads it builds.
 
-A :class:`Scene` holds validated scene data (the schema of :mod:`peridax._schema`:
+A :class:`Scene` holds validated scene data (the schema of :mod:`peridax.scene._schema`:
 grid, mask, notch, quadrature, material or calibration, initial data, loads,
 irreversible bonds, time, outputs, health limits). It is made from TOML
 (:meth:`Scene.from_toml`, :func:`load` for embedded scenes and files) or from a
 dict (:meth:`Scene.from_dict`), and builds the arguments of :func:`peridax.simulate`:
 :meth:`Scene.model`, :meth:`Scene.initial`, :meth:`Scene.simulate_kwargs`
 (:meth:`Scene.build` gives them all as a :class:`Setup`). The fields themselves are
-described in :mod:`peridax._scene_fields`. The time step is
+described in :mod:`peridax.scene._fields`. The time step is
 ``dt = duration / steps <= dt_fraction * model.stable_time_step()``,
 ``steps = saves * steps_per_save`` (``time.fit = "dt"``: ``dt = dt_fraction *
 model.stable_time_step()`` and the same step count, the run ending at ``steps dt >= duration``).
@@ -34,16 +34,18 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array
 
-from .. import _compile, io
-from .._model import Model
+from .. import _compile
 from .._units import unit
-from ..integrate._chunks import stable_time_step
+from ..integrate import stable_time_step
+from ..model import Model
 from . import _fields as _scene_fields
 from ._errors import SceneError
+from ._files import embedded_scene_text, embedded_scenes, read_scene_file
 from ._schema import validate
 from ._toml import dumps, set_key
 
 material = _scene_fields.material  # the scene's Material from its data (used by calibration's tests and tools)
+grid = _scene_fields.grid  # the scene's Grid from its data
 
 DEFAULT = "mode3_edge_crack"
 STEP_LIMIT = 2**31 - 1  # the integrator's step counter is int32
@@ -117,9 +119,9 @@ def parse(text: str, source: str, overrides: tuple[str, ...] = (), base: Path | 
 def load(scene: str | None = None, overrides: tuple[str, ...] = ()) -> Scene:
     """The embedded scene of that name (default: the mode III edge crack), or the TOML file at that path."""
     name = DEFAULT if scene is None else scene
-    if name in io.embedded_scenes():
-        return parse(io.embedded_scene_text(name), f"{name} (embedded)", overrides)
-    return parse(io.read_scene_file(name), name, overrides, base=Path(name).parent)
+    if name in embedded_scenes():
+        return parse(embedded_scene_text(name), f"{name} (embedded)", overrides)
+    return parse(read_scene_file(name), name, overrides, base=Path(name).parent)
 
 
 def _toml_value(text: str):

@@ -26,12 +26,20 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array
 
-from .._grid import Grid
-from .._influence import AbstractInfluence, Constant, Linear, Polynomial
-from .._material import Material
-from .._potentials import AbstractPotential, Arctan, Exponential, Rational
-from ..calibration._calibrate import calibrate
-from ..fracture._cracks import crack_opening, subtended_angle
+from ..calibration import calibrate
+from ..fracture import crack_opening, subtended_angle
+from ..model import (
+    AbstractInfluence,
+    AbstractPotential,
+    Arctan,
+    Constant,
+    Exponential,
+    Grid,
+    Linear,
+    Material,
+    Polynomial,
+    Rational,
+)
 
 _POTENTIALS: dict[str, Callable[..., AbstractPotential]] = {"exponential": Exponential, "arctan": Arctan, "rational": Rational}
 

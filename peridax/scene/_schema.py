@@ -17,10 +17,9 @@ from typing import Any
 
 import numpy as np
 
-from .._grid import MIN_NODES
-from .._stencil import QUADRATURES
 from .._units import unit
 from .._units import with_unit as _u
+from ..model import MIN_NODES, QUADRATURES
 from ._errors import SceneError
 from ._values import (
     OPTIONAL,

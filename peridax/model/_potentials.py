@@ -21,7 +21,7 @@ import equinox as eqx
 import jax.numpy as jnp
 from jaxtyping import Array, ArrayLike, Float
 
-from . import _checks
+from .. import _checks
 from ._exp import exp_neg
 
 

@@ -28,7 +28,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, ArrayLike, Float
 
-from . import _checks
+from .. import _checks
 from ._influence import AbstractInfluence
 from ._potentials import AbstractPotential
 

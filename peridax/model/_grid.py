@@ -14,7 +14,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
 
-from . import _checks
+from .. import _checks
 
 BOUNDARIES = ("periodic", "dirichlet", "free")
 MIN_NODES = 2  # nodes per axis: a horizon with h <= eps < n h needs n >= 2 (scene files check the same rule)

@@ -10,8 +10,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .._model import Model
-from ..integrate._simulate import simulate
+from ..experiments import track_crack
+from ..integrate import simulate
+from ..model import Model
 
 
 @dataclass(frozen=True)
@@ -163,8 +164,6 @@ def tip_law(setups: tuple, fraction: float, dtype: str, origin, run_length: floa
     is ``e3 = D23 / ((h2 / h3)^p - 1)`` and a coarser one's ``e_i = D_i3 + e3`` (the triangle
     inequality through the finest). Returns ``(p, {m: e}, pilots)``.
     """
-    from ..fracture import track_crack
-
     tracks, pilots = [], []
     for setup in setups:
         model = setup.model

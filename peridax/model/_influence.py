@@ -19,7 +19,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, ArrayLike, Float
 
-from . import _checks
+from .. import _checks
 
 
 class AbstractInfluence(eqx.Module):

@@ -21,7 +21,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from . import _checks
+from .. import _checks
 
 QUADRATURES = ("partial_area", "full", "partial_area_compatible", "full_compatible")
 COMPATIBLE_SUFFIX = "_compatible"

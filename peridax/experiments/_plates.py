@@ -1,4 +1,4 @@
-r"""Fracture scenes built as :class:`peridax._scene.Scene` data, and the measurements made on their runs.
+r"""Fracture scenes built as :class:`peridax.scene.Scene` data, and the measurements made on their runs.
 
 Each builder takes plain parameters, makes the scene (the same data a TOML scene file
 holds: :func:`edge_crack_scene`, :func:`nucleation_scene`) and returns
@@ -30,10 +30,11 @@ import numpy as np
 from jaxtyping import Array
 
 from .. import _checks
-from .._model import Model
+from ..fracture import critical_count, damage, nucleation
+from ..model import Model
 from ..scene import Scene
-from ..scene import _fields as _scene_fields
-from ._diagnostics import damage
+from ..scene import grid as scene_grid
+from ..scene import material as scene_material
 
 
 def griffith_displacement(model: Model, height: float = 1.0) -> float:
@@ -108,9 +109,7 @@ def edge_crack_scene(
     data = p.data("mode_iii_edge_crack")
     data["notch"], data["irreversible"] = [[[-1.0 / n, 0.5], [notch_length, 0.5]]], bool(irreversible)
     unloaded = Scene.from_dict(data, "mode_iii_edge_crack")
-    stencil = Model(
-        _scene_fields.material(unloaded.data), _scene_fields.grid(unloaded.data)
-    )  # G_h, G_c,h: the stencil's, not the notch's
+    stencil = Model(scene_material(unloaded.data), scene_grid(unloaded.data))  # G_h, G_c,h: the stencil's, not the notch's
     data["loading"] = {
         "collar": {"amplitude": load * griffith_displacement(stencil), "start": 0.0, "ramp": ramp_time, "faces": "y"}
     }
@@ -254,7 +253,6 @@ def nucleation_report(model: Model, solution, *, collar=None, directions: int = 
     ``2 eps`` of that node, ``later`` saves after the onset (or at the last save). Fewer than
     3 damaged nodes there define no axis: a ``ValueError`` (run longer or raise ``later``).
     """
-    from ._diagnostics import critical_count, nucleation
 
     later = _checks.integer("later", later, minimum=0)
     xc = model.collar_coordinates()

@@ -5,7 +5,7 @@ quadrature, ``dt / stable_time_step()`` and the dtype. Each candidate's error is
 model's own formulas where they exist (docs/physics.md §5: the discrete dispersion and
 ``G_h / G``, ``G_c,h / G_c``; velocity Verlet's ``O(dt^2)`` phase error) and by short pilot runs
 where they do not (the energy balance, the crack tip); its cost by a measured bond-update rate
-and a fixed cost per call and per save (short timed runs, :class:`peridax.limit._pilot.Cost`) and
+and a fixed cost per call and per save (short timed runs, :class:`peridax.advise._pilot.Cost`) and
 :func:`peridax.batch.sweep_memory`.
 """
 
@@ -20,12 +20,11 @@ import equinox as eqx
 import jax.numpy as jnp
 import numpy as np
 
-from .. import _bonds
 from .. import scene as _scene
-from .._stencil import QUADRATURES
-from ..batch._memory import sweep_memory
+from ..batch import sweep_memory
+from ..limit import verlet_frequency, wave_vector
+from ..model import QUADRATURES, host_memory
 from . import _pilot
-from ._local import verlet_frequency, wave_vector
 
 TARGETS = {
     "wave_speed": "|W / w - 1| at the scene's wavenumber: W Verlet's frequency of model.angular_frequency(k), w = material.dispersion(|k|)",
@@ -41,7 +40,7 @@ FRACTIONS = (0.9, 0.6, 0.3)
 
 @dataclass(frozen=True)
 class Candidate(_pilot.Setting):
-    """One :class:`peridax.limit._pilot.Setting` with its predicted cost and errors."""
+    """One :class:`peridax.advise._pilot.Setting` with its predicted cost and errors."""
 
     seconds: float  # predicted wall time: Cost.seconds, call + nodes x offsets x (steps + save_steps x saves) / rate
     memory: int  # predicted bytes: sweep_memory(...).total
@@ -115,7 +114,7 @@ def recommend(
     calibrated material was fitted for; the first is the pilots'); ``rate`` bond updates per second, one number or
     ``{dtype: rate}`` (no cost per call or save then), or ``{dtype: Cost}`` (a previous
     recommendation's ``cost``); default: measured by short timed runs per dtype
-    (:func:`peridax.limit._pilot.bond_rates`). Cost = ``t_call + nodes x offsets x (steps +
+    (:func:`peridax.advise._pilot.bond_rates`). Cost = ``t_call + nodes x offsets x (steps +
     save_steps x saves) / rate`` (s: a fixed time per call, one per step, one per save, the last in
     steps of the same grid) and ``sweep_memory(model, steps=...)`` (bytes).
 
@@ -163,7 +162,7 @@ def _check_targets(targets, pilot: bool) -> dict:
 
 
 def _check_budget(budget) -> dict:
-    limits = {"seconds": 3600.0, "memory": float(_bonds.host_memory() or 2**40)}
+    limits = {"seconds": 3600.0, "memory": float(host_memory() or 2**40)}
     for key, value in dict(budget or {}).items():
         if key not in limits:
             raise ValueError(f"unknown budget {key!r}; supported: seconds (wall time, s), memory (bytes)")
@@ -194,7 +193,7 @@ def _check_grid(name: str, values, kind, low) -> tuple:
 
 
 def _check_rate(rate, dtypes) -> dict | None:
-    """``None`` (measure), or the :class:`~peridax.limit._pilot.Cost` of each dtype (a number is a rate, no fixed costs)."""
+    """``None`` (measure), or the :class:`~peridax.advise._pilot.Cost` of each dtype (a number is a rate, no fixed costs)."""
     if rate is None:
         return None
     rates = dict(rate) if isinstance(rate, Mapping) else {d: rate for d in dtypes}

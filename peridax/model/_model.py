@@ -30,7 +30,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, ArrayLike, Float
 
-from . import _checks
+from .. import _checks
 from ._bonds import Bonds
 from ._grid import Grid
 from ._material import Material
@@ -148,7 +148,7 @@ class Model(eqx.Module):
     def energy(self, u: Float[ArrayLike, "nx ny"], collar: Float[ArrayLike, "px py"] | None = None) -> Float[Array, ""]:
         """Strain energy ``PD_h(u)`` in J (per unit thickness); ``collar`` is the collar's displacement (dirichlet)."""
         u = _as_field(u, self.grid.shape)
-        potential, w = _cast((self.material.potential, self.weights), u.dtype)
+        potential, w = cast_floating((self.material.potential, self.weights), u.dtype)
         bonds = self.bonds
 
         def bond(eta, w_o, inv_r, *factors):
@@ -163,7 +163,7 @@ class Model(eqx.Module):
     def force(self, u: Float[ArrayLike, "nx ny"], collar: Float[ArrayLike, "px py"] | None = None) -> Float[Array, "nx ny"]:
         """Force per unit area ``F(u) = -grad PD_h(u) / h^2`` in Pa/m; zero off ``D``."""
         u = _as_field(u, self.grid.shape)
-        potential, w = _cast((self.material.potential, self.weights), u.dtype)
+        potential, w = cast_floating((self.material.potential, self.weights), u.dtype)
         bonds = self.bonds
         inv_length, *intact = bonds.per_offset(u.dtype)
 
@@ -264,7 +264,7 @@ def _as_field(u: ArrayLike, shape: tuple[int, ...] | None = None) -> Array:
     return u if jnp.issubdtype(u.dtype, jnp.floating) else u.astype(jnp.result_type(float))
 
 
-def _cast(tree, dtype):
+def cast_floating(tree, dtype):
     """Floating leaves of ``tree`` cast to ``dtype``: a float32 field runs in float32 under x64 too."""
     return jax.tree.map(lambda x: x.astype(dtype) if eqx.is_inexact_array(x) else x, tree)
 

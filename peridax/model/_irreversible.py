@@ -20,10 +20,10 @@ from __future__ import annotations
 import jax.numpy as jnp
 from jaxtyping import Array
 
-from ._model import Model, _as_field, _cast
+from ._model import Model, _as_field, cast_floating
 
 
-def _stretches(model: Model, u: Array, collar: Array | None) -> Array:
+def bond_stretches(model: Model, u: Array, collar: Array | None) -> Array:
     """``s = eta^2 / r`` of every bond, ``(K, nx, ny)``, by the bond layer's scan over the stencil."""
     bonds = model.bonds
     U = bonds.padded(u, collar)
@@ -40,18 +40,18 @@ def update_history(model: Model, u: Array, collar: Array | None, history: Array)
     """``kappa <- max(kappa, s)`` where ``s > rbar^2`` (the bond is past critical), else unchanged."""
     u = _as_field(u)
     s_c = (model.material.potential.rbar**2).astype(u.dtype)
-    s = _stretches(model, u, collar)
+    s = bond_stretches(model, u, collar)
     return jnp.maximum(history, jnp.where(s > s_c, s, 0.0))
 
 
 def energy(model: Model, u: Array, collar: Array | None, history: Array) -> Array:
     """Stored energy ``h^2 sum c_io w_o e(s_io; kappa_io)`` in J for a fixed history."""
     u = _as_field(u)
-    pot = _cast(model.material.potential, u.dtype)
+    pot = cast_floating(model.material.potential, u.dtype)
 
     def bond(eta, w_o, inv_r, kappa, factor):
         s = eta * eta * inv_r
-        term = jnp.where((kappa > 0) & (s <= kappa), pot.d1(kappa) * s, pot(s) - _dissipation(pot, kappa))
+        term = jnp.where((kappa > 0) & (s <= kappa), pot.d1(kappa) * s, pot(s) - bond_dissipation(pot, kappa))
         return w_o * term * factor
 
     return model.grid.cell_area * jnp.sum(_bond_sum(model, u, collar, history, bond, energy=True))
@@ -60,7 +60,7 @@ def energy(model: Model, u: Array, collar: Array | None, history: Array) -> Arra
 def force(model: Model, u: Array, collar: Array | None, history: Array) -> Array:
     """Force per unit area ``-grad energy / h^2 = 4 sum_o w_o e'(s; kappa) eta / r`` in Pa/m."""
     u = _as_field(u)
-    pot = _cast(model.material.potential, u.dtype)
+    pot = cast_floating(model.material.potential, u.dtype)
 
     def bond(eta, w_o, inv_r, kappa, factor):
         s = eta * eta * inv_r
@@ -73,7 +73,7 @@ def force(model: Model, u: Array, collar: Array | None, history: Array) -> Array
 def _bond_sum(model: Model, u: Array, collar: Array | None, history: Array, bond, *, energy: bool) -> Array:
     """The bond layer's fused sum with the history and the kernel's masks (product taken per bond) as per-bond fields."""
     bonds = model.bonds
-    w = _cast(model.weights, u.dtype)
+    w = cast_floating(model.weights, u.dtype)
     inv_length, *intact = bonds.per_offset(u.dtype)
 
     def masked(eta, w_o, inv_r, kappa, *factors):
@@ -87,15 +87,15 @@ def _bond_sum(model: Model, u: Array, collar: Array | None, history: Array, bond
     return bonds.restrict(total)
 
 
-def _dissipation(pot, kappa: Array) -> Array:
+def bond_dissipation(pot, kappa: Array) -> Array:
     return jnp.where(kappa > 0, pot(kappa) - kappa * pot.d1(kappa), 0.0)
 
 
 def dissipated(model: Model, history: Array) -> Array:
     """Energy dissipated by the broken bonds, ``h^2 sum c_io w_o D(kappa_io)`` in J."""
-    pot, w = _cast((model.material.potential, model.weights), history.dtype)
+    pot, w = cast_floating((model.material.potential, model.weights), history.dtype)
     factor = model.bonds.factors(history.dtype, energy=True)
-    return model.grid.cell_area * jnp.sum(w[:, None, None] * factor * _dissipation(pot, history))
+    return model.grid.cell_area * jnp.sum(w[:, None, None] * factor * bond_dissipation(pot, history))
 
 
 def bond_history(solution) -> Array:

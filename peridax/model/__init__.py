@@ -1,0 +1,72 @@
+"""The model: potentials ``f``, influence functions ``J``, the material, the grid, the stencil and its quadratures, the bond layer (padding, masks, shifted slices, the one loop over bonds), the discrete :class:`Model` with its pure :func:`energy` and :func:`force`, and the irreversible (history) variant.
+
+Everything above this layer (integrate, batch, fracture, calibration, ...) reads the model through the names here.
+"""
+
+from ._bonds import Bonds as Bonds
+from ._bonds import group_size as group_size
+from ._bonds import host_memory as host_memory
+from ._bonds import unit_index as unit_index
+from ._grid import MIN_NODES as MIN_NODES
+from ._grid import Grid as Grid
+from ._influence import INFLUENCES as INFLUENCES
+from ._influence import AbstractInfluence as AbstractInfluence
+from ._influence import Bernstein as Bernstein
+from ._influence import Constant as Constant
+from ._influence import Linear as Linear
+from ._influence import Polynomial as Polynomial
+from ._irreversible import bond_dissipation as bond_dissipation
+from ._irreversible import bond_history as bond_history
+from ._irreversible import bond_stretches as bond_stretches
+from ._irreversible import dissipated as dissipated
+from ._irreversible import energy as irreversible_energy
+from ._irreversible import force as irreversible_force
+from ._irreversible import update_history as update_history
+from ._material import Material as Material
+from ._model import Model as Model
+from ._model import cast_floating as cast_floating
+from ._model import energy as energy
+from ._model import force as force
+from ._potentials import POTENTIALS as POTENTIALS
+from ._potentials import AbstractPotential as AbstractPotential
+from ._potentials import Arctan as Arctan
+from ._potentials import Exponential as Exponential
+from ._potentials import Rational as Rational
+from ._segments import polyline as polyline
+from ._stencil import QUADRATURES as QUADRATURES
+from ._stencil import build_stencil as build_stencil
+
+__all__ = [
+    "AbstractInfluence",
+    "AbstractPotential",
+    "Arctan",
+    "Bernstein",
+    "Bonds",
+    "Constant",
+    "Exponential",
+    "Grid",
+    "INFLUENCES",
+    "Linear",
+    "MIN_NODES",
+    "Material",
+    "Model",
+    "POTENTIALS",
+    "Polynomial",
+    "QUADRATURES",
+    "Rational",
+    "bond_dissipation",
+    "bond_history",
+    "bond_stretches",
+    "build_stencil",
+    "cast_floating",
+    "dissipated",
+    "energy",
+    "force",
+    "group_size",
+    "host_memory",
+    "irreversible_energy",
+    "irreversible_force",
+    "polyline",
+    "unit_index",
+    "update_history",
+]
