@@ -11,7 +11,8 @@ change the results of a user's unrelated code. peridax's kernels use no ``atan``
 (:class:`peridax.Arctan` evaluates it through ``asin``, which is right at both widths;
 ``tests/test_potentials.py::test_arctan_potential_is_right_at_both_cpu_vector_widths``).
 
-Called at top level (no transformation is tracing: ``jax._src.core.trace_state_clean()``),
+Called at top level (no transformation is tracing: JAX's trace state is the one at import, which
+``jax.extend.core.get_opaque_trace_state()`` compares; peridax is imported outside any trace),
 an entry point compiles with :func:`compiler_options`. Called inside a caller's ``jit``,
 ``grad``, ``vmap`` or ``scan``, it is the plain ``eqx.filter_jit`` and the caller's options
 apply (JAX refuses compile options on a nested ``jit``); on CPU peridax then warns (once per call site) that
@@ -27,7 +28,9 @@ import warnings
 
 import equinox as eqx
 import jax
-from jax._src import core as _core  # trace_state_clean: no public query for "is anything tracing"
+import jax.extend.core
+
+_TOP_LEVEL = jax.extend.core.get_opaque_trace_state()  # the evaluation trace: nothing is tracing at import
 
 FLAG = "xla_cpu_prefer_vector_width"
 
@@ -71,7 +74,7 @@ def jit(fun):
 
     @functools.wraps(fun)
     def call(*args, **kwargs):
-        if not _core.trace_state_clean():
+        if jax.extend.core.get_opaque_trace_state() != _TOP_LEVEL:
             _warn_nested()
             return plain(*args, **kwargs)
         return for_backend(jax.default_backend())(*args, **kwargs)

@@ -77,20 +77,28 @@ def initialize(
     if collectives not in COLLECTIVES:
         raise ValueError(f"collectives must be one of {COLLECTIVES}, got {collectives!r}")
     import jax
-    from jax._src import xla_bridge
 
-    if jax.distributed.is_initialized() or xla_bridge.backends_are_initialized():
-        raise RuntimeError("peridax.batch.initialize must be called once, before any other JAX call of the process")
+    once = "peridax.batch.initialize must be called once, before any other JAX call of the process"
+    if jax.distributed.is_initialized():
+        raise RuntimeError(once)
     _check_coordinator(address, pid, timeout)
     jax.config.update("jax_cpu_collectives_implementation", collectives)
     try:
         jax.distributed.initialize(address, n, pid, initialization_timeout=max(1, round(timeout)))
+    except RuntimeError as why:
+        if "must be called before any JAX calls" in str(why):  # jax's own check: a backend exists already
+            raise RuntimeError(once) from why
+        raise _join_error(address, n, pid, timeout, why) from why
     except Exception as why:  # jax raises its runtime's errors (deadline exceeded, connection refused)
-        raise RuntimeError(
-            f"process {pid} of num_processes = {n} could not join the coordinator at {address} within {timeout} s "
-            f"(were all {n} processes started, with the same num_processes?): {why}"
-        ) from why
-    _check_agreement(n, pid, timeout)
+        raise _join_error(address, n, pid, timeout, why) from why
+    _check_agreement(n, pid)
+
+
+def _join_error(address: str, n: int, pid: int, timeout: float, why: Exception) -> RuntimeError:
+    return RuntimeError(
+        f"process {pid} of num_processes = {n} could not join the coordinator at {address} within {timeout} s "
+        f"(were all {n} processes started, with the same num_processes?): {why}"
+    )
 
 
 def _settings(address, n, pid) -> tuple[str, int, int]:
@@ -158,21 +166,22 @@ def _check_coordinator(address: str, pid: int, timeout: float) -> None:
             time.sleep(0.2)
 
 
-def _check_agreement(n: int, pid: int, timeout: float) -> None:
-    """Every process publishes its ``num_processes``; each checks all agree (the coordinator's count wins silently else)."""
-    import jax
-    from jax._src import distributed
+def _check_agreement(n: int, pid: int) -> None:
+    """Every process shares its ``num_processes`` (the coordinator's count wins silently else) and each checks all agree.
 
-    client = distributed.global_state.client
-    assert client is not None  # jax.distributed.initialize succeeded
-    client.key_value_set(f"peridax/num_processes/{pid}", str(n))
+    An all-gather over the coordinator's run: every joined process takes part before any raises,
+    so none waits on one that left.
+    """
+    import jax
+    import numpy as np
+    from jax.experimental import multihost_utils
+
+    counts = dict(enumerate(int(c) for c in np.asarray(multihost_utils.process_allgather(np.int32(n)))))
     if jax.process_count() != n:
         raise ValueError(
             f"num_processes = {n} on process {pid}, but the coordinator's run has {jax.process_count()} processes; "
             "start every process with the same num_processes"
         )
-    wait = int(timeout * 1000)
-    counts = {i: int(client.blocking_key_value_get(f"peridax/num_processes/{i}", wait)) for i in range(n)}
     if set(counts.values()) != {n}:
         raise ValueError(
             f"the processes disagree on num_processes (by process id: {counts}; num_processes = {n} on process {pid}); "
