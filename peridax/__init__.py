@@ -8,9 +8,9 @@ and its :class:`Solution`, :func:`calibrate`, the fracture diagnostics users cal
 application layer ``peridax.scene``, ``peridax.io``, ``peridax.plots``, ``peridax.cli``.
 """
 
-import importlib as _importlib
-import warnings as _warnings
+from typing import NoReturn as _NoReturn
 
+from . import _moved as _moved
 from . import _startup as _startup  # first: a Ctrl-C while the command line imports jax exits cleanly
 from . import advise as advise
 from . import batch as batch
@@ -51,70 +51,35 @@ from .model import Rational as Rational
 from .model import energy as energy
 from .model import force as force
 
-# Names that were top level before the subpackages: they resolve, with a DeprecationWarning,
-# for one release ("old name": "module.new_name").
-_MOVED = {
-    "simulate_chunks": "integrate.simulate_chunks",
-    "CHECKS": "integrate.CHECKS",
-    "SweepResult": "integrate.Solution",
-    "simulate_decomposed": "batch.simulate_decomposed",
-    "MemoryEstimate": "batch.MemoryEstimate",
-    "pair_sweep": "batch.pair_sweep",
-    "parameter_sweep": "batch.parameter_sweep",
-    "stack_models": "batch.stack_models",
-    "sweep": "batch.sweep",
-    "sweep_memory": "batch.sweep_memory",
-    "Calibration": "calibration.Calibration",
-    "Constants": "calibration.Constants",
-    "constants": "calibration.constants",
-    "shear_strength": "calibration.shear_strength",
-    "shear_stress": "calibration.shear_stress",
-    "Identifiability": "calibration.Identifiability",
-    "arrival_time": "calibration.arrival_time",
-    "calibrate_by_arrival": "calibration.calibrate_by_arrival",
-    "crack_opening": "fracture.crack_opening",
-    "opened_crack_energy": "fracture.opened_crack_energy",
-    "periodic_step": "fracture.periodic_step",
-    "crack_tips": "fracture.crack_tips",
-    "CrackSet": "fracture.CrackSet",
-    "crack_history": "fracture.crack_history",
-    "track_tips": "fracture.track_tips",
-    "crack_path_length": "fracture.crack_path_length",
-    "mode_iii_crack_field": "fracture.mode_iii_crack_field",
-    "bond_elongation": "fracture.bond_elongation",
-    "critical_bonds": "fracture.critical_bonds",
-    "critical_count": "fracture.critical_count",
-    "critical_stretch": "fracture.bond_critical_stretch",
-    "Nucleation": "fracture.Nucleation",
-    "unstable_area": "fracture.unstable_area",
-    "mode_iii_edge_crack": "fracture.mode_iii_edge_crack",
-    "nucleation_plate": "fracture.nucleation_plate",
-    "nucleation_report": "fracture.nucleation_report",
-    "track_crack": "fracture.track_crack",
-    "bond_history": "fracture.bond_history",
-    "convergence_study": "limit.convergence_study",
-    "ConvergenceStudy": "limit.ConvergenceStudy",
-    "eigenmode_solution": "limit.eigenmode_solution",
-    "local_reference": "limit.local_reference",
-    "LocalModel": "limit.LocalModel",
-    "mode_frequencies": "limit.mode_frequencies",
-    "ModeFrequencies": "limit.ModeFrequencies",
-    "standing_wave": "limit.standing_wave",
-    "verlet_frequency": "limit.verlet_frequency",
-    "wave_vector": "limit.wave_vector",
-    "build_scene": "scene.build",
-    "load_scene": "scene.load",
-    "SceneError": "scene.SceneError",
-}
+__all__ = [
+    "AbstractInfluence",
+    "AbstractPotential",
+    "Arctan",
+    "Bernstein",
+    "Constant",
+    "Exponential",
+    "Grid",
+    "Linear",
+    "Material",
+    "Model",
+    "Polynomial",
+    "Rational",
+    "RunError",
+    "Solution",
+    "calibrate",
+    "compiler_options",
+    "crack_length",
+    "crack_set",
+    "damage",
+    "energy",
+    "force",
+    "horizon_sweep",
+    "lefm_energy",
+    "nucleation",
+    "simulate",
+    "unstable_neighborhoods",
+]
 
 
-def __getattr__(name: str):
-    if name not in _MOVED:
-        raise AttributeError(f"module 'peridax' has no attribute {name!r}")
-    module, _, attribute = _MOVED[name].rpartition(".")
-    _warnings.warn(
-        f"peridax.{name} moved to peridax.{_MOVED[name]}; the top-level name goes in the next release",
-        DeprecationWarning,
-        stacklevel=2,
-    )
-    return getattr(_importlib.import_module(f"peridax.{module}"), attribute)
+def __getattr__(name: str) -> _NoReturn:
+    raise _moved.missing(__name__, name)

@@ -1,10 +1,10 @@
 """The package's layout: the public top-level names are the agreed list, and no module is over 400 lines."""
 
 import ast
+import importlib
 import pathlib
 import types
 
-import numpy as np
 import pytest
 
 import peridax as pdx
@@ -40,7 +40,19 @@ PUBLIC_NAMES = [
     "simulate",
     "unstable_neighborhoods",
 ]
-SUBPACKAGES = ["batch", "calibration", "fracture", "integrate", "io", "limit", "materials", "scene"]
+SUBPACKAGES = [
+    "advise",
+    "batch",
+    "calibration",
+    "experiments",
+    "fracture",
+    "integrate",
+    "io",
+    "limit",
+    "materials",
+    "model",
+    "scene",
+]
 
 
 def _public_names() -> set:
@@ -79,35 +91,39 @@ def test_subpackages_are_reachable_from_the_top_level():
 @pytest.mark.parametrize(
     "old, new",
     [
-        ("simulate_chunks", "integrate.simulate_chunks"),
-        ("stack_models", "batch.stack_models"),
-        ("critical_stretch", "fracture.bond_critical_stretch"),
-        ("build_scene", "scene.build"),
+        ("simulate_chunks", "peridax.integrate.simulate_chunks"),
+        ("critical_stretch", "peridax.fracture.bond_critical_stretch"),
+        ("build_scene", "peridax.scene.build"),
+        ("track_crack", "peridax.experiments.track_crack"),
+        ("fracture.mode_iii_edge_crack", "peridax.experiments.mode_iii_edge_crack"),
+        ("limit.recommend", "peridax.advise.recommend"),
+        ("io.embedded_scenes", "peridax.scene.embedded_scenes"),
     ],
 )
-def test_names_that_moved_resolve_for_one_release_with_a_warning(old, new):
-    module, _, attribute = new.rpartition(".")
-    with pytest.warns(DeprecationWarning, match=f"peridax.{old} moved to peridax.{new}"):
-        assert getattr(pdx, old) is getattr(getattr(pdx, module), attribute)
+def test_a_name_that_moved_is_an_attribute_error_naming_its_place(old, new):
+    *package, name = old.split(".")
+    module = getattr(pdx, package[0]) if package else pdx
+    with pytest.raises(AttributeError, match=f"has no attribute '{name}'; it moved to {new}$"):
+        getattr(module, name)
+    where, _, attribute = new.rpartition(".")
+    assert hasattr(importlib.import_module(where), attribute)
 
 
 def test_an_unknown_name_is_an_attribute_error():
-    with pytest.raises(AttributeError, match="no attribute 'no_such_name'"):
+    with pytest.raises(AttributeError, match="no attribute 'no_such_name'$"):
         pdx.no_such_name  # noqa: B018
+    with pytest.raises(AttributeError, match="no attribute 'no_such_name'$"):
+        pdx.fracture.no_such_name  # noqa: B018
 
 
-def test_model_dispersion_is_a_deprecated_name_of_angular_frequency():
-    """``Model.dispersion`` (wave vectors) and ``Material.dispersion`` (``|k|``) shared a name; the model's is renamed."""
-    model = pdx.Model(pdx.Material(pdx.Exponential(1.0, 0.05), pdx.Linear(), horizon=0.25), pdx.Grid((8, 8), 0.125, "periodic"))
-    k = np.array([[3.0, 1.0], [0.5, 0.0]])
-    with pytest.warns(DeprecationWarning, match="angular_frequency"):
-        old = model.dispersion(k)
-    np.testing.assert_array_equal(np.asarray(old), np.asarray(model.angular_frequency(k)))
+def test_model_dispersion_is_gone_angular_frequency_stays():
+    """``Model.dispersion`` (wave vectors) and ``Material.dispersion`` (``|k|``) shared a name; the model's is ``angular_frequency``."""
+    assert not hasattr(pdx.Model, "dispersion") and hasattr(pdx.Model, "angular_frequency")
 
 
 # -- layers: each module imports only layers below its own, another package only through its face ----
 # bottom to top; a module's layer is its first name under peridax (the core modules are listed by name)
-CORE = {"_checks", "_units", "_compile", "_startup", "_version"}
+CORE = {"_checks", "_units", "_compile", "_startup", "_version", "_moved"}
 LAYERS = "core model integrate batch fracture calibration limit scene experiments advise io plots cli".split()
 LAYER_OF = {"materials": "calibration", "__main__": "cli", **{name: "core" for name in CORE}}
 

@@ -1,5 +1,8 @@
 """Fracture: damage, broken bonds, the crack set, its length and tips, nucleation, the LEFM energy, notches and pre-cracks, the strip's Griffith threshold, steady crack speed and energy per crack advance."""
 
+from typing import NoReturn
+
+from .. import _moved
 from ..model import bond_history as bond_history
 from ._crackfield import crack_path_length as crack_path_length
 from ._crackfield import mode_iii_crack_field as mode_iii_crack_field
@@ -36,3 +39,7 @@ from ._steady import tip_speed_fit as tip_speed_fit
 from ._strip import notched_strip as notched_strip
 from ._strip import strip_energy as strip_energy
 from ._strip import strip_threshold as strip_threshold
+
+
+def __getattr__(name: str) -> NoReturn:
+    raise _moved.missing(__name__, name)

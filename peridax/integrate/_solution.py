@@ -49,10 +49,7 @@ class Solution(eqx.Module):
 
     @property
     def saved(self) -> Any:
-        """What the save request kept: ``u`` (``"u"``, ``"state"``), ``(u, v)`` (``"uv"``), else ``observed``.
-
-        The one field of the former ``SweepResult``; kept for scripts written against it.
-        """
+        """What the save request kept: ``u`` (``"u"``, ``"state"``), ``(u, v)`` (``"uv"``), else ``observed``."""
         if self.kept in ("u", "state"):
             return self.u
         return (self.u, self.v) if self.kept == "uv" else self.observed
@@ -158,8 +155,3 @@ def report(sol: Solution, throw: bool) -> Solution:
             return eqx.error_if(sol, jnp.any(bad), "peridax: a member of the batch went bad; pass throw=False to see which")
         return eqx.branched_error_if(sol, bad, jnp.clip(sol.bad_check - 1, 0, 2), messages)
     return sol.raise_if_bad()
-
-
-# Deprecated alias, for one release: sweeps used to return a ``SweepResult(t, saved, first_bad_step)``;
-# they now return a batched Solution, whose ``saved`` property is that field.
-SweepResult = Solution

@@ -14,12 +14,14 @@ import platform
 import sys
 from dataclasses import dataclass, fields
 from pathlib import Path
+from typing import NoReturn
 
 import h5py
 import jax
 import jax.numpy as jnp
 import numpy as np
 
+from .. import _moved
 from .._version import __version__
 from ..integrate import Solution
 from ._errors import ResultsError
@@ -285,3 +287,7 @@ def save_figure(fig, path: Path) -> Path:
         tmp.unlink(missing_ok=True)
         raise
     return path
+
+
+def __getattr__(name: str) -> NoReturn:
+    raise _moved.missing(__name__, name)

@@ -21,7 +21,6 @@ of one padded field, one fused pass over the grid per group of offsets
 from __future__ import annotations
 
 import math
-import warnings
 from collections.abc import Sequence
 
 import equinox as eqx
@@ -204,15 +203,6 @@ class Model(eqx.Module):
         depend on the direction of ``k``; :meth:`Material.dispersion` is the continuum's ``w(|k|)``.
         """
         return jnp.sqrt(self.material.potential.fp0 * _symbol(self, jnp.asarray(k)) / self.material.density)
-
-    def dispersion(self, k: Float[ArrayLike, "... 2"]) -> Float[Array, "..."]:  # noqa: UP037 (a jaxtyping shape string, not a quoted annotation)
-        """Deprecated name of :meth:`angular_frequency` (``Material.dispersion`` takes ``|k|``, this one wave vectors)."""
-        warnings.warn(
-            "Model.dispersion(k) is Model.angular_frequency(k) (wave vectors (..., 2)); Material.dispersion takes |k|",
-            DeprecationWarning,
-            stacklevel=2,
-        )
-        return self.angular_frequency(k)
 
     def stable_time_step(self) -> Float[Array, ""]:
         """Largest stable ``dt = 2 / w_max`` of velocity Verlet for the linearized model, in s.
