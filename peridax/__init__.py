@@ -3,9 +3,24 @@
 The top level holds the contract: potentials and influence functions, :class:`Material`,
 :class:`Grid`, :class:`Model` with the pure :func:`energy` and :func:`force`, :func:`simulate`
 and its :class:`Solution`, :func:`calibrate`, the fracture diagnostics users call, and
-:func:`horizon_sweep`. Everything else lives in the subpackages: ``peridax.integrate``,
-``peridax.batch``, ``peridax.fracture``, ``peridax.calibration``, ``peridax.limit``, and the
-application layer ``peridax.scene``, ``peridax.io``, ``peridax.plots``, ``peridax.cli``.
+:func:`horizon_sweep`. Everything else lives in the subpackages.
+
+Layers, bottom to top; a module imports only its own layer and the layers below it, and
+another package only through its face ``peridax.<package>`` (``tests/test_layout.py`` checks
+the import graph):
+
+1. core: ``_checks``, ``_units``, ``_compile``, ``_startup``, ``_version``, ``_moved`` (nothing of peridax above);
+2. ``peridax.model``: potentials, influence functions, material, grid, stencil, the bond layer, the model;
+3. ``peridax.integrate``: the stepper, ``simulate``, chunks, adjoints;
+4. ``peridax.batch``: sweeps, stacked models, sharding, domain decomposition, the launcher;
+5. ``peridax.fracture``: diagnostics that read a state or a run;
+6. ``peridax.calibration`` (and ``peridax.materials``): forward maps, targets, fits;
+7. ``peridax.limit``: the local reference, exact modes, convergence studies;
+8. ``peridax.scene``: one Scene model, TOML in and out, scene files read;
+9. ``peridax.experiments``: the fracture experiments built on scenes;
+10. ``peridax.advise``: the settings advisor (scenes, pilot runs);
+11. ``peridax.io``: results, checkpoints, locks (the only writer of files);
+12. ``peridax.plots``, then 13. ``peridax.cli``; this top level may import any of them.
 """
 
 from typing import NoReturn as _NoReturn

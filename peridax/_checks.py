@@ -2,7 +2,7 @@
 
 Checks run only on concrete values: under ``jit``/``vmap``/``grad`` the inputs
 are tracers and the checks are skipped (the traced code reports failures as
-values instead, see :mod:`peridax._integrate`).
+values instead, see :mod:`peridax.integrate`).
 """
 
 from __future__ import annotations

@@ -14,7 +14,7 @@ On each device the members run in chunks of ``chunk`` ``vmap``-ped members,
 the chunks looped by ``lax.map`` (by default, on a CPU, chunks of at least 8 members whose
 field fits one core's L2 cache, else one member at a time; the whole batch on an accelerator);
 with ``chunk=1`` the loop runs each member's own program, ``simulate``'s, with no ``vmap``; across
-devices the batch axis is sharded (:mod:`peridax._sharding`).
+devices the batch axis is sharded (:mod:`peridax.batch._sharding`).
 
 Saves are reduced to what the caller asks for: the fields ``"u"``, both fields
 ``"uv"``, only the norm ``"norm"`` (``||u||_L2 = (h^2 sum u^2)^(1/2)`` per save),
@@ -136,7 +136,7 @@ RUN_OPTIONS = (
 
 
 class _Shared(eqx.Module):
-    """The run options every member of a batch shares (validated by :func:`peridax.prepare`)."""
+    """The run options every member of a batch shares (validated by :func:`peridax.integrate.prepare`)."""
 
     body: Any
     limits: Limits

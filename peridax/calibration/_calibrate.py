@@ -15,7 +15,7 @@ combinations) is fitted by L-BFGS (optax) on the log-residuals
 ``log(predicted / target)``, over the logs of the free parameters, so that
 positivity is kept by the parametrization and decades of scale do not matter.
 
-Every answer comes with the :class:`~peridax._identify.Identifiability`
+Every answer comes with the :class:`~peridax.calibration._identify.Identifiability`
 report: a request the targets cannot determine is answered with that report
 (``converged = False``), not with an arbitrary optimum.
 

@@ -2,7 +2,7 @@
 
 The free parameters are fitted as logs (``theta = log p``), so positivity is kept
 by the parametrization; the predictions are the forward maps of
-:mod:`peridax._forward` on the continuum material or on the discrete model of
+:mod:`peridax.calibration._forward` on the continuum material or on the discrete model of
 the grid. The configuration (families, names, grid, stencil) is static, so
 that the jitted Jacobian and fit compile once per kind of problem.
 """

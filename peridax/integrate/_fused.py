@@ -6,7 +6,7 @@ exponential for :class:`peridax.Exponential`) gives the stencil sums
 
     F = sum_o c g eta,    J t = (dF/du) t = sum_o c (g + 2 q) (t(x + o) - t(x)),    Q = sum_o c q eta.
 
-Every family is ``f(s) = finf Phi(fp0 s / finf)`` (:mod:`peridax._potentials`), so
+Every family is ``f(s) = finf Phi(fp0 s / finf)`` (:mod:`peridax.model._potentials`), so
 ``dg/dfp0 = (g + q) / fp0`` and ``dg/dfinf = -q / finf``:
 
     dF/dfp0 = (F + Q) / fp0,    dF/dfinf = -Q / finf,

@@ -1,9 +1,9 @@
 r"""Explicit dynamics ``rho u_tt = F(u) + b`` of one :class:`Model`: :func:`simulate` (docs/physics.md §1, §5).
 
 A thin wrapper: the inputs are validated here, once, before any work; the run is
-:func:`peridax._stepper.solve` over a :class:`peridax._terms.ModelTerm` (the model's force
+:func:`peridax.integrate._stepper.solve` over a :class:`peridax.integrate._terms.ModelTerm` (the model's force
 with its body force, moving collar and, for irreversible runs, the per-bond history),
-compiled as one program. See :mod:`peridax._stepper` for the scheme, the energy
+compiled as one program. See :mod:`peridax.integrate._stepper` for the scheme, the energy
 bookkeeping and run health.
 """
 
@@ -79,7 +79,7 @@ def simulate(
             (docs/stability.md, "The energy alarm"); ``None`` or ``math.inf`` turns it off (and
             spares the energies at saves that do not keep them).
         irreversible: carry a per-bond history so that bonds past critical stay softened
-            (:mod:`peridax._irreversible`); ``Solution.dissipated`` and ``Solution.history`` are set.
+            (:mod:`peridax.model._irreversible`); ``Solution.dissipated`` and ``Solution.history`` are set.
         start_step: index ``n0 >= 0`` of the first step, so that time runs as ``t = (n0 + n) dt``
             (loads, saves and reported steps included): a run continued from the state at
             step ``n0`` computes exactly what the run that got there would (chunked runs, restarts).
@@ -260,12 +260,12 @@ def stable_time_step(model: Model):
 
 @_compile.jit
 def _solve_jit(model, u0, v0, dt, body, collar_fn, n_saves, save_every, limits, history0, n0, adjoint, save) -> Solution:
-    """One compiled run of ``model`` (:func:`peridax._stepper.solve` over its :class:`ModelTerm`)."""
+    """One compiled run of ``model`` (:func:`peridax.integrate._stepper.solve` over its :class:`ModelTerm`)."""
     return solve_model(model, u0, v0, dt, body, collar_fn, n_saves, save_every, limits, history0, n0, adjoint, save)
 
 
 def solve_model(model, u0, v0, dt, body, collar_fn, n_saves, save_every, limits, history0, n0, adjoint, save) -> Solution:
-    """:func:`peridax._stepper.solve` for ``model`` (traceable: the sweeps ``vmap`` it)."""
+    """:func:`peridax.integrate._stepper.solve` for ``model`` (traceable: the sweeps ``vmap`` it)."""
     term = ModelTerm(model, body, collar_fn, adjoint, u0.dtype)
     rigid = None if model.grid.boundary == "dirichlet" else Rigid.of(jnp.asarray(model.grid.mask), u0, v0)
     return solve(

@@ -5,7 +5,7 @@ One step, with ``a = (F(u, g(t)) + b(t)) / rho`` carried from the last one:
     v_{n+1/2} = v_n + dt/2 a_n,   u_{n+1} = u_n + dt v_{n+1/2},
     a_{n+1}   = (F(u_{n+1}, g_{n+1}) + b_{n+1}) / rho,   v_{n+1} = v_{n+1/2} + dt/2 a_{n+1}.
 
-The force term (:class:`peridax._terms.ModelTerm` for a :class:`Model` with its body
+The force term (:class:`peridax.integrate._terms.ModelTerm` for a :class:`Model` with its body
 force, collar and bond history; a halo-exchanged term for slabs; the local wave
 equation) owns ``F``, the loads and whatever state they carry; this module owns the
 loop, the work integrals, the saves and run health. A *save request* says what is kept

@@ -1,4 +1,4 @@
-r"""Force terms for :func:`peridax._stepper.solve`: what ``F`` is, and the loads and state it carries.
+r"""Force terms for :func:`peridax.integrate._stepper.solve`: what ``F`` is, and the loads and state it carries.
 
 A term gives the stepper ``evaluate(u, g, history) -> (F, R)`` (the force per unit area and,
 with a moving collar, the collar reaction ``R = dPD_h/dg``), ``update_history``, the loads

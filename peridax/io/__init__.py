@@ -1,6 +1,6 @@
 """Files: results (HDF5 + an XDMF sidecar for ParaView), checkpoints, scene files, figures. The only module touching files.
 
-One HDF5 file per run, ``DIR/results.h5``, written by :class:`ResultsWriter` (``peridax._store``: its
+One HDF5 file per run, ``DIR/results.h5``, written by :class:`ResultsWriter` (``peridax.io._store``: its
 module doc gives the layout and the commit scheme, O(chunk) per commit and safe against SIGKILL).
 Readers trust only the committed saves: ``saves_completed`` of the valid slot, the initial state
 included, as ``saves_planned`` counts it. A file that links or maps storage outside itself (external

@@ -38,7 +38,7 @@ class LocalModel(eqx.Module):
     to ``i``; ``E_h = (G / 2) sum_links (u_j - u_i)^2`` so ``F = -grad E_h / h^2``.
     Periodic grids wrap, a Dirichlet grid links to a zero collar, a free
     boundary, a mask's void and a crack cut links (zero normal derivative); the links are
-    the bond layer's (:class:`peridax._bonds.Bonds`) over the four unit offsets, so a crack
+    the bond layer's (:class:`peridax.model._bonds.Bonds`) over the four unit offsets, so a crack
     cuts them by the same rule as ``Model(..., notch=)`` cuts bonds.
 
     Args:

@@ -7,7 +7,7 @@ the one place that loops over bonds. Every field is in the caller's units (m for
 displacement); masks are 0/1 (``bool`` on the host, the caller's dtype in a kernel).
 
 * ``Bonds(grid, offsets, cuts=(), name="notch")``: ``offsets`` ``(K, 2)`` ints; ``cuts`` a sequence
-  of polylines ``(n, 2)`` (m); bonds crossing one are removed (:func:`peridax._segments.cut_bonds`,
+  of polylines ``(n, 2)`` (m); bonds crossing one are removed (:func:`peridax.model._segments.cut_bonds`,
   the one crossing rule; ``name`` is the argument its errors name).
   Refuses a grid whose working set exceeds the machine's memory (:func:`check_memory`).
 * ``intact``: ``None`` (no cut) or a bool ``(K, nx, ny)`` array, a pytree leaf (passed at

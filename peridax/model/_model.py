@@ -15,7 +15,7 @@ pairs with both ends in the collar are left out. The force per unit area is
 for ``i`` in ``D`` (the sum over existing neighbours), so ``F = -grad PD_h / h^2``
 holds to round-off. Both are sums over the static stencil of shifted slices
 of one padded field, one fused pass over the grid per group of offsets
-(:meth:`peridax._bonds.Bonds.sum`, reached as ``model.bonds``).
+(:meth:`peridax.model._bonds.Bonds.sum`, reached as ``model.bonds``).
 """
 
 from __future__ import annotations
@@ -47,11 +47,11 @@ class Model(eqx.Module):
         quadrature: ``"partial_area"`` (default), ``"full"``, or either with the suffix
             ``"_compatible"``: weights scaled by ``G / G_h`` (in :attr:`weights`, so for any
             material swapped in) so that ``shear_modulus`` equals ``material.shear_modulus``
-            at every ``m`` (see :mod:`peridax._stencil`).
+            at every ``m`` (see :mod:`peridax.model._stencil`).
         stencil_radius: optional larger stencil reach (nodes), so that models of
             several horizons share one set of offsets and can be stacked for ``vmap``.
         notch: optional polyline ``(n, 2)`` (m), or a list of polylines: geometric pre-cracks; the
-            bonds crossing them are removed (:func:`peridax._segments.cut_bonds`). Costs nothing when ``None``.
+            bonds crossing them are removed (:func:`peridax.model._segments.cut_bonds`). Costs nothing when ``None``.
 
     A grid whose working set exceeds the machine's memory is refused before anything is allocated.
     """

@@ -73,7 +73,7 @@ def _safe_ratio(z: Array) -> Array:
 class Exponential(AbstractPotential):
     r"""``f(s) = finf (1 - exp(-fp0 s / finf))``; ``rbar^2 = finf / (2 fp0)``.
 
-    ``f'`` and ``f''`` use :func:`peridax._exp.exp_neg` (polynomial, no vector division; within 1 ulp of ``exp``).
+    ``f'`` and ``f''`` use :func:`peridax.model._exp.exp_neg` (polynomial, no vector division; within 1 ulp of ``exp``).
     """
 
     def __call__(self, s):

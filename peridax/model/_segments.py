@@ -1,7 +1,7 @@
 r"""Segments in the grid: the one rule for whether a bond crosses a polyline (a notch, a crack cut).
 
 Host numpy, once, when a model is built: :func:`cut_bonds` gives the ``(K, nx, ny)`` bonds a
-polyline cuts, from :func:`crosses`, which the bond layer (:mod:`peridax._bonds`) applies to
+polyline cuts, from :func:`crosses`, which the bond layer (:mod:`peridax.model._bonds`) applies to
 the notch of a :class:`peridax.Model` and to the crack cuts of :class:`peridax.limit.LocalModel`.
 """
 
