@@ -39,6 +39,8 @@ import sys
 import time
 from collections.abc import Sequence
 
+import numpy as np
+
 from .. import _checks
 
 ENV_ADDRESS = "PERIDAX_COORDINATOR_ADDRESS"
@@ -173,7 +175,6 @@ def _check_agreement(n: int, pid: int) -> None:
     so none waits on one that left.
     """
     import jax
-    import numpy as np
     from jax.experimental import multihost_utils
 
     counts = dict(enumerate(int(c) for c in np.asarray(multihost_utils.process_allgather(np.int32(n)))))

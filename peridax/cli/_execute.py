@@ -146,7 +146,7 @@ def _host(a):
 
 def _diagnose(setup: _scene.Setup, part) -> tuple[dict, dict]:
     """Requested derived fields and diagnostics at each save of a chunk."""
-    from ..plots import DIAGNOSTICS
+    from ..plots import DIAGNOSTICS  # lazy, as each plots import here: matplotlib only for runs that draw or derive
 
     names = setup.fields + setup.diagnostics
     values: dict[str, list] = {n: [] for n in names}

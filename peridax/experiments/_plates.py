@@ -253,7 +253,6 @@ def nucleation_report(model: Model, solution, *, collar=None, directions: int = 
     ``2 eps`` of that node, ``later`` saves after the onset (or at the last save). Fewer than
     3 damaged nodes there define no axis: a ``ValueError`` (run longer or raise ``later``).
     """
-
     later = _checks.integer("later", later, minimum=0)
     xc = model.collar_coordinates()
 
