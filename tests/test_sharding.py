@@ -69,6 +69,23 @@ SCRIPT = textwrap.dedent(
         runs = (pdx.simulate(model, u0, v0, max_energy_residual=None, **kw),
                 pdx.batch.simulate_decomposed(model, u0, v0, **kw))
         out[name] = [[int(s.first_bad_step), int(s.bad_check), repr(float(s.bad_value))] for s in runs]
+    # a notched model: one cut crossing two slab boundaries, one across the periodic seam (the ring's halo)
+    notch = [[[0.2, 0.5], [0.7, 0.55]], [[0.9, 0.3], [1.1, 0.35]]]
+    notched = pdx.Model(mat, grid, notch=notch)
+    kw = dict(dt=dt, steps=50, save_every=50)
+    n_single = pdx.simulate(notched, u0, v0, **kw).saved
+    n_split = pdx.batch.simulate_decomposed(notched, u0, v0, **kw).saved
+    out["notch_diff"] = float(jnp.max(jnp.abs(n_split - n_single)))
+    out["notch_effect"] = float(jnp.max(jnp.abs(n_split - pdx.simulate(model, u0, v0, **kw).saved)))
+    out["notch_scale"] = float(jnp.max(jnp.abs(n_single)))
+    # a mask (a void) on a periodic grid: the slabs cannot carry it, so the run is refused
+    mask = np.ones(grid.shape, bool)
+    mask[10:14, 10:20] = False
+    masked = pdx.Model(mat, pdx.Grid((32, 32), 1 / 32, "periodic", mask))
+    try:
+        pdx.batch.simulate_decomposed(masked, u0 * mask, v0, **kw)
+    except ValueError as e:
+        out["mask_error"] = str(e)
     for name, shape in (("indivisible_error", (30, 32)), ("thin_error", (4, 32))):
         try:
             m = pdx.Model(mat, pdx.Grid(shape, 1 / 32, "periodic"))
@@ -125,3 +142,15 @@ def test_decomposed_run_health_is_the_whole_grids(four_devices):
 def test_decomposition_refuses_bad_device_counts(four_devices):
     assert "nx divisible by the device count" in four_devices["indivisible_error"]
     assert "of equal height >= the stencil width" in four_devices["thin_error"]
+
+
+def test_decomposed_run_keeps_the_notch(four_devices):
+    """Each slab cuts the bonds the notch cuts, also those reaching across slab boundaries and the periodic seam."""
+    scale = four_devices["notch_scale"]
+    assert four_devices["notch_diff"] <= 1e-12 * scale  # the slab kernel is compiled for the slab's shape: round-off
+    assert four_devices["notch_effect"] > 1e-3 * scale  # and the notch changes the run
+
+
+def test_decomposed_run_refuses_a_masked_grid(four_devices):
+    message = four_devices.get("mask_error", "")
+    assert "simulate_decomposed" in message and "mask" in message and "use simulate or sweep" in message
