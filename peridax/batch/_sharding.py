@@ -139,7 +139,8 @@ def simulate_decomposed(
     check on the whole fields would. The rigid-motion split of periodic grids is global too.
 
     Args:
-        model: a periodic model, or a Dirichlet model without a mask (zero collar).
+        model: a periodic or a Dirichlet model (zero collar), without a mask; its notch is cut
+            on every slab (the bonds of its rows, also those reaching into a neighbour's).
         u0, v0, dt, steps, save_every, allow_unstable, throw, max_displacement, start_step: as in
             :func:`peridax.simulate`.
         save: ``"u"``, ``"uv"`` or ``"norm"`` (callables and energies cannot be split across devices).
@@ -160,10 +161,11 @@ def simulate_decomposed(
         "bond history or energies; use simulate or sweep",
     )
     grid, p = model.grid, model.pad
-    if grid.boundary not in ("periodic", "dirichlet") or (grid.boundary == "dirichlet" and grid.is_masked):
+    if grid.boundary not in ("periodic", "dirichlet") or grid.is_masked:
         raise ValueError(
-            f"simulate_decomposed supports periodic grids and unmasked dirichlet grids; got {grid.boundary!r}"
-            + (" with a mask" if grid.is_masked else "")
+            f"simulate_decomposed supports periodic and dirichlet grids without a mask; got {grid.boundary!r}"
+            + (" with a mask (a slab carries no part of a mask)" if grid.is_masked else "")
+            + "; use simulate or sweep"
         )
     _checks.choice("save", save, DECOMPOSED_SAVES)
     devices = resolve_devices(devices)
@@ -190,8 +192,10 @@ def simulate_decomposed(
     fields = NamedSharding(mesh, PartitionSpec("x", None))
     rigid = _rigid(model, run.u0, run.v0) if grid.boundary == "periodic" else None  # on the whole fields, as simulate
     u0, v0 = (place(a, fields) for a in (run.u0, run.v0))
+    intact = model.bonds.intact  # the notch's bonds (K, nx, ny), each slab its rows
+    intact = None if intact is None else place(intact, NamedSharding(mesh, PartitionSpec(None, "x", None)))
     t, u, v, observed, health = _decomposed(
-        slab, u0, v0, run.dt, mesh, p, run.n_saves, run.save_every, save, run.limits, run.n0, rigid
+        slab, u0, v0, intact, run.dt, mesh, p, run.n_saves, run.save_every, save, run.limits, run.n0, rigid
     )
     sol = Solution(
         t=t,
@@ -265,7 +269,10 @@ def _first_over_slabs(health: Health) -> Health:
 
 
 def _slab_model(model: Model, rows: int) -> Model:
-    """The model on one slab extended by ``pad`` rows each side, with the full model's offsets and areas."""
+    """The model on one slab extended by ``pad`` rows each side, with the full model's offsets and areas.
+
+    Without the notch: each slab's part of it is set in :func:`_decomposed` (:func:`_with_notch`).
+    """
     g, p = model.grid, model.pad
     grid = Grid((rows + 2 * p, g.shape[1]), g.spacing, g.boundary)
     slab = Model(model.material, grid, model.quadrature)
@@ -280,19 +287,33 @@ def _rigid(model: Model, u0: Array, v0: Array) -> Rigid:
     return Rigid.of(jnp.asarray(model.grid.mask), u0, v0)
 
 
+def _with_notch(slab: Model, intact: Array | None, p: int) -> Model:
+    """``slab`` with the notch's bonds of its rows, ``intact`` ``(K, rows, ny)`` from the whole model's field.
+
+    A bond is kept or cut by the whole model's rule (:func:`peridax._segments.cut_bonds`) at its
+    origin node, so a bond reaching into a neighbour's slab (or across a periodic seam) is cut
+    as in the single run. The ``p`` halo rows on either side are left intact: their force is discarded.
+    """
+    if intact is None:
+        return slab
+    extended = jnp.pad(intact, ((0, 0), (p, p), (0, 0)), constant_values=True)
+    return eqx.tree_at(lambda s: s.bonds.intact, slab, extended, is_leaf=lambda x: x is None)
+
+
 @_compile.jit
-def _decomposed(slab, u0, v0, dt, mesh, p, n_saves, save_every, save, limits, n0, rigid):
+def _decomposed(slab, u0, v0, intact, dt, mesh, p, n_saves, save_every, save, limits, n0, rigid):
     n = mesh.devices.size
     ring = slab.grid.boundary == "periodic"
     to_right = tuple((i, (i + 1) % n) for i in range(n) if ring or i + 1 < n)
     to_left = tuple((i, (i - 1) % n) for i in range(n) if ring or i > 0)
-    term = HaloTerm(slab, p, to_right, to_left)
 
-    def run(u, v, rigid):
+    def run(u, v, intact, rigid):
+        term = HaloTerm(_with_notch(slab, intact, p), p, to_right, to_left)
         sol = solve(term, u, v, dt, n_saves=n_saves, save_every=save_every, save=save, limits=limits, n0=n0, rigid=rigid)
         return sol.t, sol.u, sol.v, sol.observed, _first_over_slabs(Health(sol.first_bad_step, sol.bad_check, sol.bad_value))
 
     spec, whole = PartitionSpec(None, "x", None), PartitionSpec()
     out = (whole, spec, spec if save == "uv" else None, whole if save == "norm" else None, whole)
-    fields = PartitionSpec("x", None)
-    return jax.shard_map(run, mesh=mesh, in_specs=(fields, fields, whole), out_specs=out, check_vma=False)(u0, v0, rigid)
+    fields, bonds = PartitionSpec("x", None), PartitionSpec(None, "x", None)
+    in_specs = (fields, fields, bonds, whole)
+    return jax.shard_map(run, mesh=mesh, in_specs=in_specs, out_specs=out, check_vma=False)(u0, v0, intact, rigid)
