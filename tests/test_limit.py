@@ -74,6 +74,40 @@ def test_irreversible_horizon_sweep_equals_separate_simulate_runs(grid16, field1
             )
 
 
+NOTCH = [[0.2, 0.45], [0.75, 0.55]]  # m: across several rows and columns of the 16² grid
+
+
+def test_notched_horizon_sweep_equals_separate_notched_runs(grid16, field16):
+    """One notch for every horizon: each member cuts it on the shared stencil, as its own notched model does."""
+    mat = _material(0.1, pdx.Linear(), finf=1e-3)
+    horizons = [1.25 / 16, 1.5 / 16]  # two stencils (4 and 8 offsets)
+    singles = [pdx.Model(eqx.tree_at(lambda m: m.horizon, mat, jnp.asarray(e)), grid16, notch=NOTCH) for e in horizons]
+    dt = 0.5 * min(float(m.stable_time_step()) for m in singles)
+    res = pdx.horizon_sweep(mat, grid16, horizons, *field16, dt=dt, steps=STEPS, save_every=EVERY, notch=NOTCH)
+    for i, m in enumerate(singles):
+        sol = pdx.simulate(m, *field16, dt=dt, steps=STEPS, save_every=EVERY)
+        plain = pdx.simulate(eqx.tree_at(lambda md: md.bonds.intact, m, None), *field16, dt=dt, steps=STEPS, save_every=EVERY)
+        scale = float(jnp.max(jnp.abs(sol.u)))
+        # the member sums over the larger stencil, zero weight past its own horizon: round-off
+        np.testing.assert_allclose(res.saved[i], sol.u, rtol=0, atol=1e-12 * scale)
+        assert float(jnp.max(jnp.abs(plain.u - sol.u))) > 1e-3 * scale  # the notch changes the run
+
+
+@pytest.mark.parametrize(
+    "notch, message",
+    [
+        ([[0.2, 0.5]], "notch must be an array of shape (n >= 2, 2)"),
+        ([[2.0, 2.0], [3.0, 3.0]], "notch must cross the body"),
+        ([[0.2, 0.5], [0.2, 0.5]], "notch must not repeat"),
+        ("a notch", "notch must be a polyline"),
+    ],
+)
+def test_horizon_sweep_refuses_a_bad_notch(grid16, field16, notch, message):
+    with pytest.raises((ValueError, TypeError)) as info:
+        pdx.horizon_sweep(_material(0.1), grid16, [1.25 / 16, 1.5 / 16], *field16, dt=1e-3, steps=2, notch=notch)
+    assert message in str(info.value) and "horizon_sweep" in str(info.value)
+
+
 def test_parameter_sweep_equals_loop(model16, field16):
     fp0, finf, rho, amp = [1.0, 1.3, 0.8], [0.02, 0.05, 1.0], [1.0, 1.5, 0.7], [1.0, 0.5, 2.0]
     coeffs = [[1.0, 0.0], [1.0, -1.0], [0.5, 0.5]]
