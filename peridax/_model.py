@@ -279,6 +279,8 @@ def _symbol(model: Model, k: Array) -> Array:
 
 def _polylines(notch) -> list[np.ndarray]:
     """One polyline ``(n, 2)`` as ``[notch]``; a list of polylines (of any lengths) as a list; points as float arrays."""
+    if isinstance(notch, (str, bytes)) or not hasattr(notch, "__len__"):
+        raise TypeError(f"notch must be a polyline (n, 2) of points (m) or a list of polylines, got {notch!r}")
     first = notch[0] if len(notch) else None
     several = isinstance(notch, (list, tuple)) and first is not None and np.ndim(first) == 2
     return [np.asarray(p, dtype=np.float64) for p in (notch if several else [notch])]

@@ -13,16 +13,16 @@ from jaxtyping import ArrayLike
 from ._grid import Grid
 
 
-def polyline(points: ArrayLike) -> np.ndarray:
-    """``points`` as a checked ``(n >= 2, 2)`` float64 array of distinct, finite vertices (m)."""
+def polyline(points: ArrayLike, name: str = "points") -> np.ndarray:
+    """``points`` as a checked ``(n >= 2, 2)`` float64 array of distinct, finite vertices (m); errors name ``name``."""
     p = np.asarray(points, dtype=np.float64)
     if p.ndim != 2 or p.shape[1] != 2 or p.shape[0] < 2:
-        raise ValueError(f"points must be an array of shape (n >= 2, 2) of crack vertices, got shape {p.shape}")
+        raise ValueError(f"{name} must be an array of shape (n >= 2, 2) of crack vertices, got shape {p.shape}")
     if not np.all(np.isfinite(p)):
-        raise ValueError("points must be finite")
+        raise ValueError(f"{name} must be finite")
     lengths = np.hypot(*np.diff(p, axis=0).T)
     if np.any(lengths <= 0):
-        raise ValueError(f"points must not repeat: segment {int(np.argmin(lengths))} has zero length")
+        raise ValueError(f"{name} must not repeat: segment {int(np.argmin(lengths))} has zero length")
     return p
 
 
@@ -56,7 +56,7 @@ def cut_bonds(grid: Grid, offsets: np.ndarray, points: ArrayLike, name: str = "n
     notch's periodic images cut too. At least one point of the polyline must lie in the grid's
     box (``name`` is the argument named when not).
     """
-    p = polyline(points)
+    p = polyline(points, name)
     lx, ly = grid.extent
     t = np.linspace(0.0, 1.0, 1025)[:, None, None]
     samples = (p[:-1] + t * (p[1:] - p[:-1])).reshape(-1, 2)

@@ -13,27 +13,49 @@ import numpy as np
 from .._grid import Grid
 from .._influence import Polynomial
 from .._material import Material
-from .._model import Model
+from .._model import Model, Polyline
 from ..integrate._solution import Solution
 from ._sweep import sweep
 
 
 def horizon_sweep(
-    material: Material, grid: Grid, horizons: Sequence[float], u0, v0, *, dt, steps, quadrature: str = "partial_area", **options
+    material: Material,
+    grid: Grid,
+    horizons: Sequence[float],
+    u0,
+    v0,
+    *,
+    dt,
+    steps,
+    quadrature: str = "partial_area",
+    notch: Polyline | Sequence[Polyline] | None = None,
+    **options,
 ) -> Solution:
     """Runs of ``material`` at each of ``horizons`` (m) on one ``grid``, ``vmap``-ped over one shared stencil.
 
     Every member uses the offsets of the largest horizon (``stencil_radius``), with
     zero weight past its own (that padding's cost: the doc of :mod:`peridax.batch._sweep`).
+    ``notch``: as in :class:`peridax.Model`, one polyline (or list) for every member, cut on the
+    shared stencil (the bonds past a member's horizon weigh nothing, cut or not).
     ``options`` are those of :func:`sweep`.
     """
     horizons = _horizons(horizons, grid)
     radius = max(int(math.ceil(eps / grid.spacing + 0.5)) for eps in horizons) if len(horizons) > 1 else None
-    models = [
-        Model(eqx.tree_at(lambda m: m.horizon, material, jnp.asarray(eps)), grid, quadrature, stencil_radius=radius)
-        for eps in horizons
-    ]
+    first = _model_at(material, horizons[0], grid, quadrature, radius, notch)
+    models = [first] + [_model_at(material, eps, grid, quadrature, radius, None) for eps in horizons[1:]]
+    if notch is not None:  # one stencil: the first member's cut bonds are every member's
+        models = [eqx.tree_at(lambda m: m.bonds.intact, m, first.bonds.intact, is_leaf=lambda x: x is None) for m in models]
     return sweep(models, u0, v0, dt=dt, steps=steps, **options)
+
+
+def _model_at(material: Material, eps: float, grid: Grid, quadrature: str, radius: int | None, notch) -> Model:
+    """The model of ``material`` at horizon ``eps``; a bad notch (or other argument) refused naming ``horizon_sweep``."""
+    try:
+        return Model(
+            eqx.tree_at(lambda m: m.horizon, material, jnp.asarray(eps)), grid, quadrature, stencil_radius=radius, notch=notch
+        )
+    except (TypeError, ValueError) as error:
+        raise type(error)(f"horizon_sweep: {error}") from error
 
 
 def parameter_sweep(
