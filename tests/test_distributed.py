@@ -37,6 +37,8 @@ SCENE = textwrap.dedent(
     members = [pdx.Model(pdx.Material(pdx.Exponential(f, 5e-3), pdx.Constant(), horizon=2 / 32), grid)
                for f in (0.6, 0.8, 0.9, 1.0)]
     model = members[3]
+    # one cut across the two slabs' boundary, one across the periodic seam
+    notched = pdx.Model(model.material, grid, notch=[[[0.2, 0.5], [0.7, 0.55]], [[0.9, 0.3], [1.1, 0.35]]])
     dt = 0.5 * float(model.stable_time_step())
     run = dict(dt=dt, steps=20, save_every=10)
     out = {"processes": jax.process_count(), "devices": len(jax.devices())}
@@ -46,6 +48,7 @@ SCENE = textwrap.dedent(
 DISTRIBUTED = SCENE + textwrap.dedent(
     """
     out["split"] = pdx.batch.simulate_decomposed(model, u0, v0, **run).saved
+    out["notched_split"] = pdx.batch.simulate_decomposed(notched, u0, v0, **run).saved
     sweep = pdx.batch.sweep(members, u0, v0, chunk=1, **run)  # throw=True: the health gathered, the fields not
     out["spread"] = not sweep.saved.is_fully_addressable
     out["sweep"] = pdx.batch.gather(sweep).saved
@@ -59,12 +62,14 @@ DISTRIBUTED = SCENE + textwrap.dedent(
     out["cores"] = np.asarray(multihost_utils.process_allgather(cores))
     if jax.process_index() == 0:
         out["simulate"] = pdx.simulate(model, u0, v0, **run).saved
+        out["notched_simulate"] = pdx.simulate(notched, u0, v0, **run).saved
         np.savez(sys.argv[1], **out)
     """
 )
 LOCAL = SCENE + textwrap.dedent(
     """
     out["split"] = pdx.batch.simulate_decomposed(model, u0, v0, devices=2, **run).saved
+    out["notched_split"] = pdx.batch.simulate_decomposed(notched, u0, v0, devices=2, **run).saved
     out["sweep"] = pdx.batch.sweep(members, u0, v0, devices=1, chunk=1, **run).saved
     np.savez(sys.argv[1], **out)
     """
@@ -154,6 +159,15 @@ def test_decomposed_run_of_two_processes_is_bitwise_the_two_device_run(runs):
     assert scale > 0.01
     # against one device's simulate: the slab kernel is compiled for the slab's shape, so round-off at most
     assert np.max(np.abs(distributed["split"] - distributed["simulate"])) <= 1e-12 * scale
+
+
+def test_notched_decomposed_run_of_two_processes_keeps_the_notch(runs):
+    distributed, local = runs
+    assert np.array_equal(distributed["notched_split"], local["notched_split"])  # the same program, as above
+    reference, plain = distributed["notched_simulate"], distributed["simulate"]
+    scale = np.max(np.abs(reference))
+    assert np.max(np.abs(distributed["notched_split"] - reference)) <= 1e-12 * scale  # slab-shaped kernel: round-off
+    assert np.max(np.abs(reference - plain)) > 1e-3 * scale  # the notch changes the run
 
 
 def test_sharded_sweep_of_two_processes_equals_one_device(runs):
