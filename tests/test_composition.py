@@ -27,7 +27,7 @@ OPTIONS = ("notch", "irreversible", "collar", "float32")
 STEPS, EVERY = 10, 5
 EPS = 1.5 / 16  # 8 offsets, pad 1: 4 slabs of 4 rows on 4 devices
 NOTCH = [[0.2, 0.45], [0.8, 0.55]]  # m: across every slab of the decomposed run
-# float32 against float64-free paths compiled differently (another stencil, slab shapes): 10 steps of
+# float32 runs compiled differently from simulate's (another stencil, slab shapes): 10 steps of
 # a softening field move float32 round-off (6e-8) by at most a few hundred ulps of the field's scale
 FLOAT32_TOL = 1e-5
 FLOAT64_TOL = 1e-12  # the same, in float64: paths compiled differently agree to round-off
