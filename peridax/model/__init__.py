@@ -24,6 +24,7 @@ from ._irreversible import force as irreversible_force
 from ._irreversible import update_history as update_history
 from ._material import Material as Material
 from ._model import Model as Model
+from ._model import Polyline as Polyline
 from ._model import cast_floating as cast_floating
 from ._model import energy as energy
 from ._model import force as force
@@ -50,6 +51,7 @@ __all__ = [
     "MIN_NODES",
     "Material",
     "Model",
+    "Polyline",
     "POTENTIALS",
     "Polynomial",
     "QUADRATURES",
