@@ -172,17 +172,44 @@ def test_adjoint_is_checked_and_forward_mode_needs_autodiff():
             jax.jvp(lambda f, a=adjoint: _loss(a, {**params, "fp0": f}, fixed, model, 2, 1), (1.0,), (1.0,))
 
 
-def test_reversible_is_refused_where_the_run_cannot_be_stepped_back():
+FEATURES = {  # a run feature as the refusal names it, and the options that give it
+    "irreversible=True": dict(irreversible=True),
+    "a boundary_displacement": dict(boundary_displacement=lambda t, x: 0.0 * x[..., 0]),
+    "a time-dependent body_force": dict(body_force=lambda t, x: 0.0 * x[..., 0]),
+}
+REFUSED = {  # adjoint -> {feature its rule does not cover: what the refusal offers instead}
+    "SymmetricAdjoint": {"irreversible=True": "AutodiffAdjoint", "a boundary_displacement": "AutodiffAdjoint"},
+    "FusedAdjoint": {"irreversible=True": "AutodiffAdjoint", "a boundary_displacement": "AutodiffAdjoint"},
+    "ReversibleAdjoint": {
+        "irreversible=True": "AutodiffAdjoint",
+        "a boundary_displacement": "AutodiffAdjoint",
+        "a time-dependent body_force": "SymmetricAdjoint",
+    },
+}
+ENTRY_POINTS = {  # path name -> a run of `model` on it with `options` (the refusal comes before any work)
+    "simulate": lambda model, u0, **options: pdx.simulate(model, u0, u0, dt=0.01, steps=2, **options),
+    "simulate_chunks": lambda model, u0, **options: next(
+        pdx.integrate.simulate_chunks(model, u0, u0, dt=0.01, chunks=1, steps_per_chunk=2, **options)
+    ),
+    "sweep": lambda model, u0, **options: pdx.batch.sweep([model], u0, u0, dt=0.01, steps=2, **options),
+}
+
+
+@pytest.mark.parametrize("adjoint", REFUSED)
+def test_adjoints_refuse_the_runs_their_rules_do_not_cover(adjoint):
+    """Each adjoint (by its former string) on each entry point, for each feature its rule does not cover.
+
+    The refusal names the entry point, the adjoint, the feature and what to use instead; before
+    this, ``"symmetric"`` and ``"fused"`` ran such runs by JAX's own rules (autodiff) without a word.
+    """
     model = _model("dirichlet+hole+notch")
     u0 = jnp.zeros(model.grid.shape)
-    refused = {
-        "irreversible": dict(irreversible=True),
-        "boundary_displacement": dict(boundary_displacement=lambda t, x: 0.0 * x[..., 0]),
-        "body_force": dict(body_force=lambda t, x: 0.0 * x[..., 0]),
-    }
-    for what, options in refused.items():
-        with pytest.raises(ValueError, match=f"adjoint='reversible'.*{what}"):
-            pdx.simulate(model, u0, u0, dt=0.01, steps=2, adjoint="reversible", **options)
+    name = {"SymmetricAdjoint": "symmetric", "FusedAdjoint": "fused", "ReversibleAdjoint": "reversible"}[adjoint]
+    for path, run in ENTRY_POINTS.items():
+        for feature, instead in REFUSED[adjoint].items():
+            match = rf"{path}\(adjoint={adjoint}\(\)\) cannot serve a run with {feature}: .*; use adjoint={instead}\(\)"
+            with pytest.raises(ValueError, match=match):
+                run(model, u0, adjoint=name, **FEATURES[feature])
 
 
 # -- adjoint="fused": forward mode, two tangents per packed pass (peridax.integrate._fused) --
@@ -214,5 +241,6 @@ def test_fused_forward_mode_equals_autodiff_and_refuses_reverse_mode():
     members = jnp.stack([theta, theta * jnp.array([1.2, 1.0, 1.0, 1.0])])
     swept = jax.jit(jax.vmap(lambda t: jax.jvp(lambda t: loss("fused", t), (t,), (jnp.ones(4),))[1]))(members)
     np.testing.assert_allclose(swept[0], exact @ jnp.ones(4), rtol=1e-11)
-    with pytest.raises(ValueError, match="Linearization"):  # its rule is not transposable: reverse mode raises
-        jax.grad(lambda t: loss("fused", t)[0])(theta)
+    for transform in (jax.grad, lambda f: lambda t: jax.vjp(f, t)):  # reverse mode: the refusal, not JAX's raw error
+        with pytest.raises(ValueError, match=r"simulate\(adjoint=FusedAdjoint\(\)\) serves forward mode only.*SymmetricAdjoint"):
+            transform(lambda t: loss("fused", t)[0])(theta)
