@@ -118,6 +118,8 @@ _grad = jax.jit(jax.grad(_loss, argnums=1), static_argnums=(0, 4, 5))
 def test_reverse_mode_rules_equal_autodiff_on_every_input(name):
     """One autodiff gradient (potential, density, dt, u0, v0, a constant body force; float64) against both reverse-mode rules.
 
+    The adjoints as objects here (``AutodiffAdjoint()``, ...); the other tests pass their former strings.
+
     ``"symmetric"`` to 1e-11 (only the force's VJP differs: round-off); ``"reversible"`` to 1e-10, not
     bit for bit: the sweep back rounds ``p_n`` and ``u_n`` again, a drift that grows over one chunk
     of 8 steps only (the tolerance leaves room for longer chunks and other compilers). On the
@@ -126,13 +128,14 @@ def test_reverse_mode_rules_equal_autodiff_on_every_input(name):
     """
     model = _model(name)
     params, fixed = _inputs(model, 0.3, 1, body=True)  # past critical stretch in places
-    exact = _grad("autodiff", params, fixed, model)
-    _assert_close(_grad("reversible", params, fixed, model), exact, rtol=1e-10, atol=1e-12)
+    exact = _grad(pdx.integrate.AutodiffAdjoint(), params, fixed, model)
+    _assert_close(_grad(pdx.integrate.ReversibleAdjoint(), params, fixed, model), exact, rtol=1e-10, atol=1e-12)
+    symmetric = pdx.integrate.SymmetricAdjoint()
     if model.grid.boundary != "dirichlet":
-        _assert_close(_grad("symmetric", params, fixed, model), exact, rtol=1e-11, atol=1e-13)
+        _assert_close(_grad(symmetric, params, fixed, model), exact, rtol=1e-11, atol=1e-13)
         return
     members = jnp.array([1.0, 1.2])
-    swept = jax.jit(jax.vmap(lambda f: _grad("symmetric", {**params, "fp0": f}, fixed, model)))(members)
+    swept = jax.jit(jax.vmap(lambda f: _grad(symmetric, {**params, "fp0": f}, fixed, model)))(members)
     _assert_close(jax.tree.map(lambda g: g[0], swept), exact, rtol=1e-11, atol=1e-13)  # vmap over members of a sweep
     assert abs(float(swept["fp0"][1] / swept["fp0"][0]) - 1.0) > 1e-3  # the second member is its own run
 
@@ -161,15 +164,21 @@ def test_reversible_gradient_through_the_weights_a_sweep_and_float32():
     assert np.max(np.abs(ours - theirs)) <= 1e-4 * np.linalg.norm(theirs)
 
 
-def test_adjoint_is_checked_and_forward_mode_needs_autodiff():
+def test_adjoint_is_checked_and_forward_mode_needs_autodiff_or_fused():
+    """An unknown adjoint names the objects and their strings; forward mode through a reverse-mode rule names what serves it."""
     model = _model("periodic, rational, compatible")
     u0 = jnp.zeros(model.grid.shape)
     params, fixed = _inputs(model, 0.05, 2, body=False)
-    with pytest.raises(ValueError, match="adjoint"):
-        pdx.simulate(model, u0, u0, dt=0.01, steps=2, adjoint="backsolve")
-    for adjoint in ("symmetric", "reversible"):  # jax.custom_vjp has no forward mode
-        with pytest.raises(TypeError, match="custom_vjp"):
-            jax.jvp(lambda f, a=adjoint: _loss(a, {**params, "fp0": f}, fixed, model, 2, 1), (1.0,), (1.0,))
+    for wrong in ("backsolve", pdx.integrate.AutodiffAdjoint):  # a string no adjoint has; the class, not an object
+        with pytest.raises(ValueError, match=r"simulate: adjoint must be one of .*SymmetricAdjoint\(\) \('symmetric'\)"):
+            pdx.simulate(model, u0, u0, dt=0.01, steps=2, adjoint=wrong)
+    for adjoint in ("SymmetricAdjoint", "ReversibleAdjoint"):  # jax.custom_vjp has no forward mode
+        match = (
+            rf"simulate\(adjoint={adjoint}\(\)\) serves reverse mode only.*custom_vjp.*AutodiffAdjoint\(\) or FusedAdjoint\(\)"
+        )
+        rule = getattr(pdx.integrate, adjoint)()
+        with pytest.raises(TypeError, match=match):
+            jax.jvp(lambda f, a=rule: _loss(a, {**params, "fp0": f}, fixed, model, 2, 1), (1.0,), (1.0,))
 
 
 FEATURES = {  # a run feature as the refusal names it, and the options that give it
@@ -237,7 +246,7 @@ def test_fused_forward_mode_equals_autodiff_and_refuses_reverse_mode():
     theta = jnp.array([1.0, 0.05, 1.0, float(model.material.horizon)])
     jac = jax.jit(jax.jacfwd(loss, argnums=1), static_argnums=0)
     exact = jac("autodiff", theta)
-    np.testing.assert_allclose(jac("fused", theta), exact, rtol=1e-11, atol=1e-13)
+    np.testing.assert_allclose(jac(pdx.integrate.FusedAdjoint(), theta), exact, rtol=1e-11, atol=1e-13)
     members = jnp.stack([theta, theta * jnp.array([1.2, 1.0, 1.0, 1.0])])
     swept = jax.jit(jax.vmap(lambda t: jax.jvp(lambda t: loss("fused", t), (t,), (jnp.ones(4),))[1]))(members)
     np.testing.assert_allclose(swept[0], exact @ jnp.ones(4), rtol=1e-11)

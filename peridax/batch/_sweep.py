@@ -34,6 +34,7 @@ from jaxtyping import ArrayLike, Float
 
 from .. import _checks, _compile
 from .._model import Model
+from ..integrate import AbstractAdjoint, AutodiffAdjoint
 from ..integrate import _simulate as _integrate
 from ..integrate._solution import Solution, report
 from ..integrate._stepper import Limits, Save, check_save
@@ -144,13 +145,15 @@ class _Shared(eqx.Module):
     limits: Limits
     n0: Any
     collar_fn: Any  # a function, or an eqx.Module (its arrays traced)
-    adjoint: str = eqx.field(static=True)
+    adjoint: AbstractAdjoint = eqx.field(static=True)
 
 
 def run_stacked(stacked: Model, batch: int, u0, v0, *, throw=True, **kwargs) -> Solution:
     """:func:`sweep` for a model already stacked along a batch axis of length ``batch``."""
     _checks.flag("throw", throw)
-    sol = _run_batch(*_prepare(stacked, batch, u0, v0, **kwargs))
+    args = _prepare(stacked, batch, u0, v0, **kwargs)
+    with args[-2].adjoint.serving("sweep"):  # args[-2]: the shared options
+        sol = _run_batch(*args)
     sol = jax.tree.map(lambda x: x if x.shape[0] == batch else x[:batch], sol)  # padded members off
     if throw and jax.process_count() > 1 and _checks.is_concrete(sol.first_bad_step):
         # every process raises alike: the members' health gathered (a collective), the fields left spread
@@ -235,7 +238,7 @@ def _prepare(
     if not allow_unstable:
         _checks.stable_step(dt, lambda: stable_steps(stacked), "sweep", reads=stacked, what="stable_time_step()")
     history0 = None if run.history0 is None else jnp.broadcast_to(run.history0, (batch, *run.history0.shape))
-    shared = _Shared(run.body, run.limits, run.n0, options.get("boundary_displacement"), options.get("adjoint", "autodiff"))
+    shared = _Shared(run.body, run.limits, run.n0, options.get("boundary_displacement"), run.adjoint)
     args = jax.tree.map(lambda x: _pad_batch(x, extra), (stacked, u0, v0, dt, history0))
     args = _sharding.shard_batch(args, devices)
     return (*args[:4], steps, save_every, save, chunk, _sharding.batch_mesh(devices), shared, args[4])
@@ -249,7 +252,7 @@ def observer(save: Save, cell_area: float = 1.0) -> Save:
 @_compile.jit
 def _run_batch(models, u0, v0, dt, steps, save_every, save, chunk, mesh, shared=None, history0=None):
     """``solve`` per member: chunks of ``chunk`` members ``vmap``-ped, the chunks looped, the batch sharded over ``mesh``."""
-    shared = _Shared(None, Limits(None, None), jnp.asarray(0), None, "autodiff") if shared is None else shared
+    shared = _Shared(None, Limits(None, None), jnp.asarray(0), None, AutodiffAdjoint()) if shared is None else shared
 
     def one(args):
         model, u0, v0, dt, hist = args

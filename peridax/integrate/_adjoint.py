@@ -1,4 +1,4 @@
-r"""Reverse mode through the force by forward-mode products: ``simulate(..., adjoint="symmetric")``.
+r"""Reverse mode through the force by forward-mode products: the force of :class:`~peridax.integrate.SymmetricAdjoint`.
 
 The force is minus the gradient of the discrete energy, ``F(u; theta) = -grad_u PD_h(u; theta) / h^2``,
 so its Jacobian ``dF/du = -Hess PD_h / h^2`` is symmetric (rows and columns off ``D`` are zero:
@@ -15,7 +15,8 @@ they are differentiated their path goes through JAX's reverse mode. The density 
 Measured (``benchmarks/gradient.py --kernels-only``): the force's VJP costs 2.4x a force this way against 7.4x.
 
 ``jax.custom_vjp`` rules out forward mode: ``jax.jvp``/``jax.jacfwd`` through a run with
-``adjoint="symmetric"`` raise JAX's error; use ``adjoint="autodiff"`` or ``"fused"`` for those.
+``adjoint=SymmetricAdjoint()`` are refused (:mod:`peridax.integrate._adjoints`); use
+``AutodiffAdjoint()`` or ``FusedAdjoint()`` for those.
 """
 
 from __future__ import annotations
@@ -98,14 +99,3 @@ def _cotangents(model: Model, u, lam, flags):
     theta_bar = jnp.stack([jnp.sum(lam * d) for d in d_theta]) if d_theta else jnp.zeros((0,), dtype)
     potential = model.material.potential
     return u_bar, jax.tree.map(lambda bar, p: bar.astype(p.dtype), unravel(theta_bar), eqx.filter(potential, flags))
-
-
-def force_function(model: Model, adjoint: str):
-    """``u -> F(u)`` for ``simulate``'s steps: ``model.force`` (also the one force outside the steps of a
-    ``"reversible"`` run, at ``u0``; its steps are :mod:`peridax.integrate._reversible`'s), its ``"symmetric"``-adjoint
-    twin or its ``"fused"`` twin."""
-    if adjoint == "symmetric":
-        return lambda u: symmetric_force((model, u))
-    if adjoint == "fused":
-        return lambda u: _fused.fused_force((model, u))
-    return model.force

@@ -24,6 +24,7 @@ from jaxtyping import Array, ArrayLike
 from .. import _checks
 from .._model import Model
 from . import _simulate as _integrate
+from ._adjoints import AbstractAdjoint
 from ._simulate import Solution, stable_time_step  # noqa: F401  (stable_time_step: _scene uses it from here)
 
 
@@ -45,7 +46,7 @@ def simulate_chunks(
     throw: bool = True,
     max_displacement: float | None = None,
     max_energy_residual: float | None = _integrate.MAX_ENERGY_RESIDUAL,
-    adjoint: str = "autodiff",
+    adjoint: str | AbstractAdjoint = "autodiff",
 ) -> Iterator[Solution]:
     """One :class:`Solution` per chunk, for chunks ``start_chunk .. chunks - 1`` (an iterator).
 

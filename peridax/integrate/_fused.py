@@ -1,4 +1,4 @@
-r"""The force and its derivatives in one bond pass: the kernels of ``adjoint="reversible"`` and ``"fused"``.
+r"""The force and its derivatives in one bond pass: the kernels of ``ReversibleAdjoint`` and ``FusedAdjoint``.
 
 Per bond, with ``s = eta^2 / r``, ``c = 4 w_o / r`` (times the bond's masks), ``g = f'(s)`` and
 ``q = s f''(s)``, one evaluation of ``c g`` and of its derivative along ``eta^2`` (one

@@ -1,4 +1,4 @@
-r"""Reverse mode by stepping back: ``simulate(..., adjoint="reversible")``.
+r"""Reverse mode by stepping back: :class:`~peridax.integrate.ReversibleAdjoint`.
 
 Velocity Verlet is time-reversible. With ``p_n = v_n + dt/2 a_n`` (the half-step velocity
 after step ``n``) one step is ``u_{n+1} = u_n + dt p_n``, ``a_{n+1} = M (F(u_{n+1}) + b) / rho``,
@@ -24,9 +24,10 @@ force at each step (costly; only when they are differentiated).
 Round-off: the states of the backward sweep are not bit for bit the forward ones (``p_n``
 and ``u_n`` are rounded again); each save restarts the sweep from the exact saved state,
 so the drift grows over one save chunk only. ``tests/test_adjoint.py`` bounds the
-gradient's difference from ``adjoint="autodiff"``. Runs that are not reversible are
-refused: irreversible bonds (the history forgets), moving collars and time-dependent
-body forces (not implemented here); use ``"symmetric"`` for those.
+gradient's difference from ``AutodiffAdjoint()``. Runs that are not reversible are
+refused (:meth:`ReversibleAdjoint.check <peridax.integrate.ReversibleAdjoint.check>`): irreversible
+bonds (the history forgets) and moving collars (use ``AutodiffAdjoint()``), time-dependent
+body forces (not implemented here; use ``SymmetricAdjoint()``).
 """
 
 from __future__ import annotations
@@ -37,22 +38,6 @@ import jax.numpy as jnp
 from jaxtyping import Array
 
 from . import _adjoint, _fused
-
-
-def check(adjoint: str, irreversible: bool, boundary_displacement, body_force) -> None:
-    """Refuse ``adjoint="reversible"`` for a run that cannot be stepped back."""
-    if adjoint != "reversible":
-        return
-    for name, bad in (
-        ("irreversible=True", irreversible),
-        ("a boundary_displacement", boundary_displacement is not None),
-        ("a time-dependent body_force", callable(body_force)),
-    ):
-        if bad:
-            raise ValueError(
-                f"adjoint='reversible' steps velocity Verlet back in time, which a run with {name} does not allow; "
-                f"use adjoint='symmetric' or 'autodiff'"
-            )
 
 
 def advance(stepper, state, first: Array, count: int):

@@ -19,7 +19,8 @@ from jaxtyping import Array, ArrayLike, Float
 
 from .. import _checks, _compile
 from .._model import Model
-from . import _reversible
+from . import _adjoints
+from ._adjoints import AbstractAdjoint
 from ._memory import check_run_memory
 from ._solution import CHECKS, RunError, Solution, report
 from ._stepper import MAX_ENERGY_RESIDUAL, Limits, Rigid, check_save, solve
@@ -29,8 +30,8 @@ __all__ = ["CHECKS", "MAX_ENERGY_RESIDUAL", "RunError", "RunOptions", "Solution"
 
 BodyForce = None | ArrayLike | Callable[[Array, Array], Array]
 
-# how derivatives go through a run (peridax.integrate._adjoint, _reversible, _fused)
-ADJOINTS = ("autodiff", "symmetric", "reversible", "fused")
+# the former string spellings of the adjoints (peridax.integrate._adjoints)
+ADJOINTS = tuple(_adjoints.BY_NAME)
 _Limits = Limits  # the former name (benchmarks/health.py)
 
 
@@ -50,7 +51,7 @@ def simulate(
     max_energy_residual: float | None = MAX_ENERGY_RESIDUAL,
     irreversible: bool = False,
     start_step: int = 0,
-    adjoint: str = "autodiff",
+    adjoint: str | AbstractAdjoint = "autodiff",
     history0: ArrayLike | None = None,
 ) -> Solution:
     """Integrate ``rho u_tt = F(u) + b(t, x)`` with velocity Verlet for ``steps`` steps of ``dt``.
@@ -87,17 +88,18 @@ def simulate(
         history0: initial per-bond history ``kappa`` ``(K, nx, ny)`` of an irreversible run
             (``Solution.history`` of the run that got to ``u0``); zero (no bond broken) when ``None``.
             Needs ``irreversible=True``.
-        adjoint: how derivatives go through the run: ``"autodiff"`` (JAX's own rules; forward and
-            reverse mode); ``"symmetric"`` (reverse mode only: the cotangent of each force evaluation
-            is a forward-mode product, since ``dF/du`` is symmetric; :mod:`peridax.integrate._adjoint`);
-            ``"reversible"`` (reverse mode only: velocity Verlet stepped back from each save,
-            ``p_n = p_{n+1} - dt a_{n+1}``, ``u_n = u_{n+1} - dt p_n`` with ``p = v + dt a / 2``, one
-            pass of ``F`` and ``(dF/du) lam`` per step back, nothing stored between saves;
-            :mod:`peridax.integrate._reversible`; refused with ``irreversible=True``, a
-            ``boundary_displacement`` or a time-dependent ``body_force``); ``"fused"`` (forward mode
-            only: the force's JVP rule computes two tangents per bond pass; :mod:`peridax.integrate._fused`).
-            ``benchmarks/gradient.py`` measures each. Runs with a moving collar or ``irreversible=True``
-            differentiate their force by ``"autodiff"`` under ``"symmetric"`` and ``"fused"``.
+        adjoint: how derivatives go through the run, an adjoint object of :mod:`peridax.integrate`
+            or its former string: :class:`AutodiffAdjoint` (``"autodiff"``: JAX's own rules; forward and
+            reverse mode; every run); :class:`SymmetricAdjoint` (``"symmetric"``: reverse mode only, the
+            cotangent of each force evaluation a forward-mode product since ``dF/du`` is symmetric);
+            :class:`ReversibleAdjoint` (``"reversible"``: reverse mode only, velocity Verlet stepped back
+            from each save, ``p_n = p_{n+1} - dt a_{n+1}``, ``u_n = u_{n+1} - dt p_n`` with
+            ``p = v + dt a / 2``, nothing stored between saves); :class:`FusedAdjoint` (``"fused"``:
+            forward mode only, the force's JVP rule computes two tangents per bond pass).
+            ``benchmarks/gradient.py`` measures each. An adjoint refuses (``ValueError`` naming it,
+            the feature and what to use instead) a run its rule does not cover: ``irreversible=True``
+            and a ``boundary_displacement`` under all but ``AutodiffAdjoint``, a time-dependent
+            ``body_force`` under ``ReversibleAdjoint``; and the mode it has no rule for.
 
     Returns:
         A :class:`Solution` with saves at steps ``0, save_every, ..., steps``.
@@ -123,7 +125,7 @@ class RunOptions:
     max_energy_residual: float | None = MAX_ENERGY_RESIDUAL
     irreversible: bool = False
     start_step: int = 0
-    adjoint: str = "autodiff"
+    adjoint: str | AbstractAdjoint = "autodiff"
     history0: ArrayLike | None = None
 
     @classmethod
@@ -153,6 +155,8 @@ class Run(eqx.Module):
     n0: Array
     n_saves: int = eqx.field(static=True)
     save_every: int = eqx.field(static=True)
+    adjoint: AbstractAdjoint = eqx.field(static=True)
+    path: str = eqx.field(static=True)  # the entry point it was asked on
 
 
 def prepare(model, u0, v0, *, dt, steps, save_every=1, options: RunOptions, path: str = "simulate") -> Run:
@@ -172,8 +176,8 @@ def prepare(model, u0, v0, *, dt, steps, save_every=1, options: RunOptions, path
     steps, save_every = _checks.steps_and_saves(steps, save_every)
     dt = _checks.time_step(dt, dtype)
     start_step = _checks.integer("start_step", options.start_step, minimum=0)
-    _checks.choice("adjoint", options.adjoint, ADJOINTS)
-    _reversible.check(options.adjoint, options.irreversible, options.boundary_displacement, options.body_force)
+    adjoint = _adjoints.of(options.adjoint, path)
+    adjoint.check(options, path)
     if path == "simulate":  # saves u, v each time; the sweeps and decomposed runs check their own memory
         check_run_memory(model.grid, jnp.dtype(dtype).itemsize, steps // save_every, fields_per_save=2)
     body = _body(model, options.body_force, dtype)
@@ -183,26 +187,28 @@ def prepare(model, u0, v0, *, dt, steps, save_every=1, options: RunOptions, path
     limits = Limits.make(options.max_displacement, options.max_energy_residual, dtype)
     hist = _initial_history(model, options.history0, options.irreversible, dtype)
     u0, v0 = jnp.asarray(u0, dtype), jnp.asarray(v0, dtype)
-    return Run(u0, v0, jnp.asarray(dt, dtype), body, limits, hist, jnp.asarray(start_step), steps // save_every, save_every)
+    n0 = jnp.asarray(start_step)
+    return Run(u0, v0, jnp.asarray(dt, dtype), body, limits, hist, n0, steps // save_every, save_every, adjoint, path)
 
 
 def execute(model: Model, run: Run, options: RunOptions) -> Solution:
     """The compiled run of ``model`` from a prepared ``run`` (:func:`prepare`), reported as ``options.throw`` asks."""
-    sol = _solve_jit(
-        model,
-        run.u0,
-        run.v0,
-        run.dt,
-        run.body,
-        options.boundary_displacement,
-        run.n_saves,
-        run.save_every,
-        run.limits,
-        run.history0,
-        run.n0,
-        options.adjoint,
-        "state",
-    )
+    with run.adjoint.serving(run.path):
+        sol = _solve_jit(
+            model,
+            run.u0,
+            run.v0,
+            run.dt,
+            run.body,
+            options.boundary_displacement,
+            run.n_saves,
+            run.save_every,
+            run.limits,
+            run.history0,
+            run.n0,
+            run.adjoint,
+            "state",
+        )
     return report(sol, options.throw)
 
 
@@ -266,7 +272,7 @@ def _solve_jit(model, u0, v0, dt, body, collar_fn, n_saves, save_every, limits, 
 
 def solve_model(model, u0, v0, dt, body, collar_fn, n_saves, save_every, limits, history0, n0, adjoint, save) -> Solution:
     """:func:`peridax._stepper.solve` for ``model`` (traceable: the sweeps ``vmap`` it)."""
-    term = ModelTerm(model, body, collar_fn, adjoint, u0.dtype)
+    term = ModelTerm(model, body, collar_fn, _adjoints.of(adjoint, "solve_model"), u0.dtype)
     rigid = None if model.grid.boundary == "dirichlet" else Rigid.of(jnp.asarray(model.grid.mask), u0, v0)
     return solve(
         term,

@@ -254,7 +254,7 @@ def solve(
     Traceable (``jit``, ``vmap``, ``grad``, ``shard_map``); validation is the wrappers' job.
     """
     stepper = Stepper(term, dt, jnp.asarray(0) if n0 is None else n0, limits, rigid)
-    reversible = getattr(term, "adjoint", None) == "reversible"  # reverse mode steps back (peridax.integrate._reversible)
+    reversible = getattr(term, "adjoint", None) is not None and term.adjoint.steps_back  # peridax.integrate._reversible
 
     def chunk(carry, c):
         state, (energy0, start, running) = carry  # E(0), what the run started with, the work done so far

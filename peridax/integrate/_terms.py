@@ -20,7 +20,7 @@ from jaxtyping import Array
 
 from .. import _irreversible
 from .._model import Model
-from . import _adjoint
+from ._adjoints import AbstractAdjoint
 
 
 class FieldTerm(eqx.Module):
@@ -55,7 +55,7 @@ class ModelTerm(FieldTerm):
     model: Model
     body: Any  # None, an array (nx, ny), or a callable b(t, x)
     collar_fn: Callable[[Array, Array], Array] | None  # a function, or an eqx.Module (its arrays traced)
-    adjoint: str = eqx.field(static=True)
+    adjoint: AbstractAdjoint = eqx.field(static=True)  # what the steps' force is (peridax.integrate._adjoints)
     dtype: Any = eqx.field(static=True)
 
     @property
@@ -93,7 +93,7 @@ class ModelTerm(FieldTerm):
             du, dg = jax.grad(_irreversible.energy, argnums=(1, 2))(model, u, g, history)
             return -du / h2, dg
         if self.collar_fn is None:
-            return _adjoint.force_function(model, self.adjoint)(u), None
+            return self.adjoint.force(model)(u), None
         du, dg = jax.grad(model.energy, argnums=(0, 1))(u, g)
         return -du / h2, dg
 
