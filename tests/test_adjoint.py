@@ -253,3 +253,20 @@ def test_fused_forward_mode_equals_autodiff_and_refuses_reverse_mode():
     for transform in (jax.grad, lambda f: lambda t: jax.vjp(f, t)):  # reverse mode: the refusal, not JAX's raw error
         with pytest.raises(ValueError, match=r"simulate\(adjoint=FusedAdjoint\(\)\) serves forward mode only.*SymmetricAdjoint"):
             transform(lambda t: loss("fused", t)[0])(theta)
+
+
+def test_fused_refuses_reverse_mode_on_every_entry_point():
+    """``jax.grad`` through ``adjoint="fused"`` on ``simulate_chunks`` and ``sweep`` (``simulate``: above) names the
+    entry point and the reverse-mode adjoints; refused while the reverse pass is traced, before any compile."""
+    model = _model("periodic, rational, compatible")
+    x = model.grid.coordinates()
+    u0 = 0.05 * jnp.sin(2 * math.pi * x[..., 0])
+    for path, run in ENTRY_POINTS.items():
+        if path == "simulate":
+            continue
+        loss = lambda fp0, run=run: jnp.sum(  # noqa: E731
+            jnp.asarray(run(eqx.tree_at(lambda m: m.material.potential.fp0, model, fp0), u0, adjoint="fused").u) ** 2
+        )
+        match = rf"{path}\(adjoint=FusedAdjoint\(\)\) serves forward mode only.*SymmetricAdjoint\(\) or ReversibleAdjoint\(\)"
+        with pytest.raises(ValueError, match=match):
+            jax.grad(loss)(1.0)
