@@ -118,6 +118,8 @@ _grad = jax.jit(jax.grad(_loss, argnums=1), static_argnums=(0, 4, 5))
 def test_reverse_mode_rules_equal_autodiff_on_every_input(name):
     """One autodiff gradient (potential, density, dt, u0, v0, a constant body force; float64) against both reverse-mode rules.
 
+    The adjoints as objects here (``AutodiffAdjoint()``, ...); the other tests pass their former strings.
+
     ``"symmetric"`` to 1e-11 (only the force's VJP differs: round-off); ``"reversible"`` to 1e-10, not
     bit for bit: the sweep back rounds ``p_n`` and ``u_n`` again, a drift that grows over one chunk
     of 8 steps only (the tolerance leaves room for longer chunks and other compilers). On the
@@ -126,13 +128,14 @@ def test_reverse_mode_rules_equal_autodiff_on_every_input(name):
     """
     model = _model(name)
     params, fixed = _inputs(model, 0.3, 1, body=True)  # past critical stretch in places
-    exact = _grad("autodiff", params, fixed, model)
-    _assert_close(_grad("reversible", params, fixed, model), exact, rtol=1e-10, atol=1e-12)
+    exact = _grad(pdx.integrate.AutodiffAdjoint(), params, fixed, model)
+    _assert_close(_grad(pdx.integrate.ReversibleAdjoint(), params, fixed, model), exact, rtol=1e-10, atol=1e-12)
+    symmetric = pdx.integrate.SymmetricAdjoint()
     if model.grid.boundary != "dirichlet":
-        _assert_close(_grad("symmetric", params, fixed, model), exact, rtol=1e-11, atol=1e-13)
+        _assert_close(_grad(symmetric, params, fixed, model), exact, rtol=1e-11, atol=1e-13)
         return
     members = jnp.array([1.0, 1.2])
-    swept = jax.jit(jax.vmap(lambda f: _grad("symmetric", {**params, "fp0": f}, fixed, model)))(members)
+    swept = jax.jit(jax.vmap(lambda f: _grad(symmetric, {**params, "fp0": f}, fixed, model)))(members)
     _assert_close(jax.tree.map(lambda g: g[0], swept), exact, rtol=1e-11, atol=1e-13)  # vmap over members of a sweep
     assert abs(float(swept["fp0"][1] / swept["fp0"][0]) - 1.0) > 1e-3  # the second member is its own run
 
@@ -161,28 +164,61 @@ def test_reversible_gradient_through_the_weights_a_sweep_and_float32():
     assert np.max(np.abs(ours - theirs)) <= 1e-4 * np.linalg.norm(theirs)
 
 
-def test_adjoint_is_checked_and_forward_mode_needs_autodiff():
+def test_adjoint_is_checked_and_forward_mode_needs_autodiff_or_fused():
+    """An unknown adjoint names the objects and their strings; forward mode through a reverse-mode rule names what serves it."""
     model = _model("periodic, rational, compatible")
     u0 = jnp.zeros(model.grid.shape)
     params, fixed = _inputs(model, 0.05, 2, body=False)
-    with pytest.raises(ValueError, match="adjoint"):
-        pdx.simulate(model, u0, u0, dt=0.01, steps=2, adjoint="backsolve")
-    for adjoint in ("symmetric", "reversible"):  # jax.custom_vjp has no forward mode
-        with pytest.raises(TypeError, match="custom_vjp"):
-            jax.jvp(lambda f, a=adjoint: _loss(a, {**params, "fp0": f}, fixed, model, 2, 1), (1.0,), (1.0,))
+    for wrong in ("backsolve", pdx.integrate.AutodiffAdjoint):  # a string no adjoint has; the class, not an object
+        with pytest.raises(ValueError, match=r"simulate: adjoint must be one of .*SymmetricAdjoint\(\) \('symmetric'\)"):
+            pdx.simulate(model, u0, u0, dt=0.01, steps=2, adjoint=wrong)
+    for adjoint in ("SymmetricAdjoint", "ReversibleAdjoint"):  # jax.custom_vjp has no forward mode
+        match = (
+            rf"simulate\(adjoint={adjoint}\(\)\) serves reverse mode only.*custom_vjp.*AutodiffAdjoint\(\) or FusedAdjoint\(\)"
+        )
+        rule = getattr(pdx.integrate, adjoint)()
+        with pytest.raises(TypeError, match=match):
+            jax.jvp(lambda f, a=rule: _loss(a, {**params, "fp0": f}, fixed, model, 2, 1), (1.0,), (1.0,))
 
 
-def test_reversible_is_refused_where_the_run_cannot_be_stepped_back():
+FEATURES = {  # a run feature as the refusal names it, and the options that give it
+    "irreversible=True": dict(irreversible=True),
+    "a boundary_displacement": dict(boundary_displacement=lambda t, x: 0.0 * x[..., 0]),
+    "a time-dependent body_force": dict(body_force=lambda t, x: 0.0 * x[..., 0]),
+}
+REFUSED = {  # adjoint -> {feature its rule does not cover: what the refusal offers instead}
+    "SymmetricAdjoint": {"irreversible=True": "AutodiffAdjoint", "a boundary_displacement": "AutodiffAdjoint"},
+    "FusedAdjoint": {"irreversible=True": "AutodiffAdjoint", "a boundary_displacement": "AutodiffAdjoint"},
+    "ReversibleAdjoint": {
+        "irreversible=True": "AutodiffAdjoint",
+        "a boundary_displacement": "AutodiffAdjoint",
+        "a time-dependent body_force": "SymmetricAdjoint",
+    },
+}
+ENTRY_POINTS = {  # path name -> a run of `model` on it with `options` (the refusal comes before any work)
+    "simulate": lambda model, u0, **options: pdx.simulate(model, u0, u0, dt=0.01, steps=2, **options),
+    "simulate_chunks": lambda model, u0, **options: next(
+        pdx.integrate.simulate_chunks(model, u0, u0, dt=0.01, chunks=1, steps_per_chunk=2, **options)
+    ),
+    "sweep": lambda model, u0, **options: pdx.batch.sweep([model], u0, u0, dt=0.01, steps=2, **options),
+}
+
+
+@pytest.mark.parametrize("adjoint", REFUSED)
+def test_adjoints_refuse_the_runs_their_rules_do_not_cover(adjoint):
+    """Each adjoint (by its former string) on each entry point, for each feature its rule does not cover.
+
+    The refusal names the entry point, the adjoint, the feature and what to use instead; before
+    this, ``"symmetric"`` and ``"fused"`` ran such runs by JAX's own rules (autodiff) without a word.
+    """
     model = _model("dirichlet+hole+notch")
     u0 = jnp.zeros(model.grid.shape)
-    refused = {
-        "irreversible": dict(irreversible=True),
-        "boundary_displacement": dict(boundary_displacement=lambda t, x: 0.0 * x[..., 0]),
-        "body_force": dict(body_force=lambda t, x: 0.0 * x[..., 0]),
-    }
-    for what, options in refused.items():
-        with pytest.raises(ValueError, match=f"adjoint='reversible'.*{what}"):
-            pdx.simulate(model, u0, u0, dt=0.01, steps=2, adjoint="reversible", **options)
+    name = {"SymmetricAdjoint": "symmetric", "FusedAdjoint": "fused", "ReversibleAdjoint": "reversible"}[adjoint]
+    for path, run in ENTRY_POINTS.items():
+        for feature, instead in REFUSED[adjoint].items():
+            match = rf"{path}\(adjoint={adjoint}\(\)\) cannot serve a run with {feature}: .*; use adjoint={instead}\(\)"
+            with pytest.raises(ValueError, match=match):
+                run(model, u0, adjoint=name, **FEATURES[feature])
 
 
 # -- adjoint="fused": forward mode, two tangents per packed pass (peridax.integrate._fused) --
@@ -210,9 +246,27 @@ def test_fused_forward_mode_equals_autodiff_and_refuses_reverse_mode():
     theta = jnp.array([1.0, 0.05, 1.0, float(model.material.horizon)])
     jac = jax.jit(jax.jacfwd(loss, argnums=1), static_argnums=0)
     exact = jac("autodiff", theta)
-    np.testing.assert_allclose(jac("fused", theta), exact, rtol=1e-11, atol=1e-13)
+    np.testing.assert_allclose(jac(pdx.integrate.FusedAdjoint(), theta), exact, rtol=1e-11, atol=1e-13)
     members = jnp.stack([theta, theta * jnp.array([1.2, 1.0, 1.0, 1.0])])
     swept = jax.jit(jax.vmap(lambda t: jax.jvp(lambda t: loss("fused", t), (t,), (jnp.ones(4),))[1]))(members)
     np.testing.assert_allclose(swept[0], exact @ jnp.ones(4), rtol=1e-11)
-    with pytest.raises(ValueError, match="Linearization"):  # its rule is not transposable: reverse mode raises
-        jax.grad(lambda t: loss("fused", t)[0])(theta)
+    for transform in (jax.grad, lambda f: lambda t: jax.vjp(f, t)):  # reverse mode: the refusal, not JAX's raw error
+        with pytest.raises(ValueError, match=r"simulate\(adjoint=FusedAdjoint\(\)\) serves forward mode only.*SymmetricAdjoint"):
+            transform(lambda t: loss("fused", t)[0])(theta)
+
+
+def test_fused_refuses_reverse_mode_on_every_entry_point():
+    """``jax.grad`` through ``adjoint="fused"`` on ``simulate_chunks`` and ``sweep`` (``simulate``: above) names the
+    entry point and the reverse-mode adjoints; refused while the reverse pass is traced, before any compile."""
+    model = _model("periodic, rational, compatible")
+    x = model.grid.coordinates()
+    u0 = 0.05 * jnp.sin(2 * math.pi * x[..., 0])
+    for path, run in ENTRY_POINTS.items():
+        if path == "simulate":
+            continue
+        loss = lambda fp0, run=run: jnp.sum(  # noqa: E731
+            jnp.asarray(run(eqx.tree_at(lambda m: m.material.potential.fp0, model, fp0), u0, adjoint="fused").u) ** 2
+        )
+        match = rf"{path}\(adjoint=FusedAdjoint\(\)\) serves forward mode only.*SymmetricAdjoint\(\) or ReversibleAdjoint\(\)"
+        with pytest.raises(ValueError, match=match):
+            jax.grad(loss)(1.0)

@@ -19,7 +19,7 @@ import jax.numpy as jnp
 from jaxtyping import Array
 
 from ..model import Model, dissipated, irreversible_energy, irreversible_force, update_history
-from . import _adjoint
+from ._adjoints import AbstractAdjoint
 
 
 class FieldTerm(eqx.Module):
@@ -54,7 +54,7 @@ class ModelTerm(FieldTerm):
     model: Model
     body: Any  # None, an array (nx, ny), or a callable b(t, x)
     collar_fn: Callable[[Array, Array], Array] | None  # a function, or an eqx.Module (its arrays traced)
-    adjoint: str = eqx.field(static=True)
+    adjoint: AbstractAdjoint = eqx.field(static=True)  # what the steps' force is (peridax.integrate._adjoints)
     dtype: Any = eqx.field(static=True)
 
     @property
@@ -92,7 +92,7 @@ class ModelTerm(FieldTerm):
             du, dg = jax.grad(irreversible_energy, argnums=(1, 2))(model, u, g, history)
             return -du / h2, dg
         if self.collar_fn is None:
-            return _adjoint.force_function(model, self.adjoint)(u), None
+            return self.adjoint.force(model)(u), None
         du, dg = jax.grad(model.energy, argnums=(0, 1))(u, g)
         return -du / h2, dg
 
