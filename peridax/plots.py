@@ -1,6 +1,7 @@
-r"""Figures of a run (matplotlib, headless Agg), and the fracture diagnostics a scene can save.
+r"""Figures of a run (matplotlib, headless Agg).
 
-The diagnostics are :func:`peridax.damage` (the weighted fraction of critically
+The damage frames and the crack length come from the per-save diagnostics
+(:mod:`peridax.fracture._saves`): :func:`peridax.damage` (the weighted fraction of critically
 stretched bonds, docs/physics.md §3) and :func:`peridax.crack_length` (a Cauchy-Crofton
 count of broken bonds over the stencil's directions).
 """
@@ -9,40 +10,19 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import jax.numpy as jnp
 import matplotlib
 import numpy as np
 from jaxtyping import Array
 
-from . import _compile, io
+from . import io
 from ._model import Model
 from ._units import unit
 from .fracture._crackset import CrackSet, crack_set
-from .fracture._diagnostics import crack_length, damage
+from .fracture._saves import damage_field
 from .integrate._simulate import Solution
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402  (after selecting the headless backend)
-
-
-@_compile.jit
-def damage_field(model: Model, u: Array, collar: Array | None = None) -> Array:
-    """:func:`peridax.damage` at one save (jitted once per model)."""
-    return damage(model, u, collar=collar)
-
-
-@_compile.jit
-def crack_length_of(model: Model, u: Array, collar: Array | None = None) -> Array:
-    """:func:`peridax.crack_length` at one save, in m (jitted once per model)."""
-    return crack_length(model, u, collar=collar)
-
-
-def max_damage(model: Model, u: Array, collar: Array | None = None) -> Array:
-    return jnp.max(damage_field(model, u, collar))
-
-
-# name -> f(model, u, collar): fields (nx, ny) go to /fields, scalars to /diagnostics
-DIAGNOSTICS = {"damage": damage_field, "crack_length": crack_length_of, "max_damage": max_damage}
 
 
 def draw(

@@ -20,7 +20,8 @@ def potential_class(potential) -> type[AbstractPotential]:
         return potential
     if isinstance(potential, AbstractPotential):
         return type(potential)
-    raise TypeError(f"potential must be a potential class (Exponential, Arctan, Rational) or its name, got {potential!r}")
+    classes = ", ".join(c.__name__ for c in POTENTIALS.values())
+    raise TypeError(f"potential must be a potential class ({classes}) or its name ({', '.join(POTENTIALS)}), got {potential!r}")
 
 
 def dispersion_data(dispersion, phase_speed):

@@ -14,6 +14,7 @@ from .._units import with_unit as _u
 
 def add_calibrate(c: argparse.ArgumentParser) -> None:
     """The options of ``peridax calibrate`` (its parser: ``cli._COMMANDS``)."""
+    from .._influence import INFLUENCES
     from .._potentials import POTENTIALS
     from .._stencil import QUADRATURES
 
@@ -30,7 +31,7 @@ def add_calibrate(c: argparse.ArgumentParser) -> None:
     )
     c.add_argument("--potential", default="exponential", choices=sorted(POTENTIALS), help="bond potential (default: %(default)s)")
     c.add_argument(
-        "--influence", default="linear", choices=["constant", "linear"], help="influence function J (default: %(default)s)"
+        "--influence", default="linear", choices=sorted(INFLUENCES), help="influence function J (default: %(default)s)"
     )
     c.add_argument(
         "--spacing", type=_positive, metavar="H", help=_u("calibrate the discrete model on a grid of this spacing", "spacing")

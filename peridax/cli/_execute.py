@@ -154,14 +154,14 @@ def _host(a):
 
 def _diagnose(setup: _scene.Setup, part) -> tuple[dict, dict]:
     """Requested derived fields and diagnostics at each save of a chunk."""
-    from ..plots import DIAGNOSTICS
+    from ..fracture._saves import SAVED
 
     names = setup.fields + setup.diagnostics
     values: dict[str, list] = {n: [] for n in names}
     for t, u in zip(np.asarray(part.t), part.u):  # bonds broken now (irreversible runs too: see the module doc)
         collar = setup.collar_at(float(t))
         for n in names:
-            values[n].append(np.asarray(DIAGNOSTICS[n](setup.model, u, collar)))
+            values[n].append(np.asarray(SAVED[n](setup.model, u, collar)))
     stacked = {n: np.stack(v) for n, v in values.items()}
     return {n: stacked[n] for n in setup.fields}, {n: stacked[n] for n in setup.diagnostics}
 
@@ -181,7 +181,7 @@ def _checkpoint(setup: _scene.Setup, part, chunks_done: int) -> io.Checkpoint:
 
 
 def _finish(setup: _scene.Setup, writer: io.ResultsWriter, wall: float, steps_run: int, cracks: CrackTrack) -> int:
-    from ..plots import crack_length_of
+    from ..fracture._saves import crack_length_of
 
     sol = io.load(writer.path)
     residual = float(np.max(np.abs(np.asarray(sol.energy_residual))))

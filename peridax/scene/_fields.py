@@ -27,13 +27,11 @@ import numpy as np
 from jaxtyping import Array
 
 from .._grid import Grid
-from .._influence import AbstractInfluence, Constant, Linear, Polynomial
+from .._influence import INFLUENCES, AbstractInfluence, Polynomial
 from .._material import Material
-from .._potentials import AbstractPotential, Arctan, Exponential, Rational
+from .._potentials import POTENTIALS
 from ..calibration._calibrate import calibrate
 from ..fracture._cracks import crack_opening, subtended_angle
-
-_POTENTIALS: dict[str, Callable[..., AbstractPotential]] = {"exponential": Exponential, "arctan": Arctan, "rational": Rational}
 
 
 def grid(s: dict) -> Grid:
@@ -76,7 +74,7 @@ def material(s: dict) -> Material:
         m = s["material"]
         J = influence(m["influence"])
         return Material(
-            potential=_POTENTIALS[m["potential"]](fp0=m["fp0"], finf=m["finf"]),
+            potential=POTENTIALS[m["potential"]](fp0=m["fp0"], finf=m["finf"]),
             influence=J,
             horizon=m["horizon"],
             density=m["density"],
@@ -94,11 +92,9 @@ def material(s: dict) -> Material:
 
 
 def influence(spec) -> AbstractInfluence:
-    """``"constant"``, ``"linear"`` or polynomial coefficients ``[c0, c1, ...]`` of ``J(q)``."""
-    if spec == "constant":
-        return Constant()
-    if spec == "linear":
-        return Linear()
+    """A name of :data:`peridax._influence.INFLUENCES` (``"constant"``, ``"linear"``) or polynomial coefficients ``[c0, c1, ...]`` of ``J(q)``."""
+    if isinstance(spec, str):
+        return INFLUENCES[spec]()
     return Polynomial(jnp.asarray(spec, jnp.result_type(float)))
 
 

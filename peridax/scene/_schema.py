@@ -18,9 +18,11 @@ from typing import Any
 import numpy as np
 
 from .._grid import MIN_NODES
+from .._potentials import POTENTIALS
 from .._stencil import QUADRATURES
 from .._units import unit
 from .._units import with_unit as _u
+from ..fracture._saves import SAVED_FIELDS, SAVED_SERIES
 from ._errors import SceneError
 from ._values import (
     OPTIONAL,
@@ -46,10 +48,6 @@ from ._values import (
     rectangle,
     string,
 )
-
-POTENTIALS = ("exponential", "arctan", "rational")
-FIELDS = ("damage",)
-DIAGNOSTICS = ("crack_length", "max_damage")
 
 SCHEMA = Table(
     doc="a peridax scene",
@@ -190,8 +188,8 @@ SCHEMA = Table(
             doc="what is saved",
             keys={
                 "saves": Key(integer(1, 100000), "number of saves after t = 0 (one chunk of the run each)", 20),
-                "fields": Key(choices_list(*FIELDS), "derived fields saved besides u and v", []),
-                "diagnostics": Key(choices_list(*DIAGNOSTICS), "scalar time series saved", []),
+                "fields": Key(choices_list(*SAVED_FIELDS), "derived fields saved besides u and v", []),
+                "diagnostics": Key(choices_list(*SAVED_SERIES), "scalar time series saved", []),
                 "figures": Key(boolean, "draw the figures at the end", True),
                 "figure_times": Key(
                     numbers_list, _u("times of the field snapshots; default: 4 evenly spaced", "figure_times"), []

@@ -7,6 +7,8 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
+from .._influence import INFLUENCES
+
 REQUIRED = object()
 OPTIONAL = None  # a key without a default: absent from the filled scene when not given
 
@@ -137,10 +139,7 @@ def npy_path(v):
 
 
 def influence(v):
-    if v in ("constant", "linear"):
+    """A name of :data:`peridax._influence.INFLUENCES`, or polynomial coefficients of ``J(q)``."""
+    if (isinstance(v, str) and v in INFLUENCES) or (v and numbers_list(v) is None):
         return None
-    return (
-        None
-        if v and numbers_list(v) is None
-        else "'constant', 'linear' or a list of polynomial coefficients [c0, c1, ...] of J(q)"
-    )
+    return ", ".join(map(repr, INFLUENCES)) + " or a list of polynomial coefficients [c0, c1, ...] of J(q)"
