@@ -1,0 +1,128 @@
+"""One registry per concept: every consumer (scene schema, Python API, CLI, run diagnostics) accepts exactly its names."""
+
+import argparse
+
+import jax.numpy as jnp
+import pytest
+
+import peridax as pdx
+from peridax import cli
+from peridax import scene as _scene
+from peridax._influence import INFLUENCES
+from peridax._potentials import POTENTIALS
+from peridax._stencil import QUADRATURES
+from peridax.calibration._targets import influence_of, potential_class
+from peridax.fracture._saves import SAVED, SAVED_FIELDS, SAVED_SERIES
+from peridax.scene import SceneError
+from peridax.scene import _fields as scene_fields
+
+SCENE = """
+name = "registry"
+quadrature = "partial_area"
+[material]
+potential = "exponential"
+fp0 = 1.0
+finf = 0.05
+influence = "linear"
+horizon = 0.25
+[grid]
+shape = [8, 8]
+boundary = "periodic"
+[time]
+duration = 1.0
+[outputs]
+fields = []
+diagnostics = []
+"""
+
+
+def _scene_with(old: str, new: str) -> dict:
+    """The filled data of ``SCENE`` with ``old`` replaced by ``new`` (raises :class:`SceneError` when refused)."""
+    assert old in SCENE, old
+    return _scene.parse(SCENE.replace(old, new, 1), "registry.toml").data
+
+
+def _refused(call, *args) -> str | None:
+    """The message of the ``ValueError`` / ``SceneError`` ``call(*args)`` raises, ``None`` when it accepts."""
+    try:
+        call(*args)
+    except (ValueError, SceneError) as e:
+        return str(e)
+    return None
+
+
+def _cli_choices(option: str) -> list[str]:
+    """The ``choices`` of ``option`` of ``peridax calibrate``."""
+    commands = next(a for a in cli._parser()._actions if isinstance(a, argparse._SubParsersAction))
+    return list(next(a.choices for a in commands.choices["calibrate"]._actions if option in a.option_strings))
+
+
+# registered names, plus names near them that no consumer may take (a case variant, an unknown family)
+POTENTIAL_NAMES = [*POTENTIALS, "Arctan", "gaussian"]
+INFLUENCE_NAMES = [*INFLUENCES, "Linear", "quadratic"]
+
+
+def test_the_cli_lists_exactly_the_registered_names():
+    assert sorted(_cli_choices("--potential")) == sorted(POTENTIALS)
+    assert sorted(_cli_choices("--influence")) == sorted(INFLUENCES)
+    assert list(_cli_choices("--quadrature")) == list(QUADRATURES)
+
+
+@pytest.mark.parametrize("name", POTENTIAL_NAMES)
+def test_scene_and_calibrate_accept_exactly_the_registered_potentials(name):
+    """Both refuse a name outside the registry naming every registered one; a scene's material is of that family."""
+    in_material = _refused(_scene_with, 'potential = "exponential"', f'potential = "{name}"')
+    by_calibrate = _refused(potential_class, name)
+    assert (in_material is None) == (by_calibrate is None) == (name in POTENTIALS)
+    if name in POTENTIALS:
+        data = _scene_with('potential = "exponential"', f'potential = "{name}"')
+        assert type(scene_fields.material(data).potential) is POTENTIALS[name] is potential_class(name)
+    else:
+        for message in (in_material, by_calibrate):
+            assert message is not None and all(repr(n) in message for n in POTENTIALS), message
+
+
+@pytest.mark.parametrize("name", INFLUENCE_NAMES)
+def test_scene_and_calibrate_accept_exactly_the_registered_influences(name):
+    in_material = _refused(_scene_with, 'influence = "linear"', f'influence = "{name}"')
+    by_calibrate = _refused(influence_of, name)
+    assert (in_material is None) == (by_calibrate is None) == (name in INFLUENCES)
+    if name in INFLUENCES:
+        data = _scene_with('influence = "linear"', f'influence = "{name}"')
+        assert type(scene_fields.material(data).influence) is INFLUENCES[name] is type(influence_of(name))
+    else:
+        for message in (in_material, by_calibrate):
+            assert message is not None and all(repr(n) in message for n in INFLUENCES), message
+
+
+@pytest.mark.parametrize("name", [*QUADRATURES, "midpoint"])
+def test_scene_and_model_accept_exactly_the_registered_quadratures(name):
+    material = pdx.Material(pdx.Exponential(1.0, 0.05), pdx.Linear(), horizon=0.25)
+    grid = pdx.Grid((8, 8), 1 / 8, "periodic")
+    in_scene = _refused(_scene_with, 'quadrature = "partial_area"', f'quadrature = "{name}"')
+    by_model = _refused(pdx.Model, material, grid, name)
+    assert (in_scene is None) == (by_model is None) == (name in QUADRATURES)
+    if name not in QUADRATURES:
+        for message in (in_scene, by_model):
+            assert message is not None and all(repr(q) in message for q in QUADRATURES), message
+
+
+def test_the_schema_allows_exactly_the_diagnostics_a_run_computes():
+    """``outputs.fields`` takes the field entries, ``outputs.diagnostics`` the scalar ones, and nothing else."""
+    assert set(SAVED) == set(SAVED_FIELDS) | set(SAVED_SERIES) and not set(SAVED_FIELDS) & set(SAVED_SERIES)
+    every = _scene_with("fields = []\ndiagnostics = []", f"fields = {list(SAVED_FIELDS)}\ndiagnostics = {list(SAVED_SERIES)}")
+    assert every["outputs"]["fields"] == list(SAVED_FIELDS) and every["outputs"]["diagnostics"] == list(SAVED_SERIES)
+    for key, wrong in (("fields", next(iter(SAVED_SERIES))), ("diagnostics", next(iter(SAVED_FIELDS))), ("fields", "strain")):
+        message = _refused(_scene_with, f"{key} = []", f'{key} = ["{wrong}"]')
+        allowed = SAVED_FIELDS if key == "fields" else SAVED_SERIES
+        assert message is not None and f"outputs.{key}" in message and all(repr(n) in message for n in allowed), message
+
+
+def test_saved_fields_are_fields_and_saved_series_are_scalars():
+    """What the CLI writes to ``/fields`` is ``(nx, ny)``, to ``/diagnostics`` one number per save."""
+    setup = _scene.parse(SCENE, "registry.toml").build()
+    u = 0.1 * jnp.sin(2 * jnp.pi * setup.model.grid.coordinates()[..., 0])
+    for name, f in SAVED_FIELDS.items():
+        assert f(setup.model, u).shape == setup.model.grid.shape, name
+    for name, f in SAVED_SERIES.items():
+        assert f(setup.model, u).shape == (), name
