@@ -15,7 +15,7 @@ FREE = ("fp0", "finf", "density", "horizon", "influence")
 
 def potential_class(potential) -> type[AbstractPotential]:
     if isinstance(potential, str):
-        return POTENTIALS[_checks.choice("potential", potential.lower(), tuple(POTENTIALS))]
+        return POTENTIALS[_checks.choice("potential", potential, tuple(POTENTIALS))]
     if isinstance(potential, type) and issubclass(potential, AbstractPotential) and potential is not AbstractPotential:
         return potential
     if isinstance(potential, AbstractPotential):
@@ -61,7 +61,7 @@ def influence_of(influence) -> AbstractInfluence:
     if influence is None:
         return Linear()
     if isinstance(influence, str):
-        return INFLUENCES[_checks.choice("influence", influence.lower(), tuple(INFLUENCES))]()
+        return INFLUENCES[_checks.choice("influence", influence, tuple(INFLUENCES))]()
     if not isinstance(influence, AbstractInfluence):
         raise TypeError(
             f"influence must be a peridax influence function (Constant, Linear, Polynomial, Bernstein) or its name, got {influence!r}"
