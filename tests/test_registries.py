@@ -1,6 +1,7 @@
 """One registry per concept: every consumer (scene schema, Python API, CLI, run diagnostics) accepts exactly its names."""
 
 import argparse
+import re
 
 import jax.numpy as jnp
 import pytest
@@ -126,3 +127,41 @@ def test_saved_fields_are_fields_and_saved_series_are_scalars():
         assert f(setup.model, u).shape == setup.model.grid.shape, name
     for name, f in SAVED_SERIES.items():
         assert f(setup.model, u).shape == (), name
+
+
+NOTCH_MODEL = (pdx.Material(pdx.Exponential(1.0, 0.05), pdx.Linear(), horizon=0.25), pdx.Grid((8, 8), 1 / 8, "periodic"))
+# Inside the body [0, 1]^2 only for t in (0.5, 0.505) of its one segment: between samples at t = k / 64.
+LONG_NOTCH = [[-100.0, 0.5], [100.0, 0.5]]
+
+
+def _notched_model(line: list):
+    return pdx.Model(*NOTCH_MODEL, "partial_area", notch=line)
+
+
+def _notched_scene(line: list) -> dict:
+    return _scene_with('name = "registry"', f'name = "registry"\nnotch = [{line}]')
+
+
+def test_a_notch_the_model_cuts_is_a_notch_the_scene_takes():
+    assert bool(jnp.any(~_notched_model(LONG_NOTCH).bonds.intact))
+    assert _notched_scene(LONG_NOTCH)["notch"] == [LONG_NOTCH]
+
+
+@pytest.mark.parametrize(
+    "line",
+    [[[0.1, 0.5]], [[0.1, 0.5], [0.1, 0.5], [0.6, 0.5]], [[0.1, 0.5], [float("nan"), 0.5]], [[2.0, 0.5], [3.0, 0.5]]],
+    ids=["one point", "repeated vertex", "nan", "outside"],
+)
+def test_scene_and_model_refuse_a_bad_notch_with_one_message(line):
+    """The one polyline parser: the Model's message on its ``notch`` is the scene's on ``notch`` item 0 (or ``notch[0]``)."""
+    if any(c != c for p in line for c in p):  # TOML spells NaN nan
+        in_scene = _refused(
+            _scene.parse, SCENE.replace('name = "registry"', 'name = "registry"\nnotch = [[[0.1, 0.5], [nan, 0.5]]]'), "r"
+        )
+    else:
+        in_scene = _refused(_notched_scene, line)
+    by_model = _refused(_notched_model, line)
+    assert in_scene is not None and by_model is not None
+    said = re.fullmatch(r"notch must (.*); got .*", by_model)
+    assert said is not None, by_model
+    assert re.search(rf"notch(\[0\]: must| item 0 must) {re.escape(said.group(1))}\)?; got", in_scene), (in_scene, by_model)
