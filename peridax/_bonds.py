@@ -125,8 +125,8 @@ class Bonds(eqx.Module):
         self._exists = FrozenArray(body) if need else None
         self._collar = FrozenArray(~body) if grid.boundary == "dirichlet" else None
         cut = np.zeros((len(offsets),) + grid.shape, dtype=bool)
-        for points in cuts:
-            cut |= cut_bonds(grid, offsets, points, name)
+        for i, points in enumerate(cuts):
+            cut |= cut_bonds(grid, offsets, points, f"{name}[{i}]" if len(cuts) > 1 else name)
         self.intact = jnp.asarray(~cut) if cuts else None
 
     @property

@@ -34,6 +34,7 @@ from . import _checks
 from ._bonds import Bonds
 from ._grid import Grid
 from ._material import Material
+from ._segments import polylines
 from ._stencil import COMPATIBLE_SUFFIX, QUADRATURES, build_stencil
 
 Polyline = ArrayLike | Sequence[Sequence[float]]  # points (x, y) in m: an (n, 2) array or nested lists
@@ -87,7 +88,7 @@ class Model(eqx.Module):
             raise ValueError(f"horizon must be smaller than the body's extent {min(grid.extent):g}; got {eps:g}")
         stencil = build_stencil(eps / h, quadrature, radius=stencil_radius)
         self.material, self.grid, self.quadrature = material, grid, quadrature
-        self.bonds = Bonds(grid, stencil.offsets, () if notch is None else _polylines(notch))
+        self.bonds = Bonds(grid, stencil.offsets, () if notch is None else polylines(notch, "notch"))
         self.area = jnp.asarray(stencil.area, dtype=jnp.result_type(float))
         if _checks.is_concrete(material) and not float(jnp.sum(self.weights)) > 0:
             raise ValueError(
@@ -275,10 +276,3 @@ def _symbol(model: Model, k: Array) -> Array:
     phase = k @ oh.T
     coef = 4.0 * model.weights / jnp.asarray(model.bond_length)
     return jnp.sum(coef * 2.0 * jnp.sin(0.5 * phase) ** 2, axis=-1)
-
-
-def _polylines(notch) -> list[np.ndarray]:
-    """One polyline ``(n, 2)`` as ``[notch]``; a list of polylines (of any lengths) as a list; points as float arrays."""
-    first = notch[0] if len(notch) else None
-    several = isinstance(notch, (list, tuple)) and first is not None and np.ndim(first) == 2
-    return [np.asarray(p, dtype=np.float64) for p in (notch if several else [notch])]

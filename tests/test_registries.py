@@ -164,4 +164,6 @@ def test_scene_and_model_refuse_a_bad_notch_with_one_message(line):
     assert in_scene is not None and by_model is not None
     said = re.fullmatch(r"notch must (.*); got .*", by_model)
     assert said is not None, by_model
-    assert re.search(rf"notch(\[0\]: must| item 0 must) {re.escape(said.group(1))}\)?; got", in_scene), (in_scene, by_model)
+    assert re.search(
+        rf"(notch\[0\]: must|notch: must be a list of .* \(item 0 must) {re.escape(said.group(1))}\)?; got", in_scene
+    ), (in_scene, by_model)

@@ -68,7 +68,7 @@ EDITS = [
     ("shape = [24, 24]", "shap = [24, 24]", "grid.shap", "did you mean 'shape'"),
     ("[outputs]", "[outptus]", "outptus", "did you mean 'outputs'"),
     (POINTS, "points = [[1.5, 0.5], [2.0, 0.5]]", "initial.cracks[0].points", "inside the body"),
-    (POINTS, "points = [[0.1, 0.5]]", "initial.cracks[0].points", "at least 2 points"),
+    (POINTS, "points = [[0.1, 0.5]]", "initial.cracks[0].points", "n >= 2 vertices [x, y]"),
     (POINTS, "points = [[0.1, 0.5], [0.1, 0.5]]", "initial.cracks[0].points", "zero length"),
     ("jump = 0.1", "jump = 0.1\nopening = 0.1", "initial.cracks[0].opening", "unknown key"),
     ('boundary = "dirichlet"', 'boundary = "periodic"', "loading.collar", "needs grid.boundary = 'dirichlet'"),

@@ -21,6 +21,7 @@ from jaxtyping import Array, ArrayLike, Float
 from .. import _checks
 from .._grid import Grid
 from .._segments import polyline as _polyline
+from .._segments import vertex_problem
 
 
 def subtended_angle(x: Float[ArrayLike, "... 2"], points: ArrayLike) -> Float[Array, "..."]:  # noqa: UP037 (a jaxtyping shape string, not a quoted annotation)
@@ -45,10 +46,9 @@ def crack_opening(grid: Grid, points: ArrayLike, jump: float | Array) -> Float[A
         raise TypeError(f"grid must be a peridax.Grid, got {type(grid).__name__}")
     _checks.finite("jump", jump)
     p = _polyline(points)
-    lx, ly = grid.extent
-    inside = (p[:, 0] >= 0) & (p[:, 0] <= lx) & (p[:, 1] >= 0) & (p[:, 1] <= ly)
-    if not inside.any():
-        raise ValueError(f"points must put part of the crack inside the body [0, {lx:g}] x [0, {ly:g}]")
+    problem = vertex_problem(p, grid.extent)
+    if problem is not None:
+        raise ValueError(f"points must {problem}; got {p.tolist()}")
     return jnp.asarray(jump) * subtended_angle(grid.coordinates(), p) / (2.0 * np.pi)
 
 

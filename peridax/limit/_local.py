@@ -29,6 +29,7 @@ from .._bonds import Bonds
 from .._grid import Grid
 from .._material import Material
 from .._model import Model
+from .._segments import polylines
 from ..integrate._solution import Solution, report
 from ..integrate._stepper import Limits, check_save, solve
 from ..integrate._terms import FieldTerm
@@ -63,7 +64,7 @@ class LocalModel(eqx.Module):
         if not isinstance(grid, Grid):
             raise TypeError(f"grid must be a peridax.Grid, got {type(grid).__name__}")
         self.shear_modulus, self.density, self.grid = material.shear_modulus, material.density, grid
-        self.bonds = Bonds(grid, np.asarray(_DIRECTIONS), _polylines(crack), name="crack")
+        self.bonds = Bonds(grid, np.asarray(_DIRECTIONS), [] if crack is None else polylines(crack, "crack"), name="crack")
 
     def _sum(self, u: Array, link, *, energy: bool) -> Array:
         """``sum_d link(u_j - u_i) * factors`` over the four links of each node of ``D`` (the bond layer's sum)."""
@@ -246,19 +247,3 @@ def eigenmode_solution(
     w = model.angular_frequency(wave_vector(model.grid, mode))
     w = w if dt is None else verlet_frequency(w, dt)
     return jnp.cos(w * jnp.asarray(t))[..., None, None] * standing_wave(model.grid, mode, amplitude)
-
-
-# -- cracks --------------------------------------------------------------------
-
-
-def _polylines(crack) -> list[np.ndarray]:
-    if crack is None:
-        return []
-    lines = [crack] if np.ndim(np.asarray(crack[0], dtype=float)) == 1 else list(crack)
-    out = []
-    for i, line in enumerate(lines):
-        p = np.asarray(line, dtype=float)
-        if p.ndim != 2 or p.shape[1] != 2 or p.shape[0] < 2 or not np.all(np.isfinite(p)):
-            raise ValueError(f"crack[{i}] must be a finite polyline of shape (n >= 2, 2), got shape {p.shape}")
-        out.append(p)
-    return out

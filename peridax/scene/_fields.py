@@ -29,7 +29,7 @@ from jaxtyping import Array
 from .._grid import Grid
 from .._influence import INFLUENCES, AbstractInfluence, Polynomial
 from .._material import Material
-from .._potentials import POTENTIALS
+from .._potentials import POTENTIALS, AbstractPotential
 from ..calibration._calibrate import calibrate
 from ..fracture._cracks import crack_opening, subtended_angle
 
@@ -72,10 +72,10 @@ def material(s: dict) -> Material:
     """The scene's :class:`Material`: from ``[material]``, or by :func:`peridax.calibrate` from ``[calibration]`` (continuum)."""
     if "material" in s:
         m = s["material"]
-        J = influence(m["influence"])
+        family: Callable[..., AbstractPotential] = POTENTIALS[m["potential"]]  # a concrete family of the registry
         return Material(
-            potential=POTENTIALS[m["potential"]](fp0=m["fp0"], finf=m["finf"]),
-            influence=J,
+            potential=family(fp0=m["fp0"], finf=m["finf"]),
+            influence=influence(m["influence"]),
             horizon=m["horizon"],
             density=m["density"],
         )

@@ -19,6 +19,7 @@ import numpy as np
 
 from .._grid import MIN_NODES
 from .._potentials import POTENTIALS
+from .._segments import body_problem, vertex_problem
 from .._stencil import QUADRATURES
 from .._units import unit
 from .._units import with_unit as _u
@@ -286,16 +287,11 @@ def _cross_checks(s: dict, errors: list) -> None:
     if eps >= min(lx, ly):
         errors.append((where, f"must be smaller than the body's size {min(lx, ly):g} {unit('size')}; got {eps:g}"))
     for i, crack in enumerate(s.get("initial", {}).get("cracks", [])):
-        if not any(0 <= x <= lx and 0 <= y <= ly for x, y in crack["points"]):
-            errors.append(
-                (
-                    f"initial.cracks[{i}].points",
-                    f"must put at least one vertex inside the body [0, {lx:g}] x [0, {ly:g}]; got {crack['points']}",
-                )
-            )
+        if problem := vertex_problem(crack["points"], (lx, ly)):
+            errors.append((f"initial.cracks[{i}].points", f"must {problem}; got {_show(crack['points'])}"))
     for i, line in enumerate(s["notch"]):
-        if not _crosses_box(line, lx, ly):
-            errors.append((f"notch[{i}]", f"must cross the body [0, {lx:g}] x [0, {ly:g}]; got {line}"))
+        if problem := body_problem(line, (lx, ly)):
+            errors.append((f"notch[{i}]", f"must {problem}; got {_show(line)}"))
     loading = s.get("loading", {})
     if "collar" in loading and s["grid"]["boundary"] != "dirichlet":
         errors.append(("loading.collar", f"needs grid.boundary = 'dirichlet'; got {s['grid']['boundary']!r}"))
@@ -328,13 +324,6 @@ def _check_mask_file(s: dict, base: Path | None, errors: list) -> None:
                 f"must hold a boolean array of shape grid.shape = {tuple(s['grid']['shape'])}; {path} holds {dtype} {tuple(shape)}",
             )
         )
-
-
-def _crosses_box(points: list, lx: float, ly: float) -> bool:
-    """Whether a polyline has a point strictly inside ``(0, lx) x (0, ly)`` (65 samples per segment)."""
-    p, t = np.asarray(points, dtype=float), np.linspace(0.0, 1.0, 65)[:, None, None]
-    x, y = np.moveaxis(p[:-1] + t * (p[1:] - p[:-1]), -1, 0)
-    return bool(np.any((0 < x) & (x < lx) & (0 < y) & (y < ly)))
 
 
 def _show(v: Any) -> str:

@@ -8,6 +8,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from .._influence import INFLUENCES
+from .._segments import polyline_problem
 
 REQUIRED = object()
 OPTIONAL = None  # a key without a default: absent from the filled scene when not given
@@ -94,24 +95,18 @@ def numbers_list(v):
 
 
 def polyline(v):
-    ok = (
-        isinstance(v, list)
-        and len(v) >= 2
-        and all(isinstance(p, list) and len(p) == 2 and all(is_number(c) and math.isfinite(c) for c in p) for p in v)
-    )
-    if not ok:
-        return "a list of at least 2 points [x, y] (m)"
-    if any(a == b for a, b in zip(v[:-1], v[1:])):
-        return "points without repeats (a segment of zero length)"
-    return None
+    """A polyline as :func:`peridax._segments.polyline_problem` says (the one parser of notches and pre-cracks)."""
+    if isinstance(v, list) and any(isinstance(p, list) and any(isinstance(c, bool) for c in p) for p in v):
+        return polyline_problem([])  # true / false are no coordinates
+    return polyline_problem(v)
 
 
 def list_of(item: Callable[[Any], str | None], what: str):
     def check(v):
         if not isinstance(v, list):
             return f"a list of {what}"
-        wrong = next((w for w in map(item, v) if w), None)
-        return None if wrong is None else f"a list of {what} (each {wrong})"
+        wrong = next(((i, w) for i, w in enumerate(map(item, v)) if w), None)
+        return None if wrong is None else f"a list of {what} (item {wrong[0]} must be {wrong[1]})"
 
     return check
 
