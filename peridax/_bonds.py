@@ -9,7 +9,7 @@ displacement); masks are 0/1 (``bool`` on the host, the caller's dtype in a kern
 * ``Bonds(grid, offsets, cuts=(), name="notch")``: ``offsets`` ``(K, 2)`` ints; ``cuts`` a sequence
   of polylines ``(n, 2)`` (m); bonds crossing one are removed (:func:`peridax._segments.cut_bonds`,
   the one crossing rule; ``name`` is the argument its errors name).
-  Refuses a grid whose working set exceeds the machine's memory (:func:`check_memory`).
+  Refuses a grid whose working set exceeds the machine's memory (:func:`peridax._memory.check_model_memory`).
 * ``intact``: ``None`` (no cut) or a bool ``(K, nx, ny)`` array, a pytree leaf (passed at
   run time, stacked by ``vmap``-ped sweeps), not a compile-time constant.
 * ``padded(u, collar)``: ``(nx, ny) -> (px, py)``: periodic wrap, zeros past a free edge, the
@@ -31,7 +31,6 @@ displacement); masks are 0/1 (``bool`` on the host, the caller's dtype in a kern
 
 from __future__ import annotations
 
-import os
 from collections.abc import Sequence
 from typing import Literal, TypeVar
 
@@ -42,6 +41,7 @@ import numpy as np
 from jaxtyping import Array, ArrayLike, Bool
 
 from ._grid import FrozenArray, Grid
+from ._memory import check_model_memory
 from ._segments import cut_bonds
 
 _Field = TypeVar("_Field", Array, np.ndarray)  # a padded field, jax or numpy: its slices are the same kind
@@ -51,56 +51,11 @@ _Field = TypeVar("_Field", Array, np.ndarray)  # a padded field, jax or numpy: i
 # fewer passes over the grid pay at 2048² (32: 1.1-1.3x against 16, and no slower at 512²).
 _GROUP = 16
 _GROUP_FLOAT32 = 32
-# float64 fields of the padded grid a run holds at once (u, v, force, padded field, temporaries).
-_FIELDS = 8
 
 
 def group_size(dtype) -> int:
     """Offsets per fused pass of :meth:`Bonds.sum` for fields of ``dtype``: ``_GROUP_FLOAT32`` up to 4 bytes, else ``_GROUP``."""
     return _GROUP_FLOAT32 if np.dtype(dtype).itemsize <= 4 else _GROUP
-
-
-def host_memory(kind: str = "MemTotal") -> int | None:
-    """The host's ``kind`` memory in bytes: ``"MemTotal"`` (physical) or ``"MemAvailable"``.
-
-    From ``/proc/meminfo``, else ``os.sysconf`` (``SC_PHYS_PAGES`` / ``SC_AVPHYS_PAGES``); ``None`` if unknown.
-    """
-    try:
-        with open("/proc/meminfo") as f:
-            for line in f:
-                if line.startswith(f"{kind}:"):
-                    return int(line.split()[1]) * 1024
-    except OSError:
-        pass
-    try:
-        pages = "SC_PHYS_PAGES" if kind == "MemTotal" else "SC_AVPHYS_PAGES"
-        return os.sysconf("SC_PAGE_SIZE") * os.sysconf(pages)
-    except (AttributeError, ValueError, OSError):
-        return None
-
-
-def machine_memory() -> int | None:
-    """Total physical memory of this machine in bytes, ``None`` if unknown."""
-    return host_memory("MemTotal")
-
-
-def memory_estimate(grid: Grid, count: int, pad: int, *, cut: bool) -> int:
-    """Bytes a model on ``grid`` needs at least: ``_FIELDS`` float64 padded fields, 3 bool masks,
-    and with a notch its ``(K, nx, ny)`` bool field plus float64 coordinates while cutting."""
-    nx, ny = grid.shape
-    padded = (nx + 2 * pad) * (ny + 2 * pad)
-    return padded * (8 * _FIELDS + 3) + (count * nx * ny + 16 * nx * ny if cut else 0)
-
-
-def check_memory(grid: Grid, count: int, pad: int, *, cut: bool, memory: int | None = None) -> None:
-    """Refuse, before allocating, a grid whose :func:`memory_estimate` exceeds ``memory`` (default: the machine's)."""
-    memory = machine_memory() if memory is None else memory
-    need = memory_estimate(grid, count, pad, cut=cut)
-    if memory is not None and need > memory:
-        raise ValueError(
-            f"grid shape {grid.shape} needs about {need / 2**30:.4g} GiB for a model with {count} offsets "
-            f"(pad {pad}), more than this machine's memory {memory / 2**30:.4g} GiB; use a coarser grid (fewer nodes)"
-        )
 
 
 class Bonds(eqx.Module):
@@ -116,7 +71,7 @@ class Bonds(eqx.Module):
     def __init__(self, grid: Grid, offsets: ArrayLike, cuts: Sequence[ArrayLike] = (), *, name: str = "notch"):
         offsets = np.asarray(offsets)
         pad = int(np.abs(offsets).max())
-        check_memory(grid, len(offsets), pad, cut=bool(cuts))
+        check_model_memory(grid, len(offsets), pad, cut=bool(cuts))
         self.grid, self._offsets = grid, FrozenArray(offsets)
         wrap: Literal["wrap", "constant"] = "wrap" if grid.boundary == "periodic" else "constant"
         body = np.pad(grid.mask, pad, mode=wrap)

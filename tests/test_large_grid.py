@@ -5,8 +5,8 @@ import jax.numpy as jnp
 import pytest
 
 import peridax as pdx
-from peridax._bonds import host_memory
-from peridax.integrate import _memory
+from peridax import _memory
+from peridax._memory import host_memory
 from peridax.integrate import _simulate as simulate_module
 
 
@@ -47,7 +47,7 @@ def never_compiled(monkeypatch):
 
 def _refusal(n_saves: int, fields: int, n: int = 2048, itemsize: int = 4) -> str:
     need = _memory.run_memory(pdx.Grid((n, n), 1 / n, "periodic"), itemsize, n_saves, fields)
-    return f"needs about {need / 2**30:.4g} GiB (the state u, v is {2 * n * n * itemsize / 2**30:.4g} GiB)"
+    return f"needs about {need / 2**30:.4g} GiB (the state u, v is {_memory.size_text(2 * n * n * itemsize)})"
 
 
 def test_simulate_that_would_not_fit_is_refused_before_compiling(never_compiled):
@@ -72,5 +72,5 @@ def test_decomposed_run_that_would_not_fit_is_refused():
 
 def test_a_run_that_fits_is_not_refused():
     _memory.check_run_memory(pdx.Grid((4096, 4096), 1 / 4096, "periodic"), 4, 1, 2, memory=2 * 2**30)
-    with pytest.raises(ValueError, match=r"needs about 0.9375 GiB .* more than the memory given 0.5 GiB"):
+    with pytest.raises(ValueError, match=r"needs about 960 MiB .* more than the memory given 512 MiB; use a larger save_every"):
         _memory.check_run_memory(pdx.Grid((4096, 4096), 1 / 4096, "periodic"), 4, 1, 2, memory=2**29)

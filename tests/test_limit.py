@@ -280,7 +280,9 @@ def test_bad_input(grid16, model16, field16):
         pdx.horizon_sweep(mat, grid16, [], *field16, dt=1e-3, steps=2)
     with pytest.raises(ValueError, match=r"horizons\[1\] = 1 must lie in \[spacing, body size\)"):
         pdx.horizon_sweep(mat, grid16, [0.1, 1.0], *field16, dt=1e-3, steps=2)
-    with pytest.raises(ValueError, match="MiB allowed"):
+    with pytest.raises(
+        ValueError, match=r"the sweep needs about .* per device \(8 runs: .*\), more than memory_limit = 1 MiB; use fewer runs"
+    ):
         pdx.batch.sweep([model16] * 8, *field16, dt=1e-3, steps=1000, memory_limit=2**20)
     with pytest.raises(ValueError, match="between 1 and the 1 visible devices"):
         pdx.batch.sweep([model16], *field16, dt=1e-3, steps=2, devices=2)

@@ -241,15 +241,15 @@ def test_huge_grid_is_refused_before_allocating():
 
 def test_memory_check_refuses_exactly_past_the_estimate():
     """The refusal threshold is the estimate itself: refused at one byte less, accepted at it."""
-    from peridax import _bonds
+    from peridax import _memory
 
     grid = pdx.Grid((30, 20), 0.1)
-    need = _bonds.memory_estimate(grid, 28, 3, cut=True)
-    assert need == (36 * 26) * (8 * _bonds._FIELDS + 3) + 28 * 600 + 16 * 600
-    _bonds.check_memory(grid, 28, 3, cut=True, memory=need)
-    with pytest.raises(ValueError, match=r"grid shape \(30, 20\)"):
-        _bonds.check_memory(grid, 28, 3, cut=True, memory=need - 1)
-    assert _bonds.machine_memory() > 0
+    need = _memory.model_memory(grid, 28, 3, cut=True)
+    assert need == (36 * 26) * (8 * _memory.MODEL_FIELDS + 3) + 28 * 600 + 16 * 600
+    _memory.check_model_memory(grid, 28, 3, cut=True, memory=need)
+    with pytest.raises(ValueError, match=r"grid shape \(30, 20\) .* more than the memory given .*; use a coarser grid"):
+        _memory.check_model_memory(grid, 28, 3, cut=True, memory=need - 1)
+    assert _memory.host_memory("MemTotal") > 0
 
 
 def test_notch_is_an_array_leaf_stacked_by_vmap():

@@ -167,3 +167,22 @@ def test_scene_and_model_refuse_a_bad_notch_with_one_message(line):
     assert re.search(
         rf"(notch\[0\]: must|notch: must be a list of .* \(item 0 must) {re.escape(said.group(1))}\)?; got", in_scene
     ), (in_scene, by_model)
+
+
+def test_every_memory_check_refuses_just_past_its_estimate_in_one_wording():
+    """Model, run and sweep: accepted at the estimate, refused one byte below it, each saying what, how much and what to do."""
+    from peridax import _memory
+    from peridax.batch._memory import check_sweep_memory, sweep_memory
+
+    model = _notched_model(LONG_NOTCH)
+    grid, k, pad = model.grid, len(model.offsets), model.pad
+    checks = [
+        (_memory.model_memory(grid, k, pad, cut=True), lambda m: _memory.check_model_memory(grid, k, pad, cut=True, memory=m)),
+        (_memory.run_memory(grid, 8, 10, 2), lambda m: _memory.check_run_memory(grid, 8, 10, 2, memory=m)),
+        (sweep_memory(model, 4, steps=20).total, lambda m: check_sweep_memory(model, 4, steps=20, memory=m)),
+    ]
+    for need, check in checks:
+        check(need)
+        message = _refused(check, need - 1)
+        assert message is not None
+        assert re.fullmatch(rf".+ needs about {re.escape(_memory.size_text(need))}.*, more than .+ MiB; use .+", message), message

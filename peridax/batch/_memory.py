@@ -1,4 +1,4 @@
-"""Predicted device memory of a batched run, and the refusal of a batch that would not fit."""
+"""Predicted device memory of a batched run, and the refusal of a batch that would not fit (:mod:`peridax._memory`'s style)."""
 
 from __future__ import annotations
 
@@ -8,7 +8,7 @@ from typing import Any, NamedTuple
 import jax
 import jax.numpy as jnp
 
-from .. import _bonds
+from .. import _bonds, _memory
 from .._model import Model
 from ..integrate._stepper import Save, check_save
 from . import _sharding
@@ -149,11 +149,35 @@ def _save_bytes(save: Save, field: jax.ShapeDtypeStruct) -> int:
     return scalar * (1 if save == "norm" else 0) + fields + energies
 
 
-def check_memory(need: MemoryEstimate, limit, device, per_device):
-    limit = _sharding.available_memory(device) if limit is None else limit
-    if limit is not None and need.total > limit:
-        raise ValueError(
-            f"the sweep needs about {need.total / 2**20:.1f} MiB per device ({per_device} runs: state "
-            f"{need.state / 2**20:.1f}, temporaries {need.temporaries / 2**20:.1f}, saves {need.saves / 2**20:.1f} MiB), "
-            f"more than the {limit / 2**20:.1f} MiB allowed; use fewer runs, more devices, save='norm' or a larger save_every"
-        )
+def check_sweep_memory(
+    model: Model,
+    batch: int = 1,
+    *,
+    steps: int,
+    save_every: int = 1,
+    save: Save = "u",
+    dtype: Any = None,
+    chunk: int | None = None,
+    irreversible: bool = False,
+    memory: int | None = None,
+    device: Any = None,
+) -> MemoryEstimate:
+    """Refuse ``batch`` runs per device whose :func:`sweep_memory` exceeds ``memory`` (bytes); return the estimate.
+
+    ``memory``: the sweep's ``memory_limit`` (default: what ``device``, else the default device, has available).
+    """
+    need = sweep_memory(
+        model, batch, steps=steps, save_every=save_every, save=save, dtype=dtype, chunk=chunk, irreversible=irreversible
+    )
+    given = memory is not None
+    memory = _sharding.available_memory(device or jax.local_devices()[0]) if not given else memory
+    parts = ", ".join(f"{k} {_memory.size_text(getattr(need, k))}" for k in ("state", "temporaries", "saves"))
+    _memory.check_memory(
+        need.total,
+        memory,
+        what="the sweep",
+        detail=f" per device ({batch} runs: {parts})",
+        where="memory_limit =" if given else "what the device has available,",
+        remedy="use fewer runs, more devices, save='norm' or a larger save_every",
+    )
+    return need

@@ -35,11 +35,10 @@ from jax.sharding import Mesh, NamedSharding, PartitionSpec
 from jaxtyping import Array
 
 from .. import _checks, _compile
-from .._bonds import host_memory
 from .._grid import Grid
+from .._memory import check_run_memory, host_memory
 from .._model import Model
 from ..integrate import _simulate as _integrate
-from ..integrate._memory import check_run_memory
 from ..integrate._solution import CHECKS, Solution, report
 from ..integrate._stepper import Health, Rigid, solve
 from ..integrate._terms import FieldTerm

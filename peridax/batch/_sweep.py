@@ -38,7 +38,7 @@ from ..integrate import _simulate as _integrate
 from ..integrate._solution import Solution, report
 from ..integrate._stepper import Limits, Save, check_save
 from . import _sharding
-from ._memory import auto_chunk, check_memory, sweep_memory, xla_bytes
+from ._memory import auto_chunk, check_sweep_memory, xla_bytes
 
 
 def stack_models(models: Sequence[Model]) -> Model:
@@ -226,10 +226,18 @@ def _prepare(
         chunk = auto_chunk(first, per_device, dtype, devices[0].platform)
     chunk = min(_checks.integer("chunk", chunk, minimum=1), per_device)
     irreversible = run.history0 is not None
-    need = sweep_memory(
-        stacked, per_device, steps=steps, save_every=save_every, save=save, dtype=dtype, chunk=chunk, irreversible=irreversible
+    check_sweep_memory(  # before the batched fields are allocated
+        stacked,
+        per_device,
+        steps=steps,
+        save_every=save_every,
+        save=save,
+        dtype=dtype,
+        chunk=chunk,
+        irreversible=irreversible,
+        memory=memory_limit,
+        device=devices[0],
     )
-    check_memory(need, memory_limit, devices[0], per_device)  # before the batched fields are allocated
     u0, v0 = (_batched(name, x, batch, grid.shape, dtype) for name, x in (("u0", u0), ("v0", v0)))
     dt = jnp.broadcast_to(jnp.asarray(dt, dtype), (batch,))
     if not allow_unstable:

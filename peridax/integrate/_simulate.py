@@ -18,9 +18,9 @@ import jax.numpy as jnp
 from jaxtyping import Array, ArrayLike, Float
 
 from .. import _checks, _compile
+from .._memory import check_run_memory
 from .._model import Model
 from . import _reversible
-from ._memory import check_run_memory
 from ._solution import CHECKS, RunError, Solution, report
 from ._stepper import MAX_ENERGY_RESIDUAL, Limits, Rigid, check_save, solve
 from ._terms import ModelTerm

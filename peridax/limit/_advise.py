@@ -20,7 +20,7 @@ import equinox as eqx
 import jax.numpy as jnp
 import numpy as np
 
-from .. import _bonds
+from .. import _memory
 from .. import scene as _scene
 from .._stencil import QUADRATURES
 from ..batch._memory import sweep_memory
@@ -163,7 +163,7 @@ def _check_targets(targets, pilot: bool) -> dict:
 
 
 def _check_budget(budget) -> dict:
-    limits = {"seconds": 3600.0, "memory": float(_bonds.host_memory() or 2**40)}
+    limits = {"seconds": 3600.0, "memory": float(_memory.host_memory() or 2**40)}
     for key, value in dict(budget or {}).items():
         if key not in limits:
             raise ValueError(f"unknown budget {key!r}; supported: seconds (wall time, s), memory (bytes)")
