@@ -186,3 +186,17 @@ def test_every_memory_check_refuses_just_past_its_estimate_in_one_wording():
         message = _refused(check, need - 1)
         assert message is not None
         assert re.fullmatch(rf".+ needs about {re.escape(_memory.size_text(need))}.*, more than .+ MiB; use .+", message), message
+
+
+def test_save_kinds_and_their_fields_are_one_table():
+    """The save kinds simulate takes are the table's keys; the sweep's estimate keeps that many (nx, ny) fields per save."""
+    from peridax.batch._memory import sweep_memory
+    from peridax.batch._sharding import DECOMPOSED_SAVES
+    from peridax.integrate._stepper import FIELDS_PER_SAVE, SAVES
+
+    assert SAVES == tuple(FIELDS_PER_SAVE) and set(DECOMPOSED_SAVES) <= set(SAVES)
+    model = _notched_model(LONG_NOTCH)
+    field = model.grid.shape[0] * model.grid.shape[1] * 8
+    saves = {kind: sweep_memory(model, 1, steps=10, save=kind, dtype=jnp.float64).saves for kind in ("u", "uv", "norm")}
+    assert saves["uv"] - saves["u"] == 11 * field * (FIELDS_PER_SAVE["uv"] - FIELDS_PER_SAVE["u"])
+    assert saves["u"] - saves["norm"] == 11 * (field * FIELDS_PER_SAVE["u"] - 8)  # a norm save is one float64

@@ -10,7 +10,7 @@ import jax.numpy as jnp
 
 from .. import _bonds, _memory
 from .._model import Model
-from ..integrate._stepper import Save, check_save
+from ..integrate._stepper import FIELDS_PER_SAVE, Save, check_save
 from . import _sharding
 
 
@@ -144,7 +144,7 @@ def _save_bytes(save: Save, field: jax.ShapeDtypeStruct) -> int:
     scalar = field.dtype.itemsize
     if callable(save):
         return sum(x.size * x.dtype.itemsize for x in jax.tree.leaves(jax.eval_shape(save, field, field)))
-    fields = {"state": 2, "uv": 2, "u": 1}.get(save, 0) * field.size * scalar
+    fields = FIELDS_PER_SAVE[save] * field.size * scalar
     energies = 6 * scalar if save in ("state", "energies") else 0
     return scalar * (1 if save == "norm" else 0) + fields + energies
 

@@ -40,7 +40,7 @@ from .._memory import check_run_memory, host_memory
 from .._model import Model
 from ..integrate import _simulate as _integrate
 from ..integrate._solution import CHECKS, Solution, report
-from ..integrate._stepper import Health, Rigid, solve
+from ..integrate._stepper import FIELDS_PER_SAVE, Health, Rigid, solve
 from ..integrate._terms import FieldTerm
 
 
@@ -183,7 +183,7 @@ def simulate_decomposed(
         model, u0, v0, dt=dt, steps=steps, save_every=save_every, options=options, path="simulate_decomposed"
     )
     # the whole result lands on every process (gather): the run's memory as one device's
-    check_run_memory(grid, run.u0.dtype.itemsize, run.n_saves, {"u": 1, "uv": 2, "norm": 0}[save])
+    check_run_memory(grid, run.u0.dtype.itemsize, run.n_saves, FIELDS_PER_SAVE[save])
     slab = _slab_model(model, nx // n)
     mesh = Mesh(np.asarray(devices), ("x",))
     fields = NamedSharding(mesh, PartitionSpec("x", None))

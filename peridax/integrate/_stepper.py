@@ -45,7 +45,9 @@ from .. import _checks
 from . import _reversible
 from ._solution import Solution, initial_input, put_in
 
-SAVES = ("state", "energies", "u", "uv", "norm")
+# the save kinds, and the (nx, ny) fields each save of that kind keeps (the memory estimates read it)
+FIELDS_PER_SAVE = {"state": 2, "energies": 0, "u": 1, "uv": 2, "norm": 0}
+SAVES = tuple(FIELDS_PER_SAVE)
 Save = str | Callable[[Array, Array], Any]
 
 
