@@ -9,6 +9,7 @@ import pytest
 import peridax as pdx
 from peridax import cli
 from peridax import scene as _scene
+from peridax._grid import BOUNDARIES
 from peridax._influence import INFLUENCES
 from peridax._potentials import POTENTIALS
 from peridax._stencil import QUADRATURES
@@ -200,3 +201,13 @@ def test_save_kinds_and_their_fields_are_one_table():
     saves = {kind: sweep_memory(model, 1, steps=10, save=kind, dtype=jnp.float64).saves for kind in ("u", "uv", "norm")}
     assert saves["uv"] - saves["u"] == 11 * field * (FIELDS_PER_SAVE["uv"] - FIELDS_PER_SAVE["u"])
     assert saves["u"] - saves["norm"] == 11 * (field * FIELDS_PER_SAVE["u"] - 8)  # a norm save is one float64
+
+
+@pytest.mark.parametrize("name", [*BOUNDARIES, "clamped"])
+def test_scene_and_grid_accept_exactly_the_registered_boundaries(name):
+    in_scene = _refused(_scene_with, 'boundary = "periodic"', f'boundary = "{name}"')
+    by_grid = _refused(pdx.Grid, (8, 8), 1 / 8, name)
+    assert (in_scene is None) == (by_grid is None) == (name in BOUNDARIES)
+    if name not in BOUNDARIES:
+        for message in (in_scene, by_grid):
+            assert message is not None and all(repr(b) in message for b in BOUNDARIES), message

@@ -17,7 +17,7 @@ from typing import Any
 
 import numpy as np
 
-from .._grid import MIN_NODES
+from .._grid import BOUNDARIES, MIN_NODES
 from .._potentials import POTENTIALS
 from .._segments import body_problem, vertex_problem
 from .._stencil import QUADRATURES
@@ -118,7 +118,7 @@ SCHEMA = Table(
                 "size": Key(
                     pair(positive, "numbers > 0"), _u("side lengths (Lx, Ly); spacing = size / shape", "size"), [1.0, 1.0]
                 ),
-                "boundary": Key(choice("periodic", "dirichlet", "free"), "boundary kind"),
+                "boundary": Key(choice(*BOUNDARIES), "boundary kind"),
             },
         ),
         "initial": Table(
