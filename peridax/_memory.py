@@ -11,7 +11,8 @@ One estimate per thing, in bytes, each with its check of the same style,
   batch layer: it reads the save kinds and the chunking of sweeps).
 
 Where the memory is: :func:`host_memory` (this machine's), :func:`device_memory` (the default
-device's limit, else this machine's). Sizes print in GiB from 1 GiB up, else in MiB (:func:`size_text`).
+device's limit, else this machine's), :func:`available_memory` (what a device has free, else what
+this machine has available). Sizes print in GiB from 1 GiB up, else in MiB (:func:`size_text`).
 """
 
 from __future__ import annotations
@@ -54,6 +55,16 @@ def device_memory() -> tuple[int | None, str]:
     if stats and "bytes_limit" in stats:
         return int(stats["bytes_limit"]), f"{device.device_kind}'s memory"
     return host_memory("MemTotal"), "this machine's memory"
+
+
+def available_memory(device) -> int | None:
+    """Bytes a run may use on ``device``: its reported limit, else the host's available memory."""
+    if getattr(device, "process_index", jax.process_index()) != jax.process_index():  # another host's device
+        device = jax.local_devices(backend=device.platform)[0]  # one like it here (memory_stats is local only)
+    stats = device.memory_stats() if hasattr(device, "memory_stats") else None
+    if stats and "bytes_limit" in stats:
+        return int(stats["bytes_limit"]) - int(stats.get("bytes_in_use", 0))
+    return host_memory("MemAvailable")
 
 
 def size_text(nbytes: float) -> str:

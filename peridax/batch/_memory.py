@@ -11,7 +11,6 @@ import jax.numpy as jnp
 from .. import _bonds, _memory
 from .._model import Model
 from ..integrate._stepper import FIELDS_PER_SAVE, Save, check_save
-from . import _sharding
 
 
 class MemoryEstimate(NamedTuple):
@@ -170,7 +169,7 @@ def check_sweep_memory(
         model, batch, steps=steps, save_every=save_every, save=save, dtype=dtype, chunk=chunk, irreversible=irreversible
     )
     given = memory is not None
-    memory = _sharding.available_memory(device or jax.local_devices()[0]) if not given else memory
+    memory = _memory.available_memory(device or jax.local_devices()[0]) if not given else memory
     parts = ", ".join(f"{k} {_memory.size_text(getattr(need, k))}" for k in ("state", "temporaries", "saves"))
     _memory.check_memory(
         need.total,

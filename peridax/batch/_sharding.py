@@ -36,7 +36,7 @@ from jaxtyping import Array
 
 from .. import _checks, _compile
 from .._grid import Grid
-from .._memory import check_run_memory, host_memory
+from .._memory import check_run_memory
 from .._model import Model
 from ..integrate import _simulate as _integrate
 from ..integrate._solution import CHECKS, Solution, report
@@ -99,16 +99,6 @@ def gather(tree):
         return jnp.asarray(multihost_utils.process_allgather(x, tiled=True))
 
     return jax.tree.map(whole, tree)
-
-
-def available_memory(device) -> int | None:
-    """Bytes a run may use on ``device``: its reported limit, else the host's available memory."""
-    if getattr(device, "process_index", jax.process_index()) != jax.process_index():  # another host's device
-        device = jax.local_devices(backend=device.platform)[0]  # one like it here (memory_stats is local only)
-    stats = device.memory_stats() if hasattr(device, "memory_stats") else None
-    if stats and "bytes_limit" in stats:
-        return int(stats["bytes_limit"]) - int(stats.get("bytes_in_use", 0))
-    return host_memory("MemAvailable")
 
 
 DECOMPOSED_SAVES = ("u", "uv", "norm")
