@@ -1,4 +1,4 @@
-"""Predicted device memory of a batched run, and the refusal of a batch that would not fit."""
+"""Predicted device memory of a batched run, and the refusal of a batch that would not fit (:mod:`peridax._memory`'s style)."""
 
 from __future__ import annotations
 
@@ -8,9 +8,8 @@ from typing import Any, NamedTuple
 import jax
 import jax.numpy as jnp
 
-from ..integrate import Save, check_save
-from ..model import Model, group_size
-from . import _sharding
+from ..integrate import FIELDS_PER_SAVE, Save, check_save
+from ..model import Model, available_memory, check_memory, group_size, size_text
 
 
 class MemoryEstimate(NamedTuple):
@@ -143,16 +142,40 @@ def _save_bytes(save: Save, field: jax.ShapeDtypeStruct) -> int:
     scalar = field.dtype.itemsize
     if callable(save):
         return sum(x.size * x.dtype.itemsize for x in jax.tree.leaves(jax.eval_shape(save, field, field)))
-    fields = {"state": 2, "uv": 2, "u": 1}.get(save, 0) * field.size * scalar
+    fields = FIELDS_PER_SAVE[save] * field.size * scalar
     energies = 6 * scalar if save in ("state", "energies") else 0
     return scalar * (1 if save == "norm" else 0) + fields + energies
 
 
-def check_memory(need: MemoryEstimate, limit, device, per_device):
-    limit = _sharding.available_memory(device) if limit is None else limit
-    if limit is not None and need.total > limit:
-        raise ValueError(
-            f"the sweep needs about {need.total / 2**20:.1f} MiB per device ({per_device} runs: state "
-            f"{need.state / 2**20:.1f}, temporaries {need.temporaries / 2**20:.1f}, saves {need.saves / 2**20:.1f} MiB), "
-            f"more than the {limit / 2**20:.1f} MiB allowed; use fewer runs, more devices, save='norm' or a larger save_every"
-        )
+def check_sweep_memory(
+    model: Model,
+    batch: int = 1,
+    *,
+    steps: int,
+    save_every: int = 1,
+    save: Save = "u",
+    dtype: Any = None,
+    chunk: int | None = None,
+    irreversible: bool = False,
+    memory: int | None = None,
+    device: Any = None,
+) -> MemoryEstimate:
+    """Refuse ``batch`` runs per device whose :func:`sweep_memory` exceeds ``memory`` (bytes); return the estimate.
+
+    ``memory``: the sweep's ``memory_limit`` (default: what ``device``, else the default device, has available).
+    """
+    need = sweep_memory(
+        model, batch, steps=steps, save_every=save_every, save=save, dtype=dtype, chunk=chunk, irreversible=irreversible
+    )
+    given = memory is not None
+    memory = available_memory(device or jax.local_devices()[0]) if not given else memory
+    parts = ", ".join(f"{k} {size_text(getattr(need, k))}" for k in ("state", "temporaries", "saves"))
+    check_memory(
+        need.total,
+        memory,
+        what="the sweep",
+        detail=f" per device ({batch} runs: {parts})",
+        where="memory_limit =" if given else "what the device has available,",
+        remedy="use fewer runs, more devices, save='norm' or a larger save_every",
+    )
+    return need

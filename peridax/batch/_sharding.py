@@ -35,8 +35,8 @@ from jax.sharding import Mesh, NamedSharding, PartitionSpec
 from jaxtyping import Array
 
 from .. import _checks, _compile
-from ..integrate import CHECKS, FieldTerm, Health, Rigid, RunOptions, Solution, check_run_memory, prepare, report, solve
-from ..model import Grid, Model, host_memory
+from ..integrate import CHECKS, FIELDS_PER_SAVE, FieldTerm, Health, Rigid, RunOptions, Solution, prepare, report, solve
+from ..model import Grid, Model, check_run_memory, host_memory
 
 
 def resolve_devices(devices: int | Sequence[Any] | None) -> list:
@@ -94,16 +94,6 @@ def gather(tree):
         return jnp.asarray(multihost_utils.process_allgather(x, tiled=True))
 
     return jax.tree.map(whole, tree)
-
-
-def available_memory(device) -> int | None:
-    """Bytes a run may use on ``device``: its reported limit, else the host's available memory."""
-    if getattr(device, "process_index", jax.process_index()) != jax.process_index():  # another host's device
-        device = jax.local_devices(backend=device.platform)[0]  # one like it here (memory_stats is local only)
-    stats = device.memory_stats() if hasattr(device, "memory_stats") else None
-    if stats and "bytes_limit" in stats:
-        return int(stats["bytes_limit"]) - int(stats.get("bytes_in_use", 0))
-    return host_memory("MemAvailable")
 
 
 DECOMPOSED_SAVES = ("u", "uv", "norm")
@@ -178,7 +168,7 @@ def simulate_decomposed(
     )
     run = prepare(model, u0, v0, dt=dt, steps=steps, save_every=save_every, options=options, path="simulate_decomposed")
     # the whole result lands on every process (gather): the run's memory as one device's
-    check_run_memory(grid, run.u0.dtype.itemsize, run.n_saves, {"u": 1, "uv": 2, "norm": 0}[save])
+    check_run_memory(grid, run.u0.dtype.itemsize, run.n_saves, FIELDS_PER_SAVE[save])
     slab = _slab_model(model, nx // n)
     mesh = Mesh(np.asarray(devices), ("x",))
     fields = NamedSharding(mesh, PartitionSpec("x", None))

@@ -11,7 +11,7 @@ from pathlib import Path
 from .. import io
 from .._units import with_unit as _u
 from ..calibration import calibrate, calibration_table, fit_to_toml
-from ..model import POTENTIALS, QUADRATURES, Grid
+from ..model import INFLUENCES, POTENTIALS, QUADRATURES, Grid
 
 
 def add_calibrate(c: argparse.ArgumentParser) -> None:
@@ -29,7 +29,7 @@ def add_calibrate(c: argparse.ArgumentParser) -> None:
     )
     c.add_argument("--potential", default="exponential", choices=sorted(POTENTIALS), help="bond potential (default: %(default)s)")
     c.add_argument(
-        "--influence", default="linear", choices=["constant", "linear"], help="influence function J (default: %(default)s)"
+        "--influence", default="linear", choices=sorted(INFLUENCES), help="influence function J (default: %(default)s)"
     )
     c.add_argument(
         "--spacing", type=_positive, metavar="H", help=_u("calibrate the discrete model on a grid of this spacing", "spacing")

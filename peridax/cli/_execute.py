@@ -15,7 +15,7 @@ from tqdm import tqdm
 from .. import io
 from .. import scene as _scene
 from .._units import UNITS, unit
-from ..fracture import CrackSet, crack_rows, crack_set, crack_speed
+from ..fracture import SAVED, CrackSet, crack_rows, crack_set, crack_speed
 from ..integrate import MAX_ENERGY_RESIDUAL, RunError, simulate_chunks
 
 # -- the run loop -----------------------------------------------------------------------------------
@@ -146,14 +146,12 @@ def _host(a):
 
 def _diagnose(setup: _scene.Setup, part) -> tuple[dict, dict]:
     """Requested derived fields and diagnostics at each save of a chunk."""
-    from ..plots import DIAGNOSTICS  # lazy, as each plots import here: matplotlib only for runs that draw or derive
-
     names = setup.fields + setup.diagnostics
     values: dict[str, list] = {n: [] for n in names}
     for t, u in zip(np.asarray(part.t), part.u):  # bonds broken now (irreversible runs too: see the module doc)
         collar = setup.collar_at(float(t))
         for n in names:
-            values[n].append(np.asarray(DIAGNOSTICS[n](setup.model, u, collar)))
+            values[n].append(np.asarray(SAVED[n](setup.model, u, collar)))
     stacked = {n: np.stack(v) for n, v in values.items()}
     return {n: stacked[n] for n in setup.fields}, {n: stacked[n] for n in setup.diagnostics}
 
@@ -173,13 +171,11 @@ def _checkpoint(setup: _scene.Setup, part, chunks_done: int) -> io.Checkpoint:
 
 
 def _finish(setup: _scene.Setup, writer: io.ResultsWriter, wall: float, steps_run: int, cracks: CrackTrack) -> int:
-    from ..plots import crack_length_of
-
     sol = io.load(writer.path)
     residual = float(np.max(np.abs(np.asarray(sol.energy_residual))))
     t_end = float(sol.t[-1])
     assert sol.u is not None  # a results file holds u
-    broken = float(crack_length_of(setup.model, sol.u[-1], setup.collar_at(t_end)))
+    broken = float(SAVED["crack_length"](setup.model, sol.u[-1], setup.collar_at(t_end)))
     speed = cracks.speed()
     crack = {"crack_length": cracks.length[-1], "crack_speed": float(speed[-1]), "all_broken_bonds_length": broken}
     writer.set_status("complete", rows={"crack/speed": speed}, energy_residual=residual, wall_time=wall, **crack)

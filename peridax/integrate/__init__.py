@@ -12,7 +12,6 @@ from ._adjoints import FusedAdjoint as FusedAdjoint
 from ._adjoints import ReversibleAdjoint as ReversibleAdjoint
 from ._adjoints import SymmetricAdjoint as SymmetricAdjoint
 from ._chunks import simulate_chunks as simulate_chunks
-from ._memory import check_run_memory as check_run_memory
 from ._simulate import ADJOINTS as ADJOINTS
 from ._simulate import MAX_ENERGY_RESIDUAL as MAX_ENERGY_RESIDUAL
 from ._simulate import RunOptions as RunOptions
@@ -24,6 +23,7 @@ from ._solution import CHECKS as CHECKS
 from ._solution import RunError as RunError
 from ._solution import Solution as Solution
 from ._solution import report as report
+from ._stepper import FIELDS_PER_SAVE as FIELDS_PER_SAVE
 from ._stepper import Health as Health
 from ._stepper import Limits as Limits
 from ._stepper import Rigid as Rigid

@@ -41,8 +41,6 @@ from ..model import (
     Rational,
 )
 
-_POTENTIALS: dict[str, Callable[..., AbstractPotential]] = {"exponential": Exponential, "arctan": Arctan, "rational": Rational}
-
 
 def grid(s: dict) -> Grid:
     """The scene's :class:`Grid`: shape, spacing ``L_x / n_x``, boundary and body mask."""
@@ -82,10 +80,10 @@ def material(s: dict) -> Material:
     """The scene's :class:`Material`: from ``[material]``, or by :func:`peridax.calibrate` from ``[calibration]`` (continuum)."""
     if "material" in s:
         m = s["material"]
-        J = influence(m["influence"])
+        family: Callable[..., AbstractPotential] = POTENTIALS[m["potential"]]  # a concrete family of the registry
         return Material(
-            potential=_POTENTIALS[m["potential"]](fp0=m["fp0"], finf=m["finf"]),
-            influence=J,
+            potential=family(fp0=m["fp0"], finf=m["finf"]),
+            influence=influence(m["influence"]),
             horizon=m["horizon"],
             density=m["density"],
         )
@@ -102,11 +100,9 @@ def material(s: dict) -> Material:
 
 
 def influence(spec) -> AbstractInfluence:
-    """``"constant"``, ``"linear"`` or polynomial coefficients ``[c0, c1, ...]`` of ``J(q)``."""
-    if spec == "constant":
-        return Constant()
-    if spec == "linear":
-        return Linear()
+    """A name of :data:`peridax._influence.INFLUENCES` (``"constant"``, ``"linear"``) or polynomial coefficients ``[c0, c1, ...]`` of ``J(q)``."""
+    if isinstance(spec, str):
+        return INFLUENCES[spec]()
     return Polynomial(jnp.asarray(spec, jnp.result_type(float)))
 
 

@@ -19,7 +19,8 @@ import numpy as np
 
 from .._units import unit
 from .._units import with_unit as _u
-from ..model import MIN_NODES, QUADRATURES
+from ..fracture import SAVED_FIELDS, SAVED_SERIES
+from ..model import BOUNDARIES, MIN_NODES, POTENTIALS, QUADRATURES, body_problem, vertex_problem
 from ._errors import SceneError
 from ._values import (
     OPTIONAL,
@@ -45,10 +46,6 @@ from ._values import (
     rectangle,
     string,
 )
-
-POTENTIALS = ("exponential", "arctan", "rational")
-FIELDS = ("damage",)
-DIAGNOSTICS = ("crack_length", "max_damage")
 
 SCHEMA = Table(
     doc="a peridax scene",
@@ -118,7 +115,7 @@ SCHEMA = Table(
                 "size": Key(
                     pair(positive, "numbers > 0"), _u("side lengths (Lx, Ly); spacing = size / shape", "size"), [1.0, 1.0]
                 ),
-                "boundary": Key(choice("periodic", "dirichlet", "free"), "boundary kind"),
+                "boundary": Key(choice(*BOUNDARIES), "boundary kind"),
             },
         ),
         "initial": Table(
@@ -189,8 +186,8 @@ SCHEMA = Table(
             doc="what is saved",
             keys={
                 "saves": Key(integer(1, 100000), "number of saves after t = 0 (one chunk of the run each)", 20),
-                "fields": Key(choices_list(*FIELDS), "derived fields saved besides u and v", []),
-                "diagnostics": Key(choices_list(*DIAGNOSTICS), "scalar time series saved", []),
+                "fields": Key(choices_list(*SAVED_FIELDS), "derived fields saved besides u and v", []),
+                "diagnostics": Key(choices_list(*SAVED_SERIES), "scalar time series saved", []),
                 "figures": Key(boolean, "draw the figures at the end", True),
                 "figure_times": Key(
                     numbers_list, _u("times of the field snapshots; default: 4 evenly spaced", "figure_times"), []
@@ -287,16 +284,11 @@ def _cross_checks(s: dict, errors: list) -> None:
     if eps >= min(lx, ly):
         errors.append((where, f"must be smaller than the body's size {min(lx, ly):g} {unit('size')}; got {eps:g}"))
     for i, crack in enumerate(s.get("initial", {}).get("cracks", [])):
-        if not any(0 <= x <= lx and 0 <= y <= ly for x, y in crack["points"]):
-            errors.append(
-                (
-                    f"initial.cracks[{i}].points",
-                    f"must put at least one vertex inside the body [0, {lx:g}] x [0, {ly:g}]; got {crack['points']}",
-                )
-            )
+        if problem := vertex_problem(crack["points"], (lx, ly)):
+            errors.append((f"initial.cracks[{i}].points", f"must {problem}; got {_show(crack['points'])}"))
     for i, line in enumerate(s["notch"]):
-        if not _crosses_box(line, lx, ly):
-            errors.append((f"notch[{i}]", f"must cross the body [0, {lx:g}] x [0, {ly:g}]; got {line}"))
+        if problem := body_problem(line, (lx, ly)):
+            errors.append((f"notch[{i}]", f"must {problem}; got {_show(line)}"))
     loading = s.get("loading", {})
     if "collar" in loading and s["grid"]["boundary"] != "dirichlet":
         errors.append(("loading.collar", f"needs grid.boundary = 'dirichlet'; got {s['grid']['boundary']!r}"))
@@ -329,13 +321,6 @@ def _check_mask_file(s: dict, base: Path | None, errors: list) -> None:
                 f"must hold a boolean array of shape grid.shape = {tuple(s['grid']['shape'])}; {path} holds {dtype} {tuple(shape)}",
             )
         )
-
-
-def _crosses_box(points: list, lx: float, ly: float) -> bool:
-    """Whether a polyline has a point strictly inside ``(0, lx) x (0, ly)`` (65 samples per segment)."""
-    p, t = np.asarray(points, dtype=float), np.linspace(0.0, 1.0, 65)[:, None, None]
-    x, y = np.moveaxis(p[:-1] + t * (p[1:] - p[:-1]), -1, 0)
-    return bool(np.any((0 < x) & (x < lx) & (0 < y) & (y < ly)))
 
 
 def _show(v: Any) -> str:
