@@ -82,7 +82,7 @@ def _run_memory(pdx, model, n: int, dtype: str, steps: int) -> dict:
     import jax.numpy as jnp
     from harness import compiled
 
-    from peridax._memory import run_memory
+    from peridax.model import run_memory
 
     u = jnp.asarray(np.zeros((n, n), dtype))
     dt = 0.5 * float(model.stable_time_step())

@@ -14,7 +14,7 @@ import matplotlib
 import numpy as np
 from jaxtyping import Array
 
-from . import _compile, io
+from . import io
 from ._units import unit
 from .fracture import CrackSet, crack_set, damage_field
 from .integrate import Solution

@@ -5,10 +5,9 @@ import jax.numpy as jnp
 import pytest
 
 import peridax as pdx
+from peridax.integrate import _simulate as simulate_module
 from peridax.model import _memory
 from peridax.model._memory import host_memory
-from peridax.integrate import _simulate as simulate_module
-from peridax.model._bonds import host_memory
 
 
 def _model(n: int, m: float = 3) -> pdx.Model:

@@ -9,12 +9,9 @@ import pytest
 import peridax as pdx
 from peridax import cli
 from peridax import scene as _scene
-from peridax._grid import BOUNDARIES
-from peridax._influence import INFLUENCES
-from peridax._potentials import POTENTIALS
-from peridax._stencil import QUADRATURES
 from peridax.calibration._targets import influence_of, potential_class
 from peridax.fracture._saves import SAVED, SAVED_FIELDS, SAVED_SERIES
+from peridax.model import BOUNDARIES, INFLUENCES, POTENTIALS, QUADRATURES
 from peridax.scene import SceneError
 from peridax.scene import _fields as scene_fields
 
@@ -172,8 +169,8 @@ def test_scene_and_model_refuse_a_bad_notch_with_one_message(line):
 
 def test_every_memory_check_refuses_just_past_its_estimate_in_one_wording():
     """Model, run and sweep: accepted at the estimate, refused one byte below it, each saying what, how much and what to do."""
-    from peridax import _memory
     from peridax.batch._memory import check_sweep_memory, sweep_memory
+    from peridax.model import _memory
 
     model = _notched_model(LONG_NOTCH)
     grid, k, pad = model.grid, len(model.offsets), model.pad

@@ -1,4 +1,4 @@
-"""Predicted device memory of a batched run, and the refusal of a batch that would not fit (:mod:`peridax._memory`'s style)."""
+"""Predicted device memory of a batched run, and the refusal of a batch that would not fit (:mod:`peridax.model._memory`'s style)."""
 
 from __future__ import annotations
 

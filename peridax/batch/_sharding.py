@@ -36,7 +36,7 @@ from jaxtyping import Array
 
 from .. import _checks, _compile
 from ..integrate import CHECKS, FIELDS_PER_SAVE, FieldTerm, Health, Rigid, RunOptions, Solution, prepare, report, solve
-from ..model import Grid, Model, check_run_memory, host_memory
+from ..model import Grid, Model, check_run_memory
 
 
 def resolve_devices(devices: int | Sequence[Any] | None) -> list:
@@ -272,7 +272,7 @@ def _rigid(model: Model, u0: Array, v0: Array) -> Rigid:
 def _with_notch(slab: Model, intact: Array | None, p: int) -> Model:
     """``slab`` with the notch's bonds of its rows, ``intact`` ``(K, rows, ny)`` from the whole model's field.
 
-    A bond is kept or cut by the whole model's rule (:func:`peridax._segments.cut_bonds`) at its
+    A bond is kept or cut by the whole model's rule (:func:`peridax.model._segments.cut_bonds`) at its
     origin node, so a bond reaching into a neighbour's slab (or across a periodic seam) is cut
     as in the single run. The ``p`` halo rows on either side are left intact: their force is discarded.
     """

@@ -33,7 +33,18 @@ import numpy as np
 from jaxtyping import ArrayLike, Float
 
 from .. import _checks, _compile
-from ..integrate import AbstractAdjoint, AutodiffAdjoint, Limits, RunOptions, Save, Solution, check_save, prepare, report, solve_model
+from ..integrate import (
+    AbstractAdjoint,
+    AutodiffAdjoint,
+    Limits,
+    RunOptions,
+    Save,
+    Solution,
+    check_save,
+    prepare,
+    report,
+    solve_model,
+)
 from ..model import Model
 from . import _sharding
 from ._memory import auto_chunk, check_sweep_memory, xla_bytes

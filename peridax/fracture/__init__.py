@@ -19,10 +19,6 @@ from ._cracktrack import crack_history as crack_history
 from ._cracktrack import crack_rows as crack_rows
 from ._cracktrack import crack_speed as crack_speed
 from ._cracktrack import track_tips as track_tips
-from ._saves import SAVED as SAVED
-from ._saves import SAVED_FIELDS as SAVED_FIELDS
-from ._saves import SAVED_SERIES as SAVED_SERIES
-from ._saves import damage_field as damage_field
 from ._diagnostics import Nucleation as Nucleation
 from ._diagnostics import bond_critical_stretch as bond_critical_stretch
 from ._diagnostics import bond_elongation as bond_elongation
@@ -34,6 +30,10 @@ from ._diagnostics import lefm_energy as lefm_energy
 from ._diagnostics import nucleation as nucleation
 from ._diagnostics import unstable_area as unstable_area
 from ._diagnostics import unstable_neighborhoods as unstable_neighborhoods
+from ._saves import SAVED as SAVED
+from ._saves import SAVED_FIELDS as SAVED_FIELDS
+from ._saves import SAVED_SERIES as SAVED_SERIES
+from ._saves import damage_field as damage_field
 from ._steady import energy_partition as energy_partition
 from ._steady import energy_per_advance as energy_per_advance
 from ._steady import line_bonds as line_bonds

@@ -9,7 +9,7 @@ displacement); masks are 0/1 (``bool`` on the host, the caller's dtype in a kern
 * ``Bonds(grid, offsets, cuts=(), name="notch")``: ``offsets`` ``(K, 2)`` ints; ``cuts`` a sequence
   of polylines ``(n, 2)`` (m); bonds crossing one are removed (:func:`peridax.model._segments.cut_bonds`,
   the one crossing rule; ``name`` is the argument its errors name).
-  Refuses a grid whose working set exceeds the machine's memory (:func:`peridax._memory.check_model_memory`).
+  Refuses a grid whose working set exceeds the machine's memory (:func:`peridax.model._memory.check_model_memory`).
 * ``intact``: ``None`` (no cut) or a bool ``(K, nx, ny)`` array, a pytree leaf (passed at
   run time, stacked by ``vmap``-ped sweeps), not a compile-time constant.
 * ``padded(u, collar)``: ``(nx, ny) -> (px, py)``: periodic wrap, zeros past a free edge, the

@@ -28,18 +28,7 @@ from jaxtyping import Array
 
 from ..calibration import calibrate
 from ..fracture import crack_opening, subtended_angle
-from ..model import (
-    AbstractInfluence,
-    AbstractPotential,
-    Arctan,
-    Constant,
-    Exponential,
-    Grid,
-    Linear,
-    Material,
-    Polynomial,
-    Rational,
-)
+from ..model import INFLUENCES, POTENTIALS, AbstractInfluence, AbstractPotential, Grid, Material, Polynomial
 
 
 def grid(s: dict) -> Grid:
@@ -100,7 +89,7 @@ def material(s: dict) -> Material:
 
 
 def influence(spec) -> AbstractInfluence:
-    """A name of :data:`peridax._influence.INFLUENCES` (``"constant"``, ``"linear"``) or polynomial coefficients ``[c0, c1, ...]`` of ``J(q)``."""
+    """A name of :data:`peridax.model.INFLUENCES` (``"constant"``, ``"linear"``) or polynomial coefficients ``[c0, c1, ...]`` of ``J(q)``."""
     if isinstance(spec, str):
         return INFLUENCES[spec]()
     return Polynomial(jnp.asarray(spec, jnp.result_type(float)))

@@ -94,7 +94,7 @@ def numbers_list(v):
 
 
 def polyline(v):
-    """A polyline as :func:`peridax._segments.polyline_problem` says (the one parser of notches and pre-cracks)."""
+    """A polyline as :func:`peridax.model._segments.polyline_problem` says (the one parser of notches and pre-cracks)."""
     if isinstance(v, list) and any(isinstance(p, list) and any(isinstance(c, bool) for c in p) for p in v):
         return polyline_problem([])  # true / false are no coordinates
     return polyline_problem(v)
@@ -133,7 +133,7 @@ def npy_path(v):
 
 
 def influence(v):
-    """A name of :data:`peridax._influence.INFLUENCES`, or polynomial coefficients of ``J(q)``."""
+    """A name of :data:`peridax.model.INFLUENCES`, or polynomial coefficients of ``J(q)``."""
     if (isinstance(v, str) and v in INFLUENCES) or (v and numbers_list(v) is None):
         return None
     return ", ".join(map(repr, INFLUENCES)) + " or a list of polynomial coefficients [c0, c1, ...] of J(q)"
