@@ -430,7 +430,7 @@ def test_toml_block_round_trips_and_table_prints(shaped):
         text = fit_to_toml(fit)
         assert text.endswith("\n") and not text.endswith("\n\n")  # one final newline
         table = tomllib.loads(text)["material"]
-        assert set(table) == {"potential", "influence", "fp0", "finf", "horizon", "density", "quadrature"}
+        assert set(table) == {"potential", "influence", "fp0", "finf", "horizon", "density", "quadrature", "fitted_model"}
         mat = scene_material({"material": table})
         assert (
             _rel(mat.shear_modulus, data["shear_modulus"]) < 1e-12

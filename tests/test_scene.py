@@ -207,13 +207,78 @@ def test_collar_opens_the_notch_mouth():
 
 
 def test_calibration_block_hits_the_targets():
+    """``model = "continuum"``: the material's continuum constants are the targets (closed form, to round-off)."""
     text = _with(
-        _with(SMALL, "[material]\npotential", "[calibration]\npotential"),
+        _with(SMALL, "[material]\npotential", "[calibration]\nmodel = \"continuum\"\npotential"),
         "fp0 = 1.0\nfinf = 0.05\n",
         "shear_modulus = 2.5\nwave_speed = 0.5\nenergy_release_rate = 0.03\n",
     )
     m = _scene.build(_scene.parse(text, "cal.toml")).model.material
     np.testing.assert_allclose([m.shear_modulus, m.wave_speed, m.energy_release_rate], [2.5, 0.5, 0.03], rtol=1e-14)
+
+
+PMMA = """
+name = "pmma"
+[calibration]
+shear_modulus = 1.19e9      # Pa
+energy_release_rate = 350.0 # J/m^2
+horizon = 1e-3              # m: m = 3
+{density}
+[grid]
+shape = [12, 12]
+size = [0.004, 0.004]       # spacing 1/3 mm
+boundary = "periodic"
+[time]
+duration = 1e-7
+[outputs]
+saves = 1
+"""
+
+
+@pytest.mark.parametrize("density", ["density = 1190.0", "wave_speed = 1000.0", "density = 1190.0\nwave_speed = 1000.0"])
+def test_calibration_fits_the_discrete_model_the_scene_runs(density):
+    """By default ``[calibration]`` fits the run's model (m = 3): G_h, G_c,h, c_s,h are the targets.
+
+    The fit is the closed form (fp0 = G / S_G, finf = G_c / S_c), so only round-off of the
+    stencil sums separates the model's constants from the targets (rtol 1e-12); the
+    continuum constants of the same material are 5.7% and 9.4% away (the old behaviour).
+    """
+    model = _scene.parse(PMMA.format(density=density), "pmma.toml").model()
+    assert model.grid.spacing == pytest.approx(1e-3 / 3, rel=1e-15)
+    np.testing.assert_allclose(
+        [model.shear_modulus, model.energy_release_rate, model.wave_speed, model.material.density],
+        [1.19e9, 350.0, 1000.0, 1190.0],
+        rtol=1e-12,
+    )
+    assert abs(float(model.material.shear_modulus) / 1.19e9 - 1) > 0.03
+
+
+def test_calibration_needs_a_wave_speed_or_a_density():
+    with pytest.raises(SceneError, match="calibration: needs wave_speed .* or density; got neither"):
+        _scene.parse(PMMA.format(density=""), "pmma.toml")
+    with pytest.raises(SceneError, match="calibration: .*density"):  # inconsistent: 1190 kg/m^3 and 1000 m/s give 1.19 GPa
+        _scene.parse(PMMA.format(density="density = 1000.0\nwave_speed = 1000.0"), "pmma.toml").build()
+
+
+def _fitted_scene(fit, shape: int, size: float) -> str:
+    """A scene of ``fit``'s ``[material]`` table (as peridax calibrate writes it) on a periodic ``shape``-square grid."""
+    grid = f'[grid]\nshape = [{shape}, {shape}]\nsize = [{size!r}, {size!r}]\nboundary = "periodic"\n'
+    return 'name = "fitted"\n' + pdx.calibration.fit_to_toml(fit) + grid + "[time]\nduration = 1e-7\n[outputs]\nsaves = 1\n"
+
+
+def test_material_fitted_on_one_grid_is_refused_on_another():
+    """A discrete fit records its spacing; the same table on a grid of another spacing (m = 4, not 3) is refused."""
+    targets = dict(shear_modulus=1.19e9, wave_speed=1000.0, energy_release_rate=350.0, horizon=1e-3)
+    fit = pdx.calibrate(**targets, grid=pdx.Grid((8, 8), 1e-3 / 3))
+    table = tomllib.loads(pdx.calibration.fit_to_toml(fit))["material"]
+    assert table["fitted_model"] == "discrete" and table["fitted_spacing"] == 1e-3 / 3
+    model = _scene.parse(_fitted_scene(fit, 12, 0.004), "fitted.toml").model()  # spacing 1/3 mm: the fitted grid
+    np.testing.assert_allclose([model.shear_modulus, model.energy_release_rate], [1.19e9, 350.0], rtol=1e-12)
+    with pytest.raises(SceneError, match=r"material.fitted_spacing: .*spacing 0.000333333 .*m = horizon / spacing = 3\).* 0.00025 \(m = 4\)"):
+        _scene.parse(_fitted_scene(fit, 16, 0.004), "fitted.toml")
+    continuum = pdx.calibrate(**targets)  # continuum constants: no grid to compare, any spacing runs them
+    assert tomllib.loads(pdx.calibration.fit_to_toml(continuum))["material"]["fitted_model"] == "continuum"
+    assert _scene.parse(_fitted_scene(continuum, 16, 0.004), "fitted.toml").model().grid.spacing == 0.00025
 
 
 def test_dumps_quotes_strings_and_keeps_floats_exact():
