@@ -209,7 +209,7 @@ def test_collar_opens_the_notch_mouth():
 def test_calibration_block_hits_the_targets():
     """``model = "continuum"``: the material's continuum constants are the targets (closed form, to round-off)."""
     text = _with(
-        _with(SMALL, "[material]\npotential", "[calibration]\nmodel = \"continuum\"\npotential"),
+        _with(SMALL, "[material]\npotential", '[calibration]\nmodel = "continuum"\npotential'),
         "fp0 = 1.0\nfinf = 0.05\n",
         "shear_modulus = 2.5\nwave_speed = 0.5\nenergy_release_rate = 0.03\n",
     )
@@ -274,7 +274,9 @@ def test_material_fitted_on_one_grid_is_refused_on_another():
     assert table["fitted_model"] == "discrete" and table["fitted_spacing"] == 1e-3 / 3
     model = _scene.parse(_fitted_scene(fit, 12, 0.004), "fitted.toml").model()  # spacing 1/3 mm: the fitted grid
     np.testing.assert_allclose([model.shear_modulus, model.energy_release_rate], [1.19e9, 350.0], rtol=1e-12)
-    with pytest.raises(SceneError, match=r"material.fitted_spacing: .*spacing 0.000333333 .*m = horizon / spacing = 3\).* 0.00025 \(m = 4\)"):
+    with pytest.raises(
+        SceneError, match=r"material.fitted_spacing: .*spacing 0.000333333 .*m = horizon / spacing = 3\).* 0.00025 \(m = 4\)"
+    ):
         _scene.parse(_fitted_scene(fit, 16, 0.004), "fitted.toml")
     continuum = pdx.calibrate(**targets)  # continuum constants: no grid to compare, any spacing runs them
     assert tomllib.loads(pdx.calibration.fit_to_toml(continuum))["material"]["fitted_model"] == "continuum"

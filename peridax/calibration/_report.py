@@ -56,7 +56,10 @@ def fit_to_toml(fit: Calibration) -> str:
     """The fitted material as the ``[material]`` table of a scene file (``peridax run`` reads it as it is).
 
     ``quadrature`` is part of the table: a run of the scene builds its model with the
-    quadrature the material was calibrated for.
+    quadrature the material was calibrated for. ``fitted_model`` (``"discrete"`` or
+    ``"continuum"``) and, for a grid fit, ``fitted_spacing`` (m) record what the
+    parameters reproduce the targets on: a scene whose grid spacing differs (another
+    ``m = horizon / spacing``, other ``G_h`` and ``G_c,h``) is refused.
     """
     mat = fit.material
     header = (
@@ -74,6 +77,8 @@ def fit_to_toml(fit: Calibration) -> str:
             f"horizon = {float(mat.horizon)!r}",
             f"density = {float(mat.density)!r}",
             f'quadrature = "{fit.quadrature}"',
+            f'fitted_model = "{"continuum" if fit.grid is None else "discrete"}"',
+            *([] if fit.grid is None else [f"fitted_spacing = {float(fit.grid.spacing)!r}"]),
             "",
         ]
     )

@@ -327,7 +327,7 @@ def _field_errors(s: dict, dtype) -> list:
 def _calibration_errors(s: dict, dtype) -> list:
     """``[calibration]`` targets whose derived density ``G / c_s^2`` is not a positive number of the dtype."""
     c = s.get("calibration")
-    if c is None:
+    if c is None or "wave_speed" not in c:
         return []
     speed2 = c["wave_speed"] * c["wave_speed"]
     density = c["shear_modulus"] / speed2 if speed2 > 0 else math.inf

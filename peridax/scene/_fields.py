@@ -2,8 +2,10 @@ r"""What a scene builds on the grid: the body mask, the material, initial displa
 
 * body ``D``: the ``mask.file`` array (all nodes without one) minus the voids
   (``mask.rectangles``, ``disks``, ``polygons``; a node is void when its centre is inside);
-* material from ``[material]``, or by :func:`peridax.calibrate` (continuum closed form,
-  ``docs/physics.md`` §2) from ``[calibration]``;
+* material from ``[material]``, or by :func:`peridax.calibrate` from ``[calibration]``: the
+  discrete model on the scene's spacing and quadrature (``model = "discrete"``, the default:
+  the run's ``G_h``, ``G_c,h``, ``c_s,h`` are the targets), or the continuum closed form
+  (``model = "continuum"``, ``docs/physics.md`` §2);
 * ``u0 = sum_cracks crack_opening(grid, points, jump) + A sin sin + U_0 s(x) + noise``;
 * a dirichlet collar ``g(t, x) = u_init(x) + U(t) s(x)``: the initial field continued
   into the collar plus the ramp ``U(t) = U_0 + (U_max - U_0) min(t / ramp, 1)`` times
@@ -71,7 +73,7 @@ def _inside(p: np.ndarray, X: np.ndarray, Y: np.ndarray) -> np.ndarray:
 
 
 def material(s: dict) -> Material:
-    """The scene's :class:`Material`: from ``[material]``, or by :func:`peridax.calibrate` from ``[calibration]`` (continuum)."""
+    """The scene's :class:`Material`: from ``[material]``, or by :func:`peridax.calibrate` from ``[calibration]`` (module doc)."""
     if "material" in s:
         m = s["material"]
         J = influence(m["influence"])
@@ -84,13 +86,32 @@ def material(s: dict) -> Material:
     c = s["calibration"]
     fit = calibrate(
         shear_modulus=c["shear_modulus"],
-        wave_speed=c["wave_speed"],
+        wave_speed=c.get("wave_speed"),
+        density=c.get("density"),
         energy_release_rate=c["energy_release_rate"],
         horizon=c["horizon"],
         potential=c["potential"],
         influence=influence(c["influence"]),
+        grid=calibration_grid(s) if c["model"] == "discrete" else None,
+        quadrature=s["quadrature"],
     )
+    if not fit.converged:
+        raise ValueError(fit.message)
     return fit.material
+
+
+def calibration_grid(s: dict) -> Grid:
+    """The grid a ``"discrete"`` calibration fits on: the scene's spacing ``h``, periodic, ``max(8, ceil(4 eps / h))`` nodes a side.
+
+    ``G_h = f'(0) sum_o w_o |o| h`` and ``G_c,h = f_inf sum_o w_o |o_y| h`` are sums over the
+    bulk stencil, which depends on ``m = eps / h`` and the quadrature alone (not on the
+    boundary, the mask or the notch), so a periodic grid a few horizons wide gives the
+    scene's model's constants.
+    """
+    (nx, _), (lx, _) = s["grid"]["shape"], s["grid"]["size"]
+    h, eps = lx / nx, s["calibration"]["horizon"]
+    n = max(8, math.ceil(4 * eps / h))
+    return Grid(shape=(n, n), spacing=h, boundary="periodic")
 
 
 def influence(spec) -> AbstractInfluence:

@@ -50,6 +50,7 @@ from ._values import (
 POTENTIALS = ("exponential", "arctan", "rational")
 FIELDS = ("damage",)
 DIAGNOSTICS = ("crack_length", "max_damage")
+FIT_MODELS = ("discrete", "continuum")  # what a calibration fits: the model on the grid, or the continuum
 
 SCHEMA = Table(
     doc="a peridax scene",
@@ -98,17 +99,35 @@ SCHEMA = Table(
                     "and a top-level quadrature must agree",
                     OPTIONAL,
                 ),
+                "fitted_model": Key(
+                    choice(*FIT_MODELS),
+                    "what the parameters were calibrated for (peridax calibrate writes it): 'discrete' (the model on a "
+                    "grid of spacing fitted_spacing; a scene on another spacing is refused) or 'continuum' (any grid)",
+                    OPTIONAL,
+                ),
+                "fitted_spacing": Key(
+                    positive, _u("grid spacing of a 'discrete' calibration; must equal the scene's spacing", "spacing"), OPTIONAL
+                ),
             },
         ),
         "calibration": Table(
-            doc="the material from measured constants (continuum targets, docs/physics.md §2)",
+            doc="the material from measured constants (peridax.calibrate, docs/physics.md §2)",
             keys={
                 "shear_modulus": Key(positive, _u("shear modulus G", "shear_modulus")),
-                "wave_speed": Key(positive, _u("shear wave speed c_s", "wave_speed")),
+                "wave_speed": Key(positive, _u("shear wave speed c_s; with G it fixes the density", "wave_speed"), OPTIONAL),
+                "density": Key(
+                    positive, _u("density rho, when no wave_speed is given (or consistent with it)", "density"), OPTIONAL
+                ),
                 "energy_release_rate": Key(positive, _u("critical energy release rate G_c", "energy_release_rate")),
                 "horizon": Key(positive, _u("horizon eps", "horizon")),
                 "potential": Key(choice(*POTENTIALS), "bond potential family f", "exponential"),
                 "influence": Key(influence, "influence function J(q)", "linear"),
+                "model": Key(
+                    choice(*FIT_MODELS),
+                    "what the targets are the constants of: 'discrete' (the run's model, on the scene's grid spacing "
+                    "and quadrature: G_h, G_c,h, c_s,h) or 'continuum' (the closed form of docs/physics.md §2)",
+                    "discrete",
+                ),
             },
         ),
         "grid": Table(
@@ -298,6 +317,7 @@ def _cross_checks(s: dict, errors: list) -> None:
     for i, line in enumerate(s["notch"]):
         if not _crosses_box(line, lx, ly):
             errors.append((f"notch[{i}]", f"must cross the body [0, {lx:g}] x [0, {ly:g}]; got {line}"))
+    _fit_checks(s, hx, errors)
     loading = s.get("loading", {})
     if "collar" in loading and s["grid"]["boundary"] != "dirichlet":
         errors.append(("loading.collar", f"needs grid.boundary = 'dirichlet'; got {s['grid']['boundary']!r}"))
@@ -308,6 +328,32 @@ def _cross_checks(s: dict, errors: list) -> None:
                 ("outputs.figure_times", f"must lie in [0, time.duration = {duration:g}] {unit('duration')}; got {t:g}")
             )
             break
+
+
+def _fit_checks(s: dict, spacing: float, errors: list) -> None:
+    """A calibration's density source, and a material fitted for a discrete model on another grid spacing (refused)."""
+    c = s.get("calibration")
+    if c is not None and "wave_speed" not in c and "density" not in c:
+        errors.append(("calibration", "needs wave_speed (the density is G / c_s^2) or density; got neither"))
+    m = s.get("material")
+    if m is None or m.get("fitted_model") != "discrete":
+        if m is not None and "fitted_spacing" in m:
+            errors.append(("material.fitted_spacing", "needs material.fitted_model = 'discrete'"))
+        return
+    fitted = m.get("fitted_spacing")
+    if fitted is None:
+        errors.append(("material.fitted_spacing", "missing: a 'discrete' material names the grid spacing it was fitted on"))
+    elif not math.isclose(fitted, spacing, rel_tol=1e-9):
+        errors.append(
+            (
+                "material.fitted_spacing",
+                f"the material was calibrated for the discrete model at spacing {fitted:g} {unit('spacing')} "
+                f"(m = horizon / spacing = {m['horizon'] / fitted:g}), but this grid's spacing is {spacing:g} "
+                f"(m = {m['horizon'] / spacing:g}), where its G_h and G_c,h differ; calibrate again for this grid "
+                "(peridax calibrate --spacing, or a [calibration] table), or remove fitted_model and fitted_spacing "
+                "to run these parameters as they are",
+            )
+        )
 
 
 def _check_mask_file(s: dict, base: Path | None, errors: list) -> None:
