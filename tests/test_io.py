@@ -384,6 +384,27 @@ def test_every_dataset_has_units_and_a_description(run):
         assert unit is not None and description, name
 
 
+def test_crack_history_takes_irreversibility_from_the_run(setup, run):
+    """Given the run's Solution (read back from its results file), crack history chains the saves as the run did.
+
+    The run is irreversible (its Solution holds the bond history), so the crack group's rows are
+    what crack_history of that Solution gives; bare arrays say nothing of the run and need
+    ``irreversible=``; an explicit value that contradicts the Solution is refused.
+    """
+    directory, _ = run
+    sol, stored, g = io.load(directory / io.RESULTS), io.read_crack(directory / io.RESULTS), setup.boundary_displacement
+    got = pdx.fracture.crack_history(setup.model, sol, collar=g)
+    for name in ("t", "tip_count", "length", "off_crack_length", "process_zone_area"):
+        np.testing.assert_allclose(got[name], stored[name], rtol=1e-12, atol=0, err_msg=name)
+    with pytest.raises(TypeError, match=r"track_tips: irreversible must be given .* bare arrays"):
+        pdx.fracture.track_tips(setup.model, np.asarray(sol.u), np.asarray(sol.t), collar=g)
+    with pytest.raises(ValueError, match=r"irreversible=False contradicts the run .* irreversible"):
+        pdx.fracture.crack_history(setup.model, sol, collar=g, irreversible=False)
+    reversible = pdx.Solution(t=sol.t, dt=sol.dt, first_bad_step=sol.first_bad_step, u=sol.u)  # no bond history
+    unchained = pdx.fracture.track_tips(setup.model, np.asarray(sol.u), np.asarray(sol.t), collar=g, irreversible=False)
+    np.testing.assert_array_equal(pdx.fracture.track_tips(setup.model, reversible, collar=g)["length"], unchained["length"])
+
+
 def test_crack_group_is_crack_history_of_the_saves_with_units(setup, run):
     """The crack group, written chunk by chunk, holds what crack_history computes from the stored saves."""
     directory, sol = run
