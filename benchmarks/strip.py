@@ -71,7 +71,7 @@ def onset_run(n: int, load: float, duration: float) -> dict:
     )
     jax.block_until_ready(sol.u)
     wall = time.perf_counter() - t0
-    track = pdx.fracture.track_tips(model, sol.u, sol.t, collar=collar)
+    track = pdx.fracture.track_tips(model, sol, collar=collar)  # irreversible, as the run
     tip = np.array([tips[:count, 0].max() if count else np.nan for tips, count in zip(track["tips"], track["tip_count"])])
     eps, hold = float(model.material.horizon), np.asarray(sol.t) >= RAMP + 0.5 * (duration - RAMP)
     runs = bool(tip[-1] > LENGTH - 2 * eps)

@@ -108,7 +108,9 @@ def test_track_tips_speed(model):
     t = np.linspace(0.0, 0.6, 13)
     fields = [running_crack(model, (0.5 + 0.5 * ti, 0.5)) for ti in t]
     u, g = np.stack([f[0] for f in fields]), np.stack([f[1] for f in fields])
-    track = pdx.fracture.track_tips(model, u, t, collar=lambda ti, x: g[int(np.argmin(np.abs(t - ti)))], window=9)
+    track = pdx.fracture.track_tips(
+        model, u, t, collar=lambda ti, x: g[int(np.argmin(np.abs(t - ti)))], window=9, irreversible=False
+    )
     inner = slice(4, -4)
     # the crack set grows by whole faces (h = 0.031 m, and up to one more face where nearest-neighbour
     # bonds ahead of the tip are broken) while the tip moves 0.8 h per save, so single 9-save slopes
@@ -118,7 +120,9 @@ def test_track_tips_speed(model):
     assert np.all(track["tip_count"] == 1)
     assert np.allclose(track["tips"][:, 0, 0], 0.5 + 0.5 * t, atol=1.5 * model.grid.spacing)
     assert np.all(np.isfinite(track["length"])) and np.all(track["process_zone_area"] > 0)
-    history = pdx.fracture.crack_history(model, u[:3], t[:3], collar=lambda ti, x: g[int(np.argmin(np.abs(t - ti)))])
+    history = pdx.fracture.crack_history(
+        model, u[:3], t[:3], collar=lambda ti, x: g[int(np.argmin(np.abs(t - ti)))], irreversible=False
+    )
     assert set(history["units"]) == set(history) - {"units"} and history["units"]["speed"] == "m/s"
     assert np.array_equal(history["length"], track["length"][:3]) and history["tips"].shape == (3, 1, 2)
 
@@ -153,8 +157,8 @@ def test_bad_input(model):
     with pytest.raises(TypeError, match="model"):
         pdx.crack_set("model", u)
     with pytest.raises(ValueError, match="t must be strictly increasing"):
-        pdx.fracture.track_tips(model, np.stack([u, u]), [1.0, 1.0], collar=g)
+        pdx.fracture.track_tips(model, np.stack([u, u]), [1.0, 1.0], collar=g, irreversible=False)
     with pytest.raises(ValueError, match="window must be odd"):
-        pdx.fracture.track_tips(model, np.stack([u, u]), [0.0, 1.0], collar=g, window=4)
+        pdx.fracture.track_tips(model, np.stack([u, u]), [0.0, 1.0], collar=g, window=4, irreversible=False)
     # at rest near the collar: collar=None is accepted on a dirichlet model
     assert pdx.crack_set(model, np.zeros(model.grid.shape)).length == 0.0

@@ -50,6 +50,8 @@ def _write_run(setup, directory, *, stop_after=None, checkpoint=None):
         start_chunk=start,
         work_so_far=work,
         boundary_displacement=setup.boundary_displacement,
+        irreversible=setup.irreversible,  # as peridax run: the scene's bonds stay broken, the file holds their history
+        history0=None if checkpoint is None else checkpoint.history,
     )
     for c, part in enumerate(chunks, start=start):
         fields, diagnostics = _execute._diagnose(setup, part)
@@ -398,7 +400,7 @@ def test_crack_history_takes_irreversibility_from_the_run(setup, run):
         np.testing.assert_allclose(got[name], stored[name], rtol=1e-12, atol=0, err_msg=name)
     with pytest.raises(TypeError, match=r"track_tips: irreversible must be given .* bare arrays"):
         pdx.fracture.track_tips(setup.model, np.asarray(sol.u), np.asarray(sol.t), collar=g)
-    with pytest.raises(ValueError, match=r"irreversible=False contradicts the run .* irreversible"):
+    with pytest.raises(ValueError, match=r"irreversible=False contradicts the run: it was irreversible"):
         pdx.fracture.crack_history(setup.model, sol, collar=g, irreversible=False)
     reversible = pdx.Solution(t=sol.t, dt=sol.dt, first_bad_step=sol.first_bad_step, u=sol.u)  # no bond history
     unchained = pdx.fracture.track_tips(setup.model, np.asarray(sol.u), np.asarray(sol.t), collar=g, irreversible=False)

@@ -6,23 +6,32 @@ import numpy as np
 
 from .. import _checks
 from .._model import Model
+from ..integrate import Solution
 from ._crackset import crack_set
 
 
-def track_tips(model: Model, u, t, *, collar=None, history=None, window: int = 5, irreversible: bool = False, **options) -> dict:
+def track_tips(
+    model: Model, u, t=None, *, collar=None, history=None, window: int = 5, irreversible: bool | None = None, **options
+) -> dict:
     """Crack set over the saves of a run: tips, length (m), its rate (m/s) and the process zone.
 
-    ``u`` is ``(n, nx, ny)`` at times ``t`` ``(n,)`` (s, increasing); ``collar`` the scene's
+    ``u`` is the run's :class:`peridax.Solution` (from :func:`peridax.simulate`, or
+    :func:`peridax.io.load` of a results file), whose ``t`` are the times; or bare arrays: ``u``
+    ``(n, nx, ny)`` at times ``t`` ``(n,)`` (s, increasing). ``collar`` the scene's
     ``boundary_displacement`` ``g(t, x)`` (evaluated at ``model.collar_coordinates()``), an
     array ``(px, py)`` or ``None``; ``history`` ``(n, K, nx, ny)`` or ``None``. ``speed`` is
     the slope of a least-squares line through ``length`` over ``window`` saves (odd, >= 3;
     fewer at the ends): the rate of crack advance, the tip speed of a single running tip.
     Returns ``t``, ``tips`` ``(n, max_tips, 2)`` (unused rows 0), ``tip_count``, ``length``,
     ``speed``, ``off_crack_length``, ``process_zone_area``, ``process_zone_size`` (largest
-    over tips) per save. ``irreversible``: the run's bonds stay broken, so each save's crack set
-    keeps the previous one's faces (``previous`` of :func:`crack_set`). Other keywords as :func:`crack_set`.
+    over tips) per save. Other keywords as :func:`crack_set`.
+
+    ``irreversible``: the run's bonds stay broken, so each save's crack set keeps the previous
+    one's faces (``previous`` of :func:`crack_set`). Read from a Solution (an irreversible run
+    holds its bond ``history``); an explicit value that contradicts it is refused, and bare
+    arrays, which do not say, need it given.
     """
-    u, t = np.asarray(u), np.asarray(t, dtype=np.float64)
+    u, t, irreversible = _run_saves(u, t, irreversible)
     if u.ndim != 3 or t.shape != u.shape[:1]:
         raise ValueError(f"u must have shape (n, nx, ny) and t shape (n,); got u {u.shape}, t {t.shape}")
     _checks.finite("t", t)
@@ -33,7 +42,6 @@ def track_tips(model: Model, u, t, *, collar=None, history=None, window: int = 5
         raise ValueError(f"window must be odd, got {window}")
     if history is not None and np.shape(history)[:1] != t.shape:
         raise ValueError(f"history must have shape (n, K, nx, ny) with n = {len(t)}, got {np.shape(history)}")
-    irreversible = _checks.flag("irreversible", irreversible)
     xc = model.collar_coordinates() if callable(collar) else None
     sets: list = []
     for i, ti in enumerate(t):
@@ -42,6 +50,31 @@ def track_tips(model: Model, u, t, *, collar=None, history=None, window: int = 5
         h = None if history is None else history[i]
         sets.append(crack_set(model, u[i], collar=g, history=h, previous=before, **options))
     return _history(sets, t, window)
+
+
+def _run_saves(u, t, irreversible) -> tuple[np.ndarray, np.ndarray, bool]:
+    """``(u, t, irreversible)`` of a :class:`Solution` (``t`` must not be given) or of bare arrays (``irreversible`` must be)."""
+    if isinstance(u, Solution):
+        if t is not None:
+            raise TypeError("track_tips: t comes from the Solution (its save times); pass t only with bare arrays u")
+        if u.u is None:
+            raise ValueError(f"track_tips: the Solution holds no displacement (its saves kept {u.kept!r}); run with save='state'")
+        ran = u.history is not None  # an irreversible run carries (and returns) its bond history
+        if irreversible is not None and _checks.flag("irreversible", irreversible) != ran:
+            raise ValueError(
+                f"track_tips: irreversible={irreversible} contradicts the run: it was "
+                f"{'irreversible (its Solution holds the bond history)' if ran else 'reversible (no bond history)'}; "
+                "leave irreversible out to use the run's"
+            )
+        return np.asarray(u.u), np.asarray(u.t, dtype=np.float64), ran
+    if irreversible is None:
+        raise TypeError(
+            "track_tips: irreversible must be given with bare arrays u, t (True for an irreversible run: its crack never "
+            "shrinks); or pass the run's Solution (peridax.simulate's, or peridax.io.load of its results file), which says"
+        )
+    if t is None:
+        raise TypeError("track_tips: t (the save times, s) is needed with bare arrays u; or pass the run's Solution")
+    return np.asarray(u), np.asarray(t, dtype=np.float64), _checks.flag("irreversible", irreversible)
 
 
 def _history(sets, t: np.ndarray, window: int) -> dict:
@@ -108,12 +141,13 @@ DESCRIPTIONS = {
 }
 
 
-def crack_history(model: Model, u, t, **options) -> dict:
+def crack_history(model: Model, u, t=None, **options) -> dict:
     """:func:`track_tips` as ``{name: array}`` plus ``units`` ``{name: unit}``: a results file's ``crack`` group.
 
     Arrays per save (first axis ``n``): ``t`` (s), ``tips`` ``(n, max_tips, 2)`` (m, rows past
     ``tip_count`` are 0), ``tip_count``, ``length`` (m), ``speed`` (m/s), ``off_crack_length``
-    (m), ``process_zone_area`` (m^2), ``process_zone_size`` (m). Keywords as :func:`track_tips`.
+    (m), ``process_zone_area`` (m^2), ``process_zone_size`` (m). ``u`` (a Solution or arrays),
+    ``t`` and keywords as :func:`track_tips`: irreversibility comes from a Solution.
     """
     track = track_tips(model, u, t, **options)
     return {**{k: np.asarray(v) for k, v in track.items()}, "units": dict(UNITS)}
