@@ -93,11 +93,39 @@ def test_run_through_the_entry_point_writes_everything(reference):
     assert stderr == ""  # not a terminal: no progress bar
     # on this 20 x 20 grid (m = 1.2) the crack set grows by whole cells between saves: the fastest rate of
     # advance printed is above c_s, so the summary says why
-    fastest = float(re.search(r"fastest \S+ m/s \((\S+) c_s\)", stdout).group(1))
-    assert (fastest > 1.0) == ("faster than c_s" in stdout), stdout
+    fastest = float(re.search(r"fastest \S+ m/s \((\S+) c_s,h\)", stdout).group(1))
+    assert (fastest > 1.0) == ("faster than c_s,h" in stdout), stdout
     info = io.read_info(out, with_fields=False)
     assert info.status == "complete" and info.saves_completed == 49
     assert np.isfinite(pdx.io.load(out).u).all()
+
+
+def test_summary_prints_the_constants_the_run_has(reference):
+    """The summary gives the discrete G_h, c_s,h, G_c,h (the run's) beside the continuum ones, and tip speeds in c_s,h.
+
+    Printed to 5 significant digits (rel 1e-4 covers the rounding; the run is float32, the model
+    here float64: 1e-6 apart). On this grid (m = 1.2) c_s,h is 30% below c_s.
+    """
+    _, stdout, _ = reference
+    model = pdx.scene.load(None, tuple(SHORT[1::2])).model()
+    number = r"([-+0-9.e]+)"
+    line = re.search(
+        rf"G_h = {number} Pa, c_s,h = {number} m/s, G_c,h = {number} J/m\^2 \(continuum G = {number}, c_s = {number}", stdout
+    )
+    assert line, stdout
+    printed = [float(x) for x in line.groups()]
+    expected = [
+        model.shear_modulus,
+        model.wave_speed,
+        model.energy_release_rate,
+        model.material.shear_modulus,
+        model.material.wave_speed,
+    ]
+    np.testing.assert_allclose(printed, [float(x) for x in expected], rtol=1e-4)
+    assert printed[1] < 0.75 * printed[4]
+    speed, fraction = re.search(rf"fastest {number} m/s \({number} c_s,h\)", stdout).groups()
+    # the speed is printed to 3 digits (rel 5e-3), the fraction to 3 decimals
+    assert abs(float(fraction) - float(speed) / float(model.wave_speed)) <= 5e-3 * float(fraction) + 5e-4
 
 
 def _wait_for(path: Path, more_than: int, proc, timeout=240.0) -> bool:
