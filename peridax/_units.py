@@ -25,6 +25,7 @@ UNITS: dict[str, tuple[str, str]] = {
     "energy_release_rate": ("J/m^2", "continuum critical energy release rate G_c"),
     "discrete_shear_modulus": ("Pa", "shear modulus G_h of the discrete model on its grid"),
     "discrete_energy_release_rate": ("J/m^2", "critical energy release rate G_c,h of the discrete model"),
+    "discrete_wave_speed": ("m/s", "long-wave shear speed c_s,h = sqrt(G_h / density) of the discrete model"),
     "stable_time_step": ("s", "largest stable velocity-Verlet step of the discrete model"),
     "dt": ("s", "time step"),
     "steps": ("", "number of time steps of the run"),

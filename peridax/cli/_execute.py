@@ -196,6 +196,7 @@ def _finish(setup: _scene.Setup, writer: io.ResultsWriter, wall: float, steps_ru
         f"done: {steps_run} steps in {wall:.1f} s ({steps_run / max(wall, 1e-9):.0f} steps/s, compile included), t = {t_end:.4g} s"
     )
     print(f"  energy balance: max |residual| = {residual:.2e} of the energy scale")
+    print("  " + constants_line(setup))
     for line in crack_summary(setup, cracks, broken):
         print("  " + line)
     print(f"  results: {writer.path}, {writer.path.with_name(io.XDMF)} (ParaView)")
@@ -204,22 +205,37 @@ def _finish(setup: _scene.Setup, writer: io.ResultsWriter, wall: float, steps_ru
     return 0
 
 
+def constants_line(setup: _scene.Setup) -> str:
+    """The constants the run has: the discrete model's ``G_h``, ``c_s,h = sqrt(G_h / rho)``, ``G_c,h``, beside the continuum ones."""
+    d, U = describe(setup), {name: unit(name) for name in UNITS}
+    return (
+        f"constants of the run (discrete model on its grid): G_h = {d['discrete_shear_modulus']:.5g} {U['shear_modulus']}, "
+        f"c_s,h = {d['discrete_wave_speed']:.5g} {U['wave_speed']}, G_c,h = {d['discrete_energy_release_rate']:.5g} "
+        f"{U['energy_release_rate']} (continuum G = {d['shear_modulus']:.5g}, c_s = {d['wave_speed']:.5g}, "
+        f"G_c = {d['energy_release_rate']:.5g})"
+    )
+
+
 def crack_summary(setup: _scene.Setup, cracks: CrackTrack, broken: float) -> list[str]:
-    """The summary's crack lines: crack-set length from the first save to the last, tips, tip speed (m/s and v/c_s)."""
+    """The summary's crack lines: crack-set length from the first save to the last, tips, tip speed (m/s and v / c_s,h).
+
+    Speeds are fractions of the discrete model's long-wave speed ``c_s,h = sqrt(G_h / rho)``, the
+    shear wave speed the run has (the continuum ``c_s`` differs by the stencil's error in ``G_h``).
+    """
     t, length, speed = cracks.t, cracks.length, cracks.speed()
-    cs, tips = float(setup.model.material.wave_speed), cracks.last.tips if cracks.last is not None else np.zeros((0, 2))
+    cs, tips = float(setup.model.wave_speed), cracks.last.tips if cracks.last is not None else np.zeros((0, 2))
     peak = int(np.argmax(speed))
     where = ", ".join(f"({x:.3f}, {y:.3f})" for x, y in tips) or "none"
     lines = [
         f"crack length (crack set): {length[0]:.4g} m at t = {t[0]:.4g} s -> {length[-1]:.4g} m at t = {t[-1]:.4g} s "
         f"(all broken bonds, crack_length: {broken:.4g} m)",
         f"crack tips at t = {t[-1]:.4g} s: {where} m",
-        f"tip speed: {speed[-1]:.3g} m/s ({speed[-1] / cs:.3f} c_s) at the end; "
-        f"fastest {speed[peak]:.3g} m/s ({speed[peak] / cs:.3f} c_s) at t = {t[peak]:.4g} s",
+        f"tip speed: {speed[-1]:.3g} m/s ({speed[-1] / cs:.3f} c_s,h) at the end; "
+        f"fastest {speed[peak]:.3g} m/s ({speed[peak] / cs:.3f} c_s,h) at t = {t[peak]:.4g} s",
     ]
-    if speed[peak] > cs:  # a mode III tip runs below c_s: the length grew by more than one tip can run
+    if speed[peak] > cs:  # a mode III tip runs below c_s,h: the length grew by more than one tip can run
         lines.append(
-            "  (faster than c_s: the crack set grew by more than a running tip can add, as when several cells break at once "
+            "  (faster than c_s,h: the crack set grew by more than a running tip can add, as when several cells break at once "
             "or a ligament fails; refine the grid or save more often to resolve the tip)"
         )
     return lines
@@ -265,6 +281,7 @@ def describe(setup: _scene.Setup) -> dict:
         "energy_release_rate": float(m.energy_release_rate),
         "discrete_shear_modulus": float(model.shear_modulus),
         "discrete_energy_release_rate": float(model.energy_release_rate),
+        "discrete_wave_speed": float(model.wave_speed),
         "stable_time_step": setup.stable_time_step,
         "dt": setup.dt,
         "steps": setup.steps,
@@ -296,8 +313,9 @@ def print_header(setup: _scene.Setup, out: Path) -> None:
         f"horizon {d['horizon']:.4g} {U['horizon']} (m = {d['horizon'] / grid.spacing:.3g}), density {d['density']:.4g} {U['density']}"
     )
     print(
-        f"  shear modulus G = {d['shear_modulus']:.5g} {U['shear_modulus']} (discrete {d['discrete_shear_modulus']:.5g}), wave speed c_s = {d['wave_speed']:.5g} {U['wave_speed']}, "
-        f"G_c = {d['energy_release_rate']:.5g} {U['energy_release_rate']} (discrete {d['discrete_energy_release_rate']:.5g})"
+        f"  shear modulus G = {d['shear_modulus']:.5g} {U['shear_modulus']} (discrete G_h {d['discrete_shear_modulus']:.5g}), "
+        f"wave speed c_s = {d['wave_speed']:.5g} {U['wave_speed']} (discrete c_s,h {d['discrete_wave_speed']:.5g}), "
+        f"G_c = {d['energy_release_rate']:.5g} {U['energy_release_rate']} (discrete G_c,h {d['discrete_energy_release_rate']:.5g})"
     )
     print(
         f"  grid {grid.shape[0]} x {grid.shape[1]}, spacing {grid.spacing:.4g} {U['spacing']}, {grid.boundary} boundary"
