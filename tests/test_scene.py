@@ -416,3 +416,42 @@ def test_calibration_that_derives_no_density_is_refused():
 def test_material_outside_the_dtype_is_refused():
     with jax.enable_x64(False), pytest.raises(SceneError, match=r"material.fp0: gives fp0 = 1e\+300, outside the float32 range"):
         _scene.parse(SMALL, "small.toml", ("material.fp0=1e300",)).build()
+
+
+def _collar_run(setup, collar, steps: int = 4):
+    """``steps`` steps of ``setup``'s scene with ``collar`` as its boundary displacement: the final u (m)."""
+    kw = {**setup.simulate_kwargs(), "steps": steps, "save_every": steps, "boundary_displacement": collar}
+    return pdx.simulate(setup.model, setup.u0, setup.v0, **kw).u[-1]
+
+
+@pytest.mark.filterwarnings("ignore:peridax. a peridax entry point:RuntimeWarning")  # simulate under vmap/grad
+def test_collar_loads_are_traced_one_compile_grad_and_vmap(monkeypatch):
+    """The collar's amplitude is a pytree leaf: loads share one compiled run; grad and vmap over it work.
+
+    Trace count: the run's body (solve_model) is traced once for the scenes with loads 0.1 and
+    0.13 m and the four finite-difference runs (a static amplitude traced each again). grad (one
+    program, vmapped over the two loads, its aux the final u): d/dA of sum u_final^2 against a
+    central difference of step 1e-6 m in float64 (truncation ~(1e-6 / 0.1)^2 = 1e-10 relative,
+    round-off ~1e-16 / 1e-6 = 1e-10: rtol 1e-7); the vmapped final u equals the two runs.
+    """
+    from peridax.integrate import _simulate
+
+    traced = []
+    solve = _simulate.solve_model
+    monkeypatch.setattr(_simulate, "solve_model", lambda *a: (traced.append(1), solve(*a))[1])
+    small = ("grid.shape=[12,12]", "material.horizon=0.1")  # m = 1.2: a 12-bond stencil, a quick compile
+    one, two = (_scene.parse(SMALL, "small.toml", (*small, f"loading.collar.amplitude={a}")).build() for a in (0.1, 0.13))
+    runs = [np.asarray(_collar_run(s, s.boundary_displacement)) for s in (one, two)]
+    assert len(traced) == 1, "a second load value compiled the run again"
+    collar, da = one.boundary_displacement, 1e-6
+    energy = lambda a: float(jnp.sum(_collar_run(one, collar.with_load(a)) ** 2))
+    differences = [(energy(a + da) - energy(a - da)) / (2 * da) for a in (0.1, 0.13)]
+    assert len(traced) == 1 and not np.array_equal(*runs)
+
+    def squared(a):
+        u = _collar_run(one, collar.with_load(a))
+        return jnp.sum(u**2), u
+
+    (_, finals), slopes = jax.vmap(jax.value_and_grad(squared, has_aux=True))(jnp.asarray([0.1, 0.13]))
+    np.testing.assert_allclose(np.asarray(slopes), differences, rtol=1e-7)
+    np.testing.assert_allclose(np.asarray(finals), np.stack(runs), rtol=0, atol=1e-14)
