@@ -131,7 +131,7 @@ def initial_displacement(s: dict, grid: Grid, key: Array) -> Array:
         u0 = u0 + crack_opening(grid, crack["points"], crack["jump"]).astype(dtype)
     load = s.get("loading", {}).get("collar")
     if load is not None:
-        u0 = u0 + load["start"] * _face_profile(load, grid.extent, grid.coordinates(), []).astype(dtype)
+        u0 = u0 + load["start"] * _face_profile(load["faces"], grid.extent, grid.coordinates(), []).astype(dtype)
     noise = s.get("initial", {}).get("noise", 0.0)
     if noise > 0:
         u0 = u0 + jax.random.uniform(key, grid.shape, dtype, -noise, noise)
@@ -151,13 +151,13 @@ def initial_field(initial: dict) -> Callable:
     return u_init
 
 
-def _ramp(amplitude: float, ramp: float, t: Array, start: float = 0.0) -> Array | float:
+def _ramp(amplitude: Array | float, ramp: float, t: Array, start: Array | float = 0.0) -> Array | float:
     return start + (amplitude - start) * (jnp.minimum(t / ramp, 1.0) if ramp > 0 else 1.0)
 
 
-def _face_profile(load: dict, extent: tuple[float, float], x: Array, splits: list) -> Array:
+def _face_profile(faces: str, extent: tuple[float, float], x: Array, splits: list) -> Array:
     """``s(x) = clip(2 y / L_y - 1, -1, 1)`` (``x`` for faces ``"x"``), ``sign(y - y_c)`` beyond a split side face."""
-    axis = 1 if load["faces"] == "y" else 0
+    axis = 1 if faces == "y" else 0
     profile = jnp.clip(2 * x[..., axis] / extent[axis] - 1, -1.0, 1.0)
     for side, at in splits:  # side: 0 (the face at 0) or 1 (the face at L)
         beyond = x[..., 1 - axis] < 0 if side == 0 else x[..., 1 - axis] > extent[1 - axis]
@@ -204,28 +204,44 @@ def _frozen(value):
 
 
 class Collar(eqx.Module):
-    """``g(t, x)`` of a dirichlet scene (see the module doc); equal scenes give equal collars, one compiled run.
+    """``g(t, x)`` of a dirichlet scene (see the module doc): one compiled run serves every load value.
 
-    ``initial`` and ``load`` the scene's ``[initial]`` and ``[loading.collar]`` (``None``: none),
-    ``splits`` the notch's :func:`notch_splits`, ``grid`` the scene's grid (its mask: the voids).
-    All static: the values are the compiled program's constants, as a closure's would be.
+    ``amplitude`` and ``start`` (m) of ``[loading.collar]`` are arrays (pytree leaves: traced,
+    so a new load needs no new compile, and ``jax.grad`` / ``jax.vmap`` over them work; see
+    :meth:`with_load`); ``None`` without a load. Static: ``initial`` (the scene's ``[initial]``),
+    ``ramp`` (s) and ``faces`` of the load, ``splits`` the notch's :func:`notch_splits`, ``grid``
+    the scene's grid (its mask: the voids).
     """
 
+    amplitude: Array | None
+    start: Array | None
     initial: Frozen = eqx.field(static=True)
-    load: Frozen = eqx.field(static=True)
+    ramp: float = eqx.field(static=True)
+    faces: str = eqx.field(static=True)
     splits: tuple = eqx.field(static=True)
     grid: Grid = eqx.field(static=True)
 
     def __call__(self, t: Array, x: Array) -> Array:
-        initial, load, grid = self.initial.value, self.load.value, self.grid
+        initial, grid = self.initial.value, self.grid
         value = initial_field(initial)(grid, x)
         for crack in initial.get("cracks", []):
             value = value + crack["jump"] * subtended_angle(x, crack["points"]) / (2 * math.pi)
-        if load is not None:
-            value = value + _ramp(load["amplitude"], load["ramp"], t, load["start"]) * _face_profile(
-                load, grid.extent, x, list(self.splits)
-            )
+        if self.amplitude is not None and self.start is not None:
+            amplitude, start = self.amplitude.astype(x.dtype), self.start.astype(x.dtype)
+            profile = _face_profile(self.faces, grid.extent, x, list(self.splits))
+            value = value + _ramp(amplitude, self.ramp, t, start) * profile
         return value if not grid.is_masked else jnp.where(_in_void(jnp.asarray(~grid.mask), grid.spacing, x), 0.0, value)
+
+    def with_load(self, amplitude, start=None) -> Collar:
+        """This collar with ``amplitude`` (and ``start``, default: kept), m: scalars or traced arrays.
+
+        ``U(t) = start + (amplitude - start) min(t / ramp, 1)``. The initial field of the scene
+        holds its own ``start`` (the pre-load of ``u0``): change ``start`` together with ``u0``.
+        """
+        if self.amplitude is None:
+            raise ValueError("with_load: this collar has no [loading.collar]; add one to the scene to load it")
+        start = self.start if start is None else jnp.asarray(start)
+        return eqx.tree_at(lambda c: (c.amplitude, c.start), self, (jnp.asarray(amplitude), start))
 
 
 def collar(s: dict, grid: Grid) -> Collar | None:
@@ -233,8 +249,11 @@ def collar(s: dict, grid: Grid) -> Collar | None:
     initial, load = s.get("initial", {}), s.get("loading", {}).get("collar")
     if not initial.get("cracks", []) and "wave" not in initial and load is None:
         return None
-    splits = () if load is None else tuple(notch_splits(s["notch"], load["faces"], grid.extent))
-    return Collar(Frozen(initial), Frozen(load), splits, grid)
+    if load is None:
+        return Collar(None, None, Frozen(initial), 0.0, "y", (), grid)
+    splits = tuple(notch_splits(s["notch"], load["faces"], grid.extent))
+    amplitude, start = (jnp.asarray(float(load[k])) for k in ("amplitude", "start"))
+    return Collar(amplitude, start, Frozen(initial), float(load["ramp"]), load["faces"], splits, grid)
 
 
 def _in_void(void: Array, h: float, x: Array) -> Array:
