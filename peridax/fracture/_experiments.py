@@ -83,6 +83,7 @@ class Plate:
                 "horizon": self.horizon_ratio * h,
                 "potential": "exponential",
                 "influence": "linear",
+                "model": "continuum",  # the plates' measured figures (docs/fracture.md) are of the continuum fit
             },
             "grid": {"shape": [nx, self.resolution], "size": [nx * h, 1.0], "boundary": "dirichlet"},
             "time": {"dt_fraction": self.courant, "duration": self.duration, "fit": "dt"},
