@@ -206,13 +206,80 @@ def test_collar_opens_the_notch_mouth():
 
 
 def test_calibration_block_hits_the_targets():
+    """``model = "continuum"``: the material's continuum constants are the targets (closed form, to round-off)."""
     text = _with(
-        _with(SMALL, "[material]\npotential", "[calibration]\npotential"),
+        _with(SMALL, "[material]\npotential", '[calibration]\nmodel = "continuum"\npotential'),
         "fp0 = 1.0\nfinf = 0.05\n",
         "shear_modulus = 2.5\nwave_speed = 0.5\nenergy_release_rate = 0.03\n",
     )
     m = _scene.build(_scene.parse(text, "cal.toml")).model.material
     np.testing.assert_allclose([m.shear_modulus, m.wave_speed, m.energy_release_rate], [2.5, 0.5, 0.03], rtol=1e-14)
+
+
+PMMA = """
+name = "pmma"
+[calibration]
+shear_modulus = 1.19e9      # Pa
+energy_release_rate = 350.0 # J/m^2
+horizon = 1e-3              # m: m = 3
+{density}
+[grid]
+shape = [12, 12]
+size = [0.004, 0.004]       # spacing 1/3 mm
+boundary = "periodic"
+[time]
+duration = 1e-7
+[outputs]
+saves = 1
+"""
+
+
+@pytest.mark.parametrize("density", ["density = 1190.0", "wave_speed = 1000.0", "density = 1190.0\nwave_speed = 1000.0"])
+def test_calibration_fits_the_discrete_model_the_scene_runs(density):
+    """By default ``[calibration]`` fits the run's model (m = 3): G_h, G_c,h, c_s,h are the targets.
+
+    The fit is the closed form (fp0 = G / S_G, finf = G_c / S_c), so only round-off of the
+    stencil sums separates the model's constants from the targets (rtol 1e-12); the
+    continuum constants of the same material are 5.7% and 9.4% away (the old behaviour).
+    """
+    model = _scene.parse(PMMA.format(density=density), "pmma.toml").model()
+    assert model.grid.spacing == pytest.approx(1e-3 / 3, rel=1e-15)
+    np.testing.assert_allclose(
+        [model.shear_modulus, model.energy_release_rate, model.wave_speed, model.material.density],
+        [1.19e9, 350.0, 1000.0, 1190.0],
+        rtol=1e-12,
+    )
+    assert abs(float(model.material.shear_modulus) / 1.19e9 - 1) > 0.03
+
+
+def test_calibration_needs_a_wave_speed_or_a_density():
+    with pytest.raises(SceneError, match="calibration: needs wave_speed .* or density; got neither"):
+        _scene.parse(PMMA.format(density=""), "pmma.toml")
+    with pytest.raises(SceneError, match="calibration: .*density"):  # inconsistent: 1190 kg/m^3 and 1000 m/s give 1.19 GPa
+        _scene.parse(PMMA.format(density="density = 1000.0\nwave_speed = 1000.0"), "pmma.toml").build()
+
+
+def _fitted_scene(fit, shape: int, size: float) -> str:
+    """A scene of ``fit``'s ``[material]`` table (as peridax calibrate writes it) on a periodic ``shape``-square grid."""
+    grid = f'[grid]\nshape = [{shape}, {shape}]\nsize = [{size!r}, {size!r}]\nboundary = "periodic"\n'
+    return 'name = "fitted"\n' + pdx.calibration.fit_to_toml(fit) + grid + "[time]\nduration = 1e-7\n[outputs]\nsaves = 1\n"
+
+
+def test_material_fitted_on_one_grid_is_refused_on_another():
+    """A discrete fit records its spacing; the same table on a grid of another spacing (m = 4, not 3) is refused."""
+    targets = dict(shear_modulus=1.19e9, wave_speed=1000.0, energy_release_rate=350.0, horizon=1e-3)
+    fit = pdx.calibrate(**targets, grid=pdx.Grid((8, 8), 1e-3 / 3))
+    table = tomllib.loads(pdx.calibration.fit_to_toml(fit))["material"]
+    assert table["fitted_model"] == "discrete" and table["fitted_spacing"] == 1e-3 / 3
+    model = _scene.parse(_fitted_scene(fit, 12, 0.004), "fitted.toml").model()  # spacing 1/3 mm: the fitted grid
+    np.testing.assert_allclose([model.shear_modulus, model.energy_release_rate], [1.19e9, 350.0], rtol=1e-12)
+    with pytest.raises(
+        SceneError, match=r"material.fitted_spacing: .*spacing 0.000333333 .*m = horizon / spacing = 3\).* 0.00025 \(m = 4\)"
+    ):
+        _scene.parse(_fitted_scene(fit, 16, 0.004), "fitted.toml")
+    continuum = pdx.calibrate(**targets)  # continuum constants: no grid to compare, any spacing runs them
+    assert tomllib.loads(pdx.calibration.fit_to_toml(continuum))["material"]["fitted_model"] == "continuum"
+    assert _scene.parse(_fitted_scene(continuum, 16, 0.004), "fitted.toml").model().grid.spacing == 0.00025
 
 
 def test_dumps_quotes_strings_and_keeps_floats_exact():
@@ -348,3 +415,42 @@ def test_calibration_that_derives_no_density_is_refused():
 def test_material_outside_the_dtype_is_refused():
     with jax.enable_x64(False), pytest.raises(SceneError, match=r"material.fp0: gives fp0 = 1e\+300, outside the float32 range"):
         _scene.parse(SMALL, "small.toml", ("material.fp0=1e300",)).build()
+
+
+def _collar_run(setup, collar, steps: int = 4):
+    """``steps`` steps of ``setup``'s scene with ``collar`` as its boundary displacement: the final u (m)."""
+    kw = {**setup.simulate_kwargs(), "steps": steps, "save_every": steps, "boundary_displacement": collar}
+    return pdx.simulate(setup.model, setup.u0, setup.v0, **kw).u[-1]
+
+
+@pytest.mark.filterwarnings("ignore:peridax. a peridax entry point:RuntimeWarning")  # simulate under vmap/grad
+def test_collar_loads_are_traced_one_compile_grad_and_vmap(monkeypatch):
+    """The collar's amplitude is a pytree leaf: loads share one compiled run; grad and vmap over it work.
+
+    Trace count: the run's body (solve_model) is traced once for the scenes with loads 0.1 and
+    0.13 m and the four finite-difference runs (a static amplitude traced each again). grad (one
+    program, vmapped over the two loads, its aux the final u): d/dA of sum u_final^2 against a
+    central difference of step 1e-6 m in float64 (truncation ~(1e-6 / 0.1)^2 = 1e-10 relative,
+    round-off ~1e-16 / 1e-6 = 1e-10: rtol 1e-7); the vmapped final u equals the two runs.
+    """
+    from peridax.integrate import _simulate
+
+    traced = []
+    solve = _simulate.solve_model
+    monkeypatch.setattr(_simulate, "solve_model", lambda *a: (traced.append(1), solve(*a))[1])
+    small = ("grid.shape=[12,12]", "material.horizon=0.1")  # m = 1.2: a 12-bond stencil, a quick compile
+    one, two = (_scene.parse(SMALL, "small.toml", (*small, f"loading.collar.amplitude={a}")).build() for a in (0.1, 0.13))
+    runs = [np.asarray(_collar_run(s, s.boundary_displacement)) for s in (one, two)]
+    assert len(traced) == 1, "a second load value compiled the run again"
+    collar, da = one.boundary_displacement, 1e-6
+    energy = lambda a: float(jnp.sum(_collar_run(one, collar.with_load(a)) ** 2))
+    differences = [(energy(a + da) - energy(a - da)) / (2 * da) for a in (0.1, 0.13)]
+    assert len(traced) == 1 and not np.array_equal(*runs)
+
+    def squared(a):
+        u = _collar_run(one, collar.with_load(a))
+        return jnp.sum(u**2), u
+
+    (_, finals), slopes = jax.vmap(jax.value_and_grad(squared, has_aux=True))(jnp.asarray([0.1, 0.13]))
+    np.testing.assert_allclose(np.asarray(slopes), differences, rtol=1e-7)
+    np.testing.assert_allclose(np.asarray(finals), np.stack(runs), rtol=0, atol=1e-14)
