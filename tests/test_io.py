@@ -120,24 +120,25 @@ def test_file_holds_scene_versions_constants_coordinates(setup, run):
         assert u.chunks is None and u.shape == (setup.saves + 1, 20, 20) and u.id.get_offset() is not None
 
 
-def test_xdmf_names_existing_datasets_with_their_shapes(setup, run):
-    directory, sol = run
-    root = ET.parse(directory / io.XDMF).getroot()
-    steps = root.findall("./Domain/Grid/Grid")
-    assert [float(g.find("Time").get("Value")) for g in steps] == [float(t) for t in sol.t]
+def test_xdmf_reads_back_in_meshio_equal_to_the_results_file(run):
+    """meshio's XDMF time-series reader gets the grid and, per save, u, v and damage: the HDF5 rows, exactly."""
+    import meshio  # the test extra
+
+    directory, _ = run
+    info, sol = io.read_info(directory), io.load(directory)
     with h5py.File(directory / io.RESULTS) as f:
-        items = root.iter("DataItem")
-        hdf = [d for d in items if d.get("Format") == "HDF"]
-        assert len(hdf) == len(steps) * 4  # geometry + u, v, damage
-        for d in hdf:
-            file, path = d.text.strip().split(":")
-            assert file == io.RESULTS and path in f, path
-            assert tuple(int(n) for n in d.get("Dimensions").split()) == f[path].shape, path
-        for i, g in enumerate(steps):
-            assert g.find("Topology").get("Dimensions") == "20 20"
-            for slab in g.findall("Attribute/DataItem"):
-                start = [int(n) for n in slab.find("DataItem").text.split()]
-                assert start == [i, 0, 0, 1, 1, 1, 1, 20, 20]
+        xy = f["grid/xy"][()]
+    with meshio.xdmf.TimeSeriesReader(directory / io.XDMF) as reader:
+        points, cells = reader.read_points_cells()
+        np.testing.assert_array_equal(points, xy)
+        assert [c.type for c in cells] == ["quad"] and cells[0].data.shape == (19 * 19, 4)
+        assert reader.num_steps == info.saves_completed == 5
+        for k in range(reader.num_steps):
+            t, point_data, _ = reader.read_data(k)
+            assert t == float(sol.t[k])
+            assert set(point_data) == {"u", "v", "damage"}
+            for name, stored in (("u", sol.u[k]), ("v", sol.v[k]), ("damage", info.fields["damage"][k])):
+                np.testing.assert_array_equal(point_data[name], np.asarray(stored).ravel(), err_msg=f"{name} at save {k}")
 
 
 def test_resume_is_bit_for_bit(setup, run, tmp_path):
