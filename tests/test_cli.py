@@ -79,7 +79,7 @@ def reference(env, tmp_path_factory):
 
 def test_run_through_the_entry_point_writes_everything(reference):
     out, stdout, stderr = reference
-    for name in ("results.h5", "results.xdmf", "fields.png", "crack.png", "energy.png", "residual.png"):
+    for name in ("results.h5", "results.xdmf", "results.xdmf.h5", "fields.png", "crack.png", "energy.png", "residual.png"):
         assert (out / name).stat().st_size > 0, name
     for words in (
         "shear modulus G = 0.5236 Pa",

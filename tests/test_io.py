@@ -19,7 +19,7 @@ from peridax import io
 from peridax import scene as _scene
 from peridax.cli import _execute
 from peridax.integrate._chunks import concatenate
-from peridax.io import _lock, _store
+from peridax.io import _lock, _store, _xdmf
 
 # m = horizon / spacing = 1.2: an 8-bond stencil keeps compile times small
 TINY = ("grid.shape=[20,20]", "material.horizon=0.06", "time.duration=0.6", "outputs.saves=4", "outputs.figures=false")
@@ -139,6 +139,42 @@ def test_xdmf_reads_back_in_meshio_equal_to_the_results_file(run):
             assert set(point_data) == {"u", "v", "damage"}
             for name, stored in (("u", sol.u[k]), ("v", sol.v[k]), ("damage", info.fields["damage"][k])):
                 np.testing.assert_array_equal(point_data[name], np.asarray(stored).ravel(), err_msg=f"{name} at save {k}")
+
+
+def test_xdmf_quads_are_the_grid_cells_counter_clockwise(run):
+    directory, _ = run
+    with h5py.File(directory / io.XDMF_DATA) as f:
+        quads, xy = f["quads"][()], f["points"][()]
+    corners = xy[quads]  # (cells, 4, 2)
+    spacing = 0.05
+    np.testing.assert_allclose(corners[:, 2] - corners[:, 0], spacing, rtol=1e-12)  # the opposite corner: +h in x and y
+    edges = np.roll(corners, -1, axis=1) - corners
+    area = 0.5 * np.sum(
+        corners[..., 0] * np.roll(corners[..., 1], -1, axis=1) - np.roll(corners[..., 0], -1, axis=1) * corners[..., 1], axis=1
+    )
+    np.testing.assert_allclose(area, spacing**2, rtol=1e-12)  # shoelace: positive, one cell each
+    np.testing.assert_allclose(np.abs(edges).sum(axis=-1), spacing, rtol=1e-12)
+
+
+def test_xdmf_carries_the_crack_tips_and_crack_set_scalars_per_save(run):
+    """The ``crack tips`` collection: per save with tips, those of /crack (exactly) and its scalars."""
+    directory, _ = run
+    crack = io.read_crack(directory)
+    times = io.load(directory).t
+    collections = ET.parse(directory / io.XDMF).getroot().findall("./Domain/Grid")
+    assert [c.get("Name") for c in collections] == ["crack tips", "peridax"]
+    grids = collections[0].findall("Grid")
+    with_tips = [i for i, n in enumerate(crack["tip_count"]) if n > 0]
+    assert with_tips and [int(g.get("Name")[4:]) for g in grids] == with_tips
+    for i, g in zip(with_tips, grids):
+        assert float(g.find("Time").get("Value")) == float(times[i])
+        item = g.find("Geometry/DataItem")
+        tips = np.array(item.text.split(), dtype=crack["tips"].dtype).reshape(-1, 2)
+        np.testing.assert_array_equal(tips, crack["tips"][i, : crack["tip_count"][i]])
+        for a in g.findall("Attribute"):
+            name, value = a.get("Name"), a.find("DataItem").text
+            assert np.array(value, dtype=crack[name].dtype) == crack[name][i], name
+        assert {a.get("Name") for a in g.findall("Attribute")} == set(_xdmf.CRACK_SCALARS)
 
 
 def test_resume_is_bit_for_bit(setup, run, tmp_path):

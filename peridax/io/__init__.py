@@ -1,4 +1,4 @@
-"""Files: results (HDF5 + an XDMF sidecar for ParaView), checkpoints, scene files, figures. The only module touching files.
+"""Files: results (HDF5 + an XDMF sidecar for ParaView and meshio), checkpoints, scene files, figures. The only module touching files.
 
 One HDF5 file per run, ``DIR/results.h5``, written by :class:`ResultsWriter` (``peridax._store``: its
 module doc gives the layout and the commit scheme, O(chunk) per commit and safe against SIGKILL).
@@ -23,8 +23,9 @@ import numpy as np
 
 from ..integrate._simulate import Solution
 from ..scene._errors import SceneError
+from . import _xdmf
 from ._errors import ResultsError
-from ._files import FIGURES, RESULTS, XDMF
+from ._files import FIGURES, RESULTS, XDMF, XDMF_DATA
 from ._store import (
     FORMAT,
     FORMAT_VERSION,
@@ -36,7 +37,18 @@ from ._store import (
     scene_hash,
 )
 
-__all__ = ["FIGURES", "FORMAT", "FORMAT_VERSION", "RESULTS", "XDMF", "Checkpoint", "ResultsError", "ResultsWriter", "scene_hash"]
+__all__ = [
+    "FIGURES",
+    "FORMAT",
+    "FORMAT_VERSION",
+    "RESULTS",
+    "XDMF",
+    "XDMF_DATA",
+    "Checkpoint",
+    "ResultsError",
+    "ResultsWriter",
+    "scene_hash",
+]
 
 
 # -- scenes -----------------------------------------------------------------------------------------
@@ -246,43 +258,13 @@ def read_checkpoint(path: str | os.PathLike) -> Checkpoint:
 
 
 def write_xdmf(h5path: str | os.PathLike) -> Path:
-    """Write ``results.xdmf`` beside ``results.h5``: a temporal collection ParaView opens directly."""
+    """Write ``results.xdmf`` and ``results.xdmf.h5`` beside ``results.h5``: the committed saves, for ParaView and meshio.
+
+    The layout (plate, crack tips, virtual views of ``results.h5``) is in :mod:`peridax.io._xdmf`.
+    """
     h5path = Path(h5path)
-
-    def describe(f):
-        names = [f"solution/{k}" for k in ("u", "v")] + [f"fields/{k}" for k in f.get("fields", {})]
-        return (
-            f["solution/t"][: committed(f)[0]],
-            f["grid/xy"].shape,
-            f["grid"].attrs["shape"],
-            {n: (f[n].shape, f[n].dtype.itemsize) for n in names},
-        )
-
-    times, xy_shape, (nx, ny), datasets = _read(h5path, "the datasets for XDMF", describe)
-    src = h5path.name
-    steps = []
-    for i, t in enumerate(times):
-        attrs = "".join(
-            f'\n        <Attribute Name="{name.split("/")[-1]}" AttributeType="Scalar" Center="Node">'
-            f'\n          <DataItem ItemType="HyperSlab" Dimensions="{nx} {ny}" Type="HyperSlab">'
-            f'\n            <DataItem Dimensions="3 3" Format="XML">{i} 0 0 1 1 1 1 {nx} {ny}</DataItem>'
-            f'\n            <DataItem Dimensions="{" ".join(map(str, shape))}" NumberType="Float" Precision="{size}" Format="HDF">{src}:/{name}</DataItem>'
-            f"\n          </DataItem>\n        </Attribute>"
-            for name, (shape, size) in datasets.items()
-        )
-        steps.append(
-            f'\n      <Grid Name="save{i}" GridType="Uniform">\n        <Time Value="{float(t)!r}"/>'
-            f'\n        <Topology TopologyType="2DSMesh" Dimensions="{nx} {ny}"/>'
-            f'\n        <Geometry GeometryType="XY">\n          <DataItem Dimensions="{xy_shape[0]} {xy_shape[1]}" NumberType="Float" Precision="8" Format="HDF">{src}:/grid/xy</DataItem>'
-            f"\n        </Geometry>{attrs}\n      </Grid>"
-        )
-    text = (
-        '<?xml version="1.0" ?>\n<Xdmf Version="3.0" xmlns:xi="http://www.w3.org/2001/XInclude">\n  <Domain>'
-        f'\n    <Grid Name="peridax" GridType="Collection" CollectionType="Temporal">{"".join(steps)}\n    </Grid>\n  </Domain>\n</Xdmf>\n'
-    )
-    out = h5path.with_name(XDMF)
-    write_text(out, text)
-    return out
+    info = _read(h5path, "the datasets for XDMF", lambda f: _xdmf.describe(f, committed(f)[0]))
+    return _xdmf.write(h5path, info)
 
 
 def write_text(path: str | os.PathLike, text: str, *, overwrite: bool = True) -> None:

@@ -9,9 +9,18 @@ from pathlib import Path
 
 from ._errors import ResultsError
 
-RESULTS, XDMF = "results.h5", "results.xdmf"
+RESULTS, XDMF, XDMF_DATA = "results.h5", "results.xdmf", "results.xdmf.h5"  # the last: the XDMF's views (peridax.io._xdmf)
 FIGURES = ("fields.png", "crack.png", "energy.png", "residual.png")
-WRITTEN = (RESULTS, RESULTS + ".tmp", XDMF, XDMF + ".tmp", *FIGURES, *(f[:-4] + ".tmp.png" for f in FIGURES))
+WRITTEN = (
+    RESULTS,
+    RESULTS + ".tmp",
+    XDMF,
+    XDMF + ".tmp",
+    XDMF_DATA,
+    XDMF_DATA + ".tmp",
+    *FIGURES,
+    *(f[:-4] + ".tmp.png" for f in FIGURES),
+)
 
 
 def make_folder(directory: Path) -> None:
