@@ -150,6 +150,17 @@ def test_plot_redraws_figures(reference, tmp_path, capsys):
     assert {p.name for p in out.glob("*.png")} == {"fields.png", "crack.png", "energy.png", "residual.png"}
 
 
+def test_plot_writes_figures_without_a_display_under_an_interactive_backend(reference, env, tmp_path):
+    """MPLBACKEND names an interactive backend and no display exists: ``peridax plot`` still writes the PNGs (Agg)."""
+    out = tmp_path / "run"
+    shutil.copytree(reference[0], out, ignore=shutil.ignore_patterns("*.png"))
+    headless = {k: v for k, v in env.items() if k not in ("DISPLAY", "WAYLAND_DISPLAY")}
+    p = _peridax(["plot", str(out)], {**headless, "MPLBACKEND": "TkAgg"})
+    _, stderr = p.communicate(timeout=300)
+    assert p.returncode == 0, stderr
+    assert {q.name for q in out.glob("*.png")} == {"fields.png", "crack.png", "energy.png", "residual.png"}
+
+
 def test_resume_of_a_complete_run_does_nothing(reference, capsys):
     out, _, _ = reference
     assert cli.main(["resume", str(out)]) == 0

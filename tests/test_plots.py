@@ -1,8 +1,18 @@
-"""The fields figure: each displacement frame on its own robust scale, so that a runaway cannot blank earlier frames."""
+"""The fields figure: each displacement frame on its own robust scale, so that a runaway cannot blank earlier frames.
+
+Importing the figures (or the command line) selects no matplotlib backend.
+"""
+
+import os
+import subprocess
+import sys
+from pathlib import Path
 
 import numpy as np
 
 from peridax import plots
+
+ROOT = Path(__file__).resolve().parents[1]
 
 N = 24
 EXTENT = [0.0, 1.0, 0.0, 1.0]
@@ -62,3 +72,16 @@ def test_the_scale_is_robust_to_a_few_runaway_nodes():
     sparse = np.zeros((10, 10))
     sparse[0, 0] = 2e-3  # fewer than 1% nodes nonzero: the percentile is 0, the maximum is used
     assert plots.frame_scale(sparse) == 2e-3
+
+
+def test_importing_peridax_keeps_the_backend_a_notebook_selected():
+    """A backend chosen before the import (svg here, as Jupyter chooses its inline one) is the backend after it."""
+    code = (
+        "import matplotlib; matplotlib.use('svg'); import peridax, peridax.plots, peridax.cli; "
+        "print(matplotlib.get_backend(), matplotlib.rcParams['backend'])"
+    )
+    env = {k: v for k, v in os.environ.items() if k != "MPLBACKEND"}
+    env["PYTHONPATH"] = os.pathsep.join(filter(None, [str(ROOT), os.environ.get("PYTHONPATH")]))
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, cwd=ROOT, timeout=300)
+    assert done.returncode == 0, done.stderr[-2000:]
+    assert done.stdout.split() == ["svg", "svg"]
