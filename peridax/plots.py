@@ -1,8 +1,12 @@
-r"""Figures of a run (matplotlib, headless Agg), and the fracture diagnostics a scene can save.
+r"""Figures of a run (matplotlib), and the fracture diagnostics a scene can save.
 
 The diagnostics are :func:`peridax.damage` (the weighted fraction of critically
 stretched bonds, docs/physics.md §3) and :func:`peridax.crack_length` (a Cauchy-Crofton
 count of broken bonds over the stencil's directions).
+
+The figures are :class:`matplotlib.figure.Figure` objects made without pyplot: saving one to PNG
+draws it with Agg whatever backend is selected, and importing this module selects none, so that a
+notebook's ``plt.show()`` keeps its own backend and the command line writes figures without a display.
 """
 
 from __future__ import annotations
@@ -10,9 +14,9 @@ from __future__ import annotations
 from pathlib import Path
 
 import jax.numpy as jnp
-import matplotlib
 import numpy as np
 from jaxtyping import Array
+from matplotlib.figure import Figure
 
 from . import _compile, io
 from ._model import Model
@@ -20,9 +24,6 @@ from ._units import unit
 from .fracture._crackset import CrackSet, crack_set
 from .fracture._diagnostics import crack_length, damage
 from .integrate._simulate import Solution
-
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402  (after selecting the headless backend)
 
 
 @_compile.jit
@@ -76,7 +77,6 @@ def draw(
         io.save_figure(_energy_figure(sol), out / "energy.png"),
         io.save_figure(_residual_figure(sol), out / "residual.png"),
     ]
-    plt.close("all")
     return paths
 
 
@@ -88,7 +88,8 @@ def _pick_saves(t: np.ndarray, times: list[float] | None) -> list[int]:
 
 def _fields_figure(u, damage, t, picks, extent):
     """Snapshots of u and the damage; each u frame on its own symmetric scale (:func:`frame_scale`) and colour bar."""
-    fig, axes = plt.subplots(2, len(picks), figsize=(3.6 * len(picks), 6.4), squeeze=False, constrained_layout=True)
+    fig = Figure(figsize=(3.6 * len(picks), 6.4), layout="constrained")
+    axes = fig.subplots(2, len(picks), squeeze=False)
     for j, i in enumerate(picks):
         lim = frame_scale(u[i])
         a = axes[0, j].imshow(u[i].T, origin="lower", extent=extent, cmap="RdBu_r", vmin=-lim, vmax=lim)
@@ -122,7 +123,8 @@ def _crack_figure(model: Model, crack: CrackSet, track: dict, t, broken_length, 
     """The crack set's faces (pre-crack included), the process zone shaded, the tips marked; length against time."""
     from matplotlib.collections import LineCollection
 
-    fig, (ax0, ax1) = plt.subplots(1, 2, figsize=(10, 4.2), constrained_layout=True)
+    fig = Figure(figsize=(10, 4.2), layout="constrained")
+    ax0, ax1 = fig.subplots(1, 2)
     zone = np.where(crack.process_zone, 1.0, np.nan)
     ax0.imshow(zone.T, origin="lower", extent=extent, cmap="autumn", alpha=0.35, vmin=0, vmax=1)
     ax0.add_collection(LineCollection(list(crack.segments()), colors="k", linewidths=1.2, label="crack set"))
@@ -141,7 +143,8 @@ def _crack_figure(model: Model, crack: CrackSet, track: dict, t, broken_length, 
 def _energy_figure(sol: Solution):
     t = np.asarray(sol.t)
     assert sol.work is not None and sol.collar_work is not None and sol.load_work is not None  # a results file holds the energies
-    fig, ax = plt.subplots(figsize=(6.4, 4.2), constrained_layout=True)
+    fig = Figure(figsize=(6.4, 4.2), layout="constrained")
+    ax = fig.subplots()
     for name, series in [
         ("kinetic", sol.kinetic),
         ("strain PD_h", sol.potential),
@@ -155,7 +158,8 @@ def _energy_figure(sol: Solution):
 
 
 def _residual_figure(sol: Solution):
-    fig, ax = plt.subplots(figsize=(6.4, 3.6), constrained_layout=True)
+    fig = Figure(figsize=(6.4, 3.6), layout="constrained")
+    ax = fig.subplots()
     ax.plot(np.asarray(sol.t), np.asarray(sol.energy_residual), "k-")
     _label(ax, "energy residual / energy put in (Solution.energy_scale)", legend=False)
     ax.ticklabel_format(axis="y", style="sci", scilimits=(-2, 2))
