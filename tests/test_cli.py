@@ -206,11 +206,54 @@ def test_scenes_and_show(capsys):
     assert "[calibration]" in capsys.readouterr().out
 
 
-@pytest.mark.parametrize("command", [[], ["run"], ["scenes"], ["show"], ["resume"], ["plot"]])
+@pytest.mark.parametrize("command", [["run"], ["scenes"], ["show"], ["resume"], ["plot"]])
 def test_help(command, capsys):
     with pytest.raises(SystemExit) as info:
         cli.main([*command, "--help"])
     assert info.value.code == 0 and "usage: peridax" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize("argv", [[], ["-h"], ["--help"]])
+def test_peridax_alone_or_with_help_prints_the_help_and_succeeds(argv, capsys):
+    assert cli.main(argv) == 0
+    out = capsys.readouterr().out
+    assert out.startswith("usage: peridax") and all(name in out for name in ("run", "scenes", "show", "resume", "calibrate"))
+
+
+@pytest.mark.parametrize("flag", ["-V", "--version"])
+def test_version_short_and_long(flag, capsys):
+    assert cli.main([flag]) == 0
+    assert capsys.readouterr().out.strip() == f"peridax {pdx.__version__}"
+
+
+def _imported_modules(importtime: str) -> set[str]:
+    """The modules named by ``python -X importtime`` (its stderr: ``import time: self | cumulative | name``)."""
+    rows = [line.split("|") for line in importtime.splitlines() if line.startswith("import time:")]
+    return {row[-1].strip() for row in rows if len(row) == 3}
+
+
+@pytest.mark.parametrize("argv", [[], ["--help"], ["-V"], ["--version"]])
+def test_help_and_version_do_not_import_jax(argv, env):
+    """Answered from the standard library alone: neither jax nor numpy (nor the model) is imported."""
+    done = subprocess.run(
+        [sys.executable, "-X", "importtime", "-m", "peridax", *argv], env=env, cwd=ROOT, capture_output=True, text=True, timeout=300
+    )
+    assert done.returncode == 0, done.stderr[-2000:]
+    assert done.stdout.startswith("usage: peridax" if argv[:1] in ([], ["--help"]) else f"peridax {pdx.__version__}")
+    modules = _imported_modules(done.stderr)
+    assert "peridax" in modules and "argparse" in modules  # the listing is read
+    heavy = {m for m in modules if m.split(".")[0] in ("jax", "jaxlib", "numpy", "equinox", "h5py", "matplotlib")}
+    assert not heavy, sorted(heavy)[:10]
+
+
+@pytest.mark.parametrize(
+    "argv, typed, meant",
+    [(["run", "mode3_edge_crak"], "mode3_edge_crak", "mode3_edge_crack"), (["show", "nucleaton"], "nucleaton", "nucleation")],
+)
+def test_a_mistyped_scene_name_gets_a_did_you_mean(argv, typed, meant, tmp_path, capsys):
+    assert cli.main([*argv]) == 2
+    err = capsys.readouterr().err
+    assert f"{typed}: 1 error in the scene" in err and f"did you mean {meant!r}?" in err
 
 
 @pytest.mark.parametrize("rows, columns", [(24, 100), (0, 0)])  # 0 x 0: a pseudo-terminal that reports no size
@@ -328,14 +371,13 @@ def test_readme_calibrate_example_is_pmma():
     assert g == pytest.approx(pmma.shear_modulus, rel=5e-3)
 
 
-def test_help_has_no_markup_and_version_prints(capsys):
-    for args in (["--help"], ["calibrate", "--help"], ["run", "--help"]):
+def test_help_has_no_markup(capsys):
+    assert cli.main(["--help"]) == 0
+    assert "``" not in capsys.readouterr().out
+    for args in (["calibrate", "--help"], ["run", "--help"]):
         with pytest.raises(SystemExit):
             cli.main(args)
         assert "``" not in capsys.readouterr().out
-    with pytest.raises(SystemExit) as exit_:
-        cli.main(["--version"])
-    assert exit_.value.code == 0 and capsys.readouterr().out.strip() == f"peridax {pdx.__version__}"
 
 
 NOTCHED = """
