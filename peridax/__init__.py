@@ -35,6 +35,7 @@ from ._potentials import AbstractPotential as AbstractPotential
 from ._potentials import Arctan as Arctan
 from ._potentials import Exponential as Exponential
 from ._potentials import Rational as Rational
+from ._version import __version__ as __version__
 from .batch import horizon_sweep as horizon_sweep
 from .calibration import calibrate as calibrate
 from .fracture import crack_length as crack_length
@@ -46,8 +47,6 @@ from .fracture import unstable_neighborhoods as unstable_neighborhoods
 from .integrate import RunError as RunError
 from .integrate import Solution as Solution
 from .integrate import simulate as simulate
-
-__version__ = "0.1.0"
 
 # Names that were top level before the subpackages: they resolve, with a DeprecationWarning,
 # for one release ("old name": "module.new_name").

@@ -6,6 +6,9 @@ program being run (the ``peridax`` command or ``python -m peridax``), this modul
 that writes one line and exits with 130 (nothing has been written yet: no file to clean up).
 :func:`peridax.cli.main` restores Python's handler once start-up is over, so that a Ctrl-C during
 a run is handled there (committed chunks kept, the resume hint printed). In a library import it does nothing.
+
+``peridax`` alone, ``peridax --help`` and ``peridax --version`` are answered here, before jax is
+imported (:func:`peridax.cli._usage.answer_without_the_library`): the process prints and exits.
 """
 
 from __future__ import annotations
@@ -31,9 +34,22 @@ def _interrupted(signum, frame) -> None:
 
 
 def install() -> None:
-    """Exit cleanly on SIGINT until :func:`done` (only when peridax is the program, in the main thread)."""
+    """Answer the help and the version, else exit cleanly on SIGINT until :func:`done` (only when peridax is the program)."""
     if is_command_line():
+        _answer_help_and_version()
         signal.signal(signal.SIGINT, _interrupted)
+
+
+def _answer_help_and_version() -> None:
+    """``peridax``, ``peridax --help``, ``peridax --version``: print and exit now, before jax is imported."""
+    # Imported here, only when peridax is the program: the usage imports the standard library only,
+    # and a library import never reads the command line.
+    from .cli._usage import answer_without_the_library
+
+    status = answer_without_the_library(sys.argv[1:])
+    if status is not None:
+        sys.stdout.flush()
+        raise SystemExit(status)
 
 
 def done() -> None:

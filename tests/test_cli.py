@@ -236,7 +236,12 @@ def _imported_modules(importtime: str) -> set[str]:
 def test_help_and_version_do_not_import_jax(argv, env):
     """Answered from the standard library alone: neither jax nor numpy (nor the model) is imported."""
     done = subprocess.run(
-        [sys.executable, "-X", "importtime", "-m", "peridax", *argv], env=env, cwd=ROOT, capture_output=True, text=True, timeout=300
+        [sys.executable, "-X", "importtime", "-m", "peridax", *argv],
+        env=env,
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=300,
     )
     assert done.returncode == 0, done.stderr[-2000:]
     assert done.stdout.startswith("usage: peridax" if argv[:1] in ([], ["--help"]) else f"peridax {pdx.__version__}")

@@ -7,7 +7,7 @@ import sys
 
 
 def add_advise(a: argparse.ArgumentParser) -> None:
-    """The options of ``peridax advise`` (its parser: ``cli._COMMANDS``)."""
+    """The options of ``peridax advise`` (its parser: ``cli._commands.parser``)."""
     from ..limit._advise import FRACTIONS, RATIOS, TARGETS
 
     a.add_argument(

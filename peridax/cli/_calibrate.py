@@ -13,7 +13,7 @@ from .._units import with_unit as _u
 
 
 def add_calibrate(c: argparse.ArgumentParser) -> None:
-    """The options of ``peridax calibrate`` (its parser: ``cli._COMMANDS``)."""
+    """The options of ``peridax calibrate`` (its parser: ``cli._commands.parser``)."""
     from .._potentials import POTENTIALS
     from .._stencil import QUADRATURES
 

@@ -9,6 +9,7 @@ links, soft links, external or virtual datasets) is refused: a results file is s
 
 from __future__ import annotations
 
+import difflib
 import os
 import platform
 import sys
@@ -52,12 +53,18 @@ def embedded_scene_text(name: str) -> str:
 
 
 def read_scene_file(path: str) -> str:
-    """Text of a scene file; a missing or unreadable one is a :class:`SceneError` that lists the embedded names."""
+    """Text of a scene file; a missing or unreadable one is a :class:`SceneError` that lists the embedded names.
+
+    A missing file named like an embedded scene (``difflib.get_close_matches``) gets a did-you-mean.
+    """
     try:
         return Path(path).read_text(encoding="utf-8")
     except (OSError, UnicodeDecodeError) as e:
-        known = ", ".join(embedded_scenes())
-        raise SceneError(path, [("(file)", f"is neither an embedded scene ({known}) nor a readable TOML file: {e}")]) from None
+        names = embedded_scenes()
+        close = difflib.get_close_matches(str(path), names, n=1) if isinstance(e, FileNotFoundError) else []
+        hint = f"; did you mean {close[0]!r}?" if close else ""
+        why = f"is neither an embedded scene ({', '.join(names)}) nor a readable TOML file: {e}{hint}"
+        raise SceneError(path, [("(file)", why)]) from None
 
 
 def versions() -> dict[str, str]:
