@@ -1,0 +1,53 @@
+"""Packaging seams: where ``import peridax`` resolves, and what the project declares.
+
+A clone of the repository is a folder named ``peridax`` without ``__init__.py``. Run from the
+folder that holds it, ``import peridax`` finds that folder first; Python takes it for an empty
+namespace package unless a later ``sys.path`` entry holds the real package. The README's install
+(``pip install -e . --config-settings editable_mode=compat``) puts the clone's root on ``sys.path``
+through a ``.pth`` file, as ``PYTHONPATH`` does; setuptools' default editable install maps the
+package from ``sys.meta_path`` instead, after the path finder, and loses to the folder.
+"""
+
+import subprocess
+import sys
+import types
+from pathlib import Path
+
+import pytest
+
+import peridax as pdx
+from peridax import cli
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+@pytest.fixture
+def beside_a_clone(tmp_path) -> Path:
+    """A folder holding a clone-like folder ``peridax``: the project's files at its top, no ``__init__.py``."""
+    clone = tmp_path / "peridax"
+    (clone / "tests").mkdir(parents=True)
+    for name in ("pyproject.toml", "README.md"):
+        (clone / name).write_text((ROOT / name).read_text())
+    return tmp_path
+
+
+def test_import_beside_a_clone_finds_the_package_this_session_imports(beside_a_clone):
+    """In a subprocess with this session's environment (its PYTHONPATH or its install) and cwd beside the clone."""
+    code = "import importlib.util; print(importlib.util.find_spec('peridax').origin)"
+    done = subprocess.run([sys.executable, "-c", code], cwd=beside_a_clone, capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stderr[-2000:]
+    assert done.stdout.strip() == pdx.__file__  # a namespace package has no origin: "None"
+    version = subprocess.run(
+        [sys.executable, "-m", "peridax", "--version"], cwd=beside_a_clone, capture_output=True, text=True, timeout=120
+    )
+    assert (version.returncode, version.stdout.strip()) == (0, f"peridax {pdx.__version__}"), version.stderr[-2000:]
+
+
+def test_the_command_line_names_a_folder_that_shadows_the_package(beside_a_clone, monkeypatch, capsys):
+    """``peridax`` (or ``python -m peridax``) under an empty namespace package: one clear error, before any import."""
+    namespace = types.ModuleType("peridax")
+    namespace.__path__ = [str(beside_a_clone / "peridax")]  # what the import system makes of the clone's folder
+    monkeypatch.setitem(sys.modules, "peridax", namespace)
+    assert cli.main(["scenes"]) == 2
+    err = capsys.readouterr().err
+    assert str(beside_a_clone / "peridax") in err and "editable_mode=compat" in err and "Traceback" not in err
