@@ -8,8 +8,12 @@ through a ``.pth`` file, as ``PYTHONPATH`` does; setuptools' default editable in
 package from ``sys.meta_path`` instead, after the path finder, and loses to the folder.
 """
 
+import ast
+import importlib.metadata
+import re
 import subprocess
 import sys
+import tomllib
 import types
 from pathlib import Path
 
@@ -51,3 +55,36 @@ def test_the_command_line_names_a_folder_that_shadows_the_package(beside_a_clone
     assert cli.main(["scenes"]) == 2
     err = capsys.readouterr().err
     assert str(beside_a_clone / "peridax") in err and "editable_mode=compat" in err and "Traceback" not in err
+
+
+def _third_party_imports() -> set[str]:
+    """Top-level names of the modules imported anywhere in ``peridax/`` that are neither peridax's nor the standard library's."""
+    names = set()
+    for path in (ROOT / "peridax").rglob("*.py"):
+        for node in ast.walk(ast.parse(path.read_text(), str(path))):
+            if isinstance(node, ast.Import):
+                names |= {alias.name.split(".")[0] for alias in node.names}
+            elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
+                names.add(node.module.split(".")[0])
+    return {n for n in names if n != "peridax" and n not in sys.stdlib_module_names}
+
+
+def _requirement_name(requirement: str) -> str:
+    return re.split(r"[<>=!~;\[ ]", requirement, maxsplit=1)[0].lower().replace("_", "-")
+
+
+def test_every_module_the_package_imports_is_a_declared_dependency():
+    project = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]
+    declared = {_requirement_name(r) for r in project["dependencies"]}
+    distributions = importlib.metadata.packages_distributions()
+    imported = {name: {d.lower() for d in distributions.get(name, [name])} for name in _third_party_imports()}
+    assert "jax" in imported and "scipy" in imported  # the scan reads the package
+    undeclared = sorted(name for name, dists in imported.items() if not dists & declared)
+    assert not undeclared, f"imported by peridax/ but not in [project] dependencies: {undeclared}"
+
+
+def test_the_license_is_an_spdx_expression():
+    """``license = "MIT"`` (PEP 639; a table is deprecated by setuptools >= 77, which the build requires)."""
+    config = tomllib.loads((ROOT / "pyproject.toml").read_text())
+    assert config["project"]["license"] == "MIT"
+    assert "setuptools>=77" in config["build-system"]["requires"]
