@@ -3,9 +3,10 @@
 A clone of the repository is a folder named ``peridax`` without ``__init__.py``. Run from the
 folder that holds it, ``import peridax`` finds that folder first; Python takes it for an empty
 namespace package unless a later ``sys.path`` entry holds the real package. The README's install
-(``pip install -e . --config-settings editable_mode=compat``) puts the clone's root on ``sys.path``
-through a ``.pth`` file, as ``PYTHONPATH`` does; setuptools' default editable install maps the
-package from ``sys.meta_path`` instead, after the path finder, and loses to the folder.
+(``pip install -e . --config-settings editable_mode=strict``) links the package into ``build/``
+and puts that folder on ``sys.path`` through a ``.pth`` file, as ``PYTHONPATH`` does; setuptools'
+default editable install maps the package from ``sys.meta_path`` instead, after the path search,
+and loses to the folder (the command line then says so, :func:`peridax.cli._usage.shadowing_folder`).
 """
 
 import ast
@@ -40,7 +41,8 @@ def test_import_beside_a_clone_finds_the_package_this_session_imports(beside_a_c
     code = "import importlib.util; print(importlib.util.find_spec('peridax').origin)"
     done = subprocess.run([sys.executable, "-c", code], cwd=beside_a_clone, capture_output=True, text=True, timeout=120)
     assert done.returncode == 0, done.stderr[-2000:]
-    assert done.stdout.strip() == pdx.__file__  # a namespace package has no origin: "None"
+    origin = done.stdout.strip()  # a namespace package has no origin: "None"
+    assert origin != "None" and Path(origin).resolve() == Path(pdx.__file__).resolve()  # strict mode: a link to it
     version = subprocess.run(
         [sys.executable, "-m", "peridax", "--version"], cwd=beside_a_clone, capture_output=True, text=True, timeout=120
     )
@@ -54,7 +56,7 @@ def test_the_command_line_names_a_folder_that_shadows_the_package(beside_a_clone
     monkeypatch.setitem(sys.modules, "peridax", namespace)
     assert cli.main(["scenes"]) == 2
     err = capsys.readouterr().err
-    assert str(beside_a_clone / "peridax") in err and "editable_mode=compat" in err and "Traceback" not in err
+    assert str(beside_a_clone / "peridax") in err and "editable_mode=strict" in err and "Traceback" not in err
 
 
 def _third_party_imports() -> set[str]:

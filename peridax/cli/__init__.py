@@ -11,7 +11,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from ._usage import answer_without_the_library
+from ._usage import answer_without_the_library, shadowed_message, shadowing_folder
 
 __all__ = ["main", "describe", "progress"]
 
@@ -19,6 +19,10 @@ __all__ = ["main", "describe", "progress"]
 def main(argv: list[str] | None = None) -> int:
     """Entry point of ``peridax`` and ``python -m peridax``; returns the exit status."""
     argv = sys.argv[1:] if argv is None else list(argv)
+    folder = shadowing_folder()
+    if folder is not None:  # the package's own modules would fail to import, in a circular import
+        print(shadowed_message(folder), file=sys.stderr)
+        return 2
     answered = answer_without_the_library(argv)
     if answered is not None:
         return answered

@@ -11,6 +11,7 @@ the library's potentials, quadratures and advisor targets, so they are added lat
 from __future__ import annotations
 
 import argparse
+import sys
 
 from .._version import __version__
 
@@ -106,3 +107,26 @@ def answer_without_the_library(argv: list[str]) -> int | None:
         top_level()[0].print_help()
         return 0
     return None
+
+
+def shadowing_folder() -> str | None:
+    """The folder that ``import peridax`` found instead of the package, when it is an empty namespace package.
+
+    A clone of the repository is a folder named ``peridax`` without ``__init__.py``: run from the folder
+    holding it, Python imports it as a namespace package unless a later ``sys.path`` entry holds the
+    package (setuptools' default editable install maps the package after that search, so it loses).
+    """
+    package = sys.modules.get("peridax")
+    if package is None or getattr(package, "__file__", None) is not None:
+        return None
+    return ", ".join(getattr(package, "__path__", [])) or "?"
+
+
+def shadowed_message(folder: str) -> str:
+    """What to do when ``folder`` shadows the package (:func:`shadowing_folder`)."""
+    return (
+        f"peridax: error: 'import peridax' found the folder {folder} (no __init__.py: a clone of the repository?), "
+        "not the package. Run from another folder, or install the clone with "
+        "`pip install -e . --config-settings editable_mode=strict` (or `pip install .`), which put the package "
+        "on sys.path so that it wins over such a folder"
+    )
