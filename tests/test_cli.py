@@ -77,6 +77,7 @@ def reference(env, tmp_path_factory):
     return out, stdout, stderr
 
 
+@pytest.mark.slow  # a shortened default run through the entry point
 def test_run_through_the_entry_point_writes_everything(reference):
     out, stdout, stderr = reference
     for name in ("results.h5", "results.xdmf", "fields.png", "crack.png", "energy.png", "residual.png"):
@@ -115,6 +116,7 @@ def _wait_for(path: Path, more_than: int, proc, timeout=240.0) -> bool:
     raise AssertionError("no progress")
 
 
+@pytest.mark.slow  # a shortened default run through the entry point
 def test_sigkill_at_random_points_then_resume_is_identical(reference, env, tmp_path):
     ref_dir, _, _ = reference
     ref = pdx.io.load(ref_dir)
@@ -142,6 +144,7 @@ def test_sigkill_at_random_points_then_resume_is_identical(reference, env, tmp_p
     np.testing.assert_array_equal(io.read_info(out).fields["damage"], io.read_info(ref_dir).fields["damage"])
 
 
+@pytest.mark.slow  # a shortened default run through the entry point
 def test_plot_redraws_figures(reference, tmp_path, capsys):
     out, _, _ = reference
     for png in out.glob("*.png"):
@@ -150,6 +153,7 @@ def test_plot_redraws_figures(reference, tmp_path, capsys):
     assert {p.name for p in out.glob("*.png")} == {"fields.png", "crack.png", "energy.png", "residual.png"}
 
 
+@pytest.mark.slow  # a shortened default run through the entry point
 def test_plot_writes_figures_without_a_display_under_an_interactive_backend(reference, env, tmp_path):
     """MPLBACKEND names an interactive backend and no display exists: ``peridax plot`` still writes the PNGs (Agg)."""
     out = tmp_path / "run"
@@ -161,12 +165,14 @@ def test_plot_writes_figures_without_a_display_under_an_interactive_backend(refe
     assert {q.name for q in out.glob("*.png")} == {"fields.png", "crack.png", "energy.png", "residual.png"}
 
 
+@pytest.mark.slow  # a shortened default run through the entry point
 def test_resume_of_a_complete_run_does_nothing(reference, capsys):
     out, _, _ = reference
     assert cli.main(["resume", str(out)]) == 0
     assert "nothing to resume" in capsys.readouterr().out
 
 
+@pytest.mark.slow  # a shortened default run through the entry point
 def test_refuses_a_folder_holding_another_run(reference, capsys):
     out, _, _ = reference
     assert cli.main(["run", "--out", str(out), *SHORT]) == 1
@@ -187,6 +193,7 @@ def test_bad_scene_fails_before_writing(tmp_path, capsys):
     assert "time.dt_fraction: must be a finite number in (0, 1]" in err and not out.exists()
 
 
+@pytest.mark.slow  # a shortened default run through the entry point
 @pytest.mark.parametrize("command", ["resume", "plot"])
 @pytest.mark.parametrize("damage", ["garbage", "truncated"])
 def test_damaged_results_give_clear_errors(reference, tmp_path, capsys, command, damage):
@@ -475,6 +482,7 @@ def test_run_refuses_a_scene_name_that_is_a_path(name, tmp_path, capsys, monkeyp
     assert list(tmp_path.iterdir()) == [] and not Path("/tmp/abs").exists()
 
 
+@pytest.mark.slow  # a shortened default run through the entry point
 def test_lock_refuses_a_resume_of_a_folder_a_live_process_holds(reference, tmp_path, capsys):
     out = _interrupted_copy(reference, tmp_path)
     code = "import sys, time; from peridax.io import _lock as _lock; _lock.acquire(sys.argv[1]); print('locked', flush=True); time.sleep(600)"
@@ -492,6 +500,7 @@ def test_lock_refuses_a_resume_of_a_folder_a_live_process_holds(reference, tmp_p
         holder.wait()
 
 
+@pytest.mark.slow  # a shortened default run through the entry point
 @pytest.mark.parametrize(
     "edit, message",
     [
@@ -514,6 +523,7 @@ def test_resume_refuses_a_stored_scene_that_does_not_match_the_run(reference, tm
     assert io.completed_saves(out) == 49
 
 
+@pytest.mark.slow  # a shortened default run through the entry point
 def test_plot_refuses_times_outside_the_run_and_nan(reference, capsys):
     out, _, _ = reference
     assert cli.main(["plot", str(out), "--times", "-5", "1e9", "nan", "0.75"]) == 2
@@ -522,6 +532,7 @@ def test_plot_refuses_times_outside_the_run_and_nan(reference, capsys):
     assert cli.main(["plot", str(out), "--times", "5", "-1"]) == 2
 
 
+@pytest.mark.slow  # a shortened default run through the entry point
 @pytest.mark.parametrize("command", ["resume", "plot"])
 def test_resume_and_plot_of_damaged_metadata_name_the_file(reference, tmp_path, capsys, command):
     out = _interrupted_copy(reference, tmp_path)
@@ -534,6 +545,7 @@ def test_resume_and_plot_of_damaged_metadata_name_the_file(reference, tmp_path, 
     assert f"{out / io.RESULTS}: damaged results file" in err and "Traceback" not in err
 
 
+@pytest.mark.slow  # a shortened default run through the entry point
 def test_sigint_during_start_up_exits_130_in_one_line(env, tmp_path):
     """Ctrl-C once the results file exists (the model is being built and compiled): one line, status 130."""
     out = tmp_path / "run"
@@ -552,6 +564,7 @@ def test_sigint_during_start_up_exits_130_in_one_line(env, tmp_path):
     assert "interrupted" in stderr
 
 
+@pytest.mark.slow  # a shortened default run through the entry point
 def test_run_under_a_file_size_limit_ends_with_a_clear_error(env, tmp_path):
     """A file-size limit below what the run needs: the documented message, exit status 1, no temporary file."""
     limit = 200 * 1024

@@ -17,6 +17,7 @@ import pytest
 
 from peridax.batch import _launch
 
+pytestmark = pytest.mark.slow  # every test launches processes that import jax and compile
 ROOT = Path(__file__).resolve().parents[1]
 
 # the same scene in both runs: 32^2 periodic, a softening field, 20 steps, saves every 10
