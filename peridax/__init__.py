@@ -9,7 +9,7 @@ Layers, bottom to top; a module imports only its own layer and the layers below 
 another package only through its face ``peridax.<package>`` (``tests/test_layout.py`` checks
 the import graph):
 
-1. core: ``_checks``, ``_units``, ``_compile``, ``_startup``, ``_version``, ``_moved`` (nothing of peridax above);
+1. core: ``_checks``, ``_units``, ``_compile``, ``_version``, ``_moved`` (nothing of peridax above);
 2. ``peridax.model``: potentials, influence functions, material, grid, stencil, the bond layer, the model;
 3. ``peridax.integrate``: the stepper, ``simulate``, chunks, adjoints;
 4. ``peridax.batch``: sweeps, stacked models, sharding, domain decomposition, the launcher;
@@ -20,7 +20,8 @@ the import graph):
 9. ``peridax.experiments``: the fracture experiments built on scenes;
 10. ``peridax.advise``: the settings advisor (scenes, pilot runs);
 11. ``peridax.io``: results, checkpoints, locks (the only writer of files);
-12. ``peridax.plots``, then 13. ``peridax.cli``; this top level may import any of them.
+12. ``peridax.plots``, then 13. ``peridax.cli`` (with ``_startup``, the command line's start-up:
+    the help and version answered, and Ctrl-C handled, before jax is imported); this top level may import any of them.
 """
 
 from typing import NoReturn as _NoReturn

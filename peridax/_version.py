@@ -1,3 +1,3 @@
-"""The package version, one place (read by the command line and written into results files)."""
+"""The package version, one place: ``peridax --version`` reads it without importing jax, results files record it."""
 
 __version__ = "0.1.0"

@@ -77,6 +77,7 @@ def reference(env, tmp_path_factory):
     return out, stdout, stderr
 
 
+@pytest.mark.slow  # a shortened default run through the entry point
 def test_run_through_the_entry_point_writes_everything(reference):
     out, stdout, stderr = reference
     for name in ("results.h5", "results.xdmf", "results.xdmf.h5", "fields.png", "crack.png", "energy.png", "residual.png"):
@@ -143,6 +144,7 @@ def _wait_for(path: Path, more_than: int, proc, timeout=240.0) -> bool:
     raise AssertionError("no progress")
 
 
+@pytest.mark.slow  # a shortened default run through the entry point
 def test_sigkill_at_random_points_then_resume_is_identical(reference, env, tmp_path):
     ref_dir, _, _ = reference
     ref = pdx.io.load(ref_dir)
@@ -170,6 +172,7 @@ def test_sigkill_at_random_points_then_resume_is_identical(reference, env, tmp_p
     np.testing.assert_array_equal(io.read_info(out).fields["damage"], io.read_info(ref_dir).fields["damage"])
 
 
+@pytest.mark.slow  # a shortened default run through the entry point
 def test_plot_redraws_figures(reference, tmp_path, capsys):
     out, _, _ = reference
     for png in out.glob("*.png"):
@@ -178,12 +181,26 @@ def test_plot_redraws_figures(reference, tmp_path, capsys):
     assert {p.name for p in out.glob("*.png")} == {"fields.png", "crack.png", "energy.png", "residual.png"}
 
 
+@pytest.mark.slow  # a shortened default run through the entry point
+def test_plot_writes_figures_without_a_display_under_an_interactive_backend(reference, env, tmp_path):
+    """MPLBACKEND names an interactive backend and no display exists: ``peridax plot`` still writes the PNGs (Agg)."""
+    out = tmp_path / "run"
+    shutil.copytree(reference[0], out, ignore=shutil.ignore_patterns("*.png"))
+    headless = {k: v for k, v in env.items() if k not in ("DISPLAY", "WAYLAND_DISPLAY")}
+    p = _peridax(["plot", str(out)], {**headless, "MPLBACKEND": "TkAgg"})
+    _, stderr = p.communicate(timeout=300)
+    assert p.returncode == 0, stderr
+    assert {q.name for q in out.glob("*.png")} == {"fields.png", "crack.png", "energy.png", "residual.png"}
+
+
+@pytest.mark.slow  # a shortened default run through the entry point
 def test_resume_of_a_complete_run_does_nothing(reference, capsys):
     out, _, _ = reference
     assert cli.main(["resume", str(out)]) == 0
     assert "nothing to resume" in capsys.readouterr().out
 
 
+@pytest.mark.slow  # a shortened default run through the entry point
 def test_refuses_a_folder_holding_another_run(reference, capsys):
     out, _, _ = reference
     assert cli.main(["run", "--out", str(out), *SHORT]) == 1
@@ -204,6 +221,7 @@ def test_bad_scene_fails_before_writing(tmp_path, capsys):
     assert "time.dt_fraction: must be a finite number in (0, 1]" in err and not out.exists()
 
 
+@pytest.mark.slow  # a shortened default run through the entry point
 @pytest.mark.parametrize("command", ["resume", "plot"])
 @pytest.mark.parametrize("damage", ["garbage", "truncated"])
 def test_damaged_results_give_clear_errors(reference, tmp_path, capsys, command, damage):
@@ -223,11 +241,59 @@ def test_scenes_and_show(capsys):
     assert "[calibration]" in capsys.readouterr().out
 
 
-@pytest.mark.parametrize("command", [[], ["run"], ["scenes"], ["show"], ["resume"], ["plot"]])
+@pytest.mark.parametrize("command", [["run"], ["scenes"], ["show"], ["resume"], ["plot"]])
 def test_help(command, capsys):
     with pytest.raises(SystemExit) as info:
         cli.main([*command, "--help"])
     assert info.value.code == 0 and "usage: peridax" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize("argv", [[], ["-h"], ["--help"]])
+def test_peridax_alone_or_with_help_prints_the_help_and_succeeds(argv, capsys):
+    assert cli.main(argv) == 0
+    out = capsys.readouterr().out
+    assert out.startswith("usage: peridax") and all(name in out for name in ("run", "scenes", "show", "resume", "calibrate"))
+
+
+@pytest.mark.parametrize("flag", ["-V", "--version"])
+def test_version_short_and_long(flag, capsys):
+    assert cli.main([flag]) == 0
+    assert capsys.readouterr().out.strip() == f"peridax {pdx.__version__}"
+
+
+def _imported_modules(importtime: str) -> set[str]:
+    """The modules named by ``python -X importtime`` (its stderr: ``import time: self | cumulative | name``)."""
+    rows = [line.split("|") for line in importtime.splitlines() if line.startswith("import time:")]
+    return {row[-1].strip() for row in rows if len(row) == 3}
+
+
+@pytest.mark.parametrize("argv", [[], ["--help"], ["-V"], ["--version"]])
+def test_help_and_version_do_not_import_jax(argv, env):
+    """Answered from the standard library alone: neither jax nor numpy (nor the model) is imported."""
+    done = subprocess.run(
+        [sys.executable, "-X", "importtime", "-m", "peridax", *argv],
+        env=env,
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert done.returncode == 0, done.stderr[-2000:]
+    assert done.stdout.startswith("usage: peridax" if argv[:1] in ([], ["--help"]) else f"peridax {pdx.__version__}")
+    modules = _imported_modules(done.stderr)
+    assert "peridax" in modules and "argparse" in modules  # the listing is read
+    heavy = {m for m in modules if m.split(".")[0] in ("jax", "jaxlib", "numpy", "equinox", "h5py", "matplotlib")}
+    assert not heavy, sorted(heavy)[:10]
+
+
+@pytest.mark.parametrize(
+    "argv, typed, meant",
+    [(["run", "mode3_edge_crak"], "mode3_edge_crak", "mode3_edge_crack"), (["show", "nucleaton"], "nucleaton", "nucleation")],
+)
+def test_a_mistyped_scene_name_gets_a_did_you_mean(argv, typed, meant, tmp_path, capsys):
+    assert cli.main([*argv]) == 2
+    err = capsys.readouterr().err
+    assert f"{typed}: 1 error in the scene" in err and f"did you mean {meant!r}?" in err
 
 
 @pytest.mark.parametrize("rows, columns", [(24, 100), (0, 0)])  # 0 x 0: a pseudo-terminal that reports no size
@@ -345,14 +411,13 @@ def test_readme_calibrate_example_is_pmma():
     assert g == pytest.approx(pmma.shear_modulus, rel=5e-3)
 
 
-def test_help_has_no_markup_and_version_prints(capsys):
-    for args in (["--help"], ["calibrate", "--help"], ["run", "--help"]):
+def test_help_has_no_markup(capsys):
+    assert cli.main(["--help"]) == 0
+    assert "``" not in capsys.readouterr().out
+    for args in (["calibrate", "--help"], ["run", "--help"]):
         with pytest.raises(SystemExit):
             cli.main(args)
         assert "``" not in capsys.readouterr().out
-    with pytest.raises(SystemExit) as exit_:
-        cli.main(["--version"])
-    assert exit_.value.code == 0 and capsys.readouterr().out.strip() == f"peridax {pdx.__version__}"
 
 
 NOTCHED = """
@@ -445,6 +510,7 @@ def test_run_refuses_a_scene_name_that_is_a_path(name, tmp_path, capsys, monkeyp
     assert list(tmp_path.iterdir()) == [] and not Path("/tmp/abs").exists()
 
 
+@pytest.mark.slow  # a shortened default run through the entry point
 def test_lock_refuses_a_resume_of_a_folder_a_live_process_holds(reference, tmp_path, capsys):
     out = _interrupted_copy(reference, tmp_path)
     code = "import sys, time; from peridax.io import _lock as _lock; _lock.acquire(sys.argv[1]); print('locked', flush=True); time.sleep(600)"
@@ -462,6 +528,7 @@ def test_lock_refuses_a_resume_of_a_folder_a_live_process_holds(reference, tmp_p
         holder.wait()
 
 
+@pytest.mark.slow  # a shortened default run through the entry point
 @pytest.mark.parametrize(
     "edit, message",
     [
@@ -484,6 +551,7 @@ def test_resume_refuses_a_stored_scene_that_does_not_match_the_run(reference, tm
     assert io.completed_saves(out) == 49
 
 
+@pytest.mark.slow  # a shortened default run through the entry point
 def test_plot_refuses_times_outside_the_run_and_nan(reference, capsys):
     out, _, _ = reference
     assert cli.main(["plot", str(out), "--times", "-5", "1e9", "nan", "0.75"]) == 2
@@ -492,6 +560,7 @@ def test_plot_refuses_times_outside_the_run_and_nan(reference, capsys):
     assert cli.main(["plot", str(out), "--times", "5", "-1"]) == 2
 
 
+@pytest.mark.slow  # a shortened default run through the entry point
 @pytest.mark.parametrize("command", ["resume", "plot"])
 def test_resume_and_plot_of_damaged_metadata_name_the_file(reference, tmp_path, capsys, command):
     out = _interrupted_copy(reference, tmp_path)
@@ -504,6 +573,7 @@ def test_resume_and_plot_of_damaged_metadata_name_the_file(reference, tmp_path, 
     assert f"{out / io.RESULTS}: damaged results file" in err and "Traceback" not in err
 
 
+@pytest.mark.slow  # a shortened default run through the entry point
 def test_sigint_during_start_up_exits_130_in_one_line(env, tmp_path):
     """Ctrl-C once the results file exists (the model is being built and compiled): one line, status 130."""
     out = tmp_path / "run"
@@ -522,6 +592,7 @@ def test_sigint_during_start_up_exits_130_in_one_line(env, tmp_path):
     assert "interrupted" in stderr
 
 
+@pytest.mark.slow  # a shortened default run through the entry point
 def test_run_under_a_file_size_limit_ends_with_a_clear_error(env, tmp_path):
     """A file-size limit below what the run needs: the documented message, exit status 1, no temporary file."""
     limit = 200 * 1024

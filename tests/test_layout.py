@@ -123,9 +123,9 @@ def test_model_dispersion_is_gone_angular_frequency_stays():
 
 # -- layers: each module imports only layers below its own, another package only through its face ----
 # bottom to top; a module's layer is its first name under peridax (the core modules are listed by name)
-CORE = {"_checks", "_units", "_compile", "_startup", "_version", "_moved"}
+CORE = {"_checks", "_units", "_compile", "_version", "_moved"}
 LAYERS = "core model integrate batch fracture calibration limit scene experiments advise io plots cli".split()
-LAYER_OF = {"materials": "calibration", "__main__": "cli", **{name: "core" for name in CORE}}
+LAYER_OF = {"materials": "calibration", "__main__": "cli", "_startup": "cli", **{name: "core" for name in CORE}}
 
 
 def _module_name(path: pathlib.Path) -> str:

@@ -15,7 +15,7 @@ from ..model import INFLUENCES, POTENTIALS, QUADRATURES, Grid
 
 
 def add_calibrate(c: argparse.ArgumentParser) -> None:
-    """The options of ``peridax calibrate`` (its parser: ``cli._COMMANDS``)."""
+    """The options of ``peridax calibrate`` (its parser: ``cli._commands.parser``)."""
     c.add_argument("--shear-modulus", type=_positive, metavar="G", help=_u("shear modulus G", "shear_modulus"))
     c.add_argument(
         "--wave-speed", type=_positive, metavar="C", help=_u("shear wave speed c_s", "wave_speed") + "; fixes the density with G"
