@@ -2,60 +2,52 @@
 
 Scene: a dirichlet ``n^2`` grid (default 2048^2), m = 3, exponential potential, linear J, float32,
 an edge notch across a third of the body, ``irreversible=True``, 10 steps saved every 5.
-``simulate`` is stopped just before its compiled loop runs; that loop is lowered with the same
-arguments and we record the StableHLO text length, the bytes of the constants folded into it,
+The run is ``jax.jit`` of a function of ``(model, u0)`` calling ``pdx.simulate`` (the model and
+the initial field passed as arguments, as ``simulate`` passes them to its own compiled loop); it
+is lowered and we record the StableHLO text length, the bytes of the constants folded into it,
 and (with ``--compile``) XLA's ``memory_analysis()`` of the compiled program. Per-bond fields
 baked in as constants show up in both; fields passed at run time show up as argument bytes.
 
-    python benchmarks/compiled_size.py --label after                  # this checkout
-    PYTHONPATH=/path/to/old/checkout python benchmarks/compiled_size.py --label before
-    python benchmarks/compiled_size.py --label after --n 512 --compile
+    python -m benchmarks compiled_size --label after                  # this checkout
+    PYTHONPATH=/path/to/old/checkout python -m benchmarks compiled_size --label before
+    python -m benchmarks compiled_size --label after --n 512 --compile
 
-Each call merges its entry into ``benchmarks/results/compiled_size.json`` under ``label`` and ``n``.
+Each call merges its entry into ``results/compiled_size.json`` (``--out``) under ``label`` and ``n``.
 """
 
 from __future__ import annotations
 
-import argparse
 import json
 import pathlib
 import platform
 import re
 import time
+import warnings
 
-import jax
-import jax.numpy as jnp
-import numpy as np
-
-import peridax as pdx
-from peridax.integrate import _simulate as _integrate
-
-RESULTS = pathlib.Path(__file__).parent / "results" / "compiled_size.json"
+from benchmarks import harness
 
 
-class _Captured(Exception):
-    """Raised by the stand-in for ``_integrate._run`` to stop ``simulate`` with its arguments."""
+def lowered_run(n: int):
+    """``jax.jit`` of the notched irreversible run, lowered for its model and initial field (JAX's ``Lowered``)."""
+    import jax
+    import jax.numpy as jnp
 
+    import peridax as pdx
 
-def loop_arguments(n: int) -> tuple:
-    """The arguments ``simulate`` passes to its compiled loop for the notched irreversible scene."""
     h = 1.0 / n
     material = pdx.Material(pdx.Exponential(1.0, 0.05), pdx.Linear(), horizon=3 * h)
     model = pdx.Model(material, pdx.Grid((n, n), h, "dirichlet"), notch=[(-0.1, 0.5), (0.33, 0.5)])
     u0 = jnp.zeros((n, n), jnp.float32)
     dt = 0.5 * float(model.stable_time_step())
 
-    def capture(*args):
-        raise _Captured(args)
+    def run(model, u0):
+        return pdx.simulate(model, u0, u0, dt=dt, steps=10, save_every=5, irreversible=True)
 
-    run, _integrate._run = _integrate._run, capture
-    try:
-        pdx.simulate(model, u0, u0, dt=dt, steps=10, save_every=5, irreversible=True)
-    except _Captured as captured:
-        return captured.args[0]
-    finally:
-        _integrate._run = run
-    raise RuntimeError("simulate returned without calling its compiled loop")
+    with (
+        warnings.catch_warnings()
+    ):  # the options are XLA's defaults here: peridax's advice for nested entry points does not apply
+        warnings.filterwarnings("ignore", message="peridax: a peridax entry point", category=RuntimeWarning)
+        return jax.jit(run).lower(model, u0)
 
 
 def constant_bytes(text: str) -> int:
@@ -64,9 +56,8 @@ def constant_bytes(text: str) -> int:
 
 
 def measure(n: int, compile_too: bool) -> dict:
-    args = loop_arguments(n)
     start = time.perf_counter()
-    lowered = _integrate._run_jit.for_backend(jax.default_backend()).lower(*args).lowered  # JAX's Lowered
+    lowered = lowered_run(n)
     text = lowered.as_text()
     entry = {
         "n": n,
@@ -83,12 +74,18 @@ def measure(n: int, compile_too: bool) -> dict:
     return entry
 
 
-def main():
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--label", required=True, help="key of this entry, e.g. before / after")
+def main(argv=None) -> dict:
+    parser = harness.parser(__doc__, "compiled_size.json", quick="n = 64, label quick")
+    parser.add_argument("--label", help="key of this entry, e.g. before / after (required unless --quick)")
     parser.add_argument("--n", type=int, default=2048)
     parser.add_argument("--compile", action="store_true", help="also compile and record XLA's memory analysis")
-    opts = parser.parse_args()
+    opts = parser.parse_args(argv)
+    if opts.quick:
+        opts.n, opts.label = 64, opts.label or "quick"
+    if opts.label is None:
+        parser.error("compiled_size needs --label (the key of this entry, e.g. before / after)")
+    import jax
+
     entry = measure(opts.n, opts.compile)
     entry.update(
         jax=jax.__version__,
@@ -96,13 +93,14 @@ def main():
         machine=platform.machine(),
         note="shared machine (2 cores, ~8 users): lower_s/compile_s are indicative only",
     )
-    results = json.loads(RESULTS.read_text()) if RESULTS.exists() else {}
+    path = pathlib.Path(opts.out)
+    results = json.loads(path.read_text()) if path.exists() else {}
     results.setdefault(opts.label, {})[str(opts.n)] = entry
-    RESULTS.parent.mkdir(exist_ok=True)
-    RESULTS.write_text(json.dumps(results, indent=2) + "\n")
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(results, indent=2) + "\n")
     print(json.dumps({opts.label: entry}, indent=2))
+    return results
 
 
 if __name__ == "__main__":
-    np.set_printoptions(threshold=10)
     main()

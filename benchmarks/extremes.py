@@ -18,28 +18,26 @@ recorded as "refused" with their message. Cases:
 ``--merge`` puts the groups of the part files of parallel ``--only`` runs into extremes.json (the
 other groups kept; each merged group's machine under ``machine_by_group``).
 
-Usage: ``python benchmarks/extremes.py [--quick]`` (``--quick``: a few cases, 10^4 long-run steps).
+``--reproduce N R STEPS SAVE_EVERY linear|nonlinear``: the energy alarm's reproducers (noise on an
+N^2 Dirichlet plate at R times the stable step, alarm off; :func:`reproduce_alarm`), each case
+recorded in ``alarm_reproducers.json`` beside ``--out``.
+
+Usage: ``python -m benchmarks extremes [--quick]`` (``--quick``: a few cases, 10^4 long-run steps).
 """
 
 from __future__ import annotations
 
-import argparse
 import json
 import math
-import os
-import sys
+import pathlib
 import time
 
 import jax
+import jax.numpy as jnp
+import numpy as np
 
-jax.config.update("jax_enable_x64", True)
-import jax.numpy as jnp  # noqa: E402
-import numpy as np  # noqa: E402
-
-sys.path.insert(0, os.path.join(os.path.dirname(__file__), ".."))
-import harness  # noqa: E402
-
-import peridax as pdx  # noqa: E402
+import peridax as pdx
+from benchmarks import harness
 
 G, GC, RHO = 3e10, 10.0, 2500.0  # glass-like defaults: Pa, J/m^2, kg/m^3
 M2 = 1.0 / 12.0  # second moment of the linear influence function
@@ -310,20 +308,62 @@ def markdown(results):
     return harness.markdown_table(header, rows)
 
 
-def main():
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--quick", action="store_true")
+def reproduce_alarm(n: int, r: float, steps: int, every: int, regime: str) -> dict:
+    """The energy alarm's reproducer: noise on an ``n^2`` Dirichlet plate at ``r`` times the stable step, alarm off.
+
+    Noise of half the critical stretch over one spacing (``linear``) or ``u = 0.5 s_c`` in m
+    (``nonlinear``, the regime where 0.999 of the stable step blows up), float64. Returns max
+    ``|u|`` at the start and the end, the largest ``|energy residual|`` (relative to the energy put
+    in) and the first step past the default bound.
+    """
+    mat = pdx.Material(potential=pdx.Exponential(fp0=1.0, finf=0.05), influence=pdx.Linear(), horizon=3.0 / n)
+    model = pdx.Model(mat, pdx.Grid((n, n), 1.0 / n))
+    amplitude = 0.5 * float(mat.critical_stretch(1.0 / n)) * (1.0 / n if regime == "linear" else 1.0)
+    u0 = amplitude * jax.random.uniform(jax.random.PRNGKey(0), (n, n), minval=-1, maxval=1)
+    dt = r * float(model.stable_time_step())
+    start = time.perf_counter()
+    kw = dict(dt=dt, steps=steps, save_every=every, allow_unstable=r > 1, throw=False, max_energy_residual=None)
+    sol = pdx.simulate(model, u0, jnp.zeros_like(u0), **kw)
+    res, peak = np.asarray(sol.energy_residual), np.abs(np.asarray(sol.u)).max(axis=(1, 2))
+    past = np.flatnonzero(~(np.abs(res) <= pdx.integrate.MAX_ENERGY_RESIDUAL))
+    first = f"step {int(past[0]) * every}" if past.size else "never"
+    wall = time.perf_counter() - start
+    print(
+        f"{n}^2, {r} x stable, {steps} steps, {regime}: max |u| {peak[0]:.3g} -> {peak[-1]:.3g} m, "
+        f"max |residual| {np.nanmax(np.abs(res)):.3g}, past the default bound: {first} ({wall:.0f} s)"
+    )
+    case = {"max_u_start": float(peak[0]), "max_u_end": float(peak[-1]), "max_residual": float(np.nanmax(np.abs(res)))}
+    return case | {"first_step_past_default_bound": int(past[0]) * every if past.size else None, "wall_s": wall}
+
+
+def main(argv=None) -> dict:
+    parser = harness.parser(__doc__, "extremes.json", markdown=True, quick="a few cases, 10^4 long-run steps")
     parser.add_argument("--only", default=None, help="comma-separated groups")
-    parser.add_argument("--markdown", action="store_true", help="print the table of results/extremes.json as markdown and exit")
     parser.add_argument("--merge", action="store_true", help="merge the part files written by parallel --only runs")
     parser.add_argument(
         "--m", default=None, help="comma-separated m values: rerun only these ratio cases, merged into extremes.json"
     )
-    args = parser.parse_args()
+    parser.add_argument(
+        "--reproduce",
+        nargs=5,
+        metavar=("N", "R", "STEPS", "SAVE_EVERY", "REGIME"),
+        help="the energy alarm's reproducer (REGIME linear or nonlinear), recorded in alarm_reproducers.json beside --out",
+    )
+    args = parser.parse_args(argv)
     if args.markdown:
-        with open(os.path.join(os.path.dirname(__file__), "results", "extremes.json")) as f:
-            print(markdown(json.load(f)))
-        return
+        print(markdown(harness.read_json(args.out)))
+        return harness.read_json(args.out)
+    with harness.precision(True):
+        return _run(args)
+
+
+def _run(args) -> dict:
+    if args.reproduce:
+        n, r, steps, every, regime = args.reproduce
+        if regime not in ("linear", "nonlinear"):
+            raise ValueError(f"extremes --reproduce: REGIME is {regime!r}; use linear or nonlinear")
+        case = reproduce_alarm(int(n), float(r), int(steps), int(every), regime)
+        return harness.record_case(harness.beside(args.out, "alarm_reproducers.json"), " ".join(args.reproduce), case)
     steps = 10_000 if args.quick else 1_000_000
     groups = {
         "horizon": lambda: horizon_cases(args.quick),
@@ -336,35 +376,28 @@ def main():
         "long_run_0.5": lambda: long_run(steps, 0.5),
         "summation": summation,
     }
-    results_dir = os.path.join(os.path.dirname(__file__), "results")
-    path = os.path.join(results_dir, "extremes_quick.json" if args.quick else "extremes.json")
+    path = pathlib.Path(args.out)
+    results_dir = path.parent
     if args.merge:  # the groups of the part files written by parallel --only runs replace theirs in extremes.json
-        parts = sorted(f for f in os.listdir(results_dir) if f.startswith("extremes.part-"))
-        results = {}
-        if os.path.exists(path):
-            with open(path) as f:
-                results = json.load(f)
+        parts = sorted(results_dir.glob("extremes.part-*"))
+        results = harness.read_json(path) if path.exists() else {}
         for part in parts:
-            with open(os.path.join(results_dir, part)) as f:
-                new = json.load(f)
+            new = json.loads(part.read_text())
             machine = new.pop("machine")
             results.update(new)
             results.setdefault("machine_by_group", {}).update({group: machine for group in new})
-            os.remove(os.path.join(results_dir, part))
+            part.unlink()
         ordered = {k: results[k] for k in ["machine", *groups] if k in results}
         ordered |= {k: v for k, v in results.items() if k not in ordered}  # the note, the machine of each rerun group
-        with open(path, "w") as f:
-            json.dump(ordered, f, indent=1)
+        path.write_text(json.dumps(ordered, indent=1))
         print(f"merged {len(parts)} parts into {path}")
-        return
+        return ordered
     if args.m:
-        with open(path) as f:
-            results = json.load(f)
+        results = harness.read_json(path)
         results["ratio"].update(ratio_cases(False, [float(m) for m in args.m.split(",")]))
-        with open(path, "w") as f:
-            json.dump(results, f, indent=1)
+        path.write_text(json.dumps(results, indent=1))
         print(table({"ratio": results["ratio"]}))
-        return
+        return results
     wanted = args.only.split(",") if args.only else list(groups)
     results = {"machine": harness.machine()}
     for group in wanted:
@@ -374,10 +407,11 @@ def main():
         else:
             print(table({group: results[group]}), flush=True)
     if args.only:
-        path = os.path.join(results_dir, f"extremes.part-{'-'.join(wanted)}.json")
-    with open(path, "w") as f:
-        json.dump(results, f, indent=1)
+        path = results_dir / f"extremes.part-{'-'.join(wanted)}.json"
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(results, indent=1))
     print(f"wrote {path}")
+    return results
 
 
 if __name__ == "__main__":

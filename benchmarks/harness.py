@@ -1,26 +1,33 @@
 """What every benchmark shares: the interleaved timer, compilation with XLA's memory estimate,
-the machine description, the JSON writer and the markdown table printer.
+the machine description, the JSON writer, figure saving, the markdown table printer and the
+command line (``--out``, ``--quick``).
 
 Benchmarks are scripts, not tests: each prints a table and writes JSON under
 ``benchmarks/results/`` with :func:`write_json`, which records the machine
-(:func:`machine`) and the command line beside the results.
+(:func:`machine`) and the command line beside the results. Each exposes ``main(argv=None)``
+and does nothing at import; ``python -m benchmarks NAME [args]`` runs one. ``--quick`` runs
+tiny sizes (seconds) and, unless ``--out`` is given, writes into a fresh temporary folder so
+that the committed results are left as they are.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import os
 import pathlib
 import platform
 import resource
 import sys
+import tempfile
 import time
 import warnings
 
 import numpy as np
 
 RESULTS = pathlib.Path(__file__).parent / "results"
+_COMMAND = ["python", *sys.argv]  # the command line write_json records: the last one parsed by Parser
 
 
 def interleaved(calls: dict, seconds: float = 1.5, min_rounds: int = 3, warm_up: bool = True, self_timed: bool = False) -> dict:
@@ -107,7 +114,7 @@ def peak_rss_bytes() -> int:
 
 def write_json(path, results: dict, indent: int = 1) -> dict:
     """Write ``{"machine": ..., "command": ..., **results}`` to ``path`` (folders made); return what was written."""
-    out = {"machine": machine(), "command": " ".join(["python", *sys.argv]), **results}
+    out = {"machine": machine(), "command": " ".join(_COMMAND), **results}
     path = pathlib.Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(json.dumps(out, indent=indent) + "\n")
@@ -120,16 +127,83 @@ def markdown_table(header: list, rows: list) -> str:
     return "\n".join(lines + ["| " + " | ".join(map(str, row)) + " |" for row in rows])
 
 
-def parser(doc: str, out: str, markdown: bool = False) -> argparse.ArgumentParser:
-    """A script's argument parser: its description (first line of ``doc``), ``--out`` (default
-    ``results/<out>``) and, with ``markdown``, a ``--markdown`` flag that prints the tables of ``--out``."""
-    p = argparse.ArgumentParser(description=doc.splitlines()[0])
-    p.add_argument("--out", default=str(RESULTS / out), help="the JSON results file")
-    if markdown:
-        p.add_argument(
-            "--markdown", action="store_true", help="print the tables of the --out file as markdown (docs/speed.md) and exit"
+class Parser(argparse.ArgumentParser):
+    """A script's parser: ``--out`` and ``--quick`` resolved together when the arguments are parsed.
+
+    ``--out`` defaults to ``results/<name>`` and, with ``--quick``, to ``<name>`` in a fresh
+    temporary folder (the committed results are not overwritten by a quick run). The parsed
+    command is what :func:`write_json` records.
+    """
+
+    def __init__(self, doc: str, out: str, markdown: bool = False, quick: str = "tiny sizes"):
+        super().__init__(
+            prog=f"python -m benchmarks {pathlib.Path(out).stem}",
+            description=doc.strip().splitlines()[0],
+            epilog=doc,
+            formatter_class=argparse.RawDescriptionHelpFormatter,
         )
-    return p
+        self.results_name = out
+        self.add_argument("--out", help=f"the JSON results file (default results/{out}; with --quick, a temporary folder)")
+        self.add_argument("--quick", action="store_true", help=f"{quick}: seconds, written to a temporary --out")
+        if markdown:
+            self.add_argument(
+                "--markdown", action="store_true", help="print the tables of the --out file as markdown (docs/speed.md) and exit"
+            )
+
+    def parse_args(self, args=None, namespace=None):  # type: ignore[override]
+        argv = sys.argv[1:] if args is None else list(args)
+        parsed = super().parse_args(argv, namespace)
+        if parsed.out is None:
+            folder = pathlib.Path(tempfile.mkdtemp(prefix="peridax-bench-")) if parsed.quick else RESULTS
+            parsed.out = str(folder / self.results_name)
+        _COMMAND[:] = ["python", "-m", "benchmarks", pathlib.Path(self.results_name).stem, *map(str, argv)]
+        return parsed
+
+
+def parser(doc: str, out: str, markdown: bool = False, quick: str = "tiny sizes") -> Parser:
+    """A script's argument parser: its description (first line of ``doc``), ``--out`` (default
+    ``results/<out>``), ``--quick`` (``quick`` says what it runs) and, with ``markdown``, a
+    ``--markdown`` flag that prints the tables of ``--out``."""
+    return Parser(doc, out, markdown, quick)
+
+
+def beside(out, name: str) -> pathlib.Path:
+    """The file ``name`` in the folder of the results file ``out`` (a figure, a second table)."""
+    return pathlib.Path(out).parent / name
+
+
+def save_figure(fig, path, dpi: int = 120) -> pathlib.Path:
+    """Write a matplotlib figure to ``path`` (folders made) at ``dpi`` and close it."""
+    import matplotlib.pyplot as plt
+
+    path = pathlib.Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=dpi)
+    plt.close(fig)
+    return path
+
+
+def pyplot():
+    """``matplotlib.pyplot`` on the Agg backend (files only: no display is needed or opened)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+@contextlib.contextmanager
+def precision(x64: bool = True):
+    """JAX's 64-bit mode set to ``x64`` inside the block and restored after (a script run in-process leaves it as found)."""
+    import jax
+
+    before = bool(jax.config.jax_enable_x64)
+    jax.config.update("jax_enable_x64", x64)
+    try:
+        yield
+    finally:
+        jax.config.update("jax_enable_x64", before)
 
 
 def record_case(path, key: str, case: dict) -> dict:
@@ -164,10 +238,10 @@ def a_a_check(seconds: float = 3.0, n: int = 1 << 20) -> dict:
 
 def main(argv=None) -> dict:
     """``python benchmarks/harness.py``: the machine description and the A/A check, printed and written to JSON."""
-    p = parser("The harness's own check: the machine and an A/A timing test.", "harness.json")
+    p = parser("The harness's own check: the machine and an A/A timing test.", "harness.json", quick="0.2 s of rounds")
     p.add_argument("--seconds", type=float, default=3.0, help="seconds of interleaved rounds (default 3)")
     args = p.parse_args(argv)
-    check = a_a_check(args.seconds)
+    check = a_a_check(0.2 if args.quick else args.seconds, 1 << 14 if args.quick else 1 << 20)
     print(json.dumps(machine(), indent=1))
     print(
         markdown_table(
