@@ -8,6 +8,7 @@ import pytest
 
 import peridax as pdx
 from peridax.integrate import _simulate as _integrate
+from peridax.integrate._stepper import Limits
 
 N, STEPS = 16, 40
 OFF = 1e300  # a bound that never trips: every run below shares one compiled scan with both checks on
@@ -42,10 +43,9 @@ def run(setup, factor, *, max_displacement=OFF, max_energy_residual=OFF, **kw):
 
 def test_checks_do_not_change_a_healthy_run(setup):
     model, u0, dt = setup
-    limits = _integrate._Limits(None, None, enabled=False)
-    plain = _integrate._run(
-        model, u0, jnp.zeros_like(u0), jnp.asarray(0.9 * dt), None, None, STEPS, 1, limits, False, jnp.asarray(0), "autodiff"
-    )
+    unchecked = Limits(None, None, enabled=False)  # no check at all: the internal switch simulate does not offer
+    args = (None, None, STEPS, 1, unchecked, None, jnp.asarray(0), "autodiff", "state")
+    plain = _integrate._solve_jit(model, u0, jnp.zeros_like(u0), jnp.asarray(0.9 * dt), *args)
     checked = run(setup, 0.9, max_displacement=1.0, max_energy_residual=0.5)
     assert int(checked.first_bad_step) == -1 and int(checked.bad_check) == 0 and bool(checked.healthy)
     assert int(plain.first_bad_step) == -1

@@ -241,11 +241,6 @@ def _prepare(
     return (*args[:4], steps, save_every, save, chunk, _sharding.batch_mesh(devices), shared, args[4])
 
 
-def observer(save: Save, cell_area: float = 1.0) -> Save:
-    """The validated save request (the former hashable observer; ``cell_area`` is now the model's)."""
-    return check_save(save)
-
-
 @_compile.jit
 def _run_batch(models, u0, v0, dt, steps, save_every, save, chunk, mesh, shared=None, history0=None):
     """``solve`` per member: chunks of ``chunk`` members ``vmap``-ped, the chunks looped, the batch sharded over ``mesh``."""

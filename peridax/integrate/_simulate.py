@@ -31,7 +31,6 @@ BodyForce = None | ArrayLike | Callable[[Array, Array], Array]
 
 # how derivatives go through a run (peridax.integrate._adjoint, _reversible, _fused)
 ADJOINTS = ("autodiff", "symmetric", "reversible", "fused")
-_Limits = Limits  # the former name (benchmarks/health.py)
 
 
 def simulate(
@@ -281,9 +280,3 @@ def solve_model(model, u0, v0, dt, body, collar_fn, n_saves, save_every, limits,
         n0=n0,
         rigid=rigid,
     )
-
-
-def _run(model, u0, v0, dt, body, collar_fn, n_saves, save_every, limits, irreversible, n0, adjoint) -> Solution:
-    """The former internal entry point (``benchmarks/health.py``): a compiled run without validation."""
-    history0 = jnp.zeros((len(model.offsets),) + model.grid.shape, u0.dtype) if irreversible else None
-    return _solve_jit(model, u0, v0, dt, body, collar_fn, n_saves, save_every, limits, history0, n0, adjoint, "state")
