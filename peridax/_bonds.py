@@ -31,8 +31,9 @@ displacement); masks are 0/1 (``bool`` on the host, the caller's dtype in a kern
 
 from __future__ import annotations
 
+import contextlib
 import os
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from typing import Literal, TypeVar
 
 import equinox as eqx
@@ -55,9 +56,38 @@ _GROUP_FLOAT32 = 32
 _FIELDS = 8
 
 
+_PER_PASS: list[int] = []  # the sizes of the offsets_per_pass blocks entered, innermost last
+
+
 def group_size(dtype) -> int:
-    """Offsets per fused pass of :meth:`Bonds.sum` for fields of ``dtype``: ``_GROUP_FLOAT32`` up to 4 bytes, else ``_GROUP``."""
+    """Offsets per fused pass of :meth:`Bonds.sum` for fields of ``dtype``: ``_GROUP_FLOAT32`` up to 4 bytes, else ``_GROUP``.
+
+    Inside :func:`offsets_per_pass`, the size of the innermost block, for every dtype.
+    """
+    if _PER_PASS:
+        return _PER_PASS[-1]
     return _GROUP_FLOAT32 if np.dtype(dtype).itemsize <= 4 else _GROUP
+
+
+@contextlib.contextmanager
+def offsets_per_pass(size: int) -> Iterator[None]:
+    """Stencil sums traced inside the block take at most ``size`` offsets per fused pass over the grid.
+
+    The default is 16 offsets in float64 and 32 in float32 (measured, docs/speed.md); the
+    sums stay balanced groups, two at least, so any size gives the same force to round-off.
+    It is a compile option: it applies to the programs traced inside the block (e.g.
+    ``jax.jit(f).lower(...).compile()``, or an entry point's first call at a new shape); a
+    program compiled before for the same arguments is reused as it was compiled.
+    """
+    if isinstance(size, bool) or not isinstance(size, (int, np.integer)) or size < 1:
+        raise ValueError(
+            f"offsets_per_pass: size must be a positive integer (offsets per fused pass), got {size!r}; the default is 16 (float64) and 32 (float32)"
+        )
+    _PER_PASS.append(int(size))
+    try:
+        yield
+    finally:
+        _PER_PASS.pop()
 
 
 def host_memory(kind: str = "MemTotal") -> int | None:

@@ -181,6 +181,22 @@ def test_large_stencil():
     np.testing.assert_allclose(f, f_ref, rtol=0, atol=1e-12 * np.max(np.abs(f_ref)))
 
 
+def test_offsets_per_pass_is_a_compile_option_with_the_same_force():
+    """Traced inside ``offsets_per_pass(5)`` (44 offsets: 9 groups of 5), the force is the reference's; outside, the default."""
+    model = _model_of("periodic", False)
+    u, _ = _data(model, seed=7)
+    _, f_ref = _reference(model, u, None)
+    with pdx.integrate.offsets_per_pass(5):
+        assert _bonds.group_size(np.float64) == _bonds.group_size(np.float32) == 5
+        f = np.asarray(jax.jit(lambda mo, v: mo.force(v)).lower(model, u).compile()(model, u))
+    assert (_bonds.group_size(np.float64), _bonds.group_size(np.float32)) == (_bonds._GROUP, _bonds._GROUP_FLOAT32)
+    np.testing.assert_allclose(f, f_ref, rtol=0, atol=1e-12 * np.max(np.abs(f_ref)))
+    for bad in (0, 2.5, True):
+        with pytest.raises(ValueError, match=r"offsets_per_pass: size must be a positive integer"):
+            with pdx.integrate.offsets_per_pass(bad):
+                pass
+
+
 @pytest.mark.parametrize("dtype", [np.float32, np.float64])
 @pytest.mark.parametrize("name", REFERENCE_NAMES)
 def test_benchmark_references_match_peridax(references, name, dtype):

@@ -4,6 +4,7 @@
 line's kill-safe runs); the sweeps of :mod:`peridax.batch` are a ``vmap`` of the same solve.
 """
 
+from .._bonds import offsets_per_pass as offsets_per_pass
 from ._chunks import simulate_chunks as simulate_chunks
 from ._simulate import ADJOINTS as ADJOINTS
 from ._simulate import MAX_ENERGY_RESIDUAL as MAX_ENERGY_RESIDUAL
