@@ -28,7 +28,7 @@ the recommended setting and its Pareto candidates take turns, so a burst of load
 
 The machine may be shared with other jobs: the JSON records the load average at the start (its note) and the end.
 
-    python benchmarks/advise.py            # both scenes: 4 min on an idle 2-core machine, 13-19 min under load
+    python -m benchmarks advise            # both scenes: 4 min on an idle 2-core machine, 13-19 min under load
 """
 
 from __future__ import annotations
@@ -42,13 +42,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-jax.config.update("jax_enable_x64", True)
-
-import harness  # noqa: E402
-from pareto import PERIODS  # noqa: E402
-
-import peridax as pdx  # noqa: E402
-from peridax.limit import _advise  # noqa: E402
+import peridax as pdx
+from benchmarks import harness
+from benchmarks.pareto import PERIODS
 
 TILE = 4
 WAVE = (
@@ -61,6 +57,26 @@ WAVE_TARGETS = ({"wave_speed": 0.005}, {"wave_speed": 0.001}, {"shear_modulus": 
 CRACK = ("material.horizon=0.0625", "grid.shape=[32, 32]")
 CRACK_TARGETS = ({"crack_tip": 0.35}, {"energy_release_rate": 0.05}, {"energy_balance": 5e-3})
 RATIOS, FRACTIONS, REFERENCE = (2, 3, 4, 6), (0.9, 0.3), (6, 0.3)  # the sweep: every m below the reference's
+
+
+def setup_at(scene, m: int, quadrature: str):
+    """The scene at ``h = horizon / m`` (the grid's box kept) with ``quadrature``, built (as the advisor builds its candidates)."""
+    horizon = float((scene.data.get("material") or scene.data["calibration"])["horizon"])
+    (lx, ly), n = scene.data["grid"]["size"], max(1, round(scene.data["grid"]["size"][0] * m / horizon))
+    shape = (n, max(1, round(n * ly / lx)))
+    data = {**scene.data, "quadrature": quadrature, "grid": {**scene.data["grid"], "shape": list(shape)}}
+    if "quadrature" in data.get("material", {}):
+        data.pop("quadrature")
+    return pdx.scene.Scene.from_dict(data, f"{scene.source} at m = {m}").build()
+
+
+def run_length(scene) -> tuple[np.ndarray, float]:
+    """The notch's first point (tip tracking origin) and the distance from its tip to the box's edge along its last segment."""
+    line = np.asarray(scene.data["notch"][0], np.float64)
+    tip, d = line[-1], (line[-1] - line[-2]) / np.linalg.norm(line[-1] - line[-2])
+    box = np.asarray(scene.data["grid"]["size"], np.float64)
+    reach = [((box[i] if d[i] > 0 else 0.0) - tip[i]) / d[i] for i in range(2) if abs(d[i]) > 1e-12]
+    return line[0], float(min(t for t in reach if t > 0))
 
 
 def runner(setup, dtype: str, fraction: float | None = None):
@@ -138,14 +154,14 @@ def pareto_candidates(rows: list[dict], name: str, value: float) -> list[dict]:
     return list({(r["m"], r["quadrature"], r["dt_fraction"], r["dtype"]): r for r in chosen}.values())
 
 
-def wave_study(pareto_rows: list[dict]) -> dict:
+def wave_study(pareto_rows: list[dict], targets=WAVE_TARGETS) -> dict:
     scene = pdx.scene.load("standing_wave", WAVE)
     horizon = float(scene.data["material"]["horizon"])
     pareto_rows = [r for r in pareto_rows if r["eps"] == horizon]
     for r in pareto_rows:  # the advisor builds the scene's setups at every (m, rule) too (cached)
         r["wave_speed"], r["shear_modulus"] = (
             implied_speed_error(r["error"]),
-            shear_error(_advise._setup(scene, r["m"], r["quadrature"])),
+            shear_error(setup_at(scene, r["m"], r["quadrature"])),
         )
     runs: dict = {}  # (m, rule, dt fraction, dtype) -> {"call", "measured", "setup"}
 
@@ -159,8 +175,8 @@ def wave_study(pareto_rows: list[dict]) -> dict:
         return key
 
     rows, rate, pilots = [], None, []
-    for target in WAVE_TARGETS:
-        rec = _advise.recommend(scene, target, dtypes=("float32", "float64"), rate=rate)
+    for target in targets:
+        rec = pdx.limit.recommend(scene, target, dtypes=("float32", "float64"), rate=rate)
         rate, pilots = rate or rec.cost, pilots + [p.__dict__ for p in rec.pilots]
         c, ((name, value),) = rec.best, target.items()
         mine = run(c.m, c.quadrature, c.dt_fraction, c.dtype, c.shape)
@@ -195,15 +211,15 @@ def crack_measures(setup, sol, ref_track, origin, length) -> dict:
 
 def crack_study() -> dict:
     scene = pdx.scene.load("mode3_edge_crack", CRACK)
-    origin, length = _advise._run_length(scene)
+    origin, length = run_length(scene)
     q = scene.data["quadrature"]
     recs, rate, pilots = [], None, []
     for target in CRACK_TARGETS:  # first: the pilots compile cold, as a user's would
-        rec = _advise.recommend(
+        rec = pdx.limit.recommend(
             scene, target, dtypes=("float32",), ratios=RATIOS, fractions=FRACTIONS, quadratures=(q,), rate=rate
         )
         rate, pilots, recs = rate or rec.cost, pilots + [p.__dict__ for p in rec.pilots], recs + [rec]
-    ref_setup = _advise._setup(scene, REFERENCE[0], q)
+    ref_setup = setup_at(scene, REFERENCE[0], q)
     start = time.perf_counter()
     ref_sol = runner(ref_setup, "float32", REFERENCE[1])[1]  # one run: the reference needs no timing
     ref_wall = time.perf_counter() - start
@@ -211,7 +227,7 @@ def crack_study() -> dict:
     ref_track = (np.asarray(track["t"]), np.hypot(*(np.asarray(track["tip"], np.float64) - origin).T))
     calls, sweep = {}, []
     for m in (m for m in RATIOS if m < REFERENCE[0]):
-        setup = _advise._setup(scene, m, q)
+        setup = setup_at(scene, m, q)
         for f in FRACTIONS:
             calls[m, f], sol, steps = runner(setup, "float32", f)
             predicted = {
@@ -266,9 +282,7 @@ def print_row(scene: str, r: dict) -> None:
 def plot(out: dict, path: pathlib.Path) -> None:
     import matplotlib
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
+    plt = harness.pyplot()
     fig, axes = plt.subplots(1, 2, figsize=(12, 4.8))
     wave = [(p["wall_s"], p["measured_error"]) for r in out["wave"]["rows"] for p in r["pareto_timed"]]
     crack = [(r["wall_s"], r) for r in out["crack"]["sweep"]]
@@ -330,13 +344,22 @@ def plot(out: dict, path: pathlib.Path) -> None:
         ax.xaxis.set_minor_formatter(matplotlib.ticker.NullFormatter())
         ax.legend(unique.values(), unique.keys(), fontsize=6)
     fig.tight_layout()
-    fig.savefig(path, dpi=120)
+    harness.save_figure(fig, path)
 
 
 def main(argv=None) -> dict:
-    parser = harness.parser(__doc__, "advise.json")
+    parser = harness.parser(__doc__, "advise.json", quick="the wave study's shear_modulus target alone")
     parser.add_argument("--scenes", nargs="*", choices=("wave", "crack"), default=["wave", "crack"])
     args = parser.parse_args(argv)
+    if args.quick:
+        args.scenes = ["wave"]
+    with harness.precision(True):
+        return studies(args)
+
+
+def studies(args) -> dict:
+    """The studies of ``args.scenes``, each written as it ends (the others in the file kept); the figure with both."""
+    targets = WAVE_TARGETS[2:] if args.quick else WAVE_TARGETS
     path = pathlib.Path(args.out)
     start = time.perf_counter()
     out = harness.read_json(path) if path.exists() else {}
@@ -345,7 +368,7 @@ def main(argv=None) -> dict:
     out["note"] = f"load average {load:.1f} at the start on {os.cpu_count()} cores; ratios are of calls interleaved in this run"
     for name, study in (("wave", wave_study), ("crack", crack_study)):
         if name in args.scenes:
-            out[name] = study() if name == "crack" else study(harness.read_json(harness.RESULTS / "pareto.json")["rows"])
+            out[name] = study() if name == "crack" else study(harness.read_json(harness.RESULTS / "pareto.json")["rows"], targets)
             out["script_s"] = time.perf_counter() - start
             fresh = {k: v for k, v in out.items() if k not in ("machine", "command")}  # this run's machine and load
             out = harness.write_json(path, fresh)  # after each study: a failure later keeps it

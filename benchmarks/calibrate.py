@@ -1,6 +1,6 @@
 """Benchmark: time and iterations of calibrations, and the cost of one gradient through a long simulation.
 
-    PYTHONPATH=. python benchmarks/calibrate.py [--steps 10000] [--sizes 128 256] [--reverse-steps N]
+    python -m benchmarks calibrate [--steps 10000] [--sizes 128 256] [--reverse-steps N] [--quick]
 
 1. Calibration (float64): continuum and discrete (m = 3, partial areas), closed
    form (G, c_s, G_c) and L-BFGS (dispersion curve + free Bernstein J), first
@@ -26,7 +26,7 @@ import subprocess
 import sys
 import time
 
-import harness
+from benchmarks import harness
 
 
 def _timed(fn, repeats=5):
@@ -41,10 +41,8 @@ def _timed(fn, repeats=5):
     return first, first_s, statistics.median(warm)
 
 
-def calibration_timings() -> list[dict]:
-    import jax
-
-    jax.config.update("jax_enable_x64", True)
+def calibration_timings(quick: bool = False) -> list[dict]:
+    """Each calibration case's first and warm (median of 5) call; ``quick``: the closed forms only, one warm call."""
     import numpy as np
 
     import peridax as pdx
@@ -77,7 +75,9 @@ def calibration_timings() -> list[dict]:
     }
     rows = []
     for name, fn in cases.items():
-        fit, first, warm = _timed(fn)
+        if quick and "L-BFGS" in name:
+            continue
+        fit, first, warm = _timed(fn, 1 if quick else 5)
         rows.append(
             dict(
                 case=name,
@@ -94,11 +94,11 @@ def calibration_timings() -> list[dict]:
 
 def gradient_case(n: int, steps: int, mode: str) -> dict:
     """One derivative of the arrival time w.r.t. log fp0 on an n x n periodic grid (run in a fresh process)."""
+    import equinox as eqx
     import jax
     import jax.numpy as jnp
 
     import peridax as pdx
-    from peridax.calibration import _pulse as _pulse
 
     h = 1.0 / n
     mat = pdx.Material(pdx.Exponential(1.0, 0.05), pdx.Linear(), horizon=3 * h, density=1.0)
@@ -107,8 +107,8 @@ def gradient_case(n: int, steps: int, mode: str) -> dict:
     setup = dict(source=0.25, sensor=0.75, width=0.05, dt=dt, steps=steps, save_every=100)
 
     def arrival(log_fp0):
-        m = _pulse._with_fp0(model, log_fp0)
-        return _pulse.arrival_time(m, **setup)
+        m = eqx.tree_at(lambda m: m.material.potential.fp0, model, jnp.exp(log_fp0))
+        return pdx.calibration.arrival_time(m, **setup)
 
     fns = {
         "simulate": arrival,
@@ -128,46 +128,54 @@ def gradient_case(n: int, steps: int, mode: str) -> dict:
     return dict(n=n, steps=steps, mode=mode, compile_s=compile_s, run_s=run_s, xla_temp_bytes=temp, peak_rss_bytes=rss)
 
 
-def _case(n, steps, mode) -> dict:
-    cmd = [sys.executable, __file__, "--gradient-case", str(n), str(steps), mode]
-    row = json.loads(
-        subprocess.run(cmd, capture_output=True, text=True, check=True, env=os.environ).stdout.strip().splitlines()[-1]
-    )
+def _case(n, steps, mode, in_process: bool = False) -> dict:
+    """:func:`gradient_case` in a fresh process (its peak resident memory its own), or here with ``in_process``."""
+    if in_process:
+        row = gradient_case(n, steps, mode)
+    else:
+        cmd = [sys.executable, "-m", "benchmarks", "calibrate", "--gradient-case", str(n), str(steps), mode]
+        run = subprocess.run(cmd, capture_output=True, text=True, check=True, env=os.environ, cwd=harness.ROOT)
+        row = json.loads(run.stdout.strip().splitlines()[-1])
     print(f"  {n}^2 {steps} steps {mode}: {row['run_s']:.1f} s", flush=True)
     return row
 
 
-def gradient_costs(sizes, steps, reverse_steps) -> list[dict]:
+def gradient_costs(sizes, steps, reverse_steps, in_process: bool = False) -> list[dict]:
     """Each mode at ``steps`` (reverse mode at ``reverse_steps``), with the simulate reference at the same step count."""
     rows = []
     for n in sizes:
         counts = sorted({steps, reverse_steps})
-        base = {s: _case(n, s, "simulate") for s in counts}
-        group = list(base.values()) + [_case(n, steps, "forward (jvp)"), _case(n, reverse_steps, "reverse (grad)")]
+        base = {s: _case(n, s, "simulate", in_process) for s in counts}
+        modes = [("forward (jvp)", steps), ("reverse (grad)", reverse_steps)]
+        group = list(base.values()) + [_case(n, s, mode, in_process) for mode, s in modes]
         for row in group:
             row["run_vs_simulate"] = row["run_s"] / base[row["steps"]]["run_s"]
         rows += group
     return rows
 
 
-def main():
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+def main(argv=None) -> dict:
+    parser = harness.parser(__doc__, "calibrate.json", quick="the closed forms; a 16^2 gradient of 200 steps, in this process")
     parser.add_argument("--steps", type=int, default=10_000)
     parser.add_argument("--sizes", type=int, nargs="+", default=[128, 256])
     parser.add_argument("--reverse-steps", type=int, default=None, help="steps for the reverse-mode case (default: --steps)")
     parser.add_argument("--gradient-case", nargs=3, metavar=("N", "STEPS", "MODE"), help=argparse.SUPPRESS)
-    args = parser.parse_args()
+    args = parser.parse_args(argv)
     if args.gradient_case:
         n, steps, mode = args.gradient_case
-        print(json.dumps(gradient_case(int(n), int(steps), mode)))
-        return
+        row = gradient_case(int(n), int(steps), mode)
+        print(json.dumps(row))
+        return row
+    if args.quick:
+        args.sizes, args.steps, args.reverse_steps = [16], 200, 200
     print("calibration (float64):")
-    calib = calibration_timings()
+    with harness.precision(True):
+        calib = calibration_timings(args.quick)
     print(f"{'case':<48}{'iters':>6}{'max resid':>11}{'first (s)':>11}{'warm (s)':>10}")
     for r in calib:
         print(f"{r['case']:<48}{r['iterations']:>6}{r['max_residual']:>11.1e}{r['first_call_s']:>11.2f}{r['warm_call_s']:>10.3f}")
     print(f"gradient of a pulse arrival time through simulate, {args.steps} steps (float32):")
-    grads = gradient_costs(args.sizes, args.steps, args.reverse_steps or args.steps)
+    grads = gradient_costs(args.sizes, args.steps, args.reverse_steps or args.steps, in_process=args.quick)
     print(
         f"{'grid':>6} {'steps':>6} {'mode':<16}{'compile (s)':>12}{'run (s)':>10}{'x simulate':>11}{'XLA temp (MB)':>14}{'peak RSS (MB)':>14}"
     )
@@ -176,9 +184,9 @@ def main():
         print(
             f"{r['n']:>4}^2 {r['steps']:>6} {r['mode']:<16}{r['compile_s']:>12.1f}{r['run_s']:>10.1f}{r['run_vs_simulate']:>11.2f}{temp:>14.1f}{r['peak_rss_bytes'] / 2**20:>14.0f}"
         )
-    out = harness.RESULTS / "calibrate.json"
-    harness.write_json(out, dict(calibration=calib, gradient=grads), indent=2)
-    print(f"wrote {out}")
+    out = harness.write_json(args.out, dict(calibration=calib, gradient=grads), indent=2)
+    print(f"wrote {args.out}")
+    return out
 
 
 if __name__ == "__main__":

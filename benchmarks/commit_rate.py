@@ -1,12 +1,13 @@
 """Saves per second over a long run: the commit cost must not grow with the file (in-place commits).
 
-A 32 x 32 standing wave with 10^4 saves of one step each, written by peridax's own run loop
-(simulate_chunks -> diagnostics -> ResultsWriter.append, as `peridax run` does). Reports, for each
+A 32 x 32 standing wave with 10^4 saves of one step each, written by the run loop of `peridax run`
+rebuilt on the public API (``pdx.integrate.simulate_chunks`` -> the scene's diagnostics,
+``pdx.plots.DIAGNOSTICS`` -> ``pdx.io.ResultsWriter.append`` with a ``pdx.io.Checkpoint``). Reports, for each
 block of 1000 saves, the saves/s of the whole loop and of the commits alone, and the file size.
 ``--commits-only`` commits one computed chunk over and over (no simulation: the writer's own cost,
 free of JAX's asynchronous dispatch, which the loop's commit time partly absorbs).
 
-    python benchmarks/commit_rate.py [--saves 10000] [--block 1000] [--commits-only | --turns | --profile N]
+    python -m benchmarks commit_rate [--saves 10000] [--block 1000] [--commits-only | --turns | --profile N]
 
 ``--turns``: the writer's commits alone (one computed chunk), each commit of the long file taken in
 turn with one commit of a fresh file (a new one per window of ``--block`` saves, of ``--fresh-saves``
@@ -16,30 +17,24 @@ ratio to the first window and to the fresh file's, the quartiles of the commit t
 CPU time (``time.process_time``) per commit. ``--profile N``: cProfile of N commits, the functions
 with the most own time per commit.
 
-Writes benchmarks/results/commit_rate.json.
+Merges each mode's entry into ``results/commit_rate.json`` (``--out``). ``--quick``: 20 saves in
+blocks of 10.
 """
 
 from __future__ import annotations
 
-import argparse
 import cProfile
-import json
 import os
-import platform
 import pstats
 import shutil
-import sys
 import tempfile
 import time
 from pathlib import Path
 
 import numpy as np
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
-import peridax as pdx  # noqa: E402
-from peridax import scene as _scene  # noqa: E402
-from peridax.cli import _execute  # noqa: E402
+import peridax as pdx
+from benchmarks import harness
 
 
 def _setup(saves: int):
@@ -51,9 +46,48 @@ def _setup(saves: int):
         f"outputs.saves={saves}",
         "outputs.figures=false",
     )
-    setup = _scene.build(_scene.load("standing_wave", overrides))
+    setup = pdx.scene.load("standing_wave", overrides).build()
     assert setup.steps_per_save == 1, setup.steps_per_save
     return setup
+
+
+def create_writer(setup, directory: Path) -> pdx.io.ResultsWriter:
+    """A results file for the run of ``setup`` in ``directory``: its scene, a few constants, its grid and planned saves."""
+    grid = setup.model.grid
+    x = np.asarray(grid.coordinates(), np.float64)
+    record = {"shape": grid.shape, "spacing": grid.spacing, "boundary": grid.boundary, "x": x[:, 0, 0], "y": x[0, :, 1]}
+    record |= {"xy": x.reshape(-1, 2), "mask": grid.mask.astype(np.uint8)}
+    info = {"horizon": float(setup.model.material.horizon), "dt": float(setup.dt), "steps": setup.saves * setup.steps_per_save}
+    return pdx.io.ResultsWriter.create(
+        directory, scene_text=setup.scene.text, name=setup.scene.name, info=info, grid=record, saves=setup.saves
+    )
+
+
+def diagnose(setup, part) -> tuple[dict, dict]:
+    """The scene's derived fields and diagnostics at each save of a chunk (``pdx.plots.DIAGNOSTICS``), as a run stores them."""
+    names = setup.fields + setup.diagnostics
+    values: dict[str, list] = {n: [] for n in names}
+    for t, u in zip(np.asarray(part.t), part.u):
+        collar = setup.collar_at(float(t))
+        for n in names:
+            values[n].append(np.asarray(pdx.plots.DIAGNOSTICS[n](setup.model, u, collar)))
+    stacked = {n: np.stack(v) for n, v in values.items()}
+    return {n: stacked[n] for n in setup.fields}, {n: stacked[n] for n in setup.diagnostics}
+
+
+def checkpoint(setup, part, chunks_done: int) -> pdx.io.Checkpoint:
+    """The checkpoint a run commits with a chunk: the last save's state and the run's counters."""
+    return pdx.io.Checkpoint(
+        u=np.asarray(part.u[-1]),
+        v=np.asarray(part.v[-1]),
+        chunk=chunks_done,
+        step=chunks_done * setup.steps_per_save,
+        time=float(part.t[-1]),
+        load_work=float(part.load_work[-1]),
+        collar_work=float(part.collar_work[-1]),
+        key=np.asarray(setup.key),
+        history=None if part.history is None else np.asarray(part.history),
+    )
 
 
 def _chunks(setup):
@@ -62,16 +96,16 @@ def _chunks(setup):
 
 def measure(saves: int, block: int, directory: Path, commits_only: bool) -> list[dict]:
     setup = _setup(saves)
-    writer = _execute.create_writer(setup, directory)
+    writer = create_writer(setup, directory)
     chunks = _chunks(setup)
     if commits_only:
         first, second = next(chunks), next(chunks)
         chunks = (first if c == 0 else second for c in range(setup.saves))
     rows, commit, start = [], 0.0, time.perf_counter()
     for c, part in enumerate(chunks):
-        fields, diagnostics = _execute._diagnose(setup, part)
+        fields, diagnostics = diagnose(setup, part)
         t0 = time.perf_counter()
-        writer.append(part, fields=fields, diagnostics=diagnostics, checkpoint=_execute._checkpoint(setup, part, c + 1))
+        writer.append(part, fields=fields, diagnostics=diagnostics, checkpoint=checkpoint(setup, part, c + 1))
         commit += time.perf_counter() - t0
         if (c + 1) % block == 0:
             wall = time.perf_counter() - start
@@ -94,14 +128,14 @@ class _Committer:
 
     def __init__(self, directory: Path, saves: int, parts):
         self.setup, self.parts, self.count = _setup(saves), parts, 0
-        self.writer = _execute.create_writer(self.setup, directory)
+        self.writer = create_writer(self.setup, directory)
 
     def commit(self) -> tuple[float, float]:
         """Commit the next chunk; its wall and CPU (``time.process_time``) seconds."""
         part, fields, diagnostics = self.parts[min(self.count, 1)]
-        checkpoint = _execute._checkpoint(self.setup, part, self.count + 1)
+        state = checkpoint(self.setup, part, self.count + 1)
         w0, c0 = time.perf_counter(), time.process_time()
-        self.writer.append(part, fields=fields, diagnostics=diagnostics, checkpoint=checkpoint)
+        self.writer.append(part, fields=fields, diagnostics=diagnostics, checkpoint=state)
         self.count += 1
         return time.perf_counter() - w0, time.process_time() - c0
 
@@ -113,7 +147,7 @@ def _parts(saves: int):
     """The first two chunks of the run, with their derived fields and diagnostics."""
     setup = _setup(saves)
     chunks = _chunks(setup)
-    return [(p, *_execute._diagnose(setup, p)) for p in (next(chunks), next(chunks))]
+    return [(p, *diagnose(setup, p)) for p in (next(chunks), next(chunks))]
 
 
 def turns(saves: int, block: int, fresh_saves: int, directory: Path) -> list[dict]:
@@ -188,8 +222,8 @@ def profile(commits: int, directory: Path) -> dict:
     }
 
 
-def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+def main(argv=None) -> dict:
+    parser = harness.parser(__doc__, "commit_rate.json", quick="20 saves in blocks of 10")
     parser.add_argument("--saves", type=int, default=10000)
     parser.add_argument("--block", type=int, default=1000)
     mode = parser.add_mutually_exclusive_group()
@@ -197,20 +231,22 @@ def main() -> None:
     mode.add_argument("--turns", action="store_true", help="long-file and fresh-file commits in turns, window medians")
     parser.add_argument("--fresh-saves", type=int, default=0, help="planned saves of the fresh files (default: --saves)")
     mode.add_argument("--profile", type=int, default=0, metavar="N", help="cProfile of N commits")
-    args = parser.parse_args()
+    args = parser.parse_args(argv)
+    if args.quick:
+        args.saves, args.block = 20, 10
     with tempfile.TemporaryDirectory() as tmp:
         if args.profile:
-            _record("profile", profile(args.profile, Path(tmp)))
-            return
+            return _record(args.out, "profile", profile(args.profile, Path(tmp)))
         if args.turns:
             fresh = args.fresh_saves or args.saves
             key = "turns" if fresh == args.saves else f"turns_fresh_{fresh}"
-            _record(key, _turns_summary(turns(args.saves, args.block, fresh, Path(tmp)), args) | {"fresh_file_saves": fresh})
-            return
+            summary = _turns_summary(turns(args.saves, args.block, fresh, Path(tmp)), args) | {"fresh_file_saves": fresh}
+            return _record(args.out, key, summary)
         rows = measure(args.saves, args.block, Path(tmp), args.commits_only)
-    rates = [r["saves_per_s"] for r in rows[1:]]  # the first block includes compilation
+    rates = [r["saves_per_s"] for r in rows[1:]] or [r["saves_per_s"] for r in rows]  # the first block includes compilation
     commits = [r["commits_per_s"] for r in rows]
-    _record(
+    return _record(
+        args.out,
         "commits_only" if args.commits_only else "run_loop",
         {
             "blocks": rows,
@@ -232,21 +268,15 @@ def _turns_summary(rows: list[dict], args) -> dict:
     }
 
 
-def _record(key: str, value: dict) -> None:
-    """Merge ``value`` under ``key`` into benchmarks/results/commit_rate.json, with the machine."""
-    path = ROOT / "benchmarks" / "results" / "commit_rate.json"
-    result = json.loads(path.read_text()) if path.exists() else {}
-    result[key] = value | {"load_average_1min_at_end": os.getloadavg()[0], "command": " ".join(["python", *sys.argv])}
-    result |= {
-        "machine": {
-            "cpus": os.cpu_count(),
-            "platform": platform.platform(),
-            "python": platform.python_version(),
-            "note": "2 CPU cores and one disk shared with other jobs: absolute rates are indicative only",
-        },
-    }
-    path.write_text(json.dumps(result, indent=2) + "\n")
+def _record(path, key: str, value: dict) -> dict:
+    """Merge ``value`` under ``key`` into the results file ``path`` (the other modes' entries kept), with the machine."""
+    path = Path(path)
+    result = harness.read_json(path) if path.exists() else {}
+    result.pop("machine", None), result.pop("command", None)
+    result[key] = value | {"load_average_1min_at_end": os.getloadavg()[0], "command": harness.command()}
+    out = harness.write_json(path, result, indent=2)
     print(f"wrote {path}")
+    return out
 
 
 if __name__ == "__main__":

@@ -28,7 +28,7 @@ import subprocess
 import sys
 import tempfile
 
-import harness
+from benchmarks import harness
 
 HERE = pathlib.Path(__file__).resolve().parent
 REPO = HERE.parent
@@ -67,7 +67,8 @@ class Version:
     """A child process running one version of peridax, answering one request per line."""
 
     def __init__(self, label: str, root: pathlib.Path):
-        env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(root), str(HERE)])}
+        # the version's peridax first; this checkout after it for the benchmarks package (its peridax is shadowed)
+        env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(root), str(REPO)])}
         self.label = label
         self.child = subprocess.Popen(
             [sys.executable, str(HERE / "compare.py"), "--worker", str(root)],
@@ -99,9 +100,12 @@ def worker(root: str) -> None:
     """The child's loop: ``hello``, ``prepare`` (a scene's calls), ``call`` (one, timed here), ``result`` (rates from best times)."""
     import time
 
-    import throughput
+    import jax
 
     import peridax
+    from benchmarks import throughput
+
+    jax.config.update("jax_enable_x64", True)  # this child's own process: the float64 rows are float64
 
     if not pathlib.Path(peridax.__file__).resolve().is_relative_to(pathlib.Path(root).resolve()):
         raise RuntimeError(f"imported peridax from {peridax.__file__}, not from {root}")
@@ -176,7 +180,7 @@ def print_row(row: dict) -> None:
 
 
 def main(argv=None) -> dict:
-    parser = harness.parser(__doc__, "compare.json")
+    parser = harness.parser(__doc__, "compare.json", quick="this checkout against itself at 16^2, m = 3, float32, 2 steps")
     parser.add_argument("--before", default="main", help="folder holding peridax/, or a git revision (default: main)")
     parser.add_argument("--after", default=str(REPO), help="folder holding peridax/, or a git revision (default: this checkout)")
     parser.add_argument("--grids", type=int, nargs="+", default=[512, 2048])
@@ -190,6 +194,9 @@ def main(argv=None) -> dict:
     args = parser.parse_args(argv)
     if args.worker:
         return worker(args.worker)
+    if args.quick:
+        args.before, args.after, args.grids, args.ratios = str(REPO), str(REPO), [16], [3]
+        args.dtypes, args.steps, args.seconds = ["float32"], 2, 0.1
     for name, values in (("--grids", args.grids), ("--ratios", args.ratios)):
         if min(values) < 2:
             raise ValueError(f"{name} must be >= 2, got {values}")

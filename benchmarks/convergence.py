@@ -1,6 +1,6 @@
 """Convergence to the small-horizon limit: error tables, fitted rates and a log-log plot.
 
-Run: ``PYTHONPATH=. python benchmarks/convergence.py`` (``--quick`` for three horizons).
+Run: ``python -m benchmarks convergence`` (``--quick``: eps = 1/4, 1/8 and m = 2, 3).
 Writes ``benchmarks/results/convergence.json`` and ``benchmarks/results/convergence.png``.
 
 Studies (periodic unit square, float64, Exponential potential with fp0 = finf = 1):
@@ -14,21 +14,14 @@ Studies (periodic unit square, float64, Exponential potential with fp0 = finf = 
 
 from __future__ import annotations
 
-import argparse
 import math
+import pathlib
 import time
 
-import jax
+import numpy as np
 
-jax.config.update("jax_enable_x64", True)
-import matplotlib  # noqa: E402
-
-matplotlib.use("Agg")
-import harness  # noqa: E402
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-
-import peridax as pdx  # noqa: E402
+import peridax as pdx
+from benchmarks import harness
 
 STUDY = dict(time=0.3, saves=3, quadratures=("partial_area", "partial_area_compatible"))
 
@@ -107,11 +100,17 @@ def table(title, study, x_name="eps"):
         )
 
 
-def main():
-    parser = argparse.ArgumentParser()
-    parser.add_argument("--quick", action="store_true")
-    args = parser.parse_args()
-    horizons = [1 / 8, 1 / 16, 1 / 32] if args.quick else [1 / 8, 1 / 16, 1 / 32, 1 / 64]
+def main(argv=None) -> dict:
+    parser = harness.parser(__doc__, "convergence.json", quick="eps = 1/4, 1/8; m = 2, 3; the local reference at h = 1/8, 1/16")
+    args = parser.parse_args(argv)
+    with harness.precision(True):
+        return studies_of(args)
+
+
+def studies_of(args) -> dict:
+    """Every study, its tables printed; the figure and the JSON written to ``args.out``'s folder."""
+    plt = harness.pyplot()
+    horizons = [1 / 4, 1 / 8] if args.quick else [1 / 8, 1 / 16, 1 / 32, 1 / 64]
     t0 = time.perf_counter()
     studies = {}
     for name, infl in (("linear", pdx.Linear()), ("constant", pdx.Constant())):
@@ -121,7 +120,7 @@ def main():
         material(pdx.Linear()), horizons, data="precrack", mode=(1, 0), **STUDY
     )
     table("pre-cracked (two cracks across the square), J linear, m = 3, error beyond an eps-band", studies["precrack_linear"])
-    ms = [2, 3, 4] if args.quick else [2, 3, 4, 6]
+    ms = [2, 3] if args.quick else [2, 3, 4, 6]
     studies["fixed_eps"] = pdx.limit.convergence_study(
         material(pdx.Linear()), 1 / 8, spacings=[1 / (8 * m) for m in ms], data="mode", **STUDY
     )
@@ -130,13 +129,13 @@ def main():
         studies["fixed_eps"],
         "h",
     )
-    local = local_study([1 / 16, 1 / 32, 1 / 64] if args.quick else [1 / 16, 1 / 32, 1 / 64, 1 / 128])
+    local = local_study([1 / 8, 1 / 16] if args.quick else [1 / 16, 1 / 32, 1 / 64, 1 / 128])
     print(
         f"\nlocal reference (5-point + Verlet): errors {', '.join(f'{e:.2e}' for e in local['error'])}, rate {local['rate']:.2f}"
     )
-    split = budget(1 / 32, 3)
+    split = budget(1 / 8 if args.quick else 1 / 32, 3)
     print(
-        "error budget at eps = 1/32, m = 3 (relative frequency errors): "
+        f"error budget at eps = 1/{8 if args.quick else 32}, m = 3 (relative frequency errors): "
         + ", ".join(f"{k} {v:+.2e}" for k, v in split["relative"].items())
     )
     elapsed = time.perf_counter() - t0
@@ -166,12 +165,11 @@ def main():
     ax.legend(fontsize=7)
     ax.set_title("h -> 0")
     fig.tight_layout()
-    out_dir = harness.RESULTS
-    out_dir.mkdir(exist_ok=True)
-    fig.savefig(out_dir / "convergence.png", dpi=120)
+    harness.save_figure(fig, pathlib.Path(args.out).with_suffix(".png"))
     out = dict(seconds=elapsed, studies={k: as_dict(v) for k, v in studies.items()}, local_reference=local, error_budget=split)
-    harness.write_json(out_dir / "convergence.json", out, indent=2)
-    print(f"\nwrote {out_dir / 'convergence.json'} and convergence.png ({elapsed:.0f} s)")
+    written = harness.write_json(args.out, out, indent=2)
+    print(f"\nwrote {args.out} and its figure ({elapsed:.0f} s)")
+    return written
 
 
 if __name__ == "__main__":

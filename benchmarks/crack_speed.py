@@ -10,27 +10,37 @@ the right end); the energies per unit advance over the same saves
 (``pdx.fracture.steady_crack``). Orders of convergence and a Richardson limit from three
 resolutions (nodes across ``H``). float32 throughout.
 
-    PYTHONPATH=$PWD python benchmarks/crack_speed.py [--resolutions 32 48 64] [--loads 1.2 1.4 1.7 2 2.5 3]
+    python -m benchmarks crack_speed [--resolutions 32 48 64] [--loads 1.2 1.4 1.7 2 2.5 3] [--quick]
 
 Writes ``benchmarks/results/crack_speed.json`` and ``crack_speed.png``.
 """
 
 from __future__ import annotations
 
-import argparse
-import json
+import dataclasses
 import math
 import pathlib
 import time
 
+import jax.numpy as jnp
 import numpy as np
 from scipy.optimize import brentq
 
 import peridax as pdx
-from peridax.integrate._chunks import concatenate
+from benchmarks import harness
 
-RESULTS = pathlib.Path(__file__).parent / "results"
 WIDTH, NOTCH, X_FROM, X_TO = 5.0, 1.0, 2.0, 4.0
+
+
+def joined(parts: list) -> pdx.integrate.Solution:
+    """One solution from consecutive chunks of ``simulate_chunks``: the time series joined, the rest from the last chunk."""
+    n = parts[0].t.shape[0]
+    out = {}
+    for f in dataclasses.fields(pdx.integrate.Solution):
+        values = [getattr(p, f.name) for p in parts]
+        series = values[0] is not None and np.ndim(values[0]) > 0 and np.shape(values[0])[0] == n
+        out[f.name] = jnp.concatenate(values) if series else values[-1]
+    return pdx.integrate.Solution(**out)
 
 
 def run(n: int, ratio: float, duration: float, saves: int) -> dict:
@@ -62,7 +72,7 @@ def run(n: int, ratio: float, duration: float, saves: int) -> dict:
             history.append(np.zeros(np.shape(sol.history), np.float32))
         parts.append(sol)
         history.append(np.asarray(sol.history))
-    sol = concatenate(parts)
+    sol = joined(parts)
     G0 = 2.0 * float(model.shear_modulus) * (math.sqrt(ratio) * pdx.fracture.griffith_displacement(model)) ** 2
     c_s, G_ch = float(model.wave_speed), float(model.energy_release_rate)
     row = {
@@ -124,11 +134,7 @@ def table(rows, resolutions, loads):
 
 
 def figure(rows, summary, resolutions, path):
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
+    plt = harness.pyplot()
     fig, ax = plt.subplots(figsize=(6, 4))
     for n in resolutions:
         pts = [(r["load"], r["speed_over_cs"]) for r in rows if r["n"] == n and r["steady"]]
@@ -143,16 +149,18 @@ def figure(rows, summary, resolutions, path):
     ax.set_ylim(0, 1.05)
     ax.legend(fontsize=7)
     fig.tight_layout()
-    fig.savefig(path, dpi=120)
+    harness.save_figure(fig, path)
 
 
-def main():
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+def main(argv=None) -> dict:
+    ap = harness.parser(__doc__, "crack_speed.json", quick="n = 12, 16, 20 at G0/G_c,h = 2, 2 s, 8 saves")
     ap.add_argument("--resolutions", type=int, nargs=3, default=[32, 48, 64])
     ap.add_argument("--loads", type=float, nargs="+", default=[1.2, 1.4, 1.7, 2.0, 2.5, 3.0])
     ap.add_argument("--duration", type=float, default=10.0)
     ap.add_argument("--saves", type=int, default=40)
-    args = ap.parse_args()
+    args = ap.parse_args(argv)
+    if args.quick:
+        args.resolutions, args.loads, args.duration, args.saves = [12, 16, 20], [2.0], 2.0, 8
     rows, start = [], time.time()
     for n in args.resolutions:
         for ratio in args.loads:
@@ -168,9 +176,7 @@ def main():
     closure = [abs(r["per_advance_over_G0"]["sum"] - 1.0) for r in steady]
     line = [abs(r["line_over_G_ch"] - 1.0) for r in steady]
     out = {
-        "command": "PYTHONPATH=$PWD python benchmarks/crack_speed.py "
-        + " ".join(["--resolutions", *map(str, args.resolutions), "--loads", *map(str, args.loads)]),
-        "machine": "2 CPU cores shared with ~8 other jobs (timings are not comparable)",
+        "note": "2 CPU cores shared with ~8 other jobs (timings are not comparable)",
         "dtype": "float32",
         "setup": {
             "width": WIDTH,
@@ -188,9 +194,8 @@ def main():
         "runs": rows,
         "seconds": time.time() - start,
     }
-    RESULTS.mkdir(exist_ok=True)
-    (RESULTS / "crack_speed.json").write_text(json.dumps(out, indent=1))
-    figure(rows, summary, args.resolutions, RESULTS / "crack_speed.png")
+    out = harness.write_json(args.out, out)
+    figure(rows, summary, args.resolutions, pathlib.Path(args.out).with_suffix(".png"))
     print("| G0/G_c,h | " + " | ".join(f"n={n}" for n in args.resolutions) + " | order | limit |")
     for s in summary:
         cells = " | ".join("-" if v is None else f"{v:.4f}" for v in s["speed_over_cs"])
@@ -200,6 +205,7 @@ def main():
     print(
         f"max v/c_s {out['max_speed_over_cs']}, line vs G_c,h max error {out['max_line_error']}, closure max error {out['max_closure_error']}"
     )
+    return out
 
 
 if __name__ == "__main__":

@@ -10,24 +10,23 @@ Per save the crack-set length is compared with its own tip's x (the crack runs f
 edge), and with the far end of the last broken bond across the crack line (the saves while it
 runs: from 2 spacings past the notch to 2 eps before the right collar).
 
-    PYTHONPATH=$PWD python benchmarks/crackset.py [--resolutions 32 48 64] [--scene 64 96] [--edge 24]
+    python -m benchmarks crackset [--resolutions 32 48 64] [--scene 64 96] [--edge 24] [--quick]
 
 Prints the tables (markdown), writes ``benchmarks/results/crackset.json`` and ``crackset.png``.
+``--quick``: the synthetic cracks at 16, 20, 24 nodes, no simulated run.
 """
 
 from __future__ import annotations
 
-import argparse
-import json
 import math
 import pathlib
-import sys
 import time
 
 import jax
 import numpy as np
 
 import peridax as pdx
+from benchmarks import harness
 
 
 def _material(horizon):
@@ -42,7 +41,6 @@ CASES = {
     "inclined 45 deg": {"tip": (0.9, 0.7), "angle": math.radians(45.0), "radius": None},
     "arc (radius 1 m)": {"tip": (1.1, 0.45), "angle": 0.0, "radius": 1.0},
 }
-RESULTS = pathlib.Path(__file__).parent / "results"
 
 
 def plate(n: int) -> pdx.Model:
@@ -181,11 +179,7 @@ def summary(name, n, irreversible, simulate_s, model, saves):
 
 
 def figure(path, resolutions, zone, scene_parts):
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
+    plt = harness.pyplot()
     fig, axes = plt.subplots(1, 2, figsize=(12, 4.2))
     model = plate(resolutions[1])
     case = CASES["arc (radius 1 m)"]
@@ -218,7 +212,7 @@ def figure(path, resolutions, zone, scene_parts):
         ax.set_aspect("equal")
         ax.legend(loc="lower right", fontsize=8)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    harness.save_figure(fig, path, 110)
 
 
 def markdown(rows, scenes):
@@ -251,31 +245,36 @@ def markdown(rows, scenes):
     return "\n".join(lines)
 
 
-def main():
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+def main(argv=None) -> dict:
+    parser = harness.parser(__doc__, "crackset.json", quick="the synthetic cracks at 16, 20, 24 nodes, no simulated run")
     parser.add_argument("--resolutions", type=int, nargs=3, default=[32, 48, 64])
     parser.add_argument("--zone", type=float, default=1.0, help="process zone size over eps at the tip")
     parser.add_argument("--scene", type=int, nargs="*", default=[64, 96], help="copies of the default scene file, n x n nodes")
     parser.add_argument("--edge", type=int, default=24, help="mode_iii_edge_crack resolution, reversible and not (0: skip)")
-    args = parser.parse_args()
+    args = parser.parse_args(argv)
+    if args.quick:
+        args.resolutions, args.scene, args.edge = [16, 20, 24], [], 0
     rows = synthetic_rows(args.resolutions, args.zone)
     runs = [scene("default scene file", n, lambda n=n: default_copy(n)) for n in args.scene]
     if args.edge:
         for irreversible in (False, True):
             runs.append(scene("mode_iii_edge_crack", args.edge, lambda i=irreversible: edge_crack(args.edge, i)))
     print(markdown(rows, [r[3] for r in runs]))
-    RESULTS.mkdir(exist_ok=True)
-    figure(RESULTS / "crackset.png", args.resolutions, args.zone, runs[len(args.scene) - 1][:3] if args.scene else None)
+    figure(
+        pathlib.Path(args.out).with_suffix(".png"),
+        args.resolutions,
+        args.zone,
+        runs[len(args.scene) - 1][:3] if args.scene else None,
+    )
     out = {
-        "machine": "shared CPU, 2 cores for ~8 users: times are indicative only",
+        "note": "shared CPU, 2 cores for ~8 users: times are indicative only",
         "horizon_ratio": 3.0,
         "zone": args.zone,
         "box": BOX,
         "synthetic": rows,
         "scenes": [r[3] for r in runs],
-        "command": "PYTHONPATH=$PWD python benchmarks/crackset.py " + " ".join(sys.argv[1:]),
     }
-    (RESULTS / "crackset.json").write_text(json.dumps(out, indent=1))
+    return harness.write_json(args.out, out)
 
 
 if __name__ == "__main__":

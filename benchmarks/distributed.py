@@ -10,7 +10,8 @@ more processes than cores, one core each in turn); ``--bind cores none`` runs ev
 ways, one after the other. On a machine with fewer free cores than processes the processes take
 turns, and the table says what the halo exchange and the sharing cost, not what a cluster would give.
 
-    python benchmarks/distributed.py                     # P = 1, 2, 4; ~3 min on 2 shared cores
+    python -m benchmarks distributed                     # P = 1, 2, 4; ~3 min on 2 shared cores
+    python -m benchmarks distributed --quick             # P = 1 on 16^2, 5 steps (one launched process)
 """
 
 from __future__ import annotations
@@ -24,10 +25,10 @@ import tempfile
 import time
 from pathlib import Path
 
-from harness import markdown_table, read_json, write_json
-from harness import parser as harness_parser
+from benchmarks import harness
+from benchmarks.harness import markdown_table, read_json, write_json
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = harness.ROOT
 
 
 def worker(nx: int, ny: int, steps: int, repeats: int, out: str) -> None:
@@ -88,7 +89,7 @@ def launched(processes: int, nx: int, ny: int, bind: str, args) -> dict:
 
 
 def main(argv=None) -> dict:
-    p = harness_parser(__doc__, "distributed.json", markdown=True)
+    p = harness.parser(__doc__, "distributed.json", markdown=True, quick="one process on 16^2, 5 steps, 1 repeat")
     p.add_argument("--processes", type=int, nargs="*", default=[1, 2, 4])
     p.add_argument("--base", type=int, default=128, help="weak scaling: base * P rows of base nodes")
     p.add_argument("--strong", type=int, default=256, help="strong scaling: a strong x strong grid")
@@ -105,6 +106,8 @@ def main(argv=None) -> dict:
     p.add_argument("--worker", type=int, nargs=2, help=argparse.SUPPRESS)
     p.add_argument("--result", help=argparse.SUPPRESS)
     args = p.parse_args(argv)
+    if args.quick:
+        args.processes, args.base, args.strong, args.steps, args.repeats = [1], 16, 16, 5, 1
     if args.worker:
         worker(*args.worker, args.steps, args.repeats, args.result)
         return {}

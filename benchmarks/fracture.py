@@ -1,29 +1,22 @@
 """Fracture benchmark: diagnostics' accuracy and cost, the two scenes, and the paper's localization experiment.
 
-Run:  PYTHONPATH=. python benchmarks/fracture.py [--quick]
+Run:  python -m benchmarks fracture [--quick]
 Writes benchmarks/results/fracture.json and benchmarks/results/fracture_damage.png.
 """
 
 from __future__ import annotations
 
-import argparse
 import functools
 import math
-import os
+import pathlib
 import time
 
 import jax
+import jax.numpy as jnp
+import numpy as np
 
-jax.config.update("jax_enable_x64", True)
-
-import harness  # noqa: E402
-import jax.numpy as jnp  # noqa: E402
-import numpy as np  # noqa: E402
-
-import peridax as pdx  # noqa: E402
-from peridax.fracture import _experiments as scenes  # noqa: E402
-
-RESULTS = os.path.join(os.path.dirname(__file__), "results")
+import peridax as pdx
+from benchmarks import harness
 
 
 def _model(n, m, boundary="dirichlet", influence=None):
@@ -57,13 +50,9 @@ def _length_errors(model):
 def crack_length_study(quick):
     fixed_m = {n: _length_errors(_model(n, 3.0)) for n in ((64, 128, 256) if quick else (64, 128, 256, 512))}
     fixed_eps = {m: _length_errors(_model(int(64 * m), float(m))) for m in ((2, 3, 4) if quick else (2, 3, 4, 6))}
-    rule = {}
-    for m in (2, 3, 4, 6, 8):
-        offsets = _model(64, float(m)).offsets
-        c = pdx.fracture._diagnostics._crofton_weights(offsets, 1.0)
-        phi = np.linspace(0, math.pi, 721)
-        rule[m] = float(np.abs(np.abs(offsets @ np.stack([-np.sin(phi), np.cos(phi)])).T @ c - 1).max())
-    return {"m3_by_resolution": fixed_m, "eps_1_64_by_m": fixed_eps, "angular_rule_max_error_by_m": rule}
+    # (results/fracture.json also holds "angular_rule_max_error_by_m", the internal Crofton weights' own error,
+    # which needed a private function: the errors above measure the same rule through crack_length)
+    return {"m3_by_resolution": fixed_m, "eps_1_64_by_m": fixed_eps}
 
 
 def crack_energy_study():
@@ -123,11 +112,22 @@ def cost_study(n):
     }
 
 
+def path_deviation(model, P: np.ndarray, *, line_y: float, x_from: float, threshold: float = 0.2) -> float:
+    """Largest distance (m) of the damage-weighted centroid of a column from ``y = line_y``, over damaged columns past ``x_from``."""
+    x = np.asarray(model.grid.coordinates())
+    w = np.where(P > threshold, P, 0.0)
+    cols = (w.sum(axis=1) > 0) & (x[:, 0, 0] > x_from)
+    if not cols.any():
+        return 0.0
+    yc = (w[cols] * x[cols, :, 1]).sum(axis=1) / w[cols].sum(axis=1)
+    return float(np.max(np.abs(yc - line_y)))
+
+
 def mode_iii_study(resolutions, load):
     out = {}
     for n in resolutions:
         for irreversible in (False, True):
-            model, u0, v0, run = scenes.mode_iii_edge_crack(resolution=n, load=load, courant=0.4, irreversible=irreversible)
+            model, u0, v0, run = pdx.fracture.mode_iii_edge_crack(resolution=n, load=load, courant=0.4, irreversible=irreversible)
             t0 = time.perf_counter()
             sol = pdx.simulate(model, u0, v0, **run)
             jax.block_until_ready(sol.u)
@@ -135,9 +135,9 @@ def mode_iii_study(resolutions, load):
             t0 = time.perf_counter()
             jax.block_until_ready(pdx.simulate(model, u0, v0, **run).u)
             second = time.perf_counter() - t0
-            track = scenes.track_crack(model, sol, origin=(0.0, 0.5), collar=run["boundary_displacement"])
+            track = pdx.fracture.track_crack(model, sol, origin=(0.0, 0.5), collar=run["boundary_displacement"])
             h = model.grid.spacing
-            g0 = 2 * float(model.shear_modulus) * (load * scenes.griffith_displacement(model)) ** 2
+            g0 = 2 * float(model.shear_modulus) * (load * pdx.fracture.griffith_displacement(model)) ** 2
             gc = float(model.energy_release_rate)
             key = f"n{n}_{'irreversible' if irreversible else 'reversible'}"
             out[key] = {
@@ -145,7 +145,7 @@ def mode_iii_study(resolutions, load):
                 "steps": run["steps"],
                 "wall_s_first_call": first,
                 "wall_s_second_call": second,
-                "path_deviation_spacings": scenes.path_deviation(model, track["damage"], line_y=0.5, x_from=0.5) / h,
+                "path_deviation_spacings": path_deviation(model, track["damage"], line_y=0.5, x_from=0.5) / h,
                 "max_tip_offset_spacings": float(np.abs(track["tip"][:, 1] - 0.5).max() / h),
                 "max_speed_over_cs": float(track["speed"].max() / float(model.material.wave_speed)),
                 "lefm_steady_speed_over_cs": (g0**2 - gc**2) / (g0**2 + gc**2),
@@ -163,9 +163,9 @@ def mode_iii_study(resolutions, load):
 
 
 def nucleation_study(n):
-    model, u0, v0, run = scenes.nucleation_plate(resolution=n)
+    model, u0, v0, run = pdx.fracture.nucleation_plate(resolution=n)
     sol = pdx.simulate(model, u0, v0, **run)
-    report = scenes.nucleation_report(model, sol, collar=run["boundary_displacement"])
+    report = pdx.fracture.nucleation_report(model, sol, collar=run["boundary_displacement"])
     report["horizon"] = float(model.material.horizon)
     report["spacing"] = model.grid.spacing
     report["first_critical_sites"] = report["first_critical_sites"][:8]
@@ -267,11 +267,7 @@ def localization_study(ks, times, force, irreversible=False, *, m=3, quadrature=
 
 
 def plot(damage_models, path):
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
+    plt = harness.pyplot()
     fig, axes = plt.subplots(len(damage_models), 1, figsize=(7, 3.6 * len(damage_models)))
     for ax, (title, (model, P)) in zip(np.atleast_1d(axes), damage_models.items()):
         lx, ly = model.grid.extent
@@ -281,21 +277,24 @@ def plot(damage_models, path):
         ax.set_ylabel("y (m)")
         fig.colorbar(im, ax=ax, label="damage P")
     fig.tight_layout()
-    fig.savefig(path, dpi=120)
+    harness.save_figure(fig, path)
 
 
-def main():
-    parser = argparse.ArgumentParser(description=__doc__)
-    parser.add_argument("--quick", action="store_true", help="smaller sweeps (for a smoke run)")
-    args = parser.parse_args()
-    os.makedirs(RESULTS, exist_ok=True)
-    q = args.quick
-    result = {}
+def main(argv=None) -> dict:
+    parser = harness.parser(__doc__, "fracture.json", quick="smaller sweeps (minutes: a smoke run)")
+    args = parser.parse_args(argv)
+    with harness.precision(True):
+        return studies(args.quick, pathlib.Path(args.out))
+
+
+def studies(q: bool, path: pathlib.Path) -> dict:
+    """Every study (``q``: smaller sweeps), the results written after each group, and the damage figure beside them."""
+    result: dict = {}
     t0 = time.perf_counter()
 
     def save():
         result["total_wall_s"] = time.perf_counter() - t0
-        result["machine"] = harness.write_json(os.path.join(RESULTS, "fracture.json"), result)["machine"]
+        result["machine"] = harness.write_json(path, result)["machine"]
 
     result["crack_length"] = crack_length_study(q)
     result["opened_crack_energy"] = crack_energy_study()
@@ -311,9 +310,10 @@ def main():
     save()
     plot(
         {"mode III edge crack (final damage)": mode_damage, "nucleation at a clamped inclusion (final damage)": nuc_damage},
-        os.path.join(RESULTS, "fracture_damage.png"),
+        harness.beside(path, "fracture_damage.png"),
     )
     _print(result)
+    return result
 
 
 def _print(r):

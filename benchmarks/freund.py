@@ -18,7 +18,7 @@ size of the region the tip's field dominates, in horizons) is the resolution par
 m = 3, ``G = 1`` Pa, ``rho = 1``, ``G_c = 0.01`` J/m^2, exponential potential, linear ``J``,
 irreversible bonds, float32.
 
-    PYTHONPATH=$PWD python benchmarks/freund.py [--scales 10 20]
+    python -m benchmarks freund [--scales 10 20] [--quick]
 
 Where ``benchmarks/results/crack_speed.json`` exists (run it first), the same comparison is
 made with the fracture energy the strip measured for a crack running at ``v``,
@@ -30,7 +30,6 @@ Writes ``benchmarks/results/freund.json`` and ``freund.png``.
 
 from __future__ import annotations
 
-import argparse
 import json
 import math
 import pathlib
@@ -39,8 +38,8 @@ import time
 import numpy as np
 
 import peridax as pdx
+from benchmarks import harness
 
-RESULTS = pathlib.Path(__file__).parent / "results"
 H, M, G_C = 0.01, 3, 0.01  # spacing (m), eps / h, G_c (J/m^2)
 
 
@@ -199,11 +198,7 @@ def with_toughness(row, curve):
 
 
 def figure(rows, path):
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
+    plt = harness.pyplot()
     fig, (a, b) = plt.subplots(1, 2, figsize=(10, 4))
     for r in rows:
         s = np.asarray(r["t"]) / r["t_f"]
@@ -222,19 +217,21 @@ def figure(rows, path):
     a.legend(fontsize=7)
     b.legend(fontsize=7)
     fig.tight_layout()
-    fig.savefig(path, dpi=120)
+    harness.save_figure(fig, path)
 
 
-def main():
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+def main(argv=None) -> dict:
+    ap = harness.parser(__doc__, "freund.json", quick="c t_f = 4 eps, 8 saves")
     ap.add_argument("--scales", type=float, nargs="+", default=[10.0, 20.0])
     ap.add_argument("--saves", type=int, default=84)
     ap.add_argument("--reuse", action="store_true", help="reuse the runs in freund.json (only redo the comparisons)")
-    args = ap.parse_args()
+    args = ap.parse_args(argv)
+    if args.quick:
+        args.scales, args.saves = [4.0], 8
     start, rows = time.time(), []
-    strip = RESULTS / "crack_speed.json"
+    strip = harness.RESULTS / "crack_speed.json"  # the committed steady speeds: the toughness curve Gamma(v)
     curve = toughness_curve(strip) if strip.exists() else None
-    old = json.loads((RESULTS / "freund.json").read_text())["runs"] if args.reuse else []
+    old = harness.read_json(args.out)["runs"] if args.reuse else []
     for scale in args.scales:
         r = next((o for o in old if o["scale_ct_f_over_eps"] == scale), None) or run(scale, args.saves)
         rows.append(r if curve is None else with_toughness(r, curve))
@@ -247,17 +244,15 @@ def main():
             flush=True,
         )
     out = {
-        "command": "PYTHONPATH=$PWD python benchmarks/freund.py --scales "
-        + " ".join(f"{s:g}" for s in args.scales)
-        + (" --reuse (runs from an earlier call without it; comparisons redone)" if args.reuse else ""),
-        "machine": "2 CPU cores shared with ~8 other jobs (timings are not comparable)",
+        "reuse": "runs from an earlier call without --reuse; comparisons redone" if args.reuse else None,
+        "note": "2 CPU cores shared with ~8 other jobs (timings are not comparable)",
         "dtype": "float32",
         "runs": rows,
         "seconds": time.time() - start,
     }
-    RESULTS.mkdir(exist_ok=True)
-    (RESULTS / "freund.json").write_text(json.dumps(out, indent=1))
-    figure(rows, RESULTS / "freund.png")
+    out = harness.write_json(args.out, out)
+    figure(rows, pathlib.Path(args.out).with_suffix(".png"))
+    return out
 
 
 if __name__ == "__main__":

@@ -34,13 +34,13 @@ step() {  # step NAME TIMEOUT LOG COMMAND...: run it (its table appended to LOG)
     timeout "$limit" "$@" | tee -a "$log" || { echo "gpu.sh: $name failed or stopped early (rc $?)" >&2; failed=1; }
 }
 # throughput: peridax on the GPU at 512^2 .. 2048^2, m = 3 and 12; CPU references at 512^2
-step throughput 90 "$out/throughput.txt" "$PY" benchmarks/throughput.py --grids 512 1024 2048 --ratios 3 12 --out "$out/throughput.json"
+step throughput 90 "$out/throughput.txt" "$PY" -m benchmarks throughput --grids 512 1024 2048 --ratios 3 12 --out "$out/throughput.json"
 # roofline: the force at 4096^2 and 8192^2 against a stream copy's bandwidth, measured in the same child
-step roofline 150 "$out/roofline.txt" "$PY" benchmarks/large_grid.py --grids 4096 8192 --roofline --timeout 70 --out "$out/roofline.json"
+step roofline 150 "$out/roofline.txt" "$PY" -m benchmarks large_grid --grids 4096 8192 --roofline --timeout 70 --out "$out/roofline.json"
 # Pareto, standing wave: two horizons, four ratios, every quadrature, both precisions, dt = 0.9 stable (64 runs)
-step "wave Pareto" 100 "$out/pareto.txt" "$PY" benchmarks/pareto.py --scenes wave --horizons 0.125 0.0625 --ratios 2 3 4 6 --fractions 0.9 --out "$out/pareto.json"
+step "wave Pareto" 100 "$out/pareto.txt" "$PY" -m benchmarks pareto --scenes wave --horizons 0.125 0.0625 --ratios 2 3 4 6 --fractions 0.9 --out "$out/pareto.json"
 # Pareto, mode III crack: two resolutions, m = 3 and 4, against a reference at n = 48 (into the same file)
-step "crack Pareto" 90 "$out/pareto.txt" "$PY" benchmarks/pareto.py --scenes crack --crack-resolutions 16 32 --crack-ratios 3 4 --crack-fractions 0.8 \
+step "crack Pareto" 90 "$out/pareto.txt" "$PY" -m benchmarks pareto --scenes crack --crack-resolutions 16 32 --crack-ratios 3 4 --crack-fractions 0.8 \
     --crack-reference 48 --out "$out/pareto.json"
 # every results file must say it was made on the GPU, and the roofline rows must not be skipped
 "$PY" - "$out" <<'PY' || failed=1

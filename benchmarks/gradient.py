@@ -19,9 +19,14 @@ alone (``resource.getrusage``; a child that only builds the scene gives the base
 Times are the best wall and CPU times of three calls (one at 10^4 steps) after compilation,
 the modes of one row group taking turns.
 
-    python benchmarks/gradient.py               # 10^3 steps (~3 min on 2 idle cores)
-    python benchmarks/gradient.py --steps 10000 # ~10 min
-    python benchmarks/gradient.py --kernels-only       # the force's derivatives alone (~1 min)
+The force's own derivatives (``--kernels-only``, ``"kernels"``): its VJP, the force and a Jacobian
+product as two fields, and forward mode with 1 to 3 tangents, against one force call (files
+before this script ran on the public API alone also hold the library's internal packed kernels:
+``vjp_symmetric``, ``force_and_product``, ``jvp_fused_P``).
+
+    python -m benchmarks gradient               # 10^3 steps (~3 min on 2 idle cores)
+    python -m benchmarks gradient --steps 10000 # ~10 min
+    python -m benchmarks gradient --kernels-only       # the force's derivatives alone (~1 min)
 """
 
 from __future__ import annotations
@@ -33,13 +38,13 @@ import subprocess
 import sys
 
 import equinox as eqx
-import harness
 import jax
 import jax.numpy as jnp
 import numpy as np
-from harness import compiled, interleaved
 
 import peridax as pdx
+from benchmarks import harness
+from benchmarks.harness import compiled, interleaved
 
 
 def scene(n: int = 256):
@@ -73,14 +78,10 @@ def loss_fn(model, u0, dt, steps, save_every, adjoint="autodiff"):
 def kernel_costs(model, u0, repeat: int = 30) -> dict:
     """Wall time of one force call and of its derivatives (best of ``repeat``, interleaved), relative to the force.
 
-    ``vjp_*``: the cotangent for ``(fp0, finf, u)`` by JAX's rule and by ``adjoint="symmetric"``'s;
-    ``force_and_product``: ``F`` and ``J lam`` in one packed pass (a step back of ``adjoint="reversible"``);
-    ``force_and_product_2fields``: the same sums as two real fields; ``jvp_P``: forward mode with ``P``
-    tangents in ``u`` (vmapped, as ``jax.jacfwd`` does), ``jvp_fused_P`` the same through ``adjoint="fused"``'s rule.
+    ``vjp_autodiff``: the cotangent for ``(fp0, finf, u)`` by JAX's rule; ``force_and_product_2fields``:
+    ``F`` and ``J lam`` as two real fields (what a step back of ``adjoint="reversible"`` needs);
+    ``jvp_P``: forward mode with ``P`` tangents in ``u`` (vmapped, as ``jax.jacfwd`` does).
     """
-    from peridax.integrate import _fused
-    from peridax.integrate._adjoint import symmetric_force
-
     lam = jnp.asarray(np.random.default_rng(1).normal(size=u0.shape), u0.dtype)
     u = 3 * u0
     path = lambda m: (m.material.potential.fp0, m.material.potential.finf)  # noqa: E731
@@ -89,16 +90,12 @@ def kernel_costs(model, u0, repeat: int = 30) -> dict:
     fns = {
         "force": force,
         "vjp_autodiff": lambda p, u: jax.vjp(force, p, u)[1](lam),
-        "vjp_symmetric": lambda p, u: jax.vjp(lambda p, u: symmetric_force((eqx.tree_at(path, model, p), u)), p, u)[1](lam),
     }
-    fns["force_and_product"] = lambda p, u: _fused.force_and_product(eqx.tree_at(path, model, p), u, lam)
     fns["force_and_product_2fields"] = lambda p, u: (force(p, u), jax.jvp(lambda u: force(p, u), (u,), (lam,))[1])
-    fused = lambda p, u: _fused.fused_force((eqx.tree_at(path, model, p), u))  # noqa: E731
     for tangents in (1, 2, 3):
-        for name, f in (("jvp", force), ("jvp_fused", fused)):
-            fns[f"{name}_{tangents}"] = lambda p, u, P=tangents, f=f: jax.vmap(lambda d: jax.jvp(lambda u: f(p, u), (u,), (d,)))(
-                jnp.stack([lam] * P)
-            )
+        fns[f"jvp_{tangents}"] = lambda p, u, P=tangents: jax.vmap(lambda d: jax.jvp(lambda u: force(p, u), (u,), (d,)))(
+            jnp.stack([lam] * P)
+        )
     fns = {k: jax.jit(f, compiler_options=pdx.compiler_options()) for k, f in fns.items()}
     times = interleaved({k: lambda f=f: jax.block_until_ready(f(p0, u)) for k, f in fns.items()}, seconds=0.0, min_rounds=repeat)
     best = {k: t["wall_s"] for k, t in times.items()}
@@ -141,12 +138,18 @@ def child(mode: str, n: int, steps: int, save_every: int, warm: bool) -> dict:
     }
 
 
+IN_PROCESS = [False]  # --quick: the children's work done in this process (no peak memory of their own)
+
+
 def run_child(mode: str, n: int, steps: int, save_every: int, warm: bool) -> dict:
     """:func:`child` in a fresh Python process (so that its peak resident memory is the mode's own)."""
-    command = [sys.executable, __file__, "--child", mode, "--n", str(n), "--steps", str(steps), "--save-every", str(save_every)]
-    out = subprocess.run(command + (["--warm"] if warm else []), capture_output=True, text=True, check=False)
+    if IN_PROCESS[0]:
+        return child(mode, n, steps, save_every, warm)
+    command = [sys.executable, "-m", "benchmarks", "gradient", "--child", mode, "--n", str(n), "--steps", str(steps)]
+    command += ["--save-every", str(save_every)]
+    out = subprocess.run(command + (["--warm"] if warm else []), capture_output=True, text=True, check=False, cwd=harness.ROOT)
     if out.returncode != 0:
-        raise RuntimeError(f"gradient.py --child {mode} failed:\n{out.stderr[-3000:]}")
+        raise RuntimeError(f"gradient --child {mode} failed:\n{out.stderr[-3000:]}")
     return json.loads(out.stdout.strip().splitlines()[-1])
 
 
@@ -194,7 +197,7 @@ def measure(n: int, steps: int, modes: list) -> list:
 
 
 def main(argv=None) -> dict:
-    parser = harness.parser(__doc__, "gradient.json", markdown=True)
+    parser = harness.parser(__doc__, "gradient.json", markdown=True, quick="16^2, 10 steps, forward and grad, in this process")
     parser.add_argument("--steps", type=int, nargs="*", default=[1000])
     parser.add_argument("--n", type=int, default=256)
     parser.add_argument("--modes", nargs="*", default=list(MODES), choices=MODES)
@@ -206,14 +209,18 @@ def main(argv=None) -> dict:
     parser.add_argument("--warm", action="store_true", help=argparse.SUPPRESS)
     parser.add_argument("--note", default="", help="a remark stored in the JSON (the machine's load, for example)")
     args = parser.parse_args(argv)
+    if args.quick:
+        args.n, args.steps, args.modes = 16, [10], ["forward", "grad"]
+    IN_PROCESS[0] = args.quick
     if args.child:
-        print(json.dumps(child(args.child, args.n, args.steps[0], args.save_every, args.warm)))
-        return {}
+        row = child(args.child, args.n, args.steps[0], args.save_every, args.warm)
+        print(json.dumps(row))
+        return row
     if args.markdown:
         print(markdown(harness.read_json(args.out)))
         return {}
     model, u0, theta, dt = scene(args.n)
-    kernels = kernel_costs(model, u0)
+    kernels = kernel_costs(model, u0, 2 if args.quick else 30)
     print("one force call and its derivatives, x force: " + ", ".join(f"{k} {v:.2f}" for k, v in kernels["over_force"].items()))
     if args.kernels_only:
         old = harness.read_json(args.out) if pathlib.Path(args.out).exists() else {}

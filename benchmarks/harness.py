@@ -27,6 +27,7 @@ import warnings
 import numpy as np
 
 RESULTS = pathlib.Path(__file__).parent / "results"
+ROOT = pathlib.Path(__file__).resolve().parents[1]  # the checkout: children run ``python -m benchmarks`` from here
 _COMMAND = ["python", *sys.argv]  # the command line write_json records: the last one parsed by Parser
 
 
@@ -112,9 +113,14 @@ def peak_rss_bytes() -> int:
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
 
 
+def command() -> str:
+    """The command line of the script's run: ``python -m benchmarks NAME ARGS`` as last parsed (else ``sys.argv``)."""
+    return " ".join(_COMMAND)
+
+
 def write_json(path, results: dict, indent: int = 1) -> dict:
     """Write ``{"machine": ..., "command": ..., **results}`` to ``path`` (folders made); return what was written."""
-    out = {"machine": machine(), "command": " ".join(_COMMAND), **results}
+    out = {"machine": machine(), "command": command(), **results}
     path = pathlib.Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(json.dumps(out, indent=indent) + "\n")

@@ -7,7 +7,7 @@ three ways: ``pdx.simulate`` itself, ``jax.jit`` of a function of ``(model, u0, 
 calls it, and the same ``jax.jit`` with ``compiler_options=pdx.compiler_options()``; and
 reports each against the plain call.
 
-    python benchmarks/jit_styles.py      # ~1 min on 2 idle cores; writes benchmarks/results/jit_styles.json
+    python -m benchmarks jit_styles      # ~1 min on 2 idle cores; writes benchmarks/results/jit_styles.json
 """
 
 from __future__ import annotations
@@ -15,13 +15,14 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 import numpy as np
-from harness import interleaved, markdown_table, write_json
-from harness import parser as harness_parser
 
 import peridax as pdx
+from benchmarks import harness
+from benchmarks.harness import interleaved, markdown_table, write_json
+from benchmarks.harness import parser as harness_parser
 
 
-def run_styles(n: int, m: int, steps: int, dtype) -> dict:
+def run_styles(n: int, m: int, steps: int, dtype, seconds: float = 4.0) -> dict:
     h = 1.0 / n
     mat = pdx.Material(potential=pdx.Exponential(fp0=1.0, finf=0.05), influence=pdx.Constant(), horizon=m * h, density=1.0)
     model = pdx.Model(mat, pdx.Grid((n, n), h, boundary="periodic"))
@@ -40,7 +41,7 @@ def run_styles(n: int, m: int, steps: int, dtype) -> dict:
         "jax.jit(run, compiler_options)": lambda: user_wide(model, u0, v0).block_until_ready(),
     }
     same = bool(np.array_equal(np.asarray(run(model, u0, v0)), np.asarray(user_jit(model, u0, v0))))
-    best = interleaved(calls, seconds=4.0, min_rounds=5)
+    best = interleaved(calls, seconds=seconds, min_rounds=5)
     plain = best["pdx.simulate"]["wall_s"]
     return {
         "n": n,
@@ -54,12 +55,15 @@ def run_styles(n: int, m: int, steps: int, dtype) -> dict:
 
 
 def main(argv=None) -> dict:
-    parser = harness_parser(__doc__, "jit_styles.json")
+    parser = harness_parser(__doc__, "jit_styles.json", quick="a 32^2 grid, 5 steps, 0.2 s of turns")
     parser.add_argument("--grids", type=int, nargs="*", default=[256, 512])
     parser.add_argument("--steps", type=int, default=50)
     args = parser.parse_args(argv)
-    jax.config.update("jax_enable_x64", True)  # the float64 rows are float64; float32 arrays stay float32
-    rows = [run_styles(n, 3, args.steps, d) for n in args.grids for d in (np.float32, np.float64)]
+    if args.quick:
+        args.grids, args.steps = [32], 5
+    seconds = 0.2 if args.quick else 4.0
+    with harness.precision(True):  # the float64 rows are float64; float32 arrays stay float32
+        rows = [run_styles(n, 3, args.steps, d, seconds) for n in args.grids for d in (np.float32, np.float64)]
     print(
         markdown_table(
             [

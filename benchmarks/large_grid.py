@@ -10,11 +10,14 @@ timed in the same child, gives the memory bandwidth ``B`` (bytes read + written 
 the force moves at least ``(P + N) b`` bytes per evaluation (the padded field read once,
 the force written once; ``P`` padded nodes, ``N`` nodes, ``b`` bytes per value), so its
 roofline rate is ``B / ((P + N) b)`` evaluations per second, and the loop over groups of
-``peridax._bonds.group_size`` offsets moves ``G (P + 2 N) b`` (``G`` groups: each reads the padded field and
-reads and writes the sum). The script reports the measured rate against both.
+``GROUP`` offsets (the default of ``pdx.integrate.offsets_per_pass``, set here explicitly) moves
+``G (P + 2 N) b`` (``G`` groups: each reads the padded field and reads and writes the sum). The
+script reports the measured rate against both. The memory run's estimate is
+``pdx.batch.sweep_memory`` of a batch of one (``sweep_memory_bytes``; files before it hold the
+internal single-run estimate, ``simulate_estimate_bytes``).
 
-    python benchmarks/large_grid.py                         # 4096^2 float32, m = 3
-    python benchmarks/large_grid.py --grids 4096 8192 --roofline --out DIR/roofline.json   # on a GPU
+    python -m benchmarks large_grid                         # 4096^2 float32, m = 3
+    python -m benchmarks large_grid --grids 4096 8192 --roofline --out DIR/roofline.json   # on a GPU
 """
 
 from __future__ import annotations
@@ -25,40 +28,43 @@ import subprocess
 import sys
 
 import numpy as np
-from harness import markdown_table, read_json, write_json
-from harness import parser as harness_parser
+
+from benchmarks import harness
+from benchmarks.harness import markdown_table, read_json, write_json
 
 REFERENCE_N = 512
+GROUP = {"float32": 32, "float64": 16}  # offsets per fused pass: the library's defaults (docs/speed.md)
 
 
-def child(n: int, m: int, dtype: str, steps: int, roofline: bool) -> dict:
-    """One grid in this process: the force at ``n`` and at 512^2 in turns, a short run, the stream copy."""
+def child(n: int, m: int, dtype: str, steps: int, roofline: bool, reference_n: int = REFERENCE_N) -> dict:
+    """One grid in this process: the force at ``n`` and at ``reference_n`` in turns, a short run, the stream copy."""
     import jax
     import jax.numpy as jnp
-    from harness import compiled, interleaved, peak_rss_bytes
-    from throughput import field, periodic_model
 
     import peridax as pdx
-    from peridax._bonds import group_size
+    from benchmarks.harness import compiled, interleaved, peak_rss_bytes
+    from benchmarks.throughput import field, periodic_model
 
     out = {"n": n, "m": m, "dtype": dtype, "backend": jax.default_backend(), "device": str(jax.devices()[0])}
+    out["reference_n"] = reference_n
     calls = {}
-    for size in dict.fromkeys((n, REFERENCE_N)):
+    for size in dict.fromkeys((n, reference_n)):
         model = periodic_model(size, m)
         u = jnp.asarray(field(size, np.dtype(dtype)))
-        exe, compile_s, xla = compiled(lambda mo, v: mo.force(v), model, u)
+        with pdx.integrate.offsets_per_pass(GROUP[dtype]):
+            exe, compile_s, xla = compiled(lambda mo, v: mo.force(v), model, u)
         calls[size] = lambda exe=exe, model=model, u=u: exe(model, u).block_until_ready()
         b, k, p = u.dtype.itemsize, len(model.offsets), model.pad
         out[f"force_{size}"] = {"K": k, "pad": p, "compile_s": compile_s, "xla_bytes": xla, "bonds": k * size * size}
         out[f"force_{size}"]["bytes_min"] = ((size + 2 * p) ** 2 + size * size) * b
-        out[f"force_{size}"]["bytes_groups"] = -(-k // group_size(u.dtype)) * ((size + 2 * p) ** 2 + 2 * size * size) * b
+        out[f"force_{size}"]["bytes_groups"] = -(-k // GROUP[dtype]) * ((size + 2 * p) ** 2 + 2 * size * size) * b
     if roofline:
         x = jnp.zeros((n, n), np.dtype(dtype))
         copy = jax.jit(lambda a: a + 1)
         copy(x).block_until_ready()
         calls["stream"] = lambda: copy(x).block_until_ready()
     times = interleaved(calls, seconds=3.0)
-    for size in dict.fromkeys((n, REFERENCE_N)):
+    for size in dict.fromkeys((n, reference_n)):
         f = out[f"force_{size}"]
         f.update(times[size], bond_updates_per_s=f["bonds"] / times[size]["wall_s"])
         f["cpu_bond_updates_per_core_s"] = f["bonds"] / times[size]["cpu_s"]
@@ -80,9 +86,8 @@ def _run_memory(pdx, model, n: int, dtype: str, steps: int) -> dict:
     """One ``simulate`` of ``steps`` steps (one save at the end): XLA's buffers, the estimate, the state's size."""
     import jax
     import jax.numpy as jnp
-    from harness import compiled
 
-    from peridax.integrate._memory import run_memory
+    from benchmarks.harness import compiled
 
     u = jnp.asarray(np.zeros((n, n), dtype))
     dt = 0.5 * float(model.stable_time_step())
@@ -96,24 +101,32 @@ def _run_memory(pdx, model, n: int, dtype: str, steps: int) -> dict:
     return {
         "state_bytes": 3 * n * n * b,  # u, v and the force
         "simulate_xla_bytes": xla,
-        "simulate_estimate_bytes": run_memory(model.grid, b, 1, 2),
+        "sweep_memory_bytes": pdx.batch.sweep_memory(
+            model, 1, steps=steps, save_every=steps, save=("u", "v"), dtype=u.dtype
+        ).total,
         "simulate_compile_s": compile_s,
     }
 
 
 def main(argv=None) -> dict:
-    p = harness_parser(__doc__, "large_grid.json", markdown=True)
+    p = harness.parser(__doc__, "large_grid.json", markdown=True, quick="a 32^2 grid against 64^2, 2 steps")
     p.add_argument("--grids", type=int, nargs="*", default=[4096])
     p.add_argument("--ratio", type=int, default=3, help="m = horizon / spacing")
     p.add_argument("--dtype", default="float32", choices=["float32", "float64"])
     p.add_argument("--steps", type=int, default=4, help="steps of the memory run")
     p.add_argument("--roofline", action="store_true", help="also time a stream copy and report the roofline")
     p.add_argument("--timeout", type=float, default=600, help="seconds per grid (its child is stopped after)")
+    p.add_argument(
+        "--reference", type=int, default=REFERENCE_N, help=f"the grid each one is timed against (default {REFERENCE_N})"
+    )
     p.add_argument("--child", type=int, help=argparse.SUPPRESS)
     args = p.parse_args(argv)
+    if args.quick:
+        args.grids, args.reference, args.steps = [32], 64, 2
     if args.child:
-        print("RESULT" + json.dumps(child(args.child, args.ratio, args.dtype, args.steps, args.roofline)), flush=True)
-        return {}
+        result = child(args.child, args.ratio, args.dtype, args.steps, args.roofline, args.reference)
+        print("RESULT" + json.dumps(result), flush=True)
+        return result
     if args.markdown:
         print(markdown(read_json(args.out)))
         return {}
@@ -124,10 +137,22 @@ def main(argv=None) -> dict:
 
 
 def _in_child(n: int, args) -> dict:
-    command = [sys.executable, __file__, "--child", str(n), "--ratio", str(args.ratio), "--dtype", args.dtype]
+    command = [
+        sys.executable,
+        "-m",
+        "benchmarks",
+        "large_grid",
+        "--child",
+        str(n),
+        "--ratio",
+        str(args.ratio),
+        "--dtype",
+        args.dtype,
+    ]
+    command += ["--reference", str(args.reference)]
     command += ["--steps", str(args.steps)] + (["--roofline"] if args.roofline else [])
     try:
-        proc = subprocess.run(command, capture_output=True, text=True, timeout=args.timeout)
+        proc = subprocess.run(command, capture_output=True, text=True, timeout=args.timeout, cwd=harness.ROOT)
     except subprocess.TimeoutExpired:
         return {"n": n, "skipped": f"stopped after {args.timeout} s"}
     lines = [s for s in proc.stdout.splitlines() if s.startswith("RESULT")]
@@ -143,7 +168,9 @@ def markdown(out: dict) -> str:
         if "skipped" in r:
             rows.append([f"{r['n']}²", r["skipped"]] + [""] * 7)
             continue
-        big, ref = r[f"force_{r['n']}"], r[f"force_{REFERENCE_N}"]
+        reference_n = r.get("reference_n", REFERENCE_N)
+        big, ref = r[f"force_{r['n']}"], r[f"force_{reference_n}"]
+        estimate = r.get("sweep_memory_bytes", r.get("simulate_estimate_bytes"))
         roof = r.get("roofline", {})
         rows.append(
             [
@@ -153,7 +180,7 @@ def markdown(out: dict) -> str:
                 f"{big['bond_updates_per_s'] / ref['bond_updates_per_s']:.2f}"
                 f" (CPU time: {big['cpu_bond_updates_per_core_s'] / ref['cpu_bond_updates_per_core_s']:.2f})",
                 f"{r['state_bytes'] / 2**20:.0f}",
-                f"{(r['simulate_xla_bytes'] or 0) / 2**20:.0f} (estimate {r['simulate_estimate_bytes'] / 2**20:.0f})",
+                f"{(r['simulate_xla_bytes'] or 0) / 2**20:.0f} (estimate {estimate / 2**20:.0f})",
                 f"{r['peak_rss_bytes'] / 2**20:.0f}",
                 f"{roof['stream_bytes_per_s'] / 1e9:.1f}" if roof else "-",
                 f"{roof['fraction_of_roofline_min']:.2f} / {roof['fraction_of_roofline_groups']:.2f}" if roof else "-",
@@ -162,7 +189,7 @@ def markdown(out: dict) -> str:
     header = [
         "grid",
         "force G bond-updates/s",
-        "512² same run",
+        "reference grid (512²) same run",
         "ratio (wall; per core-second)",
         "state u, v, force MiB",
         "simulate XLA MiB",

@@ -4,17 +4,16 @@ Public top-level names: ``peridax.__all__`` where defined, else ``dir(peridax)``
 dunders, private names and modules. Lines are ``str.splitlines`` of each ``.py`` file
 under ``peridax/``; a subpackage is a folder holding ``.py`` files.
 
-    python benchmarks/layout.py      # prints the figures, writes benchmarks/results/layout.json
+    python -m benchmarks layout      # prints the figures, writes benchmarks/results/layout.json
 """
 
 from __future__ import annotations
 
 import collections
 import pathlib
-import sys
 import types
 
-import harness
+from benchmarks import harness
 
 LIMIT = 400  # lines: no module of peridax/ longer than this
 
@@ -33,8 +32,7 @@ def module_lines(root: pathlib.Path) -> dict[str, int]:
 
 
 def main(argv=None) -> dict:
-    args = harness.parser(__doc__, "layout.json").parse_args(argv)
-    sys.path.insert(0, str(pathlib.Path(__file__).resolve().parents[1]))  # this checkout's peridax
+    args = harness.parser(__doc__, "layout.json", quick="the same figures (reading files only)").parse_args(argv)
     import peridax
 
     root = pathlib.Path(peridax.__file__).parent

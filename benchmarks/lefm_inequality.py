@@ -12,17 +12,10 @@ Writes benchmarks/results/lefm_inequality.json.
 
 from __future__ import annotations
 
-import os
 import time
 
-import jax
-
-jax.config.update("jax_enable_x64", True)
-
-import fracture  # noqa: E402
-import harness  # noqa: E402
-
-import peridax as pdx  # noqa: E402
+import peridax as pdx
+from benchmarks import fracture, harness
 
 QUADRATURES = ("partial_area", "partial_area_compatible")
 TIMES = (0.25, 0.5, 0.75, 1.0)
@@ -60,24 +53,31 @@ def rows(study: dict, m_of, quadrature: str) -> list[dict]:
     return out
 
 
-def main():
-    p = harness.parser(__doc__, "lefm_inequality.json")
-    p.add_argument("--quick", action="store_true", help="eps = 1/8, 1/16 and m = 2, 3 only (a smoke run)")
-    args = p.parse_args()
-    ks = (3, 4) if args.quick else (3, 4, 5, 6)
-    ms = (2, 3) if args.quick else (2, 3, 4, 6)
-    k_m = 4  # eps = 1/16 for the sweep over m
+def main(argv=None) -> dict:
+    p = harness.parser(__doc__, "lefm_inequality.json", quick="eps = 1/8 at m = 2 only")
+    args = p.parse_args(argv)
+    with harness.precision(True):
+        return sweeps(args)
+
+
+def sweeps(args) -> dict:
+    """Both sweeps (over eps at m = 3, over m at eps = 1/16; ``--quick``: eps = 1/8 at m = 2), written after each quadrature."""
+    ks = () if args.quick else (3, 4, 5, 6)
+    ms = (2,) if args.quick else (2, 3, 4, 6)
+    k_m = 3 if args.quick else 4  # eps = 1/16 for the sweep over m (1/8 with --quick)
     t0 = time.perf_counter()
     result = {"over_eps_at_m3": [], "over_m_at_eps_1_16": [], "note": "shared machine (2 cores, several users)"}
     for quadrature in QUADRATURES:
-        study = fracture.localization_study(ks, TIMES, FORCE, quadrature=quadrature)
-        result["over_eps_at_m3"] += rows(study, lambda i: 3, quadrature)
+        if ks:
+            study = fracture.localization_study(ks, TIMES, FORCE, quadrature=quadrature)
+            result["over_eps_at_m3"] += rows(study, lambda i: 3, quadrature)
         for m in ms:
             study = fracture.localization_study((k_m,), TIMES, FORCE, m=m, quadrature=quadrature)
             result["over_m_at_eps_1_16"] += rows(study, lambda i, m=m: m, quadrature)
         result["total_wall_s"] = time.perf_counter() - t0
-        harness.write_json(args.out, result)
+        out = harness.write_json(args.out, result)
     print(table(result))
+    return out
 
 
 def table(result: dict) -> str:
@@ -99,5 +99,4 @@ def table(result: dict) -> str:
 
 
 if __name__ == "__main__":
-    os.makedirs(harness.RESULTS, exist_ok=True)
     main()

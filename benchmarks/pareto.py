@@ -20,8 +20,9 @@ the crack tip's ``x`` over time (interpolated to the reference's save times), ov
 the crack can run; the energy error the largest difference of the strain energy over time,
 over its maximum. Results under ``"crack"`` in the JSON and in ``pareto_crack.png``.
 
-    python benchmarks/pareto.py                  # both scenes, ~10 min on 2 idle cores
-    python benchmarks/pareto.py --scenes crack   # the crack scene only
+    python -m benchmarks pareto                  # both scenes, ~10 min on 2 idle cores
+    python -m benchmarks pareto --scenes crack   # the crack scene only
+    python -m benchmarks pareto --quick          # the wave at eps = 1/4, m = 2, both rules' float64 rows, dt 0.9
 """
 
 from __future__ import annotations
@@ -34,13 +35,10 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-jax.config.update("jax_enable_x64", True)
-
-import harness  # noqa: E402
-from harness import compiled, interleaved  # noqa: E402  (compiles with peridax.compiler_options(); XLA's memory estimate)
-
-import peridax as pdx  # noqa: E402
-from peridax._stencil import QUADRATURES  # noqa: E402
+import peridax as pdx
+from benchmarks import harness
+from benchmarks.harness import compiled, interleaved  # compiles with peridax.compiler_options(); XLA's memory estimate
+from benchmarks.quadrature import QUADRATURES
 
 AMPLITUDE, PERIODS = 1e-3, 1.17
 TARGETS = (1e-1, 1e-2, 1e-3)
@@ -111,11 +109,7 @@ def recommend(rows: list[dict]) -> dict:
 
 
 def plot(rows: list[dict], path: pathlib.Path) -> None:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
+    plt = harness.pyplot()
     fig, ax = plt.subplots(figsize=(7, 5))
     markers = {q: mk for q, mk in zip(sorted({r["quadrature"] for r in rows}), "osD^v")}
     for (q, dt), colour in zip(itertools.product(sorted(markers), ("float32", "float64")), plt.cm.tab10.colors):
@@ -136,7 +130,7 @@ def plot(rows: list[dict], path: pathlib.Path) -> None:
     )
     ax.legend(fontsize=7)
     fig.tight_layout()
-    fig.savefig(path, dpi=120)
+    harness.save_figure(fig, path)
 
 
 def crack_run(n: int, m: int, courant: float, dtype) -> dict:
@@ -206,11 +200,7 @@ def crack_study(resolutions, ratios, fractions, reference_n) -> dict:
 
 
 def plot_crack(study: dict, path: pathlib.Path) -> None:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
+    plt = harness.pyplot()
     rows = study["rows"]
     fig, axes = plt.subplots(1, 2, figsize=(11, 4.5))
     for ax, key, front in ((axes[0], "tip_error", "on_front"), (axes[1], "energy_error", "on_energy_front")):
@@ -229,11 +219,11 @@ def plot_crack(study: dict, path: pathlib.Path) -> None:
         ax.legend(fontsize=7)
     fig.suptitle(f"Mode III edge crack (irreversible), against n = {study['reference']['n']}, m = 3: error vs cost")
     fig.tight_layout()
-    fig.savefig(path, dpi=120)
+    harness.save_figure(fig, path)
 
 
 def main(argv=None) -> dict:
-    parser = harness.parser(__doc__, "pareto.json")
+    parser = harness.parser(__doc__, "pareto.json", quick="the wave at eps = 1/4, m = 2, dt 0.9 (every rule, both precisions)")
     parser.add_argument("--scenes", nargs="*", choices=("wave", "crack"), default=["wave", "crack"])
     parser.add_argument("--horizons", type=float, nargs="*", default=[1 / 8, 1 / 16])
     parser.add_argument("--ratios", type=int, nargs="*", default=[2, 3, 4, 6])
@@ -243,6 +233,14 @@ def main(argv=None) -> dict:
     parser.add_argument("--crack-fractions", type=float, nargs="*", default=[0.8, 0.4])
     parser.add_argument("--crack-reference", type=int, default=96)
     args = parser.parse_args(argv)
+    if args.quick:
+        args.scenes, args.horizons, args.ratios, args.fractions = ["wave"], [1 / 4], [2], [0.9]
+    with harness.precision(True):
+        return studies(args)
+
+
+def studies(args) -> dict:
+    """The scenes of ``args``, each written as it ends (the other's results in the file kept), and their figures."""
     path = pathlib.Path(args.out)
     out = harness.read_json(path) if path.exists() else {}
     if "crack" in args.scenes:

@@ -291,22 +291,30 @@ def agreement(n: int, m: int, dtype) -> dict:
     return out
 
 
+def agreements(grids, ratios) -> list[dict]:
+    """:func:`agreement` of every grid, ratio and dtype."""
+    rows = []
+    for n in grids:
+        for m in ratios:
+            for dtype in (np.float32, np.float64):
+                rows.append({"n": n, "m": m, "dtype": np.dtype(dtype).name, "relative_max_difference": agreement(n, m, dtype)})
+    return rows
+
+
 def main(argv=None) -> dict:
-    """``python benchmarks/reference.py``: each kernel's agreement with peridax, float32 and float64, printed and written to JSON."""
-    import jax
+    """``python -m benchmarks reference``: each kernel's agreement with peridax, float32 and float64, printed and written to JSON."""
+    from benchmarks import harness
 
-    jax.config.update("jax_enable_x64", True)
-    import harness
-
-    p = harness.parser("The reference kernels against peridax's force (relative max difference).", "reference.json")
+    p = harness.parser(
+        "The reference kernels against peridax's force (relative max difference).", "reference.json", quick="16^2, m = 3"
+    )
     p.add_argument("--grids", type=int, nargs="*", default=[64, 256])
     p.add_argument("--ratios", type=int, nargs="*", default=[3, 12])
     args = p.parse_args(argv)
-    rows = []
-    for n in args.grids:
-        for m in args.ratios:
-            for dtype in (np.float32, np.float64):
-                rows.append({"n": n, "m": m, "dtype": np.dtype(dtype).name, "relative_max_difference": agreement(n, m, dtype)})
+    if args.quick:
+        args.grids, args.ratios = [16], [3]
+    with harness.precision(True):
+        rows = agreements(args.grids, args.ratios)
     names = list(REFERENCES)
     table = [
         [

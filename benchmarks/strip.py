@@ -14,17 +14,15 @@ Writes benchmarks/results/strip.json and benchmarks/results/strip.png.
 from __future__ import annotations
 
 import math
+import pathlib
 import time
 
 import jax
+import jax.numpy as jnp
+import numpy as np
 
-jax.config.update("jax_enable_x64", True)
-
-import harness  # noqa: E402
-import jax.numpy as jnp  # noqa: E402
-import numpy as np  # noqa: E402
-
-import peridax as pdx  # noqa: E402
+import peridax as pdx
+from benchmarks import harness
 
 M = 3
 LENGTH, NOTCH, RAMP = 4.0, 1.0, 9.5  # m, m, s
@@ -94,11 +92,7 @@ def onset_run(n: int, load: float, duration: float) -> dict:
 
 
 def plot(result: dict, path) -> None:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
+    plt = harness.pyplot()
     fig, (left, right) = plt.subplots(1, 2, figsize=(11, 4))
     for run in result["onset"]:
         style = "-" if run["load_over_Uc_h"] > 1 else "--"
@@ -115,22 +109,30 @@ def plot(result: dict, path) -> None:
     right.set(xlabel="eps / H", ylabel="G0,h / G_c,h - 1", title="discrete threshold -> Griffith")
     right.legend(fontsize=8)
     fig.tight_layout()
-    fig.savefig(path, dpi=120)
+    harness.save_figure(fig, path)
 
 
-def main():
-    p = harness.parser(__doc__, "strip.json")
-    p.add_argument("--quick", action="store_true", help="fewer resolutions and a shorter hold (a smoke run)")
-    args = p.parse_args()
+def main(argv=None) -> dict:
+    p = harness.parser(__doc__, "strip.json", quick="the threshold at n = 12, 24; one onset run at n = 8, a 2 s hold")
+    args = p.parse_args(argv)
+    with harness.precision(True):
+        result = studies(args.quick)
+    out = harness.write_json(args.out, result)
+    plot(result, pathlib.Path(args.out).with_suffix(".png"))
+    print(tables(result))
+    return out
+
+
+def studies(quick: bool) -> dict:
+    """The threshold over eps/H (both quadratures) and the onset runs below and above it."""
     t0 = time.perf_counter()
-    resolutions = (12, 24, 48) if args.quick else (12, 24, 48, 96, 192)
+    resolutions = (12, 24) if quick else (12, 24, 48, 96, 192)
+    onsets = [(8, 1.01)] if quick else [(n, load) for n in (16, 24) for load in (0.99, 1.01)]
     result: dict = {"note": "shared machine (2 cores, several users): wall times are loaded"}
     result["threshold"] = {q: threshold_table(resolutions, q) for q in ("partial_area", "partial_area_compatible")}
-    result["onset"] = [onset_run(n, load, 25.0 if args.quick else 40.0) for n in (16, 24) for load in (0.99, 1.01)]
+    result["onset"] = [onset_run(n, load, 2.0 if quick else 40.0) for n, load in onsets]
     result["total_wall_s"] = time.perf_counter() - t0
-    harness.write_json(args.out, result)
-    plot(result, harness.RESULTS / "strip.png")
-    print(tables(result))
+    return result
 
 
 def tables(result: dict) -> str:

@@ -1,9 +1,10 @@
 """Sweeps against a Python loop of single ``simulate`` runs (members x grid sizes), sweep_memory against XLA, sharding.
 
-Run: ``PYTHONPATH=. python benchmarks/sweep.py`` (``--quick`` for a smoke run, ``--sharded`` to
-add the host-device sharding table). Prints the tables and writes ``benchmarks/results/sweep.json``;
+Run: ``python -m benchmarks sweep`` (``--quick`` for a smoke run, ``--sharded`` to add the
+host-device sharding table). Prints the tables and writes ``benchmarks/results/sweep.json``;
 ``--chunks`` instead scans chunk sizes (1, 2, 4, 8 of 8 members) over grids and dtypes, the
-measurements ``auto_chunk``'s rule rests on, into ``benchmarks/results/sweep_chunks.json`` (or ``--out``).
+measurements ``pdx.batch.auto_chunk``'s rule rests on, into ``results/sweep_chunks.json`` (or ``--out``);
+``--memory-only`` writes the ``sweep_memory`` table alone to ``sweep_memory.json`` beside ``--out``.
 
 Sweep versus loop: ``B`` members of one stencil (m = 3, exponential potential, linear J, ``f_inf``
 varied by member so that every member is its own run) on a periodic grid; the loop calls
@@ -22,24 +23,19 @@ energies at every save cost in a sweep saving ``"norm"``, against a save of ``si
 
 from __future__ import annotations
 
-import argparse
 import json
 import os
+import pathlib
 import subprocess
 import sys
 import time
-from pathlib import Path
 
 import jax
+import jax.numpy as jnp
+import numpy as np
 
-jax.config.update("jax_enable_x64", True)
-import harness  # noqa: E402
-import jax.numpy as jnp  # noqa: E402
-import numpy as np  # noqa: E402
-
-import peridax as pdx  # noqa: E402
-from peridax.batch import _memory as _memory  # noqa: E402
-from peridax.batch import _sweep as _sweep  # noqa: E402
+import peridax as pdx
+from benchmarks import harness
 
 N, H = 64, 1 / 64
 M_MIN, M_MAX = 1.5, 3.0
@@ -93,12 +89,22 @@ def rounds(calls: dict, repeats: int, first: dict | None = None) -> dict:
     }
 
 
+_BACKEND_COMPILES = [0]  # XLA programs compiled in this process since the listener was registered
+
+
+def _count_compile(event: str, duration: float, **kwargs) -> None:
+    if event == "/jax/core/compile/backend_compile_duration":  # one per program XLA compiles (jax.monitoring)
+        _BACKEND_COMPILES[0] += 1
+
+
 def compiles(call) -> tuple[int, float]:
-    """Programs the sweep compiles in ``call()``'s first run (entries added to ``_run_batch``'s cache), and its wall seconds."""
-    cache = _sweep._run_batch.for_backend(jax.default_backend())._cached  # equinox's filter_jit wraps one jax.jit
-    before = cache._cache_size()
+    """Programs XLA compiles in ``call()``'s first run (JAX's backend-compile events), and its wall seconds."""
+    if not getattr(compiles, "listening", False):
+        jax.monitoring.register_event_duration_secs_listener(_count_compile)
+        compiles.listening = True  # type: ignore[attr-defined]
+    before = _BACKEND_COMPILES[0]
     seconds = first_call(call)
-    return cache._cache_size() - before, seconds
+    return _BACKEND_COMPILES[0] - before, seconds
 
 
 def runs(models, u0, v0, dt: float, steps: int):
@@ -123,7 +129,7 @@ def case(models, u0, steps: int) -> dict:
         members=len(models),
         steps=steps,
         field_bytes=u0.size * u0.dtype.itemsize,
-        auto_chunk=_memory.auto_chunk(models[0], len(models), u0.dtype, jax.default_backend()),
+        auto_chunk=pdx.batch.auto_chunk(models[0], len(models), u0.dtype, jax.default_backend()),
     )
 
 
@@ -141,7 +147,6 @@ def sweep_vs_loop(n: int, batch: int, steps: int, repeats: int) -> dict:
     per_member = {k: v["best_s"] / batch for k, v in t.items()}
     return dict(
         **row,
-        l2_bytes=_memory.cache_bytes(2),
         offsets=len(models[0].offsets),
         compiles={k: v[0] for k, v in first.items() if k != "loop"},
         times=t,
@@ -195,7 +200,7 @@ def print_chunk_scan(scan: list) -> None:
         )
 
 
-def chunk_scan_table(quick: bool, repeats: int, path) -> None:
+def chunk_scan_table(quick: bool, repeats: int, path) -> dict:
     """``--chunks``: :func:`chunk_scan` of 8 members over ``CHUNK_SCAN`` (its first two rows, 10x fewer steps, with ``quick``), printed and written to ``path``."""
     load = [os.getloadavg()[0]]
     scan = []
@@ -207,8 +212,11 @@ def chunk_scan_table(quick: bool, repeats: int, path) -> None:
         )
     print_chunk_scan(scan)
     load.append(os.getloadavg()[0])
-    harness.write_json(path, dict(scan=scan, load_average_1min=dict(start=load[0], end=load[1], cores=os.cpu_count())), indent=2)
+    out = harness.write_json(
+        path, dict(scan=scan, load_average_1min=dict(start=load[0], end=load[1], cores=os.cpu_count())), indent=2
+    )
     print(f"wrote {path}")
+    return out
 
 
 def energy_cost(n: int, batch: int, steps: int, repeats: int) -> dict:
@@ -255,8 +263,8 @@ def memory_check(batch: int, steps: int, save_every: int, save: str, chunk, dt: 
     """sweep_memory against the compiled sweep's own buffer analysis (arguments + outputs + temporaries - aliases)."""
     models, u0 = horizons_models(batch)
     kwargs = dict(dt=dt, steps=steps, save_every=save_every, save=save, chunk=chunk, devices=1)
-    measured = _sweep.compiled_memory(models, u0, 0 * u0, **kwargs)
-    live = _memory.auto_chunk(models[0], batch, u0.dtype, jax.default_backend()) if chunk is None else chunk
+    measured = pdx.batch.compiled_memory(models, u0, 0 * u0, **kwargs)
+    live = pdx.batch.auto_chunk(models[0], batch, u0.dtype, jax.default_backend()) if chunk is None else chunk
     est = pdx.batch.sweep_memory(pdx.batch.stack_models(models), batch, steps=steps, save_every=save_every, save=save, chunk=live)
     return dict(
         batch=batch,
@@ -299,33 +307,38 @@ def sharded(steps: int, dt: float):
         os.environ,
         XLA_FLAGS="--xla_force_host_platform_device_count=4",
         JAX_PLATFORMS="cpu",
-        PYTHONPATH=str(Path(__file__).resolve().parents[1]),
+        PYTHONPATH=str(harness.ROOT),
     )
     proc = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True)
     times = json.loads([s for s in proc.stdout.splitlines() if s.startswith("RESULT")][-1][6:])
     return {d: dict(seconds=t, throughput=16 * steps / t, speedup=times["1"] / t) for d, t in times.items()}
 
 
-def main():
-    parser = argparse.ArgumentParser()
-    parser.add_argument("--quick", action="store_true")
+def main(argv=None) -> dict:
+    parser = harness.parser(__doc__, "sweep.json", quick="a 16^2 grid, 2 members, 4 steps, 1 round")
     parser.add_argument("--sharded", action="store_true", help="add the host-device sharding table (a subprocess)")
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--memory-only", action="store_true", help="only the sweep_memory table (written to sweep_memory.json)")
     parser.add_argument("--grids", type=int, nargs="*", help="only these grid sizes of the sweep-versus-loop table (64, 256)")
     parser.add_argument(
-        "--out", help="results file name under benchmarks/results (default sweep.json, with --chunks sweep_chunks.json)"
-    )
-    parser.add_argument(
         "--chunks", action="store_true", help="only the scan of chunk sizes behind the default (writes sweep_chunks.json)"
     )
-    args = parser.parse_args()
-    args.out = args.out or ("sweep_chunks.json" if args.chunks else "sweep.json")
-    if args.chunks:
-        return chunk_scan_table(args.quick, args.repeats, harness.RESULTS / args.out)
+    args = parser.parse_args(argv)
+    if args.chunks and pathlib.Path(args.out).name == "sweep.json":
+        args.out = str(harness.beside(args.out, "sweep_chunks.json"))
+    if args.quick:
+        args.repeats = 1
+    with harness.precision(True):
+        if args.chunks:
+            return chunk_scan_table(args.quick, args.repeats, args.out)
+        return tables(args)
+
+
+def tables(args) -> dict:
+    """The sweep-versus-loop rows, the energy alarm's cost, the memory check (and the sharding table): printed and written."""
     load = [os.getloadavg()[0]]
-    plan = [(64, 40), (128, 10)] if args.quick else [(64, 1000), (256, 100)]  # about 0.1 s per member and call
-    batches = (2, 8) if args.quick else (2, 8, 32)
+    plan = [(16, 4)] if args.quick else [(64, 1000), (256, 100)]  # about 0.1 s per member and call
+    batches = (2,) if args.quick else (2, 8, 32)
     plan = [(n, steps) for n, steps in plan if not args.grids or n in args.grids]
     if args.memory_only:
         plan = []
@@ -338,7 +351,7 @@ def main():
                 f"  {n}^2, {b} members: ms per member { ({k: round(1e3 * v, 2) for k, v in r['per_member_s'].items()}) }",
                 flush=True,
             )
-            harness.write_json(harness.RESULTS / args.out, dict(dtype="float64", sweeps=sweeps, partial=True), indent=2)
+            harness.write_json(args.out, dict(dtype="float64", sweeps=sweeps, partial=True), indent=2)
     print("per member: best wall ms of the rounds after compilation (slowest / fastest round); sweep = chunk=None [its chunk]")
     print(
         f"{'grid':>5} {'members':>7} {'loop':>14} {'sweep':>18} {'chunk=1':>14} {'one vmap':>14} "
@@ -352,8 +365,9 @@ def main():
             f"{cell['chunk=1']:>14} {cell['one vmap']:>14} {r['loop_over_sweep']:10.2f} {r['loop_over_sweep_cpu']:5.2f} "
             f"{r['loop_over_sweep_rounds']:6.2f}"
         )
-    tables = not args.grids  # --grids: only those rows of the sweep-versus-loop table
-    energies = [energy_cost(64, 4, 20 if args.quick else 100, args.repeats)] if tables and not args.memory_only else []
+    every_table = not args.grids  # --grids: only those rows of the sweep-versus-loop table
+    energies = [energy_cost(16 if args.quick else 64, 2 if args.quick else 4, 4 if args.quick else 100, args.repeats)]
+    energies = energies if every_table and not args.memory_only else []
     for r in energies:
         print(f"\nenergy alarm at every save ({r['grid']}^2, {r['members']} members, {r['steps']} steps): ms per member")
         for k, v in r["per_member_s"].items():
@@ -375,7 +389,7 @@ def main():
             (16, steps // 10, "uv", 4),
             (16, steps // 10, "state", None),
         )
-        if tables
+        if every_table and not (args.quick and b > 4)
     ]
     print(f"\n{'batch':>5} {'save':>5} {'saves':>5} {'chunk':>5} {'estimate MiB':>12} {'XLA buffers MiB':>15} {'est/XLA':>7}")
     for r in memory:
@@ -385,8 +399,7 @@ def main():
         )
     out = dict(dtype="float64", sweeps=sweeps, energy_alarm=energies, memory=memory)
     if args.memory_only:
-        harness.write_json(harness.RESULTS / "sweep_memory.json", dict(dtype="float64", memory=memory), indent=2)
-        return
+        return harness.write_json(harness.beside(args.out, "sweep_memory.json"), dict(dtype="float64", memory=memory), indent=2)
     if args.sharded:
         out["sharded"] = shard = sharded(steps, dt)
         print(f"\n{'host devices':>12} {'runs*steps/s':>13} {'speedup':>8}   (16 horizons, chunk=1)")
@@ -394,9 +407,9 @@ def main():
             print(f"{d:>12} {r['throughput']:13.1f} {r['speedup']:8.2f}")
     load.append(os.getloadavg()[0])
     out["load_average_1min"] = dict(start=load[0], end=load[1], cores=os.cpu_count())
-    path = harness.RESULTS / args.out
-    harness.write_json(path, out, indent=2)
-    print(f"\nwrote {path}; load average {load[0]:.1f} -> {load[1]:.1f} on {os.cpu_count()} cores")
+    written = harness.write_json(args.out, out, indent=2)
+    print(f"\nwrote {args.out}; load average {load[0]:.1f} -> {load[1]:.1f} on {os.cpu_count()} cores")
+    return written
 
 
 if __name__ == "__main__":

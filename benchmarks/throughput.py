@@ -12,12 +12,16 @@ skipped), and the same C with ``-mprefer-vector-width=512`` (``c_openmp_512``): 
 compiles with ``peridax.compiler_options()``, which asks XLA for 512-bit vectors on CPU,
 as its own entry points do. The compute ceiling is the same C compiler's rate on an
 L1-resident exp-multiply-add loop (the kernel's arithmetic with no memory traffic), at
-both widths. Two versions of peridax side by side: ``benchmarks/compare.py``.
+both widths. Two versions of peridax side by side: ``python -m benchmarks compare``.
 
-    python benchmarks/throughput.py            # full sweep (5 grids), ~12 min on 2 (shared) cores
-    python benchmarks/throughput.py --quick    # 512^2, m = 3 and 12 only
-    python benchmarks/throughput.py --grids 512 4096 --ratios 3   # the 4096^2 row and its rate over 512^2
-    python benchmarks/throughput.py --force-only --groups 16 32   # the force at other group sizes beside it
+    python -m benchmarks throughput            # full sweep (5 grids), ~12 min on 2 (shared) cores
+    python -m benchmarks throughput --quick    # 32^2, m = 3, the force and the C builds: seconds
+    python -m benchmarks throughput --grids 512 4096 --ratios 3   # the 4096^2 row and its rate over 512^2
+    python -m benchmarks throughput --force-only --groups 16 32   # the force at other group sizes beside it
+    python -m benchmarks throughput --peridax-only --grids 256 512 1024 --ratios 3 6 --out benchmarks/results/force.json
+
+``--peridax-only`` times peridax's force and whole step alone (no reference, no 256-bit build): the
+rows of ``results/force.json`` (formerly ``benchmarks/force.py``).
 """
 
 from __future__ import annotations
@@ -28,21 +32,14 @@ import os
 import re
 import time
 
-# OpenMP threads that spin at barriers lose whole time slices on a shared, loaded machine
-os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
+import jax
+import jax.numpy as jnp
+import numpy as np
 
-import jax  # noqa: E402
-import jax.numpy as jnp  # noqa: E402
-import numpy as np  # noqa: E402
-
-jax.config.update("jax_enable_x64", True)
-
-from harness import compiled, interleaved, peak_rss_bytes, rates, read_json, write_json  # noqa: E402
-from harness import parser as harness_parser  # noqa: E402
-from reference import GCC_FLAGS, REFERENCES, WIDE_FLAGS, Unavailable, compute_ceiling, field, stencil_of  # noqa: E402
-
-import peridax as pdx  # noqa: E402
-from peridax import _bonds  # noqa: E402
+import peridax as pdx
+from benchmarks import harness
+from benchmarks.harness import compiled, interleaved, peak_rss_bytes, rates, read_json, write_json
+from benchmarks.reference import GCC_FLAGS, REFERENCES, WIDE_FLAGS, Unavailable, compute_ceiling, field, stencil_of
 
 # peridax's force as XLA compiles it by default, timed beside it: what the wider vectors buy
 NARROW_OPTIONS = {"xla_cpu_prefer_vector_width": 256}
@@ -117,13 +114,9 @@ def prepare_force(model: pdx.Model, u: np.ndarray, name: str = "force", options:
 
 
 def prepare_grouped(model: pdx.Model, u: np.ndarray, group: int):
-    """The force compiled with at most ``group`` offsets per fused pass (``peridax._bonds.group_size``), as ``force_group_<group>``."""
-    saved = _bonds._GROUP, _bonds._GROUP_FLOAT32
-    _bonds._GROUP = _bonds._GROUP_FLOAT32 = group  # read while the force is traced, inside prepare_force
-    try:
+    """The force compiled with at most ``group`` offsets per fused pass (``pdx.integrate.offsets_per_pass``), as ``force_group_<group>``."""
+    with pdx.integrate.offsets_per_pass(group):  # a compile option: prepare_force compiles inside the block
         return prepare_force(model, u, f"force_group_{group}")
-    finally:
-        _bonds._GROUP, _bonds._GROUP_FLOAT32 = saved
 
 
 def prepare_step(model: pdx.Model, u: np.ndarray, steps: int | None = None):
@@ -191,8 +184,9 @@ def measure(prepared: dict, seconds: float = 1.5) -> dict:
 
 
 def main(argv=None) -> dict:
-    parser = harness_parser(__doc__, "throughput.json", markdown=True)
-    parser.add_argument("--quick", action="store_true", help="512^2, m = 3 and 12 only")
+    parser = harness.parser(
+        __doc__, "throughput.json", markdown=True, quick="32^2, m = 3, the force and the C builds, 0.2 s of turns"
+    )
     parser.add_argument("--grids", type=int, nargs="*", default=[128, 256, 512, 1024, 2048])
     parser.add_argument("--ratios", type=int, nargs="*", default=[2, 3, 4, 6, 12])
     parser.add_argument(
@@ -210,14 +204,28 @@ def main(argv=None) -> dict:
         action="store_true",
         help="time peridax's force and the two C builds only (no step, no 256-bit build, no slow references)",
     )
+    parser.add_argument(
+        "--peridax-only", action="store_true", help="time peridax's force and step only (no reference, no 256-bit build)"
+    )
     args = parser.parse_args(argv)
     if args.markdown:
         print(markdown(read_json(args.out)))
         return {}
-    grids, ratios = ([512], [3, 12]) if args.quick else (args.grids, args.ratios)
+    if args.quick:
+        args.grids, args.ratios, args.seconds, args.force_only = [32], [3], 0.2, True
+    # OpenMP threads that spin at barriers lose whole time slices on a shared, loaded machine
+    os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
+    with harness.precision(True):
+        return sweep(args)
+
+
+def sweep(args) -> dict:
+    """Every row of ``args.grids`` x ``args.ratios`` x (float32, float64): its kernels in turns; printed and written."""
+    grids, ratios = args.grids, args.ratios
+    references = () if args.peridax_only else tuple(REFERENCES)
     rows, dtypes = [], (np.float32, np.float64)
     ceiling = {}
-    for dtype in dtypes:  # the ceiling at the vector width peridax compiles for, and at gcc's default
+    for dtype in dtypes if references else ():  # the ceiling at the vector width peridax compiles for, and at gcc's default
         for tag, flags in (("", WIDE_FLAGS), (" 256-bit", GCC_FLAGS)):
             try:
                 ceiling[np.dtype(dtype).name + tag] = compute_ceiling(dtype, flags)
@@ -226,7 +234,9 @@ def main(argv=None) -> dict:
     for n in grids:
         for m in ratios:
             model = periodic_model(n, m)
-            slow_refs = n == 512 and m == 3 and not args.force_only  # the slow references at one size only (minutes)
+            slow_refs = (
+                n == 512 and m == 3 and not (args.force_only or args.peridax_only)
+            )  # the slow references at one size only (minutes)
             for dtype in dtypes:
                 u = field(n, dtype)
                 row = {"n": n, "m": m, "K": len(model.offsets), "dtype": np.dtype(dtype).name}
@@ -237,9 +247,9 @@ def main(argv=None) -> dict:
                     prepared[f"force_group_{group}"] = prepare_grouped(model, u, group)
                 for name, family in VARIANTS.items() if args.variants else ():
                     prepared[name] = prepare_force(periodic_model(n, m, potential=family(FP0, FINF)), u, name)
-                if jax.default_backend() == "cpu" and not args.force_only:
+                if jax.default_backend() == "cpu" and not (args.force_only or args.peridax_only):
                     prepared["force_256"] = prepare_force(model, u, "force_256", NARROW_OPTIONS)
-                for name in REFERENCES:
+                for name in references:
                     if name not in SLOW_REFERENCES:
                         prepared[name] = prepare_reference(name, model, u)
                 row.update(measure(prepared, seconds=args.seconds))

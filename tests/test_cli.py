@@ -120,7 +120,7 @@ def test_sigkill_at_random_points_then_resume_is_identical(reference, env, tmp_p
     ref = pdx.io.load(ref_dir)
     out, rng, kills, done = tmp_path / "run", random.Random(1234), 0, 0
     proc = _peridax(["run", "--out", str(out), *SHORT], env)
-    while kills < 2:  # two kills at random points (the second of a resumed run); the statistics are benchmarks/kill.py's
+    while kills < 2:  # two kills at random points (the second of a resumed run); the statistics are python -m benchmarks robustness kill's
         assert _wait_for(out, done, proc), "the run ended before it could be killed"
         time.sleep(rng.uniform(0.0, 0.12))
         proc.send_signal(signal.SIGKILL)

@@ -7,8 +7,10 @@ from ._families import parameter_sweep as parameter_sweep
 from ._launch import initialize as initialize
 from ._launch import launch as launch
 from ._memory import MemoryEstimate as MemoryEstimate
+from ._memory import auto_chunk as auto_chunk
 from ._memory import sweep_memory as sweep_memory
 from ._sharding import gather as gather
 from ._sharding import simulate_decomposed as simulate_decomposed
+from ._sweep import compiled_memory as compiled_memory
 from ._sweep import stack_models as stack_models
 from ._sweep import sweep as sweep
