@@ -9,9 +9,9 @@ that load on a shared machine falls on both alike. Rates
 are bond-updates per second of wall time and per CPU-second; the step rate is the
 marginal cost of a step (:func:`throughput.prepare_step`).
 
-    python benchmarks/compare.py --before /work/main                 # a folder holding peridax/
-    python benchmarks/compare.py --before main --grids 512 2048 --ratios 3 12   # a git revision
-    python benchmarks/compare.py --before main --grids 128 --ratios 3 --dtypes float32 --steps 20
+    python -m benchmarks compare --before /work/main                 # a folder holding peridax/
+    python -m benchmarks compare --before main --grids 512 2048 --ratios 3 12   # a git revision
+    python -m benchmarks compare --before main --grids 128 --ratios 3 --dtypes float32 --steps 20
 
 ``--before``/``--after``: a folder with a ``peridax/`` package, or a git revision of this
 repository (exported with ``git archive`` into a temporary folder). ``--after`` defaults

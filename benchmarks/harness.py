@@ -243,7 +243,7 @@ def a_a_check(seconds: float = 3.0, n: int = 1 << 20) -> dict:
 
 
 def main(argv=None) -> dict:
-    """``python benchmarks/harness.py``: the machine description and the A/A check, printed and written to JSON."""
+    """``python -m benchmarks harness``: the machine description and the A/A check, printed and written to JSON."""
     p = parser("The harness's own check: the machine and an A/A timing test.", "harness.json", quick="0.2 s of rounds")
     p.add_argument("--seconds", type=float, default=3.0, help="seconds of interleaved rounds (default 3)")
     args = p.parse_args(argv)

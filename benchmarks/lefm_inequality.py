@@ -6,7 +6,7 @@ Prints, per run, ``G_h / G``, the minimum over saves of ``GF(0) - int b_t u - GF
 energy scale, and its two parts at the worst save (bulk and crack excess of the Griffith terms
 over the peridynamic energy of the bonds they stand for, change since t = 0).
 
-Run:  PYTHONPATH=. python benchmarks/lefm_inequality.py [--quick]
+Run:  python -m benchmarks lefm_inequality [--quick]
 Writes benchmarks/results/lefm_inequality.json.
 """
 

@@ -7,7 +7,7 @@
    irreversible bonds, the collar ramped smoothly over 9.5 s to ``load * U_c,h`` and held) at
    loads 0.99 and 1.01 and two resolutions: the crack set's tip (``pdx.crack_set``) per save.
 
-Run:  PYTHONPATH=. python benchmarks/strip.py [--quick]
+Run:  python -m benchmarks strip [--quick]
 Writes benchmarks/results/strip.json and benchmarks/results/strip.png.
 """
 
