@@ -1,6 +1,7 @@
-"""What every benchmark shares: the interleaved timer, compilation with XLA's memory estimate,
-the machine description, the JSON writer, figure saving, the markdown table printer and the
-command line (``--out``, ``--quick``).
+"""What every benchmark shares (timer, machine, JSON, figures, command line); run alone, an A/A timing check.
+
+The interleaved timer, compilation with XLA's memory estimate, the machine description, the
+JSON writer, figure saving, the markdown table printer and the command line (``--out``, ``--quick``).
 
 Benchmarks are scripts, not tests: each prints a table and writes JSON under
 ``benchmarks/results/`` with :func:`write_json`, which records the machine

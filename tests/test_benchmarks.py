@@ -100,6 +100,14 @@ def test_list_names_every_script_with_a_description():
     assert all(len(description) > 20 for description in listed.values())
 
 
+def test_every_results_file_is_cited():
+    """Each file under benchmarks/results/ is named in the docs, the README or benchmarks/README.md."""
+    pages = [ROOT / "README.md", FOLDER / "README.md", *sorted((ROOT / "docs").glob("*.md"))]
+    text = "\n".join(p.read_text() for p in pages)
+    files = [p.name for p in (FOLDER / "results").iterdir() if p.is_file()]
+    assert len(files) > 20 and [name for name in files if name not in text] == []
+
+
 def test_an_unknown_name_is_refused_with_the_list():
     run = subprocess.run([sys.executable, "-m", "benchmarks", "thruput"], cwd=ROOT, capture_output=True, text=True)
     assert run.returncode == 2 and "no script 'thruput'" in run.stderr and "throughput" in run.stderr
