@@ -38,11 +38,11 @@ from benchmarks import harness
 
 
 def _setup(saves: int):
-    """The 32^2 standing wave with ``saves`` saves of one step each."""
+    """The 32^2 standing wave with ``saves`` saves of one step each (10^-4 s of the wave per save: 1 s for 10^4)."""
     overrides = (
         "grid.shape=[32,32]",
         "material.horizon=0.09375",
-        "time.duration=1.0",
+        f"time.duration={saves * 1e-4:g}",
         f"outputs.saves={saves}",
         "outputs.figures=false",
     )

@@ -1,6 +1,6 @@
 """Convergence to the small-horizon limit: error tables, fitted rates and a log-log plot.
 
-Run: ``python -m benchmarks convergence`` (``--quick``: eps = 1/4, 1/8 and m = 2, 3).
+Run: ``python -m benchmarks convergence`` (``--quick``: eps = 1/8, 1/16 and m = 2, 3).
 Writes ``benchmarks/results/convergence.json`` and ``benchmarks/results/convergence.png``.
 
 Studies (periodic unit square, float64, Exponential potential with fp0 = finf = 1):
@@ -101,7 +101,7 @@ def table(title, study, x_name="eps"):
 
 
 def main(argv=None) -> dict:
-    parser = harness.parser(__doc__, "convergence.json", quick="eps = 1/4, 1/8; m = 2, 3; the local reference at h = 1/8, 1/16")
+    parser = harness.parser(__doc__, "convergence.json", quick="eps = 1/8, 1/16; m = 2, 3; the local reference at h = 1/8, 1/16")
     args = parser.parse_args(argv)
     with harness.precision(True):
         return studies_of(args)
@@ -110,7 +110,7 @@ def main(argv=None) -> dict:
 def studies_of(args) -> dict:
     """Every study, its tables printed; the figure and the JSON written to ``args.out``'s folder."""
     plt = harness.pyplot()
-    horizons = [1 / 4, 1 / 8] if args.quick else [1 / 8, 1 / 16, 1 / 32, 1 / 64]
+    horizons = [1 / 8, 1 / 16] if args.quick else [1 / 8, 1 / 16, 1 / 32, 1 / 64]
     t0 = time.perf_counter()
     studies = {}
     for name, infl in (("linear", pdx.Linear()), ("constant", pdx.Constant())):
