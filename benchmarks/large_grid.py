@@ -101,9 +101,7 @@ def _run_memory(pdx, model, n: int, dtype: str, steps: int) -> dict:
     return {
         "state_bytes": 3 * n * n * b,  # u, v and the force
         "simulate_xla_bytes": xla,
-        "sweep_memory_bytes": pdx.batch.sweep_memory(
-            model, 1, steps=steps, save_every=steps, save=("u", "v"), dtype=u.dtype
-        ).total,
+        "sweep_memory_bytes": pdx.batch.sweep_memory(model, 1, steps=steps, save_every=steps, save="uv", dtype=u.dtype).total,
         "simulate_compile_s": compile_s,
     }
 

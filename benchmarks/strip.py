@@ -113,7 +113,7 @@ def plot(result: dict, path) -> None:
 
 
 def main(argv=None) -> dict:
-    p = harness.parser(__doc__, "strip.json", quick="the threshold at n = 12, 24; one onset run at n = 8, a 2 s hold")
+    p = harness.parser(__doc__, "strip.json", quick="the threshold at n = 12, 24; one onset run at n = 8, held 2 s past the ramp")
     args = p.parse_args(argv)
     with harness.precision(True):
         result = studies(args.quick)
@@ -130,7 +130,7 @@ def studies(quick: bool) -> dict:
     onsets = [(8, 1.01)] if quick else [(n, load) for n in (16, 24) for load in (0.99, 1.01)]
     result: dict = {"note": "shared machine (2 cores, several users): wall times are loaded"}
     result["threshold"] = {q: threshold_table(resolutions, q) for q in ("partial_area", "partial_area_compatible")}
-    result["onset"] = [onset_run(n, load, 2.0 if quick else 40.0) for n, load in onsets]
+    result["onset"] = [onset_run(n, load, RAMP + 2.0 if quick else 40.0) for n, load in onsets]
     result["total_wall_s"] = time.perf_counter() - t0
     return result
 
