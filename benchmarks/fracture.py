@@ -241,7 +241,10 @@ def localization_study(ks, times, force, irreversible=False, *, m=3, quadrature=
         if irreversible:  # the history is kept for the last save only: the broken set there, and now-critical bonds before
             hist = pdx.fracture.bond_history(sol)
             area = jax.jit(jax.vmap(lambda v: pdx.fracture.unstable_area(model, v, reference_length=1.0)))(sol.u)  # noqa: B023 (called within this iteration)
-            area = area.at[-1].set(pdx.fracture.unstable_area(model, sol.u[-1], reference_length=1.0, history=hist))
+            at_rest = jnp.zeros(model.padded_shape, sol.u.dtype)  # the dirichlet collar is held at zero
+            area = area.at[-1].set(
+                pdx.fracture.unstable_area(model, sol.u[-1], reference_length=1.0, collar=at_rest, history=hist)
+            )
         else:
             area = jax.jit(jax.vmap(lambda v: pdx.fracture.unstable_area(model, v, reference_length=1.0)))(sol.u)  # noqa: B023 (called within this iteration)
         lefm, bulk, crack = (np.asarray(a) for a in jax.jit(jax.vmap(lambda v: _griffith_parts(model, v)))(sol.u))  # noqa: B023 (called within this iteration)
