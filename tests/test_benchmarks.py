@@ -20,26 +20,22 @@ ROOT = pathlib.Path(__file__).resolve().parent.parent
 FOLDER = ROOT / "benchmarks"
 SCRIPTS = sorted(p.stem for p in FOLDER.glob("*.py") if p.stem not in ("__init__", "__main__"))
 PUBLIC_ROOTS = ("pdx", "peridax")
-# quick runs of a minute or more on 2 shared cores (child processes, launched runs, many compiles)
+# quick runs of more than about 10 s on 2 cores (child processes, launched runs, many compiles); the others
+# take 1-14 s each, about 60 s together at a load average of 4
 SLOW = {
     "advise",
     "calibrate",
     "commit_rate",
     "compare",
-    "compiled_size",
     "convergence",
     "crack_speed",
-    "crackset",
     "distributed",
     "extremes",
     "fracture",
     "freund",
     "gradient",
-    "health",
     "jit_styles",
     "large_grid",
-    "lefm_inequality",
-    "pareto",
     "robustness",
     "strip",
     "sweep",
