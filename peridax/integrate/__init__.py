@@ -6,6 +6,7 @@ derivatives go through a run is an adjoint object (:class:`AutodiffAdjoint`, :cl
 :class:`ReversibleAdjoint`, :class:`FusedAdjoint`), each refusing the runs and modes it cannot serve.
 """
 
+from ..model import offsets_per_pass as offsets_per_pass  # a compile option of the steps' stencil sums
 from ._adjoints import AbstractAdjoint as AbstractAdjoint
 from ._adjoints import AutodiffAdjoint as AutodiffAdjoint
 from ._adjoints import FusedAdjoint as FusedAdjoint

@@ -5,6 +5,7 @@ Everything above this layer (integrate, batch, fracture, calibration, ...) reads
 
 from ._bonds import Bonds as Bonds
 from ._bonds import group_size as group_size
+from ._bonds import offsets_per_pass as offsets_per_pass
 from ._bonds import unit_index as unit_index
 from ._grid import BOUNDARIES as BOUNDARIES
 from ._grid import MIN_NODES as MIN_NODES
@@ -89,6 +90,7 @@ __all__ = [
     "irreversible_energy",
     "irreversible_force",
     "model_memory",
+    "offsets_per_pass",
     "polyline",
     "polyline_problem",
     "polylines",
