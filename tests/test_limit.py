@@ -96,9 +96,9 @@ def test_notched_horizon_sweep_equals_separate_notched_runs(grid16, field16):
 @pytest.mark.parametrize(
     "notch, message",
     [
-        ([[0.2, 0.5]], "notch must be an array of shape (n >= 2, 2)"),
+        ([[0.2, 0.5]], "notch must be an array of n >= 2 vertices"),
         ([[2.0, 2.0], [3.0, 3.0]], "notch must cross the body"),
-        ([[0.2, 0.5], [0.2, 0.5]], "notch must not repeat"),
+        ([[0.2, 0.5], [0.2, 0.5]], "notch must be vertices with no two consecutive equal"),
         ("a notch", "notch must be a polyline"),
     ],
 )

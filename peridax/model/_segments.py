@@ -11,10 +11,15 @@ same polylines with the same words.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import numpy as np
 from jaxtyping import ArrayLike
 
 from ._grid import Grid
+
+
+Points = ArrayLike | Sequence[Sequence[float]]  # vertices [x, y] (m): an (n, 2) array or nested lists
 
 
 def polyline_problem(points) -> str | None:
@@ -37,7 +42,7 @@ def polyline_problem(points) -> str | None:
     return None
 
 
-def polyline(points: ArrayLike, name: str = "points") -> np.ndarray:
+def polyline(points: Points, name: str = "points") -> np.ndarray:
     """``points`` as a checked ``(n >= 2, 2)`` float64 array of distinct, finite vertices (m); ``name`` is the argument refused."""
     problem = polyline_problem(points)
     if problem is not None:
@@ -48,11 +53,13 @@ def polyline(points: ArrayLike, name: str = "points") -> np.ndarray:
 def polylines(lines, name: str) -> list[np.ndarray]:
     """One polyline ``(n, 2)`` as ``[lines]``, or a sequence of polylines (of any lengths); each checked by :func:`polyline`.
 
-    ``name`` is the argument refused (``name[i]`` among several).
+    ``name`` is the argument refused (``name[i]`` among several); what is no sequence at all is a ``TypeError``.
     """
-    if _ndim(lines[0] if np.ndim(lines) and len(lines) else None) != 2:
-        return [polyline(lines, name)]
-    return [polyline(line, f"{name}[{i}]") for i, line in enumerate(lines)]
+    if isinstance(lines, (str, bytes)) or not hasattr(lines, "__len__"):
+        raise TypeError(f"{name} must be a polyline, {polyline_problem(None)}, or a list of polylines; got {_show(lines)}")
+    if len(lines) and _ndim(lines[0]) == 2:
+        return [polyline(line, f"{name}[{i}]") for i, line in enumerate(lines)]
+    return [polyline(lines, name)]
 
 
 def _ndim(x) -> int:
@@ -63,7 +70,7 @@ def _ndim(x) -> int:
         return -1
 
 
-def crosses_body(points: ArrayLike, extent: tuple[float, float]) -> bool:
+def crosses_body(points: Points, extent: tuple[float, float]) -> bool:
     r"""Whether the polyline ``points`` has a point strictly inside the box ``(0, L_x) x (0, L_y)`` (exact).
 
     Segment ``a + t (b - a)``, ``t in [0, 1]``: on each axis the open slab ``0 < a_i + t d_i < L_i``
@@ -84,13 +91,13 @@ def crosses_body(points: ArrayLike, extent: tuple[float, float]) -> bool:
     return False
 
 
-def body_problem(points: ArrayLike, extent: tuple[float, float]) -> str | None:
+def body_problem(points: Points, extent: tuple[float, float]) -> str | None:
     """What a notch or crack cut must do (the words after "must"), or ``None`` when it :func:`crosses_body`."""
     lx, ly = extent
     return None if crosses_body(points, extent) else f"cross the body [0, {lx:g}] x [0, {ly:g}]"
 
 
-def vertex_problem(points: ArrayLike, extent: tuple[float, float]) -> str | None:
+def vertex_problem(points: Points, extent: tuple[float, float]) -> str | None:
     """What a pre-crack must do (the words after "must"), or ``None`` when a vertex lies in the closed box ``[0, L_x] x [0, L_y]``."""
     p, (lx, ly) = np.asarray(points, dtype=np.float64), extent
     inside = (p[:, 0] >= 0) & (p[:, 0] <= lx) & (p[:, 1] >= 0) & (p[:, 1] <= ly)
@@ -124,7 +131,7 @@ def crosses(x: np.ndarray, o: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.nd
     return straddle_ab & straddle_pq
 
 
-def cut_bonds(grid: Grid, offsets: np.ndarray, points: ArrayLike, name: str = "notch") -> np.ndarray:
+def cut_bonds(grid: Grid, offsets: np.ndarray, points: Points, name: str = "notch") -> np.ndarray:
     r"""Boolean ``(K, nx, ny)``: which bonds ``(x_i, x_i + o h)`` cross the polyline ``points`` (m) (host numpy).
 
     A bond is cut when it :func:`crosses` a segment of the polyline, so the force stays the
