@@ -127,7 +127,9 @@ def mode_iii_study(resolutions, load):
     out = {}
     for n in resolutions:
         for irreversible in (False, True):
-            model, u0, v0, run = pdx.experiments.mode_iii_edge_crack(resolution=n, load=load, courant=0.4, irreversible=irreversible)
+            model, u0, v0, run = pdx.experiments.mode_iii_edge_crack(
+                resolution=n, load=load, courant=0.4, irreversible=irreversible
+            )
             t0 = time.perf_counter()
             sol = pdx.simulate(model, u0, v0, **run)
             jax.block_until_ready(sol.u)

@@ -237,7 +237,9 @@ def test_huge_grid_is_refused_before_allocating():
     """A 10^6 x 10^6 grid (10^12 nodes) is refused with the estimate, the machine's memory and the shape."""
     grid = pdx.Grid((10**6,) * 2, 1e-6)
     mat = pdx.Material(potential=pdx.Exponential(fp0=1.0, finf=0.02), influence=pdx.Linear(), horizon=3e-6, density=1.0)
-    with pytest.raises(ValueError, match=r"grid shape \(1000000, 1000000\) .* needs about .* GiB, more than this machine.s memory .* GiB"):
+    with pytest.raises(
+        ValueError, match=r"grid shape \(1000000, 1000000\) .* needs about .* GiB, more than this machine.s memory .* GiB"
+    ):
         pdx.Model(mat, grid)
 
 

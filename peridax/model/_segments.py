@@ -18,7 +18,6 @@ from jaxtyping import ArrayLike
 
 from ._grid import Grid
 
-
 Points = ArrayLike | Sequence[Sequence[float]]  # vertices [x, y] (m): an (n, 2) array or nested lists
 
 
