@@ -522,3 +522,18 @@ def test_numpy_integer_counts_run_like_python_ints():
     np.testing.assert_array_equal(parts[-1].t[-1], b.t[-1])
     swept = pdx.batch.sweep([MODEL], u0, U, dt=dt, steps=np.int64(4), save_every=np.uint8(2))
     assert swept.saved.shape == (1, 3, 16, 16)
+
+
+@pytest.mark.parametrize(
+    "entry",
+    [
+        lambda **kw: pdx.batch.simulate_decomposed(MODEL, U, U, dt=1e-3, steps=2, devices=1, **kw),
+        lambda **kw: pdx.limit.local_reference(LOCAL, U, U, dt=1e-3, steps=2, **kw),
+    ],
+    ids=["simulate_decomposed", "local_reference"],
+)
+def test_the_default_adjoint_as_an_object_is_accepted_and_others_refused(entry):
+    """``adjoint=AutodiffAdjoint()`` is the default spelled as an object: the same run; another adjoint is refused by name."""
+    np.testing.assert_array_equal(entry(adjoint=pdx.integrate.AutodiffAdjoint()).saved, entry().saved)
+    with pytest.raises(ValueError, match="does not support adjoint"):
+        entry(adjoint=pdx.integrate.SymmetricAdjoint())

@@ -35,7 +35,19 @@ from jax.sharding import Mesh, NamedSharding, PartitionSpec
 from jaxtyping import Array
 
 from .. import _checks, _compile
-from ..integrate import CHECKS, FIELDS_PER_SAVE, FieldTerm, Health, Rigid, RunOptions, Solution, prepare, report, solve
+from ..integrate import (
+    CHECKS,
+    FIELDS_PER_SAVE,
+    AutodiffAdjoint,
+    FieldTerm,
+    Health,
+    Rigid,
+    RunOptions,
+    Solution,
+    prepare,
+    report,
+    solve,
+)
 from ..model import Grid, Model, check_run_memory
 
 
@@ -139,7 +151,7 @@ def simulate_decomposed(
     """
     _checks.refuse(
         "simulate_decomposed",
-        {k: (None if v == "autodiff" else v) for k, v in unsupported.items()},
+        {k: (None if v == "autodiff" or isinstance(v, AutodiffAdjoint) else v) for k, v in unsupported.items()},
         (),
         "a slab's force is the model's own kernel on a zero-collar or periodic extended slab, with no loads, "
         "bond history or energies; use simulate or sweep",

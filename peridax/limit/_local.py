@@ -25,7 +25,7 @@ import numpy as np
 from jaxtyping import Array, ArrayLike, Float
 
 from .. import _checks, _compile
-from ..integrate import FieldTerm, Limits, Solution, check_save, report, solve
+from ..integrate import AutodiffAdjoint, FieldTerm, Limits, Solution, check_save, report, solve
 from ..model import Bonds, Grid, Material, Model, polylines
 
 _DIRECTIONS = ((1, 0), (-1, 0), (0, 1), (0, -1))
@@ -129,7 +129,7 @@ def local_reference(
         raise TypeError(f"local must be a peridax.limit.LocalModel, got {type(local).__name__}")
     _checks.refuse(
         "local_reference",
-        {k: (None if v == "autodiff" else v) for k, v in unsupported.items()},
+        {k: (None if v == "autodiff" or isinstance(v, AutodiffAdjoint) else v) for k, v in unsupported.items()},
         (),
         "the local wave equation has no loads, collar motion or bond history",
     )
