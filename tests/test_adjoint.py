@@ -59,6 +59,7 @@ def _assert_close(ours, theirs, rtol, atol):
 
 
 @pytest.mark.parametrize("name", MODELS)
+@pytest.mark.slow
 def test_force_rules_equal_jax_to_round_off(name):
     """One compiled program per model, every identity to round-off (1e-13 of each cotangent's size):
 
@@ -115,6 +116,7 @@ _grad = jax.jit(jax.grad(_loss, argnums=1), static_argnums=(0, 4, 5))
 
 
 @pytest.mark.parametrize("name", ["dirichlet+hole+notch", "free+hole, arctan, constant"])
+@pytest.mark.slow
 def test_reverse_mode_rules_equal_autodiff_on_every_input(name):
     """One autodiff gradient (potential, density, dt, u0, v0, a constant body force; float64) against both reverse-mode rules.
 
@@ -140,6 +142,7 @@ def test_reverse_mode_rules_equal_autodiff_on_every_input(name):
     assert abs(float(swept["fp0"][1] / swept["fp0"][0]) - 1.0) > 1e-3  # the second member is its own run
 
 
+@pytest.mark.slow
 def test_reversible_gradient_through_the_weights_a_sweep_and_float32():
     """``"reversible"`` on the periodic compatible model over 200 steps in chunks of 100, against float64 autodiff.
 
@@ -224,6 +227,7 @@ def test_adjoints_refuse_the_runs_their_rules_do_not_cover(adjoint):
 # -- adjoint="fused": forward mode, two tangents per packed pass (peridax.integrate._fused) --
 
 
+@pytest.mark.slow
 def test_fused_forward_mode_equals_autodiff_and_refuses_reverse_mode():
     """``jacfwd`` over 4 parameters (a tangent beside ``F``, a pair, a single) and under ``vmap`` of members.
 

@@ -40,6 +40,8 @@ SLOW = {
     "strip",
     "sweep",
 }
+# ten to twenty seconds each: in the full suite, out of the quick subset (-m "not slow")
+SECONDS = {"crackset", "health", "lefm_inequality", "pareto", "throughput"}
 RUN_SLOW = os.environ.get("PERIDAX_SLOW_BENCHMARKS") == "1"
 if str(ROOT) not in sys.path:  # the benchmarks package of this checkout, imported below as the command line does
     sys.path.insert(0, str(ROOT))
@@ -132,6 +134,8 @@ def test_importing_every_script_does_nothing():
             marks=[pytest.mark.slow, pytest.mark.skipif(not RUN_SLOW, reason="minutes: PERIDAX_SLOW_BENCHMARKS=1 runs it")],
         )
         if n in SLOW
+        else pytest.param(n, marks=pytest.mark.slow)
+        if n in SECONDS
         else n
         for n in SCRIPTS
     ],

@@ -297,6 +297,7 @@ def _predicted_speed(model, width, dt):
     return float(jnp.sum(weight) / jnp.sum(weight / jax.vmap(jax.grad(omega))(k)))
 
 
+@pytest.mark.slow
 def test_pulse_arrival_wave_speed(strip):
     grid, eps, setup = strip
     target = dict(shear_modulus=1e9, wave_speed=1000.0, energy_release_rate=100.0, horizon=eps)
@@ -316,6 +317,7 @@ def test_pulse_arrival_wave_speed(strip):
     assert errors["continuum"] < -0.02  # linear J, m = 3: G_h is 6% low, so c is 3% slow
 
 
+@pytest.mark.slow
 def test_calibrate_fp0_through_simulation(strip):
     grid, eps, setup = strip
     fit = pdx.calibrate(shear_modulus=1e9, wave_speed=1000.0, energy_release_rate=100.0, horizon=eps)  # continuum: 3% slow
@@ -495,6 +497,7 @@ _FLOAT32_FITS = textwrap.dedent(
 )
 
 
+@pytest.mark.slow
 def test_docs_fits_converge_with_x64_off(tmp_path):
     env = {"PYTHONPATH": str(Path(__file__).resolve().parents[1]), "JAX_ENABLE_X64": "0", "JAX_PLATFORMS": "cpu"}
     out = subprocess.run([sys.executable, "-c", _FLOAT32_FITS], env=env, capture_output=True, text=True, timeout=600, check=False)

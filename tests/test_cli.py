@@ -101,6 +101,7 @@ def test_run_through_the_entry_point_writes_everything(reference):
     assert np.isfinite(pdx.io.load(out).u).all()
 
 
+@pytest.mark.slow
 def test_summary_prints_the_constants_the_run_has(reference):
     """The summary gives the discrete G_h, c_s,h, G_c,h (the run's) beside the continuum ones, and tip speeds in c_s,h.
 
@@ -449,6 +450,7 @@ figures = false
 """
 
 
+@pytest.mark.slow
 def test_notched_irreversible_scene_from_the_command_line_equals_python(tmp_path, capsys):
     """A TOML scene with a notch, irreversible bonds and the compatible quadrature: `peridax run` equals simulate (bitwise)."""
     (tmp_path / "notched.toml").write_text(NOTCHED)

@@ -163,6 +163,7 @@ def decomposed(tmp_path_factory):
 
 
 @pytest.mark.parametrize("option", ["notch", "float32"])
+@pytest.mark.slow
 def test_simulate_decomposed(decomposed, reference, option):
     """Each slab's kernel is compiled for the slab's shape: round-off from the single run."""
     fields, info = decomposed

@@ -43,6 +43,7 @@ def _identities(model, u, collar):
     )
 
 
+@pytest.mark.slow
 def test_irreversible_force_is_gradient_and_update_moves_energy_to_dissipation(small):
     u = _field(small, jax.random.PRNGKey(0))
     r = _identities(small, u, 0.01 * jnp.ones(small.padded_shape))
@@ -75,6 +76,7 @@ def mode_iii(request):
     return model, run, sol, half
 
 
+@pytest.mark.slow
 def test_mode_iii_crack_runs_straight_below_wave_speed(mode_iii):
     model, run, sol, _ = mode_iii
     track = scenes.track_crack(model, sol, origin=(0.0, 0.5), collar=run["boundary_displacement"])
@@ -110,6 +112,7 @@ def test_mode_iii_energy_balance_closes_at_second_order(mode_iii):
 # -- nucleation without a notch -----------------------------------------------------
 
 
+@pytest.mark.slow
 def test_nucleation_site_predicted_before_onset():
     """The first critically stretched bonds appear within a horizon of the maximum of A_nu taken just before."""
     model, u0, v0, run = scenes.nucleation_plate(resolution=N)

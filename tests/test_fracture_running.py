@@ -22,6 +22,7 @@ def run(tmp_path_factory):
     return out, io.read_crack(out / io.RESULTS), io.read_info(out / io.RESULTS)
 
 
+@pytest.mark.slow
 def test_crack_never_shrinks_and_its_length_is_the_tip_track(run):
     _, crack, _ = run
     length, tips, count = crack["length"], crack["tips"], crack["tip_count"]

@@ -155,6 +155,7 @@ def test_kernels_match_reference(boundary, masked, layout):
     assert np.all(f[~model.grid.mask] == 0)
 
 
+@pytest.mark.slow
 def test_layouts_agree_in_parameter_gradients(monkeypatch):
     """d(energy + |force|^2)/d(fp0, finf, area) does not depend on the grouping of the offsets."""
     model = _model_of("free", True, potential=pdx.Exponential(fp0=1.0, finf=0.05))
@@ -237,6 +238,7 @@ def test_wide_vectors_compute_the_same_force(dtype):
     np.testing.assert_allclose(np.asarray(wide), np.asarray(plain), rtol=0, atol=8 * eps * float(jnp.max(jnp.abs(plain))))
 
 
+@pytest.mark.slow
 def test_entry_points_run_nested_in_the_callers_jit():
     """``simulate`` compiles with the wide-vector options at top level and without them inside a
     caller's ``jit`` (traced arguments, or constants through a closure) or ``grad``: same result."""

@@ -38,6 +38,7 @@ def field16(grid16):
 # -- sweeps ------------------------------------------------------------------
 
 
+@pytest.mark.slow
 def test_horizon_sweep_equals_separate_runs(grid16, field16):
     mat = _material(0.1, pdx.Linear(), finf=1e-3)  # softening: bonds pass the critical stretch
     horizons = [1.1 / 16, 1.25 / 16, 1.5 / 16, 1.75 / 16]  # two stencils (4 and 8 offsets), two members each
@@ -53,6 +54,7 @@ def test_horizon_sweep_equals_separate_runs(grid16, field16):
     assert bool(jnp.any(past))  # the comparison includes the nonlinear branch
 
 
+@pytest.mark.slow
 def test_irreversible_horizon_sweep_equals_separate_simulate_runs(grid16, field16):
     """Irreversible bonds through a horizon sweep: each member equals its own simulate(irreversible=True) to
     round-off (the sweep sums over the largest horizon's stencil, zero weight past the member's own)."""
@@ -108,6 +110,7 @@ def test_horizon_sweep_refuses_a_bad_notch(grid16, field16, notch, message):
     assert message in str(info.value) and "horizon_sweep" in str(info.value)
 
 
+@pytest.mark.slow
 def test_parameter_sweep_equals_loop(model16, field16):
     fp0, finf, rho, amp = [1.0, 1.3, 0.8], [0.02, 0.05, 1.0], [1.0, 1.5, 0.7], [1.0, 0.5, 2.0]
     coeffs = [[1.0, 0.0], [1.0, -1.0], [0.5, 0.5]]
@@ -282,6 +285,7 @@ def smooth_study(linear_material):
     return pdx.limit.convergence_study(linear_material, HORIZONS, data="mode", mode=(1, 1), **STUDY)
 
 
+@pytest.mark.slow
 def test_compatible_route_converges_at_order_two(smooth_study):
     err, rate = smooth_study.error[1], smooth_study.rate[1]
     assert np.all(np.abs(rate - 2.0) < 0.3), rate

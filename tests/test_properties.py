@@ -86,6 +86,7 @@ def _force_and_derivative(model, u, g, du):
 
 
 @given(data=st.data())
+@pytest.mark.slow
 def test_force_is_minus_the_gradient_of_the_energy(data):
     """``d/dt PD_h(u + t du) = -h^2 F(u) . du`` for a random direction ``du`` (forward mode: one pass)."""
     model = data.draw(models())

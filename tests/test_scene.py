@@ -424,6 +424,7 @@ def _collar_run(setup, collar, steps: int = 4):
 
 
 @pytest.mark.filterwarnings("ignore:peridax. a peridax entry point:RuntimeWarning")  # simulate under vmap/grad
+@pytest.mark.slow
 def test_collar_loads_are_traced_one_compile_grad_and_vmap(monkeypatch):
     """The collar's amplitude is a pytree leaf: loads share one compiled run; grad and vmap over it work.
 

@@ -14,6 +14,8 @@ import sys
 import textwrap
 from pathlib import Path
 
+import pytest
+
 ROOT = Path(__file__).resolve().parents[1]
 
 WORKFLOW = textwrap.dedent(
@@ -56,6 +58,7 @@ WORKFLOW = textwrap.dedent(
 )
 
 
+@pytest.mark.slow
 def test_the_annotated_workflow_passes_jaxtypings_checks():
     # the checks are of dtypes and shapes, not of numbers: XLA's cheapest compile is enough
     fast_compile = "--xla_backend_optimization_level=0 --xla_llvm_disable_expensive_passes=true"

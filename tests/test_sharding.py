@@ -97,6 +97,10 @@ SCRIPT = textwrap.dedent(
 )
 
 
+# every case reads one 4-device run in a child process (tens of seconds): in the full suite, not the quick subset
+pytestmark = pytest.mark.slow
+
+
 @pytest.fixture(scope="module")
 def four_devices():
     env = dict(

@@ -56,6 +56,7 @@ def strip():
     return model, concatenate(parts), np.stack(history), kw["boundary_displacement"]
 
 
+@pytest.mark.slow
 def test_energy_parts_sum_to_the_run_energy(strip):
     """line + off_line + wake + ahead = kinetic + stored + dissipated at every save (an identity: round-off)."""
     model, sol, history, collar = strip

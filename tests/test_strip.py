@@ -124,6 +124,7 @@ def _onset_growth(n, loads):
     return np.asarray(sol.t), growth, float(model.material.horizon)
 
 
+@pytest.mark.slow
 def test_simulated_onset_brackets_the_derived_threshold():
     # n = 16 is the smallest resolution (even n) at which 1% below U_c,h the tip stops within 2 eps
     # of the notch (the process zone; at n = 8, 10, 12 it moves 2.3, 2.3, 2.0 eps before it stops)
