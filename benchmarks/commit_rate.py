@@ -75,21 +75,6 @@ def diagnose(setup, part) -> tuple[dict, dict]:
     return {n: stacked[n] for n in setup.fields}, {n: stacked[n] for n in setup.diagnostics}
 
 
-def checkpoint(setup, part, chunks_done: int) -> pdx.io.Checkpoint:
-    """The checkpoint a run commits with a chunk: the last save's state and the run's counters."""
-    return pdx.io.Checkpoint(
-        u=np.asarray(part.u[-1]),
-        v=np.asarray(part.v[-1]),
-        chunk=chunks_done,
-        step=chunks_done * setup.steps_per_save,
-        time=float(part.t[-1]),
-        load_work=float(part.load_work[-1]),
-        collar_work=float(part.collar_work[-1]),
-        key=np.asarray(setup.key),
-        history=None if part.history is None else np.asarray(part.history),
-    )
-
-
 def _chunks(setup):
     return pdx.integrate.simulate_chunks(setup.model, setup.u0, setup.v0, dt=setup.dt, chunks=setup.saves, steps_per_chunk=1)
 
@@ -105,7 +90,12 @@ def measure(saves: int, block: int, directory: Path, commits_only: bool) -> list
     for c, part in enumerate(chunks):
         fields, diagnostics = diagnose(setup, part)
         t0 = time.perf_counter()
-        writer.append(part, fields=fields, diagnostics=diagnostics, checkpoint=checkpoint(setup, part, c + 1))
+        writer.append(
+            part,
+            fields=fields,
+            diagnostics=diagnostics,
+            checkpoint=pdx.io.Checkpoint.after_chunk(part, c + 1, setup.steps_per_save, setup.key),
+        )
         commit += time.perf_counter() - t0
         if (c + 1) % block == 0:
             wall = time.perf_counter() - start
@@ -133,7 +123,7 @@ class _Committer:
     def commit(self) -> tuple[float, float]:
         """Commit the next chunk; its wall and CPU (``time.process_time``) seconds."""
         part, fields, diagnostics = self.parts[min(self.count, 1)]
-        state = checkpoint(self.setup, part, self.count + 1)
+        state = pdx.io.Checkpoint.after_chunk(part, self.count + 1, self.setup.steps_per_save, self.setup.key)
         w0, c0 = time.perf_counter(), time.process_time()
         self.writer.append(part, fields=fields, diagnostics=diagnostics, checkpoint=state)
         self.count += 1

@@ -56,7 +56,7 @@ def _write_run(setup, directory, *, stop_after=None, checkpoint=None):
     for c, part in enumerate(chunks, start=start):
         fields, diagnostics = _execute._diagnose(setup, part)
         try:
-            checkpoint_c = _execute._checkpoint(setup, part, c + 1)
+            checkpoint_c = io.Checkpoint.after_chunk(part, c + 1, setup.steps_per_save, setup.key)
             writer.append(part, fields=fields, diagnostics=diagnostics, checkpoint=checkpoint_c, crack=cracks.rows(part))
         except BaseException:
             writer.close()
@@ -340,7 +340,10 @@ def test_a_commit_writes_only_its_chunk(setup, tmp_path, monkeypatch):
     row += 8 * (7 + 2 * _execute.CrackTrack.MAX_TIPS)  # + the crack group: 7 numbers and the tip rows
     slot = (
         8
-        + sum(v.nbytes for v in _store.checkpoint_arrays(_execute._checkpoint(setup, part, 2)).values())
+        + sum(
+            v.nbytes
+            for v in _store.checkpoint_arrays(io.Checkpoint.after_chunk(part, 2, setup.steps_per_save, setup.key)).values()
+        )
         + sum(np.asarray(v).nbytes for v in _store.solution_scalars(part).values())
     )
     assert sizes == [row + slot + 8] * (setup.saves - 1) and len(set(per_commit)) == 1

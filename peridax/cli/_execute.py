@@ -82,7 +82,13 @@ def _loop(setup: _scene.Setup, writer: io.ResultsWriter, checkpoint: io.Checkpoi
         for c, part in enumerate(chunks, start=start):
             fields, diagnostics = _diagnose(setup, part)
             crack = cracks.rows(part)
-            writer.append(part, fields=fields, diagnostics=diagnostics, checkpoint=_checkpoint(setup, part, c + 1), crack=crack)
+            writer.append(
+                part,
+                fields=fields,
+                diagnostics=diagnostics,
+                checkpoint=io.Checkpoint.after_chunk(part, c + 1, setup.steps_per_save, setup.key),
+                crack=crack,
+            )
             bar.update(S)
             bar.set_postfix_str(f"t = {float(part.t[-1]):.4g} s", refresh=False)
     except RunError as e:
@@ -154,20 +160,6 @@ def _diagnose(setup: _scene.Setup, part) -> tuple[dict, dict]:
             values[n].append(np.asarray(SAVED[n](setup.model, u, collar)))
     stacked = {n: np.stack(v) for n, v in values.items()}
     return {n: stacked[n] for n in setup.fields}, {n: stacked[n] for n in setup.diagnostics}
-
-
-def _checkpoint(setup: _scene.Setup, part, chunks_done: int) -> io.Checkpoint:
-    return io.Checkpoint(
-        u=np.asarray(part.u[-1]),
-        v=np.asarray(part.v[-1]),
-        chunk=chunks_done,
-        step=chunks_done * setup.steps_per_save,
-        time=float(part.t[-1]),
-        load_work=float(part.load_work[-1]),
-        collar_work=float(part.collar_work[-1]),
-        key=np.asarray(setup.key),
-        history=None if part.history is None else np.asarray(part.history),
-    )
 
 
 def _finish(setup: _scene.Setup, writer: io.ResultsWriter, wall: float, steps_run: int, cracks: CrackTrack) -> int:

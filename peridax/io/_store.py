@@ -64,6 +64,23 @@ class Checkpoint:
     key: np.ndarray
     history: np.ndarray | None = None  # (K, nx, ny) per-bond history of irreversible runs
 
+    @classmethod
+    def after_chunk(cls, part: Solution, chunk: int, steps_per_save: int, key) -> Checkpoint:
+        """The checkpoint committed with ``chunk`` completed chunks of one save each: ``part``'s last save and the run's counters."""
+        # a chunked run saves the full state and its work terms
+        assert part.u is not None and part.v is not None and part.load_work is not None and part.collar_work is not None
+        return cls(
+            u=np.asarray(part.u[-1]),
+            v=np.asarray(part.v[-1]),
+            chunk=chunk,
+            step=chunk * steps_per_save,
+            time=float(part.t[-1]),
+            load_work=float(part.load_work[-1]),
+            collar_work=float(part.collar_work[-1]),
+            key=np.asarray(key),
+            history=None if part.history is None else np.asarray(part.history),
+        )
+
 
 def checkpoint_arrays(c: Checkpoint) -> dict[str, np.ndarray]:
     """The checkpoint as named arrays (the one place that maps it to storage; optional fields left out when None)."""
